@@ -1,0 +1,431 @@
+//! Contact laws, composed from separate parts in the manner of LIGGGHTS' granular pair
+//! styles: a [`NormalModel`], a [`TangentialModel`], a [`RollingModel`] and a
+//! [`CohesionModel`], each owning its parameters, its history slot in [`ContactState`]
+//! and its energy bookkeeping. A [`ContactLaw`] calls them in a fixed order
+//! (normal → cohesion → tangential → rolling). Each slot is an enum dispatched by `match`:
+//! monomorphic, no virtual call in the inner loop. New physical effects are new enum
+//! variants; the step loop (`sim.rs`) never changes.
+//!
+//! Sign conventions (the paper's): the normal `n` points from ball i to ball j (or from the
+//! vial centre through the ball for a wall contact); the tangent `t = ẑ × n`. The approach
+//! speed `v_n > 0` while the surfaces close. The normal force `f_n` is the magnitude of the
+//! repulsion (force on ball i is `-f_n n + f_t t`); `f_t` is the tangential force on ball i
+//! along `t`. Torques on i and j from `f_t` are both `R f_t` about +z.
+
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// Shape of the overlap region: decides the "simple geometric functions of the degree of
+/// overlap" of the modified Kelvin law.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum OverlapShape {
+    /// A ball pressed into a flat (or large-radius) surface: a spherical cap of height δ.
+    Cap,
+    /// Two equal balls: a symmetric lens made of two caps of height δ/2.
+    Lens,
+}
+
+impl OverlapShape {
+    /// Overlap volume δvol (m³) for overlap δ (m) and ball radius `r` (m).
+    #[inline]
+    pub fn volume(self, delta: f64, r: f64) -> f64 {
+        match self {
+            OverlapShape::Cap => PI * delta * delta * (3.0 * r - delta) / 3.0,
+            OverlapShape::Lens => {
+                let h = 0.5 * delta;
+                2.0 * PI * h * h * (3.0 * r - h) / 3.0
+            }
+        }
+    }
+
+    /// Contact area δa (m²): the area of the circle where the undeformed surfaces intersect.
+    #[inline]
+    pub fn area(self, delta: f64, r: f64) -> f64 {
+        match self {
+            OverlapShape::Cap => PI * (2.0 * r * delta - delta * delta),
+            OverlapShape::Lens => PI * (r * delta - 0.25 * delta * delta),
+        }
+    }
+
+    /// ∫₀^δ δvol(s) ds (m⁴): the elastic energy of the volume spring is K̂n times this.
+    #[inline]
+    pub fn volume_integral(self, delta: f64, r: f64) -> f64 {
+        let d3 = delta * delta * delta;
+        match self {
+            OverlapShape::Cap => PI * (r * d3 - 0.25 * d3 * delta) / 3.0,
+            OverlapShape::Lens => PI * (r * d3 - 0.125 * d3 * delta) / 6.0,
+        }
+    }
+
+    /// Effective radius of curvature of the contact (m), for Hertz-type laws.
+    #[inline]
+    pub fn effective_radius(self, r: f64) -> f64 {
+        match self {
+            OverlapShape::Cap => r,
+            OverlapShape::Lens => 0.5 * r,
+        }
+    }
+}
+
+/// Geometry and kinematics of one contact at one step, as the law sees it.
+#[derive(Debug, Clone, Copy)]
+pub struct ContactKinematics {
+    /// Overlap δ (m), > 0.
+    pub overlap: f64,
+    /// Approach speed v_n = v_rel · n (m/s), positive while closing.
+    pub v_n: f64,
+    /// Tangential slip speed v_t = v_rel · t (m/s) at the contact point.
+    pub v_t: f64,
+    /// Relative rolling speed (rad/s): ω_i − ω_j for ball-ball, ω_i − ω_wall·R_v/R… see
+    /// [`RollingModel`]; used only by rolling resistance.
+    pub rolling_rate: f64,
+    /// Ball radius R (m).
+    pub radius: f64,
+    /// Overlap shape (cap for the wall, lens between balls).
+    pub shape: OverlapShape,
+}
+
+/// History of a contact that persists from step to step (the "contact map" payload).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct ContactState {
+    /// Tangential spring displacement ξ (m) along t.
+    pub xi: f64,
+    /// Rolling spring angle (rad), for rolling-resistance models with a spring.
+    pub roll: f64,
+    /// Whether the Coulomb slider slid at the last step.
+    pub sliding: bool,
+}
+
+/// What a law returns for one contact at one step: forces and the energy booked this step.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ContactResponse {
+    /// Normal force magnitude (N) along −n on ball i (repulsive positive; may be negative
+    /// only when a cohesion model pulls).
+    pub f_n: f64,
+    /// Normal force without the cohesive part (N): the paper's F_n, used for friction and
+    /// for the recorded peak force.
+    pub f_n_contact: f64,
+    /// Tangential force on ball i along t (N).
+    pub f_t: f64,
+    /// Extra torque on ball i about +z (N m), from rolling resistance; ball j gets the
+    /// same torque for ball-ball contacts (rolling resistance opposes ω_i + ω_j … see model).
+    pub torque_i: f64,
+    /// Extra torque on ball j about +z (N m).
+    pub torque_j: f64,
+    /// Energy dissipated this step in the normal dashpot (J).
+    pub e_normal: f64,
+    /// Energy dissipated this step in the tangential dashpot (J), while sticking.
+    pub e_tangential_dashpot: f64,
+    /// Energy dissipated this step in the Coulomb slider (J), while sliding.
+    pub e_tangential_slider: f64,
+    /// Energy dissipated this step by other parts (rolling resistance, cohesion) (J).
+    pub e_other: f64,
+}
+
+/// The normal part of a contact law.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum NormalModel {
+    /// The paper's modified Kelvin law (Eqn 1): F_n = K̂n δvol + Ĉn v_n δa while approaching,
+    /// K̂n δvol while separating, F_n ≥ 0.
+    VolumeKelvin {
+        /// K̂n, spring coefficient on overlap volume (N m⁻³).
+        stiffness: f64,
+        /// Ĉn, dashpot coefficient on overlap area (N s m⁻³).
+        damping: f64,
+    },
+}
+
+impl NormalModel {
+    /// Elastic energy stored at overlap δ (J).
+    #[inline]
+    pub fn stored_energy(&self, delta: f64, r: f64, shape: OverlapShape) -> f64 {
+        match *self {
+            NormalModel::VolumeKelvin { stiffness, .. } => {
+                stiffness * shape.volume_integral(delta, r)
+            }
+        }
+    }
+
+    /// Normal force (N, ≥ 0) and the dashpot power (W, ≥ 0) at this overlap and approach speed.
+    #[inline]
+    pub fn force(&self, k: &ContactKinematics) -> (f64, f64) {
+        match *self {
+            NormalModel::VolumeKelvin { stiffness, damping } => {
+                let spring = stiffness * k.shape.volume(k.overlap, k.radius);
+                if k.v_n > 0.0 {
+                    // Dashpot only while approaching: the plastic work on trapped powder.
+                    let c = damping * k.shape.area(k.overlap, k.radius);
+                    (spring + c * k.v_n, c * k.v_n * k.v_n)
+                } else {
+                    (spring, 0.0)
+                }
+            }
+        }
+    }
+
+    /// Tangent stiffness dF/dδ (N/m) and damping coefficient dF/dv_n (N s/m) at overlap δ,
+    /// used to choose and check the time step.
+    pub fn linearised(&self, delta: f64, r: f64, shape: OverlapShape) -> (f64, f64) {
+        match *self {
+            NormalModel::VolumeKelvin { stiffness, damping } => {
+                // d(δvol)/dδ equals the contact area for both shapes (to leading order the
+                // slice of the overlap region at depth δ).
+                let dv = match shape {
+                    OverlapShape::Cap => PI * (2.0 * r * delta - delta * delta),
+                    OverlapShape::Lens => PI * (r * delta - 0.25 * delta * delta),
+                };
+                (stiffness * dv, damping * shape.area(delta, r))
+            }
+        }
+    }
+}
+
+/// The tangential part of a contact law.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum TangentialModel {
+    /// No tangential force (frictionless contact).
+    Frictionless,
+    /// The paper's Kelvin couple (spring K_t, dashpot C_t) in series with a Coulomb slider μ.
+    /// The spring displacement ξ is contact history. While |K_t ξ + C_t v_t| ≤ μ F_n the
+    /// contact sticks; beyond, it slides with |F_t| = μ F_n and the spring is held at the
+    /// slip limit K_t |ξ| = μ F_n (LIGGGHTS' `shear = -Ft/kt` truncation).
+    KelvinCoulomb {
+        /// K_t (N/m).
+        stiffness: f64,
+        /// C_t (N s/m).
+        damping: f64,
+        /// Coulomb friction coefficient μ (–).
+        friction: f64,
+    },
+}
+
+impl TangentialModel {
+    /// Elastic energy in the tangential spring (J).
+    #[inline]
+    pub fn stored_energy(&self, state: &ContactState) -> f64 {
+        match *self {
+            TangentialModel::Frictionless => 0.0,
+            TangentialModel::KelvinCoulomb { stiffness, .. } => 0.5 * stiffness * state.xi * state.xi,
+        }
+    }
+
+    /// Update the spring and return the tangential force on ball i along t (N), with the
+    /// energy booked this step split into (dashpot, slider) (J).
+    ///
+    /// Booking (MODEL.md): dissipated = −F_t v_t dt − Δ(½ K_t ξ²), i.e. the work the force
+    /// takes out of the relative motion minus what the spring keeps. It goes to the dashpot
+    /// while sticking and to the slider while sliding; booking the slider as μ F_n |v_t| dt
+    /// would count spring energy loaded during sliding (and handed back later) as lost.
+    #[inline]
+    pub fn force(&self, k: &ContactKinematics, f_n: f64, state: &mut ContactState, dt: f64) -> (f64, f64, f64) {
+        match *self {
+            TangentialModel::Frictionless => (0.0, 0.0, 0.0),
+            TangentialModel::KelvinCoulomb { stiffness, damping, friction } => {
+                let xi_old = state.xi;
+                let mut xi = xi_old + k.v_t * dt;
+                let trial = -(stiffness * xi + damping * k.v_t);
+                let limit = friction * f_n.max(0.0);
+                let f_t;
+                if trial.abs() <= limit {
+                    f_t = trial;
+                    state.sliding = false;
+                } else {
+                    f_t = limit * trial.signum();
+                    // Hold the spring at the slip limit, on the side it was loaded.
+                    xi = -f_t / stiffness;
+                    state.sliding = true;
+                }
+                state.xi = xi;
+                let e = -f_t * k.v_t * dt - 0.5 * stiffness * (xi * xi - xi_old * xi_old);
+                if state.sliding {
+                    (f_t, 0.0, e)
+                } else {
+                    (f_t, e, 0.0)
+                }
+            }
+        }
+    }
+
+    /// Friction coefficient μ (0 when frictionless).
+    pub fn friction(&self) -> f64 {
+        match *self {
+            TangentialModel::Frictionless => 0.0,
+            TangentialModel::KelvinCoulomb { friction, .. } => friction,
+        }
+    }
+}
+
+/// The rolling-resistance part of a contact law (none in the paper's model).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum RollingModel {
+    /// No rolling resistance (the paper).
+    None,
+}
+
+/// The cohesion part of a contact law (none in the paper's model).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum CohesionModel {
+    /// No cohesion (the paper).
+    None,
+}
+
+/// A complete contact law for one kind of pair (ball-ball or ball-wall).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ContactLaw {
+    /// Normal part.
+    pub normal: NormalModel,
+    /// Tangential part.
+    pub tangential: TangentialModel,
+    /// Rolling-resistance part.
+    pub rolling: RollingModel,
+    /// Cohesion part.
+    pub cohesion: CohesionModel,
+}
+
+impl ContactLaw {
+    /// The paper's law: modified Kelvin normal, Kelvin–Coulomb tangential.
+    pub fn paper(normal_stiffness: f64, normal_damping: f64, tangential_stiffness: f64, tangential_damping: f64, friction: f64) -> Self {
+        ContactLaw {
+            normal: NormalModel::VolumeKelvin { stiffness: normal_stiffness, damping: normal_damping },
+            tangential: TangentialModel::KelvinCoulomb {
+                stiffness: tangential_stiffness,
+                damping: tangential_damping,
+                friction,
+            },
+            rolling: RollingModel::None,
+            cohesion: CohesionModel::None,
+        }
+    }
+
+    /// Evaluate the law for one contact at one step, updating its history.
+    #[inline]
+    pub fn respond(&self, k: &ContactKinematics, state: &mut ContactState, dt: f64) -> ContactResponse {
+        let (f_contact, p_dashpot) = self.normal.force(k);
+        let f_contact = f_contact.max(0.0);
+        let f_n = match self.cohesion {
+            CohesionModel::None => f_contact,
+        };
+        let (f_t, e_td, e_ts) = self.tangential.force(k, f_contact, state, dt);
+        let (torque_i, torque_j, e_roll) = match self.rolling {
+            RollingModel::None => (0.0, 0.0, 0.0),
+        };
+        ContactResponse {
+            f_n,
+            f_n_contact: f_contact,
+            f_t,
+            torque_i,
+            torque_j,
+            e_normal: p_dashpot * dt,
+            e_tangential_dashpot: e_td,
+            e_tangential_slider: e_ts,
+            e_other: e_roll,
+        }
+    }
+
+    /// Energy stored in the contact's springs (J).
+    #[inline]
+    pub fn stored_energy(&self, delta: f64, r: f64, shape: OverlapShape, state: &ContactState) -> f64 {
+        self.normal.stored_energy(delta, r, shape) + self.tangential.stored_energy(state)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const R: f64 = 0.00635;
+
+    #[test]
+    fn cap_and_lens_formulas() {
+        // Cap of height δ: V = π δ² (3R − δ)/3; at δ = R it is a hemisphere.
+        let v = OverlapShape::Cap.volume(R, R);
+        assert!((v - 2.0 / 3.0 * PI * R.powi(3)).abs() < 1e-18);
+        // Lens at δ = 2R (complete overlap) is the whole sphere.
+        let v = OverlapShape::Lens.volume(2.0 * R, R);
+        assert!((v - 4.0 / 3.0 * PI * R.powi(3)).abs() < 1e-18);
+        // Area of the cap's base at δ = R is the great circle.
+        assert!((OverlapShape::Cap.area(R, R) - PI * R * R).abs() < 1e-15);
+        assert!((OverlapShape::Lens.area(2.0 * R, R) - PI * R * R).abs() < 1e-15);
+    }
+
+    #[test]
+    fn volume_integral_is_antiderivative() {
+        for shape in [OverlapShape::Cap, OverlapShape::Lens] {
+            let d = 30e-6;
+            let h = 1e-9;
+            let num = (shape.volume_integral(d + h, R) - shape.volume_integral(d - h, R)) / (2.0 * h);
+            let v = shape.volume(d, R);
+            assert!((num - v).abs() / v < 1e-6, "{shape:?}: {num} vs {v}");
+        }
+    }
+
+    #[test]
+    fn lens_with_half_mass_matches_cap() {
+        // With effective mass m/2 the lens law gives the same dynamics as the cap law
+        // to leading order: K̂n·V_lens(δ) ≈ ½ K̂n·V_cap(δ) for δ ≪ R.
+        let d = 1e-6;
+        let ratio = OverlapShape::Lens.volume(d, R) / OverlapShape::Cap.volume(d, R);
+        assert!((ratio - 0.5).abs() < 1e-3);
+    }
+
+    #[test]
+    fn dashpot_only_while_approaching() {
+        let m = NormalModel::VolumeKelvin { stiffness: 3250e10, damping: 700e6 };
+        let mut k = ContactKinematics { overlap: 20e-6, v_n: 1.0, v_t: 0.0, rolling_rate: 0.0, radius: R, shape: OverlapShape::Cap };
+        let (f_in, p_in) = m.force(&k);
+        k.v_n = -1.0;
+        let (f_out, p_out) = m.force(&k);
+        let spring = 3250e10 * OverlapShape::Cap.volume(20e-6, R);
+        assert!((f_out - spring).abs() < 1e-9 * spring);
+        assert_eq!(p_out, 0.0);
+        let c = 700e6 * OverlapShape::Cap.area(20e-6, R);
+        assert!((f_in - spring - c).abs() < 1e-9 * f_in);
+        assert!((p_in - c).abs() < 1e-9 * c);
+    }
+
+    #[test]
+    fn coulomb_slider_caps_force_and_holds_spring() {
+        let law = TangentialModel::KelvinCoulomb { stiffness: 17.3e6, damping: 460.0, friction: 0.65 };
+        // Slow slip (C_t v_t = 23 N < μ F_n = 65 N): it sticks at first and the spring loads.
+        let k = ContactKinematics { overlap: 20e-6, v_n: 0.0, v_t: 0.05, rolling_rate: 0.0, radius: R, shape: OverlapShape::Cap };
+        let mut s = ContactState::default();
+        let f_n = 100.0;
+        let (f1, ed, es) = law.force(&k, f_n, &mut s, 1e-6);
+        assert!(!s.sliding);
+        assert!(f1 < 0.0 && f1.abs() < 0.65 * f_n);
+        assert!(ed > 0.0 && es == 0.0);
+        // Keep slipping: eventually it slides at exactly μ F_n with the spring at the limit.
+        for _ in 0..1000 {
+            law.force(&k, f_n, &mut s, 1e-6);
+        }
+        let (f2, ed2, es2) = law.force(&k, f_n, &mut s, 1e-6);
+        assert!(s.sliding);
+        assert!((f2 + 0.65 * f_n).abs() < 1e-12);
+        assert!((17.3e6 * s.xi - 0.65 * f_n).abs() < 1e-9);
+        // Sliding at constant F_n: everything goes to the slider, = μ F_n |v_t| dt.
+        assert_eq!(ed2, 0.0);
+        assert!((es2 - 0.65 * f_n * 0.05 * 1e-6).abs() < 1e-15);
+    }
+
+    #[test]
+    fn tangential_booking_closes_with_spring() {
+        // Over a load–unload cycle, Σ(−F_t v_t dt) = Σ dissipated + final stored energy.
+        let law = TangentialModel::KelvinCoulomb { stiffness: 17.3e6, damping: 460.0, friction: 0.65 };
+        let mut s = ContactState::default();
+        let (mut work, mut diss, mut negative) = (0.0, 0.0, 0.0);
+        for i in 0..4000 {
+            let v_t = (i as f64 * 0.003).sin();
+            let f_n = 50.0 + 40.0 * (i as f64 * 0.001).cos();
+            let k = ContactKinematics { overlap: 1e-5, v_n: 0.0, v_t, rolling_rate: 0.0, radius: R, shape: OverlapShape::Cap };
+            let (f, ed, es) = law.force(&k, f_n, &mut s, 1e-6);
+            work += -f * v_t * 1e-6;
+            diss += ed + es;
+            // The slider's booking can be transiently negative when F_n falls while the slip
+            // reverses (the trial force includes the dashpot, as in the paper); it stays small.
+            negative += (ed.min(0.0) + es.min(0.0)).abs();
+        }
+        let stored = law.stored_energy(&s);
+        assert!((work - diss - stored).abs() < 1e-12 * work.abs().max(1e-9));
+        assert!(diss > 0.0 && negative < 0.05 * diss, "diss {diss}, negative part {negative}");
+    }
+}

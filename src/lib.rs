@@ -1,0 +1,43 @@
+//! # pmill_rs
+//!
+//! PMILL, the two-dimensional distinct-element model of grinding balls in a planetary ball
+//! mill of Dallimore & McCormick, as a Rust core with Python bindings. All quantities are
+//! SI (m, kg, s, N, J, W, rad).
+//!
+//! The core is split by concern:
+//! - [`params`]: the [`Model`] (mill, balls, contact laws, frame, time step, recording) and
+//!   its validation, with the paper's Fritsch Pulverisette 5 preset ([`Model::paper`]);
+//! - [`laws`]: contact laws composed of normal, tangential, rolling and cohesion parts;
+//! - [`effects`]: body forces (the plug-in slot for non-contact physical effects);
+//! - [`contact`]: the persistent contact map and collision events;
+//! - [`sim`]: the step pipeline ([`Simulation`]);
+//! - [`observe`]: departures, slip factor, energies, maps, histograms;
+//! - [`droptest`]: the paper's calibration experiment;
+//! - [`checkpoint`]: bit-exact save and restore.
+//!
+//! ```
+//! use pmill_rs::{Model, Simulation};
+//! let model = Model::paper(8, 0.5).unwrap();
+//! let mut sim = Simulation::new(model).unwrap();
+//! sim.run_steps(1000).unwrap();
+//! assert!(sim.time > 0.0);
+//! ```
+#![warn(missing_docs)]
+
+pub mod checkpoint;
+pub mod contact;
+pub mod droptest;
+pub mod effects;
+pub mod error;
+pub mod laws;
+pub mod observe;
+pub mod params;
+pub mod sim;
+
+#[cfg(feature = "python")]
+mod python;
+
+pub use contact::{CollisionEvent, ContactKind, WALL};
+pub use error::{PmillError, Result};
+pub use params::Model;
+pub use sim::Simulation;

@@ -1,0 +1,499 @@
+//! On-line observers for what the paper reports: departures (slip factor, Eqn 3), energy
+//! dissipated and work input per revolution, impacts per revolution, 41×41 maps of impact
+//! count and energies (Figs 3 and 5), and 1 mJ impact-energy histograms (Fig 6).
+//!
+//! Observers see every finished [`CollisionEvent`] and, once per step, each ball's position,
+//! velocity (vial frame) and contact count. All of their state is plain data, saved in
+//! checkpoints. [`Observers::reset`] (called at the end of the warm-up) clears what has been
+//! recorded but keeps flights in progress, so a departure that straddles the warm-up end
+//! is counted once.
+
+use crate::contact::{CollisionEvent, WALL};
+use crate::params::Recording;
+use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
+
+/// One departure: a ball's contact-free flight from the charge (see
+/// [`Recording::departure_min_flight`] and [`Recording::departure_rearm_time`]). Vial-frame quantities at the moment the ball lost
+/// its last contact.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Departure {
+    /// Ball index.
+    pub ball: u32,
+    /// Time the ball lost its last contact (s).
+    pub time: f64,
+    /// Departure point x (m).
+    pub x: f64,
+    /// Departure point y (m).
+    pub y: f64,
+    /// Velocity x at departure (m/s), vial frame.
+    pub vx: f64,
+    /// Velocity y at departure (m/s), vial frame.
+    pub vy: f64,
+    /// Polar angle of the departure point about the vial centre (rad, from +x, anticlockwise;
+    /// +x points away from the mill axis).
+    pub angle: f64,
+    /// Whether the last contact lost was with the wall (a departure from the wall itself).
+    pub from_wall: bool,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+struct Flight {
+    in_flight: bool,
+    counted: bool,
+    /// A departure may be counted (the ball has rejoined the charge since its last one).
+    armed: bool,
+    /// Time spent in contact since the last counted departure (s).
+    carried: f64,
+    start: [f64; 2],
+    velocity: [f64; 2],
+    time: f64,
+    last_touched_wall: bool,
+}
+
+/// Tracks free flights and records departures.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DepartureTracker {
+    min_flight: f64,
+    rearm_time: f64,
+    flights: Vec<Flight>,
+    /// Departures recorded since the last reset.
+    pub departures: Vec<Departure>,
+}
+
+impl DepartureTracker {
+    fn new(n: usize, min_flight: f64, rearm_time: f64) -> Self {
+        let armed = Flight { armed: true, ..Default::default() };
+        DepartureTracker { min_flight, rearm_time, flights: vec![armed; n], departures: Vec::new() }
+    }
+
+    /// Update with one step of length `dt`; returns how many departures were completed.
+    #[inline]
+    fn on_step(&mut self, ball: usize, t: f64, dt: f64, pos: Vector2<f64>, vel: Vector2<f64>, contacts: u32, touches_wall: bool) -> u32 {
+        let f = &mut self.flights[ball];
+        if contacts > 0 {
+            f.in_flight = false;
+            f.last_touched_wall = touches_wall;
+            if !f.armed {
+                // Bounces at the toe are short; being carried with the charge is long.
+                f.carried += dt;
+                f.armed = f.carried >= self.rearm_time;
+            }
+            return 0;
+        }
+        if !f.in_flight {
+            f.in_flight = true;
+            f.counted = false;
+            f.start = [pos.x, pos.y];
+            f.velocity = [vel.x, vel.y];
+            f.time = t;
+            return 0;
+        }
+        if f.armed && !f.counted {
+            let dx = pos.x - f.start[0];
+            let dy = pos.y - f.start[1];
+            if dx * dx + dy * dy >= self.min_flight * self.min_flight {
+                f.counted = true;
+                f.armed = false;
+                f.carried = 0.0;
+                self.departures.push(Departure {
+                    ball: ball as u32,
+                    time: f.time,
+                    x: f.start[0],
+                    y: f.start[1],
+                    vx: f.velocity[0],
+                    vy: f.velocity[1],
+                    angle: f.start[1].atan2(f.start[0]),
+                    from_wall: f.last_touched_wall,
+                });
+                return 1;
+            }
+        }
+        0
+    }
+}
+
+/// Energy flows of one step (J), as booked by the step pipeline.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StepFlows {
+    /// Work of the wall on the balls.
+    pub work_wall: f64,
+    /// Work of the pseudo-forces.
+    pub work_pseudo: f64,
+    /// Work of body-force effects.
+    pub work_body: f64,
+    /// Dissipated in normal dashpots.
+    pub e_normal: f64,
+    /// Dissipated tangentially (dashpot + slider).
+    pub e_tangential: f64,
+    /// Dissipated by other contact-law parts.
+    pub e_other: f64,
+}
+
+/// Totals over one revolution (or any interval). Energies are booked as they are
+/// dissipated, step by step, so long-lasting contacts (rolling charges) count in the
+/// revolution where their energy is lost, not when they end.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Tally {
+    /// Energy dissipated in normal dashpots (J).
+    pub e_normal: f64,
+    /// Energy dissipated tangentially, dashpot + slider (J).
+    pub e_tangential: f64,
+    /// Energy dissipated by other contact-law parts (J).
+    pub e_other: f64,
+    /// Work done on the balls by the vial wall (J).
+    pub work_wall: f64,
+    /// Work done by pseudo-forces (J; zero on average in steady state).
+    pub work_pseudo: f64,
+    /// Work done by body-force effects (J).
+    pub work_body: f64,
+    /// Number of collision events that ended.
+    pub impacts: u64,
+    /// Number of ball-wall events that ended.
+    pub wall_impacts: u64,
+    /// Number of departures.
+    pub departures: u64,
+}
+
+impl Tally {
+    fn add_event(&mut self, ev: &CollisionEvent) {
+        self.impacts += 1;
+        if ev.ball_j == WALL {
+            self.wall_impacts += 1;
+        }
+    }
+}
+
+/// Square maps over the vial, `bins × bins` cells covering [−R_v, R_v]², row-major with
+/// row = y index (from −R_v upward) and column = x index.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ImpactMaps {
+    /// Cells per side.
+    pub bins: usize,
+    /// Half-width of the mapped square (m), = R_v.
+    pub half_width: f64,
+    /// Impact count per cell (Fig 3).
+    pub count: Vec<f64>,
+    /// Normal energy per cell (J) (Fig 5).
+    pub e_normal: Vec<f64>,
+    /// Tangential energy per cell (J) (Fig 5).
+    pub e_tangential: Vec<f64>,
+}
+
+impl ImpactMaps {
+    fn new(bins: usize, half_width: f64) -> Self {
+        ImpactMaps { bins, half_width, count: vec![0.0; bins * bins], e_normal: vec![0.0; bins * bins], e_tangential: vec![0.0; bins * bins] }
+    }
+
+    /// Cell index of a point, clamped into the square.
+    pub fn cell(&self, x: f64, y: f64) -> usize {
+        let b = self.bins as f64;
+        let ix = (((x + self.half_width) / (2.0 * self.half_width)) * b).floor().clamp(0.0, b - 1.0) as usize;
+        let iy = (((y + self.half_width) / (2.0 * self.half_width)) * b).floor().clamp(0.0, b - 1.0) as usize;
+        iy * self.bins + ix
+    }
+
+    fn add_event(&mut self, ev: &CollisionEvent) {
+        let c = self.cell(ev.impact_x, ev.impact_y);
+        self.count[c] += 1.0;
+        self.e_normal[c] += ev.e_normal;
+        self.e_tangential[c] += ev.e_tangential();
+    }
+}
+
+/// Histograms of events by energy dissipated per impact (Fig 6).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EnergyHistograms {
+    /// Bin width (J).
+    pub bin_width: f64,
+    /// Events per normal-energy bin; bin k holds [k w, (k+1) w), the last bin everything above.
+    pub normal: Vec<u64>,
+    /// Events per tangential-energy bin.
+    pub tangential: Vec<u64>,
+}
+
+impl EnergyHistograms {
+    fn new(bins: usize, width: f64) -> Self {
+        EnergyHistograms { bin_width: width, normal: vec![0; bins], tangential: vec![0; bins] }
+    }
+
+    /// Bin of an energy (J).
+    pub fn bin(&self, e: f64) -> usize {
+        let last = self.normal.len() - 1;
+        ((e.max(0.0) / self.bin_width).floor() as usize).min(last)
+    }
+
+    fn add_event(&mut self, ev: &CollisionEvent) {
+        let b = self.bin(ev.e_normal);
+        self.normal[b] += 1;
+        let b = self.bin(ev.e_tangential());
+        self.tangential[b] += 1;
+    }
+}
+
+/// All standard observers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Observers {
+    /// Time recording (re)started (s).
+    pub t_start: f64,
+    /// Revolution period in the rotating frame (s).
+    pub period: f64,
+    /// Completed revolutions since the start.
+    pub revolutions: Vec<Tally>,
+    /// The revolution in progress.
+    pub current: Tally,
+    /// Departures.
+    pub departures: DepartureTracker,
+    /// Impact and energy maps.
+    pub maps: ImpactMaps,
+    /// Impact-energy histograms.
+    pub histograms: EnergyHistograms,
+    n_balls: usize,
+}
+
+impl Observers {
+    /// Observers for `n_balls` balls in a vial of radius `vial_radius`.
+    pub fn new(n_balls: usize, vial_radius: f64, period: f64, rec: &Recording) -> Self {
+        Observers {
+            t_start: 0.0,
+            period,
+            revolutions: Vec::new(),
+            current: Tally::default(),
+            departures: DepartureTracker::new(n_balls, rec.departure_min_flight, rec.departure_rearm_time),
+            maps: ImpactMaps::new(rec.map_bins, vial_radius),
+            histograms: EnergyHistograms::new(rec.histogram_bins, rec.histogram_bin),
+            n_balls,
+        }
+    }
+
+    /// Forget everything recorded (not flights in progress) and restart the clock at `t`.
+    pub fn reset(&mut self, t: f64) {
+        self.t_start = t;
+        self.revolutions.clear();
+        self.current = Tally::default();
+        self.departures.departures.clear();
+        let (bins, hw) = (self.maps.bins, self.maps.half_width);
+        self.maps = ImpactMaps::new(bins, hw);
+        let (n, w) = (self.histograms.normal.len(), self.histograms.bin_width);
+        self.histograms = EnergyHistograms::new(n, w);
+    }
+
+    /// A finished event.
+    pub fn on_event(&mut self, ev: &CollisionEvent) {
+        self.current.add_event(ev);
+        self.maps.add_event(ev);
+        self.histograms.add_event(ev);
+    }
+
+    /// One ball at the end of a step (vial-frame position and velocity).
+    #[inline]
+    pub fn on_ball(&mut self, ball: usize, t: f64, dt: f64, pos: Vector2<f64>, vel: Vector2<f64>, contacts: u32, touches_wall: bool) {
+        self.current.departures += self.departures.on_step(ball, t, dt, pos, vel, contacts, touches_wall) as u64;
+    }
+
+    /// Energy flows of one step, then close the revolution if the step crossed its end.
+    #[inline]
+    pub fn on_step_end(&mut self, t: f64, flows: &StepFlows) {
+        let c = &mut self.current;
+        c.work_wall += flows.work_wall;
+        c.work_pseudo += flows.work_pseudo;
+        c.work_body += flows.work_body;
+        c.e_normal += flows.e_normal;
+        c.e_tangential += flows.e_tangential;
+        c.e_other += flows.e_other;
+        let boundary = self.t_start + (self.revolutions.len() + 1) as f64 * self.period;
+        if t >= boundary - 1e-12 * self.period {
+            self.revolutions.push(self.current);
+            self.current = Tally::default();
+        }
+    }
+
+    /// Summary of what has been recorded, over completed revolutions.
+    pub fn summary(&self) -> Summary {
+        summarize(&self.revolutions, self.n_balls, self.period)
+    }
+}
+
+/// A figure with its simulation uncertainty (standard error from batch means over
+/// revolutions; NaN with fewer than two revolutions).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Estimate {
+    /// Mean.
+    pub value: f64,
+    /// Standard error of the mean.
+    pub stderr: f64,
+}
+
+/// The paper's run-level outputs, per revolution of the vial in the rotating frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Completed revolutions counted.
+    pub revolutions: usize,
+    /// Revolution period (s).
+    pub period: f64,
+    /// Number of balls.
+    pub n_balls: usize,
+    /// Total departures D_actual.
+    pub departures: u64,
+    /// Slip factor f_s = 1 − D_actual / (N_b × revolutions) (Eqn 3).
+    pub slip_factor: Estimate,
+    /// Normal energy dissipated per revolution (J).
+    pub energy_normal: Estimate,
+    /// Tangential energy per revolution (J).
+    pub energy_tangential: Estimate,
+    /// Total (normal + tangential + other) per revolution (J).
+    pub energy_total: Estimate,
+    /// Normal dissipation rate (W).
+    pub power_normal: Estimate,
+    /// Tangential dissipation rate (W).
+    pub power_tangential: Estimate,
+    /// Total dissipation rate (W).
+    pub power_total: Estimate,
+    /// Work rate of the vial (wall + pseudo-forces + body effects) on the charge (W).
+    pub power_input: Estimate,
+    /// Collision events per revolution.
+    pub impacts_per_rev: Estimate,
+}
+
+fn batch_estimate(values: &[f64]) -> Estimate {
+    let n = values.len();
+    if n == 0 {
+        return Estimate { value: f64::NAN, stderr: f64::NAN };
+    }
+    let mean = values.iter().sum::<f64>() / n as f64;
+    if n < 2 {
+        return Estimate { value: mean, stderr: f64::NAN };
+    }
+    // Batch means: up to 20 batches of consecutive revolutions, so that correlation between
+    // neighbouring revolutions does not shrink the error bar.
+    let b = n.min(20);
+    let size = n / b;
+    let means: Vec<f64> = (0..b).map(|k| values[k * size..(k + 1) * size].iter().sum::<f64>() / size as f64).collect();
+    let m = means.iter().sum::<f64>() / b as f64;
+    let var = means.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (b - 1) as f64;
+    Estimate { value: mean, stderr: (var / b as f64).sqrt() }
+}
+
+/// Summarise per-revolution tallies.
+pub fn summarize(revs: &[Tally], n_balls: usize, period: f64) -> Summary {
+    let col = |f: &dyn Fn(&Tally) -> f64| -> Vec<f64> { revs.iter().map(f).collect() };
+    let scale = |e: Estimate, s: f64| Estimate { value: e.value * s, stderr: e.stderr * s };
+    let en = batch_estimate(&col(&|t| t.e_normal));
+    let et = batch_estimate(&col(&|t| t.e_tangential));
+    let etot = batch_estimate(&col(&|t| t.e_normal + t.e_tangential + t.e_other));
+    let win = batch_estimate(&col(&|t| t.work_wall + t.work_pseudo + t.work_body));
+    let slip = batch_estimate(&col(&|t| 1.0 - t.departures as f64 / n_balls as f64));
+    Summary {
+        revolutions: revs.len(),
+        period,
+        n_balls,
+        departures: revs.iter().map(|t| t.departures).sum(),
+        slip_factor: slip,
+        energy_normal: en,
+        energy_tangential: et,
+        energy_total: etot,
+        power_normal: scale(en, 1.0 / period),
+        power_tangential: scale(et, 1.0 / period),
+        power_total: scale(etot, 1.0 / period),
+        power_input: scale(win, 1.0 / period),
+        impacts_per_rev: batch_estimate(&col(&|t| t.impacts as f64)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::contact::ContactKind;
+
+    fn ev(x: f64, y: f64, en: f64, et: f64) -> CollisionEvent {
+        CollisionEvent {
+            kind: ContactKind::BallWall,
+            ball_i: 0,
+            ball_j: WALL,
+            start_time: 0.0,
+            duration: 1e-5,
+            impact_x: x,
+            impact_y: y,
+            impact_normal_speed: 1.0,
+            impact_tangential_speed: 0.0,
+            max_overlap: 1e-5,
+            peak_normal_force: 10.0,
+            e_normal: en,
+            e_tangential_dashpot: et,
+            e_tangential_slider: 0.0,
+            e_other: 0.0,
+        }
+    }
+
+    #[test]
+    fn departures_need_the_minimum_flight() {
+        let mut d = DepartureTracker::new(1, 0.006, 1e-3);
+        let dt = 1e-4;
+        let v = Vector2::new(1.0, 0.0);
+        // In contact, then free: a rattle of 1 mm is not a departure.
+        assert_eq!(d.on_step(0, 0.0, dt, Vector2::new(0.02, 0.0), v, 1, true), 0);
+        for k in 0..10 {
+            assert_eq!(d.on_step(0, k as f64, dt, Vector2::new(0.02 - 1e-4 * k as f64, 0.0), v, 0, false), 0);
+        }
+        assert_eq!(d.on_step(0, 11.0, dt, Vector2::new(0.019, 0.0), v, 1, false), 0);
+        // A real flight of 7 mm is one departure, counted once.
+        let mut n = 0;
+        for k in 0..20 {
+            n += d.on_step(0, 20.0 + k as f64, dt, Vector2::new(0.019 - 5e-4 * k as f64, 0.0), v, 0, false);
+        }
+        assert_eq!(n, 1);
+        assert_eq!(d.departures.len(), 1);
+        assert_eq!(d.departures[0].x, 0.019);
+        assert!(!d.departures[0].from_wall);
+        // A bounce (one short contact) and a second long flight: the same departure cycle.
+        let mut n = d.on_step(0, 40.0, dt, Vector2::new(0.009, 0.0), v, 1, false);
+        for k in 0..20 {
+            n += d.on_step(0, 41.0 + k as f64, dt, Vector2::new(0.009 - 5e-4 * k as f64, 0.0), v, 0, false);
+        }
+        assert_eq!(n, 0, "a rebound flight is not a new departure");
+        // Carried with the charge for longer than the re-arm time: the next flight counts.
+        for k in 0..11 {
+            n += d.on_step(0, 70.0 + k as f64, dt, Vector2::new(0.0, 0.0), v, 2, true);
+        }
+        for k in 0..20 {
+            n += d.on_step(0, 90.0 + k as f64, dt, Vector2::new(5e-4 * k as f64, 0.0), v, 0, false);
+        }
+        assert_eq!(n, 1);
+        assert!(d.departures[1].from_wall);
+    }
+
+    #[test]
+    fn maps_and_histograms_sum_to_events() {
+        let rec = Recording::default();
+        let mut o = Observers::new(3, 0.032, 0.1, &rec);
+        let events = [ev(0.03, 0.0, 2.5e-3, 0.1e-3), ev(-0.031, 0.01, 0.2e-3, 1.5e-3), ev(0.0, 0.0, 0.0, 0.0), ev(0.032, 0.032, 0.5, 0.0)];
+        for e in &events {
+            o.on_event(e);
+        }
+        assert_eq!(o.maps.count.iter().sum::<f64>(), 4.0);
+        let en: f64 = events.iter().map(|e| e.e_normal).sum();
+        assert!((o.maps.e_normal.iter().sum::<f64>() - en).abs() < 1e-15);
+        assert_eq!(o.histograms.normal.iter().sum::<u64>(), 4);
+        assert_eq!(o.histograms.normal[2], 1); // 2.5 mJ in [2, 3) mJ
+        assert_eq!(o.histograms.normal[0], 2); // 0.2 mJ and 0
+        assert_eq!(o.histograms.normal[99], 1); // 500 mJ overflows into the last bin
+        assert_eq!(o.histograms.tangential[1], 1);
+        // The centre of the vial is the centre cell of a 41×41 map.
+        assert_eq!(o.maps.cell(0.0, 0.0), 20 * 41 + 20);
+    }
+
+    #[test]
+    fn summary_scales_per_revolution() {
+        let revs: Vec<Tally> = (0..10)
+            .map(|k| Tally { e_normal: 1.0 + (k % 2) as f64, e_tangential: 0.5, departures: 2, impacts: 10, work_wall: 2.0, ..Default::default() })
+            .collect();
+        let s = summarize(&revs, 4, 0.1);
+        assert!((s.energy_normal.value - 1.5).abs() < 1e-12);
+        assert!((s.power_normal.value - 15.0).abs() < 1e-9);
+        assert!((s.slip_factor.value - 0.5).abs() < 1e-12);
+        assert_eq!(s.departures, 20);
+        assert!((s.impacts_per_rev.value - 10.0).abs() < 1e-12);
+        assert!(s.energy_normal.stderr > 0.0);
+        assert_eq!(s.slip_factor.stderr, 0.0);
+    }
+}

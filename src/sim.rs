@@ -1,0 +1,672 @@
+//! The step pipeline. One step reads top to bottom:
+//!
+//! 1. **kick–drift**: v ← v + ½ a dt, x ← x + v dt (half-step velocity, new positions);
+//! 2. **predict**: v* = v + ½ a_old dt, the full-step velocity estimate the velocity-dependent
+//!    forces (dashpots, Coriolis, tangential slip) are evaluated with;
+//! 3. **detect and respond**: ball-wall contacts (exact circle test), ball-ball contacts
+//!    (broad phase, then parry's ball-ball narrow phase); each contact's law updates its
+//!    history in the persistent contact map and returns forces and this step's energy;
+//! 4. **body forces**: the frame's pseudo-forces (rotating frame) and effect forces;
+//! 5. **kick**: a ← F/m, v ← v + ½ a dt (and the same for spins);
+//! 6. **bookkeeping**: contacts not seen this step cease and become events; observers see
+//!    the events and each ball; the divergence guard checks the state.
+//!
+//! This is velocity Verlet with a predicted velocity for the velocity-dependent forces.
+//! At dt = 1e-6 s it reproduces the drop-test restitution e = 0.506 at 2 m/s (MODEL.md),
+//! where symplectic Euler gives 0.496, and it holds e to 0.001 at dt = 2e-6 s.
+//!
+//! Energy ledger: the work the wall, the pseudo-forces and effects do on the balls is booked
+//! as power × dt at the force evaluation; dissipation is booked by the laws. The audit
+//! `input = ΔKE + dissipated + Δstored` is then closed only up to the integrator's error,
+//! which shrinks with dt (see tests/physics.rs).
+
+use crate::contact::{CollisionEvent, ContactKind, ContactMap, ContactRecord, WALL};
+use crate::effects::BodyContext;
+use crate::error::{PmillError, Result};
+use crate::laws::{ContactKinematics, ContactState, OverlapShape};
+use crate::observe::{Observers, StepFlows, Summary};
+use crate::params::{hex_sites, Frame, Model};
+use nalgebra::{Isometry2, Vector2};
+use parry2d_f64::query::details::contact_ball_ball;
+use parry2d_f64::shape::Ball;
+use serde::{Deserialize, Serialize};
+
+/// Above this many balls the ball-ball broad phase is sort-and-sweep along x instead of all pairs.
+const SWEEP_THRESHOLD: usize = 48;
+
+#[inline]
+fn perp(v: Vector2<f64>) -> Vector2<f64> {
+    // ẑ × v
+    Vector2::new(-v.y, v.x)
+}
+
+#[inline]
+fn rotate(v: Vector2<f64>, angle: f64) -> Vector2<f64> {
+    let (s, c) = angle.sin_cos();
+    Vector2::new(c * v.x - s * v.y, s * v.x + c * v.y)
+}
+
+/// Kinematic state of the balls (structure of arrays), in the integration frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BallState {
+    /// Centre positions (m). Rotating frame: relative to the vial centre. Lab frame:
+    /// relative to the mill axis.
+    pub pos: Vec<Vector2<f64>>,
+    /// Velocities (m/s).
+    pub vel: Vec<Vector2<f64>>,
+    /// Spins about +z (rad/s).
+    pub spin: Vec<f64>,
+    /// Accelerations from the last force evaluation (m/s²).
+    pub acc: Vec<Vector2<f64>>,
+    /// Angular accelerations from the last force evaluation (rad/s²).
+    pub alpha: Vec<f64>,
+}
+
+/// Cumulative energy flows since t = 0 (J).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct EnergyLedger {
+    /// Work done on the balls by the vial wall.
+    pub work_wall: f64,
+    /// Work done by the pseudo-forces (rotating frame).
+    pub work_pseudo: f64,
+    /// Work done by body-force effects.
+    pub work_body: f64,
+    /// Dissipated in normal dashpots.
+    pub dissipated_normal: f64,
+    /// Dissipated in tangential dashpots.
+    pub dissipated_tangential_dashpot: f64,
+    /// Dissipated in Coulomb sliders.
+    pub dissipated_tangential_slider: f64,
+    /// Dissipated by other contact-law parts.
+    pub dissipated_other: f64,
+}
+
+impl EnergyLedger {
+    /// Total work input (J).
+    pub fn work_input(&self) -> f64 {
+        self.work_wall + self.work_pseudo + self.work_body
+    }
+    /// Total dissipated (J).
+    pub fn dissipated(&self) -> f64 {
+        self.dissipated_normal + self.dissipated_tangential_dashpot + self.dissipated_tangential_slider + self.dissipated_other
+    }
+}
+
+/// Quantities derived from the model once (not saved: rebuilt from the model).
+#[derive(Debug, Clone, Copy)]
+struct Derived {
+    mass: f64,
+    inertia: f64,
+    radius: f64,
+    vial_radius: f64,
+    arm_radius: f64,
+    max_overlap: f64,
+}
+
+impl Derived {
+    fn new(m: &Model) -> Self {
+        Derived {
+            mass: m.ball_mass(),
+            inertia: m.balls.inertia(),
+            radius: m.balls.radius,
+            vial_radius: m.mill.vial_radius,
+            arm_radius: m.mill.arm_radius,
+            max_overlap: m.recording.max_overlap_fraction * m.balls.radius,
+        }
+    }
+}
+
+/// Where the vial is and how its wall moves, in the integration frame, at one instant.
+#[derive(Debug, Clone, Copy)]
+struct WallKinematics {
+    /// Vial centre (m).
+    centre: Vector2<f64>,
+    /// Vial centre velocity (m/s).
+    centre_vel: Vector2<f64>,
+    /// Wall angular velocity (rad/s).
+    wall_spin: f64,
+    /// Rotation taking integration-frame axes to vial-frame (arm) axes (rad).
+    to_vial: f64,
+    /// Arm angular velocity Ω (rad/s), for mapping velocities into the vial frame.
+    omega: f64,
+    /// dΩ/dt (rad/s²).
+    omega_dot: f64,
+}
+
+/// A planetary-mill simulation: the model, the state, the contact map, the energy ledger
+/// and the observers. Everything needed to continue a run bit for bit is in here and is
+/// saved by [`Simulation::checkpoint`].
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Simulation {
+    model: Model,
+    /// Ball state.
+    pub balls: BallState,
+    /// Simulated time (s).
+    pub time: f64,
+    /// Steps taken.
+    pub step: u64,
+    contacts: ContactMap,
+    ledger: EnergyLedger,
+    observers: Observers,
+    /// Finished events not yet drained (only when `record_events` is on).
+    pending: Vec<CollisionEvent>,
+    record_events: bool,
+    #[serde(skip)]
+    scratch: Scratch,
+}
+
+#[derive(Debug, Clone, Default)]
+struct Scratch {
+    vpred: Vec<Vector2<f64>>,
+    wpred: Vec<f64>,
+    force: Vec<Vector2<f64>>,
+    torque: Vec<f64>,
+    contacts: Vec<u32>,
+    touches_wall: Vec<bool>,
+    order: Vec<u32>,
+}
+
+impl Scratch {
+    fn new(n: usize) -> Self {
+        Scratch {
+            vpred: vec![Vector2::zeros(); n],
+            wpred: vec![0.0; n],
+            force: vec![Vector2::zeros(); n],
+            torque: vec![0.0; n],
+            contacts: vec![0; n],
+            touches_wall: vec![false; n],
+            order: (0..n as u32).collect(),
+        }
+    }
+}
+
+impl Simulation {
+    /// A new simulation: the model is validated; balls start at rest in the vial frame on
+    /// the hexagonal close-packed sites nearest the vial centre (spacing 2R × 1.001).
+    pub fn new(model: Model) -> Result<Self> {
+        model.validate()?;
+        let n = model.balls.count;
+        let sites = hex_sites(model.balls.radius, model.mill.vial_radius, 1.001);
+        let sites = if sites.len() >= n { sites } else { hex_sites(model.balls.radius, model.mill.vial_radius, 1.0) };
+        let pos_vial: Vec<Vector2<f64>> = sites.iter().take(n).map(|p| Vector2::new(p[0], p[1])).collect();
+        let mut sim = Simulation {
+            observers: Observers::new(n, model.mill.vial_radius, model.mill.revolution_period(), &model.recording),
+            balls: BallState {
+                pos: pos_vial.clone(),
+                vel: vec![Vector2::zeros(); n],
+                spin: vec![0.0; n],
+                acc: vec![Vector2::zeros(); n],
+                alpha: vec![0.0; n],
+            },
+            time: 0.0,
+            step: 0,
+            contacts: ContactMap::new(n),
+            ledger: EnergyLedger::default(),
+            pending: Vec::new(),
+            record_events: false,
+            scratch: Scratch::new(n),
+            model,
+        };
+        if sim.model.frame == Frame::Lab {
+            // At rest in the arm frame: lab velocity Ω ẑ × x, lab spin Ω.
+            let w = sim.wall_kinematics(0.0);
+            for i in 0..n {
+                let x = w.centre + rotate(pos_vial[i], -w.to_vial);
+                sim.balls.pos[i] = x;
+                sim.balls.vel[i] = perp(x) * w.omega;
+                sim.balls.spin[i] = w.omega;
+            }
+        }
+        // Initial accelerations, so that the first half kick is consistent.
+        sim.evaluate_forces(false)?;
+        Ok(sim)
+    }
+
+    /// The model.
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// The energy ledger since t = 0.
+    pub fn ledger(&self) -> &EnergyLedger {
+        &self.ledger
+    }
+
+    /// The observers.
+    pub fn observers(&self) -> &Observers {
+        &self.observers
+    }
+
+    /// The contact map.
+    pub fn contacts(&self) -> &ContactMap {
+        &self.contacts
+    }
+
+    /// Summary of what the observers recorded.
+    pub fn summary(&self) -> Summary {
+        self.observers.summary()
+    }
+
+    /// Keep finished events for [`Simulation::drain_events`] (off by default: the observers see
+    /// every event either way).
+    pub fn set_record_events(&mut self, on: bool) {
+        self.record_events = on;
+        if !on {
+            self.pending.clear();
+        }
+    }
+
+    /// Take the finished events recorded so far.
+    pub fn drain_events(&mut self) -> Vec<CollisionEvent> {
+        std::mem::take(&mut self.pending)
+    }
+
+    /// Number of finished events waiting to be drained.
+    pub fn pending_events(&self) -> usize {
+        self.pending.len()
+    }
+
+    /// Restart the observers' records at the current time (end of warm-up).
+    pub fn reset_observers(&mut self) {
+        self.observers.reset(self.time);
+    }
+
+    /// Number of steps that cover `revolutions` vial revolutions (rotating frame).
+    pub fn steps_for_revolutions(&self, revolutions: f64) -> u64 {
+        (revolutions * self.model.mill.revolution_period() / self.model.dt).round() as u64
+    }
+
+    /// Kinetic energy of the balls in the integration frame (J).
+    pub fn kinetic_energy(&self) -> f64 {
+        let d = Derived::new(&self.model);
+        let b = &self.balls;
+        (0..b.pos.len()).map(|i| 0.5 * d.mass * b.vel[i].norm_squared() + 0.5 * d.inertia * b.spin[i] * b.spin[i]).sum()
+    }
+
+    /// Energy stored in the springs of all contacts in progress (J).
+    pub fn stored_energy(&self) -> f64 {
+        let r = self.model.balls.radius;
+        self.contacts
+            .records()
+            .iter()
+            .map(|c| {
+                let law = if c.j == WALL { &self.model.ball_wall } else { &self.model.ball_ball };
+                law.stored_energy(c.overlap, r, c.shape, &c.state)
+            })
+            .sum()
+    }
+
+    /// Positions (m) and velocities (m/s) of the balls in the vial frame (origin at the vial
+    /// centre, axes turning with the arm), whatever the integration frame.
+    pub fn vial_frame_state(&self) -> (Vec<Vector2<f64>>, Vec<Vector2<f64>>) {
+        let w = self.wall_kinematics(self.time);
+        let n = self.balls.pos.len();
+        let mut p = Vec::with_capacity(n);
+        let mut v = Vec::with_capacity(n);
+        for i in 0..n {
+            let (pi, vi) = self.to_vial_frame(&w, self.balls.pos[i], self.balls.vel[i]);
+            p.push(pi);
+            v.push(vi);
+        }
+        (p, v)
+    }
+
+    #[inline]
+    fn to_vial_frame(&self, w: &WallKinematics, x: Vector2<f64>, v: Vector2<f64>) -> (Vector2<f64>, Vector2<f64>) {
+        match self.model.frame {
+            Frame::Rotating => (x, v),
+            Frame::Lab => {
+                // Velocity relative to the arm frame: subtract the frame's rigid rotation about
+                // the mill axis, then turn the axes with the arm.
+                let v_rel = v - perp(x) * w.omega;
+                (rotate(x - w.centre, w.to_vial), rotate(v_rel, w.to_vial))
+            }
+        }
+    }
+
+    #[inline]
+    fn wall_kinematics(&self, t: f64) -> WallKinematics {
+        let mill = &self.model.mill;
+        let omega = mill.omega(t);
+        let omega_dot = mill.omega_dot(t);
+        match self.model.frame {
+            Frame::Rotating => WallKinematics {
+                centre: Vector2::zeros(),
+                centre_vel: Vector2::zeros(),
+                wall_spin: mill.wall_speed_relative(t),
+                to_vial: 0.0,
+                omega,
+                omega_dot,
+            },
+            Frame::Lab => {
+                let theta = mill.arm_angle(t);
+                let c = Vector2::new(theta.cos(), theta.sin()) * mill.arm_radius;
+                WallKinematics {
+                    centre: c,
+                    centre_vel: perp(c) * omega,
+                    wall_spin: mill.speed_ratio * omega,
+                    to_vial: -theta,
+                    omega,
+                    omega_dot,
+                }
+            }
+        }
+    }
+
+    /// Advance `n` steps. On divergence the error names the step and ball; the state is
+    /// left at the diverged step (events already drained stay valid).
+    pub fn run_steps(&mut self, n: u64) -> Result<()> {
+        for _ in 0..n {
+            self.step()?;
+        }
+        Ok(())
+    }
+
+    /// Advance one time step.
+    pub fn step(&mut self) -> Result<()> {
+        let dt = self.model.dt;
+        // 1. kick–drift.
+        {
+            let b = &mut self.balls;
+            for i in 0..b.pos.len() {
+                b.vel[i] += b.acc[i] * (0.5 * dt);
+                b.pos[i] += b.vel[i] * dt;
+                b.spin[i] += b.alpha[i] * (0.5 * dt);
+            }
+        }
+        self.time = (self.step + 1) as f64 * dt;
+        self.step += 1;
+        // 2.–5.
+        self.evaluate_forces(true)?;
+        // 6. bookkeeping.
+        self.finish_step()
+    }
+
+    /// Steps 2–5 of the pipeline. With `book` off (initialisation) nothing is recorded.
+    fn evaluate_forces(&mut self, book: bool) -> Result<()> {
+        let d = Derived::new(&self.model);
+        let dt = self.model.dt;
+        let t = self.time;
+        let step = self.step;
+        let w = self.wall_kinematics(t);
+        let n = self.balls.pos.len();
+        let r = d.radius;
+        let half_dt = 0.5 * dt;
+
+        let Scratch { vpred, wpred, force, torque, contacts, touches_wall, order } = &mut self.scratch;
+        let b = &self.balls;
+        // 2. predict.
+        for i in 0..n {
+            vpred[i] = b.vel[i] + b.acc[i] * half_dt;
+            wpred[i] = b.spin[i] + b.alpha[i] * half_dt;
+            force[i] = Vector2::zeros();
+            torque[i] = 0.0;
+            contacts[i] = 0;
+            touches_wall[i] = false;
+        }
+
+        let mut work_wall = 0.0;
+        let mut diverged: Option<(usize, String)> = None;
+        let contact_map = &mut self.contacts;
+        let ledger = &mut self.ledger;
+        let frame = self.model.frame;
+        let to_vial = w.to_vial;
+        let vial_point = |p: Vector2<f64>| -> Vector2<f64> {
+            match frame {
+                Frame::Rotating => p,
+                Frame::Lab => rotate(p - w.centre, to_vial),
+            }
+        };
+        // This step's dissipation, summed locally and added to the ledger once.
+        let mut step_ledger = EnergyLedger::default();
+        let book_response = |l: &mut EnergyLedger, resp: &crate::laws::ContactResponse| {
+            l.dissipated_normal += resp.e_normal;
+            l.dissipated_tangential_dashpot += resp.e_tangential_dashpot;
+            l.dissipated_tangential_slider += resp.e_tangential_slider;
+            l.dissipated_other += resp.e_other;
+        };
+
+        // 3a. ball-wall contacts: exact test against the inside of the circle.
+        let law_w = self.model.ball_wall;
+        let reach = d.vial_radius - r;
+        for i in 0..n {
+            let rel = b.pos[i] - w.centre;
+            let dist2 = rel.norm_squared();
+            if dist2 <= reach * reach {
+                continue;
+            }
+            let dist = dist2.sqrt();
+            let overlap = dist - reach;
+            let nrm = rel / dist;
+            let tng = perp(nrm);
+            let v_wall = w.centre_vel + tng * (w.wall_spin * d.vial_radius);
+            let v_rel = vpred[i] + tng * (r * wpred[i]) - v_wall;
+            let kin = ContactKinematics {
+                overlap,
+                v_n: v_rel.dot(&nrm),
+                v_t: v_rel.dot(&tng),
+                rolling_rate: wpred[i] - w.wall_spin * d.vial_radius / r,
+                radius: r,
+                shape: OverlapShape::Cap,
+            };
+            if overlap > d.max_overlap && diverged.is_none() {
+                diverged = Some((i, format!("ball-wall overlap {overlap:.3e} m exceeds {:.3e} m", d.max_overlap)));
+            }
+            let (rec, _new) = contact_map.touch(i as u32, WALL, || new_record(i as u32, WALL, t, vial_point(w.centre + nrm * d.vial_radius), &kin));
+            let resp = law_w.respond(&kin, &mut rec.state, dt);
+            rec.last_step = step;
+            rec.accumulate(overlap, &resp);
+            let f = -nrm * resp.f_n + tng * resp.f_t;
+            force[i] += f;
+            torque[i] += r * resp.f_t + resp.torque_i;
+            contacts[i] += 1;
+            touches_wall[i] = true;
+            work_wall += f.dot(&v_wall) * dt;
+            book_response(&mut step_ledger, &resp);
+        }
+
+        // 3b. ball-ball contacts: broad phase, then parry's narrow phase.
+        let law_b = self.model.ball_ball;
+        let ball = Ball::new(r);
+        let reach2 = 4.0 * r * r;
+        let mut pair = |i: usize, j: usize, sl: &mut EnergyLedger| {
+            let dx = b.pos[j] - b.pos[i];
+            if dx.norm_squared() >= reach2 {
+                return;
+            }
+            let pos12 = Isometry2::translation(dx.x, dx.y);
+            let Some(c) = contact_ball_ball(&pos12, &ball, &ball, 0.0) else { return };
+            let overlap = -c.dist;
+            if overlap <= 0.0 {
+                return;
+            }
+            let nrm = c.normal1.into_inner();
+            let tng = perp(nrm);
+            let v_rel = vpred[i] - vpred[j] + tng * (r * (wpred[i] + wpred[j]));
+            let kin = ContactKinematics {
+                overlap,
+                v_n: v_rel.dot(&nrm),
+                v_t: v_rel.dot(&tng),
+                rolling_rate: wpred[i] - wpred[j],
+                radius: r,
+                shape: OverlapShape::Lens,
+            };
+            if overlap > d.max_overlap && diverged.is_none() {
+                diverged = Some((i, format!("overlap {overlap:.3e} m with ball {j} exceeds {:.3e} m", d.max_overlap)));
+            }
+            let point = b.pos[i] + nrm * (r - 0.5 * overlap);
+            let (rec, _new) = contact_map.touch(i as u32, j as u32, || new_record(i as u32, j as u32, t, vial_point(point), &kin));
+            let resp = law_b.respond(&kin, &mut rec.state, dt);
+            rec.last_step = step;
+            rec.accumulate(overlap, &resp);
+            let f = -nrm * resp.f_n + tng * resp.f_t;
+            force[i] += f;
+            force[j] -= f;
+            torque[i] += r * resp.f_t + resp.torque_i;
+            torque[j] += r * resp.f_t + resp.torque_j;
+            contacts[i] += 1;
+            contacts[j] += 1;
+            book_response(sl, &resp);
+        };
+        if n <= SWEEP_THRESHOLD {
+            for i in 0..n {
+                for j in i + 1..n {
+                    pair(i, j, &mut step_ledger);
+                }
+            }
+        } else {
+            // Sort-and-sweep along x with a total order (x, then index): deterministic.
+            order.sort_unstable_by(|&a, &c| b.pos[a as usize].x.total_cmp(&b.pos[c as usize].x).then(a.cmp(&c)));
+            for a in 0..n {
+                let i = order[a] as usize;
+                for &jj in &order[a + 1..] {
+                    let j = jj as usize;
+                    if b.pos[j].x - b.pos[i].x >= 2.0 * r {
+                        break;
+                    }
+                    let (lo, hi) = if i < j { (i, j) } else { (j, i) };
+                    pair(lo, hi, &mut step_ledger);
+                }
+            }
+        }
+
+        // 4. body forces: the frame's pseudo-forces and effects.
+        let mut work_pseudo = 0.0;
+        let mut work_body = 0.0;
+        let effects = &self.model.body_forces;
+        for i in 0..n {
+            let rel = b.pos[i] - w.centre;
+            if frame == Frame::Rotating {
+                // Position relative to the mill axis, which sits at (−L, 0) in the vial frame.
+                let s = b.pos[i] + Vector2::new(d.arm_radius, 0.0);
+                let a = s * (w.omega * w.omega) - perp(vpred[i]) * (2.0 * w.omega) - perp(s) * w.omega_dot;
+                let f = a * d.mass;
+                force[i] += f;
+                work_pseudo += f.dot(&vpred[i]) * dt;
+            }
+            if !effects.is_empty() {
+                let ctx = BodyContext {
+                    r: rel,
+                    v: vpred[i],
+                    spin: wpred[i],
+                    v_vial: w.centre_vel + perp(rel) * w.wall_spin,
+                    mass: d.mass,
+                    radius: r,
+                    t,
+                };
+                for e in effects {
+                    let (f, tq) = e.apply(&ctx);
+                    force[i] += f;
+                    torque[i] += tq;
+                    work_body += (f.dot(&vpred[i]) + tq * wpred[i]) * dt;
+                }
+            }
+        }
+
+        // 5. kick.
+        let b = &mut self.balls;
+        for i in 0..n {
+            b.acc[i] = force[i] / d.mass;
+            b.alpha[i] = torque[i] / d.inertia;
+            if book {
+                b.vel[i] += b.acc[i] * half_dt;
+                b.spin[i] += b.alpha[i] * half_dt;
+            }
+        }
+
+        if book {
+            let s = &step_ledger;
+            ledger.work_wall += work_wall;
+            ledger.work_pseudo += work_pseudo;
+            ledger.work_body += work_body;
+            ledger.dissipated_normal += s.dissipated_normal;
+            ledger.dissipated_tangential_dashpot += s.dissipated_tangential_dashpot;
+            ledger.dissipated_tangential_slider += s.dissipated_tangential_slider;
+            ledger.dissipated_other += s.dissipated_other;
+            let flows = StepFlows {
+                work_wall,
+                work_pseudo,
+                work_body,
+                e_normal: s.dissipated_normal,
+                e_tangential: s.dissipated_tangential_dashpot + s.dissipated_tangential_slider,
+                e_other: s.dissipated_other,
+            };
+            self.observers.on_step_end(t, &flows);
+        }
+        if let Some((ball, reason)) = diverged {
+            return Err(PmillError::Diverged { step, time: t, ball, reason });
+        }
+        Ok(())
+    }
+
+    /// Step 6: ceased contacts become events; observers see events and balls; guard.
+    fn finish_step(&mut self) -> Result<()> {
+        let t = self.time;
+        let step = self.step;
+        let observers = &mut self.observers;
+        let pending = &mut self.pending;
+        let record = self.record_events;
+        self.contacts.sweep_ceased(step, |rec| {
+            let mut ev = rec.event;
+            ev.duration = t - ev.start_time;
+            observers.on_event(&ev);
+            if record {
+                pending.push(ev);
+            }
+        });
+        let w = self.wall_kinematics(t);
+        let n = self.balls.pos.len();
+        for i in 0..n {
+            let (x, v) = (self.balls.pos[i], self.balls.vel[i]);
+            if !(x.x.is_finite() && x.y.is_finite() && v.x.is_finite() && v.y.is_finite() && self.balls.spin[i].is_finite()) {
+                return Err(PmillError::Diverged { step, time: t, ball: i, reason: "non-finite position, velocity or spin".into() });
+            }
+            let (pv, vv) = self.to_vial_frame(&w, x, v);
+            self.observers.on_ball(i, t, self.model.dt, pv, vv, self.scratch.contacts[i], self.scratch.touches_wall[i]);
+        }
+        Ok(())
+    }
+
+    /// Serialise the complete state (model, balls, contact map with spring states, time,
+    /// ledger, observers, undrained events) to bytes. Restoring and continuing reproduces an
+    /// uninterrupted run bit for bit.
+    pub fn checkpoint(&self) -> Result<Vec<u8>> {
+        crate::checkpoint::save(self)
+    }
+
+    /// Restore a simulation saved by [`Simulation::checkpoint`].
+    pub fn restore(bytes: &[u8]) -> Result<Self> {
+        let mut sim: Simulation = crate::checkpoint::load(bytes)?;
+        sim.model.validate()?;
+        sim.scratch = Scratch::new(sim.balls.pos.len());
+        Ok(sim)
+    }
+}
+
+fn new_record(i: u32, j: u32, t: f64, point: Vector2<f64>, kin: &ContactKinematics) -> ContactRecord {
+    ContactRecord {
+        i,
+        j,
+        state: ContactState::default(),
+        last_step: 0,
+        overlap: kin.overlap,
+        shape: kin.shape,
+        event: CollisionEvent {
+            kind: if j == WALL { ContactKind::BallWall } else { ContactKind::BallBall },
+            ball_i: i,
+            ball_j: j,
+            start_time: t,
+            duration: 0.0,
+            impact_x: point.x,
+            impact_y: point.y,
+            impact_normal_speed: kin.v_n,
+            impact_tangential_speed: kin.v_t,
+            max_overlap: 0.0,
+            peak_normal_force: 0.0,
+            e_normal: 0.0,
+            e_tangential_dashpot: 0.0,
+            e_tangential_slider: 0.0,
+            e_other: 0.0,
+        },
+    }
+}
