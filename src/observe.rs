@@ -249,11 +249,12 @@ pub struct Observers {
     /// Impact-energy histograms.
     pub histograms: EnergyHistograms,
     n_balls: usize,
+    dt: f64,
 }
 
 impl Observers {
     /// Observers for `n_balls` balls in a vial of radius `vial_radius`.
-    pub fn new(n_balls: usize, vial_radius: f64, period: f64, rec: &Recording) -> Self {
+    pub fn new(n_balls: usize, vial_radius: f64, period: f64, dt: f64, rec: &Recording) -> Self {
         Observers {
             t_start: 0.0,
             period,
@@ -263,6 +264,7 @@ impl Observers {
             maps: ImpactMaps::new(rec.map_bins, vial_radius),
             histograms: EnergyHistograms::new(rec.histogram_bins, rec.histogram_bin),
             n_balls,
+            dt,
         }
     }
 
@@ -302,7 +304,9 @@ impl Observers {
         c.e_tangential += flows.e_tangential;
         c.e_other += flows.e_other;
         let boundary = self.t_start + (self.revolutions.len() + 1) as f64 * self.period;
-        if t >= boundary - 1e-12 * self.period {
+        // A revolution closes at the step nearest its end, so that a run of
+        // `steps_for_revolutions(k)` steps completes exactly k revolutions.
+        if t >= boundary - 0.5 * self.dt {
             self.revolutions.push(self.current);
             self.current = Tally::default();
         }
@@ -465,7 +469,7 @@ mod tests {
     #[test]
     fn maps_and_histograms_sum_to_events() {
         let rec = Recording::default();
-        let mut o = Observers::new(3, 0.032, 0.1, &rec);
+        let mut o = Observers::new(3, 0.032, 0.1, 1e-6, &rec);
         let events = [ev(0.03, 0.0, 2.5e-3, 0.1e-3), ev(-0.031, 0.01, 0.2e-3, 1.5e-3), ev(0.0, 0.0, 0.0, 0.0), ev(0.032, 0.032, 0.5, 0.0)];
         for e in &events {
             o.on_event(e);

@@ -190,7 +190,7 @@ impl Simulation {
         let sites = if sites.len() >= n { sites } else { hex_sites(model.balls.radius, model.mill.vial_radius, 1.0) };
         let pos_vial: Vec<Vector2<f64>> = sites.iter().take(n).map(|p| Vector2::new(p[0], p[1])).collect();
         let mut sim = Simulation {
-            observers: Observers::new(n, model.mill.vial_radius, model.mill.revolution_period(), &model.recording),
+            observers: Observers::new(n, model.mill.vial_radius, model.mill.revolution_period(), model.dt, &model.recording),
             balls: BallState {
                 pos: pos_vial.clone(),
                 vel: vec![Vector2::zeros(); n],
@@ -218,7 +218,7 @@ impl Simulation {
             }
         }
         // Initial accelerations, so that the first half kick is consistent.
-        sim.evaluate_forces(false)?;
+        sim.refresh_accelerations()?;
         Ok(sim)
     }
 
@@ -353,6 +353,29 @@ impl Simulation {
         }
     }
 
+    /// Replace the ball state (integration frame: see [`BallState`]) and recompute the
+    /// accelerations. Contacts in progress are kept; a contact whose overlap vanished ceases
+    /// at the next step.
+    pub fn set_state(&mut self, pos: &[Vector2<f64>], vel: &[Vector2<f64>], spin: &[f64]) -> Result<()> {
+        let n = self.balls.pos.len();
+        if pos.len() != n || vel.len() != n || spin.len() != n {
+            return Err(crate::error::invalid("state", format!("{} positions, {} velocities, {} spins", pos.len(), vel.len(), spin.len()), &format!("must give {n} of each")));
+        }
+        self.balls.pos.copy_from_slice(pos);
+        self.balls.vel.copy_from_slice(vel);
+        self.balls.spin.copy_from_slice(spin);
+        self.refresh_accelerations()
+    }
+
+    /// Evaluate the forces at the current state to set the accelerations the next half kick
+    /// uses, without changing the contact map or booking anything.
+    fn refresh_accelerations(&mut self) -> Result<()> {
+        let saved = self.contacts.clone();
+        let r = self.evaluate_forces(false);
+        self.contacts = saved;
+        r
+    }
+
     /// Advance `n` steps. On divergence the error names the step and ball; the state is
     /// left at the diverged step (events already drained stay valid).
     pub fn run_steps(&mut self, n: u64) -> Result<()> {
@@ -439,8 +462,11 @@ impl Simulation {
             let overlap = dist - reach;
             let nrm = rel / dist;
             let tng = perp(nrm);
-            let v_wall = w.centre_vel + tng * (w.wall_spin * d.vial_radius);
-            let v_rel = vpred[i] + tng * (r * wpred[i]) - v_wall;
+            // Both surfaces' velocities are taken at one point, the middle of the overlap
+            // (lever arms R − δ/2 and R_v + δ/2), so the slip speed is the same in every frame.
+            let lever = r - 0.5 * overlap;
+            let v_wall = w.centre_vel + tng * (w.wall_spin * (d.vial_radius + 0.5 * overlap));
+            let v_rel = vpred[i] + tng * (lever * wpred[i]) - v_wall;
             let kin = ContactKinematics {
                 overlap,
                 v_n: v_rel.dot(&nrm),
@@ -458,7 +484,7 @@ impl Simulation {
             rec.accumulate(overlap, &resp);
             let f = -nrm * resp.f_n + tng * resp.f_t;
             force[i] += f;
-            torque[i] += r * resp.f_t + resp.torque_i;
+            torque[i] += lever * resp.f_t + resp.torque_i;
             contacts[i] += 1;
             touches_wall[i] = true;
             work_wall += f.dot(&v_wall) * dt;
@@ -482,7 +508,10 @@ impl Simulation {
             }
             let nrm = c.normal1.into_inner();
             let tng = perp(nrm);
-            let v_rel = vpred[i] - vpred[j] + tng * (r * (wpred[i] + wpred[j]));
+            // Contact point at the middle of the lens: lever arm R − δ/2 for both balls, which
+            // makes the slip speed frame-independent.
+            let lever = r - 0.5 * overlap;
+            let v_rel = vpred[i] - vpred[j] + tng * (lever * (wpred[i] + wpred[j]));
             let kin = ContactKinematics {
                 overlap,
                 v_n: v_rel.dot(&nrm),
@@ -494,7 +523,7 @@ impl Simulation {
             if overlap > d.max_overlap && diverged.is_none() {
                 diverged = Some((i, format!("overlap {overlap:.3e} m with ball {j} exceeds {:.3e} m", d.max_overlap)));
             }
-            let point = b.pos[i] + nrm * (r - 0.5 * overlap);
+            let point = b.pos[i] + nrm * lever;
             let (rec, _new) = contact_map.touch(i as u32, j as u32, || new_record(i as u32, j as u32, t, vial_point(point), &kin));
             let resp = law_b.respond(&kin, &mut rec.state, dt);
             rec.last_step = step;
@@ -502,8 +531,8 @@ impl Simulation {
             let f = -nrm * resp.f_n + tng * resp.f_t;
             force[i] += f;
             force[j] -= f;
-            torque[i] += r * resp.f_t + resp.torque_i;
-            torque[j] += r * resp.f_t + resp.torque_j;
+            torque[i] += lever * resp.f_t + resp.torque_i;
+            torque[j] += lever * resp.f_t + resp.torque_j;
             contacts[i] += 1;
             contacts[j] += 1;
             book_response(sl, &resp);

@@ -1,0 +1,321 @@
+//! Physics verification of the engine: reference numbers, energy audits, conservation
+//! laws, frame consistency, contact history, determinism and checkpoints.
+
+use nalgebra::Vector2;
+use pmill_rs::droptest::{drop_test, Surface};
+use pmill_rs::effects::BodyForce;
+use pmill_rs::laws::TangentialModel;
+use pmill_rs::params::Frame;
+use pmill_rs::{Model, PmillError, Simulation, WALL};
+
+/// MODEL.md's drop-test table (independent fine-step integration): damping, speed, e,
+/// duration (µs), max overlap (µm).
+const DROP_TABLE: [(f64, f64, f64, f64, f64); 5] = [
+    (0.5, 0.5, 0.610, 97.7, 12.2),
+    (0.5, 1.0, 0.558, 78.1, 18.2),
+    (0.5, 2.0, 0.506, 62.5, 27.1),
+    (0.5, 4.0, 0.454, 50.1, 40.0),
+    (0.3, 2.0, 0.308, 65.9, 19.4),
+];
+
+#[test]
+fn drop_test_matches_model_md_table() {
+    for (e_preset, v, e_ref, dur_ref, ov_ref) in DROP_TABLE {
+        let m = Model::paper(8, e_preset).unwrap();
+        for surface in [Surface::Wall, Surface::Ball] {
+            let d = drop_test(&m, v, surface).unwrap();
+            assert!((d.restitution - e_ref).abs() <= 0.003, "{surface:?} e at {v} m/s: {} vs {e_ref}", d.restitution);
+            assert!((d.contact_duration * 1e6 - dur_ref).abs() <= 0.5, "{surface:?} duration at {v} m/s: {} µs vs {dur_ref}", d.contact_duration * 1e6);
+            // The table's overlap is for the flat wall; ball-ball overlaps are shared by two lenses.
+            if surface == Surface::Wall {
+                assert!((d.max_overlap * 1e6 - ov_ref).abs() <= 0.2, "overlap at {v} m/s: {} µm vs {ov_ref}", d.max_overlap * 1e6);
+            }
+            // Energy: ½ m_eff v² (1 − e²) is what the dashpot took.
+            let m_eff = if surface == Surface::Wall { m.ball_mass() } else { 0.5 * m.ball_mass() };
+            let lost = 0.5 * m_eff * v * v * (1.0 - d.restitution * d.restitution);
+            assert!((d.dissipated - lost).abs() < 0.01 * lost, "dissipated {} vs {lost}", d.dissipated);
+        }
+    }
+}
+
+#[test]
+fn drop_test_restitution_at_paper_step_is_accurate() {
+    // The integrator requirement: e within 0.003 of 0.506 at dt = 1e-6 s (symplectic Euler: 0.496).
+    let m = Model::paper(8, 0.5).unwrap();
+    let d = drop_test(&m, 2.0, Surface::Wall).unwrap();
+    assert!((d.restitution - 0.506).abs() < 0.003, "{}", d.restitution);
+    // And it holds at twice the step.
+    let mut m2 = m.clone();
+    m2.dt = 2e-6;
+    let d2 = drop_test(&m2, 2.0, Surface::Wall).unwrap();
+    assert!((d2.restitution - 0.506).abs() < 0.003, "{}", d2.restitution);
+}
+
+fn audit(model: Model, revolutions: f64) -> (f64, f64) {
+    let mut sim = Simulation::new(model).unwrap();
+    let ke0 = sim.kinetic_energy();
+    let st0 = sim.stored_energy();
+    let n = sim.steps_for_revolutions(revolutions);
+    sim.run_steps(n).unwrap();
+    let l = *sim.ledger();
+    let residual = l.work_input() - (sim.kinetic_energy() - ke0) - l.dissipated() - (sim.stored_energy() - st0);
+    (residual, l.work_wall)
+}
+
+#[test]
+fn energy_audit_closes_and_shrinks_with_dt() {
+    let coarse = Model::paper(8, 0.5).unwrap();
+    let mut fine = coarse.clone();
+    fine.dt = 1e-7;
+    let (r1, w1) = audit(coarse, 1.0);
+    let (r2, w2) = audit(fine, 1.0);
+    assert!(w1 > 0.1 && w2 > 0.1, "the wall must do work on a tumbling charge: {w1} {w2}");
+    let (rel1, rel2) = ((r1 / w1).abs(), (r2 / w2).abs());
+    assert!(rel1 < 0.01, "dt = 1e-6: residual {rel1:.2e} of the wall's work");
+    assert!(rel2 < 0.001, "dt = 1e-7: residual {rel2:.2e} of the wall's work");
+    assert!(rel2 < rel1 / 10.0, "residual must shrink with dt: {rel1:.2e} -> {rel2:.2e}");
+}
+
+#[test]
+fn energy_audit_closes_with_a_body_force_effect() {
+    let mut m = Model::paper(8, 0.5).unwrap();
+    m.body_forces.push(BodyForce::ViscousDrag { coefficient: 0.05 });
+    let mut sim = Simulation::new(m).unwrap();
+    let ke0 = sim.kinetic_energy();
+    sim.run_steps(sim.steps_for_revolutions(0.5)).unwrap();
+    let l = *sim.ledger();
+    assert!(l.work_body < 0.0, "drag against co-rotating air takes energy on balance: {}", l.work_body);
+    let residual = l.work_input() - (sim.kinetic_energy() - ke0) - l.dissipated() - sim.stored_energy();
+    assert!((residual / l.work_wall).abs() < 0.01, "residual {residual} of {}", l.work_wall);
+}
+
+fn one_ball(frictionless: bool, damping: f64) -> Model {
+    let mut m = Model::paper(1, 0.5).unwrap();
+    for law in [&mut m.ball_wall, &mut m.ball_ball] {
+        if let pmill_rs::laws::NormalModel::VolumeKelvin { damping: c, .. } = &mut law.normal {
+            *c = damping;
+        }
+        if frictionless {
+            law.tangential = TangentialModel::Frictionless;
+        }
+    }
+    m
+}
+
+fn jacobi_drift(dt: f64) -> (f64, u64, f64) {
+    let mut m = one_ball(true, 0.0);
+    m.dt = dt;
+    let mut sim = Simulation::new(m.clone()).unwrap();
+    sim.set_state(&[Vector2::new(-0.01, 0.005)], &[Vector2::new(0.3, 1.2)], &[5.0]).unwrap();
+    let omega = m.mill.arm_speed;
+    let mass = m.ball_mass();
+    let jacobi = |s: &Simulation| {
+        let x = s.balls.pos[0] + Vector2::new(m.mill.arm_radius, 0.0);
+        s.kinetic_energy() - 0.5 * mass * omega * omega * x.norm_squared() + s.stored_energy()
+    };
+    let j0 = jacobi(&sim);
+    let scale = 0.5 * mass * (omega * m.mill.arm_radius).powi(2); // ~ the energies involved
+    let chunk = (0.2 / dt) as u64 / 200;
+    let mut worst: f64 = 0.0;
+    for _ in 0..200 {
+        sim.run_steps(chunk).unwrap();
+        // Compared between contacts: inside a contact the discrete spring energy carries a
+        // phase error of the stiff contact oscillation that depends on where it is sampled.
+        if sim.contacts().is_empty() {
+            worst = worst.max((jacobi(&sim) - j0).abs() / scale);
+        }
+    }
+    assert_eq!(sim.balls.spin[0], 5.0, "no torque without friction");
+    assert!(sim.ledger().work_wall.abs() < 1e-12, "a frictionless turning wall does no work");
+    let o = sim.observers();
+    let contacts = o.current.impacts + o.revolutions.iter().map(|t| t.impacts).sum::<u64>();
+    (worst, contacts, sim.ledger().dissipated())
+}
+
+#[test]
+fn jacobi_integral_conserved_without_damping_and_friction() {
+    // One ball in the rotating frame at constant Ω: with no dashpot and no friction the wall
+    // does no work (its normal force is radial, its motion tangential) and the Jacobi
+    // integral E_J = ½ m v² + ½ I ω² − ½ m Ω² |r + L e_x|² + U_spring is constant. The
+    // integrator conserves it up to an error that must vanish as dt → 0.
+    let (d1, contacts, diss) = jacobi_drift(1e-6);
+    let (d2, _, _) = jacobi_drift(5e-7);
+    assert!(contacts >= 4, "the ball must bounce off the wall several times: {contacts}");
+    assert_eq!(diss, 0.0);
+    assert!(d1 < 1e-5, "Jacobi integral drifted by {d1:.2e} of the energy scale at dt = 1e-6");
+    assert!(d2 < d1 / 2.5, "drift must shrink with dt: {d1:.2e} -> {d2:.2e}");
+}
+
+#[test]
+fn rotating_and_lab_frames_agree_for_one_ball() {
+    // A ball released at rest in the vial frame near the wall: centrifugal force presses it on
+    // the turning wall, friction drags it along. Integrated in both frames, its vial-frame
+    // trajectory must agree to round-off and integrator differences.
+    let mut out = Vec::new();
+    for frame in [Frame::Rotating, Frame::Lab] {
+        let mut m = one_ball(false, 700e6);
+        m.frame = frame;
+        let mut sim = Simulation::new(m).unwrap();
+        sim.run_steps(80_000).unwrap();
+        let (p, v) = sim.vial_frame_state();
+        out.push((p[0], v[0], sim.ledger().dissipated()));
+    }
+    let (pr, vr, dr) = out[0];
+    let (pl, vl, dl) = out[1];
+    assert!(pr.norm() > 0.02, "the ball should have reached the wall: {pr:?}");
+    // Observed: 4.6e-8 m and 2.4e-5 m/s at dt = 1e-6, ten times less at 5e-7: integrator
+    // differences between the two forms of the equations, not a model difference.
+    assert!((pr - pl).norm() < 2e-7, "positions differ: {pr:?} vs {pl:?}");
+    assert!((vr - vl).norm() < 1e-4, "velocities differ: {vr:?} vs {vl:?}");
+    assert!((dr - dl).abs() <= 1e-3 * dr.abs().max(1e-9), "dissipation differs: {dr} vs {dl}");
+}
+
+#[test]
+fn free_ball_moves_in_a_straight_line_in_the_lab_during_spin_up() {
+    // With Ω ramping up (Euler term on), a ball at rest at the vial centre at t = 0 is at rest
+    // in the lab; in the rotating frame its path is r(t) = R(−θ)(L, 0) − (L, 0).
+    // This checks the centrifugal, Coriolis and Euler terms together.
+    let mut m = one_ball(false, 700e6);
+    m.mill.spin_up_time = 0.1;
+    let l = m.mill.arm_radius;
+    let mut sim = Simulation::new(m.clone()).unwrap();
+    sim.set_state(&[Vector2::zeros()], &[Vector2::zeros()], &[0.0]).unwrap();
+    sim.run_steps(30_000).unwrap();
+    assert!(sim.contacts().is_empty());
+    let theta = m.mill.arm_angle(sim.time);
+    let (s, c) = theta.sin_cos();
+    let expected = Vector2::new(c * l, -s * l) - Vector2::new(l, 0.0);
+    let got = sim.balls.pos[0];
+    assert!(expected.norm() > 0.01, "test must move the ball appreciably");
+    assert!((got - expected).norm() < 1e-8, "got {got:?}, expected {expected:?}");
+}
+
+#[test]
+fn tangential_spring_persists_and_resets_on_separation() {
+    let m = Model::paper(1, 0.5).unwrap();
+    let mut sim = Simulation::new(m).unwrap();
+    // Place the ball on the wall at the bottom of the vial (+x), at rest.
+    let x0 = Vector2::new(0.032 - 0.00635 + 1e-6, 0.0);
+    sim.set_state(&[x0], &[Vector2::zeros()], &[0.0]).unwrap();
+    sim.run_steps(50).unwrap();
+    let xi1 = sim.contacts().get(0, WALL).expect("in contact").state.xi;
+    sim.run_steps(50).unwrap();
+    let rec = sim.contacts().get(0, WALL).expect("still in contact");
+    assert_ne!(xi1, 0.0, "the turning wall loads the spring");
+    assert_ne!(rec.state.xi, xi1, "the spring state carries over and evolves");
+    assert_eq!(sim.observers().current.impacts, 0, "one continuing contact, no event yet");
+    // Lift the ball off the wall: the contact ceases and becomes one event.
+    let v = sim.balls.vel[0];
+    sim.set_state(&[Vector2::zeros()], &[v], &[0.0]).unwrap();
+    sim.step().unwrap();
+    assert!(sim.contacts().get(0, WALL).is_none());
+    assert_eq!(sim.observers().current.impacts, 1);
+    // Back on the wall: a fresh contact with a fresh spring (one step of slip, not the old ξ).
+    sim.set_state(&[x0], &[Vector2::zeros()], &[0.0]).unwrap();
+    sim.step().unwrap();
+    let fresh = sim.contacts().get(0, WALL).expect("new contact").state.xi;
+    assert!(fresh.abs() < xi1.abs(), "fresh spring {fresh} should start near zero (old {xi1})");
+}
+
+fn run_events(model: &Model, steps: u64) -> (Simulation, Vec<pmill_rs::CollisionEvent>) {
+    let mut sim = Simulation::new(model.clone()).unwrap();
+    sim.set_record_events(true);
+    sim.run_steps(steps).unwrap();
+    let ev = sim.drain_events();
+    (sim, ev)
+}
+
+#[test]
+fn determinism() {
+    let m = Model::paper(10, 0.5).unwrap();
+    let (a, ea) = run_events(&m, 40_000);
+    let (b, eb) = run_events(&m, 40_000);
+    assert!(!ea.is_empty());
+    assert_eq!(ea, eb);
+    assert_eq!(a.balls, b.balls);
+    assert_eq!(a.ledger(), b.ledger());
+    assert_eq!(a.observers(), b.observers());
+}
+
+#[test]
+fn checkpoint_is_bit_exact() {
+    // 10 revolutions straight equals 5, save, load, 5 more — bit for bit.
+    let m = Model::paper(8, 0.5).unwrap();
+    let mut straight = Simulation::new(m.clone()).unwrap();
+    straight.set_record_events(true);
+    let total = straight.steps_for_revolutions(10.0);
+    let half = straight.steps_for_revolutions(5.0);
+    straight.run_steps(total).unwrap();
+
+    let mut first = Simulation::new(m).unwrap();
+    first.set_record_events(true);
+    first.run_steps(half).unwrap();
+    let mut events = first.drain_events();
+    let bytes = first.checkpoint().unwrap();
+    drop(first);
+    let mut second = Simulation::restore(&bytes).unwrap();
+    second.run_steps(total - half).unwrap();
+    events.extend(second.drain_events());
+
+    assert_eq!(straight.balls, second.balls);
+    assert_eq!(straight.time.to_bits(), second.time.to_bits());
+    assert_eq!(straight.ledger(), second.ledger());
+    assert_eq!(straight.observers(), second.observers());
+    assert_eq!(straight.contacts(), second.contacts());
+    assert_eq!(straight.drain_events(), events);
+    assert_eq!(second.summary().revolutions, 10);
+}
+
+#[test]
+fn corrupt_checkpoint_is_an_error() {
+    assert!(matches!(Simulation::restore(b"nonsense"), Err(PmillError::Checkpoint(_))));
+    let sim = Simulation::new(Model::paper(3, 0.5).unwrap()).unwrap();
+    let mut bytes = sim.checkpoint().unwrap();
+    bytes.truncate(bytes.len() / 2);
+    assert!(matches!(Simulation::restore(&bytes), Err(PmillError::Checkpoint(_))));
+}
+
+#[test]
+fn divergence_names_step_and_ball() {
+    let mut m = Model::paper(8, 0.5).unwrap();
+    m.recording.max_overlap_fraction = 1e-4; // trips on the first real collision
+    let mut sim = Simulation::new(m).unwrap();
+    sim.set_record_events(true);
+    let err = sim.run_steps(200_000).unwrap_err();
+    match &err {
+        PmillError::Diverged { step, ball, .. } => {
+            assert!(*step > 0 && *ball < 8);
+            let msg = err.to_string();
+            assert!(msg.contains(&format!("step {step}")) && msg.contains(&format!("ball {ball}")), "{msg}");
+        }
+        other => panic!("expected Diverged, got {other:?}"),
+    }
+}
+
+#[test]
+fn bad_inputs_are_named() {
+    let base = Model::paper(8, 0.5).unwrap();
+    let cases: Vec<(&str, Box<dyn Fn(&mut Model)>)> = vec![
+        ("ball_radius", Box::new(|m| m.balls.radius = -1.0)),
+        ("ball_radius", Box::new(|m| m.balls.radius = 0.05)),
+        ("ball_density", Box::new(|m| m.balls.density = f64::NAN)),
+        ("arm_radius", Box::new(|m| m.mill.arm_radius = 0.0)),
+        ("arm_speed", Box::new(|m| m.mill.arm_speed = f64::INFINITY)),
+        ("vial_radius", Box::new(|m| m.mill.vial_radius = -0.03)),
+        ("n_balls", Box::new(|m| m.balls.count = 0)),
+        ("n_balls", Box::new(|m| m.balls.count = 20)),
+        ("dt", Box::new(|m| m.dt = 1e-4)),
+        ("dt", Box::new(|m| m.dt = 0.0)),
+        ("ball_wall.friction", Box::new(|m| m.ball_wall = pmill_rs::laws::ContactLaw::paper(3250e10, 700e6, 17.3e6, 460.0, -0.1))),
+        ("ball_ball.normal_stiffness", Box::new(|m| m.ball_ball = pmill_rs::laws::ContactLaw::paper(0.0, 700e6, 17.3e6, 460.0, 0.65))),
+    ];
+    for (field, change) in cases {
+        let mut m = base.clone();
+        change(&mut m);
+        let err = m.validate().expect_err(field);
+        let msg = err.to_string();
+        assert!(msg.contains(&format!("`{field}`")), "{field}: {msg}");
+        assert!(Simulation::new(m).is_err());
+    }
+}
+
