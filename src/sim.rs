@@ -31,8 +31,10 @@ use parry2d_f64::query::details::contact_ball_ball;
 use parry2d_f64::shape::Ball;
 use serde::{Deserialize, Serialize};
 
-/// Above this many balls the ball-ball broad phase is sort-and-sweep along x instead of all pairs.
+/// Above this many balls the neighbour list is built by sort-and-sweep along x instead of all pairs.
 const SWEEP_THRESHOLD: usize = 48;
+/// Skin of the neighbour list, in ball radii: pairs closer than 2R + skin are listed.
+const VERLET_SKIN: f64 = 0.2;
 
 #[inline]
 fn perp(v: Vector2<f64>) -> Vector2<f64> {
@@ -60,6 +62,26 @@ pub struct BallState {
     pub acc: Vec<Vector2<f64>>,
     /// Angular accelerations from the last force evaluation (rad/s²).
     pub alpha: Vec<f64>,
+}
+
+/// One ball's state at one sampled instant, in the vial frame (origin at the vial centre,
+/// axes turning with the arm, +x away from the mill axis).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TrajectorySample {
+    /// Time (s).
+    pub time: f64,
+    /// Ball index.
+    pub ball: u32,
+    /// Position x (m).
+    pub x: f64,
+    /// Position y (m).
+    pub y: f64,
+    /// Velocity x (m/s), relative to the vial frame.
+    pub vx: f64,
+    /// Velocity y (m/s).
+    pub vy: f64,
+    /// Spin about +z relative to the vial frame (rad/s).
+    pub spin: f64,
 }
 
 /// Cumulative energy flows since t = 0 (J).
@@ -151,6 +173,10 @@ pub struct Simulation {
     /// Finished events not yet drained (only when `record_events` is on).
     pending: Vec<CollisionEvent>,
     record_events: bool,
+    /// Sample every ball's vial-frame state every this many steps (0 = off).
+    trajectory_every: u64,
+    /// Trajectory samples not yet drained.
+    trajectory: Vec<TrajectorySample>,
     #[serde(skip)]
     scratch: Scratch,
 }
@@ -164,6 +190,54 @@ struct Scratch {
     contacts: Vec<u32>,
     touches_wall: Vec<bool>,
     order: Vec<u32>,
+    candidates: Vec<(u32, u32)>,
+    verlet: VerletList,
+}
+
+/// Neighbour list of the broad phase. Scratch: not saved, rebuilt after a restore. Its
+/// pairs are kept in canonical (i, j) order, so the contacts found and the order their
+/// forces are summed in do not depend on when it was built.
+#[derive(Debug, Clone, Default)]
+struct VerletList {
+    valid: bool,
+    pairs: Vec<(u32, u32)>,
+    reference: Vec<Vector2<f64>>,
+}
+
+impl VerletList {
+    fn rebuild(&mut self, pos: &[Vector2<f64>], cutoff: f64, order: &mut [u32]) {
+        let n = pos.len();
+        let c2 = cutoff * cutoff;
+        self.pairs.clear();
+        if n <= SWEEP_THRESHOLD {
+            for i in 0..n {
+                for j in i + 1..n {
+                    if (pos[j] - pos[i]).norm_squared() < c2 {
+                        self.pairs.push((i as u32, j as u32));
+                    }
+                }
+            }
+        } else {
+            // Sort-and-sweep along x with a total order (x, then index).
+            order.sort_unstable_by(|&a, &c| pos[a as usize].x.total_cmp(&pos[c as usize].x).then(a.cmp(&c)));
+            for a in 0..n {
+                let i = order[a] as usize;
+                for &jj in &order[a + 1..] {
+                    let j = jj as usize;
+                    if pos[j].x - pos[i].x >= cutoff {
+                        break;
+                    }
+                    if (pos[j] - pos[i]).norm_squared() < c2 {
+                        self.pairs.push((i.min(j) as u32, i.max(j) as u32));
+                    }
+                }
+            }
+            self.pairs.sort_unstable();
+        }
+        self.reference.clear();
+        self.reference.extend_from_slice(pos);
+        self.valid = true;
+    }
 }
 
 impl Scratch {
@@ -176,6 +250,8 @@ impl Scratch {
             contacts: vec![0; n],
             touches_wall: vec![false; n],
             order: (0..n as u32).collect(),
+            candidates: Vec::with_capacity(4 * n),
+            verlet: VerletList::default(),
         }
     }
 }
@@ -204,6 +280,8 @@ impl Simulation {
             ledger: EnergyLedger::default(),
             pending: Vec::new(),
             record_events: false,
+            trajectory_every: 0,
+            trajectory: Vec::new(),
             scratch: Scratch::new(n),
             model,
         };
@@ -259,6 +337,20 @@ impl Simulation {
     /// Take the finished events recorded so far.
     pub fn drain_events(&mut self) -> Vec<CollisionEvent> {
         std::mem::take(&mut self.pending)
+    }
+
+    /// Sample every ball's position, velocity and spin in the vial frame every `every_steps`
+    /// steps (0 turns sampling off), as a high-speed camera over the vial would.
+    pub fn set_trajectory_sampling(&mut self, every_steps: u64) {
+        self.trajectory_every = every_steps;
+        if every_steps == 0 {
+            self.trajectory.clear();
+        }
+    }
+
+    /// Take the trajectory samples recorded so far.
+    pub fn drain_trajectory(&mut self) -> Vec<TrajectorySample> {
+        std::mem::take(&mut self.trajectory)
     }
 
     /// Number of finished events waiting to be drained.
@@ -416,7 +508,7 @@ impl Simulation {
         let r = d.radius;
         let half_dt = 0.5 * dt;
 
-        let Scratch { vpred, wpred, force, torque, contacts, touches_wall, order } = &mut self.scratch;
+        let Scratch { vpred, wpred, force, torque, contacts, touches_wall, order, candidates, verlet } = &mut self.scratch;
         let b = &self.balls;
         // 2. predict.
         for i in 0..n {
@@ -495,16 +587,31 @@ impl Simulation {
         let law_b = self.model.ball_ball;
         let ball = Ball::new(r);
         let reach2 = 4.0 * r * r;
-        let mut pair = |i: usize, j: usize, sl: &mut EnergyLedger| {
-            let dx = b.pos[j] - b.pos[i];
-            if dx.norm_squared() >= reach2 {
-                return;
+        // Broad phase: a Verlet neighbour list (pairs closer than 2R + skin), rebuilt only
+        // when some ball has moved more than half the skin since the last build; then the
+        // pairs of the list whose centres are closer than 2R.
+        let skin = VERLET_SKIN * r;
+        let stale = !verlet.valid
+            || verlet.reference.len() != n
+            || b.pos.iter().zip(&verlet.reference).any(|(p, q)| (p - q).norm_squared() > 0.25 * skin * skin);
+        if stale {
+            verlet.rebuild(&b.pos, 2.0 * r + skin, order);
+        }
+        candidates.clear();
+        for &(i, j) in &verlet.pairs {
+            if (b.pos[j as usize] - b.pos[i as usize]).norm_squared() < reach2 {
+                candidates.push((i, j));
             }
+        }
+        // Narrow phase (parry) and response.
+        for &(i, j) in candidates.iter() {
+            let (i, j) = (i as usize, j as usize);
+            let dx = b.pos[j] - b.pos[i];
             let pos12 = Isometry2::translation(dx.x, dx.y);
-            let Some(c) = contact_ball_ball(&pos12, &ball, &ball, 0.0) else { return };
+            let Some(c) = contact_ball_ball(&pos12, &ball, &ball, 0.0) else { continue };
             let overlap = -c.dist;
             if overlap <= 0.0 {
-                return;
+                continue;
             }
             let nrm = c.normal1.into_inner();
             let tng = perp(nrm);
@@ -535,28 +642,7 @@ impl Simulation {
             torque[j] += lever * resp.f_t + resp.torque_j;
             contacts[i] += 1;
             contacts[j] += 1;
-            book_response(sl, &resp);
-        };
-        if n <= SWEEP_THRESHOLD {
-            for i in 0..n {
-                for j in i + 1..n {
-                    pair(i, j, &mut step_ledger);
-                }
-            }
-        } else {
-            // Sort-and-sweep along x with a total order (x, then index): deterministic.
-            order.sort_unstable_by(|&a, &c| b.pos[a as usize].x.total_cmp(&b.pos[c as usize].x).then(a.cmp(&c)));
-            for a in 0..n {
-                let i = order[a] as usize;
-                for &jj in &order[a + 1..] {
-                    let j = jj as usize;
-                    if b.pos[j].x - b.pos[i].x >= 2.0 * r {
-                        break;
-                    }
-                    let (lo, hi) = if i < j { (i, j) } else { (j, i) };
-                    pair(lo, hi, &mut step_ledger);
-                }
-            }
+            book_response(&mut step_ledger, &resp);
         }
 
         // 4. body forces: the frame's pseudo-forces and effects.
@@ -651,6 +737,13 @@ impl Simulation {
                 return Err(PmillError::Diverged { step, time: t, ball: i, reason: "non-finite position, velocity or spin".into() });
             }
             let (pv, vv) = self.to_vial_frame(&w, x, v);
+            if self.trajectory_every > 0 && step % self.trajectory_every == 0 {
+                let spin = match self.model.frame {
+                    Frame::Rotating => self.balls.spin[i],
+                    Frame::Lab => self.balls.spin[i] - w.omega,
+                };
+                self.trajectory.push(TrajectorySample { time: t, ball: i as u32, x: pv.x, y: pv.y, vx: vv.x, vy: vv.y, spin });
+            }
             self.observers.on_ball(i, t, self.model.dt, pv, vv, self.scratch.contacts[i], self.scratch.touches_wall[i]);
         }
         Ok(())

@@ -319,3 +319,23 @@ fn bad_inputs_are_named() {
     }
 }
 
+
+#[test]
+fn trajectory_samples_match_state() {
+    for frame in [Frame::Rotating, Frame::Lab] {
+        let mut m = Model::paper(4, 0.5).unwrap();
+        m.frame = frame;
+        let mut sim = Simulation::new(m).unwrap();
+        sim.set_trajectory_sampling(100);
+        sim.run_steps(1000).unwrap();
+        let samples = sim.drain_trajectory();
+        assert_eq!(samples.len(), 10 * 4);
+        let (p, v) = sim.vial_frame_state();
+        let last: Vec<_> = samples.iter().filter(|s| s.time == sim.time).collect();
+        assert_eq!(last.len(), 4);
+        for s in last {
+            assert!((s.x - p[s.ball as usize].x).abs() < 1e-15 && (s.vy - v[s.ball as usize].y).abs() < 1e-12);
+        }
+        assert!(sim.drain_trajectory().is_empty());
+    }
+}
