@@ -1,0 +1,70 @@
+"""pmill_rs: PMILL, the two-dimensional distinct-element model of grinding balls in a
+planetary ball mill (Dallimore & McCormick), on a Rust core.
+
+All quantities are SI: m, kg, s, N, J, W, rad (rad/s for angular speeds).
+
+>>> import pmill_rs
+>>> model = pmill_rs.Model.paper(n_balls=8, restitution=0.5)   # Fritsch P5 at 300 rpm
+>>> run = pmill_rs.simulate(model, revolutions=20, warmup=5)     # doctest: +SKIP
+>>> print(run.summary)                                          # doctest: +SKIP
+>>> pmill_rs.drop_test(model, impact_speed=2.0).restitution      # doctest: +ELLIPSIS
+0.50...
+
+- :class:`Model`: immutable parameters with the paper's preset; ``replace`` derives copies.
+- :func:`simulate`: a run with its summary, maps, histograms, departures (and events).
+- :func:`stream`: the collision events in bounded Arrow batches.
+- :func:`drop_test`: the paper's calibration experiment.
+- :class:`Simulation`: the stepping engine itself (run, checkpoint, restore).
+"""
+
+from __future__ import annotations
+
+from ._api import DropTestResult, EventStream, Run, Summary, drop_test, simulate, stream
+from ._core import (
+    CheckpointError,
+    InvalidParameterError,
+    Model,
+    PmillError,
+    Simulation,
+    SimulationDiverged,
+    __version__,
+)
+
+#: Columns of the collision-event tables (``stream`` batches, ``Run.events``) and their
+#: units. ``ball_j`` is null for ball-wall events; positions are in the vial frame.
+EVENT_COLUMNS: dict[str, str] = {
+    "kind": "-",
+    "ball_i": "-",
+    "ball_j": "-",
+    "start_time": "s",
+    "duration": "s",
+    "impact_x": "m",
+    "impact_y": "m",
+    "impact_normal_speed": "m/s",
+    "impact_tangential_speed": "m/s",
+    "max_overlap": "m",
+    "peak_normal_force": "N",
+    "e_normal": "J",
+    "e_tangential_dashpot": "J",
+    "e_tangential_slider": "J",
+    "e_tangential": "J",
+    "e_other": "J",
+}
+
+__all__ = [
+    "Model",
+    "Simulation",
+    "simulate",
+    "stream",
+    "drop_test",
+    "Run",
+    "Summary",
+    "EventStream",
+    "DropTestResult",
+    "EVENT_COLUMNS",
+    "PmillError",
+    "InvalidParameterError",
+    "SimulationDiverged",
+    "CheckpointError",
+    "__version__",
+]

@@ -1,0 +1,61 @@
+"""A small progress bar on stderr: revolutions done / total, steps per second, ETA."""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import TextIO
+
+
+class Progress:
+    """Draws ``[####......]  12.3/510.0 rev  3.1e+06 steps/s  ETA 0:01:23`` on one line.
+
+    ``enabled=None`` draws only when the stream is a terminal. Redrawn at most 5 times a
+    second; ``close()`` ends the line.
+    """
+
+    def __init__(self, enabled: bool | None, total_steps: int, steps_per_rev: float, stream: TextIO | None = None) -> None:
+        self.stream = stream if stream is not None else sys.stderr
+        if enabled is None:
+            isatty = getattr(self.stream, "isatty", None)
+            enabled = bool(isatty and isatty())
+        self.enabled = enabled
+        self.total = max(total_steps, 1)
+        self.per_rev = steps_per_rev
+        self.t0 = time.perf_counter()
+        self.last = 0.0
+        self.drawn = False
+
+    def update(self, steps: int, *, force: bool = False) -> None:
+        """Show that ``steps`` of the total are done."""
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if not force and now - self.last < 0.2:
+            return
+        self.last = now
+        elapsed = max(now - self.t0, 1e-9)
+        rate = steps / elapsed
+        frac = min(steps / self.total, 1.0)
+        width = 24
+        filled = int(round(frac * width))
+        bar = "#" * filled + "." * (width - filled)
+        if rate > 0 and steps < self.total:
+            eta_s = int((self.total - steps) / rate)
+            eta = f"ETA {eta_s // 3600}:{eta_s // 60 % 60:02d}:{eta_s % 60:02d}"
+        else:
+            eta = "done" if steps >= self.total else "ETA ?"
+        line = (
+            f"\rpmill [{bar}] {steps / self.per_rev:7.1f}/{self.total / self.per_rev:.1f} rev"
+            f"  {rate:8.2e} steps/s  {eta}   "
+        )
+        self.stream.write(line)
+        self.stream.flush()
+        self.drawn = True
+
+    def close(self) -> None:
+        """End the progress line (if one was drawn)."""
+        if self.enabled and self.drawn:
+            self.stream.write("\n")
+            self.stream.flush()
+            self.drawn = False

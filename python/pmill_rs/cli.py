@@ -1,0 +1,202 @@
+"""The ``pmill`` command line.
+
+``pmill run`` simulates the paper's Fritsch P5 preset (8 balls, e = 0.5, 300 rpm, 505
+revolutions after 5 of warm-up) and prints the summary with units; ``pmill drop-test`` runs
+the calibration experiment. Errors print one line and exit with code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+from ._api import drop_test, simulate, stream
+from ._core import Model, PmillError
+from .errors import invalid
+
+EXIT_ERROR = 2
+EXIT_INTERRUPTED = 130
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="pmill", description="PMILL: DEM of grinding balls in a planetary ball mill (SI units).")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    r = sub.add_parser("run", help="simulate the paper's P5 preset and print the summary")
+    r.add_argument("--balls", type=int, default=8, help="number of balls (default 8; at most 19 in the paper's vial)")
+    r.add_argument("--restitution", type=float, default=0.5, help="paper's damping preset: 0.5 or 0.3 (default 0.5)")
+    r.add_argument("--revolutions", type=float, default=505, help="recorded vial revolutions (default 505)")
+    r.add_argument("--warmup", type=float, default=5, help="warm-up revolutions, not recorded (default 5)")
+    r.add_argument("--rpm", type=float, default=None, help="arm speed in rev/min (default 300)")
+    r.add_argument("--dt", type=float, default=None, help="time step in s (default 1e-6)")
+    r.add_argument("--frame", default=None, help="integration frame: rotating (default) or lab")
+    r.add_argument("--events", type=Path, default=None, metavar="FILE", help="write the collision events to FILE.parquet or FILE.csv")
+    r.add_argument("--json", action="store_true", help="print the summary as JSON")
+    prog = r.add_mutually_exclusive_group()
+    prog.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show the progress bar")
+    prog.add_argument("--no-progress", dest="progress", action="store_false", help="never show the progress bar")
+
+    d = sub.add_parser("drop-test", help="the paper's calibration experiment: one normal impact")
+    d.add_argument("--speed", type=float, default=2.0, help="impact speed in m/s (default 2)")
+    d.add_argument("--surface", default="wall", help="wall (flat plate, default) or ball (identical free ball)")
+    d.add_argument("--restitution", type=float, default=0.5, help="paper's damping preset: 0.5 or 0.3 (default 0.5)")
+    d.add_argument("--dt", type=float, default=None, help="time step in s (default 1e-6)")
+    d.add_argument("--json", action="store_true", help="print the result as JSON")
+    return p
+
+
+def _json_safe(x: Any) -> Any:
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    return x
+
+
+class _EventWriter:
+    """Writes event batches to .parquet (incrementally with pyarrow if installed) or .csv."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.kind = path.suffix.lower()
+        if self.kind not in (".parquet", ".csv"):
+            raise invalid("events", str(path), "the file name must end in .parquet or .csv")
+        self.rows = 0
+        self._pq: Any = None
+        self._frames: list[Any] = []
+        self._csv: Any = None
+
+    def write(self, batch: Any) -> None:
+        import polars as pl
+
+        self.rows += batch.num_rows
+        if self.kind == ".csv":
+            if self._csv is None:
+                self._csv = open(self.path, "w", newline="")
+                pl.DataFrame(batch).write_csv(self._csv, include_header=True)
+            else:
+                pl.DataFrame(batch).write_csv(self._csv, include_header=False)
+            return
+        try:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+        except ImportError:
+            self._frames.append(pl.DataFrame(batch))
+            return
+        rb = pa.record_batch(batch)
+        if self._pq is None:
+            self._pq = pq.ParquetWriter(self.path, rb.schema)
+        self._pq.write_batch(rb)
+
+    def close(self) -> None:
+        if self._csv is not None:
+            self._csv.close()
+        if self._pq is not None:
+            self._pq.close()
+        if self._frames:
+            import polars as pl
+
+            pl.concat(self._frames).write_parquet(self.path)
+
+
+def _run(a: argparse.Namespace) -> int:
+    overrides: dict[str, Any] = {}
+    if a.rpm is not None:
+        overrides["rpm"] = a.rpm
+    if a.dt is not None:
+        overrides["dt"] = a.dt
+    if a.frame is not None:
+        overrides["frame"] = a.frame
+    model = Model.paper(n_balls=a.balls, restitution=a.restitution, **overrides)
+    writer = _EventWriter(a.events) if a.events is not None else None
+    if writer is None:
+        # Only the summary is wanted: the observers see every event, none is kept.
+        run = simulate(model, a.revolutions, a.warmup, progress=a.progress)
+        summary, steps, wall = run.summary, run.steps, run.wall_time_s
+    else:
+        t0 = time.perf_counter()
+        events = stream(model, a.revolutions, a.warmup, progress=a.progress)
+        try:
+            for batch in events:
+                writer.write(batch)
+        finally:
+            writer.close()
+        summary, steps = events.summary(), events.simulation.step
+        wall = time.perf_counter() - t0
+    if a.json:
+        out = {
+            "summary": summary.to_dict(),
+            "units": summary.units(),
+            "model": model.to_dict(),
+            "revolutions": a.revolutions,
+            "warmup": a.warmup,
+            "steps": steps,
+            "wall_time_s": wall,
+            "events_file": str(a.events) if writer else None,
+            "events_written": writer.rows if writer else None,
+        }
+        print(json.dumps(_json_safe(out), indent=2, allow_nan=False))
+    else:
+        rate = steps / wall if wall > 0 else float("nan")
+        print(
+            f"PMILL: {model.n_balls} balls (n_v = {model.filling_fraction:.2f}), "
+            f"Cn = {model.normal_damping:.4g} N s m^-3, {model.rpm:.4g} rpm, dt = {model.dt:g} s, "
+            f"frame {model.frame}; {a.revolutions:g} revolutions after {a.warmup:g} warm-up"
+        )
+        print(f"{steps} steps in {wall:.2f} s wall ({rate:.3g} steps/s)")
+        if writer:
+            print(f"{writer.rows} events written to {a.events}")
+        print(summary)
+    return 0
+
+
+def _drop(a: argparse.Namespace) -> int:
+    overrides: dict[str, Any] = {}
+    if a.dt is not None:
+        overrides["dt"] = a.dt
+    model = Model.paper(restitution=a.restitution, **overrides)
+    r = drop_test(model, a.speed, a.surface)
+    fields = {
+        "impact_speed": (r.impact_speed, "m/s"),
+        "surface": (r.surface, "-"),
+        "restitution": (r.restitution, "-"),
+        "contact_duration": (r.contact_duration, "s"),
+        "peak_force": (r.peak_force, "N"),
+        "max_overlap": (r.max_overlap, "m"),
+        "dissipated": (r.dissipated, "J"),
+    }
+    if a.json:
+        print(json.dumps({k: v for k, (v, _) in fields.items()}, indent=2))
+    else:
+        w = max(len(k) for k in fields)
+        for k, (v, unit) in fields.items():
+            shown = f"{v:.6g}" if isinstance(v, float) else str(v)
+            print(f"{k:<{w}}  {shown:>12}  {unit}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``pmill`` and ``python -m pmill_rs``; returns the exit code."""
+    a = _parser().parse_args(argv)
+    try:
+        if a.command == "run":
+            return _run(a)
+        return _drop(a)
+    except PmillError as e:
+        print(f"pmill: error: {e}", file=sys.stderr)
+        return EXIT_ERROR
+    except OSError as e:
+        print(f"pmill: error: {e}", file=sys.stderr)
+        return EXIT_ERROR
+    except KeyboardInterrupt:
+        print("pmill: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

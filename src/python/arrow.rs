@@ -1,0 +1,224 @@
+//! Collision events and departures as Arrow record batches. Every column is SI, with its
+//! unit in the field metadata (`{"unit": ...}`); an empty batch still carries the schema.
+//! The batches leave through pyo3-arrow's `PyRecordBatch`, which implements the Arrow
+//! PyCapsule interface (`__arrow_c_array__`), so `polars.DataFrame(batch)` and
+//! `pyarrow.record_batch(batch)` ingest them.
+
+use crate::contact::{CollisionEvent, WALL};
+use crate::observe::Departure;
+use arrow_array::builder::{BooleanBuilder, Float64Builder, StringBuilder, UInt32Builder};
+use arrow_array::{ArrayRef, RecordBatch};
+use arrow_schema::{ArrowError, DataType, Field, Schema, SchemaRef};
+use std::collections::HashMap;
+use std::sync::{Arc, OnceLock};
+
+fn field(name: &str, dt: DataType, nullable: bool, unit: &str, doc: &str) -> Field {
+    let mut md = HashMap::new();
+    md.insert("unit".to_string(), unit.to_string());
+    md.insert("description".to_string(), doc.to_string());
+    Field::new(name, dt, nullable).with_metadata(md)
+}
+
+/// Event columns: (name, unit, description). `kind`, `ball_i`, `ball_j` come first.
+const EVENT_FLOATS: &[(&str, &str, &str)] = &[
+    ("start_time", "s", "time of the first step with overlap"),
+    (
+        "duration",
+        "s",
+        "from the first step with overlap to the first without",
+    ),
+    (
+        "impact_x",
+        "m",
+        "contact point x at the first step, vial frame",
+    ),
+    (
+        "impact_y",
+        "m",
+        "contact point y at the first step, vial frame",
+    ),
+    (
+        "impact_normal_speed",
+        "m/s",
+        "approach speed v_n at the first step",
+    ),
+    (
+        "impact_tangential_speed",
+        "m/s",
+        "tangential slip speed v_t at the first step",
+    ),
+    ("max_overlap", "m", "largest overlap during the contact"),
+    (
+        "peak_normal_force",
+        "N",
+        "largest normal force during the contact",
+    ),
+    ("e_normal", "J", "energy dissipated in the normal dashpot"),
+    (
+        "e_tangential_dashpot",
+        "J",
+        "energy dissipated in the tangential dashpot",
+    ),
+    (
+        "e_tangential_slider",
+        "J",
+        "energy dissipated in the Coulomb slider",
+    ),
+    (
+        "e_tangential",
+        "J",
+        "tangential dissipation, dashpot + slider",
+    ),
+    (
+        "e_other",
+        "J",
+        "energy dissipated by other contact-law parts",
+    ),
+];
+
+fn event_float(ev: &CollisionEvent, k: usize) -> f64 {
+    match k {
+        0 => ev.start_time,
+        1 => ev.duration,
+        2 => ev.impact_x,
+        3 => ev.impact_y,
+        4 => ev.impact_normal_speed,
+        5 => ev.impact_tangential_speed,
+        6 => ev.max_overlap,
+        7 => ev.peak_normal_force,
+        8 => ev.e_normal,
+        9 => ev.e_tangential_dashpot,
+        10 => ev.e_tangential_slider,
+        11 => ev.e_tangential(),
+        12 => ev.e_other,
+        _ => unreachable!("event column index"),
+    }
+}
+
+/// The schema of event batches.
+pub fn event_schema() -> SchemaRef {
+    static S: OnceLock<SchemaRef> = OnceLock::new();
+    S.get_or_init(|| {
+        let mut fields = vec![
+            field(
+                "kind",
+                DataType::Utf8,
+                false,
+                "-",
+                "\"ball-ball\" or \"ball-wall\"",
+            ),
+            field(
+                "ball_i",
+                DataType::UInt32,
+                false,
+                "-",
+                "first ball (the lower index for ball-ball)",
+            ),
+            field(
+                "ball_j",
+                DataType::UInt32,
+                true,
+                "-",
+                "second ball; null for the wall",
+            ),
+        ];
+        for (name, unit, doc) in EVENT_FLOATS {
+            fields.push(field(name, DataType::Float64, false, unit, doc));
+        }
+        let mut md = HashMap::new();
+        md.insert("pmill_rs.table".to_string(), "collision_events".to_string());
+        md.insert(
+            "pmill_rs.version".to_string(),
+            env!("CARGO_PKG_VERSION").to_string(),
+        );
+        Arc::new(Schema::new_with_metadata(fields, md))
+    })
+    .clone()
+}
+
+/// Events as one record batch.
+pub fn events_batch(events: &[CollisionEvent]) -> Result<RecordBatch, ArrowError> {
+    let n = events.len();
+    let mut kind = StringBuilder::with_capacity(n, n * 9);
+    let mut bi = UInt32Builder::with_capacity(n);
+    let mut bj = UInt32Builder::with_capacity(n);
+    for ev in events {
+        kind.append_value(ev.kind.name());
+        bi.append_value(ev.ball_i);
+        if ev.ball_j == WALL {
+            bj.append_null();
+        } else {
+            bj.append_value(ev.ball_j);
+        }
+    }
+    let mut cols: Vec<ArrayRef> = vec![
+        Arc::new(kind.finish()),
+        Arc::new(bi.finish()),
+        Arc::new(bj.finish()),
+    ];
+    for k in 0..EVENT_FLOATS.len() {
+        let mut b = Float64Builder::with_capacity(n);
+        for ev in events {
+            b.append_value(event_float(ev, k));
+        }
+        cols.push(Arc::new(b.finish()));
+    }
+    RecordBatch::try_new(event_schema(), cols)
+}
+
+/// The schema of departure batches.
+pub fn departure_schema() -> SchemaRef {
+    static S: OnceLock<SchemaRef> = OnceLock::new();
+    S.get_or_init(|| {
+        let f = |n: &str, u: &str, d: &str| field(n, DataType::Float64, false, u, d);
+        let fields = vec![
+            field("ball", DataType::UInt32, false, "-", "ball index"),
+            f("time", "s", "time the ball lost its last contact"),
+            f("x", "m", "departure point x, vial frame"),
+            f("y", "m", "departure point y, vial frame"),
+            f("vx", "m/s", "velocity x at departure, vial frame"),
+            f("vy", "m/s", "velocity y at departure, vial frame"),
+            f(
+                "angle",
+                "rad",
+                "polar angle of the departure point about the vial centre, from +x anticlockwise",
+            ),
+            field(
+                "from_wall",
+                DataType::Boolean,
+                false,
+                "-",
+                "the last contact lost was with the wall",
+            ),
+        ];
+        let mut md = HashMap::new();
+        md.insert("pmill_rs.table".to_string(), "departures".to_string());
+        md.insert(
+            "pmill_rs.version".to_string(),
+            env!("CARGO_PKG_VERSION").to_string(),
+        );
+        Arc::new(Schema::new_with_metadata(fields, md))
+    })
+    .clone()
+}
+
+/// Departures as one record batch.
+pub fn departures_batch(deps: &[Departure]) -> Result<RecordBatch, ArrowError> {
+    let n = deps.len();
+    let mut ball = UInt32Builder::with_capacity(n);
+    let mut fl: Vec<Float64Builder> = (0..6).map(|_| Float64Builder::with_capacity(n)).collect();
+    let mut wall = BooleanBuilder::with_capacity(n);
+    for d in deps {
+        ball.append_value(d.ball);
+        for (b, v) in fl.iter_mut().zip([d.time, d.x, d.y, d.vx, d.vy, d.angle]) {
+            b.append_value(v);
+        }
+        wall.append_value(d.from_wall);
+    }
+    let mut cols: Vec<ArrayRef> = vec![Arc::new(ball.finish())];
+    for mut b in fl {
+        cols.push(Arc::new(b.finish()));
+    }
+    cols.push(Arc::new(wall.finish()));
+    RecordBatch::try_new(departure_schema(), cols)
+}

@@ -1,0 +1,24 @@
+//! The Python face of the crate (feature `python`), compiled into `pmill_rs._core`. A thin
+//! layer: argument conversion, error mapping, GIL release and Arrow/numpy export. No
+//! physics lives here; the Python package `python/pmill_rs/` builds the user API on top.
+
+mod arrow;
+mod droptest;
+mod errors;
+mod model;
+mod simulation;
+
+use pyo3::prelude::*;
+
+/// The compiled core of pmill_rs (PMILL, a 2D distinct-element model of grinding balls in
+/// a planetary ball mill). Use the `pmill_rs` package rather than this module directly.
+#[pymodule]
+#[pyo3(name = "_core")]
+fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    errors::register(m)?;
+    m.add_class::<model::PyModel>()?;
+    m.add_class::<simulation::PySimulation>()?;
+    m.add_function(wrap_pyfunction!(droptest::drop_test, m)?)?;
+    Ok(())
+}

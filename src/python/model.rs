@@ -1,0 +1,651 @@
+//! `pmill_rs.Model`: an immutable Python view of [`crate::Model`] with flat SI fields.
+//!
+//! The flat contact-law fields (`normal_stiffness`, …, `friction`) set the ball-ball and
+//! the ball-wall law together (both are `ContactLaw::paper(...)`); reading them returns the
+//! ball-ball law's value. Every change goes through [`Model::validate`], so errors name the
+//! field, the value and the valid range.
+
+use super::errors::{guard, invalid, to_pyerr};
+use crate::error::PmillError as CoreError;
+use crate::laws::{NormalModel, TangentialModel};
+use crate::params::{
+    Frame, Model, PAPER_FRICTION, PAPER_TANGENTIAL_DAMPING, PAPER_TANGENTIAL_STIFFNESS,
+};
+use pyo3::prelude::*;
+use pyo3::types::{PyBool, PyDict, PyString, PyTuple};
+use std::collections::hash_map::DefaultHasher;
+use std::f64::consts::PI;
+use std::hash::{Hash, Hasher};
+
+/// One settable field: name and unit (for docs, errors and tables).
+pub const FIELDS: &[(&str, &str)] = &[
+    ("n_balls", "-"),
+    ("ball_radius", "m"),
+    ("ball_density", "kg/m^3"),
+    ("arm_radius", "m"),
+    ("arm_speed", "rad/s"),
+    ("speed_ratio", "-"),
+    ("vial_radius", "m"),
+    ("spin_up_time", "s"),
+    ("normal_stiffness", "N m^-3"),
+    ("normal_damping", "N s m^-3"),
+    ("tangential_stiffness", "N/m"),
+    ("tangential_damping", "N s/m"),
+    ("friction", "-"),
+    ("dt", "s"),
+    ("frame", "-"),
+    ("departure_min_flight", "m"),
+    ("departure_rearm_time", "s"),
+    ("map_bins", "-"),
+    ("histogram_bin", "J"),
+    ("histogram_bins", "-"),
+    ("max_overlap_fraction", "-"),
+];
+
+/// `rpm` is accepted wherever `arm_speed` is (as an alternative, not together).
+const RPM: &str = "rpm";
+
+fn rpm_to_rad_s(rpm: f64) -> f64 {
+    rpm * 2.0 * PI / 60.0
+}
+
+/// A field's value.
+#[derive(Debug, Clone, Copy)]
+enum Val {
+    F(f64),
+    U(usize),
+    S(&'static str),
+}
+
+impl Val {
+    fn to_py<'py>(self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        Ok(match self {
+            Val::F(x) => x.into_pyobject(py)?.into_any(),
+            Val::U(x) => x.into_pyobject(py)?.into_any(),
+            Val::S(x) => x.into_pyobject(py)?.into_any(),
+        })
+    }
+}
+
+fn normal_parts(m: &Model) -> (f64, f64) {
+    match m.ball_ball.normal {
+        NormalModel::VolumeKelvin { stiffness, damping } => (stiffness, damping),
+    }
+}
+
+fn tangential_parts(m: &Model) -> (f64, f64, f64) {
+    match m.ball_ball.tangential {
+        TangentialModel::KelvinCoulomb {
+            stiffness,
+            damping,
+            friction,
+        } => (stiffness, damping, friction),
+        TangentialModel::Frictionless => {
+            (PAPER_TANGENTIAL_STIFFNESS, PAPER_TANGENTIAL_DAMPING, 0.0)
+        }
+    }
+}
+
+fn get(m: &Model, name: &str) -> Option<Val> {
+    use Val::*;
+    let (kn, cn) = normal_parts(m);
+    let (kt, ct, mu) = tangential_parts(m);
+    Some(match name {
+        "n_balls" => U(m.balls.count),
+        "ball_radius" => F(m.balls.radius),
+        "ball_density" => F(m.balls.density),
+        "arm_radius" => F(m.mill.arm_radius),
+        "arm_speed" => F(m.mill.arm_speed),
+        "rpm" => F(m.mill.arm_speed * 60.0 / (2.0 * PI)),
+        "speed_ratio" => F(m.mill.speed_ratio),
+        "vial_radius" => F(m.mill.vial_radius),
+        "spin_up_time" => F(m.mill.spin_up_time),
+        "normal_stiffness" => F(kn),
+        "normal_damping" => F(cn),
+        "tangential_stiffness" => F(kt),
+        "tangential_damping" => F(ct),
+        "friction" => F(mu),
+        "dt" => F(m.dt),
+        "frame" => S(m.frame.name()),
+        "departure_min_flight" => F(m.recording.departure_min_flight),
+        "departure_rearm_time" => F(m.recording.departure_rearm_time),
+        "map_bins" => U(m.recording.map_bins),
+        "histogram_bin" => F(m.recording.histogram_bin),
+        "histogram_bins" => U(m.recording.histogram_bins),
+        "max_overlap_fraction" => F(m.recording.max_overlap_fraction),
+        _ => return None,
+    })
+}
+
+fn unit_of(name: &str) -> &'static str {
+    if name == RPM {
+        return "rev/min";
+    }
+    FIELDS
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|(_, u)| *u)
+        .unwrap_or("-")
+}
+
+fn is_bool(v: &Bound<'_, PyAny>) -> bool {
+    if v.is_instance_of::<PyBool>() {
+        return true;
+    }
+    // numpy.bool_ is not a Python bool but converts to a number silently.
+    v.get_type()
+        .name()
+        .map(|n| n.to_string_lossy().starts_with("bool"))
+        .unwrap_or(false)
+}
+
+fn repr(v: &Bound<'_, PyAny>) -> String {
+    v.repr()
+        .map(|r| r.to_string_lossy().into_owned())
+        .unwrap_or_else(|_| "<unprintable>".into())
+}
+
+/// A real number for field `name`; bools and strings are refused (naming the field).
+pub fn float_arg(name: &str, v: &Bound<'_, PyAny>) -> PyResult<f64> {
+    if is_bool(v) || v.is_instance_of::<PyString>() {
+        return Err(invalid(
+            name,
+            repr(v),
+            &format!(
+                "must be a real number ({}), not {}",
+                unit_of(name),
+                type_name(v)
+            ),
+        ));
+    }
+    v.extract::<f64>().map_err(|_| {
+        invalid(
+            name,
+            repr(v),
+            &format!(
+                "must be a real number ({}), not {}",
+                unit_of(name),
+                type_name(v)
+            ),
+        )
+    })
+}
+
+/// A non-negative integer for field `name`.
+pub fn count_arg(name: &str, v: &Bound<'_, PyAny>) -> PyResult<usize> {
+    if is_bool(v) {
+        return Err(invalid(
+            name,
+            repr(v),
+            &format!("must be an integer, not {}", type_name(v)),
+        ));
+    }
+    let i: i64 = v.extract().map_err(|_| {
+        invalid(
+            name,
+            repr(v),
+            &format!("must be an integer, not {}", type_name(v)),
+        )
+    })?;
+    usize::try_from(i).map_err(|_| invalid(name, i, "must be a positive integer"))
+}
+
+fn type_name(v: &Bound<'_, PyAny>) -> String {
+    v.get_type()
+        .name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|_| "?".into())
+}
+
+fn valid_names() -> String {
+    let mut names: Vec<&str> = FIELDS.iter().map(|(n, _)| *n).collect();
+    names.push(RPM);
+    names.join(", ")
+}
+
+fn set_normal(m: &mut Model, k: Option<f64>, c: Option<f64>) {
+    for law in [&mut m.ball_ball, &mut m.ball_wall] {
+        let NormalModel::VolumeKelvin { stiffness, damping } = &mut law.normal;
+        if let Some(k) = k {
+            *stiffness = k;
+        }
+        if let Some(c) = c {
+            *damping = c;
+        }
+    }
+}
+
+fn set_tangential(m: &mut Model, k: Option<f64>, c: Option<f64>, mu: Option<f64>) {
+    for law in [&mut m.ball_ball, &mut m.ball_wall] {
+        if law.tangential == TangentialModel::Frictionless {
+            law.tangential = TangentialModel::KelvinCoulomb {
+                stiffness: PAPER_TANGENTIAL_STIFFNESS,
+                damping: PAPER_TANGENTIAL_DAMPING,
+                friction: PAPER_FRICTION,
+            };
+        }
+        if let TangentialModel::KelvinCoulomb {
+            stiffness,
+            damping,
+            friction,
+        } = &mut law.tangential
+        {
+            if let Some(k) = k {
+                *stiffness = k;
+            }
+            if let Some(c) = c {
+                *damping = c;
+            }
+            if let Some(mu) = mu {
+                *friction = mu;
+            }
+        }
+    }
+}
+
+fn set(m: &mut Model, name: &str, v: &Bound<'_, PyAny>) -> PyResult<()> {
+    let f = |n: &str| float_arg(n, v);
+    match name {
+        "n_balls" => m.balls.count = count_arg(name, v)?,
+        "ball_radius" => m.balls.radius = f(name)?,
+        "ball_density" => m.balls.density = f(name)?,
+        "arm_radius" => m.mill.arm_radius = f(name)?,
+        "arm_speed" => m.mill.arm_speed = f(name)?,
+        "rpm" => m.mill.arm_speed = rpm_to_rad_s(f(name)?),
+        "speed_ratio" => m.mill.speed_ratio = f(name)?,
+        "vial_radius" => m.mill.vial_radius = f(name)?,
+        "spin_up_time" => m.mill.spin_up_time = f(name)?,
+        "normal_stiffness" => set_normal(m, Some(f(name)?), None),
+        "normal_damping" => set_normal(m, None, Some(f(name)?)),
+        "tangential_stiffness" => set_tangential(m, Some(f(name)?), None, None),
+        "tangential_damping" => set_tangential(m, None, Some(f(name)?), None),
+        "friction" => set_tangential(m, None, None, Some(f(name)?)),
+        "dt" => m.dt = f(name)?,
+        "frame" => {
+            let s: String = v
+                .extract()
+                .map_err(|_| invalid(name, repr(v), "must be a string: one of rotating, lab"))?;
+            m.frame = Frame::from_name(&s).map_err(to_pyerr)?;
+        }
+        "departure_min_flight" => m.recording.departure_min_flight = f(name)?,
+        "departure_rearm_time" => m.recording.departure_rearm_time = f(name)?,
+        "map_bins" => m.recording.map_bins = count_arg(name, v)?,
+        "histogram_bin" => m.recording.histogram_bin = f(name)?,
+        "histogram_bins" => m.recording.histogram_bins = count_arg(name, v)?,
+        "max_overlap_fraction" => m.recording.max_overlap_fraction = f(name)?,
+        _ => {
+            return Err(to_pyerr(CoreError::UnknownName {
+                what: "Model field".into(),
+                name: name.into(),
+                valid: valid_names(),
+            }))
+        }
+    }
+    Ok(())
+}
+
+/// The core's validation, with the per-law prefix (`ball_ball.`, `ball_wall.`) dropped
+/// from field names: the flat Python fields set both laws.
+fn validate(m: &Model) -> PyResult<()> {
+    m.validate().map_err(|e| match e {
+        CoreError::InvalidParameter {
+            field,
+            value,
+            expected,
+        } => {
+            let field = field
+                .strip_prefix("ball_ball.")
+                .or_else(|| field.strip_prefix("ball_wall."))
+                .map(str::to_string)
+                .unwrap_or(field);
+            to_pyerr(CoreError::InvalidParameter {
+                field,
+                value,
+                expected,
+            })
+        }
+        other => to_pyerr(other),
+    })
+}
+
+/// `base` with the keyword overrides applied, validated.
+fn apply(base: &Model, overrides: Option<&Bound<'_, PyDict>>) -> PyResult<Model> {
+    let mut m = base.clone();
+    if let Some(kw) = overrides {
+        if kw.contains("rpm")? && kw.contains("arm_speed")? {
+            return Err(invalid(
+                "rpm",
+                "(given with arm_speed)",
+                "give either arm_speed (rad/s) or rpm (rev/min), not both",
+            ));
+        }
+        for (k, v) in kw.iter() {
+            let name: String = k.extract()?;
+            set(&mut m, &name, &v)?;
+        }
+    }
+    validate(&m)?;
+    Ok(m)
+}
+
+fn paper_base(restitution: f64) -> PyResult<Model> {
+    // One ball always fits the paper's vial; the requested count is set (and checked) after
+    // the overrides, so that e.g. a smaller ball allows more balls.
+    Model::paper(1, restitution).map_err(to_pyerr)
+}
+
+/// An immutable planetary-mill model: the mill, the balls, the contact laws, the frame, the
+/// time step and the observers' settings, all in SI units.
+///
+/// `Model(**fields)` is the paper's Fritsch Pulverisette 5 preset (8 balls, e = 0.5) with
+/// the given fields changed; `Model.paper(n_balls, restitution, **fields)` selects the
+/// paper's damping by restitution (0.5 → Ĉn = 700e6, 0.3 → 1800e6 N s m^-3). `replace`
+/// returns a validated changed copy. `rpm` may be given instead of `arm_speed`.
+#[pyclass(module = "pmill_rs", name = "Model", frozen, skip_from_py_object)]
+#[derive(Clone)]
+pub struct PyModel {
+    pub(crate) inner: Model,
+}
+
+impl PyModel {
+    pub(crate) fn new(inner: Model) -> Self {
+        PyModel { inner }
+    }
+}
+
+impl PyModel {
+    fn float(&self, name: &str) -> f64 {
+        match get(&self.inner, name) {
+            Some(Val::F(x)) => x,
+            _ => f64::NAN,
+        }
+    }
+}
+
+#[pymethods]
+impl PyModel {
+    #[new]
+    #[pyo3(signature = (**fields))]
+    fn py_new(fields: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        guard(|| {
+            let mut base = paper_base(0.5)?;
+            base.balls.count = 8;
+            Ok(PyModel::new(apply(&base, fields)?))
+        })
+    }
+
+    /// The paper's Fritsch Pulverisette 5 at 300 rpm with `n_balls` 12.7 mm chrome-steel
+    /// balls; `restitution` picks the paper's normal damping (0.5 → Ĉn = 700e6 N s m^-3,
+    /// 0.3 → 1800e6). Further keyword arguments override fields.
+    #[classmethod]
+    #[pyo3(signature = (n_balls = None, restitution = None, **overrides))]
+    fn paper(
+        _cls: &Bound<'_, pyo3::types::PyType>,
+        n_balls: Option<&Bound<'_, PyAny>>,
+        restitution: Option<&Bound<'_, PyAny>>,
+        overrides: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
+        guard(|| {
+            let e = match restitution {
+                Some(v) => float_arg("restitution", v)?,
+                None => 0.5,
+            };
+            let mut base = paper_base(e)?;
+            base.balls.count = match n_balls {
+                Some(v) => count_arg("n_balls", v)?,
+                None => 8,
+            };
+            Ok(PyModel::new(apply(&base, overrides)?))
+        })
+    }
+
+    /// A model from a dict of fields (as returned by `to_dict`).
+    #[classmethod]
+    fn from_dict(
+        _cls: &Bound<'_, pyo3::types::PyType>,
+        fields: &Bound<'_, PyDict>,
+    ) -> PyResult<Self> {
+        Self::py_new(Some(fields))
+    }
+
+    /// A validated copy with the given fields changed.
+    #[pyo3(signature = (**fields))]
+    fn replace(&self, fields: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        guard(|| Ok(PyModel::new(apply(&self.inner, fields)?)))
+    }
+
+    /// The settable fields as a dict (SI units); `Model(**m.to_dict()) == m`.
+    fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        for (name, _) in FIELDS {
+            d.set_item(
+                *name,
+                get(&self.inner, name).expect("listed field").to_py(py)?,
+            )?;
+        }
+        Ok(d)
+    }
+
+    /// Units of the settable fields, `{name: unit}` ("-" for dimensionless).
+    #[staticmethod]
+    fn field_units<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        for (name, unit) in FIELDS {
+            d.set_item(*name, *unit)?;
+        }
+        d.set_item(RPM, "rev/min")?;
+        Ok(d)
+    }
+
+    /// Ball radius R (m). Paper: 6.35e-3.
+    #[getter]
+    fn ball_radius(&self) -> f64 {
+        self.float("ball_radius")
+    }
+
+    /// Ball density (kg/m^3). Paper: 7800.
+    #[getter]
+    fn ball_density(&self) -> f64 {
+        self.float("ball_density")
+    }
+
+    /// Planetary arm radius L (m): mill axis to vial axis. Paper: 0.122.
+    #[getter]
+    fn arm_radius(&self) -> f64 {
+        self.float("arm_radius")
+    }
+
+    /// Arm angular velocity Ω (rad/s). Paper: 31.416 (300 rpm).
+    #[getter]
+    fn arm_speed(&self) -> f64 {
+        self.float("arm_speed")
+    }
+
+    /// Arm speed in revolutions per minute (derived from `arm_speed`).
+    #[getter]
+    fn rpm(&self) -> f64 {
+        self.float("rpm")
+    }
+
+    /// Speed ratio k: the vial turns at k·Ω absolute. Paper: -1.25.
+    #[getter]
+    fn speed_ratio(&self) -> f64 {
+        self.float("speed_ratio")
+    }
+
+    /// Internal vial radius R_v (m). Paper: 0.032.
+    #[getter]
+    fn vial_radius(&self) -> f64 {
+        self.float("vial_radius")
+    }
+
+    /// Linear ramp time of Ω from 0 to `arm_speed` (s); 0 = start at full speed.
+    #[getter]
+    fn spin_up_time(&self) -> f64 {
+        self.float("spin_up_time")
+    }
+
+    /// Normal spring coefficient K̂n on overlap volume (N m^-3). Paper: 3250e10.
+    #[getter]
+    fn normal_stiffness(&self) -> f64 {
+        self.float("normal_stiffness")
+    }
+
+    /// Normal dashpot coefficient Ĉn on contact area (N s m^-3). Paper: 700e6 (e = 0.5).
+    #[getter]
+    fn normal_damping(&self) -> f64 {
+        self.float("normal_damping")
+    }
+
+    /// Tangential spring K_t (N/m). Paper: 17.3e6.
+    #[getter]
+    fn tangential_stiffness(&self) -> f64 {
+        self.float("tangential_stiffness")
+    }
+
+    /// Tangential dashpot C_t (N s/m). Paper: 460.
+    #[getter]
+    fn tangential_damping(&self) -> f64 {
+        self.float("tangential_damping")
+    }
+
+    /// Coulomb friction coefficient μ (-). Paper: 0.65.
+    #[getter]
+    fn friction(&self) -> f64 {
+        self.float("friction")
+    }
+
+    /// Time step (s). Paper: 1e-6.
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.float("dt")
+    }
+
+    /// Minimum free-flight distance for a departure (m). Default: one ball radius.
+    #[getter]
+    fn departure_min_flight(&self) -> f64 {
+        self.float("departure_min_flight")
+    }
+
+    /// Time in contact after a departure before the next flight can count (s).
+    #[getter]
+    fn departure_rearm_time(&self) -> f64 {
+        self.float("departure_rearm_time")
+    }
+
+    /// Width of the impact-energy histogram bins (J). Paper: 1e-3.
+    #[getter]
+    fn histogram_bin(&self) -> f64 {
+        self.float("histogram_bin")
+    }
+
+    /// Divergence guard: overlap beyond this fraction of R stops the run (-).
+    #[getter]
+    fn max_overlap_fraction(&self) -> f64 {
+        self.float("max_overlap_fraction")
+    }
+
+    /// Number of balls N_b.
+    #[getter]
+    fn n_balls(&self) -> usize {
+        self.inner.balls.count
+    }
+
+    /// Integration frame: "rotating" (the paper's, with the arm) or "lab" (inertial).
+    #[getter]
+    fn frame(&self) -> &'static str {
+        self.inner.frame.name()
+    }
+
+    /// Cells per side of the square impact and energy maps. Paper: 41.
+    #[getter]
+    fn map_bins(&self) -> usize {
+        self.inner.recording.map_bins
+    }
+
+    /// Number of impact-energy histogram bins (the last collects everything above).
+    #[getter]
+    fn histogram_bins(&self) -> usize {
+        self.inner.recording.histogram_bins
+    }
+
+    /// N_b,max: balls that fit in the vial on a hexagonal close-packed layer (19 for the paper).
+    #[getter]
+    fn max_balls(&self) -> usize {
+        guard(|| Ok(self.inner.max_balls())).unwrap_or(0)
+    }
+
+    /// Filling fraction n_v = N_b / N_b,max (-).
+    #[getter]
+    fn filling_fraction(&self) -> f64 {
+        self.inner.filling_fraction()
+    }
+
+    /// Largest time step the contact laws accept (s).
+    #[getter]
+    fn max_time_step(&self) -> f64 {
+        self.inner.max_time_step()
+    }
+
+    /// One vial revolution in the rotating frame, 2π / |(k − 1)Ω| (s).
+    #[getter]
+    fn revolution_period(&self) -> f64 {
+        self.inner.mill.revolution_period()
+    }
+
+    /// Ball mass m (kg).
+    #[getter]
+    fn ball_mass(&self) -> f64 {
+        self.inner.ball_mass()
+    }
+
+    fn __repr__(&self) -> String {
+        let parts: Vec<String> = FIELDS
+            .iter()
+            .map(|(name, _)| {
+                let v = match get(&self.inner, name).expect("listed field") {
+                    Val::F(x) => format_float(x),
+                    Val::U(x) => x.to_string(),
+                    Val::S(x) => format!("'{x}'"),
+                };
+                format!("{name}={v}")
+            })
+            .collect();
+        format!("Model({})", parts.join(", "))
+    }
+
+    fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
+        match other.cast::<PyModel>() {
+            Ok(o) => o.get().inner == self.inner,
+            Err(_) => false,
+        }
+    }
+
+    fn __hash__(&self) -> u64 {
+        let mut h = DefaultHasher::new();
+        for (name, _) in FIELDS {
+            match get(&self.inner, name).expect("listed field") {
+                // + 0.0 maps -0.0 to 0.0, which compare equal.
+                Val::F(x) => (x + 0.0).to_bits().hash(&mut h),
+                Val::U(x) => x.hash(&mut h),
+                Val::S(x) => x.hash(&mut h),
+            }
+        }
+        h.finish()
+    }
+
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
+        let py = slf.py();
+        let ctor = slf.get_type().getattr("from_dict")?;
+        let d = slf.get().to_dict(py)?;
+        Ok((ctor, PyTuple::new(py, [d])?))
+    }
+}
+
+/// Shortest decimal that reads back to the same f64 (Python's float repr).
+fn format_float(x: f64) -> String {
+    let s = format!("{x:?}");
+    s
+}
