@@ -14,7 +14,8 @@ use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
 /// One departure: a ball's contact-free flight from the charge (see
-/// [`Recording::departure_min_flight`] and [`Recording::departure_rearm_time`]). Vial-frame quantities at the moment the ball lost
+/// [`Recording::departure_min_flight`], [`Recording::departure_rearm_angle`] and
+/// [`Recording::departure_rearm_time`]). Vial-frame quantities at the moment the ball lost
 /// its last contact.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Departure {
@@ -45,6 +46,11 @@ struct Flight {
     armed: bool,
     /// Time spent in contact since the last counted departure (s).
     carried: f64,
+    /// Net angle (rad) the ball has been carried round the vial centre, in the wall's
+    /// direction of motion, while in contact since the last counted departure.
+    carried_angle: f64,
+    /// Polar angle at the previous step (rad), NaN when unknown.
+    last_angle: f64,
     start: [f64; 2],
     velocity: [f64; 2],
     time: f64,
@@ -56,28 +62,48 @@ struct Flight {
 pub struct DepartureTracker {
     min_flight: f64,
     rearm_time: f64,
+    rearm_angle: f64,
+    /// Sign of the wall's angular velocity in the vial frame.
+    wall_sign: f64,
+    /// Below this distance from the vial centre the polar angle is not tracked (m).
+    min_radius: f64,
     flights: Vec<Flight>,
     /// Departures recorded since the last reset.
     pub departures: Vec<Departure>,
 }
 
 impl DepartureTracker {
-    fn new(n: usize, min_flight: f64, rearm_time: f64) -> Self {
-        let armed = Flight { armed: true, ..Default::default() };
-        DepartureTracker { min_flight, rearm_time, flights: vec![armed; n], departures: Vec::new() }
+    fn new(n: usize, min_flight: f64, rearm_time: f64, rearm_angle: f64, wall_sign: f64, min_radius: f64) -> Self {
+        let armed = Flight { armed: true, last_angle: f64::NAN, ..Default::default() };
+        DepartureTracker { min_flight, rearm_time, rearm_angle, wall_sign, min_radius, flights: vec![armed; n], departures: Vec::new() }
     }
 
     /// Update with one step of length `dt`; returns how many departures were completed.
     #[inline]
     fn on_step(&mut self, ball: usize, t: f64, dt: f64, pos: Vector2<f64>, vel: Vector2<f64>, contacts: u32, touches_wall: bool) -> u32 {
         let f = &mut self.flights[ball];
+        let r2 = pos.x * pos.x + pos.y * pos.y;
+        let angle = if r2 >= self.min_radius * self.min_radius { pos.y.atan2(pos.x) } else { f64::NAN };
+        let turned = {
+            let mut d = angle - f.last_angle;
+            if d > std::f64::consts::PI {
+                d -= 2.0 * std::f64::consts::PI;
+            } else if d < -std::f64::consts::PI {
+                d += 2.0 * std::f64::consts::PI;
+            }
+            if d.is_finite() { d * self.wall_sign } else { 0.0 }
+        };
+        f.last_angle = angle;
         if contacts > 0 {
             f.in_flight = false;
             f.last_touched_wall = touches_wall;
             if !f.armed {
-                // Bounces at the toe are short; being carried with the charge is long.
+                // Rebounds at the toe and hops down the charge face are short and carry the
+                // ball against the wall's motion; being carried up with the charge is long
+                // and turns the ball with the wall.
                 f.carried += dt;
-                f.armed = f.carried >= self.rearm_time;
+                f.carried_angle += turned;
+                f.armed = f.carried >= self.rearm_time && f.carried_angle >= self.rearm_angle;
             }
             return 0;
         }
@@ -96,6 +122,7 @@ impl DepartureTracker {
                 f.counted = true;
                 f.armed = false;
                 f.carried = 0.0;
+                f.carried_angle = 0.0;
                 self.departures.push(Departure {
                     ball: ball as u32,
                     time: f.time,
@@ -254,13 +281,13 @@ pub struct Observers {
 
 impl Observers {
     /// Observers for `n_balls` balls in a vial of radius `vial_radius`.
-    pub fn new(n_balls: usize, vial_radius: f64, period: f64, dt: f64, rec: &Recording) -> Self {
+    pub fn new(n_balls: usize, vial_radius: f64, period: f64, dt: f64, wall_sign: f64, radius: f64, rec: &Recording) -> Self {
         Observers {
             t_start: 0.0,
             period,
             revolutions: Vec::new(),
             current: Tally::default(),
-            departures: DepartureTracker::new(n_balls, rec.departure_min_flight, rec.departure_rearm_time),
+            departures: DepartureTracker::new(n_balls, rec.departure_min_flight, rec.departure_rearm_time, rec.departure_rearm_angle, wall_sign, 0.5 * radius),
             maps: ImpactMaps::new(rec.map_bins, vial_radius),
             histograms: EnergyHistograms::new(rec.histogram_bins, rec.histogram_bin),
             n_balls,
@@ -431,7 +458,7 @@ mod tests {
 
     #[test]
     fn departures_need_the_minimum_flight() {
-        let mut d = DepartureTracker::new(1, 0.006, 1e-3);
+        let mut d = DepartureTracker::new(1, 0.006, 1e-3, 0.0, -1.0, 0.003);
         let dt = 1e-4;
         let v = Vector2::new(1.0, 0.0);
         // In contact, then free: a rattle of 1 mm is not a departure.
@@ -467,9 +494,37 @@ mod tests {
     }
 
     #[test]
+    fn departures_rearm_only_after_being_carried_round() {
+        // Wall turning clockwise (sign −1): "carried" means the polar angle decreases.
+        let mut d = DepartureTracker::new(1, 0.006, 0.0, std::f64::consts::FRAC_PI_2, -1.0, 0.003);
+        let v = Vector2::zeros();
+        let at = |deg: f64| Vector2::new(0.02 * deg.to_radians().cos(), 0.02 * deg.to_radians().sin());
+        let fly = |d: &mut DepartureTracker, from: Vector2<f64>, t: f64| -> u32 {
+            (0..20).map(|k| d.on_step(0, t + k as f64, 1e-6, from + Vector2::new(-5e-4 * k as f64, 0.0), v, 0, false)).sum()
+        };
+        d.on_step(0, 0.0, 1e-6, at(0.0), v, 1, true);
+        assert_eq!(fly(&mut d, at(0.0), 1.0), 1);
+        // Carried 30° with the wall, then another flight: not a new departure.
+        for k in 0..=30 {
+            d.on_step(0, 30.0 + k as f64, 1e-6, at(-(k as f64)), v, 1, true);
+        }
+        assert_eq!(fly(&mut d, at(-30.0), 70.0), 0);
+        // Carried a further 100°: re-armed.
+        for k in 0..=100 {
+            d.on_step(0, 100.0 + k as f64, 1e-6, at(-30.0 - k as f64), v, 1, true);
+        }
+        assert_eq!(fly(&mut d, at(-130.0), 300.0), 1);
+        // Rolling back down against the wall's motion does not re-arm either.
+        for k in 0..=120 {
+            d.on_step(0, 400.0 + k as f64, 1e-6, at(-130.0 + k as f64), v, 1, true);
+        }
+        assert_eq!(fly(&mut d, at(-10.0), 600.0), 0);
+    }
+
+    #[test]
     fn maps_and_histograms_sum_to_events() {
         let rec = Recording::default();
-        let mut o = Observers::new(3, 0.032, 0.1, 1e-6, &rec);
+        let mut o = Observers::new(3, 0.032, 0.1, 1e-6, -1.0, 0.00635, &rec);
         let events = [ev(0.03, 0.0, 2.5e-3, 0.1e-3), ev(-0.031, 0.01, 0.2e-3, 1.5e-3), ev(0.0, 0.0, 0.0, 0.0), ev(0.032, 0.032, 0.5, 0.0)];
         for e in &events {
             o.on_event(e);

@@ -133,11 +133,16 @@ pub struct Recording {
     /// it even when the charge fills most of the vial, because the free flight is measured
     /// from the point of departure in any direction, not as a move inward from the wall.
     pub departure_min_flight: f64,
-    /// After a counted departure, a ball must spend this long in contact (with the wall or
-    /// other balls) before its next flight can count (s): rebounds at the toe are part of the
-    /// same departure cycle, being carried up with the charge starts a new one. Default 5 %
-    /// of the revolution period of the paper's mill (4.4 ms; a bounce lasts ~60 µs).
+    /// After a counted departure, a ball must spend at least this long in contact (with the
+    /// wall or other balls) before its next flight can count (s). Default 0: the angle rule
+    /// below is the one that separates a new departure from a rebound.
     pub departure_rearm_time: f64,
+    /// After a counted departure, the ball must be carried this far round the vial centre
+    /// (rad, net, in the direction the wall turns, while in contact) before its next flight
+    /// can count. Rebounds at the toe and hops down the charge face carry a ball against the
+    /// wall's motion and do not re-arm it; being carried from the toe back up to the
+    /// shoulder (well over a quarter turn without slip) does. Default π/2.
+    pub departure_rearm_angle: f64,
     /// Number of cells along each side of the square impact and energy maps (paper: 41).
     pub map_bins: usize,
     /// Width of the impact-energy histogram bins (J; paper: 1 mJ).
@@ -152,7 +157,8 @@ impl Default for Recording {
     fn default() -> Self {
         Recording {
             departure_min_flight: 6.35e-3,
-            departure_rearm_time: 0.05 * 2.0 * PI / (2.25 * 300.0 * 2.0 * PI / 60.0),
+            departure_rearm_time: 0.0,
+            departure_rearm_angle: 0.5 * PI,
             map_bins: 41,
             histogram_bin: 1e-3,
             histogram_bins: 100,
@@ -318,6 +324,7 @@ impl Model {
         let r = &self.recording;
         positive("departure_min_flight", r.departure_min_flight)?;
         non_negative("departure_rearm_time", r.departure_rearm_time)?;
+        non_negative("departure_rearm_angle", r.departure_rearm_angle)?;
         if r.map_bins == 0 || r.map_bins > 10_000 {
             return Err(invalid("map_bins", r.map_bins, "must be between 1 and 10000"));
         }

@@ -266,7 +266,7 @@ impl Simulation {
         let sites = if sites.len() >= n { sites } else { hex_sites(model.balls.radius, model.mill.vial_radius, 1.0) };
         let pos_vial: Vec<Vector2<f64>> = sites.iter().take(n).map(|p| Vector2::new(p[0], p[1])).collect();
         let mut sim = Simulation {
-            observers: Observers::new(n, model.mill.vial_radius, model.mill.revolution_period(), model.dt, &model.recording),
+            observers: Observers::new(n, model.mill.vial_radius, model.mill.revolution_period(), model.dt, (model.mill.speed_ratio - 1.0).signum() * model.mill.arm_speed.signum(), model.balls.radius, &model.recording),
             balls: BallState {
                 pos: pos_vial.clone(),
                 vel: vec![Vector2::zeros(); n],

@@ -1,0 +1,156 @@
+"""``pmill reproduce``: rerun the paper's numerical study and report claim by claim.
+
+Writes into ``out``: ``sweep.parquet`` and ``sweep.csv`` (one row per condition),
+``frames.csv`` (rotating vs lab frame), the figures ``fig2_slip.png`` … ``fig6_histograms.png``
+and ``trajectories.png``, and ``claims.md``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+import polars as pl
+
+from . import _core, figures
+from .study import REACTION_OPTIMUM_NV, claims, frame_agreement, peak_location, sweep, _series
+
+#: Counted revolutions of the two modes (the paper: 500 after 5 of warm-up).
+FULL_REVOLUTIONS = 500
+QUICK_REVOLUTIONS = 50
+
+
+def reproduce(
+    out: str | Path = "pmill-reproduce",
+    *,
+    quick: bool = False,
+    revolutions: float | None = None,
+    warmup: float = 5,
+    n_balls: Sequence[int] = tuple(range(3, 17)),
+    restitution: Sequence[float] = (0.5, 0.3),
+    lab_check: Sequence[int] = (5, 8, 12),
+    trajectory_balls: Sequence[int] = (3, 8, 16),
+    model: Any = None,
+    workers: int = 2,
+    progress: bool | None = None,
+) -> Path:
+    """Run the study and write the report; returns the path of ``claims.md``.
+
+    ``quick`` counts 50 revolutions instead of 500. ``lab_check`` lists the ball counts
+    (e = 0.5) rerun in the lab frame to cross-check the rotating frame.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    revs = revolutions if revolutions is not None else (QUICK_REVOLUTIONS if quick else FULL_REVOLUTIONS)
+    base = model if model is not None else _core.Model.paper()
+    t0 = time.perf_counter()
+    main = sweep(base, n_balls=n_balls, restitution=restitution, revolutions=revs, warmup=warmup, workers=workers, progress=progress)
+    t_main = time.perf_counter() - t0
+    lab = None
+    lab_ns = [n for n in lab_check if n in n_balls]
+    if lab_ns and 0.5 in restitution:
+        lab = sweep(base, n_balls=lab_ns, restitution=(0.5,), revolutions=revs, warmup=warmup, frames=("lab",), workers=workers, progress=progress)
+    traj_ns = [n for n in trajectory_balls if n <= base.max_balls]
+    strobe = sweep(base, n_balls=traj_ns, restitution=(0.5,), revolutions=1, warmup=max(warmup, 5), workers=workers, progress=progress, trajectory_every=50)
+    wall = time.perf_counter() - t0
+
+    table = main.table if lab is None else pl.concat([main.table, lab.table], how="diagonal_relaxed")
+    table.write_parquet(out / "sweep.parquet")
+    table.write_csv(out / "sweep.csv")
+    frames_tab = frame_agreement(table) if lab is not None else pl.DataFrame()
+    if frames_tab.height:
+        frames_tab.write_csv(out / "frames.csv")
+
+    figs = [
+        figures.fig2_slip(main.table, out / "fig2_slip.png"),
+        figures.fig3_impact_maps(main, out / "fig3_impact_maps.png"),
+        figures.fig4_energy(main.table, out / "fig4_energy.png"),
+        *figures.fig5_energy_maps(main, out / "fig5_normal_energy_maps.png", out / "fig5_tangential_energy_maps.png"),
+        figures.fig6_histograms(main, out / "fig6_histograms.png"),
+        figures.trajectories(strobe, out / "trajectories.png", fillings=traj_ns),
+    ]
+    checked = claims(main.table)
+    path = out / "claims.md"
+    path.write_text(_claims_markdown(main, checked, frames_tab, revs, warmup, wall, t_main, figs, quick), encoding="utf-8")
+    return path
+
+
+def _fmt(x: float, digits: int = 4) -> str:
+    return "nan" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}g}"
+
+
+def _claims_markdown(main: Any, checked: list, frames_tab: pl.DataFrame, revs: float, warmup: float, wall: float, t_main: float, figs: list, quick: bool) -> str:
+    t = main.table
+    first = t.row(0, named=True)
+    lines = [
+        "# PMILL reproduction: claims C1–C10",
+        "",
+        f"Mode: {'quick' if quick else 'full'} — {revs:g} counted vial revolutions after {warmup:g} of warm-up per condition, "
+        f"{t.height} conditions, time step dt = {first['dt']:.1e} s, {first['rpm']:.0f} rpm, rotating frame. "
+        f"Wall time {wall:.0f} s (main sweep {t_main:.0f} s).",
+        "",
+        "Uncertainties (±) are standard errors from batch means over revolutions; peak locations carry the "
+        "spread of the argmax under resampling within those errors. Energies are dissipation booked step by "
+        "step with the consistent tangential split (dashpot while sticking, slider = −F_t·v_t·dt − Δ(½K_tξ²) "
+        "while sliding; MODEL.md), not the naive μF_n|v_t| booking. A departure is a contact-free flight whose "
+        "displacement from its departure point reaches one ball radius; after a counted departure a ball must "
+        "spend 5 % of a revolution in contact before its next flight counts (rebounds at the toe are not new "
+        "departures). Verdicts are decided by the rules in `pmill_rs.study.claims`, quoted per claim.",
+        "",
+        "| claim | statement | paper | this run | verdict |",
+        "|---|---|---|---|---|",
+    ]
+    for c in checked:
+        lines.append(f"| {c.id} | {c.statement} | {c.paper} | {c.found} | **{c.verdict}** |")
+    lines += ["", "Rules:", ""]
+    for c in checked:
+        lines.append(f"- {c.id}: {c.rule}")
+    nv, y, err = _series(t, 0.5, "energy_total")
+    at, sd = peak_location(nv, y, err)
+    lines += [
+        "",
+        "## Model optimum vs experiment",
+        "",
+        f"The model's total dissipated energy (e = 0.5) peaks at n_v = {_fmt(at, 3)} ± {_fmt(sd, 2)}; the experiment's "
+        f"CuO/Ni reaction rate peaks at n_v = {REACTION_OPTIMUM_NV} (Fig 1). "
+        + (
+            "The two agree within the model's resolution."
+            if abs(at - REACTION_OPTIMUM_NV) <= max(1.5 / 19, 2 * sd)
+            else f"They differ by {abs(at - REACTION_OPTIMUM_NV):.2f} in n_v — as in the paper, where the model's total peaks at 0.58: "
+            "the energy dissipated in the 2D model is not by itself the reaction's rate law (see `pmill_rs.compare` for testing effects the model lacks)."
+        ),
+        "",
+        "## Table",
+        "",
+        "| N | n_v | e | f_s | normal (mJ/rev) | tangential (mJ/rev) | total (mJ/rev) | P_total (W) | impacts/rev | shoulder (°) | toe (°) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in t.sort(["restitution", "n_balls"], descending=[True, False]).iter_rows(named=True):
+        lines.append(
+            f"| {r['n_balls']} | {r['filling_fraction']:.2f} | {r['restitution']} | {r['slip_factor']:.3f} ± {_fmt(r['slip_factor_stderr'], 2)} "
+            f"| {1e3 * r['energy_normal']:.1f} ± {_fmt(1e3 * r['energy_normal_stderr'], 2)} | {1e3 * r['energy_tangential']:.1f} ± {_fmt(1e3 * r['energy_tangential_stderr'], 2)} "
+            f"| {1e3 * r['energy_total']:.1f} ± {_fmt(1e3 * r['energy_total_stderr'], 2)} | {r['power_total']:.2f} | {r['impacts_per_rev']:.0f} | {_fmt(r['shoulder_angle'], 3)} | {_fmt(r['toe_angle'], 3)} |"
+        )
+    if frames_tab.height:
+        worst = float(frames_tab["z"].abs().max())
+        lines += [
+            "",
+            "## Rotating frame vs lab frame",
+            "",
+            "The same conditions integrated in the inertial (lab) frame — vial centre moving on its circle, wall "
+            "turning at kΩ, no pseudo-forces, outputs mapped back into the vial frame. z = difference / combined "
+            f"standard error; largest |z| = {worst:.2f} "
+            + ("(agreement within simulation uncertainty)." if worst <= 3 else "(a disagreement beyond 3σ: investigate)."),
+            "",
+            "| N | figure | rotating | lab | z |",
+            "|---|---|---|---|---|",
+        ]
+        for r in frames_tab.iter_rows(named=True):
+            lines.append(f"| {r['n_balls']} | {r['figure']} | {_fmt(r['rotating'])} | {_fmt(r['lab'])} | {r['z']:+.2f} |")
+    lines += ["", "## Figures", ""]
+    for f in figs:
+        lines.append(f"![{Path(f).stem}]({Path(f).name})")
+    lines.append("")
+    return "\n".join(lines)
