@@ -6,7 +6,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -144,9 +144,12 @@ def _advance(sim: Simulation, steps: int, chunk_steps: int | None, bar: Progress
         yield done
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class _Plan:
+    """Checked arguments of a run, with its (new) simulation and step counts."""
+
     model: Model
+    sim: Simulation
     revolutions: float
     warmup: float
     warmup_steps: int
@@ -161,7 +164,10 @@ class _Plan:
         warm = _validate.real("warmup", warmup, minimum=0.0, inclusive=True, unit="vial revolutions")
         chunk = None if chunk_steps is None else _validate.integer("chunk_steps", chunk_steps, minimum=1)
         prog = _validate.flag("progress", progress)
-        return cls(m, revs, warm, _validate.steps_for(m, warm), _validate.steps_for(m, revs), chunk, prog)
+        sim = Simulation(m)
+        # A revolution closes at the step nearest its end, so these counts complete exactly
+        # `revolutions` (rounded down to whole revolutions) recorded revolutions.
+        return cls(m, sim, revs, warm, sim.steps_for_revolutions(warm), sim.steps_for_revolutions(revs), chunk, prog)
 
     def bar(self) -> Progress:
         per_rev = self.model.revolution_period / self.model.dt
@@ -243,7 +249,7 @@ def simulate(
     plan = _Plan.make(model, revolutions, warmup, progress, chunk_steps)
     if not isinstance(keep_events, bool):
         raise _validate.invalid("keep_events", keep_events, "must be True or False")
-    sim = Simulation(plan.model)
+    sim = plan.sim
     bar = plan.bar()
     batches: list[Any] = []
     t0 = time.perf_counter()
@@ -293,9 +299,9 @@ class EventStream(Iterator[Any]):
     def __init__(self, plan: _Plan, batch_size: int) -> None:
         self.model = plan.model
         self.batch_size = batch_size
-        self.simulation = Simulation(plan.model)
+        self.simulation = plan.sim
         self._plan = plan
-        self._gen = self._batches()
+        self._gen: Generator[Any, None, None] = self._batches()
 
     def __iter__(self) -> EventStream:
         return self
@@ -311,7 +317,7 @@ class EventStream(Iterator[Any]):
         """The run's summary so far."""
         return Summary.from_dict(self.simulation.summary())
 
-    def _batches(self) -> Iterator[Any]:
+    def _batches(self) -> Generator[Any, None, None]:
         sim, plan, size = self.simulation, self._plan, self.batch_size
         bar = plan.bar()
         yielded = False

@@ -45,9 +45,3 @@ def model(value: object) -> Model:
     if not isinstance(value, Model):
         raise invalid("model", value, f"must be a pmill_rs.Model (or None for Model.paper()), not {type(value).__name__}")
     return value
-
-
-def steps_for(model: Model, revolutions: float) -> int:
-    """Steps that cover ``revolutions`` vial revolutions, rounded up so that the last
-    revolution closes (the observers count a revolution once its end time is reached)."""
-    return max(0, math.ceil(revolutions * model.revolution_period / model.dt - 1e-6))

@@ -83,8 +83,8 @@ class _EventWriter:
                 pl.DataFrame(batch).write_csv(self._csv, include_header=False)
             return
         try:
-            import pyarrow as pa
-            import pyarrow.parquet as pq
+            import pyarrow as pa  # type: ignore[import-untyped]
+            import pyarrow.parquet as pq  # type: ignore[import-untyped]
         except ImportError:
             self._frames.append(pl.DataFrame(batch))
             return

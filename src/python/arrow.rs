@@ -6,6 +6,7 @@
 
 use crate::contact::{CollisionEvent, WALL};
 use crate::observe::Departure;
+use crate::sim::TrajectorySample;
 use arrow_array::builder::{BooleanBuilder, Float64Builder, StringBuilder, UInt32Builder};
 use arrow_array::{ArrayRef, RecordBatch};
 use arrow_schema::{ArrowError, DataType, Field, Schema, SchemaRef};
@@ -221,4 +222,49 @@ pub fn departures_batch(deps: &[Departure]) -> Result<RecordBatch, ArrowError> {
     }
     cols.push(Arc::new(wall.finish()));
     RecordBatch::try_new(departure_schema(), cols)
+}
+
+/// The schema of trajectory batches.
+pub fn trajectory_schema() -> SchemaRef {
+    static S: OnceLock<SchemaRef> = OnceLock::new();
+    S.get_or_init(|| {
+        let f = |n: &str, u: &str, d: &str| field(n, DataType::Float64, false, u, d);
+        let fields = vec![
+            f("time", "s", "sample time"),
+            field("ball", DataType::UInt32, false, "-", "ball index"),
+            f("x", "m", "position x, vial frame"),
+            f("y", "m", "position y, vial frame"),
+            f("vx", "m/s", "velocity x relative to the vial frame"),
+            f("vy", "m/s", "velocity y relative to the vial frame"),
+            f("spin", "rad/s", "spin about +z relative to the vial frame"),
+        ];
+        let mut md = HashMap::new();
+        md.insert("pmill_rs.table".to_string(), "trajectory".to_string());
+        md.insert(
+            "pmill_rs.version".to_string(),
+            env!("CARGO_PKG_VERSION").to_string(),
+        );
+        Arc::new(Schema::new_with_metadata(fields, md))
+    })
+    .clone()
+}
+
+/// Trajectory samples as one record batch.
+pub fn trajectory_batch(samples: &[TrajectorySample]) -> Result<RecordBatch, ArrowError> {
+    let n = samples.len();
+    let mut time = Float64Builder::with_capacity(n);
+    let mut ball = UInt32Builder::with_capacity(n);
+    let mut fl: Vec<Float64Builder> = (0..5).map(|_| Float64Builder::with_capacity(n)).collect();
+    for s in samples {
+        time.append_value(s.time);
+        ball.append_value(s.ball);
+        for (b, v) in fl.iter_mut().zip([s.x, s.y, s.vx, s.vy, s.spin]) {
+            b.append_value(v);
+        }
+    }
+    let mut cols: Vec<ArrayRef> = vec![Arc::new(time.finish()), Arc::new(ball.finish())];
+    for mut b in fl {
+        cols.push(Arc::new(b.finish()));
+    }
+    RecordBatch::try_new(trajectory_schema(), cols)
 }

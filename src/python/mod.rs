@@ -20,5 +20,19 @@ fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<model::PyModel>()?;
     m.add_class::<simulation::PySimulation>()?;
     m.add_function(wrap_pyfunction!(droptest::drop_test, m)?)?;
+    m.add_function(wrap_pyfunction!(_panic_for_tests, m)?)?;
     Ok(())
+}
+
+/// Panics inside the guard, with and without the GIL: tests check that this arrives as a
+/// `PmillError`, never as a `PanicException`.
+#[pyfunction]
+fn _panic_for_tests(py: Python<'_>, detached: bool) -> PyResult<()> {
+    errors::guard(|| {
+        if detached {
+            py.detach(|| panic!("deliberate panic (detached) for the tests"))
+        } else {
+            panic!("deliberate panic for the tests")
+        }
+    })
 }

@@ -2,7 +2,7 @@
 //! in sub-chunks of about 50 ms and checks for signals between them, so Ctrl-C raises
 //! `KeyboardInterrupt` promptly.
 
-use super::arrow::{departures_batch, events_batch};
+use super::arrow::{departures_batch, events_batch, trajectory_batch};
 use super::errors::{guard, invalid, to_pyerr, CheckpointError, PmillError};
 use super::model::{float_arg, PyModel};
 use crate::contact::CollisionEvent;
@@ -185,6 +185,31 @@ impl PySimulation {
             let k = max.min(self.carry.len());
             let taken: Vec<CollisionEvent> = self.carry.drain(..k).collect();
             Ok(PyRecordBatch::new(events_batch(&taken).map_err(arrow_err)?))
+        })
+    }
+
+    /// Sample every ball's vial-frame position, velocity and spin every `every_steps` steps
+    /// (0 turns sampling off and discards samples not yet drained).
+    fn set_trajectory_sampling(&mut self, every_steps: i64) -> PyResult<()> {
+        if every_steps < 0 {
+            return Err(invalid(
+                "every_steps",
+                every_steps,
+                "must be an integer >= 0 (0 = off)",
+            ));
+        }
+        self.sim.set_trajectory_sampling(every_steps as u64);
+        Ok(())
+    }
+
+    /// Take the trajectory samples recorded so far as an Arrow record batch: time (s),
+    /// ball, x, y (m), vx, vy (m/s), spin (rad/s), all in the vial frame.
+    fn drain_trajectory(&mut self) -> PyResult<PyRecordBatch> {
+        guard(|| {
+            let samples = self.sim.drain_trajectory();
+            Ok(PyRecordBatch::new(
+                trajectory_batch(&samples).map_err(arrow_err)?,
+            ))
         })
     }
 

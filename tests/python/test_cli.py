@@ -1,0 +1,88 @@
+"""The command line: `pmill run`, `pmill drop-test`, errors as one line with exit code 2."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import polars as pl
+import pytest
+
+from pmill_rs.cli import main
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "pmill_rs", *args], capture_output=True, text=True, timeout=120)
+
+
+def test_run_json() -> None:
+    p = _cli("run", "--revolutions", "1", "--warmup", "0", "--balls", "4", "--json")
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    assert "slip_factor" in out["summary"]
+    assert out["summary"]["revolutions"] == 1 and out["summary"]["n_balls"] == 4
+    assert out["units"]["power_total"] == "W"
+    assert out["model"]["n_balls"] == 4
+
+
+def test_pmill_script_is_installed() -> None:
+    exe = shutil.which("pmill")
+    if exe is None:
+        pytest.skip("the pmill script is not on PATH")
+    p = subprocess.run([exe, "drop-test", "--json"], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["restitution"] == pytest.approx(0.506, abs=0.003)
+
+
+def test_run_table(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["run", "--revolutions", "1", "--warmup", "0", "--balls", "3", "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    for word in ("slip_factor", "energy_normal", "J/rev", "power_total", "W", "3 balls"):
+        assert word in out
+
+
+@pytest.mark.parametrize(
+    ("args", "word"),
+    [
+        (["run", "--balls", "50"], "n_balls"),
+        (["run", "--dt", "1e-3"], "dt"),
+        (["run", "--frame", "inertial"], "frame"),
+        (["run", "--restitution", "0.4"], "restitution"),
+        (["run", "--revolutions", "-1"], "revolutions"),
+        (["run", "--events", "out.txt", "--revolutions", "1"], "events"),
+        (["drop-test", "--surface", "floor"], "surface"),
+        (["drop-test", "--speed", "0"], "impact_speed"),
+    ],
+)
+def test_errors_are_one_line_exit_2(args: list[str], word: str, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert word in err
+    assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_balls_50_in_a_subprocess() -> None:
+    p = _cli("run", "--balls", "50")
+    assert p.returncode == 2
+    assert "n_balls" in p.stderr and "19" in p.stderr
+    assert "Traceback" not in p.stderr
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
+def test_events_file(tmp_path: Path, suffix: str, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / f"events{suffix}"
+    assert main(["run", "--revolutions", "1", "--warmup", "0", "--balls", "4", "--events", str(path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    df = pl.read_csv(path) if suffix == ".csv" else pl.read_parquet(path)
+    assert df.height == out["events_written"] > 0
+    assert "e_normal" in df.columns and "ball_j" in df.columns
+    assert df.height == round(out["summary"]["impacts_per_rev"])
+
+
+def test_drop_test_table(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["drop-test", "--speed", "2", "--surface", "ball", "--restitution", "0.3"]) == 0
+    out = capsys.readouterr().out
+    assert "restitution" in out and "0.308" in out and "contact_duration" in out
