@@ -36,6 +36,7 @@ pub const FIELDS: &[(&str, &str)] = &[
     ("frame", "-"),
     ("departure_min_flight", "m"),
     ("departure_rearm_time", "s"),
+    ("departure_rearm_angle", "rad"),
     ("map_bins", "-"),
     ("histogram_bin", "J"),
     ("histogram_bins", "-"),
@@ -109,6 +110,7 @@ fn get(m: &Model, name: &str) -> Option<Val> {
         "frame" => S(m.frame.name()),
         "departure_min_flight" => F(m.recording.departure_min_flight),
         "departure_rearm_time" => F(m.recording.departure_rearm_time),
+        "departure_rearm_angle" => F(m.recording.departure_rearm_angle),
         "map_bins" => U(m.recording.map_bins),
         "histogram_bin" => F(m.recording.histogram_bin),
         "histogram_bins" => U(m.recording.histogram_bins),
@@ -269,6 +271,7 @@ fn set(m: &mut Model, name: &str, v: &Bound<'_, PyAny>) -> PyResult<()> {
         }
         "departure_min_flight" => m.recording.departure_min_flight = f(name)?,
         "departure_rearm_time" => m.recording.departure_rearm_time = f(name)?,
+        "departure_rearm_angle" => m.recording.departure_rearm_angle = f(name)?,
         "map_bins" => m.recording.map_bins = count_arg(name, v)?,
         "histogram_bin" => m.recording.histogram_bin = f(name)?,
         "histogram_bins" => m.recording.histogram_bins = count_arg(name, v)?,
@@ -531,6 +534,13 @@ impl PyModel {
     #[getter]
     fn departure_rearm_time(&self) -> f64 {
         self.float("departure_rearm_time")
+    }
+
+    /// Net angle (rad) a ball must be carried round the vial centre, in contact and in the
+    /// wall's direction, after a departure before its next flight can count. Default π/2.
+    #[getter]
+    fn departure_rearm_angle(&self) -> f64 {
+        self.float("departure_rearm_angle")
     }
 
     /// Width of the impact-energy histogram bins (J). Paper: 1e-3.

@@ -62,6 +62,8 @@ FIELD_CASES = [
     ("dt", NAN),
     ("departure_min_flight", 0.0),
     ("departure_rearm_time", -1.0),
+    ("departure_rearm_angle", -0.1),
+    ("departure_rearm_angle", NAN),
     ("histogram_bin", 0.0),
     ("max_overlap_fraction", 0.0),
     ("max_overlap_fraction", 2.0),

@@ -24,7 +24,7 @@ def test_simulate_raises_with_step_and_ball(model: pmill_rs.Model) -> None:
     assert isinstance(e.step, int) and e.step > 0
     assert isinstance(e.ball, int) and 0 <= e.ball < m.n_balls
     assert e.time == pytest.approx(e.step * m.dt)
-    assert "overlap" in e.reason
+    assert e.reason is not None and "overlap" in e.reason
     assert f"step {e.step}" in str(e) and f"ball {e.ball}" in str(e)
 
 
@@ -35,6 +35,7 @@ def test_events_streamed_before_divergence_are_valid(model: pmill_rs.Model) -> N
         for batch in pmill_rs.stream(m, revolutions=1, warmup=0, batch_size=8, progress=False):
             got.append(pl.DataFrame(batch))
     e = ei.value
+    assert e.time is not None
     streamed = pl.concat(got)
     assert streamed.height > 8, "the test needs events before the divergence"
     assert all(df.height <= 8 for df in got)

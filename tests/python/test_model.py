@@ -114,6 +114,7 @@ def test_field_units_are_si() -> None:
     assert u["tangential_damping"] == "N s/m"
     assert u["dt"] == "s"
     assert u["histogram_bin"] == "J"
+    assert u["departure_rearm_angle"] == "rad"
 
 
 def test_numpy_scalars_are_accepted() -> None:
