@@ -147,8 +147,11 @@ impl PySimulation {
 
     /// Restart the observers' records at the current time (end of a warm-up). Flights in
     /// progress are kept, so a departure straddling the restart is counted once.
-    fn reset_observers(&mut self) {
-        self.sim.reset_observers();
+    fn reset_observers(&mut self) -> PyResult<()> {
+        guard(|| {
+            self.sim.reset_observers();
+            Ok(())
+        })
     }
 
     /// Turn event recording on or off (off discards events not yet drained).
@@ -229,22 +232,24 @@ impl PySimulation {
     /// revolution), power_normal / power_tangential / power_total / power_input (W),
     /// impacts_per_rev; each estimate also as `<name>_stderr` (NaN below two revolutions).
     fn summary<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let s = self.sim.summary();
-        let d = PyDict::new(py);
-        d.set_item("revolutions", s.revolutions)?;
-        d.set_item("period", s.period)?;
-        d.set_item("n_balls", s.n_balls)?;
-        d.set_item("departures", s.departures)?;
-        put_estimate(&d, "slip_factor", s.slip_factor)?;
-        put_estimate(&d, "energy_normal", s.energy_normal)?;
-        put_estimate(&d, "energy_tangential", s.energy_tangential)?;
-        put_estimate(&d, "energy_total", s.energy_total)?;
-        put_estimate(&d, "power_normal", s.power_normal)?;
-        put_estimate(&d, "power_tangential", s.power_tangential)?;
-        put_estimate(&d, "power_total", s.power_total)?;
-        put_estimate(&d, "power_input", s.power_input)?;
-        put_estimate(&d, "impacts_per_rev", s.impacts_per_rev)?;
-        Ok(d)
+        guard(|| {
+            let s = self.sim.summary();
+            let d = PyDict::new(py);
+            d.set_item("revolutions", s.revolutions)?;
+            d.set_item("period", s.period)?;
+            d.set_item("n_balls", s.n_balls)?;
+            d.set_item("departures", s.departures)?;
+            put_estimate(&d, "slip_factor", s.slip_factor)?;
+            put_estimate(&d, "energy_normal", s.energy_normal)?;
+            put_estimate(&d, "energy_tangential", s.energy_tangential)?;
+            put_estimate(&d, "energy_total", s.energy_total)?;
+            put_estimate(&d, "power_normal", s.power_normal)?;
+            put_estimate(&d, "power_tangential", s.power_tangential)?;
+            put_estimate(&d, "power_total", s.power_total)?;
+            put_estimate(&d, "power_input", s.power_input)?;
+            put_estimate(&d, "impacts_per_rev", s.impacts_per_rev)?;
+            Ok(d)
+        })
     }
 
     /// Impact maps over the vial square [-R_v, R_v]^2 by impact point: `count`, `e_normal`
@@ -252,75 +257,81 @@ impl PySimulation {
     /// [row = y, col = x] (row 0 at y = -R_v: use `origin="lower"` with imshow), plus `bins`,
     /// `half_width` (m) and `extent` (x0, x1, y0, y1) in m.
     fn maps<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let m = &self.sim.observers().maps;
-        let b = m.bins;
-        let d = PyDict::new(py);
-        for (name, v) in [
-            ("count", &m.count),
-            ("e_normal", &m.e_normal),
-            ("e_tangential", &m.e_tangential),
-        ] {
-            let a = Array2::from_shape_vec((b, b), v.clone())
-                .map_err(|e| PmillError::new_err(format!("internal error: map shape: {e}")))?;
-            d.set_item(name, a.into_pyarray(py))?;
-        }
-        d.set_item("bins", b)?;
-        d.set_item("half_width", m.half_width)?;
-        d.set_item(
-            "extent",
-            (-m.half_width, m.half_width, -m.half_width, m.half_width),
-        )?;
-        Ok(d)
+        guard(|| {
+            let m = &self.sim.observers().maps;
+            let b = m.bins;
+            let d = PyDict::new(py);
+            for (name, v) in [
+                ("count", &m.count),
+                ("e_normal", &m.e_normal),
+                ("e_tangential", &m.e_tangential),
+            ] {
+                let a = Array2::from_shape_vec((b, b), v.clone())
+                    .map_err(|e| PmillError::new_err(format!("internal error: map shape: {e}")))?;
+                d.set_item(name, a.into_pyarray(py))?;
+            }
+            d.set_item("bins", b)?;
+            d.set_item("half_width", m.half_width)?;
+            d.set_item(
+                "extent",
+                (-m.half_width, m.half_width, -m.half_width, m.half_width),
+            )?;
+            Ok(d)
+        })
     }
 
     /// Histograms of impacts by energy dissipated per impact: `bin_width` (J), `edges` (J,
     /// bins + 1 values; the last bin also holds everything above), `normal` and
     /// `tangential` (uint64 counts per bin).
     fn histograms<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let h = &self.sim.observers().histograms;
-        let d = PyDict::new(py);
-        d.set_item("bin_width", h.bin_width)?;
-        let edges: Vec<f64> = (0..=h.normal.len())
-            .map(|k| k as f64 * h.bin_width)
-            .collect();
-        d.set_item("edges", PyArray1::from_vec(py, edges))?;
-        d.set_item("normal", PyArray1::from_slice(py, &h.normal))?;
-        d.set_item("tangential", PyArray1::from_slice(py, &h.tangential))?;
-        Ok(d)
+        guard(|| {
+            let h = &self.sim.observers().histograms;
+            let d = PyDict::new(py);
+            d.set_item("bin_width", h.bin_width)?;
+            let edges: Vec<f64> = (0..=h.normal.len())
+                .map(|k| k as f64 * h.bin_width)
+                .collect();
+            d.set_item("edges", PyArray1::from_vec(py, edges))?;
+            d.set_item("normal", PyArray1::from_slice(py, &h.normal))?;
+            d.set_item("tangential", PyArray1::from_slice(py, &h.tangential))?;
+            Ok(d)
+        })
     }
 
     /// Cumulative energy flows since t = 0 (J): work_wall, work_pseudo, work_body,
     /// dissipated_normal, dissipated_tangential_dashpot, dissipated_tangential_slider,
     /// dissipated_other, and the totals work_input and dissipated.
     fn ledger<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let l = self.sim.ledger();
-        let d = PyDict::new(py);
-        d.set_item("work_wall", l.work_wall)?;
-        d.set_item("work_pseudo", l.work_pseudo)?;
-        d.set_item("work_body", l.work_body)?;
-        d.set_item("dissipated_normal", l.dissipated_normal)?;
-        d.set_item(
-            "dissipated_tangential_dashpot",
-            l.dissipated_tangential_dashpot,
-        )?;
-        d.set_item(
-            "dissipated_tangential_slider",
-            l.dissipated_tangential_slider,
-        )?;
-        d.set_item("dissipated_other", l.dissipated_other)?;
-        d.set_item("work_input", l.work_input())?;
-        d.set_item("dissipated", l.dissipated())?;
-        Ok(d)
+        guard(|| {
+            let l = self.sim.ledger();
+            let d = PyDict::new(py);
+            d.set_item("work_wall", l.work_wall)?;
+            d.set_item("work_pseudo", l.work_pseudo)?;
+            d.set_item("work_body", l.work_body)?;
+            d.set_item("dissipated_normal", l.dissipated_normal)?;
+            d.set_item(
+                "dissipated_tangential_dashpot",
+                l.dissipated_tangential_dashpot,
+            )?;
+            d.set_item(
+                "dissipated_tangential_slider",
+                l.dissipated_tangential_slider,
+            )?;
+            d.set_item("dissipated_other", l.dissipated_other)?;
+            d.set_item("work_input", l.work_input())?;
+            d.set_item("dissipated", l.dissipated())?;
+            Ok(d)
+        })
     }
 
     /// Kinetic energy of the balls in the integration frame, translation + rotation (J).
-    fn kinetic_energy(&self) -> f64 {
-        self.sim.kinetic_energy()
+    fn kinetic_energy(&self) -> PyResult<f64> {
+        guard(|| Ok(self.sim.kinetic_energy()))
     }
 
     /// Elastic energy stored in the springs of the contacts in progress (J).
-    fn stored_energy(&self) -> f64 {
-        self.sim.stored_energy()
+    fn stored_energy(&self) -> PyResult<f64> {
+        guard(|| Ok(self.sim.stored_energy()))
     }
 
     /// The ball state as numpy arrays: `positions` (m) and `velocities` (m/s), shape (N, 2),
@@ -329,31 +340,33 @@ impl PySimulation {
     /// `raw_positions`, `raw_velocities`, `raw_spin`, `raw_accelerations` (m/s^2),
     /// `raw_angular_accelerations` (rad/s^2); plus `time` (s), `step` and `frame`.
     fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let (p, v) = self.sim.vial_frame_state();
-        let b = &self.sim.balls;
-        let m = self.sim.model();
-        // Lab-frame spins are absolute; the arm frame turns at Ω(t).
-        let offset = match m.frame {
-            Frame::Rotating => 0.0,
-            Frame::Lab => m.mill.omega(self.sim.time),
-        };
-        let spin: Vec<f64> = b.spin.iter().map(|w| w - offset).collect();
-        let d = PyDict::new(py);
-        d.set_item("time", self.sim.time)?;
-        d.set_item("step", self.sim.step)?;
-        d.set_item("frame", m.frame.name())?;
-        d.set_item("positions", vec2_array(py, &p))?;
-        d.set_item("velocities", vec2_array(py, &v))?;
-        d.set_item("spin", PyArray1::from_vec(py, spin))?;
-        d.set_item("raw_positions", vec2_array(py, &b.pos))?;
-        d.set_item("raw_velocities", vec2_array(py, &b.vel))?;
-        d.set_item("raw_spin", PyArray1::from_slice(py, &b.spin))?;
-        d.set_item("raw_accelerations", vec2_array(py, &b.acc))?;
-        d.set_item(
-            "raw_angular_accelerations",
-            PyArray1::from_slice(py, &b.alpha),
-        )?;
-        Ok(d)
+        guard(|| {
+            let (p, v) = self.sim.vial_frame_state();
+            let b = &self.sim.balls;
+            let m = self.sim.model();
+            // Lab-frame spins are absolute; the arm frame turns at Ω(t).
+            let offset = match m.frame {
+                Frame::Rotating => 0.0,
+                Frame::Lab => m.mill.omega(self.sim.time),
+            };
+            let spin: Vec<f64> = b.spin.iter().map(|w| w - offset).collect();
+            let d = PyDict::new(py);
+            d.set_item("time", self.sim.time)?;
+            d.set_item("step", self.sim.step)?;
+            d.set_item("frame", m.frame.name())?;
+            d.set_item("positions", vec2_array(py, &p))?;
+            d.set_item("velocities", vec2_array(py, &v))?;
+            d.set_item("spin", PyArray1::from_vec(py, spin))?;
+            d.set_item("raw_positions", vec2_array(py, &b.pos))?;
+            d.set_item("raw_velocities", vec2_array(py, &b.vel))?;
+            d.set_item("raw_spin", PyArray1::from_slice(py, &b.spin))?;
+            d.set_item("raw_accelerations", vec2_array(py, &b.acc))?;
+            d.set_item(
+                "raw_angular_accelerations",
+                PyArray1::from_slice(py, &b.alpha),
+            )?;
+            Ok(d)
+        })
     }
 
     /// The complete state (model, balls, contact map with spring states, time, ledger,
@@ -385,6 +398,16 @@ impl PySimulation {
             })?;
             Ok(Self::wrap(sim))
         })
+    }
+
+    /// Pickling (and `copy.deepcopy`) through the checkpoint.
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyBytes>,))> {
+        let py = slf.py();
+        let restore = slf.get_type().getattr("restore")?;
+        let data = slf.borrow().checkpoint(py)?;
+        Ok((restore, (data,)))
     }
 
     fn __repr__(&self) -> String {

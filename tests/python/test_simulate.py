@@ -222,3 +222,15 @@ def test_progress_bar(model: pmill_rs.Model, capsys: pytest.CaptureFixture[str])
     # Default: only on a terminal (pytest's capture is not one).
     pmill_rs.simulate(model, revolutions=0.3, warmup=0)
     assert capsys.readouterr().err == ""
+
+
+def test_pickle_and_deepcopy_go_through_the_checkpoint(model: pmill_rs.Model) -> None:
+    import copy
+    import pickle
+
+    sim = pmill_rs.Simulation(model)
+    sim.run(12_345)
+    for clone in (pickle.loads(pickle.dumps(sim)), copy.deepcopy(sim)):
+        _same_state(sim, clone)
+        clone.run(1000)
+    assert sim.step == 12_345
