@@ -25,15 +25,17 @@ class Progress:
         self.t0 = time.perf_counter()
         self.last = 0.0
         self.drawn = False
+        self.shown = -1
 
     def update(self, steps: int, *, force: bool = False) -> None:
         """Show that ``steps`` of the total are done."""
         if not self.enabled:
             return
         now = time.perf_counter()
-        if not force and now - self.last < 0.2:
+        if steps == self.shown or (not force and now - self.last < 0.2):
             return
         self.last = now
+        self.shown = steps
         elapsed = max(now - self.t0, 1e-9)
         rate = steps / elapsed
         frac = min(steps / self.total, 1.0)
