@@ -1,0 +1,936 @@
+"""Compare a model with measurements: predictions with their uncertainty, residuals,
+scores, where the model fails, plots and a report.
+
+>>> import pmill_rs.compare                                          # doctest: +SKIP
+>>> comp = pmill_rs.compare(pmill_rs.Model.paper(), "mill.csv")     # doctest: +SKIP
+>>> comp.scores; comp.worst(5); comp.report("out/")                 # doctest: +SKIP
+
+This module is also callable: ``pmill_rs.compare(model, measurements, ...)`` is
+:func:`compare`.
+
+Predictions (:func:`predict`, :class:`DEM`)
+    Every distinct mill condition (``n_balls``, ``rpm``, ``restitution_preset``) of the
+    measurement table is simulated once, and every distinct drop test (``impact_speed``,
+    ``surface``) is run once; the rows share them. Mill conditions run in parallel threads
+    (the engine releases the GIL). Each prediction carries its simulation uncertainty:
+
+    - slip factor, powers, impacts per revolution: the run's batch-means standard error
+      over revolutions (``Run.summary`` ``<name>_stderr``);
+    - ``impact_histogram``: Poisson, sqrt(max(count, 1)) / revolutions (a bin the run never
+      filled still carries one count's uncertainty; impacts come in bursts, so this is a
+      lower bound);
+    - ``departure_angle``: the larger of the circular standard error of the mean direction
+      over the departures, sqrt(δ/n) with δ = (1 - ρ₂) / (2 R̄²) (R̄ the mean resultant
+      length, ρ₂ the mean of cos 2(θ - θ̄)), and the batch-means standard error over
+      revolutions (when at least 4 revolutions have departures), since departures of one
+      revolution are correlated;
+    - drop tests: 0 (the drop test is deterministic).
+
+    The DEM is deterministic: the same model and conditions always give the same numbers,
+    so repeated evaluations are identical (the common random numbers of calibration). Runs
+    are cached by (model, conditions, revolutions, warm-up).
+
+The kinetic law for ``reaction_fraction``
+    The paper's Fig 1 measures the remaining Ni fraction f_Ni after milling; the paper
+    links it to the dissipated energy. The comparison uses first-order kinetics in the
+    energy dissipated per kilogram of powder,
+
+        f = exp(-k E),   E = P_total x t / m_powder   (J/kg),
+
+    with P_total the predicted ``power_total`` (W) at the row's mill condition, t =
+    ``time_s`` and m_powder = ``powder_mass_kg``. The rate constant k (kg/J) belongs to the
+    chemistry, not to the DEM model: it is fitted by least squares over the
+    ``reaction_fraction`` rows (one degree of freedom less), unless ``rate_constant`` is
+    given. Its value and standard error are in ``Comparison.fitted``. The prediction's σ
+    is the simulation uncertainty of P_total propagated through the law, k f σ_E.
+
+Scores
+    residual = value - prediction; z = residual / sqrt(σ_pred² + σ²). Per observable and
+    overall: χ² = Σ z², dof = rows - fitted parameters, χ²/dof, its p-value, and the
+    normalised RMSE, sqrt(mean(residual²)) / sqrt(mean(value²)) (overall: the RMS over
+    rows of residual / that observable's RMS value). Rows a model cannot predict (e.g. a
+    drop test for the kinematic baseline, a departure angle of a charge that never
+    tumbles) are kept in the table with a ``note`` and left out of the scores.
+
+Models
+    :func:`compare` accepts a :class:`pmill_rs.Model` (simulated by :class:`DEM`) or any
+    object with a ``predict(measurements) -> DataFrame`` method returning, for every
+    ``row`` of the validated table, ``prediction`` and ``prediction_sigma`` (null where it
+    cannot predict, optionally with a ``note``), and for ``reaction_fraction`` rows
+    either a prediction or ``specific_energy`` / ``specific_energy_sigma`` (J/kg) for the
+    kinetic law. :class:`pmill_rs.kinematic.Kinematic` is such a model.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import threading
+import time
+import types
+from collections import OrderedDict
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Protocol, Sequence, runtime_checkable
+
+import numpy as np
+import polars as pl
+
+from . import _core
+from . import measurements as _meas
+from ._progress import Progress
+from .errors import InvalidParameterError, invalid
+from .measurements import CONDITIONS, DROP_CONDITIONS, MILL_CONDITIONS, OBSERVABLES
+
+__all__ = [
+    "compare",
+    "predict",
+    "predict_many",
+    "DEM",
+    "Comparison",
+    "Predictor",
+    "history",
+    "mill_model",
+    "PAPER_DAMPING_RATIO",
+    "PREDICTION_COLUMNS",
+    "clear_cache",
+]
+
+#: Ĉn(e = 0.3) / Ĉn(e = 0.5) in the paper: 1800e6 / 700e6 N s m^-3.
+PAPER_DAMPING_RATIO = 1800e6 / 700e6
+
+#: Columns a predictor adds to the measurement table (see the module docstring).
+PREDICTION_COLUMNS: dict[str, Any] = {
+    "prediction": pl.Float64,
+    "prediction_sigma": pl.Float64,
+    "specific_energy": pl.Float64,
+    "specific_energy_sigma": pl.Float64,
+    "note": pl.Utf8,
+}
+
+# Summary fields that are observables as such.
+_SUMMARY_OBSERVABLES = ("slip_factor", "power_normal", "power_tangential", "power_total", "power_input", "impacts_per_rev")
+
+
+@runtime_checkable
+class Predictor(Protocol):
+    """Anything :func:`compare` accepts besides a :class:`pmill_rs.Model`."""
+
+    def predict(self, measurements: pl.DataFrame) -> pl.DataFrame:
+        """Predictions for the validated table (see the module docstring)."""
+        ...
+
+
+# ---------------------------------------------------------------------------------------
+# Conditions → models
+# ---------------------------------------------------------------------------------------
+
+
+def mill_model(model: Any, n_balls: int, rpm: float = 300.0, restitution_preset: float = 0.5, histogram_bins: int | None = None) -> Any:
+    """The model of one mill condition: ``model`` with ``n_balls`` balls at ``rpm`` (arm
+    speed, rev/min), and for ``restitution_preset`` = 0.3 its normal dashpot Ĉn raised by
+    the paper's factor 1800e6 / 700e6 (the paper's e = 0.3 sensitivity case; 0.5 keeps
+    the model's own Ĉn, the paper's e = 0.5 characterisation). Calibrating Ĉn therefore
+    moves both presets together. The impact-energy histogram is set to 1 mJ bins, at least
+    ``histogram_bins`` of them (only the observers change, not the dynamics)."""
+    fields: dict[str, Any] = {"n_balls": int(n_balls), "histogram_bin": 1e-3}
+    if abs(model.rpm - rpm) > 1e-12 * max(rpm, 1.0):
+        fields["rpm"] = float(rpm)
+    if restitution_preset == 0.3:
+        fields["normal_damping"] = model.normal_damping * PAPER_DAMPING_RATIO
+    elif restitution_preset != 0.5:
+        raise invalid("restitution_preset", restitution_preset, "must be 0.5 or 0.3 (the paper's restitution presets)")
+    if histogram_bins is not None and histogram_bins > model.histogram_bins:
+        fields["histogram_bins"] = int(histogram_bins)
+    return model.replace(**fields)
+
+
+def _mill_key(r: dict[str, Any]) -> tuple[int, float, float]:
+    return (int(r["n_balls"]), float(r["rpm"]), float(r["restitution_preset"]))
+
+
+def _drop_key(r: dict[str, Any]) -> tuple[float, str]:
+    return (float(r["impact_speed"]), str(r["surface"]))
+
+
+# ---------------------------------------------------------------------------------------
+# One mill condition
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MillRun:
+    """What a prediction keeps of one simulated mill condition (SI units)."""
+
+    summary: dict[str, Any]
+    """``Simulation.summary()``: estimates and their batch-means standard errors."""
+    histogram_normal: np.ndarray
+    """Impacts per 1 mJ bin of normal dissipated energy, over the whole recorded run."""
+    histogram_bin: float
+    """Bin width (J)."""
+    departure_angles: np.ndarray
+    """Angle of each departure point from +x (rad)."""
+    departure_revolution: np.ndarray
+    """Recorded revolution (0-based) in which each departure started."""
+    revolutions: int
+    """Recorded vial revolutions."""
+    wall_time_s: float
+
+
+def _circular_mean(a: np.ndarray) -> tuple[float, float, float]:
+    """(mean direction, mean resultant length R̄, ρ₂ = mean cos 2(θ - θ̄))."""
+    c, s = float(np.mean(np.cos(a))), float(np.mean(np.sin(a)))
+    mu = math.atan2(s, c)
+    rbar = math.hypot(c, s)
+    rho2 = float(np.mean(np.cos(2.0 * (a - mu))))
+    return mu, rbar, rho2
+
+
+def departure_angle(run: MillRun) -> tuple[float, float, str | None]:
+    """The mean departure point as an elevation up the wall (deg; 0 at the bottom of the
+    charge, +x, 180 at the top) with its standard error (deg), or NaN and why."""
+    a = run.departure_angles
+    if a.size == 0:
+        return math.nan, math.nan, "no departures: the charge does not tumble"
+    if a.size < 2:
+        return math.nan, math.nan, f"only {a.size} departure: too few for a mean and its uncertainty"
+    mu, rbar, rho2 = _circular_mean(a)
+    elevation = abs(math.degrees(mu))
+    if rbar <= 1e-9:
+        return math.nan, math.nan, "departures spread evenly round the wall: no mean direction"
+    delta = (1.0 - rho2) / (2.0 * rbar * rbar)
+    se = math.sqrt(max(delta, 0.0) / a.size)
+    # Batch means over revolutions: departures within a revolution are correlated.
+    revs = np.unique(run.departure_revolution)
+    if revs.size >= 4:
+        means = np.array([_circular_mean(a[run.departure_revolution == r])[0] for r in revs])
+        d = np.angle(np.exp(1j * (means - mu)))
+        se = max(se, float(np.std(d, ddof=1) / math.sqrt(revs.size)))
+    return elevation, math.degrees(se), None
+
+
+class _Stop(Exception):
+    pass
+
+
+def _run_mill(model: Any, revolutions: float, warmup: float, counter: list[int], lock: threading.Lock, stop: threading.Event) -> MillRun:
+    t0 = time.perf_counter()
+    sim = _core.Simulation(model, record_events=False)
+    chunk = 20_000
+
+    def advance(steps: int) -> None:
+        done = 0
+        while done < steps:
+            if stop.is_set():
+                raise _Stop
+            n = min(chunk, steps - done)
+            sim.run(n)
+            done += n
+            with lock:
+                counter[0] += n
+
+    advance(sim.steps_for_revolutions(warmup))
+    sim.reset_observers()
+    t_start = sim.time
+    advance(sim.steps_for_revolutions(revolutions))
+    s = sim.summary()
+    h = sim.histograms()
+    deps = pl.DataFrame(sim.departures())
+    revs = int(s["revolutions"])
+    period = float(s["period"])
+    times = deps["time"].to_numpy() if deps.height else np.zeros(0)
+    rev_idx = np.clip(np.floor((times - t_start) / period), 0, max(revs - 1, 0)).astype(np.int64)
+    return MillRun(
+        summary=dict(s),
+        histogram_normal=np.asarray(h["normal"], dtype=float),
+        histogram_bin=float(h["bin_width"]),
+        departure_angles=deps["angle"].to_numpy() if deps.height else np.zeros(0),
+        departure_revolution=rev_idx,
+        revolutions=revs,
+        wall_time_s=time.perf_counter() - t0,
+    )
+
+
+# Cache of mill runs: the DEM is deterministic, so a (model, revolutions, warm-up) triple
+# always gives the same run. Bounded, least recently used out first.
+_CACHE: OrderedDict[tuple[Any, ...], MillRun] = OrderedDict()
+_CACHE_SIZE = 2048
+_CACHE_LOCK = threading.Lock()
+
+
+def _cache_key(model: Any, revolutions: float, warmup: float) -> tuple[Any, ...]:
+    # The model's own equality decides; its effects are added explicitly so that two
+    # models differing only in effects can never share a run.
+    return (model, repr(getattr(model, "effects", None)), float(revolutions), float(warmup))
+
+
+def clear_cache() -> None:
+    """Forget every cached mill run."""
+    with _CACHE_LOCK:
+        _CACHE.clear()
+
+
+def _run_many(jobs: list[Any], revolutions: float, warmup: float, workers: int, progress: bool | None) -> list[MillRun]:
+    """Simulate each model in ``jobs`` (cached ones are not rerun), ``workers`` at a time."""
+    results: dict[int, MillRun] = {}
+    todo: list[tuple[int, Any]] = []
+    with _CACHE_LOCK:
+        for i, m in enumerate(jobs):
+            hit = _CACHE.get(_cache_key(m, revolutions, warmup))
+            if hit is not None:
+                _CACHE.move_to_end(_cache_key(m, revolutions, warmup))
+                results[i] = hit
+            else:
+                todo.append((i, m))
+    # One simulation per distinct model among those left.
+    distinct: dict[tuple[Any, ...], tuple[int, Any]] = {}
+    for i, m in todo:
+        distinct.setdefault(_cache_key(m, revolutions, warmup), (i, m))
+    if distinct:
+        # Cost ∝ steps × (balls + contacts overhead): longest first, so workers end together.
+        order = sorted(distinct.items(), key=lambda kv: -(kv[1][1].n_balls + 4) / kv[1][1].rpm)
+        total = int(sum((revolutions + warmup) * m.revolution_period / m.dt for _, (_, m) in order))
+        per_rev = sum(m.revolution_period / m.dt for _, (_, m) in order) / len(order)
+        bar = Progress(progress, total, per_rev * len(order))
+        counter = [0]
+        lock = threading.Lock()
+        stop = threading.Event()
+        done: dict[tuple[Any, ...], MillRun] = {}
+        with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+            futures = {key: pool.submit(_run_mill, m, revolutions, warmup, counter, lock, stop) for key, (_, m) in order}
+            try:
+                pending = set(futures)
+                while pending:
+                    for key in list(pending):
+                        fut = futures[key]
+                        if fut.done():
+                            done[key] = fut.result()
+                            pending.discard(key)
+                    bar.update(counter[0])
+                    if pending:
+                        time.sleep(0.02)
+            except BaseException:
+                stop.set()
+                for fut in futures.values():
+                    fut.cancel()
+                raise
+            finally:
+                bar.update(counter[0], force=True)
+                bar.close()
+        with _CACHE_LOCK:
+            for key, run in done.items():
+                _CACHE[key] = run
+                _CACHE.move_to_end(key)
+            while len(_CACHE) > _CACHE_SIZE:
+                _CACHE.popitem(last=False)
+        for i, m in todo:
+            results[i] = done[_cache_key(m, revolutions, warmup)]
+    return [results[i] for i in range(len(jobs))]
+
+
+# ---------------------------------------------------------------------------------------
+# Predictions
+# ---------------------------------------------------------------------------------------
+
+
+def _check_run_args(revolutions: Any, warmup: Any, workers: Any) -> tuple[float, float, int]:
+    if isinstance(revolutions, bool) or not isinstance(revolutions, (int, float)) or not math.isfinite(revolutions) or revolutions < 2:
+        raise invalid("revolutions", revolutions, "must be finite and >= 2 vial revolutions (batch means need two)")
+    if isinstance(warmup, bool) or not isinstance(warmup, (int, float)) or not math.isfinite(warmup) or warmup < 0:
+        raise invalid("warmup", warmup, "must be finite and >= 0 vial revolutions")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise invalid("workers", workers, "must be an integer >= 1")
+    return float(revolutions), float(warmup), workers
+
+
+def _histogram_bins_needed(meas: pl.DataFrame) -> int | None:
+    h = meas.filter(pl.col("observable") == "impact_histogram")
+    if h.height == 0:
+        return None
+    # Two bins past the highest requested one, so that it is never the overflow bin.
+    return int(h["energy_bin_mj"].max()) + 2  # type: ignore[arg-type, operator]
+
+
+def _mill_variants(model: Any, meas: pl.DataFrame) -> dict[tuple[int, float, float], Any]:
+    bins = _histogram_bins_needed(meas)
+    out: dict[tuple[int, float, float], Any] = {}
+    bad: dict[tuple[int, float, float], tuple[list[int], InvalidParameterError]] = {}
+    for r in meas.iter_rows(named=True):
+        if OBSERVABLES[r["observable"]].kind != "mill":
+            continue
+        key = _mill_key(r)
+        if key in out:
+            continue
+        if key in bad:
+            bad[key][0].append(r["row"])
+            continue
+        try:
+            out[key] = mill_model(model, *key, histogram_bins=bins)
+        except InvalidParameterError as e:
+            bad[key] = ([r["row"]], e)
+    if bad:
+        key, (rows, e) = next(iter(bad.items()))
+        err = InvalidParameterError(
+            f"measurement rows {rows} ask for a mill condition (n_balls, rpm, restitution_preset) = {key} this model cannot run: {e}"
+        )
+        err.field, err.value, err.expected = e.field, e.value, e.expected
+        err.row = rows[0]  # type: ignore[attr-defined]
+        raise err
+    return out
+
+
+def _mill_prediction(r: dict[str, Any], run: MillRun) -> tuple[float, float, float | None, float | None, str | None]:
+    """(prediction, σ, specific energy, its σ, note) of one mill row."""
+    obs = r["observable"]
+    s = run.summary
+    if obs in _SUMMARY_OBSERVABLES:
+        return float(s[obs]), float(s[f"{obs}_stderr"]), None, None, None
+    if obs == "impact_histogram":
+        k = int(r["energy_bin_mj"])
+        scale = 1e-3 / run.histogram_bin
+        if abs(scale - round(scale)) > 1e-9:
+            return math.nan, math.nan, None, None, f"the run's histogram bins are {run.histogram_bin} J, not 1 mJ"
+        counts = run.histogram_normal
+        c = float(counts[k]) if k < counts.size - 1 else math.nan
+        if math.isnan(c):
+            return math.nan, math.nan, None, None, f"bin {k} mJ is beyond the run's histogram"
+        return c / run.revolutions, math.sqrt(max(c, 1.0)) / run.revolutions, None, None, None
+    if obs == "departure_angle":
+        a, se, note = departure_angle(run)
+        return a, se, None, None, note
+    if obs == "reaction_fraction":
+        per_kg = float(r["time_s"]) / float(r["powder_mass_kg"])
+        # The kinetic law (in compare) turns the specific energy into a fraction.
+        return None, None, float(s["power_total"]) * per_kg, float(s["power_total_stderr"]) * per_kg, None  # type: ignore[return-value]
+    raise AssertionError(obs)
+
+
+def _drop_prediction(r: dict[str, Any], d: Any) -> tuple[float, float, None, None, None]:
+    return float(getattr(d, r["observable"])), 0.0, None, None, None
+
+
+def _attach(meas: pl.DataFrame, preds: list[tuple[Any, ...]]) -> pl.DataFrame:
+    cols = list(PREDICTION_COLUMNS)
+    data = {c: [p[i] for p in preds] for i, c in enumerate(cols)}
+    return pl.concat([meas, pl.DataFrame(data, schema=PREDICTION_COLUMNS)], how="horizontal")
+
+
+def predict_many(
+    models: Sequence[Any],
+    measurements: _meas.Source,
+    revolutions: float = 50,
+    warmup: float = 5,
+    *,
+    workers: int = 2,
+    progress: bool | None = None,
+) -> list[pl.DataFrame]:
+    """:func:`predict` for several models at once, all their mill conditions sharing one
+    pool of ``workers`` threads (e.g. the perturbed models of a sensitivity)."""
+    revolutions, warmup, workers = _check_run_args(revolutions, warmup, workers)
+    meas = _meas.load(measurements)
+    rows = meas.to_dicts()
+    variants = [_mill_variants(m, meas) for m in models]
+    jobs = [(mi, key, v) for mi, vs in enumerate(variants) for key, v in vs.items()]
+    runs = _run_many([v for _, _, v in jobs], revolutions, warmup, workers, progress)
+    by: dict[tuple[int, tuple[int, float, float]], MillRun] = {(mi, key): run for (mi, key, _), run in zip(jobs, runs)}
+    out = []
+    for mi, model in enumerate(models):
+        drops: dict[tuple[float, str], Any] = {}
+        preds: list[tuple[Any, ...]] = []
+        for r in rows:
+            o = OBSERVABLES[r["observable"]]
+            if o.kind == "drop":
+                key = _drop_key(r)
+                if key not in drops:
+                    drops[key] = _drop(model, *key)
+                preds.append(_drop_prediction(r, drops[key]))
+            else:
+                preds.append(_mill_prediction(r, by[(mi, _mill_key(r))]))
+        out.append(_attach(meas, preds))
+    return out
+
+
+def _drop(model: Any, speed: float, surface: str) -> Any:
+    from ._api import drop_test
+
+    return drop_test(model, impact_speed=speed, surface=surface)
+
+
+def predict(
+    model: Any,
+    measurements: _meas.Source,
+    revolutions: float = 50,
+    warmup: float = 5,
+    *,
+    workers: int = 2,
+    progress: bool | None = None,
+) -> pl.DataFrame:
+    """The DEM's predictions for every row of ``measurements`` (a path or DataFrame,
+    validated by :func:`pmill_rs.measurements.load`).
+
+    Each distinct mill condition is simulated once with :func:`mill_model` for
+    ``revolutions`` recorded vial revolutions (>= 2) after ``warmup`` discarded ones, on
+    ``workers`` threads; each distinct drop test runs once. Returns the measurement table
+    with :data:`PREDICTION_COLUMNS` added: ``prediction`` and ``prediction_sigma`` (the
+    simulation's standard error, in the row's unit), ``specific_energy`` and
+    ``specific_energy_sigma`` (J/kg, ``reaction_fraction`` rows, whose ``prediction`` is
+    left to the kinetic law of :func:`compare`) and a ``note`` where a row has no
+    prediction."""
+    return predict_many([model], measurements, revolutions, warmup, workers=workers, progress=progress)[0]
+
+
+class DEM:
+    """The PMILL DEM as a :class:`Predictor`: ``model`` simulated for ``revolutions``
+    recorded vial revolutions after ``warmup``, on ``workers`` threads."""
+
+    def __init__(self, model: Any, revolutions: float = 50, warmup: float = 5, *, workers: int = 2, progress: bool | None = None, name: str | None = None) -> None:
+        if not isinstance(model, _core.Model):
+            raise invalid("model", type(model).__name__, "must be a pmill_rs.Model")
+        self.model = model
+        self.revolutions, self.warmup, self.workers = _check_run_args(revolutions, warmup, workers)
+        self.progress = progress
+        self.name = name or "PMILL DEM"
+
+    def predict(self, measurements: _meas.Source) -> pl.DataFrame:
+        """See :func:`predict`."""
+        return predict(self.model, measurements, self.revolutions, self.warmup, workers=self.workers, progress=self.progress)
+
+    def with_params(self, values: dict[str, float]) -> DEM:
+        """The same runs of the model with parameters set (see :func:`pmill_rs.calibrate.set_params`)."""
+        from .calibrate import set_params
+
+        return DEM(set_params(self.model, values), self.revolutions, self.warmup, workers=self.workers, progress=self.progress, name=self.name)
+
+    def __repr__(self) -> str:
+        return f"DEM(revolutions={self.revolutions:g}, warmup={self.warmup:g})"
+
+
+# ---------------------------------------------------------------------------------------
+# The kinetic law of reaction_fraction
+# ---------------------------------------------------------------------------------------
+
+
+def _kinetic_chi2(k: float, f: np.ndarray, sig: np.ndarray, e: np.ndarray, se: np.ndarray) -> float:
+    p = np.exp(-k * e)
+    var = sig**2 + (k * p * se) ** 2
+    return float(np.sum((f - p) ** 2 / var))
+
+
+def fit_rate_constant(f: np.ndarray, sigma: np.ndarray, energy: np.ndarray, energy_sigma: np.ndarray) -> tuple[float, float]:
+    """Least-squares rate constant k (kg/J) of f = exp(-k E) and its standard error, from
+    measured fractions ``f`` ± ``sigma`` and specific energies ``energy`` ± ``energy_sigma``
+    (J/kg). A coarse scan in log k over k E from 1e-4 to 30, then a bounded refinement
+    (χ²(k) can have a second local minimum when the fractions are noisy)."""
+    from scipy.optimize import minimize_scalar
+
+    e_pos = energy[energy > 0]
+    if e_pos.size == 0:
+        return math.nan, math.nan
+    lo, hi = math.log(1e-4 / float(e_pos.max())), math.log(30.0 / float(e_pos.min()))
+    grid = np.linspace(lo, hi, 121)
+    vals = [_kinetic_chi2(math.exp(g), f, sigma, energy, energy_sigma) for g in grid]
+    j = int(np.argmin(vals))
+    a, b = grid[max(j - 1, 0)], grid[min(j + 1, grid.size - 1)]
+    res = minimize_scalar(lambda g: _kinetic_chi2(math.exp(g), f, sigma, energy, energy_sigma), bounds=(a, b), method="bounded", options={"xatol": 1e-10})
+    k = math.exp(float(res.x))
+    # Curvature of χ²(k): σ_k² = 2 / (d²χ²/dk²).
+    h = 1e-3 * k
+    c0 = _kinetic_chi2(k, f, sigma, energy, energy_sigma)
+    cp = _kinetic_chi2(k + h, f, sigma, energy, energy_sigma)
+    cm = _kinetic_chi2(max(k - h, 0.0), f, sigma, energy, energy_sigma)
+    curv = (cp - 2 * c0 + cm) / (h * h)
+    return k, math.sqrt(2.0 / curv) if curv > 0 else math.nan
+
+
+# ---------------------------------------------------------------------------------------
+# Comparison
+# ---------------------------------------------------------------------------------------
+
+#: Columns of ``Comparison.table`` after the conditions.
+RESULT_COLUMNS = ("unit", "value", "sigma", "prediction", "prediction_sigma", "residual", "combined_sigma", "z", "used", "note")
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(x * x))) if x.size else math.nan
+
+
+@dataclass(eq=False)
+class Comparison:
+    """The result of :func:`compare` (all quantities in each row's unit, SI)."""
+
+    model_name: str
+    """Which model made the predictions."""
+    table: pl.DataFrame = field(repr=False)
+    """One row per measurement: ``row``, ``observable``, the conditions, ``unit``,
+    ``value``, ``sigma``, ``prediction``, ``prediction_sigma``, ``residual`` (value -
+    prediction), ``combined_sigma``, ``z``, ``used`` (in the scores) and ``note``."""
+    fitted: dict[str, tuple[float, float]]
+    """Parameters of the comparison fitted here, name -> (value, standard error):
+    ``rate_constant`` (kg/J) of the kinetic law when fitted."""
+    n_fitted: int
+    """Model parameters fitted to these measurements elsewhere (e.g. by calibration),
+    subtracted from the degrees of freedom."""
+    predictions: pl.DataFrame = field(repr=False)
+    """The predictor's raw output."""
+    wall_time_s: float = 0.0
+    """Wall time of the predictions (s)."""
+
+    # ----------------------------------------------------------------- scores
+
+    @property
+    def used(self) -> pl.DataFrame:
+        """The rows in the scores."""
+        return self.table.filter(pl.col("used"))
+
+    @property
+    def unpredicted(self) -> pl.DataFrame:
+        """The rows the model could not predict, with the reason in ``note``."""
+        return self.table.filter(~pl.col("used"))
+
+    def _n_params(self, observable: str | None) -> int:
+        nuis = sum(1 for name in self.fitted if observable in (None, "reaction_fraction"))
+        return nuis + (self.n_fitted if observable is None else 0)
+
+    @property
+    def scores(self) -> pl.DataFrame:
+        """Per observable, then ``overall``: ``n`` (rows scored), ``unpredicted``, ``dof``,
+        ``chi2``, ``chi2_dof``, ``p_value`` (of χ² at dof), ``nrmse``. Per-observable dof
+        subtract only the kinetic rate constant (from ``reaction_fraction``); the overall
+        dof also subtract ``n_fitted``."""
+        from scipy.stats import chi2 as chi2_dist
+
+        rows = []
+        t = self.table
+        names = [o for o in OBSERVABLES if o in set(t["observable"].to_list())]
+        scaled: list[np.ndarray] = []
+        for name in names + [None]:
+            sub = t if name is None else t.filter(pl.col("observable") == name)
+            u = sub.filter(pl.col("used"))
+            z = u["z"].to_numpy()
+            n = int(u.height)
+            dof = n - self._n_params(name)
+            chi2 = float(np.sum(z * z))
+            if name is not None:
+                res, val = u["residual"].to_numpy(), u["value"].to_numpy()
+                scale = _rms(val)
+                nrmse = _rms(res) / scale if scale > 0 else math.nan
+                if scale > 0:
+                    scaled.append(res / scale)
+            else:
+                nrmse = _rms(np.concatenate(scaled)) if scaled else math.nan
+            rows.append(
+                {
+                    "observable": name if name is not None else "overall",
+                    "n": n,
+                    "unpredicted": int(sub.height - n),
+                    "dof": dof,
+                    "chi2": chi2,
+                    "chi2_dof": chi2 / dof if dof > 0 else math.nan,
+                    "p_value": float(chi2_dist.sf(chi2, dof)) if dof > 0 else math.nan,
+                    "nrmse": nrmse,
+                }
+            )
+        return pl.DataFrame(rows, schema={"observable": pl.Utf8, "n": pl.Int64, "unpredicted": pl.Int64, "dof": pl.Int64, "chi2": pl.Float64, "chi2_dof": pl.Float64, "p_value": pl.Float64, "nrmse": pl.Float64})
+
+    def score(self, observable: str = "overall") -> dict[str, Any]:
+        """One row of :attr:`scores` as a dict."""
+        s = self.scores.filter(pl.col("observable") == observable)
+        if s.height == 0:
+            raise KeyError(f"no observable {observable!r} in this comparison (have: {', '.join(self.scores['observable'].to_list())})")
+        return s.row(0, named=True)
+
+    @property
+    def chi2(self) -> float:
+        """Overall χ² = Σ z² over the scored rows."""
+        return float(np.sum(self.used["z"].to_numpy() ** 2))
+
+    @property
+    def dof(self) -> int:
+        """Overall degrees of freedom: scored rows - fitted parameters."""
+        return int(self.used.height - self._n_params(None))
+
+    @property
+    def chi2_dof(self) -> float:
+        """Overall χ²/dof (NaN without degrees of freedom)."""
+        return self.chi2 / self.dof if self.dof > 0 else math.nan
+
+    @property
+    def nrmse(self) -> float:
+        """Overall normalised RMSE (see :attr:`scores`)."""
+        return float(self.score()["nrmse"])
+
+    @property
+    def n_parameters(self) -> int:
+        """Parameters fitted to these data: model parameters plus the comparison's own."""
+        return self._n_params(None)
+
+    @property
+    def aic(self) -> float:
+        """Akaike information criterion χ² + 2 p (p = :attr:`n_parameters`)."""
+        return self.chi2 + 2.0 * self.n_parameters
+
+    @property
+    def bic(self) -> float:
+        """Bayesian information criterion χ² + p ln n (n scored rows)."""
+        n = max(self.used.height, 1)
+        return self.chi2 + self.n_parameters * math.log(n)
+
+    def residual_vector(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(row ids, residuals, combined σ) of the scored rows, in table order: the pieces
+        of χ² for fits and sensitivities."""
+        u = self.used
+        return u["row"].to_numpy(), u["residual"].to_numpy(), u["combined_sigma"].to_numpy()
+
+    def worst(self, k: int = 10) -> pl.DataFrame:
+        """The ``k`` scored rows with the largest |z|: where the model fails, by observable
+        and condition (only the conditions that observable uses are shown)."""
+        u = self.used.with_columns(pl.col("z").abs().alias("abs_z")).sort("abs_z", descending=True).head(k)
+        conds = []
+        for r in u.iter_rows(named=True):
+            o = OBSERVABLES.get(r["observable"])
+            cs = o.conditions if o else ()
+            conds.append(", ".join(f"{c}={_fmt(r[c])}" for c in cs if r.get(c) is not None))
+        return u.select(
+            "row",
+            "observable",
+            pl.Series("conditions", conds, dtype=pl.Utf8),
+            "value",
+            "sigma",
+            "prediction",
+            "prediction_sigma",
+            "residual",
+            "z",
+            "unit",
+        )
+
+    def by_condition(self, condition: str) -> pl.DataFrame:
+        """χ² and mean z of the scored rows grouped by observable and one condition column:
+        a quick look at where along a condition axis the misfit sits."""
+        if condition not in CONDITIONS:
+            raise invalid("condition", condition, f"must be one of: {', '.join(CONDITIONS)}")
+        return (
+            self.used.filter(pl.col(condition).is_not_null())
+            .group_by("observable", condition, maintain_order=True)
+            .agg(pl.len().alias("n"), (pl.col("z") ** 2).sum().alias("chi2"), pl.col("z").mean().alias("mean_z"))
+            .sort("observable", condition)
+        )
+
+    # ----------------------------------------------------------------- output
+
+    def condition_axes(self) -> list[str]:
+        """Condition columns that take at least two values among the scored rows of some
+        observable that uses them (the axes :meth:`plot_vs` can draw)."""
+        axes = []
+        for c in CONDITIONS:
+            for name in set(self.table["observable"].to_list()):
+                o = OBSERVABLES[name]
+                if c not in o.conditions:
+                    continue
+                sub = self.table.filter((pl.col("observable") == name) & pl.col(c).is_not_null())
+                if sub[c].n_unique() >= 2:
+                    axes.append(c)
+                    break
+        return axes
+
+    def plot_vs(self, condition: str, path: str | Path | None = None, *, observables: Sequence[str] | None = None) -> Any:
+        """Measured (points, ±σ) and predicted (line, ±σ_pred) against ``condition`` for every
+        observable that uses it, one panel each; saved to ``path`` if given. Returns the
+        matplotlib Figure."""
+        from .plot import measured_vs_predicted
+
+        return measured_vs_predicted(self, condition, path, observables=observables)
+
+    def plot_residuals(self, path: str | Path | None = None) -> Any:
+        """z of every scored row, by observable, with the ±1, ±2, ±3 bands."""
+        from .plot import residuals
+
+        return residuals(self, path)
+
+    def report(self, directory: str | Path, *, history: Any = None, title: str | None = None, worst: int = 10) -> Path:
+        """Write ``report.md`` with the scores, the worst rows, the unpredicted rows and the
+        figures (``figures/vs_<condition>.png``, ``figures/residuals.png``, and with
+        ``history`` — a :func:`history` table or a list of (label, Comparison) — the score
+        history table and ``figures/error_history.png``), plus ``comparison.csv`` and
+        ``scores.csv``, in ``directory``. Returns the path of ``report.md``."""
+        from .plot import write_report
+
+        return write_report(self, Path(directory), history=history, title=title, worst=worst)
+
+    def summary(self) -> str:
+        """The scores as text."""
+        s = self.scores
+        lines = [f"{self.model_name}: χ²/dof = {self.chi2_dof:.3g} (χ² = {self.chi2:.4g}, dof = {self.dof}), NRMSE = {self.nrmse:.3g}"]
+        for name, (v, e) in self.fitted.items():
+            lines.append(f"  fitted {name} = {v:.4g} ± {e:.2g}")
+        w = max(len(o) for o in s["observable"].to_list())
+        for r in s.iter_rows(named=True):
+            lines.append(f"  {r['observable']:<{w}}  n={r['n']:<4d} χ²/dof={_fmt(r['chi2_dof']):>9}  NRMSE={_fmt(r['nrmse'])}" + (f"  ({r['unpredicted']} unpredicted)" if r["unpredicted"] else ""))
+        return "\n".join(lines)
+
+    def __str__(self) -> str:
+        return self.summary()
+
+
+def _fmt(x: Any) -> str:
+    if x is None:
+        return "–"
+    if isinstance(x, float):
+        if math.isnan(x):
+            return "nan"
+        return f"{x:.4g}"
+    return str(x)
+
+
+def _predictions_of(model: Any, meas: pl.DataFrame, revolutions: float, warmup: float, workers: int, progress: bool | None) -> tuple[pl.DataFrame, str]:
+    if isinstance(model, _core.Model):
+        d = DEM(model, revolutions, warmup, workers=workers, progress=progress)
+        return d.predict(meas), d.name
+    if isinstance(model, Predictor):
+        name = getattr(model, "name", None) or type(model).__name__
+        return model.predict(meas), str(name)
+    raise invalid("model", type(model).__name__, "must be a pmill_rs.Model or an object with a predict(measurements) -> DataFrame method")
+
+
+def _check_predictions(p: Any, meas: pl.DataFrame, name: str) -> pl.DataFrame:
+    if not isinstance(p, pl.DataFrame):
+        raise invalid("predictions", type(p).__name__, f"{name}.predict must return a polars DataFrame")
+    for c in ("row", "prediction", "prediction_sigma"):
+        if c not in p.columns:
+            raise invalid("predictions", c, f"{name}.predict must return the column `{c}` (has: {', '.join(p.columns)})")
+    cols = ["row", *(c for c in PREDICTION_COLUMNS if c in p.columns)]
+    p = p.select(cols)
+    for c, dt in PREDICTION_COLUMNS.items():
+        if c not in p.columns:
+            p = p.with_columns(pl.lit(None, dtype=dt).alias(c))
+        else:
+            p = p.with_columns(pl.col(c).cast(dt))
+    p = p.with_columns(pl.col("row").cast(pl.Int64))
+    missing = set(meas["row"].to_list()) - set(p["row"].to_list())
+    if missing:
+        raise invalid("predictions", sorted(missing)[:10], f"{name}.predict returned no row for these measurement rows")
+    if p["row"].n_unique() != p.height:
+        raise invalid("predictions", "duplicate rows", f"{name}.predict must return one row per measurement row")
+    return p
+
+
+def compare(
+    model: Any,
+    measurements: _meas.Source,
+    *,
+    revolutions: float = 50,
+    warmup: float = 5,
+    workers: int = 2,
+    progress: bool | None = None,
+    rate_constant: float | None = None,
+    n_fitted: int = 0,
+    name: str | None = None,
+    predictions: pl.DataFrame | None = None,
+) -> Comparison:
+    """Compare ``model`` with ``measurements`` and return a :class:`Comparison`.
+
+    ``model``: a :class:`pmill_rs.Model` (simulated with :class:`DEM` for ``revolutions``
+    recorded vial revolutions after ``warmup``, on ``workers`` threads, ``progress`` bar on
+    stderr) or any :class:`Predictor` (e.g. :class:`pmill_rs.kinematic.Kinematic`).
+    ``measurements``: a path (CSV, Parquet) or DataFrame, validated by
+    :func:`pmill_rs.measurements.load`. ``rate_constant`` (kg/J) fixes k of the kinetic law
+    of ``reaction_fraction`` (default: fitted). ``n_fitted``: model parameters already
+    fitted to these measurements (lowers the dof). ``predictions``: reuse a predictor's
+    output instead of predicting again.
+    """
+    if rate_constant is not None and not (isinstance(rate_constant, (int, float)) and math.isfinite(rate_constant) and rate_constant >= 0):
+        raise invalid("rate_constant", rate_constant, "must be None (fitted) or finite and >= 0 (kg/J)")
+    if isinstance(n_fitted, bool) or not isinstance(n_fitted, int) or n_fitted < 0:
+        raise invalid("n_fitted", n_fitted, "must be an integer >= 0")
+    meas = _meas.load(measurements)
+    t0 = time.perf_counter()
+    if predictions is None:
+        raw, default_name = _predictions_of(model, meas, revolutions, warmup, workers, progress)
+    else:
+        raw, default_name = predictions, getattr(model, "name", None) or ("PMILL DEM" if isinstance(model, _core.Model) else type(model).__name__)
+    wall = time.perf_counter() - t0
+    mname = name or default_name
+    p = _check_predictions(raw, meas, mname)
+    t = meas.join(p, on="row", how="left", maintain_order="left")
+
+    # The kinetic law: reaction rows whose prediction is left to it.
+    fitted: dict[str, tuple[float, float]] = {}
+    kin = (
+        (pl.col("observable") == "reaction_fraction")
+        & (pl.col("prediction").is_null() | pl.col("prediction").is_nan())
+        & pl.col("specific_energy").is_not_null()
+        & pl.col("specific_energy").is_finite()
+    )
+    rsub = t.filter(kin)
+    if rsub.height:
+        f, sig = rsub["value"].to_numpy(), rsub["sigma"].to_numpy()
+        e, se = rsub["specific_energy"].to_numpy(), np.nan_to_num(rsub["specific_energy_sigma"].fill_null(0.0).to_numpy(), nan=0.0)
+        if rate_constant is None:
+            k, sk = fit_rate_constant(f, sig, e, se)
+            fitted["rate_constant"] = (k, sk)
+        else:
+            k = float(rate_constant)
+        kp = np.exp(-k * e)
+        upd = pl.DataFrame({"row": rsub["row"], "_p": kp, "_ps": k * kp * se}, schema={"row": pl.Int64, "_p": pl.Float64, "_ps": pl.Float64})
+        t = (
+            t.join(upd, on="row", how="left", maintain_order="left")
+            .with_columns(
+                pl.when(pl.col("_p").is_not_null()).then(pl.col("_p")).otherwise(pl.col("prediction")).alias("prediction"),
+                pl.when(pl.col("_p").is_not_null()).then(pl.col("_ps")).otherwise(pl.col("prediction_sigma")).alias("prediction_sigma"),
+            )
+            .drop("_p", "_ps")
+        )
+    t = t.with_columns(
+        pl.when(pl.col("note").is_null() & (pl.col("prediction").is_null() | pl.col("prediction").is_nan()))
+        .then(pl.lit("no prediction"))
+        .otherwise(pl.col("note"))
+        .alias("note"),
+        pl.col("prediction_sigma").fill_nan(None).fill_null(0.0).alias("prediction_sigma"),
+    )
+    t = t.with_columns(
+        (pl.col("value") - pl.col("prediction")).alias("residual"),
+        (pl.col("sigma") ** 2 + pl.col("prediction_sigma") ** 2).sqrt().alias("combined_sigma"),
+    )
+    t = t.with_columns(
+        (pl.col("residual") / pl.col("combined_sigma")).alias("z"),
+        (pl.col("prediction").is_not_null() & pl.col("prediction").is_finite()).alias("used"),
+    )
+    base = [c for c in _meas.COLUMNS if c not in ("unit", "value", "sigma")]
+    extra = [c for c in meas.columns if c not in _meas.COLUMNS]
+    t = t.select(*base, *RESULT_COLUMNS, *extra)
+    return Comparison(model_name=mname, table=t, fitted=fitted, n_fitted=n_fitted, predictions=p, wall_time_s=wall)
+
+
+# ---------------------------------------------------------------------------------------
+# Score history ("watch the error fall")
+# ---------------------------------------------------------------------------------------
+
+
+def history(entries: Iterable[tuple[str, Comparison]]) -> pl.DataFrame:
+    """A score history across model versions, e.g. ``[("kinematic", c0), ("PMILL", c1),
+    ("+ rolling resistance", c2), ("calibrated", c3)]``: one row per version and observable
+    (``overall`` included) with ``step`` (0, 1, ...), ``version``, ``model``,
+    ``observable``, ``n``, ``dof``, ``chi2``, ``chi2_dof``, ``nrmse``. Plot it with
+    :func:`pmill_rs.plot.error_history`."""
+    frames = []
+    for i, (label, comp) in enumerate(entries):
+        if not isinstance(comp, Comparison):
+            raise invalid("history", type(comp).__name__, "entries must be (label, Comparison) pairs")
+        s = comp.scores.select("observable", "n", "dof", "chi2", "chi2_dof", "nrmse")
+        frames.append(s.with_columns(pl.lit(i, dtype=pl.Int64).alias("step"), pl.lit(str(label)).alias("version"), pl.lit(comp.model_name).alias("model")))
+    if not frames:
+        raise invalid("history", [], "needs at least one (label, Comparison) entry")
+    return pl.concat(frames).select("step", "version", "model", "observable", "n", "dof", "chi2", "chi2_dof", "nrmse")
+
+
+# ---------------------------------------------------------------------------------------
+# ``pmill_rs.compare`` is both this module and :func:`compare`.
+# ---------------------------------------------------------------------------------------
+
+
+class _CallableModule(types.ModuleType):
+    def __call__(self, *args: Any, **kwargs: Any) -> Comparison:
+        return compare(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule
