@@ -1,0 +1,745 @@
+"""Calibration: fit model or effect parameters to measurements by minimising the
+comparison's χ² (:func:`pmill_rs.compare.compare`).
+
+>>> import pmill_rs.calibrate                                        # doctest: +SKIP
+>>> cal = pmill_rs.calibrate(model, "mill.csv", params=["friction"], bounds={"friction": (0.2, 1.0)})
+>>> cal.model, cal.params, cal.errors, cal.history                   # doctest: +SKIP
+
+This module is also callable: ``pmill_rs.calibrate(model, measurements, ...)`` is
+:func:`calibrate`.
+
+Parameters are addressed by path: a model field (``"normal_stiffness"`` K̂n in N m^-3,
+``"normal_damping"`` Ĉn in N s m^-3, ``"friction"`` μ, ``"tangential_stiffness"`` K_t in
+N/m, ``"tangential_damping"`` C_t in N s/m, ``"rpm"``, ...) or an effect's parameter
+``"effect_name.param"`` (e.g. ``"rolling_resistance.coefficient"``; an effect the model
+lacks is added with its catalog defaults first).
+
+The search runs in scaled coordinates u ∈ [0, 1] per parameter: logarithmic when the
+bounds are positive and span a factor of 20 or more (stiffnesses, dashpots), linear
+otherwise (friction coefficients). The DEM is deterministic, so evaluating the same
+parameters twice gives the same χ² (common random numbers; evaluations are also cached);
+across parameter values the χ² of mill observables is still noisy, because the ball
+motion is chaotic and a small change of a parameter changes which collisions happen. The
+methods are chosen for that:
+
+- one parameter (``method="auto"`` or ``"grid"``): a coarse grid over the bounds, then a
+  bounded Brent refinement between the best grid point's neighbours — it cannot be
+  trapped by a noise dip far from the trend's minimum;
+- several parameters (``"auto"`` = ``"nelder-mead"``): bounded Nelder–Mead, derivative-free
+  and tolerant of noise, from ``x0`` (``"grid"`` for two parameters starts it from the best
+  point of a coarse grid; ``"powell"`` is also offered).
+
+Uncertainties come from the χ² curvature at the optimum in the Gauss–Newton form,
+cov = (JᵀJ)⁻¹, J the derivatives of the standardised residuals (value - prediction) / σ
+by central differences; a fitted kinetic rate constant is a column of J too, so its
+correlation with the model parameters is accounted for. The difference step is small for
+drop tests (smooth) and 5 % of the parameter for mill observables, where a tiny step
+would measure the chaos rather than the trend (``step`` sets it). ``errors`` assume the
+measurement σ are right; ``errors_scaled`` multiply them by √(χ²/dof) when that exceeds 1.
+
+The paper's own calibration (:func:`fit_normal_coefficients`): K̂n and Ĉn fitted to a
+measured restitution and contact duration in the drop test; e = 0.506 and 62.5 µs at
+2 m/s on the wall give back K̂n = 3250e10 N m^-3 and Ĉn = 700e6 N s m^-3.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+import types
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import polars as pl
+
+from . import _core
+from . import measurements as _meas
+from .compare import Comparison, Predictor, compare, predict_many
+from .compare import history as _history
+from .errors import InvalidParameterError, SimulationDiverged, invalid
+from .measurements import OBSERVABLES
+
+__all__ = [
+    "calibrate",
+    "Calibration",
+    "fit_normal_coefficients",
+    "sensitivity",
+    "Sensitivity",
+    "get_param",
+    "set_params",
+    "default_bounds",
+    "DEFAULT_BOUNDS",
+]
+
+#: Default search bounds of model fields (SI units).
+DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
+    "normal_stiffness": (1e11, 1e16),  # N m^-3
+    "normal_damping": (1e6, 1e11),  # N s m^-3
+    "tangential_stiffness": (1e4, 1e9),  # N/m
+    "tangential_damping": (1.0, 1e5),  # N s/m
+    "friction": (0.0, 2.0),  # -
+    "rpm": (30.0, 1000.0),  # rev/min
+    "speed_ratio": (-4.0, -0.25),  # -
+}
+
+# A row the model stops predicting during a search (a charge that stops tumbling has no
+# departure angle) counts in the objective as a miss at this χ² (5 σ), so that losing rows
+# never lowers the objective.
+MISS_PENALTY = 25.0
+# Objective of parameters whose simulation diverges.
+DIVERGED_PENALTY = 1e12
+
+_INTEGER_FIELDS = {"n_balls", "map_bins", "histogram_bins"}
+
+
+# ---------------------------------------------------------------------------------------
+# Parameter paths
+# ---------------------------------------------------------------------------------------
+
+
+def _is_field(path: str) -> bool:
+    return "." not in path
+
+
+def _fields(model: Any) -> dict[str, str]:
+    return dict(type(model).field_units()) if hasattr(type(model), "field_units") else {}
+
+
+def _check_path(model: Any, path: Any) -> str:
+    if not isinstance(path, str) or not path:
+        raise invalid("params", path, "parameter paths are strings: a model field or 'effect_name.param'")
+    if _is_field(path):
+        if isinstance(model, _core.Model):
+            fields = _fields(model)
+            if path not in fields:
+                raise invalid("params", path, f"must be a model field ({', '.join(f for f in fields if f not in _INTEGER_FIELDS and f != 'frame')}) or 'effect_name.param'")
+            if path in _INTEGER_FIELDS or path == "frame":
+                raise invalid("params", path, "is not a continuous parameter and cannot be calibrated")
+        return path
+    if not hasattr(model, "with_params"):
+        raise invalid("params", path, "effect parameters need Model.with_effect / Model.with_params, which this build of pmill_rs lacks")
+    name, _, param = path.partition(".")
+    if not name or not param or "." in param:
+        raise invalid("params", path, "effect parameters are written 'effect_name.param'")
+    return path
+
+
+def _catalog_entry(name: str) -> Any:
+    try:
+        from . import effects  # type: ignore[attr-defined]
+    except ImportError:
+        return None
+    for e in effects.catalog():
+        if getattr(e, "name", None) == name:
+            return e
+    return None
+
+
+def _ensure_effect(model: Any, path: str) -> Any:
+    name = path.partition(".")[0]
+    current = getattr(model, "effects", None) or {}
+    if name not in current and hasattr(model, "with_effect"):
+        return model.with_effect(name)
+    return model
+
+
+def get_param(model: Any, path: str) -> float:
+    """Value of parameter ``path`` of ``model`` (a field, or ``effect.param``: the effect's
+    value if the model has it, else its catalog default)."""
+    path = _check_path(model, path)
+    if _is_field(path):
+        if hasattr(model, "get") and not isinstance(model, _core.Model):
+            return float(model.get(path))
+        v = getattr(model, path, None)
+        if v is None and hasattr(model, "to_dict"):
+            v = model.to_dict().get(path)
+        if v is None:
+            raise invalid("params", path, "not a field of this model")
+        return float(v)
+    return float(_ensure_effect(model, path).get(path))
+
+
+def set_params(model: Any, values: dict[str, float]) -> Any:
+    """A copy of ``model`` with the parameters ``values`` (path -> value, SI) set; effects
+    named in the paths are added (with their catalog defaults) if missing."""
+    if not values:
+        return model
+    if not isinstance(model, _core.Model):
+        if not hasattr(model, "with_params"):
+            raise invalid("model", type(model).__name__, "must be a pmill_rs.Model or have a with_params(dict) method")
+        return model.with_params({p: float(v) for p, v in values.items()})
+    plain = {p: float(v) for p, v in values.items() if _is_field(_check_path(model, p))}
+    eff = {p: float(v) for p, v in values.items() if not _is_field(p)}
+    m = model.replace(**plain) if plain else model
+    if eff:
+        for p in eff:
+            m = _ensure_effect(m, p)
+        m = m.with_params(eff)
+    return m
+
+
+def default_bounds(model: Any, path: str) -> tuple[float, float]:
+    """Search bounds of ``path``: :data:`DEFAULT_BOUNDS` for model fields, the catalog's
+    (lower, upper) for effect parameters."""
+    if _is_field(path):
+        if path in DEFAULT_BOUNDS:
+            return DEFAULT_BOUNDS[path]
+        raise invalid("bounds", path, "no default bounds for this field: give bounds={path: (lower, upper)}")
+    name, _, param = path.partition(".")
+    entry = _catalog_entry(name)
+    if entry is None:
+        raise invalid("bounds", path, f"no effect {name!r} in pmill_rs.effects.catalog(): give bounds={{path: (lower, upper)}}")
+    params = getattr(entry, "params", {})
+    if param not in params:
+        raise invalid("params", path, f"effect {name!r} has the parameters {', '.join(params)}")
+    _, _, lo, hi = params[param]
+    return float(lo), float(hi)
+
+
+# ---------------------------------------------------------------------------------------
+# Scaled coordinates
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Axis:
+    path: str
+    lower: float
+    upper: float
+    log: bool
+
+    def to_u(self, x: float) -> float:
+        if self.log:
+            return (math.log(x) - math.log(self.lower)) / (math.log(self.upper) - math.log(self.lower))
+        return (x - self.lower) / (self.upper - self.lower)
+
+    def to_x(self, u: float) -> float:
+        u = min(max(u, 0.0), 1.0)
+        if self.log:
+            return math.exp(math.log(self.lower) + u * (math.log(self.upper) - math.log(self.lower)))
+        return self.lower + u * (self.upper - self.lower)
+
+
+def _axes(model: Any, params: Sequence[str], bounds: dict[str, tuple[float, float]] | None, scale: dict[str, str] | None) -> list[_Axis]:
+    out = []
+    bounds = dict(bounds or {})
+    scale = dict(scale or {})
+    for p in bounds:
+        if p not in params:
+            raise invalid("bounds", p, f"names a parameter not in params ({', '.join(params)})")
+    for p in params:
+        b = bounds.get(p)
+        lo, hi = default_bounds(model, p) if b is None else b
+        if not (isinstance(lo, (int, float)) and isinstance(hi, (int, float)) and math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise invalid("bounds", (p, b), "bounds are (lower, upper), finite, lower < upper")
+        s = scale.get(p, "auto")
+        if s not in ("auto", "log", "linear"):
+            raise invalid("scale", (p, s), 'must be "auto", "log" or "linear"')
+        log = (lo > 0 and hi / lo >= 20.0) if s == "auto" else s == "log"
+        if log and lo <= 0:
+            raise invalid("scale", (p, s), "a log scale needs bounds > 0")
+        out.append(_Axis(p, float(lo), float(hi), log))
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+# Evaluations
+# ---------------------------------------------------------------------------------------
+
+
+def _has_mill(meas: pl.DataFrame) -> bool:
+    return any(OBSERVABLES[o].kind == "mill" for o in meas["observable"].unique().to_list())
+
+
+class _Objective:
+    """χ² of the comparison at parameter values, with memo and history."""
+
+    def __init__(self, model: Any, meas: pl.DataFrame, axes: list[_Axis], kw: dict[str, Any], progress: bool | None) -> None:
+        self.model = model
+        self.meas = meas
+        self.axes = axes
+        self.kw = kw
+        self.memo: dict[tuple[float, ...], tuple[float, Comparison | None]] = {}
+        self.rows: list[dict[str, Any]] = []
+        self.best: tuple[float, tuple[float, ...], Comparison | None] = (math.inf, (), None)
+        self.phase = "start"
+        self.printer = _Printer(progress)
+
+    def values(self, x: Sequence[float]) -> dict[str, float]:
+        return {a.path: float(v) for a, v in zip(self.axes, x)}
+
+    def comparison(self, x: Sequence[float]) -> Comparison:
+        m = set_params(self.model, self.values(x))
+        return compare(m, self.meas, progress=False, n_fitted=len(self.axes), **self.kw)
+
+    def __call__(self, x: Sequence[float]) -> float:
+        key = tuple(float(v) for v in x)
+        if key in self.memo:
+            return self.memo[key][0]
+        comp: Comparison | None
+        try:
+            comp = self.comparison(key)
+        except SimulationDiverged as e:
+            comp = None
+            f, chi2, dof, n_used, note = DIVERGED_PENALTY, math.nan, 0, 0, f"diverged: {e}"
+        except InvalidParameterError as e:
+            # Parameters the model refuses (e.g. a spring too stiff for the time step):
+            # outside the feasible region, like a divergence.
+            if e.field not in {a.path for a in self.axes} and e.field != "dt":
+                raise
+            comp = None
+            f, chi2, dof, n_used, note = DIVERGED_PENALTY, math.nan, 0, 0, f"invalid model: {e}"
+        else:
+            n_lost = comp.unpredicted.height
+            chi2 = comp.chi2
+            f = chi2 + MISS_PENALTY * n_lost
+            dof, n_used, note = comp.dof, comp.used.height, (f"{n_lost} rows unpredicted" if n_lost else None)
+        self.memo[key] = (f, comp)
+        row: dict[str, Any] = {"evaluation": len(self.rows), "phase": self.phase}
+        row.update(self.values(key))
+        row.update({"objective": f, "chi2": chi2, "dof": dof, "chi2_dof": chi2 / dof if dof > 0 else math.nan, "n_scored": n_used, "note": note})
+        self.rows.append(row)
+        if f < self.best[0]:
+            self.best = (f, key, comp)
+        self.printer.show(len(self.rows), f, self.best[0], self.values(key))
+        return f
+
+    def of_u(self, u: Sequence[float]) -> float:
+        return self(tuple(a.to_x(v) for a, v in zip(self.axes, u)))
+
+    def history(self) -> pl.DataFrame:
+        schema: dict[str, Any] = {"evaluation": pl.Int64, "phase": pl.Utf8}
+        schema.update({a.path: pl.Float64 for a in self.axes})
+        schema.update({"objective": pl.Float64, "chi2": pl.Float64, "dof": pl.Int64, "chi2_dof": pl.Float64, "n_scored": pl.Int64, "note": pl.Utf8})
+        return pl.DataFrame(self.rows, schema=schema)
+
+
+class _Printer:
+    def __init__(self, enabled: bool | None) -> None:
+        if enabled is None:
+            enabled = bool(getattr(sys.stderr, "isatty", lambda: False)())
+        self.enabled = enabled
+        self.last = 0.0
+
+    def show(self, n: int, f: float, best: float, values: dict[str, float]) -> None:
+        now = time.perf_counter()
+        if not self.enabled or now - self.last < 0.2:
+            return
+        self.last = now
+        ps = "  ".join(f"{k}={v:.4g}" for k, v in values.items())
+        sys.stderr.write(f"\rcalibrate: evaluation {n:4d}  χ² {f:10.4g}  best {best:10.4g}  {ps}   ")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+# ---------------------------------------------------------------------------------------
+# Sensitivity (the Jacobian of the predictions)
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(eq=False)
+class Sensitivity:
+    """How the predictions move with each parameter at ``values``: ``matrix[i, j]`` =
+    ∂prediction_i / ∂θ_j (row unit per parameter unit) over the scored rows ``rows`` of
+    ``comparison``, by central (or one-sided at a bound) differences with steps ``steps``."""
+
+    params: list[str]
+    values: dict[str, float]
+    steps: dict[str, float]
+    rows: np.ndarray
+    matrix: np.ndarray
+    comparison: Comparison = field(repr=False)
+
+    @property
+    def table(self) -> pl.DataFrame:
+        """Long form: ``row``, ``observable``, the conditions, ``param``, ``derivative``,
+        ``prediction``, ``combined_sigma`` and ``shift_z`` = derivative × step / combined σ
+        (how many σ one step moves the row: the parameter's signature)."""
+        u = self.comparison.used
+        frames = []
+        for j, p in enumerate(self.params):
+            frames.append(
+                u.select(["row", "observable", *_meas.CONDITIONS, "prediction", "combined_sigma"]).with_columns(
+                    pl.lit(p).alias("param"),
+                    pl.Series("derivative", self.matrix[:, j]),
+                    pl.Series("shift_z", self.matrix[:, j] * self.steps[p] / u["combined_sigma"].to_numpy()),
+                )
+            )
+        return pl.concat(frames)
+
+
+def _predictions_for(models: list[Any], meas: pl.DataFrame, kw: dict[str, Any]) -> list[pl.DataFrame]:
+    dem = [i for i, m in enumerate(models) if isinstance(m, _core.Model)]
+    out: list[pl.DataFrame | None] = [None] * len(models)
+    if dem:
+        ps = predict_many([models[i] for i in dem], meas, kw.get("revolutions", 50), kw.get("warmup", 5), workers=kw.get("workers", 2), progress=False)
+        for i, p in zip(dem, ps):
+            out[i] = p
+    for i, m in enumerate(models):
+        if out[i] is None:
+            if not isinstance(m, Predictor):
+                raise invalid("model", type(m).__name__, "must be a pmill_rs.Model or a Predictor")
+            out[i] = m.predict(meas)
+    return out  # type: ignore[return-value]
+
+
+def _default_step(meas: pl.DataFrame) -> float:
+    return 0.05 if _has_mill(meas) else 1e-4
+
+
+def sensitivity(
+    model: Any,
+    measurements: _meas.Source,
+    params: Sequence[str],
+    *,
+    step: float | None = None,
+    bounds: dict[str, tuple[float, float]] | None = None,
+    revolutions: float = 50,
+    warmup: float = 5,
+    workers: int = 2,
+    rate_constant: float | None = None,
+) -> Sensitivity:
+    """∂prediction/∂θ of every scored row at ``model``'s parameter values, by central
+    differences with relative step ``step`` (default: 1e-4 for drop tests only, 0.05 with
+    mill observables, where a smaller step measures the chaos) — the linearised signature
+    of each parameter. All perturbed models are simulated in one pool of ``workers``
+    threads. ``reaction_fraction`` rows use the kinetic rate constant fitted at the centre
+    (or ``rate_constant``), fixed, so that the derivative is the model's own."""
+    meas = _meas.load(measurements)
+    params = [_check_path(model, p) for p in params]
+    kw = {"revolutions": revolutions, "warmup": warmup, "workers": workers}
+    center = compare(model, meas, progress=False, rate_constant=rate_constant, **kw)
+    k = rate_constant if rate_constant is not None else center.fitted.get("rate_constant", (None, None))[0]
+    rel = _default_step(meas) if step is None else float(step)
+    values = {p: get_param(model, p) for p in params}
+    lim = {p: (bounds or {}).get(p) for p in params}
+    models: list[Any] = []
+    hs: dict[str, tuple[float, float]] = {}
+    for p in params:
+        x = values[p]
+        h = rel * abs(x) if x != 0 else rel * (lim[p][1] - lim[p][0] if lim[p] else 1.0)  # type: ignore[index]
+        lo, hi = x - h, x + h
+        if lim[p] is not None:
+            lo, hi = max(lo, lim[p][0]), min(hi, lim[p][1])  # type: ignore[index]
+        hs[p] = (lo, hi)
+        models += [set_params(model, {p: lo}), set_params(model, {p: hi})]
+    preds = _predictions_for(models, meas, kw)
+    rows = center.used["row"].to_numpy()
+    mat = np.zeros((rows.size, len(params)))
+    for j, p in enumerate(params):
+        cm = compare(models[2 * j], meas, predictions=preds[2 * j], rate_constant=k)
+        cp = compare(models[2 * j + 1], meas, predictions=preds[2 * j + 1], rate_constant=k)
+        ym = dict(zip(cm.table["row"].to_list(), cm.table["prediction"].to_list()))
+        yp = dict(zip(cp.table["row"].to_list(), cp.table["prediction"].to_list()))
+        lo, hi = hs[p]
+        for i, r in enumerate(rows.tolist()):
+            a, b = ym.get(r), yp.get(r)
+            mat[i, j] = (b - a) / (hi - lo) if a is not None and b is not None and hi > lo else math.nan
+    steps = {p: (hs[p][1] - hs[p][0]) / 2.0 for p in params}
+    return Sensitivity(params=list(params), values=values, steps=steps, rows=rows, matrix=mat, comparison=center)
+
+
+def _covariance(sens: Sensitivity, comp: Comparison) -> tuple[np.ndarray, str | None]:
+    """(JᵀJ)⁻¹ over the model parameters, with the kinetic rate constant as an extra column
+    when it was fitted; the model-parameter block is returned."""
+    u = comp.used
+    sig = u["combined_sigma"].to_numpy()
+    jac = -sens.matrix / sig[:, None]
+    if "rate_constant" in comp.fitted:
+        k = comp.fitted["rate_constant"][0]
+        col = np.zeros(u.height)
+        is_r = (u["observable"] == "reaction_fraction").to_numpy()
+        if is_r.any():
+            pred = u["prediction"].to_numpy()
+            e = np.where(pred > 0, -np.log(np.clip(pred, 1e-300, None)) / k, 0.0) if k > 0 else np.zeros(u.height)
+            col[is_r] = (e * pred)[is_r] / sig[is_r]  # ∂f/∂k = -E f; residual = f_meas - f
+        jac = np.column_stack([jac, col])
+    good = np.all(np.isfinite(jac), axis=1)
+    jac = jac[good]
+    jtj = jac.T @ jac
+    try:
+        cov = np.linalg.inv(jtj)
+    except np.linalg.LinAlgError:
+        n = len(sens.params)
+        return np.full((n, n), np.nan), "the χ² is flat in some direction (singular curvature): a parameter is not constrained by these measurements"
+    n = len(sens.params)
+    note = None
+    if np.any(np.diag(cov)[:n] < 0):
+        note = "curvature not positive: uncertainties unreliable"
+    return cov[:n, :n], note
+
+
+# ---------------------------------------------------------------------------------------
+# Calibration
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(eq=False)
+class Calibration:
+    """The result of :func:`calibrate` (SI units)."""
+
+    model: Any
+    """The fitted model."""
+    params: dict[str, float]
+    """Fitted values by path."""
+    errors: dict[str, float]
+    """Standard errors from the χ² curvature (measurement σ taken as right)."""
+    errors_scaled: dict[str, float]
+    """``errors`` × √(χ²/dof) when χ²/dof > 1 (σ taken as right only up to a common factor)."""
+    covariance: np.ndarray
+    """Covariance of the fitted parameters, in ``params`` order."""
+    initial: Comparison = field(repr=False)
+    """The comparison of the model as given."""
+    comparison: Comparison = field(repr=False)
+    """The comparison at the optimum (dof reduced by the fitted parameters)."""
+    history: pl.DataFrame = field(repr=False)
+    """Every evaluation: ``evaluation``, ``phase``, the parameter values, ``objective`` (χ²
+    plus 25 per unpredicted row), ``chi2``, ``dof``, ``chi2_dof``, ``n_scored``, ``note``."""
+    bounds: dict[str, tuple[float, float]]
+    method: str
+    n_evaluations: int
+    at_bound: list[str]
+    """Parameters that ended within 0.1 % of the range of a bound (the optimum may lie beyond)."""
+    message: str
+    wall_time_s: float
+
+    def score_history(self, before: str = "before calibration", after: str = "calibrated") -> pl.DataFrame:
+        """:func:`pmill_rs.compare.history` of (before, after)."""
+        return _history([(before, self.initial), (after, self.comparison)])
+
+    def report(self, directory: str | Path, *, history: Any = None, title: str | None = None) -> Path:
+        """The calibrated comparison's report (see ``Comparison.report``) with the fitted
+        parameters and, unless ``history`` is given, the before/after score history."""
+        p = self.comparison.report(directory, history=history if history is not None else self.score_history(), title=title or f"Calibrated {self.comparison.model_name}")
+        text = p.read_text(encoding="utf-8")
+        lines = ["", "## Calibrated parameters", "", "| parameter | value | error | error (scaled) | bounds |", "|---|---|---|---|---|"]
+        for k, v in self.params.items():
+            lines.append(f"| {k} | {v:.5g} | {self.errors[k]:.3g} | {self.errors_scaled[k]:.3g} | {self.bounds[k][0]:.3g} – {self.bounds[k][1]:.3g} |")
+        lines += ["", f"{self.method}, {self.n_evaluations} evaluations, {self.wall_time_s:.1f} s. {self.message}", ""]
+        head, sep, tail = text.partition("\n## Scores")
+        p.write_text(head + "\n".join(lines) + sep + tail, encoding="utf-8")
+        return p
+
+    def summary(self) -> str:
+        """The fit as text."""
+        lines = [f"calibration ({self.method}, {self.n_evaluations} evaluations, {self.wall_time_s:.1f} s): χ²/dof {self.initial.chi2_dof:.4g} → {self.comparison.chi2_dof:.4g}"]
+        for k, v in self.params.items():
+            b = " (at a bound)" if k in self.at_bound else ""
+            lines.append(f"  {k} = {v:.6g} ± {self.errors[k]:.3g}{b}")
+        if self.message:
+            lines.append(f"  {self.message}")
+        return "\n".join(lines)
+
+    def __str__(self) -> str:
+        return self.summary()
+
+
+def calibrate(
+    model: Any,
+    measurements: _meas.Source,
+    params: Sequence[str],
+    bounds: dict[str, tuple[float, float]] | None = None,
+    *,
+    x0: dict[str, float] | None = None,
+    method: str = "auto",
+    scale: dict[str, str] | None = None,
+    grid: int | None = None,
+    max_evaluations: int | None = None,
+    xatol: float | None = None,
+    step: float | None = None,
+    uncertainty: bool = True,
+    revolutions: float = 50,
+    warmup: float = 5,
+    workers: int = 2,
+    rate_constant: float | None = None,
+    progress: bool | None = None,
+) -> Calibration:
+    """Fit ``params`` of ``model`` to ``measurements`` by minimising the χ² of
+    :func:`pmill_rs.compare.compare` and return a :class:`Calibration`.
+
+    ``params``: paths (``"friction"``, ``"rolling_resistance.coefficient"``, ...).
+    ``bounds``: path -> (lower, upper) in SI units (defaults: :func:`default_bounds`).
+    ``x0``: start values (default: the model's own, clipped into the bounds).
+    ``method``: ``"auto"``, ``"grid"`` (1–2 parameters), ``"nelder-mead"`` or ``"powell"``
+    (see the module docstring). ``scale``: path -> ``"log"``/``"linear"`` (default: log when
+    the bounds span a factor >= 20). ``grid``: grid points per parameter (default 9 for one
+    parameter, 5 per axis for two). ``max_evaluations``: cap on the search's evaluations
+    (default 200 per parameter). ``xatol``: convergence in scaled units (default 1e-6 for
+    drop tests only, 2e-3 with mill observables). ``step``: relative difference step of the
+    uncertainty (see :func:`sensitivity`). ``revolutions``, ``warmup``, ``workers``,
+    ``rate_constant``: as :func:`pmill_rs.compare.compare`. ``progress`` prints the
+    evaluations on stderr (default: when it is a terminal).
+    """
+    from scipy.optimize import minimize, minimize_scalar
+
+    t0 = time.perf_counter()
+    meas = _meas.load(measurements)
+    if isinstance(params, str):
+        params = [params]
+    params = [_check_path(model, p) for p in params]
+    if not params:
+        raise invalid("params", params, "name at least one parameter to fit")
+    if len(set(params)) != len(params):
+        raise invalid("params", params, "each parameter once")
+    methods = ("auto", "grid", "nelder-mead", "powell")
+    if method not in methods:
+        raise invalid("method", method, f"must be one of {', '.join(methods)}")
+    if method == "grid" and len(params) > 2:
+        raise invalid("method", method, "a grid search takes 1 or 2 parameters (use nelder-mead or powell)")
+    axes = _axes(model, params, bounds, scale)
+    kw: dict[str, Any] = {"revolutions": revolutions, "warmup": warmup, "workers": workers, "rate_constant": rate_constant}
+    mill = _has_mill(meas)
+    xatol = (2e-3 if mill else 1e-6) if xatol is None else float(xatol)
+    max_evals = max_evaluations or 200 * len(params)
+    initial = compare(model, meas, progress=False, **kw)
+    obj = _Objective(model, meas, axes, kw, progress)
+    start: list[float] = []
+    for a in axes:
+        v = (x0 or {}).get(a.path)
+        if v is None:
+            try:
+                v = get_param(model, a.path)
+            except (InvalidParameterError, KeyError, AttributeError):
+                v = a.to_x(0.5)
+        u = a.to_u(v) if (not a.log or v > 0) else 0.5
+        start.append(min(max(u, 0.0), 1.0))
+    for k in (x0 or {}):
+        if k not in params:
+            raise invalid("x0", k, f"names a parameter not in params ({', '.join(params)})")
+
+    used = method
+    message = ""
+    try:
+        if len(axes) == 1 and method in ("auto", "grid"):
+            used = "grid + bounded Brent"
+            n = grid or 9
+            obj.phase = "grid"
+            # The grid and the start point; the refinement brackets the best of them
+            # between its neighbours.
+            us = sorted(set(np.linspace(0.0, 1.0, n).tolist()) | {start[0]})
+            fs = [obj.of_u([u]) for u in us]
+            j = int(np.argmin(fs))
+            lo, hi = us[max(j - 1, 0)], us[min(j + 1, len(us) - 1)]
+            obj.phase = "refine"
+            res = minimize_scalar(lambda u: obj.of_u([u]), bounds=(lo, hi), method="bounded", options={"xatol": xatol, "maxiter": max_evals})
+            message = str(res.message) if hasattr(res, "message") else ""
+        else:
+            if method == "grid":
+                used = "grid + bounded Nelder–Mead"
+                n = grid or 5
+                obj.phase = "grid"
+                g = np.linspace(0.0, 1.0, n)
+                pts = [(a, b) for a in g for b in g]
+                fs = [obj.of_u(list(p)) for p in pts]
+                start = list(pts[int(np.argmin(fs))])
+                method_ = "Nelder-Mead"
+            else:
+                method_ = "Powell" if method == "powell" else "Nelder-Mead"
+                used = "bounded Powell" if method == "powell" else "bounded Nelder–Mead"
+            obj.phase = "search"
+            x_start = np.array(start)
+            opts: dict[str, Any] = {"maxfev": max_evals, "xtol" if method_ == "Powell" else "xatol": xatol}
+            if method_ == "Nelder-Mead":
+                # An initial simplex of 0.1 of the scaled range, pointing into the box.
+                simplex = [x_start]
+                for i in range(len(axes)):
+                    p = x_start.copy()
+                    p[i] = p[i] + 0.1 if p[i] + 0.1 <= 1.0 else p[i] - 0.1
+                    simplex.append(p)
+                opts.update({"initial_simplex": np.array(simplex), "fatol": 1e-8 if not mill else 1e-3, "adaptive": len(axes) > 2})
+            else:
+                opts.update({"ftol": 1e-10 if not mill else 1e-4})
+            res = minimize(obj.of_u, x_start, method=method_, bounds=[(0.0, 1.0)] * len(axes), options=opts)
+            message = str(res.message)
+    finally:
+        obj.printer.close()
+
+    best_f, best_x, best_comp = obj.best
+    if best_comp is None or not math.isfinite(best_f) or best_f >= DIVERGED_PENALTY:
+        raise invalid("params", dict(zip(params, best_x)), "no evaluation gave a finite χ² (the simulation diverged everywhere tried)")
+    values = obj.values(best_x)
+    fitted = set_params(model, values)
+    final = compare(fitted, meas, progress=False, n_fitted=len(params), predictions=best_comp.predictions, name=best_comp.model_name, rate_constant=rate_constant)
+    names = list(params)
+    cov = np.full((len(names), len(names)), np.nan)
+    if uncertainty:
+        obj.phase = "uncertainty"
+        sens = sensitivity(fitted, meas, names, step=step, bounds={a.path: (a.lower, a.upper) for a in axes}, revolutions=revolutions, warmup=warmup, workers=workers, rate_constant=rate_constant)
+        cov, note = _covariance(sens, final)
+        if note:
+            message = (message + "; " if message else "") + note
+    errs = {p: float(math.sqrt(cov[i, i])) if np.isfinite(cov[i, i]) and cov[i, i] >= 0 else math.nan for i, p in enumerate(names)}
+    factor = math.sqrt(final.chi2_dof) if final.dof > 0 and final.chi2_dof > 1 else 1.0
+    at_bound = [a.path for a in axes if min(abs(a.to_u(values[a.path])), abs(1.0 - a.to_u(values[a.path]))) < 1e-3]
+    if at_bound:
+        message = (message + "; " if message else "") + f"at a bound: {', '.join(at_bound)} (widen the bounds)"
+    return Calibration(
+        model=fitted,
+        params=values,
+        errors=errs,
+        errors_scaled={p: e * factor for p, e in errs.items()},
+        covariance=cov,
+        initial=initial,
+        comparison=final,
+        history=obj.history(),
+        bounds={a.path: (a.lower, a.upper) for a in axes},
+        method=used,
+        n_evaluations=len(obj.rows),
+        at_bound=at_bound,
+        message=message,
+        wall_time_s=time.perf_counter() - t0,
+    )
+
+
+def fit_normal_coefficients(
+    restitution: float = 0.506,
+    contact_duration: float = 62.5e-6,
+    impact_speed: float = 2.0,
+    *,
+    surface: str = "wall",
+    model: Any = None,
+    sigma_restitution: float = 0.005,
+    sigma_duration: float = 0.5e-6,
+    x0: dict[str, float] | None = None,
+    bounds: dict[str, tuple[float, float]] | None = None,
+) -> Calibration:
+    """The paper's calibration: fit the normal spring K̂n (``normal_stiffness``, N m^-3) and
+    dashpot Ĉn (``normal_damping``, N s m^-3) of ``model`` (default: the paper's preset) so
+    that the drop test at ``impact_speed`` (m/s) on ``surface`` gives the measured
+    ``restitution`` (-) and ``contact_duration`` (s), with standard uncertainties
+    ``sigma_restitution`` and ``sigma_duration``. The defaults are the paper's drop test:
+    e = 0.506 and 62.5 µs at 2 m/s give back K̂n = 3250e10 N m^-3, Ĉn = 700e6 N s m^-3.
+    Two measurements, two parameters: the fit is exact (χ² → 0)."""
+    m = model if model is not None else _core.Model.paper()
+    meas = pl.DataFrame(
+        {
+            "observable": ["restitution", "contact_duration"],
+            "impact_speed": [float(impact_speed)] * 2,
+            "surface": [surface] * 2,
+            "value": [float(restitution), float(contact_duration)],
+            "sigma": [float(sigma_restitution), float(sigma_duration)],
+            "unit": ["-", "s"],
+        }
+    )
+    return calibrate(m, meas, ["normal_stiffness", "normal_damping"], bounds=bounds, x0=x0, method="nelder-mead", max_evaluations=2000)
+
+
+# ---------------------------------------------------------------------------------------
+# ``pmill_rs.calibrate`` is both this module and :func:`calibrate`.
+# ---------------------------------------------------------------------------------------
+
+
+class _CallableModule(types.ModuleType):
+    def __call__(self, *args: Any, **kwargs: Any) -> Calibration:
+        return calibrate(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule
+
