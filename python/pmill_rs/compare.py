@@ -47,8 +47,9 @@ The kinetic law for ``reaction_fraction``
 Scores
     residual = value - prediction; z = residual / sqrt(σ_pred² + σ²). Per observable and
     overall: χ² = Σ z², dof = rows - fitted parameters, χ²/dof, its p-value, and the
-    normalised RMSE, sqrt(mean(residual²)) / sqrt(mean(value²)) (overall: the RMS over
-    rows of residual / that observable's RMS value). Rows a model cannot predict (e.g. a
+    normalised RMSE, sqrt(mean(residual²)) / sqrt(mean(value²)) (by the RMS of σ instead
+    if every value is 0; overall: the RMS over rows of residual / that observable's
+    scale). Rows a model cannot predict (e.g. a
     drop test for the kinematic baseline, a departure angle of a charge that never
     tumbles) are kept in the table with a ``note`` and left out of the scores.
 
@@ -613,7 +614,11 @@ class Comparison:
             chi2 = float(np.sum(z * z))
             if name is not None:
                 res, val = u["residual"].to_numpy(), u["value"].to_numpy()
+                # Normalised by the RMS of the measured values; by the RMS of their σ
+                # when every value is 0 (e.g. a slip factor of 0 throughout).
                 scale = _rms(val)
+                if not scale > 0:
+                    scale = _rms(u["sigma"].to_numpy())
                 nrmse = _rms(res) / scale if scale > 0 else math.nan
                 if scale > 0:
                     scaled.append(res / scale)
