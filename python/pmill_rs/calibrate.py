@@ -2,7 +2,7 @@
 comparison's χ² (:func:`pmill_rs.compare.compare`).
 
 >>> import pmill_rs.calibrate                                        # doctest: +SKIP
->>> cal = pmill_rs.calibrate(model, "mill.csv", params=["friction"], bounds={"friction": (0.2, 1.0)})
+>>> cal = pmill_rs.calibrate(model, "mill.csv", params=["friction"], bounds={"friction": (0.2, 1.0)})  # doctest: +SKIP
 >>> cal.model, cal.params, cal.errors, cal.history                   # doctest: +SKIP
 
 This module is also callable: ``pmill_rs.calibrate(model, measurements, ...)`` is
@@ -177,7 +177,7 @@ def set_params(model: Any, values: dict[str, float]) -> Any:
     if eff:
         for p in eff:
             m = _ensure_effect(m, p)
-        m = m.with_params(eff)
+        m = m.with_params(eff)  # type: ignore[attr-defined]
     return m
 
 
@@ -280,6 +280,7 @@ class _Objective:
         if key in self.memo:
             return self.memo[key][0]
         comp: Comparison | None
+        note: str | None
         try:
             comp = self.comparison(key)
         except SimulationDiverged as e:
@@ -414,7 +415,7 @@ def sensitivity(
     (or ``rate_constant``), fixed, so that the derivative is the model's own."""
     meas = _meas.load(measurements)
     params = [_check_path(model, p) for p in params]
-    kw = {"revolutions": revolutions, "warmup": warmup, "workers": workers}
+    kw: dict[str, Any] = {"revolutions": revolutions, "warmup": warmup, "workers": workers}
     center = compare(model, meas, progress=False, rate_constant=rate_constant, **kw)
     k = rate_constant if rate_constant is not None else center.fitted.get("rate_constant", (None, None))[0]
     rel = _default_step(meas) if step is None else float(step)

@@ -133,7 +133,8 @@ def mill_model(model: Any, n_balls: int, rpm: float = 300.0, restitution_preset:
     speed, rev/min), and for ``restitution_preset`` = 0.3 its normal dashpot Ĉn raised by
     the paper's factor 1800e6 / 700e6 (the paper's e = 0.3 sensitivity case; 0.5 keeps
     the model's own Ĉn, the paper's e = 0.5 characterisation). Calibrating Ĉn therefore
-    moves both presets together. The impact-energy histogram is set to 1 mJ bins, at least
+    moves both presets together (an effect's own dashpot, e.g. ``wall_damping`` or
+    ``hertz``, is left as it is). The impact-energy histogram is set to 1 mJ bins, at least
     ``histogram_bins`` of them (only the observers change, not the dynamics)."""
     fields: dict[str, Any] = {"n_balls": int(n_balls), "histogram_bin": 1e-3}
     if abs(model.rpm - rpm) > 1e-12 * max(rpm, 1.0):
@@ -371,11 +372,11 @@ def _mill_variants(model: Any, meas: pl.DataFrame) -> dict[tuple[int, float, flo
         except InvalidParameterError as e:
             bad[key] = ([r["row"]], e)
     if bad:
-        key, (rows, e) = next(iter(bad.items()))
+        key, (rows, first) = next(iter(bad.items()))
         err = InvalidParameterError(
-            f"measurement rows {rows} ask for a mill condition (n_balls, rpm, restitution_preset) = {key} this model cannot run: {e}"
+            f"measurement rows {rows} ask for a mill condition (n_balls, rpm, restitution_preset) = {key} this model cannot run: {first}"
         )
-        err.field, err.value, err.expected = e.field, e.value, e.expected
+        err.field, err.value, err.expected = first.field, first.value, first.expected
         err.row = rows[0]  # type: ignore[attr-defined]
         raise err
     return out

@@ -256,7 +256,7 @@ class Kinematic:
         for the columns); drop tests get none, with a note."""
         meas = _meas.load(measurements)
         cache: dict[tuple[int, float], dict[str, float]] = {}
-        out = []
+        out: list[tuple[float | None, float | None, float | None, float | None, str | None]] = []
         for r in meas.iter_rows(named=True):
             obs = r["observable"]
             if obs in CANNOT_PREDICT:

@@ -165,6 +165,49 @@ def test_bad_calibration_arguments(kwargs: dict[str, Any], fragment: str) -> Non
         cal.calibrate(pmill_rs.Model.paper(), meas, **kwargs)
 
 
+class FakeEffectModel:
+    """A stand-in with the effect contract (``effects``, ``get``, ``with_params`` by path,
+    ``predict``): restitution = e0 − a·adhesion.strength / v, to test path handling without
+    the core's effects."""
+
+    name = "fake"
+
+    def __init__(self, effects: dict[str, dict[str, float]] | None = None) -> None:
+        self.effects = effects or {}
+
+    def get(self, path: str) -> float:
+        name, _, param = path.partition(".")
+        return self.effects.get(name, {}).get(param, 0.0)
+
+    def with_params(self, values: dict[str, float]) -> FakeEffectModel:
+        eff = {k: dict(v) for k, v in self.effects.items()}
+        for path, v in values.items():
+            name, _, param = path.partition(".")
+            eff.setdefault(name, {})[param] = v
+        return FakeEffectModel(eff)
+
+    def predict(self, meas: pl.DataFrame) -> pl.DataFrame:
+        s = self.get("adhesion.strength")
+        return meas.select("row", (0.55 - 1e-9 * s / pl.col("impact_speed")).alias("prediction"), pl.lit(0.0).alias("prediction_sigma"))
+
+
+def test_effect_paths_on_any_model() -> None:
+    truth = FakeEffectModel({"adhesion": {"strength": 4e7}})
+    meas = pl.DataFrame({"observable": ["restitution"] * 3, "impact_speed": [0.5, 1.0, 2.0], "value": [0.0] * 3, "sigma": [0.005] * 3, "unit": ["-"] * 3})
+    meas = meas.with_columns(truth.predict(measurements_load(meas))["prediction"].alias("value"))
+    fit = cal.calibrate(FakeEffectModel(), meas, ["adhesion.strength"], bounds={"adhesion.strength": (0.0, 1e8)})
+    assert fit.params["adhesion.strength"] == pytest.approx(4e7, rel=1e-4)
+    assert fit.model.get("adhesion.strength") == pytest.approx(4e7, rel=1e-4)
+    with pytest.raises(InvalidParameterError, match="effect_name.param"):
+        cal.calibrate(FakeEffectModel(), meas, ["adhesion."], bounds={"adhesion.": (0.0, 1.0)})
+
+
+def measurements_load(df: pl.DataFrame) -> pl.DataFrame:
+    from pmill_rs import measurements
+
+    return measurements.load(df)
+
+
 @pytest.mark.skipif(HAS_EFFECTS, reason="checks the message of a core without effects")
 def test_effect_paths_need_the_effect_api() -> None:
     meas = drop_table(pmill_rs.Model.paper(), (2.0,))
@@ -207,6 +250,8 @@ def test_comparison_sees_effects_in_the_cache() -> None:
     m = pmill_rs.Model.paper()
     meas = pl.DataFrame({"observable": ["power_total"], "n_balls": [6], "value": [5.0], "sigma": [0.5], "unit": ["W"]})
     a = C.predict(m, meas, 3, 1)
-    b = C.predict(m.with_effect("viscous_drag", coefficient=0.5), meas, 3, 1)
+    drag = m.with_effect("viscous_drag", coefficient=0.5)
+    assert C.mill_model(drag, 6, 250.0, 0.3).effects == drag.effects  # conditions keep effects
+    b = C.predict(drag, meas, 3, 1)
     assert a["prediction"][0] != b["prediction"][0]
     assert math.isfinite(b["prediction"][0])
