@@ -195,7 +195,11 @@ def default_bounds(model: Any, path: str) -> tuple[float, float]:
     params = getattr(entry, "params", {})
     if param not in params:
         raise invalid("params", path, f"effect {name!r} has the parameters {', '.join(params)}")
-    _, _, lo, hi = params[param]
+    q = params[param]
+    # An EffectParam (``.lower``, ``.upper``) or a (default, unit, lower, upper) tuple.
+    if hasattr(q, "lower"):
+        return float(q.lower), float(q.upper)
+    _, _, lo, hi = q
     return float(lo), float(hi)
 
 

@@ -101,9 +101,10 @@ def measured_vs_predicted(comp: Comparison, condition: str, path: str | Path | N
             u = g.filter(pl.col("used"))
             if u.height:
                 xu = np.array([cats.index(v) for v in u[condition].to_list()], dtype=float) if categorical else u[condition].cast(pl.Float64).to_numpy()
-                ax.errorbar(xu, u["prediction"].to_numpy(), yerr=u["prediction_sigma"].to_numpy(), fmt="-s", ms=3, capsize=2, color=color, alpha=0.6, mfc="none", label=f"{comp.model_name} {label}".strip())
+                ax.errorbar(xu, u["prediction"].to_numpy(), yerr=u["prediction_sigma"].to_numpy(), fmt="s" if categorical else "-s", ms=3, capsize=2, color=color, alpha=0.6, mfc="none", label=f"{comp.model_name} {label}".strip())
         if categorical:
             ax.set_xticks(range(len(cats)), cats)
+            ax.set_xlim(-0.5, len(cats) - 0.5)
         ax.set_xlabel(CONDITION_LABELS[condition])
         ax.set_ylabel(f"{name} ({o.unit})")
         ax.set_title(name, fontsize=10)

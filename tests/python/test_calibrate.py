@@ -227,7 +227,8 @@ def test_effect_parameter_paths() -> None:
     assert m2.friction == 0.5 and "adhesion" not in m.effects
     lo, hi = cal.default_bounds(m, "adhesion.strength")
     entry = next(e for e in pmill_rs.effects.catalog() if e.name == "adhesion")
-    assert (lo, hi) == tuple(entry.params["strength"][2:4])
+    q = entry.params["strength"]
+    assert (lo, hi) == ((q.lower, q.upper) if hasattr(q, "lower") else tuple(q[2:4]))
     with pytest.raises(InvalidParameterError):
         cal.default_bounds(m, "no_such_effect.x")
 
