@@ -492,7 +492,8 @@ class DEM:
         self.model = model
         self.revolutions, self.warmup, self.workers = _check_run_args(revolutions, warmup, workers)
         self.progress = progress
-        self.name = name or "PMILL DEM"
+        effects = getattr(model, "effects", None) or {}
+        self.name = name or ("PMILL DEM" + (" + " + " + ".join(effects) if effects else ""))
 
     def predict(self, measurements: _meas.Source) -> pl.DataFrame:
         """See :func:`predict`."""
@@ -853,7 +854,8 @@ def compare(
     if predictions is None:
         raw, default_name = _predictions_of(model, meas, revolutions, warmup, workers, progress)
     else:
-        raw, default_name = predictions, getattr(model, "name", None) or ("PMILL DEM" if isinstance(model, _core.Model) else type(model).__name__)
+        raw = predictions
+        default_name = DEM(model).name if isinstance(model, _core.Model) else (getattr(model, "name", None) or type(model).__name__)
     wall = time.perf_counter() - t0
     mname = name or default_name
     p = _check_predictions(raw, meas, mname)
