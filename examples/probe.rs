@@ -20,6 +20,16 @@ fn main() {
         let res = l.work_input() - (sim.kinetic_energy() - ke0) - l.dissipated() - sim.stored_energy();
         println!("dt={dt:e}: steps/s={:.3e} wall={:.5} pseudo={:.5} dKE={:.5} diss={:.5} stored={:.2e} residual={:.3e} rel={:.3e}", n as f64/el, l.work_wall, l.work_pseudo, sim.kinetic_energy()-ke0, l.dissipated(), sim.stored_energy(), res, res/l.work_wall);
     }
+    {
+        let mut sim = Simulation::new(Model::paper(8, 0.5).unwrap()).unwrap();
+        sim.set_record_events(true);
+        sim.run_steps(sim.steps_for_revolutions(5.0)).unwrap();
+        let ev = sim.drain_events();
+        let neg_s = ev.iter().filter(|e| e.e_tangential_slider < -1e-12).count();
+        let neg_d = ev.iter().filter(|e| e.e_tangential_dashpot < -1e-12).count();
+        let worst = ev.iter().map(|e| e.e_tangential_slider.min(e.e_tangential_dashpot)).fold(0.0f64, f64::min);
+        println!("events {}: negative slider {neg_s}, negative dashpot {neg_d}, most negative {worst:.3e} J", ev.len());
+    }
     for nb in [3usize, 8, 12, 16] {
         let m = Model::paper(nb, 0.5).unwrap();
         let mut sim = Simulation::new(m).unwrap();
@@ -33,3 +43,5 @@ fn main() {
         println!("N={nb}: {:.3e} steps/s, fs={:.3} En={:.4} Et={:.4} impacts/rev={:.0} Pin={:.2} Ptot={:.2}", n as f64/el, s.slip_factor.value, s.energy_normal.value, s.energy_tangential.value, s.impacts_per_rev.value, s.power_input.value, s.power_total.value);
     }
 }
+#[allow(dead_code)]
+fn unused() {}

@@ -59,6 +59,9 @@ pub struct DropTest {
 pub fn drop_test(model: &Model, impact_speed: f64, surface: Surface) -> Result<DropTest> {
     positive("impact_speed", impact_speed)?;
     model.validate()?;
+    // The effects of the model apply (e.g. Hertz, wall damping, adhesion).
+    let physics = crate::catalog::resolve(model)?;
+    let model = &physics;
     let r = model.balls.radius;
     let m = model.ball_mass();
     let (law, shape, m_eff) = match surface {
@@ -98,7 +101,7 @@ pub fn drop_test(model: &Model, impact_speed: f64, surface: Surface) -> Result<D
             });
         }
         let u_pred = u_half + 0.5 * a * dt;
-        let kin = ContactKinematics { overlap: delta, v_n: u_pred, v_t: 0.0, rolling_rate: 0.0, radius: r, shape };
+        let kin = ContactKinematics { overlap: delta, v_n: u_pred, v_t: 0.0, rolling_rate: 0.0, radius: r, shape, eff_mass: m_eff, relax: law.tangential.relaxation(dt) };
         let resp = law.respond(&kin, &mut state, dt);
         a = -resp.f_n / m_eff;
         u = u_half + 0.5 * a * dt;

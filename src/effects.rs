@@ -4,7 +4,7 @@
 //! every active effect, in order, and books the work it does. Adding an effect means adding
 //! a variant here; `sim.rs` does not change.
 
-use crate::error::{positive, Result};
+use crate::error::{non_negative, Result};
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
@@ -39,7 +39,19 @@ pub enum BodyForce {
         /// Drag coefficient c (N s/m).
         coefficient: f64,
     },
+    /// Ball-floor friction under gravity along the vial axis: the floor turns with the vial,
+    /// F = −μ_f m g (v − v_vial)/|v − v_vial|, linear below [`FLOOR_SLIP_REGULARISATION`]
+    /// of slip so a ball carried with the floor does not chatter.
+    FloorFriction {
+        /// Friction coefficient μ_f (–).
+        friction: f64,
+        /// Gravitational acceleration g (m/s²).
+        gravity: f64,
+    },
 }
+
+/// Slip speed (m/s) below which floor friction is linear in the slip.
+pub const FLOOR_SLIP_REGULARISATION: f64 = 1e-3;
 
 impl BodyForce {
     /// Force (N) and torque about +z (N m) on the ball.
@@ -47,13 +59,22 @@ impl BodyForce {
     pub fn apply(&self, c: &BodyContext) -> (Vector2<f64>, f64) {
         match *self {
             BodyForce::ViscousDrag { coefficient } => (-(c.v - c.v_vial) * coefficient, 0.0),
+            BodyForce::FloorFriction { friction, gravity } => {
+                let slip = c.v - c.v_vial;
+                let s = slip.norm().max(FLOOR_SLIP_REGULARISATION);
+                (-slip * (friction * c.mass * gravity / s), 0.0)
+            }
         }
     }
 
     /// Check the parameters.
     pub fn validate(&self) -> Result<()> {
         match *self {
-            BodyForce::ViscousDrag { coefficient } => positive("viscous_drag.coefficient", coefficient),
+            BodyForce::ViscousDrag { coefficient } => non_negative("viscous_drag.coefficient", coefficient),
+            BodyForce::FloorFriction { friction, gravity } => {
+                non_negative("floor_friction.friction", friction)?;
+                non_negative("floor_friction.gravity", gravity)
+            }
         }
     }
 
@@ -61,6 +82,7 @@ impl BodyForce {
     pub fn name(&self) -> &'static str {
         match self {
             BodyForce::ViscousDrag { .. } => "viscous_drag",
+            BodyForce::FloorFriction { .. } => "floor_friction",
         }
     }
 }

@@ -76,13 +76,18 @@ pub struct ContactKinematics {
     pub v_n: f64,
     /// Tangential slip speed v_t = v_rel · t (m/s) at the contact point.
     pub v_t: f64,
-    /// Relative rolling speed (rad/s): ω_i − ω_j for ball-ball, ω_i − ω_wall·R_v/R… see
-    /// [`RollingModel`]; used only by rolling resistance.
+    /// Relative rotation rate ω_i − ω_j (rad/s); for the wall ω_j is the wall's angular
+    /// velocity. Used only by rolling resistance.
     pub rolling_rate: f64,
     /// Ball radius R (m).
     pub radius: f64,
     /// Overlap shape (cap for the wall, lens between balls).
     pub shape: OverlapShape,
+    /// Effective mass of the pair m* (kg): m for the wall, m/2 between equal balls.
+    pub eff_mass: f64,
+    /// exp(−K_t dt / C_t) of the contact's tangential law (see
+    /// [`TangentialModel::relaxation`]), computed once per simulation.
+    pub relax: f64,
 }
 
 /// History of a contact that persists from step to step (the "contact map" payload).
@@ -90,7 +95,7 @@ pub struct ContactKinematics {
 pub struct ContactState {
     /// Tangential spring displacement ξ (m) along t.
     pub xi: f64,
-    /// Rolling spring angle (rad), for rolling-resistance models with a spring.
+    /// Rolling-resistance torque carried by the rolling spring (N m), on ball i.
     pub roll: f64,
     /// Whether the Coulomb slider slid at the last step.
     pub sliding: bool,
@@ -133,6 +138,26 @@ pub enum NormalModel {
         /// Ĉn, dashpot coefficient on overlap area (N s m⁻³).
         damping: f64,
     },
+    /// Hertz, as LIGGGHTS' `hertz` and Yade: F_n = 4/3 E* √(R* δ) δ − γ_n v_n with the
+    /// viscoelastic dashpot γ_n = −2 √(5/6) β √(S_n m*), S_n = 2 E* √(R* δ),
+    /// β = ln e / √(ln² e + π²); the dashpot acts both ways and F_n is kept ≥ 0.
+    Hertz {
+        /// Effective Young's modulus E* (Pa).
+        modulus: f64,
+        /// Coefficient of restitution e the dashpot is set for (–).
+        restitution: f64,
+    },
+}
+
+/// β of the Hertz dashpot for a restitution e.
+#[inline]
+fn hertz_beta(e: f64) -> f64 {
+    if e >= 1.0 {
+        0.0
+    } else {
+        let l = e.ln();
+        l / (l * l + PI * PI).sqrt()
+    }
 }
 
 impl NormalModel {
@@ -142,6 +167,10 @@ impl NormalModel {
         match *self {
             NormalModel::VolumeKelvin { stiffness, .. } => {
                 stiffness * shape.volume_integral(delta, r)
+            }
+            NormalModel::Hertz { modulus, .. } => {
+                let rs = shape.effective_radius(r);
+                8.0 / 15.0 * modulus * rs.sqrt() * delta.powf(2.5)
             }
         }
     }
@@ -160,6 +189,21 @@ impl NormalModel {
                     (spring, 0.0)
                 }
             }
+            NormalModel::Hertz { modulus, restitution } => {
+                let rs = k.shape.effective_radius(k.radius);
+                let root = (rs * k.overlap).sqrt();
+                let spring = 4.0 / 3.0 * modulus * root * k.overlap;
+                let s_n = 2.0 * modulus * root;
+                let gamma = -2.0 * (5.0f64 / 6.0).sqrt() * hertz_beta(restitution) * (s_n * k.eff_mass).sqrt();
+                let f = spring + gamma * k.v_n;
+                if f >= 0.0 {
+                    (f, gamma * k.v_n * k.v_n)
+                } else {
+                    // The dashpot would pull: F_n is clamped at zero, and only the work the
+                    // clamped force takes out of the spring is lost.
+                    (0.0, -spring * k.v_n)
+                }
+            }
         }
     }
 
@@ -176,6 +220,10 @@ impl NormalModel {
                 };
                 (stiffness * dv, damping * shape.area(delta, r))
             }
+            NormalModel::Hertz { modulus, .. } => {
+                let rs = shape.effective_radius(r);
+                (2.0 * modulus * (rs * delta).sqrt(), 0.0)
+            }
         }
     }
 }
@@ -186,9 +234,9 @@ pub enum TangentialModel {
     /// No tangential force (frictionless contact).
     Frictionless,
     /// The paper's Kelvin couple (spring K_t, dashpot C_t) in series with a Coulomb slider μ.
-    /// The spring displacement ξ is contact history. While |K_t ξ + C_t v_t| ≤ μ F_n the
-    /// contact sticks; beyond, it slides with |F_t| = μ F_n and the spring is held at the
-    /// slip limit K_t |ξ| = μ F_n (LIGGGHTS' `shear = -Ft/kt` truncation).
+    /// The Kelvin element's extension ξ is contact history. While |K_t ξ + C_t v_t| ≤ μ F_n
+    /// the contact sticks (ξ follows the relative motion); beyond, it slides with
+    /// |F_t| = μ F_n and the Kelvin element relaxes toward the slip limit K_t ξ = ±μ F_n.
     KelvinCoulomb {
         /// K_t (N/m).
         stiffness: f64,
@@ -213,34 +261,58 @@ impl TangentialModel {
     /// energy booked this step split into (dashpot, slider) (J).
     ///
     /// Booking (MODEL.md): dissipated = −F_t v_t dt − Δ(½ K_t ξ²), i.e. the work the force
-    /// takes out of the relative motion minus what the spring keeps. It goes to the dashpot
-    /// while sticking and to the slider while sliding; booking the slider as μ F_n |v_t| dt
-    /// would count spring energy loaded during sliding (and handed back later) as lost.
+    /// takes out of the relative motion minus what the spring keeps. While sticking it is the
+    /// dashpot's; while sliding the slider takes μ F_n × (its slip) and the dashpot the rest.
+    /// Booking the slider as μ F_n |v_t| dt would count spring energy loaded during sliding
+    /// (and handed back later) as lost.
     #[inline]
     pub fn force(&self, k: &ContactKinematics, f_n: f64, state: &mut ContactState, dt: f64) -> (f64, f64, f64) {
         match *self {
             TangentialModel::Frictionless => (0.0, 0.0, 0.0),
             TangentialModel::KelvinCoulomb { stiffness, damping, friction } => {
                 let xi_old = state.xi;
-                let mut xi = xi_old + k.v_t * dt;
-                let trial = -(stiffness * xi + damping * k.v_t);
+                let xi_trial = xi_old + k.v_t * dt;
+                let trial = -(stiffness * xi_trial + damping * k.v_t);
                 let limit = friction * f_n.max(0.0);
-                let f_t;
-                if trial.abs() <= limit {
-                    f_t = trial;
+                let (f_t, xi) = if trial.abs() <= limit {
                     state.sliding = false;
+                    (trial, xi_trial)
                 } else {
-                    f_t = limit * trial.signum();
-                    // Hold the spring at the slip limit, on the side it was loaded.
-                    xi = -f_t / stiffness;
+                    // The slider slips and the chain carries the friction force F: the Kelvin
+                    // element obeys K ξ + C ξ̇ = F and relaxes toward F/K with time constant
+                    // C/K (27 µs for the paper's values), integrated exactly over the step.
+                    // Jumping the spring to F/K instead (LIGGGHTS' `shear = -Ft/kt`) would
+                    // load it with energy no relative motion supplied while the dashpot carried
+                    // the force.
                     state.sliding = true;
-                }
+                    let chain = limit * (-trial).signum();
+                    let target = chain / stiffness;
+                    let xi = target + (xi_old - target) * k.relax;
+                    (-chain, xi)
+                };
                 state.xi = xi;
                 let e = -f_t * k.v_t * dt - 0.5 * stiffness * (xi * xi - xi_old * xi_old);
                 if state.sliding {
-                    (f_t, 0.0, e)
+                    // The slider takes F × slip, the dashpot the rest of the step's loss.
+                    let slider = (-f_t) * (k.v_t * dt - (xi - xi_old));
+                    (f_t, e - slider, slider)
                 } else {
                     (f_t, e, 0.0)
+                }
+            }
+        }
+    }
+
+    /// Decay factor exp(−K_t dt / C_t) of the Kelvin element over one step (0 without a
+    /// dashpot, 1 when frictionless).
+    pub fn relaxation(&self, dt: f64) -> f64 {
+        match *self {
+            TangentialModel::Frictionless => 1.0,
+            TangentialModel::KelvinCoulomb { stiffness, damping, .. } => {
+                if damping > 0.0 {
+                    (-stiffness * dt / damping).exp()
+                } else {
+                    0.0
                 }
             }
         }
@@ -260,6 +332,12 @@ impl TangentialModel {
 pub enum RollingModel {
     /// No rolling resistance (the paper).
     None,
+    /// EPSD2 (LIGGGHTS `rolling_friction epsd2`): a rolling spring k_r = 2.25 μ_r² R*² k_n
+    /// loaded by the relative rotation, its torque capped at μ_r R* F_n (then it slides).
+    Epsd2 {
+        /// Rolling-resistance coefficient μ_r (–).
+        coefficient: f64,
+    },
 }
 
 /// The cohesion part of a contact law (none in the paper's model).
@@ -267,6 +345,12 @@ pub enum RollingModel {
 pub enum CohesionModel {
     /// No cohesion (the paper).
     None,
+    /// Powder adhesion: while the surfaces separate, a pull k_a·δa on the contact area. It
+    /// acts on unloading only, so it dissipates ∫ k_a δa dδ per contact.
+    Adhesion {
+        /// Adhesive stress k_a (Pa).
+        strength: f64,
+    },
 }
 
 /// A complete contact law for one kind of pair (ball-ball or ball-wall).
@@ -302,12 +386,36 @@ impl ContactLaw {
     pub fn respond(&self, k: &ContactKinematics, state: &mut ContactState, dt: f64) -> ContactResponse {
         let (f_contact, p_dashpot) = self.normal.force(k);
         let f_contact = f_contact.max(0.0);
-        let f_n = match self.cohesion {
-            CohesionModel::None => f_contact,
+        let (f_n, e_coh) = match self.cohesion {
+            CohesionModel::None => (f_contact, 0.0),
+            CohesionModel::Adhesion { strength } => {
+                if k.v_n < 0.0 {
+                    let pull = strength * k.shape.area(k.overlap, k.radius);
+                    (f_contact - pull, -pull * k.v_n * dt)
+                } else {
+                    (f_contact, 0.0)
+                }
+            }
         };
         let (f_t, e_td, e_ts) = self.tangential.force(k, f_contact, state, dt);
         let (torque_i, torque_j, e_roll) = match self.rolling {
             RollingModel::None => (0.0, 0.0, 0.0),
+            RollingModel::Epsd2 { coefficient } => {
+                let rs = k.shape.effective_radius(k.radius);
+                let (kn, _) = self.normal.linearised(k.overlap, k.radius, k.shape);
+                let kr = 2.25 * coefficient * coefficient * rs * rs * kn;
+                let old = state.roll;
+                let stored_old = if kr > 0.0 { 0.5 * old * old / kr } else { 0.0 };
+                let mut m = old - kr * k.rolling_rate * dt;
+                let limit = coefficient * rs * f_contact;
+                if m.abs() > limit {
+                    m = limit * m.signum();
+                }
+                state.roll = m;
+                let stored_new = if kr > 0.0 { 0.5 * m * m / kr } else { 0.0 };
+                // Work the torque takes out of the relative rotation, less what the spring keeps.
+                (m, -m, -m * k.rolling_rate * dt - (stored_new - stored_old))
+            }
         };
         ContactResponse {
             f_n,
@@ -318,14 +426,23 @@ impl ContactLaw {
             e_normal: p_dashpot * dt,
             e_tangential_dashpot: e_td,
             e_tangential_slider: e_ts,
-            e_other: e_roll,
+            e_other: e_roll + e_coh,
         }
     }
 
     /// Energy stored in the contact's springs (J).
     #[inline]
     pub fn stored_energy(&self, delta: f64, r: f64, shape: OverlapShape, state: &ContactState) -> f64 {
-        self.normal.stored_energy(delta, r, shape) + self.tangential.stored_energy(state)
+        let rolling = match self.rolling {
+            RollingModel::None => 0.0,
+            RollingModel::Epsd2 { coefficient } => {
+                let rs = shape.effective_radius(r);
+                let (kn, _) = self.normal.linearised(delta, r, shape);
+                let kr = 2.25 * coefficient * coefficient * rs * rs * kn;
+                if kr > 0.0 { 0.5 * state.roll * state.roll / kr } else { 0.0 }
+            }
+        };
+        self.normal.stored_energy(delta, r, shape) + self.tangential.stored_energy(state) + rolling
     }
 }
 
@@ -371,7 +488,7 @@ mod tests {
     #[test]
     fn dashpot_only_while_approaching() {
         let m = NormalModel::VolumeKelvin { stiffness: 3250e10, damping: 700e6 };
-        let mut k = ContactKinematics { overlap: 20e-6, v_n: 1.0, v_t: 0.0, rolling_rate: 0.0, radius: R, shape: OverlapShape::Cap };
+        let mut k = ContactKinematics { overlap: 20e-6, v_n: 1.0, v_t: 0.0, rolling_rate: 0.0, radius: R, shape: OverlapShape::Cap, eff_mass: 8.366e-3, relax: (-17.3e6f64 * 1e-6 / 460.0).exp() };
         let (f_in, p_in) = m.force(&k);
         k.v_n = -1.0;
         let (f_out, p_out) = m.force(&k);
@@ -387,7 +504,7 @@ mod tests {
     fn coulomb_slider_caps_force_and_holds_spring() {
         let law = TangentialModel::KelvinCoulomb { stiffness: 17.3e6, damping: 460.0, friction: 0.65 };
         // Slow slip (C_t v_t = 23 N < μ F_n = 65 N): it sticks at first and the spring loads.
-        let k = ContactKinematics { overlap: 20e-6, v_n: 0.0, v_t: 0.05, rolling_rate: 0.0, radius: R, shape: OverlapShape::Cap };
+        let k = ContactKinematics { overlap: 20e-6, v_n: 0.0, v_t: 0.05, rolling_rate: 0.0, radius: R, shape: OverlapShape::Cap, eff_mass: 8.366e-3, relax: (-17.3e6f64 * 1e-6 / 460.0).exp() };
         let mut s = ContactState::default();
         let f_n = 100.0;
         let (f1, ed, es) = law.force(&k, f_n, &mut s, 1e-6);
@@ -402,8 +519,9 @@ mod tests {
         assert!(s.sliding);
         assert!((f2 + 0.65 * f_n).abs() < 1e-12);
         assert!((17.3e6 * s.xi - 0.65 * f_n).abs() < 1e-9);
-        // Sliding at constant F_n: everything goes to the slider, = μ F_n |v_t| dt.
-        assert_eq!(ed2, 0.0);
+        // Sliding at constant F_n with the spring relaxed to its limit: everything goes to
+        // the slider, = μ F_n |v_t| dt.
+        assert!(ed2.abs() < 1e-15, "{ed2}");
         assert!((es2 - 0.65 * f_n * 0.05 * 1e-6).abs() < 1e-15);
     }
 
@@ -416,16 +534,15 @@ mod tests {
         for i in 0..4000 {
             let v_t = (i as f64 * 0.003).sin();
             let f_n = 50.0 + 40.0 * (i as f64 * 0.001).cos();
-            let k = ContactKinematics { overlap: 1e-5, v_n: 0.0, v_t, rolling_rate: 0.0, radius: R, shape: OverlapShape::Cap };
+            let k = ContactKinematics { overlap: 1e-5, v_n: 0.0, v_t, rolling_rate: 0.0, radius: R, shape: OverlapShape::Cap, eff_mass: 8.366e-3, relax: (-17.3e6f64 * 1e-6 / 460.0).exp() };
             let (f, ed, es) = law.force(&k, f_n, &mut s, 1e-6);
             work += -f * v_t * 1e-6;
             diss += ed + es;
-            // The slider's booking can be transiently negative when F_n falls while the slip
-            // reverses (the trial force includes the dashpot, as in the paper); it stays small.
+            // With the series relaxation neither part should go negative beyond round-off.
             negative += (ed.min(0.0) + es.min(0.0)).abs();
         }
         let stored = law.stored_energy(&s);
         assert!((work - diss - stored).abs() < 1e-12 * work.abs().max(1e-9));
-        assert!(diss > 0.0 && negative < 0.05 * diss, "diss {diss}, negative part {negative}");
+        assert!(diss > 0.0 && negative < 1e-6 * diss, "diss {diss}, negative part {negative}");
     }
 }

@@ -9,6 +9,7 @@
 //!   its validation, with the paper's Fritsch Pulverisette 5 preset ([`Model::paper`]);
 //! - [`laws`]: contact laws composed of normal, tangential, rolling and cohesion parts;
 //! - [`effects`]: body forces (the plug-in slot for non-contact physical effects);
+//! - [`catalog`]: the physical effects the paper leaves out, by name, with parameters;
 //! - [`contact`]: the persistent contact map and collision events;
 //! - [`sim`]: the step pipeline ([`Simulation`]);
 //! - [`observe`]: departures, slip factor, energies, maps, histograms;
@@ -24,6 +25,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod catalog;
 pub mod checkpoint;
 pub mod contact;
 pub mod droptest;

@@ -339,6 +339,13 @@ impl Observers {
         }
     }
 
+    /// Energy dissipated outside the step's force evaluation (springs released when a
+    /// contact ends), booked into the revolution in progress.
+    pub fn add_dissipation(&mut self, tangential: f64, other: f64) {
+        self.current.e_tangential += tangential;
+        self.current.e_other += other;
+    }
+
     /// Summary of what has been recorded, over completed revolutions.
     pub fn summary(&self) -> Summary {
         summarize(&self.revolutions, self.n_balls, self.period)

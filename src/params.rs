@@ -4,6 +4,7 @@
 
 use crate::error::{finite, invalid, non_negative, positive, PmillError, Result};
 use crate::laws::{ContactLaw, NormalModel, OverlapShape, TangentialModel};
+use crate::catalog::EffectSpec;
 use crate::effects::BodyForce;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
@@ -22,16 +23,20 @@ pub struct Mill {
     /// Time (s) over which Ω ramps linearly from 0 to `arm_speed` (0 = start at full speed).
     /// A ramp exercises the Euler pseudo-force.
     pub spin_up_time: f64,
+    /// Actual / nominal arm speed (–): the mill may turn below its nominal speed under load
+    /// (the `mill_speed_factor` effect). Ω(t) is `arm_speed × speed_factor` at full speed.
+    pub speed_factor: f64,
 }
 
 impl Mill {
     /// Arm angular velocity Ω(t) (rad/s).
     #[inline]
     pub fn omega(&self, t: f64) -> f64 {
+        let w = self.arm_speed * self.speed_factor;
         if self.spin_up_time > 0.0 && t < self.spin_up_time {
-            self.arm_speed * t / self.spin_up_time
+            w * t / self.spin_up_time
         } else {
-            self.arm_speed
+            w
         }
     }
 
@@ -39,7 +44,7 @@ impl Mill {
     #[inline]
     pub fn omega_dot(&self, t: f64) -> f64 {
         if self.spin_up_time > 0.0 && t < self.spin_up_time {
-            self.arm_speed / self.spin_up_time
+            self.arm_speed * self.speed_factor / self.spin_up_time
         } else {
             0.0
         }
@@ -49,12 +54,13 @@ impl Mill {
     #[inline]
     pub fn arm_angle(&self, t: f64) -> f64 {
         let tau = self.spin_up_time;
+        let w = self.arm_speed * self.speed_factor;
         if tau > 0.0 && t < tau {
-            0.5 * self.arm_speed * t * t / tau
+            0.5 * w * t * t / tau
         } else if tau > 0.0 {
-            0.5 * self.arm_speed * tau + self.arm_speed * (t - tau)
+            0.5 * w * tau + w * (t - tau)
         } else {
-            self.arm_speed * t
+            w * t
         }
     }
 
@@ -64,9 +70,10 @@ impl Mill {
         (self.speed_ratio - 1.0) * self.omega(t)
     }
 
-    /// Duration of one vial revolution in the rotating frame, 2π / |(k − 1)Ω| (s), at full speed.
+    /// Duration of one vial revolution in the rotating frame, 2π / |(k − 1)Ω| (s), at full
+    /// (actual) speed.
     pub fn revolution_period(&self) -> f64 {
-        2.0 * PI / ((self.speed_ratio - 1.0) * self.arm_speed).abs()
+        2.0 * PI / ((self.speed_ratio - 1.0) * self.arm_speed * self.speed_factor).abs()
     }
 }
 
@@ -178,8 +185,11 @@ pub struct Model {
     pub ball_ball: ContactLaw,
     /// Contact law between a ball and the vial wall (cap overlap).
     pub ball_wall: ContactLaw,
-    /// Extra forces on each ball that are not contacts (effects; empty in the paper).
+    /// Extra forces on each ball that are not contacts (empty in the paper).
     pub body_forces: Vec<BodyForce>,
+    /// Physical effects from the catalog ([`crate::catalog`]), applied on top of the laws,
+    /// body forces and kinematics above when a simulation starts (empty in the paper).
+    pub effects: Vec<EffectSpec>,
     /// Integration frame.
     pub frame: Frame,
     /// Time step (s). Paper: ~1e-6.
@@ -211,16 +221,42 @@ impl Model {
         let damping = paper_damping(restitution)?;
         let law = ContactLaw::paper(PAPER_NORMAL_STIFFNESS, damping, PAPER_TANGENTIAL_STIFFNESS, PAPER_TANGENTIAL_DAMPING, PAPER_FRICTION);
         let m = Model {
-            mill: Mill { arm_radius: 0.122, arm_speed: 300.0 * 2.0 * PI / 60.0, speed_ratio: -1.25, vial_radius: 0.032, spin_up_time: 0.0 },
+            mill: Mill { arm_radius: 0.122, arm_speed: 300.0 * 2.0 * PI / 60.0, speed_ratio: -1.25, vial_radius: 0.032, spin_up_time: 0.0, speed_factor: 1.0 },
             balls: Balls { count: n_balls, radius: 6.35e-3, density: 7800.0 },
             ball_ball: law,
             ball_wall: law,
             body_forces: Vec::new(),
+            effects: Vec::new(),
             frame: Frame::Rotating,
             dt: 1e-6,
             recording: Recording::default(),
         };
         m.validate()?;
+        Ok(m)
+    }
+
+    /// This model with effect `name` added (replacing an effect of the same name), its
+    /// parameters at their catalog defaults overridden by `values`.
+    pub fn with_effect(&self, name: &str, values: &[(&str, f64)]) -> Result<Model> {
+        let spec = crate::catalog::spec(name, values)?;
+        let mut m = self.clone();
+        m.effects.retain(|e| e.name != name);
+        m.effects.push(spec);
+        m.validate()?;
+        Ok(m)
+    }
+
+    /// This model without effect `name` (an error if it has no such effect).
+    pub fn without_effect(&self, name: &str) -> Result<Model> {
+        if !self.effects.iter().any(|e| e.name == name) {
+            return Err(PmillError::UnknownName {
+                what: "effect of this model".into(),
+                name: name.into(),
+                valid: self.effects.iter().map(|e| e.name.as_str()).collect::<Vec<_>>().join(", "),
+            });
+        }
+        let mut m = self.clone();
+        m.effects.retain(|e| e.name != name);
         Ok(m)
     }
 
@@ -245,8 +281,8 @@ impl Model {
     /// wall relative to the arm frame plus the lab speed of the vial centre's circle,
     /// |Ω|(L + R_v) + |kΩ| R_v. No ball in the mill hits harder than a wall point moves.
     pub fn reference_impact_speed(&self) -> f64 {
-        let w = self.mill.arm_speed.abs();
-        w * (self.mill.arm_radius + self.mill.vial_radius) + (self.mill.speed_ratio * self.mill.arm_speed).abs() * self.mill.vial_radius
+        let w = (self.mill.arm_speed * self.mill.speed_factor).abs();
+        w * (self.mill.arm_radius + self.mill.vial_radius) + (self.mill.speed_ratio * w).abs() * self.mill.vial_radius
     }
 
     /// Estimated duration (s) of the shortest contact of `law` (undamped half period at the
@@ -297,6 +333,7 @@ impl Model {
         }
         positive("vial_radius", mill.vial_radius)?;
         non_negative("spin_up_time", mill.spin_up_time)?;
+        positive("speed_factor", mill.speed_factor)?;
         positive("ball_radius", self.balls.radius)?;
         positive("ball_density", self.balls.density)?;
         if self.balls.radius >= mill.vial_radius {
@@ -320,6 +357,10 @@ impl Model {
         for f in &self.body_forces {
             f.validate()?;
         }
+        for e in &self.effects {
+            let values: Vec<(&str, f64)> = e.params.iter().map(|(k, v)| (k.as_str(), *v)).collect();
+            crate::catalog::spec(&e.name, &values)?;
+        }
         positive("dt", self.dt)?;
         let r = &self.recording;
         positive("departure_min_flight", r.departure_min_flight)?;
@@ -335,16 +376,17 @@ impl Model {
         if !(r.max_overlap_fraction.is_finite() && r.max_overlap_fraction > 0.0 && r.max_overlap_fraction <= 1.0) {
             return Err(invalid("max_overlap_fraction", r.max_overlap_fraction, "must be in (0, 1]"));
         }
-        let dt_max = self.max_time_step();
+        let physics = if self.effects.is_empty() { self.clone() } else { crate::catalog::resolve(self)? };
+        let dt_max = physics.max_time_step();
         if self.dt > dt_max {
-            let wall = self.shortest_contact(&self.ball_wall, OverlapShape::Cap);
-            let ball = self.shortest_contact(&self.ball_ball, OverlapShape::Lens);
+            let wall = physics.shortest_contact(&physics.ball_wall, OverlapShape::Cap);
+            let ball = physics.shortest_contact(&physics.ball_ball, OverlapShape::Lens);
             let (duration, surface) = if wall <= ball { (wall, "ball-wall") } else { (ball, "ball-ball") };
             return Err(PmillError::TimeStepTooLarge {
                 dt: self.dt,
                 dt_max,
                 duration,
-                v_ref: self.reference_impact_speed(),
+                v_ref: physics.reference_impact_speed(),
                 min_steps: MIN_STEPS_PER_CONTACT,
                 surface,
             });
@@ -373,6 +415,12 @@ fn validate_law(name: &str, law: &ContactLaw) -> Result<()> {
         NormalModel::VolumeKelvin { stiffness, damping } => {
             positive(&format!("{name}.normal_stiffness"), stiffness)?;
             non_negative(&format!("{name}.normal_damping"), damping)?;
+        }
+        NormalModel::Hertz { modulus, restitution } => {
+            positive(&format!("{name}.hertz.modulus"), modulus)?;
+            if !(restitution.is_finite() && restitution > 0.0 && restitution <= 1.0) {
+                return Err(invalid(&format!("{name}.hertz.restitution"), restitution, "must be in (0, 1]"));
+            }
         }
     }
     match law.tangential {

@@ -115,7 +115,7 @@ impl EnergyLedger {
 }
 
 /// Quantities derived from the model once (not saved: rebuilt from the model).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 struct Derived {
     mass: f64,
     inertia: f64,
@@ -123,6 +123,8 @@ struct Derived {
     vial_radius: f64,
     arm_radius: f64,
     max_overlap: f64,
+    relax_wall: f64,
+    relax_ball: f64,
 }
 
 impl Derived {
@@ -134,6 +136,8 @@ impl Derived {
             vial_radius: m.mill.vial_radius,
             arm_radius: m.mill.arm_radius,
             max_overlap: m.recording.max_overlap_fraction * m.balls.radius,
+            relax_wall: m.ball_wall.tangential.relaxation(m.dt),
+            relax_ball: m.ball_ball.tangential.relaxation(m.dt),
         }
     }
 }
@@ -161,6 +165,9 @@ struct WallKinematics {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Simulation {
     model: Model,
+    /// The model with its effects resolved into laws, body forces and kinematics: what the
+    /// step loop runs. Derived from `model` (saved too, and checked on restore).
+    physics: Model,
     /// Ball state.
     pub balls: BallState,
     /// Simulated time (s).
@@ -183,6 +190,7 @@ pub struct Simulation {
 
 #[derive(Debug, Clone, Default)]
 struct Scratch {
+    derived: Derived,
     vpred: Vec<Vector2<f64>>,
     wpred: Vec<f64>,
     force: Vec<Vector2<f64>>,
@@ -241,8 +249,10 @@ impl VerletList {
 }
 
 impl Scratch {
-    fn new(n: usize) -> Self {
+    fn new(physics: &Model) -> Self {
+        let n = physics.balls.count;
         Scratch {
+            derived: Derived::new(physics),
             vpred: vec![Vector2::zeros(); n],
             wpred: vec![0.0; n],
             force: vec![Vector2::zeros(); n],
@@ -261,12 +271,21 @@ impl Simulation {
     /// the hexagonal close-packed sites nearest the vial centre (spacing 2R × 1.001).
     pub fn new(model: Model) -> Result<Self> {
         model.validate()?;
+        let physics = crate::catalog::resolve(&model)?;
         let n = model.balls.count;
         let sites = hex_sites(model.balls.radius, model.mill.vial_radius, 1.001);
         let sites = if sites.len() >= n { sites } else { hex_sites(model.balls.radius, model.mill.vial_radius, 1.0) };
         let pos_vial: Vec<Vector2<f64>> = sites.iter().take(n).map(|p| Vector2::new(p[0], p[1])).collect();
         let mut sim = Simulation {
-            observers: Observers::new(n, model.mill.vial_radius, model.mill.revolution_period(), model.dt, (model.mill.speed_ratio - 1.0).signum() * model.mill.arm_speed.signum(), model.balls.radius, &model.recording),
+            observers: Observers::new(
+                n,
+                physics.mill.vial_radius,
+                physics.mill.revolution_period(),
+                physics.dt,
+                (physics.mill.speed_ratio - 1.0).signum() * physics.mill.arm_speed.signum(),
+                physics.balls.radius,
+                &physics.recording,
+            ),
             balls: BallState {
                 pos: pos_vial.clone(),
                 vel: vec![Vector2::zeros(); n],
@@ -282,10 +301,11 @@ impl Simulation {
             record_events: false,
             trajectory_every: 0,
             trajectory: Vec::new(),
-            scratch: Scratch::new(n),
+            scratch: Scratch::new(&physics),
             model,
+            physics,
         };
-        if sim.model.frame == Frame::Lab {
+        if sim.physics.frame == Frame::Lab {
             // At rest in the arm frame: lab velocity Ω ẑ × x, lab spin Ω.
             let w = sim.wall_kinematics(0.0);
             for i in 0..n {
@@ -353,6 +373,22 @@ impl Simulation {
         std::mem::take(&mut self.trajectory)
     }
 
+    /// Take at most `max` of the oldest finished events.
+    pub fn drain_events_up_to(&mut self, max: usize) -> Vec<CollisionEvent> {
+        let k = max.min(self.pending.len());
+        self.pending.drain(..k).collect()
+    }
+
+    /// Whether finished events are kept for draining.
+    pub fn records_events(&self) -> bool {
+        self.record_events
+    }
+
+    /// The physics the step loop runs: the model with its effects resolved.
+    pub fn physics(&self) -> &Model {
+        &self.physics
+    }
+
     /// Number of finished events waiting to be drained.
     pub fn pending_events(&self) -> usize {
         self.pending.len()
@@ -365,24 +401,24 @@ impl Simulation {
 
     /// Number of steps that cover `revolutions` vial revolutions (rotating frame).
     pub fn steps_for_revolutions(&self, revolutions: f64) -> u64 {
-        (revolutions * self.model.mill.revolution_period() / self.model.dt).round() as u64
+        (revolutions * self.physics.mill.revolution_period() / self.physics.dt).round() as u64
     }
 
     /// Kinetic energy of the balls in the integration frame (J).
     pub fn kinetic_energy(&self) -> f64 {
-        let d = Derived::new(&self.model);
+        let d = Derived::new(&self.physics);
         let b = &self.balls;
         (0..b.pos.len()).map(|i| 0.5 * d.mass * b.vel[i].norm_squared() + 0.5 * d.inertia * b.spin[i] * b.spin[i]).sum()
     }
 
     /// Energy stored in the springs of all contacts in progress (J).
     pub fn stored_energy(&self) -> f64 {
-        let r = self.model.balls.radius;
+        let r = self.physics.balls.radius;
         self.contacts
             .records()
             .iter()
             .map(|c| {
-                let law = if c.j == WALL { &self.model.ball_wall } else { &self.model.ball_ball };
+                let law = if c.j == WALL { &self.physics.ball_wall } else { &self.physics.ball_ball };
                 law.stored_energy(c.overlap, r, c.shape, &c.state)
             })
             .sum()
@@ -405,7 +441,7 @@ impl Simulation {
 
     #[inline]
     fn to_vial_frame(&self, w: &WallKinematics, x: Vector2<f64>, v: Vector2<f64>) -> (Vector2<f64>, Vector2<f64>) {
-        match self.model.frame {
+        match self.physics.frame {
             Frame::Rotating => (x, v),
             Frame::Lab => {
                 // Velocity relative to the arm frame: subtract the frame's rigid rotation about
@@ -418,10 +454,10 @@ impl Simulation {
 
     #[inline]
     fn wall_kinematics(&self, t: f64) -> WallKinematics {
-        let mill = &self.model.mill;
+        let mill = &self.physics.mill;
         let omega = mill.omega(t);
         let omega_dot = mill.omega_dot(t);
-        match self.model.frame {
+        match self.physics.frame {
             Frame::Rotating => WallKinematics {
                 centre: Vector2::zeros(),
                 centre_vel: Vector2::zeros(),
@@ -479,7 +515,7 @@ impl Simulation {
 
     /// Advance one time step.
     pub fn step(&mut self) -> Result<()> {
-        let dt = self.model.dt;
+        let dt = self.physics.dt;
         // 1. kick–drift.
         {
             let b = &mut self.balls;
@@ -499,8 +535,8 @@ impl Simulation {
 
     /// Steps 2–5 of the pipeline. With `book` off (initialisation) nothing is recorded.
     fn evaluate_forces(&mut self, book: bool) -> Result<()> {
-        let d = Derived::new(&self.model);
-        let dt = self.model.dt;
+        let d = self.scratch.derived;
+        let dt = self.physics.dt;
         let t = self.time;
         let step = self.step;
         let w = self.wall_kinematics(t);
@@ -508,7 +544,7 @@ impl Simulation {
         let r = d.radius;
         let half_dt = 0.5 * dt;
 
-        let Scratch { vpred, wpred, force, torque, contacts, touches_wall, order, candidates, verlet } = &mut self.scratch;
+        let Scratch { derived: _, vpred, wpred, force, torque, contacts, touches_wall, order, candidates, verlet } = &mut self.scratch;
         let b = &self.balls;
         // 2. predict.
         for i in 0..n {
@@ -524,7 +560,7 @@ impl Simulation {
         let mut diverged: Option<(usize, String)> = None;
         let contact_map = &mut self.contacts;
         let ledger = &mut self.ledger;
-        let frame = self.model.frame;
+        let frame = self.physics.frame;
         let to_vial = w.to_vial;
         let vial_point = |p: Vector2<f64>| -> Vector2<f64> {
             match frame {
@@ -542,7 +578,7 @@ impl Simulation {
         };
 
         // 3a. ball-wall contacts: exact test against the inside of the circle.
-        let law_w = self.model.ball_wall;
+        let law_w = self.physics.ball_wall;
         let reach = d.vial_radius - r;
         for i in 0..n {
             let rel = b.pos[i] - w.centre;
@@ -563,9 +599,11 @@ impl Simulation {
                 overlap,
                 v_n: v_rel.dot(&nrm),
                 v_t: v_rel.dot(&tng),
-                rolling_rate: wpred[i] - w.wall_spin * d.vial_radius / r,
+                rolling_rate: wpred[i] - w.wall_spin,
                 radius: r,
                 shape: OverlapShape::Cap,
+                eff_mass: d.mass,
+                relax: d.relax_wall,
             };
             if overlap > d.max_overlap && diverged.is_none() {
                 diverged = Some((i, format!("ball-wall overlap {overlap:.3e} m exceeds {:.3e} m", d.max_overlap)));
@@ -579,12 +617,14 @@ impl Simulation {
             torque[i] += lever * resp.f_t + resp.torque_i;
             contacts[i] += 1;
             touches_wall[i] = true;
-            work_wall += f.dot(&v_wall) * dt;
+            // The wall's power: its surface velocity times the force, and its spin times the
+            // rolling-resistance torque it exerts.
+            work_wall += (f.dot(&v_wall) + resp.torque_i * w.wall_spin) * dt;
             book_response(&mut step_ledger, &resp);
         }
 
         // 3b. ball-ball contacts: broad phase, then parry's narrow phase.
-        let law_b = self.model.ball_ball;
+        let law_b = self.physics.ball_ball;
         let ball = Ball::new(r);
         let reach2 = 4.0 * r * r;
         // Broad phase: a Verlet neighbour list (pairs closer than 2R + skin), rebuilt only
@@ -626,6 +666,8 @@ impl Simulation {
                 rolling_rate: wpred[i] - wpred[j],
                 radius: r,
                 shape: OverlapShape::Lens,
+                eff_mass: 0.5 * d.mass,
+                relax: d.relax_ball,
             };
             if overlap > d.max_overlap && diverged.is_none() {
                 diverged = Some((i, format!("overlap {overlap:.3e} m with ball {j} exceeds {:.3e} m", d.max_overlap)));
@@ -648,7 +690,7 @@ impl Simulation {
         // 4. body forces: the frame's pseudo-forces and effects.
         let mut work_pseudo = 0.0;
         let mut work_body = 0.0;
-        let effects = &self.model.body_forces;
+        let effects = &self.physics.body_forces;
         for i in 0..n {
             let rel = b.pos[i] - w.centre;
             if frame == Frame::Rotating {
@@ -673,7 +715,10 @@ impl Simulation {
                     let (f, tq) = e.apply(&ctx);
                     force[i] += f;
                     torque[i] += tq;
-                    work_body += (f.dot(&vpred[i]) + tq * wpred[i]) * dt;
+                    // Body effects act through the vial's medium (floor, air): its motion does
+                    // work F·v_vial on the ball, and −F·(v − v_vial) is dissipated.
+                    work_body += f.dot(&ctx.v_vial) * dt;
+                    step_ledger.dissipated_other += -(f.dot(&(vpred[i] - ctx.v_vial)) + tq * wpred[i]) * dt;
                 }
             }
         }
@@ -721,14 +766,31 @@ impl Simulation {
         let observers = &mut self.observers;
         let pending = &mut self.pending;
         let record = self.record_events;
+        let physics = &self.physics;
+        let radius = physics.balls.radius;
+        let (mut released_t, mut released_other) = (0.0, 0.0);
         self.contacts.sweep_ceased(step, |rec| {
             let mut ev = rec.event;
             ev.duration = t - ev.start_time;
+            // Energy left in the tangential and rolling springs when the surfaces part is
+            // lost: the free Kelvin element relaxes through its dashpot.
+            let law = if rec.j == WALL { &physics.ball_wall } else { &physics.ball_ball };
+            let left = law.stored_energy(0.0, radius, rec.shape, &rec.state);
+            let left_t = law.tangential.stored_energy(&rec.state);
+            ev.e_tangential_dashpot += left_t;
+            ev.e_other += left - left_t;
+            released_t += left_t;
+            released_other += left - left_t;
             observers.on_event(&ev);
             if record {
                 pending.push(ev);
             }
         });
+        if released_t != 0.0 || released_other != 0.0 {
+            self.ledger.dissipated_tangential_dashpot += released_t;
+            self.ledger.dissipated_other += released_other;
+            self.observers.add_dissipation(released_t, released_other);
+        }
         let w = self.wall_kinematics(t);
         let n = self.balls.pos.len();
         for i in 0..n {
@@ -738,13 +800,13 @@ impl Simulation {
             }
             let (pv, vv) = self.to_vial_frame(&w, x, v);
             if self.trajectory_every > 0 && step % self.trajectory_every == 0 {
-                let spin = match self.model.frame {
+                let spin = match self.physics.frame {
                     Frame::Rotating => self.balls.spin[i],
                     Frame::Lab => self.balls.spin[i] - w.omega,
                 };
                 self.trajectory.push(TrajectorySample { time: t, ball: i as u32, x: pv.x, y: pv.y, vx: vv.x, vy: vv.y, spin });
             }
-            self.observers.on_ball(i, t, self.model.dt, pv, vv, self.scratch.contacts[i], self.scratch.touches_wall[i]);
+            self.observers.on_ball(i, t, self.physics.dt, pv, vv, self.scratch.contacts[i], self.scratch.touches_wall[i]);
         }
         Ok(())
     }
@@ -760,7 +822,10 @@ impl Simulation {
     pub fn restore(bytes: &[u8]) -> Result<Self> {
         let mut sim: Simulation = crate::checkpoint::load(bytes)?;
         sim.model.validate()?;
-        sim.scratch = Scratch::new(sim.balls.pos.len());
+        if crate::catalog::resolve(&sim.model)? != sim.physics {
+            return Err(PmillError::Checkpoint("the saved physics does not match the saved model's effects".into()));
+        }
+        sim.scratch = Scratch::new(&sim.physics);
         Ok(sim)
     }
 }

@@ -84,7 +84,8 @@ fn energy_audit_closes_with_a_body_force_effect() {
     let ke0 = sim.kinetic_energy();
     sim.run_steps(sim.steps_for_revolutions(0.5)).unwrap();
     let l = *sim.ledger();
-    assert!(l.work_body < 0.0, "drag against co-rotating air takes energy on balance: {}", l.work_body);
+    assert!(l.work_body > 0.0, "the co-rotating air drags the charge along: {}", l.work_body);
+    assert!(l.dissipated_other > 0.0, "drag dissipates: {}", l.dissipated_other);
     let residual = l.work_input() - (sim.kinetic_energy() - ke0) - l.dissipated() - sim.stored_energy();
     assert!((residual / l.work_wall).abs() < 0.01, "residual {residual} of {}", l.work_wall);
 }

@@ -19,6 +19,7 @@ All quantities are SI: m, kg, s, N, J, W, rad (rad/s for angular speeds).
 
 from __future__ import annotations
 
+from . import effects
 from ._api import DropTestResult, EventStream, Run, Summary, drop_test, simulate, stream
 from ._core import (
     CheckpointError,
@@ -52,6 +53,7 @@ EVENT_COLUMNS: dict[str, str] = {
 }
 
 __all__ = [
+    "effects",
     "Model",
     "Simulation",
     "simulate",

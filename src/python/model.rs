@@ -71,6 +71,8 @@ impl Val {
 fn normal_parts(m: &Model) -> (f64, f64) {
     match m.ball_ball.normal {
         NormalModel::VolumeKelvin { stiffness, damping } => (stiffness, damping),
+        // Base laws stay volume laws; Hertz comes in as an effect, resolved at run time.
+        NormalModel::Hertz { .. } => (f64::NAN, f64::NAN),
     }
 }
 
@@ -207,12 +209,13 @@ fn valid_names() -> String {
 
 fn set_normal(m: &mut Model, k: Option<f64>, c: Option<f64>) {
     for law in [&mut m.ball_ball, &mut m.ball_wall] {
-        let NormalModel::VolumeKelvin { stiffness, damping } = &mut law.normal;
-        if let Some(k) = k {
-            *stiffness = k;
-        }
-        if let Some(c) = c {
-            *damping = c;
+        if let NormalModel::VolumeKelvin { stiffness, damping } = &mut law.normal {
+            if let Some(k) = k {
+                *stiffness = k;
+            }
+            if let Some(c) = c {
+                *damping = c;
+            }
         }
     }
 }
@@ -243,6 +246,90 @@ fn set_tangential(m: &mut Model, k: Option<f64>, c: Option<f64>, mu: Option<f64>
             }
         }
     }
+}
+
+/// `m` with effect `name` added (defaults overridden by `params`), not yet validated as a
+/// whole.
+fn effect_added(m: &Model, name: &str, params: Option<&Bound<'_, PyDict>>) -> PyResult<Model> {
+    let mut values: Vec<(String, f64)> = Vec::new();
+    if let Some(p) = params {
+        for (k, v) in p.iter() {
+            let pname: String = k
+                .extract()
+                .map_err(|_| invalid(name, repr(&k), "parameter names are strings"))?;
+            let x = float_arg(&format!("{name}.{pname}"), &v)?;
+            values.push((pname, x));
+        }
+    }
+    let refs: Vec<(&str, f64)> = values.iter().map(|(k, v)| (k.as_str(), *v)).collect();
+    let spec = crate::catalog::spec(name, &refs).map_err(to_pyerr)?;
+    let mut out = m.clone();
+    out.effects.retain(|e| e.name != name);
+    out.effects.push(spec);
+    Ok(out)
+}
+
+/// Set parameter `param` of the model's effect `effect` (path `effect.param`).
+fn set_effect_param(m: &mut Model, effect: &str, param: &str, v: &Bound<'_, PyAny>) -> PyResult<()> {
+    let path = format!("{effect}.{param}");
+    let x = float_arg(&path, v)?;
+    let Some(spec) = m.effects.iter().find(|e| e.name == effect) else {
+        return Err(to_pyerr(CoreError::UnknownName {
+            what: "effect of this model (add it with with_effect first)".into(),
+            name: effect.into(),
+            valid: m.effects.iter().map(|e| e.name.clone()).collect::<Vec<_>>().join(", "),
+        }));
+    };
+    let mut values: Vec<(&str, f64)> = spec.params.iter().map(|(k, v)| (k.as_str(), *v)).collect();
+    match values.iter_mut().find(|(k, _)| *k == param) {
+        Some(slot) => slot.1 = x,
+        None => values.push((param, x)),
+    }
+    let new = crate::catalog::spec(effect, &values).map_err(to_pyerr)?;
+    for e in m.effects.iter_mut() {
+        if e.name == effect {
+            *e = new.clone();
+        }
+    }
+    Ok(())
+}
+
+/// The value at `path`: a field name or `effect.param`.
+fn get_path(m: &Model, path: &str) -> PyResult<f64> {
+    if let Some((e, p)) = path.split_once('.') {
+        let spec = m.effects.iter().find(|s| s.name == e).ok_or_else(|| {
+            to_pyerr(CoreError::UnknownName {
+                what: "effect of this model".into(),
+                name: e.into(),
+                valid: m.effects.iter().map(|s| s.name.clone()).collect::<Vec<_>>().join(", "),
+            })
+        })?;
+        return spec.get(p).ok_or_else(|| {
+            to_pyerr(CoreError::UnknownName {
+                what: format!("parameter of effect `{e}`"),
+                name: p.into(),
+                valid: spec.params.iter().map(|(k, _)| k.clone()).collect::<Vec<_>>().join(", "),
+            })
+        });
+    }
+    match get(m, path) {
+        Some(Val::F(x)) => Ok(x),
+        Some(Val::U(x)) => Ok(x as f64),
+        Some(Val::S(_)) => Err(invalid(path, "(a string field)", "get() returns numbers; read the attribute instead")),
+        None => Err(to_pyerr(CoreError::UnknownName { what: "Model field".into(), name: path.into(), valid: valid_names() })),
+    }
+}
+
+fn effects_dict<'py>(py: Python<'py>, m: &Model) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for e in &m.effects {
+        let p = PyDict::new(py);
+        for (k, v) in &e.params {
+            p.set_item(k, *v)?;
+        }
+        d.set_item(&e.name, p)?;
+    }
+    Ok(d)
 }
 
 fn set(m: &mut Model, name: &str, v: &Bound<'_, PyAny>) -> PyResult<()> {
@@ -276,7 +363,24 @@ fn set(m: &mut Model, name: &str, v: &Bound<'_, PyAny>) -> PyResult<()> {
         "histogram_bin" => m.recording.histogram_bin = f(name)?,
         "histogram_bins" => m.recording.histogram_bins = count_arg(name, v)?,
         "max_overlap_fraction" => m.recording.max_overlap_fraction = f(name)?,
+        "effects" => {
+            let d = v.cast::<PyDict>().map_err(|_| {
+                invalid(name, repr(v), "must be a dict {effect name: {parameter: value}}")
+            })?;
+            m.effects.clear();
+            for (k, params) in d.iter() {
+                let ename: String = k
+                    .extract()
+                    .map_err(|_| invalid(name, repr(&k), "effect names are strings"))?;
+                *m = effect_added(m, &ename, Some(params.cast::<PyDict>().map_err(|_| {
+                    invalid(&ename, repr(&params), "must be a dict {parameter: value}")
+                })?))?;
+            }
+        }
         _ => {
+            if let Some((e, p)) = name.split_once('.') {
+                return set_effect_param(m, e, p, v);
+            }
             return Err(to_pyerr(CoreError::UnknownName {
                 what: "Model field".into(),
                 name: name.into(),
@@ -285,6 +389,31 @@ fn set(m: &mut Model, name: &str, v: &Bound<'_, PyAny>) -> PyResult<()> {
         }
     }
     Ok(())
+}
+
+/// The catalog of effects as a list of dicts: name, description, params
+/// `{name: {"unit", "default", "lower", "upper", "description"}}`.
+#[pyfunction]
+pub fn effect_catalog<'py>(py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyList>> {
+    let out = pyo3::types::PyList::empty(py);
+    for e in crate::catalog::catalog() {
+        let d = PyDict::new(py);
+        d.set_item("name", e.name)?;
+        d.set_item("description", e.description)?;
+        let ps = PyDict::new(py);
+        for p in e.params {
+            let q = PyDict::new(py);
+            q.set_item("unit", p.unit)?;
+            q.set_item("default", p.default)?;
+            q.set_item("lower", p.lower)?;
+            q.set_item("upper", p.upper)?;
+            q.set_item("description", p.description)?;
+            ps.set_item(p.name, q)?;
+        }
+        d.set_item("params", ps)?;
+        out.append(d)?;
+    }
+    Ok(out)
 }
 
 /// The core's validation, with the per-law prefix (`ball_ball.`, `ball_wall.`) dropped
@@ -426,7 +555,41 @@ impl PyModel {
                 get(&self.inner, name).expect("listed field").to_py(py)?,
             )?;
         }
+        d.set_item("effects", effects_dict(py, &self.inner)?)?;
         Ok(d)
+    }
+
+    /// A validated copy with effect `name` of the catalog (`pmill_rs.effects.catalog()`)
+    /// added, or replaced if present; parameters not given take their catalog defaults (SI).
+    #[pyo3(signature = (name, **params))]
+    fn with_effect(&self, name: &str, params: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        guard(|| {
+            let m = effect_added(&self.inner, name, params)?;
+            validate(&m)?;
+            Ok(PyModel::new(m))
+        })
+    }
+
+    /// A copy without effect `name`.
+    fn without_effect(&self, name: &str) -> PyResult<Self> {
+        guard(|| Ok(PyModel::new(self.inner.without_effect(name).map_err(to_pyerr)?)))
+    }
+
+    /// The model's effects, `{name: {parameter: value}}` (SI), in the order they apply.
+    #[getter]
+    fn effects<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        effects_dict(py, &self.inner)
+    }
+
+    /// The number at `path`: a field name (e.g. "normal_damping") or "effect.param"
+    /// (e.g. "rolling_resistance.coefficient").
+    fn get(&self, path: &str) -> PyResult<f64> {
+        get_path(&self.inner, path)
+    }
+
+    /// A validated copy with several paths (fields or "effect.param") changed at once.
+    fn with_params(&self, params: &Bound<'_, PyDict>) -> PyResult<Self> {
+        guard(|| Ok(PyModel::new(apply(&self.inner, Some(params))?)))
     }
 
     /// Units of the settable fields, `{name: unit}` ("-" for dimensionless).
@@ -437,6 +600,7 @@ impl PyModel {
             d.set_item(*name, *unit)?;
         }
         d.set_item(RPM, "rev/min")?;
+        d.set_item("effects", "{effect: {param: SI value}}")?;
         Ok(d)
     }
 
@@ -621,7 +785,21 @@ impl PyModel {
                 format!("{name}={v}")
             })
             .collect();
-        format!("Model({})", parts.join(", "))
+        let mut out = format!("Model({}", parts.join(", "));
+        if !self.inner.effects.is_empty() {
+            let effs: Vec<String> = self
+                .inner
+                .effects
+                .iter()
+                .map(|e| {
+                    let ps: Vec<String> = e.params.iter().map(|(k, v)| format!("'{k}': {}", format_float(*v))).collect();
+                    format!("'{}': {{{}}}", e.name, ps.join(", "))
+                })
+                .collect();
+            out.push_str(&format!(", effects={{{}}}", effs.join(", ")));
+        }
+        out.push(')');
+        out
     }
 
     fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
@@ -639,6 +817,13 @@ impl PyModel {
                 Val::F(x) => (x + 0.0).to_bits().hash(&mut h),
                 Val::U(x) => x.hash(&mut h),
                 Val::S(x) => x.hash(&mut h),
+            }
+        }
+        for e in &self.inner.effects {
+            e.name.hash(&mut h);
+            for (k, v) in &e.params {
+                k.hash(&mut h);
+                (v + 0.0).to_bits().hash(&mut h);
             }
         }
         h.finish()
