@@ -18,6 +18,7 @@ from typing import Any, Sequence
 from ._api import drop_test, simulate, stream
 from ._core import Model, PmillError
 from .errors import invalid
+from .reproduce import FULL_REVOLUTIONS, QUICK_REVOLUTIONS
 
 EXIT_ERROR = 2
 EXIT_INTERRUPTED = 130
@@ -47,6 +48,17 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--restitution", type=float, default=0.5, help="paper's damping preset: 0.5 or 0.3 (default 0.5)")
     d.add_argument("--dt", type=float, default=None, help="time step in s (default 1e-6)")
     d.add_argument("--json", action="store_true", help="print the result as JSON")
+
+    q = sub.add_parser("reproduce", help="rerun the paper's study (Figs 2-6) and write a claims report")
+    q.add_argument("--quick", action="store_true", help=f"count {QUICK_REVOLUTIONS} revolutions per condition instead of {FULL_REVOLUTIONS}")
+    q.add_argument("--out", type=Path, default=Path("pmill-reproduce"), help="output directory (default ./pmill-reproduce)")
+    q.add_argument("--revolutions", type=float, default=None, help="counted revolutions per condition (overrides --quick)")
+    q.add_argument("--warmup", type=float, default=5, help="warm-up revolutions (default 5)")
+    q.add_argument("--balls", type=int, nargs="+", default=None, help="ball counts to run (default 3..16)")
+    q.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
+    qp = q.add_mutually_exclusive_group()
+    qp.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show the progress bar")
+    qp.add_argument("--no-progress", dest="progress", action="store_false", help="never show the progress bar")
     return p
 
 
@@ -180,12 +192,30 @@ def _drop(a: argparse.Namespace) -> int:
     return 0
 
 
+def _reproduce(a: argparse.Namespace) -> int:
+    from .reproduce import reproduce
+
+    kwargs: dict[str, Any] = {}
+    if a.balls is not None:
+        kwargs["n_balls"] = tuple(a.balls)
+    t0 = time.perf_counter()
+    path = reproduce(a.out, quick=a.quick, revolutions=a.revolutions, warmup=a.warmup, workers=a.workers, progress=a.progress, **kwargs)
+    print(f"claims report: {path} ({time.perf_counter() - t0:.0f} s)")
+    for line in path.read_text(encoding="utf-8").splitlines():
+        if line.startswith("| C"):
+            cells = [c.strip() for c in line.strip("|").split("|")]
+            print(f"  {cells[0]:<4} {cells[-1].strip('*'):<15} {cells[3]}")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``pmill`` and ``python -m pmill_rs``; returns the exit code."""
     a = _parser().parse_args(argv)
     try:
         if a.command == "run":
             return _run(a)
+        if a.command == "reproduce":
+            return _reproduce(a)
         return _drop(a)
     except PmillError as e:
         print(f"pmill: error: {e}", file=sys.stderr)

@@ -83,7 +83,7 @@ def fig4_energy(table: pl.DataFrame, path: Path) -> Path:
 
 def _map_grid(sweep: Any, key: str, fillings: Sequence[int], title: str, path: Path, e: float = 0.5, unit: str = "") -> Path:
     plt = _plt()
-    fig, axes = plt.subplots(1, len(fillings), figsize=(3.2 * len(fillings), 3.3))
+    fig, axes = plt.subplots(1, len(fillings), figsize=(3.9 * len(fillings), 3.4), layout="constrained")
     axes = np.atleast_1d(axes)
     for ax, n in zip(axes, fillings):
         m = sweep.maps.get((n, e, "rotating"))
@@ -118,7 +118,7 @@ def fig5_energy_maps(sweep: Any, path_normal: Path, path_tangential: Path, filli
 def fig6_histograms(sweep: Any, path: Path, fillings: Sequence[int] = PAPER_FILLINGS, e: float = 0.5, max_mj: int = 30) -> Path:
     """Fig 6: impacts per revolution vs energy dissipated per impact, 1 mJ bins."""
     plt = _plt()
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True, layout="constrained")
     for n in fillings:
         h = sweep.histograms.get((n, e, "rotating"))
         if h is None:
@@ -142,7 +142,7 @@ def trajectories(sweep: Any, path: Path, fillings: Sequence[int] = (3, 8, 16), e
     """Strobe image of one revolution of ball centres (vial frame) for a rolling, a tumbling
     and an over-filled charge; colour is time within the revolution."""
     plt = _plt()
-    fig, axes = plt.subplots(1, len(fillings), figsize=(3.4 * len(fillings), 3.5))
+    fig, axes = plt.subplots(1, len(fillings), figsize=(4.0 * len(fillings), 3.6), layout="constrained")
     axes = np.atleast_1d(axes)
     for ax, n in zip(axes, fillings):
         tr = sweep.trajectories.get((n, e, "rotating"))

@@ -433,12 +433,12 @@ def claims(table: pl.DataFrame) -> list[Claim]:
             p5, _ = peak_location(*_series(table.filter(pl.col("n_balls").is_in(common)), 0.5, "energy_total"))
             p3, _ = peak_location(*_series(table.filter(pl.col("n_balls").is_in(common)), 0.3, "energy_total"))
             parts.append(p3 <= p5)
-            found += f"; total peak n_v {p5:.2f} → {p3:.2f}"
+            found += f"; total peak n_v {p5:.2f} → {p3:.2f} ({'left' if p3 < p5 else 'unmoved at this resolution' if p3 == p5 else 'right'})"
         score = sum(parts)
         verdict = REPRODUCED if score == len(parts) else PARTLY if score >= len(parts) / 2 else NOT_REPRODUCED
     else:
         verdict, found = NOT_TESTED, "no e = 0.3 runs"
-    out.append(Claim("C8", "e = 0.3: lower slip, more normal and less tangential energy, total peak shifts left", "all four shifts", found, verdict, "each sub-claim as a sign of the mean difference over common fillings: reproduced if all hold, partly if at least half"))
+    out.append(Claim("C8", "e = 0.3: lower slip, more normal and less tangential energy, total peak shifts left", "all four shifts", found, verdict, "each sub-claim as a sign of the mean difference over common fillings, and the total peak not to the right: reproduced if all hold, partly if at least half"))
 
     # C9: few high-energy impacts at low filling → many low-energy ones at high filling.
     tt = _tumbling(table)
