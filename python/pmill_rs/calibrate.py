@@ -22,14 +22,18 @@ across parameter values the χ² of mill observables is still noisy, because the
 motion is chaotic and a small change of a parameter changes which collisions happen. The
 methods are chosen for that:
 
-- one parameter (``method="auto"`` or ``"grid"``): a coarse grid over the bounds, then a
-  bounded Brent refinement between the best grid point's neighbours — it cannot be
-  trapped by a noise dip far from the trend's minimum;
+- one parameter (``method="auto"`` or ``"grid"``): a coarse grid over the bounds (it
+  cannot be trapped by a noise dip far from the trend's minimum), then, between the best
+  grid point's neighbours, for a DEM with mill observables seven even samples and the
+  vertex of a least-squares parabola through them (the trend's minimum, not the deepest
+  noise dip; its curvature gives the uncertainty), and otherwise (drop tests, smooth
+  models) a bounded Brent line search;
 - several parameters (``"auto"`` = ``"nelder-mead"``): bounded Nelder–Mead, derivative-free
   and tolerant of noise, from ``x0`` (``"grid"`` for two parameters starts it from the best
   point of a coarse grid; ``"powell"`` is also offered).
 
-Uncertainties come from the χ² curvature at the optimum in the Gauss–Newton form,
+Uncertainties come from the χ² curvature at the optimum: for the one-parameter DEM mill
+fit, from the fitted parabola (σ where χ² rises by 1); otherwise in the Gauss–Newton form,
 cov = (JᵀJ)⁻¹, J the derivatives of the standardised residuals (value - prediction) / σ
 by central differences; a fitted kinetic rate constant is a column of J too, so its
 correlation with the model parameters is accounted for. The difference step is small for
@@ -315,6 +319,19 @@ class _Objective:
     def of_u(self, u: Sequence[float]) -> float:
         return self(tuple(a.to_x(v) for a, v in zip(self.axes, u)))
 
+    def many_u(self, us: Sequence[Sequence[float]]) -> list[float]:
+        """Evaluate several points; the DEM runs of all of them share one pool of threads
+        (a grid over one or two conditions keeps both cores busy)."""
+        keys = [tuple(a.to_x(v) for a, v in zip(self.axes, u)) for u in us]
+        todo = [k for k in dict.fromkeys(keys) if k not in self.memo]
+        if len(todo) > 1 and isinstance(self.model, _core.Model):
+            try:
+                models = [set_params(self.model, self.values(k)) for k in todo]
+                predict_many(models, self.meas, self.kw["revolutions"], self.kw["warmup"], workers=self.kw["workers"], progress=False)
+            except (SimulationDiverged, InvalidParameterError):
+                pass  # evaluated one by one below, where each failure is booked
+        return [self(k) for k in keys]
+
     def history(self) -> pl.DataFrame:
         schema: dict[str, Any] = {"evaluation": pl.Int64, "phase": pl.Utf8}
         schema.update({a.path: pl.Float64 for a in self.axes})
@@ -486,6 +503,29 @@ def _covariance(sens: Sensitivity, comp: Comparison) -> tuple[np.ndarray, str | 
 # ---------------------------------------------------------------------------------------
 
 
+def _dx_du(axis: _Axis, u: float) -> float:
+    """d(parameter)/d(scaled coordinate) at ``u``."""
+    if axis.log:
+        return axis.to_x(u) * (math.log(axis.upper) - math.log(axis.lower))
+    return axis.upper - axis.lower
+
+
+def _quadratic_vertex(obj: _Objective, axis: _Axis, lo: float, hi: float) -> tuple[float, float] | None:
+    """(u of the vertex, σ_u) of a least-squares parabola χ²(u) = a (u - u0)² + c through the
+    evaluations in [lo, hi] (σ_u = 1/√a, where χ² rises by 1), or None if not convex."""
+    pts = [(axis.to_u(k[0]), f) for k, (f, c) in obj.memo.items() if c is not None and f < DIVERGED_PENALTY]
+    pts = [(u, f) for u, f in pts if lo - 1e-12 <= u <= hi + 1e-12]
+    if len(pts) < 4:
+        return None
+    uu = np.array([p[0] for p in pts])
+    ff = np.array([p[1] for p in pts])
+    a, b, _ = np.polyfit(uu, ff, 2)
+    if not a > 0:
+        return None
+    u0 = float(np.clip(-b / (2 * a), lo, hi))
+    return u0, 1.0 / math.sqrt(a)
+
+
 @dataclass(eq=False)
 class Calibration:
     """The result of :func:`calibrate` (SI units)."""
@@ -621,6 +661,10 @@ def calibrate(
 
     used = method
     message = ""
+    # A DEM with mill observables: the objective is noisy across parameter values.
+    noisy = mill and isinstance(model, _core.Model)
+    chosen: tuple[float, ...] | None = None
+    curvature_error: dict[str, float] | None = None
     try:
         if len(axes) == 1 and method in ("auto", "grid"):
             used = "grid + bounded Brent"
@@ -629,12 +673,29 @@ def calibrate(
             # The grid and the start point; the refinement brackets the best of them
             # between its neighbours.
             us = sorted(set(np.linspace(0.0, 1.0, n).tolist()) | {start[0]})
-            fs = [obj.of_u([u]) for u in us]
+            fs = obj.many_u([[u] for u in us])
             j = int(np.argmin(fs))
             lo, hi = us[max(j - 1, 0)], us[min(j + 1, len(us) - 1)]
             obj.phase = "refine"
-            res = minimize_scalar(lambda u: obj.of_u([u]), bounds=(lo, hi), method="bounded", options={"xatol": xatol, "maxiter": max_evals})
-            message = str(res.message) if hasattr(res, "message") else ""
+            if noisy:
+                # χ² of a chaotic simulation is a smooth trend plus noise: sample the
+                # bracket evenly and take the vertex of a least-squares parabola, rather
+                # than chase noise dips with an exact line search.
+                used = "grid + local quadratic"
+                obj.many_u([[u] for u in np.linspace(lo, hi, 9)[1:-1]])
+                vertex = _quadratic_vertex(obj, axes[0], lo, hi)
+                if vertex is not None:
+                    u0, sigma_u = vertex
+                    obj.phase = "vertex"
+                    obj.of_u([u0])
+                    chosen = (axes[0].to_x(u0),)
+                    curvature_error = {axes[0].path: sigma_u * _dx_du(axes[0], u0)}
+                    message = "minimum of a parabola fitted to χ² over the bracket; error from its curvature (Δχ² = 1)"
+                else:
+                    message = "χ² not convex over the bracket: the best evaluation is taken"
+            else:
+                res = minimize_scalar(lambda u: obj.of_u([u]), bounds=(lo, hi), method="bounded", options={"xatol": xatol, "maxiter": max_evals})
+                message = str(res.message) if hasattr(res, "message") else ""
         else:
             if method == "grid":
                 used = "grid + bounded Nelder–Mead"
@@ -642,7 +703,7 @@ def calibrate(
                 obj.phase = "grid"
                 g = np.linspace(0.0, 1.0, n)
                 pts = [(a, b) for a in g for b in g]
-                fs = [obj.of_u(list(p)) for p in pts]
+                fs = obj.many_u([list(p) for p in pts])
                 start = list(pts[int(np.argmin(fs))])
                 method_ = "Nelder-Mead"
             else:
@@ -669,12 +730,16 @@ def calibrate(
     best_f, best_x, best_comp = obj.best
     if best_comp is None or not math.isfinite(best_f) or best_f >= DIVERGED_PENALTY:
         raise invalid("params", dict(zip(params, best_x)), "no evaluation gave a finite χ² (the simulation diverged everywhere tried)")
+    if chosen is not None and obj.memo[chosen][1] is not None:
+        best_x, best_comp = chosen, obj.memo[chosen][1]
     values = obj.values(best_x)
     fitted = set_params(model, values)
     final = compare(fitted, meas, progress=False, n_fitted=len(params), predictions=best_comp.predictions, name=best_comp.model_name, rate_constant=rate_constant)
     names = list(params)
     cov = np.full((len(names), len(names)), np.nan)
-    if uncertainty:
+    if curvature_error is not None:
+        cov = np.diag([curvature_error[p] ** 2 for p in names])
+    elif uncertainty:
         obj.phase = "uncertainty"
         sens = sensitivity(fitted, meas, names, step=step, bounds={a.path: (a.lower, a.upper) for a in axes}, revolutions=revolutions, warmup=warmup, workers=workers, rate_constant=rate_constant)
         cov, note = _covariance(sens, final)

@@ -72,20 +72,22 @@ def test_recover_damping_from_restitution() -> None:
 
 
 def test_recover_mill_friction() -> None:
-    """A 1-parameter mill fit: friction μ chosen here (0.4), measured slip factor, powers
-    and impacts at 5 and 8 balls with 3 % noise; start from the paper's 0.65."""
+    """A 1-parameter mill fit: friction μ chosen here (0.35), measured slip factor, powers
+    and impacts at 8 and 11 balls (both tumbling) with 3 % noise; start from the paper's
+    0.65."""
     revs, warm = 5, 2
     base = pmill_rs.Model.paper()
-    rows = [{"observable": o, "n_balls": n, "unit": u} for n in (5, 8) for o, u in (("slip_factor", "-"), ("power_total", "W"), ("power_tangential", "W"), ("power_normal", "W"), ("impacts_per_rev", "1/rev"))]
+    rows = [{"observable": o, "n_balls": n, "unit": u} for n in (8, 11) for o, u in (("slip_factor", "-"), ("power_total", "W"), ("power_tangential", "W"), ("power_normal", "W"), ("impacts_per_rev", "1/rev"))]
     tmpl = pl.DataFrame(rows).with_columns(pl.lit(1.0).alias("value"), pl.lit(1.0).alias("sigma"))
-    p = C.predict(base.replace(friction=0.4), tmpl, revs, warm)
+    p = C.predict(base.replace(friction=0.35), tmpl, revs, warm)
     rng = np.random.default_rng(1)
     pv, ps = p["prediction"].to_numpy(), p["prediction_sigma"].to_numpy()
     sig = 0.03 * np.abs(pv) + 1e-3
     meas = tmpl.with_columns(pl.Series("value", pv + rng.standard_normal(pv.size) * np.hypot(sig, ps)), pl.Series("sigma", sig))
     fit = cal.calibrate(base, meas, ["friction"], bounds={"friction": (0.1, 1.0)}, revolutions=revs, warmup=warm)
     mu, err = fit.params["friction"], fit.errors["friction"]
-    assert abs(mu - 0.4) < max(3 * err, 0.04), fit.summary()
+    assert fit.method == "grid + local quadratic"
+    assert abs(mu - 0.35) < max(3 * err, 0.04), fit.summary()
     assert fit.comparison.chi2_dof < 3 < fit.initial.chi2_dof
     # The error falls: baseline → the paper's model → calibrated.
     base_cmp = C.compare(Kinematic(), meas)

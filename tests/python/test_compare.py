@@ -90,7 +90,10 @@ def test_predictions_match_the_runs(model: pmill_rs.Model, preds: pl.DataFrame) 
     d = p8.filter(pl.col("observable") == "departure_angle").row(0, named=True)
     a = run.departures["angle"].to_numpy()
     assert d["prediction"] == pytest.approx(abs(math.degrees(math.atan2(np.sin(a).mean(), np.cos(a).mean()))))
-    assert 0 < d["prediction_sigma"] < 45
+    mu = math.atan2(np.sin(a).mean(), np.cos(a).mean())
+    rbar = math.hypot(np.sin(a).mean(), np.cos(a).mean())
+    circ_se = math.degrees(math.sqrt((1 - np.cos(2 * (a - mu)).mean()) / (2 * rbar**2) / a.size))
+    assert d["prediction_sigma"] >= circ_se * (1 - 1e-9) and math.isfinite(d["prediction_sigma"])
     rf = p8.filter(pl.col("observable") == "reaction_fraction").row(0, named=True)
     assert rf["prediction"] is None
     assert rf["specific_energy"] == pytest.approx(run.summary.power_total * 10800 / 0.003)
