@@ -730,8 +730,10 @@ def calibrate(
     best_f, best_x, best_comp = obj.best
     if best_comp is None or not math.isfinite(best_f) or best_f >= DIVERGED_PENALTY:
         raise invalid("params", dict(zip(params, best_x)), "no evaluation gave a finite χ² (the simulation diverged everywhere tried)")
-    if chosen is not None and obj.memo[chosen][1] is not None:
-        best_x, best_comp = chosen, obj.memo[chosen][1]
+    if chosen is not None:
+        at_vertex = obj.memo[chosen][1]
+        if at_vertex is not None:
+            best_x, best_comp = chosen, at_vertex
     values = obj.values(best_x)
     fitted = set_params(model, values)
     final = compare(fitted, meas, progress=False, n_fitted=len(params), predictions=best_comp.predictions, name=best_comp.model_name, rate_constant=rate_constant)
