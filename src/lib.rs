@@ -10,6 +10,7 @@
 //! - [`laws`]: contact laws composed of normal, tangential, rolling and cohesion parts;
 //! - [`effects`]: body forces (the plug-in slot for non-contact physical effects);
 //! - [`catalog`]: the physical effects the paper leaves out, by name, with parameters;
+//! - [`expr`]: user-defined effects as expressions evaluated in the step;
 //! - [`contact`]: the persistent contact map and collision events;
 //! - [`sim`]: the step pipeline ([`Simulation`]);
 //! - [`observe`]: departures, slip factor, energies, maps, histograms;
@@ -31,6 +32,7 @@ pub mod contact;
 pub mod droptest;
 pub mod effects;
 pub mod error;
+pub mod expr;
 pub mod laws;
 pub mod observe;
 pub mod params;

@@ -5,6 +5,7 @@
 use crate::error::{finite, invalid, non_negative, positive, PmillError, Result};
 use crate::laws::{ContactLaw, NormalModel, OverlapShape, TangentialModel};
 use crate::catalog::EffectSpec;
+use crate::expr::ExpressionSpec;
 use crate::effects::BodyForce;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
@@ -190,6 +191,8 @@ pub struct Model {
     /// Physical effects from the catalog ([`crate::catalog`]), applied on top of the laws,
     /// body forces and kinematics above when a simulation starts (empty in the paper).
     pub effects: Vec<EffectSpec>,
+    /// User-defined effects given as expressions ([`crate::expr`]), evaluated in the step.
+    pub expressions: Vec<ExpressionSpec>,
     /// Integration frame.
     pub frame: Frame,
     /// Time step (s). Paper: ~1e-6.
@@ -227,6 +230,7 @@ impl Model {
             ball_wall: law,
             body_forces: Vec::new(),
             effects: Vec::new(),
+            expressions: Vec::new(),
             frame: Frame::Rotating,
             dt: 1e-6,
             recording: Recording::default(),
@@ -242,6 +246,15 @@ impl Model {
         let mut m = self.clone();
         m.effects.retain(|e| e.name != name);
         m.effects.push(spec);
+        m.validate()?;
+        Ok(m)
+    }
+
+    /// This model with a user-defined expression effect added (replacing one of the same name).
+    pub fn with_expression(&self, spec: ExpressionSpec) -> Result<Model> {
+        let mut m = self.clone();
+        m.expressions.retain(|e| e.name != spec.name);
+        m.expressions.push(spec);
         m.validate()?;
         Ok(m)
     }
@@ -361,6 +374,7 @@ impl Model {
             let values: Vec<(&str, f64)> = e.params.iter().map(|(k, v)| (k.as_str(), *v)).collect();
             crate::catalog::spec(&e.name, &values)?;
         }
+        crate::expr::CompiledExpressions::new(&self.expressions)?;
         positive("dt", self.dt)?;
         let r = &self.recording;
         positive("departure_min_flight", r.departure_min_flight)?;

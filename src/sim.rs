@@ -191,6 +191,7 @@ pub struct Simulation {
 #[derive(Debug, Clone, Default)]
 struct Scratch {
     derived: Derived,
+    exprs: crate::expr::CompiledExpressions,
     vpred: Vec<Vector2<f64>>,
     wpred: Vec<f64>,
     force: Vec<Vector2<f64>>,
@@ -249,10 +250,11 @@ impl VerletList {
 }
 
 impl Scratch {
-    fn new(physics: &Model) -> Self {
+    fn new(physics: &Model) -> Result<Self> {
         let n = physics.balls.count;
-        Scratch {
+        Ok(Scratch {
             derived: Derived::new(physics),
+            exprs: crate::expr::CompiledExpressions::new(&physics.expressions)?,
             vpred: vec![Vector2::zeros(); n],
             wpred: vec![0.0; n],
             force: vec![Vector2::zeros(); n],
@@ -262,7 +264,7 @@ impl Scratch {
             order: (0..n as u32).collect(),
             candidates: Vec::with_capacity(4 * n),
             verlet: VerletList::default(),
-        }
+        })
     }
 }
 
@@ -301,7 +303,7 @@ impl Simulation {
             record_events: false,
             trajectory_every: 0,
             trajectory: Vec::new(),
-            scratch: Scratch::new(&physics),
+            scratch: Scratch::new(&physics)?,
             model,
             physics,
         };
@@ -544,7 +546,7 @@ impl Simulation {
         let r = d.radius;
         let half_dt = 0.5 * dt;
 
-        let Scratch { derived: _, vpred, wpred, force, torque, contacts, touches_wall, order, candidates, verlet } = &mut self.scratch;
+        let Scratch { derived: _, exprs, vpred, wpred, force, torque, contacts, touches_wall, order, candidates, verlet } = &mut self.scratch;
         let b = &self.balls;
         // 2. predict.
         for i in 0..n {
@@ -609,7 +611,10 @@ impl Simulation {
                 diverged = Some((i, format!("ball-wall overlap {overlap:.3e} m exceeds {:.3e} m", d.max_overlap)));
             }
             let (rec, _new) = contact_map.touch(i as u32, WALL, || new_record(i as u32, WALL, t, vial_point(w.centre + nrm * d.vial_radius), &kin));
-            let resp = law_w.respond(&kin, &mut rec.state, dt);
+            let mut resp = law_w.respond(&kin, &mut rec.state, dt);
+            if !exprs.contact.is_empty() {
+                contact_expressions(&mut exprs.contact, &kin, &mut resp, 1.0, t, dt);
+            }
             rec.last_step = step;
             rec.accumulate(overlap, &resp);
             let f = -nrm * resp.f_n + tng * resp.f_t;
@@ -674,7 +679,10 @@ impl Simulation {
             }
             let point = b.pos[i] + nrm * lever;
             let (rec, _new) = contact_map.touch(i as u32, j as u32, || new_record(i as u32, j as u32, t, vial_point(point), &kin));
-            let resp = law_b.respond(&kin, &mut rec.state, dt);
+            let mut resp = law_b.respond(&kin, &mut rec.state, dt);
+            if !exprs.contact.is_empty() {
+                contact_expressions(&mut exprs.contact, &kin, &mut resp, 0.0, t, dt);
+            }
             rec.last_step = step;
             rec.accumulate(overlap, &resp);
             let f = -nrm * resp.f_n + tng * resp.f_t;
@@ -719,6 +727,19 @@ impl Simulation {
                     // work F·v_vial on the ball, and −F·(v − v_vial) is dissipated.
                     work_body += f.dot(&ctx.v_vial) * dt;
                     step_ledger.dissipated_other += -(f.dot(&(vpred[i] - ctx.v_vial)) + tq * wpred[i]) * dt;
+                }
+            }
+            if !exprs.body.is_empty() {
+                let v_vial = w.centre_vel + perp(rel) * w.wall_spin;
+                let u = vpred[i] - v_vial;
+                let vars = [rel.x, rel.y, rel.norm(), vpred[i].x, vpred[i].y, u.x, u.y, wpred[i], d.mass, r, t, 9.80665];
+                for e in exprs.body.iter_mut() {
+                    let (fx, fy, tq) = e.body(&vars);
+                    let f = Vector2::new(fx, fy);
+                    force[i] += f;
+                    torque[i] += tq;
+                    work_body += f.dot(&v_vial) * dt;
+                    step_ledger.dissipated_other += -(f.dot(&u) + tq * wpred[i]) * dt;
                 }
             }
         }
@@ -825,8 +846,21 @@ impl Simulation {
         if crate::catalog::resolve(&sim.model)? != sim.physics {
             return Err(PmillError::Checkpoint("the saved physics does not match the saved model's effects".into()));
         }
-        sim.scratch = Scratch::new(&sim.physics);
+        sim.scratch = Scratch::new(&sim.physics)?;
         Ok(sim)
+    }
+}
+
+/// Add the user's contact expressions to a law's response. The extra forces' work on the
+/// relative motion is booked as `e_other` (dissipated if positive).
+#[inline]
+fn contact_expressions(exprs: &mut [crate::expr::Compiled], kin: &ContactKinematics, resp: &mut crate::laws::ContactResponse, wall: f64, t: f64, dt: f64) {
+    let vars = [kin.overlap, kin.v_n, kin.v_t, resp.f_n_contact, kin.shape.area(kin.overlap, kin.radius), kin.radius, kin.eff_mass, wall, t];
+    for e in exprs.iter_mut() {
+        let (f_n, f_t) = e.contact(&vars);
+        resp.f_n += f_n;
+        resp.f_t += f_t;
+        resp.e_other += (f_n * kin.v_n - f_t * kin.v_t) * dt;
     }
 }
 

@@ -68,6 +68,19 @@ class Model:
     def effects(self) -> dict[str, dict[str, float]]: ...
     def get(self, path: str) -> float: ...
     def with_params(self, params: dict[str, Any]) -> Model: ...
+    def with_expression(
+        self,
+        name: str,
+        *,
+        fx: str | None = None,
+        fy: str | None = None,
+        torque: str | None = None,
+        normal: str | None = None,
+        tangential: str | None = None,
+        **params: float,
+    ) -> Model: ...
+    @property
+    def expressions(self) -> dict[str, dict[str, Any]]: ...
     @staticmethod
     def field_units() -> dict[str, str]: ...
     @property

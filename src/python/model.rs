@@ -320,6 +320,66 @@ fn get_path(m: &Model, path: &str) -> PyResult<f64> {
     }
 }
 
+fn expressions_dict<'py>(py: Python<'py>, m: &Model) -> PyResult<Bound<'py, PyDict>> {
+    use crate::expr::ExpressionKind;
+    let d = PyDict::new(py);
+    for e in &m.expressions {
+        let x = PyDict::new(py);
+        let names: &[&str] = match e.kind {
+            ExpressionKind::Body => &["fx", "fy", "torque"],
+            ExpressionKind::Contact => &["normal", "tangential"],
+        };
+        x.set_item("kind", if e.kind == ExpressionKind::Body { "body" } else { "contact" })?;
+        for (n, t) in names.iter().zip(&e.terms) {
+            x.set_item(*n, t)?;
+        }
+        let p = PyDict::new(py);
+        for (k, v) in &e.params {
+            p.set_item(k, *v)?;
+        }
+        x.set_item("params", p)?;
+        d.set_item(&e.name, x)?;
+    }
+    Ok(d)
+}
+
+/// An expression spec from its parts; the kind follows from the terms given.
+fn expression_spec(
+    name: &str,
+    body: [Option<String>; 3],
+    contact: [Option<String>; 2],
+    params: Option<&Bound<'_, PyDict>>,
+) -> PyResult<crate::expr::ExpressionSpec> {
+    use crate::expr::{ExpressionKind, ExpressionSpec};
+    let is_body = body.iter().any(Option::is_some);
+    let is_contact = contact.iter().any(Option::is_some);
+    if is_body == is_contact {
+        return Err(invalid(
+            name,
+            "(terms)",
+            "give body terms (fx, fy, torque: N, N, N m) or contact terms (normal, tangential: N), not both or neither",
+        ));
+    }
+    let terms: Vec<String> = if is_body {
+        body.into_iter().map(|t| t.unwrap_or_else(|| "0".into())).collect()
+    } else {
+        contact.into_iter().map(|t| t.unwrap_or_else(|| "0".into())).collect()
+    };
+    let mut ps = Vec::new();
+    if let Some(p) = params {
+        for (k, v) in p.iter() {
+            let pname: String = k.extract()?;
+            ps.push((pname.clone(), float_arg(&format!("{name}.{pname}"), &v)?));
+        }
+    }
+    Ok(ExpressionSpec {
+        name: name.to_string(),
+        kind: if is_body { ExpressionKind::Body } else { ExpressionKind::Contact },
+        terms,
+        params: ps,
+    })
+}
+
 fn effects_dict<'py>(py: Python<'py>, m: &Model) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     for e in &m.effects {
@@ -363,6 +423,26 @@ fn set(m: &mut Model, name: &str, v: &Bound<'_, PyAny>) -> PyResult<()> {
         "histogram_bin" => m.recording.histogram_bin = f(name)?,
         "histogram_bins" => m.recording.histogram_bins = count_arg(name, v)?,
         "max_overlap_fraction" => m.recording.max_overlap_fraction = f(name)?,
+        "expressions" => {
+            let d = v.cast::<PyDict>().map_err(|_| invalid(name, repr(v), "must be a dict {name: {kind, terms..., params}}"))?;
+            m.expressions.clear();
+            for (k, x) in d.iter() {
+                let ename: String = k.extract()?;
+                let x = x.cast::<PyDict>().map_err(|_| invalid(&ename, repr(&x), "must be a dict"))?;
+                let term = |key: &str| -> PyResult<Option<String>> {
+                    match x.get_item(key)? {
+                        Some(t) => Ok(Some(t.extract()?)),
+                        None => Ok(None),
+                    }
+                };
+                let params = match x.get_item("params")? {
+                    Some(p) => Some(p.cast_into::<PyDict>().map_err(|_| invalid(&ename, "params", "must be a dict"))?),
+                    None => None,
+                };
+                let spec = expression_spec(&ename, [term("fx")?, term("fy")?, term("torque")?], [term("normal")?, term("tangential")?], params.as_ref())?;
+                m.expressions.push(spec);
+            }
+        }
         "effects" => {
             let d = v.cast::<PyDict>().map_err(|_| {
                 invalid(name, repr(v), "must be a dict {effect name: {parameter: value}}")
@@ -556,7 +636,38 @@ impl PyModel {
             )?;
         }
         d.set_item("effects", effects_dict(py, &self.inner)?)?;
+        d.set_item("expressions", expressions_dict(py, &self.inner)?)?;
         Ok(d)
+    }
+
+    /// A validated copy with a user-defined effect given as expressions, evaluated inside the
+    /// step (compiled once, no Python per step). Body effect: `fx`, `fy` (N) and `torque`
+    /// (N m) in the body variables x, y, r, vx, vy, ux, uy, spin, mass, radius, t, g0.
+    /// Contact effect: extra `normal` (N, repulsive positive) and `tangential` (N) force in
+    /// the contact variables overlap, vn, vt, fn, area, radius, mass, wall, t. Other names
+    /// are parameters, given as keyword arguments (SI). Missing terms are 0.
+    #[pyo3(signature = (name, *, fx = None, fy = None, torque = None, normal = None, tangential = None, **params))]
+    #[allow(clippy::too_many_arguments)]
+    fn with_expression(
+        &self,
+        name: &str,
+        fx: Option<String>,
+        fy: Option<String>,
+        torque: Option<String>,
+        normal: Option<String>,
+        tangential: Option<String>,
+        params: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
+        guard(|| {
+            let spec = expression_spec(name, [fx, fy, torque], [normal, tangential], params)?;
+            Ok(PyModel::new(self.inner.with_expression(spec).map_err(to_pyerr)?))
+        })
+    }
+
+    /// The user-defined expression effects, `{name: {kind, terms, params}}`.
+    #[getter]
+    fn expressions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        expressions_dict(py, &self.inner)
     }
 
     /// A validated copy with effect `name` of the catalog (`pmill_rs.effects.catalog()`)
@@ -601,6 +712,7 @@ impl PyModel {
         }
         d.set_item(RPM, "rev/min")?;
         d.set_item("effects", "{effect: {param: SI value}}")?;
+        d.set_item("expressions", "{name: {kind, terms, params}}")?;
         Ok(d)
     }
 
