@@ -20,6 +20,7 @@ All quantities are SI: m, kg, s, N, J, W, rad (rad/s for angular speeds).
 from __future__ import annotations
 
 from . import effects
+from . import calibrate, compare, kinematic, measurements, plot, study  # noqa: E402  (compare and calibrate are callable modules)
 from ._api import DropTestResult, EventStream, Run, Summary, drop_test, simulate, stream
 from ._core import (
     CheckpointError,
@@ -54,6 +55,12 @@ EVENT_COLUMNS: dict[str, str] = {
 
 __all__ = [
     "effects",
+    "measurements",
+    "compare",
+    "calibrate",
+    "kinematic",
+    "plot",
+    "study",
     "Model",
     "Simulation",
     "simulate",

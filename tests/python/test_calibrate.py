@@ -22,8 +22,6 @@ import pmill_rs.plot
 from pmill_rs.errors import InvalidParameterError
 from pmill_rs.kinematic import Kinematic
 
-HAS_EFFECTS = hasattr(pmill_rs.Model, "with_effect")
-needs_effects = pytest.mark.skipif(not HAS_EFFECTS, reason="this pmill_rs core has no Model.with_effect (the effect catalog is not built in)")
 
 
 def drop_table(model: pmill_rs.Model, speeds: tuple[float, ...], observables: tuple[str, ...] = ("restitution",), rel: float = 0.01) -> pl.DataFrame:
@@ -210,17 +208,9 @@ def measurements_load(df: pl.DataFrame) -> pl.DataFrame:
     return measurements.load(df)
 
 
-@pytest.mark.skipif(HAS_EFFECTS, reason="checks the message of a core without effects")
-def test_effect_paths_need_the_effect_api() -> None:
-    meas = drop_table(pmill_rs.Model.paper(), (2.0,))
-    with pytest.raises(InvalidParameterError, match="with_effect"):
-        cal.calibrate(pmill_rs.Model.paper(), meas, ["adhesion.strength"])
-
-
 # ----------------------------------------------------------------------------- effects
 
 
-@needs_effects
 def test_effect_parameter_paths() -> None:
     m = pmill_rs.Model.paper()
     m2 = cal.set_params(m, {"adhesion.strength": 2e7, "friction": 0.5})
@@ -235,7 +225,6 @@ def test_effect_parameter_paths() -> None:
         cal.default_bounds(m, "no_such_effect.x")
 
 
-@needs_effects
 def test_recover_an_effect_parameter_from_drop_tests() -> None:
     """A ball-wall dashpot different from ball-ball (the wall_damping effect) hidden in wall
     drop tests; the fit adds the effect to the paper's model and recovers its Ĉn."""
@@ -247,7 +236,6 @@ def test_recover_an_effect_parameter_from_drop_tests() -> None:
     assert fit.comparison.chi2 < 1e-2
 
 
-@needs_effects
 def test_comparison_sees_effects_in_the_cache() -> None:
     """Two models that differ only by an effect never share a cached run."""
     m = pmill_rs.Model.paper()
