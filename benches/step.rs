@@ -56,5 +56,31 @@ fn bench_steps(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_steps);
+/// The cost of a user-defined expression effect against the same effect built in: viscous
+/// drag F = −c (v − v_vial) on 8 balls, as the catalog's `viscous_drag` and as the
+/// expressions `-c*ux`, `-c*uy` (identical trajectories; see tests).
+fn bench_expression_cost(c: &mut Criterion) {
+    use pmill_rs::expr::{ExpressionKind, ExpressionSpec};
+    let base = Model::paper(8, 0.5).unwrap();
+    let builtin = base.with_effect("viscous_drag", &[("coefficient", 0.02)]).unwrap();
+    let expression = base
+        .with_expression(ExpressionSpec {
+            name: "drag".into(),
+            kind: ExpressionKind::Body,
+            terms: vec!["-c*ux".into(), "-c*uy".into(), "0".into()],
+            params: vec![("c".into(), 0.02)],
+        })
+        .unwrap();
+    let mut group = c.benchmark_group("effect_cost");
+    group.throughput(Throughput::Elements(STEPS));
+    group.sample_size(20);
+    for (name, model) in [("none", base), ("drag_builtin", builtin), ("drag_expression", expression)] {
+        let mut sim = Simulation::new(model).unwrap();
+        sim.run_steps(sim.steps_for_revolutions(3.0)).unwrap();
+        group.bench_function(format!("8_balls_{name}"), |b| b.iter(|| sim.run_steps(STEPS).unwrap()));
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_steps, bench_expression_cost);
 criterion_main!(benches);

@@ -38,6 +38,19 @@ pub struct Departure {
     pub from_wall: bool,
 }
 
+/// What the observers see of one ball at the end of a step (vial frame).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BallView {
+    /// Position (m).
+    pub pos: Vector2<f64>,
+    /// Velocity (m/s).
+    pub vel: Vector2<f64>,
+    /// Number of contacts (wall and balls) this step.
+    pub contacts: u32,
+    /// Whether one of them is the wall.
+    pub touches_wall: bool,
+}
+
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 struct Flight {
     in_flight: bool,
@@ -80,7 +93,8 @@ impl DepartureTracker {
 
     /// Update with one step of length `dt`; returns how many departures were completed.
     #[inline]
-    fn on_step(&mut self, ball: usize, t: f64, dt: f64, pos: Vector2<f64>, vel: Vector2<f64>, contacts: u32, touches_wall: bool) -> u32 {
+    fn on_step(&mut self, ball: usize, t: f64, dt: f64, b: &BallView) -> u32 {
+        let BallView { pos, vel, contacts, touches_wall } = *b;
         let f = &mut self.flights[ball];
         let r2 = pos.x * pos.x + pos.y * pos.y;
         let angle = if r2 >= self.min_radius * self.min_radius { pos.y.atan2(pos.x) } else { f64::NAN };
@@ -316,8 +330,8 @@ impl Observers {
 
     /// One ball at the end of a step (vial-frame position and velocity).
     #[inline]
-    pub fn on_ball(&mut self, ball: usize, t: f64, dt: f64, pos: Vector2<f64>, vel: Vector2<f64>, contacts: u32, touches_wall: bool) {
-        self.current.departures += self.departures.on_step(ball, t, dt, pos, vel, contacts, touches_wall) as u64;
+    pub fn on_ball(&mut self, ball: usize, t: f64, dt: f64, view: &BallView) {
+        self.current.departures += self.departures.on_step(ball, t, dt, view) as u64;
     }
 
     /// Energy flows of one step, then close the revolution if the step crossed its end.
@@ -463,38 +477,42 @@ mod tests {
         }
     }
 
+    fn bv(pos: Vector2<f64>, vel: Vector2<f64>, contacts: u32, touches_wall: bool) -> BallView {
+        BallView { pos, vel, contacts, touches_wall }
+    }
+
     #[test]
     fn departures_need_the_minimum_flight() {
         let mut d = DepartureTracker::new(1, 0.006, 1e-3, 0.0, -1.0, 0.003);
         let dt = 1e-4;
         let v = Vector2::new(1.0, 0.0);
         // In contact, then free: a rattle of 1 mm is not a departure.
-        assert_eq!(d.on_step(0, 0.0, dt, Vector2::new(0.02, 0.0), v, 1, true), 0);
+        assert_eq!(d.on_step(0, 0.0, dt, &bv(Vector2::new(0.02, 0.0), v, 1, true)), 0);
         for k in 0..10 {
-            assert_eq!(d.on_step(0, k as f64, dt, Vector2::new(0.02 - 1e-4 * k as f64, 0.0), v, 0, false), 0);
+            assert_eq!(d.on_step(0, k as f64, dt, &bv(Vector2::new(0.02 - 1e-4 * k as f64, 0.0), v, 0, false)), 0);
         }
-        assert_eq!(d.on_step(0, 11.0, dt, Vector2::new(0.019, 0.0), v, 1, false), 0);
+        assert_eq!(d.on_step(0, 11.0, dt, &bv(Vector2::new(0.019, 0.0), v, 1, false)), 0);
         // A real flight of 7 mm is one departure, counted once.
         let mut n = 0;
         for k in 0..20 {
-            n += d.on_step(0, 20.0 + k as f64, dt, Vector2::new(0.019 - 5e-4 * k as f64, 0.0), v, 0, false);
+            n += d.on_step(0, 20.0 + k as f64, dt, &bv(Vector2::new(0.019 - 5e-4 * k as f64, 0.0), v, 0, false));
         }
         assert_eq!(n, 1);
         assert_eq!(d.departures.len(), 1);
         assert_eq!(d.departures[0].x, 0.019);
         assert!(!d.departures[0].from_wall);
         // A bounce (one short contact) and a second long flight: the same departure cycle.
-        let mut n = d.on_step(0, 40.0, dt, Vector2::new(0.009, 0.0), v, 1, false);
+        let mut n = d.on_step(0, 40.0, dt, &bv(Vector2::new(0.009, 0.0), v, 1, false));
         for k in 0..20 {
-            n += d.on_step(0, 41.0 + k as f64, dt, Vector2::new(0.009 - 5e-4 * k as f64, 0.0), v, 0, false);
+            n += d.on_step(0, 41.0 + k as f64, dt, &bv(Vector2::new(0.009 - 5e-4 * k as f64, 0.0), v, 0, false));
         }
         assert_eq!(n, 0, "a rebound flight is not a new departure");
         // Carried with the charge for longer than the re-arm time: the next flight counts.
         for k in 0..11 {
-            n += d.on_step(0, 70.0 + k as f64, dt, Vector2::new(0.0, 0.0), v, 2, true);
+            n += d.on_step(0, 70.0 + k as f64, dt, &bv(Vector2::new(0.0, 0.0), v, 2, true));
         }
         for k in 0..20 {
-            n += d.on_step(0, 90.0 + k as f64, dt, Vector2::new(5e-4 * k as f64, 0.0), v, 0, false);
+            n += d.on_step(0, 90.0 + k as f64, dt, &bv(Vector2::new(5e-4 * k as f64, 0.0), v, 0, false));
         }
         assert_eq!(n, 1);
         assert!(d.departures[1].from_wall);
@@ -507,23 +525,23 @@ mod tests {
         let v = Vector2::zeros();
         let at = |deg: f64| Vector2::new(0.02 * deg.to_radians().cos(), 0.02 * deg.to_radians().sin());
         let fly = |d: &mut DepartureTracker, from: Vector2<f64>, t: f64| -> u32 {
-            (0..20).map(|k| d.on_step(0, t + k as f64, 1e-6, from + Vector2::new(-5e-4 * k as f64, 0.0), v, 0, false)).sum()
+            (0..20).map(|k| d.on_step(0, t + k as f64, 1e-6, &bv(from + Vector2::new(-5e-4 * k as f64, 0.0), v, 0, false))).sum()
         };
-        d.on_step(0, 0.0, 1e-6, at(0.0), v, 1, true);
+        d.on_step(0, 0.0, 1e-6, &bv(at(0.0), v, 1, true));
         assert_eq!(fly(&mut d, at(0.0), 1.0), 1);
         // Carried 30° with the wall, then another flight: not a new departure.
         for k in 0..=30 {
-            d.on_step(0, 30.0 + k as f64, 1e-6, at(-(k as f64)), v, 1, true);
+            d.on_step(0, 30.0 + k as f64, 1e-6, &bv(at(-(k as f64)), v, 1, true));
         }
         assert_eq!(fly(&mut d, at(-30.0), 70.0), 0);
         // Carried a further 100°: re-armed.
         for k in 0..=100 {
-            d.on_step(0, 100.0 + k as f64, 1e-6, at(-30.0 - k as f64), v, 1, true);
+            d.on_step(0, 100.0 + k as f64, 1e-6, &bv(at(-30.0 - k as f64), v, 1, true));
         }
         assert_eq!(fly(&mut d, at(-130.0), 300.0), 1);
         // Rolling back down against the wall's motion does not re-arm either.
         for k in 0..=120 {
-            d.on_step(0, 400.0 + k as f64, 1e-6, at(-130.0 + k as f64), v, 1, true);
+            d.on_step(0, 400.0 + k as f64, 1e-6, &bv(at(-130.0 + k as f64), v, 1, true));
         }
         assert_eq!(fly(&mut d, at(-10.0), 600.0), 0);
     }

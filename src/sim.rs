@@ -24,7 +24,7 @@ use crate::contact::{CollisionEvent, ContactKind, ContactMap, ContactRecord, WAL
 use crate::effects::BodyContext;
 use crate::error::{PmillError, Result};
 use crate::laws::{ContactKinematics, ContactState, OverlapShape};
-use crate::observe::{Observers, StepFlows, Summary};
+use crate::observe::{BallView, Observers, StepFlows, Summary};
 use crate::params::{hex_sites, Frame, Model};
 use nalgebra::{Isometry2, Vector2};
 use parry2d_f64::query::details::contact_ball_ball;
@@ -310,8 +310,8 @@ impl Simulation {
         if sim.physics.frame == Frame::Lab {
             // At rest in the arm frame: lab velocity Ω ẑ × x, lab spin Ω.
             let w = sim.wall_kinematics(0.0);
-            for i in 0..n {
-                let x = w.centre + rotate(pos_vial[i], -w.to_vial);
+            for (i, p) in pos_vial.iter().enumerate() {
+                let x = w.centre + rotate(*p, -w.to_vial);
                 sim.balls.pos[i] = x;
                 sim.balls.vel[i] = perp(x) * w.omega;
                 sim.balls.spin[i] = w.omega;
@@ -820,14 +820,15 @@ impl Simulation {
                 return Err(PmillError::Diverged { step, time: t, ball: i, reason: "non-finite position, velocity or spin".into() });
             }
             let (pv, vv) = self.to_vial_frame(&w, x, v);
-            if self.trajectory_every > 0 && step % self.trajectory_every == 0 {
+            if self.trajectory_every > 0 && step.is_multiple_of(self.trajectory_every) {
                 let spin = match self.physics.frame {
                     Frame::Rotating => self.balls.spin[i],
                     Frame::Lab => self.balls.spin[i] - w.omega,
                 };
                 self.trajectory.push(TrajectorySample { time: t, ball: i as u32, x: pv.x, y: pv.y, vx: vv.x, vy: vv.y, spin });
             }
-            self.observers.on_ball(i, t, self.physics.dt, pv, vv, self.scratch.contacts[i], self.scratch.touches_wall[i]);
+            let view = BallView { pos: pv, vel: vv, contacts: self.scratch.contacts[i], touches_wall: self.scratch.touches_wall[i] };
+            self.observers.on_ball(i, t, self.physics.dt, &view);
         }
         Ok(())
     }

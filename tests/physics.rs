@@ -296,7 +296,8 @@ fn divergence_names_step_and_ball() {
 #[test]
 fn bad_inputs_are_named() {
     let base = Model::paper(8, 0.5).unwrap();
-    let cases: Vec<(&str, Box<dyn Fn(&mut Model)>)> = vec![
+    type Change = Box<dyn Fn(&mut Model)>;
+    let cases: Vec<(&str, Change)> = vec![
         ("ball_radius", Box::new(|m| m.balls.radius = -1.0)),
         ("ball_radius", Box::new(|m| m.balls.radius = 0.05)),
         ("ball_density", Box::new(|m| m.balls.density = f64::NAN)),
