@@ -202,8 +202,8 @@ def _reproduce(a: argparse.Namespace) -> int:
     path = reproduce(a.out, quick=a.quick, revolutions=a.revolutions, warmup=a.warmup, workers=a.workers, progress=a.progress, **kwargs)
     print(f"claims report: {path} ({time.perf_counter() - t0:.0f} s)")
     for line in path.read_text(encoding="utf-8").splitlines():
-        if line.startswith("| C"):
-            cells = [c.strip() for c in line.strip("|").split("|")]
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if line.startswith("| C") and len(cells) == 5:
             print(f"  {cells[0]:<4} {cells[-1].strip('*'):<15} {cells[3]}")
     return 0
 

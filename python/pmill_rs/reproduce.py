@@ -30,7 +30,7 @@ def reproduce(
     warmup: float = 5,
     n_balls: Sequence[int] = tuple(range(3, 17)),
     restitution: Sequence[float] = (0.5, 0.3),
-    lab_check: Sequence[int] = (5, 8, 12),
+    lab_check: Sequence[int] = (8, 12),
     trajectory_balls: Sequence[int] = (3, 8, 16),
     model: Any = None,
     workers: int = 2,
@@ -39,7 +39,9 @@ def reproduce(
     """Run the study and write the report; returns the path of ``claims.md``.
 
     ``quick`` counts 50 revolutions instead of 500. ``lab_check`` lists the ball counts
-    (e = 0.5) rerun in the lab frame to cross-check the rotating frame.
+    (e = 0.5) rerun in the lab frame to cross-check the rotating frame (by default fillings
+    that tumble steadily: at 5–6 balls the charge switches between rolling and tumbling over
+    hundreds of revolutions, and two runs of it need not agree whatever the frame).
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -72,8 +74,9 @@ def reproduce(
         figures.trajectories(strobe, out / "trajectories.png", fillings=traj_ns),
     ]
     checked = claims(main.table)
+    paper_booking = claims(main.table, booking="events")
     path = out / "claims.md"
-    path.write_text(_claims_markdown(main, checked, frames_tab, revs, warmup, wall, t_main, figs, quick), encoding="utf-8")
+    path.write_text(_claims_markdown(main, checked, paper_booking, frames_tab, revs, warmup, wall, t_main, figs, quick), encoding="utf-8")
     return path
 
 
@@ -81,7 +84,7 @@ def _fmt(x: float, digits: int = 4) -> str:
     return "nan" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}g}"
 
 
-def _claims_markdown(main: Any, checked: list, frames_tab: pl.DataFrame, revs: float, warmup: float, wall: float, t_main: float, figs: list, quick: bool) -> str:
+def _claims_markdown(main: Any, checked: list, paper_booking: list, frames_tab: pl.DataFrame, revs: float, warmup: float, wall: float, t_main: float, figs: list, quick: bool) -> str:
     t = main.table
     first = t.row(0, named=True)
     lines = [
@@ -107,13 +110,28 @@ def _claims_markdown(main: Any, checked: list, frames_tab: pl.DataFrame, revs: f
     lines += ["", "Rules:", ""]
     for c in checked:
         lines.append(f"- {c.id}: {c.rule}")
+    lines += [
+        "",
+        "## The same energy claims with the paper's bookkeeping",
+        "",
+        "PMILL wrote each contact's dissipated energy to file when the contact ended. A contact that never "
+        "ends — the permanent wall contacts of a stably rolling charge — is then never booked, and a filling "
+        "that rolls shows little energy. Booking the events that ended during the counted revolutions "
+        "instead of the dissipation as it happens:",
+        "",
+        "| claim | this run (event booking) | verdict |",
+        "|---|---|---|",
+    ]
+    for c in paper_booking:
+        if c.id in ("C4", "C5", "C6", "C7", "C8"):
+            lines.append(f"| {c.id} | {c.found} | **{c.verdict}** |")
     nv, y, err = _series(t, 0.5, "energy_total")
     at, sd = peak_location(nv, y, err)
     lines += [
         "",
         "## Model optimum vs experiment",
         "",
-        f"The model's total dissipated energy (e = 0.5) peaks at n_v = {_fmt(at, 3)} ± {_fmt(sd, 2)}; the experiment's "
+        f"The model's total dissipated energy (e = 0.5) peaks at n_v = {at:.2f} ± {sd:.2f}; the experiment's "
         f"CuO/Ni reaction rate peaks at n_v = {REACTION_OPTIMUM_NV} (Fig 1). "
         + (
             "The two agree within the model's resolution."

@@ -89,6 +89,18 @@ def _elevation_deg(angles: np.ndarray, weights: np.ndarray | None) -> float:
     return abs(math.degrees(math.atan2(s, c)))
 
 
+def _batch_stderr(values: np.ndarray) -> float:
+    """Standard error of the mean from up to 20 batch means of consecutive revolutions (as
+    the core's summaries)."""
+    n = values.size
+    if n < 2:
+        return float("nan")
+    b = min(n, 20)
+    size = n // b
+    means = values[: b * size].reshape(b, size).mean(axis=1)
+    return float(means.std(ddof=1) / math.sqrt(b))
+
+
 def _run_condition(
     model: Any,
     revolutions: float,
@@ -135,6 +147,22 @@ def _run_condition(
     toe = _elevation_deg(np.arctan2(wall["impact_y"].to_numpy(), wall["impact_x"].to_numpy()), wall["e_normal"].to_numpy())
     shoulder = _elevation_deg(deps["angle"].to_numpy(), None)
 
+    # The paper's bookkeeping: PMILL wrote each contact's energy to file when the contact
+    # ended, so a contact that never ends (a stably rolling charge) never shows up. These
+    # columns book the events that ended within the counted revolutions, by revolution.
+    period = s["period"]
+    t_start = sim.time - s["revolutions"] * period
+    ends = (events["start_time"] + events["duration"]).to_numpy()
+    rev_index = np.floor((ends - t_start) / period).astype(int)
+    n_rev = int(s["revolutions"])
+    keep = (rev_index >= 0) & (rev_index < n_rev)
+
+    def per_rev(values: np.ndarray) -> tuple[float, float]:
+        if n_rev == 0:
+            return float("nan"), float("nan")
+        sums = np.bincount(rev_index[keep], weights=values[keep], minlength=n_rev)[:n_rev]
+        return float(sums.mean()), _batch_stderr(sums)
+
     def pct(a: np.ndarray, q: float) -> float:
         return float(np.percentile(a, q)) if a.size else float("nan")
 
@@ -163,6 +191,8 @@ def _run_condition(
     ):
         row[key] = s[key]
         row[f"{key}_stderr"] = s[f"{key}_stderr"]
+    for key, values in (("energy_normal_events", e_n), ("energy_tangential_events", e_t), ("energy_total_events", e_tot)):
+        row[key], row[f"{key}_stderr"] = per_rev(values)
     row["departures"] = s["departures"]
     row["impacts"] = int(events.height)
     row["impact_energy_mean"] = float(e_tot.mean()) if e_tot.size else float("nan")
@@ -324,6 +354,8 @@ def _spearman(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def _peak_claim(cid: str, statement: str, table: pl.DataFrame, column: str, paper_nv: float, label: str) -> Claim:
+    if column not in table.columns:
+        return Claim(cid, statement, f"{label} peaks at n_v = {paper_nv:.2f}", f"no column {column}", NOT_TESTED, "needs the column")
     nv, y, err = _series(table, 0.5, column)
     if nv.size < 3:
         return Claim(cid, statement, f"{label} peaks at n_v = {paper_nv:.2f}", "fewer than 3 fillings", NOT_TESTED, "needs ≥ 3 fillings at e = 0.5")
@@ -342,9 +374,19 @@ def _peak_claim(cid: str, statement: str, table: pl.DataFrame, column: str, pape
     )
 
 
-def claims(table: pl.DataFrame) -> list[Claim]:
+def claims(table: pl.DataFrame, booking: str = "step") -> list[Claim]:
     """Check MODEL.md's claims C1–C10 against a sweep table. The verdict rules are in the
-    code and in each claim's ``rule``; nothing is decided by hand."""
+    code and in each claim's ``rule``; nothing is decided by hand.
+
+    ``booking`` chooses the energies of C4–C8: ``"step"`` (dissipation booked as it
+    happens, every contact) or ``"events"`` (the paper's way: each contact's energy when it
+    ends, so contacts that never end — stable rolling — are missing)."""
+    if booking not in ("step", "events"):
+        raise invalid("booking", booking, "must be 'step' or 'events'")
+    if booking == "events":
+        table = table.with_columns(
+            [pl.col(f"energy_{k}_events{sfx}").alias(f"energy_{k}{sfx}") for k in ("normal", "tangential", "total") for sfx in ("", "_stderr")]
+        )
     out: list[Claim] = []
     t5 = table.filter((pl.col("restitution") == 0.5) & (pl.col("frame") == "rotating")).sort("n_balls")
     fs = dict(zip(t5["n_balls"].to_list(), t5["slip_factor"].to_list()))
