@@ -1,0 +1,790 @@
+"""Diagnose the missing effect: which effect of the catalog, added to the model and fitted,
+explains the misfit between the model and the measurements — or that none does.
+
+>>> import pmill_rs
+>>> d = pmill_rs.diagnose(pmill_rs.Model.paper(), "mill.csv")        # doctest: +SKIP
+>>> print(d); d.ranking; d.report("out/")                            # doctest: +SKIP
+
+This module is also callable: ``pmill_rs.diagnose(model, measurements, ...)`` is
+:func:`diagnose`.
+
+How it works
+    1. *Baseline*: the model as given is compared with the measurements.
+    2. *Screening* (cheap, linearised): each candidate effect is switched on at a probe value
+       of its main parameter (one simulation per mill condition per candidate, all in one
+       pool of ``workers`` threads). Its *signature* is the change of every prediction per
+       unit of the parameter, S = (prediction(probe) − prediction(null)) / (probe − null)
+       (the one-sided form of :func:`pmill_rs.calibrate.sensitivity`; the null value is
+       where the effect does nothing: 0 for a friction or drag, the model's own μ for a
+       wall friction, its own Ĉn for a wall damping, 1 for a speed factor; the Hertz law
+       has no null value and its signature is the switch from the volume law). Projecting
+       the standardised residuals on each signature gives a linear best fit of the
+       parameter and the χ² it would remove.
+    3. *Refinement*: the ``top`` best screened candidates are fitted in full, one parameter
+       each: a grid over the candidate's search range (:data:`SEARCH`), then evenly spaced
+       points between the best grid point's neighbours and the vertex of a least-squares
+       parabola through them (robust to the chaotic noise of mill observables). The
+       uncertainty is where χ² rises by 1 on that parabola.
+    4. *Verdict*: the best refined candidate is claimed only if it beats the noise by the
+       information criterion — ΔBIC = χ²_baseline − χ²_fit − k ln n ≥ ``threshold``
+       (default 10, "very strong evidence") — *and* leaves an acceptable fit, χ²/dof ≤
+       ``acceptable`` (default 2). Otherwise the verdict is that no candidate explains the
+       misfit (or that there is no misfit to explain), and the unexplained misfit is
+       reported.
+
+Uncertainties and model discrepancy
+    Every χ² here uses σ_eff² = σ_measurement² + σ_prediction² + (``floor`` × prediction)²:
+    the measurement's uncertainty, the simulation's (batch means) and a model-discrepancy
+    floor, default 2 % of each prediction. The floor stands for what no simulation σ
+    captures: a different integrator or implementation of the same model (MODEL.md: plain
+    symplectic Euler shifts e by 2 %), and the chaos of the ball motion, which moves mill
+    observables between runs of nearly equal parameters by more than their batch-means
+    standard error. It keeps a diagnosis of data from an independent implementation from
+    claiming effects to absorb that discrepancy. ``floor=0`` gives the plain χ² of
+    :func:`pmill_rs.compare.compare`. Rows a candidate stops predicting (a charge that stops
+    tumbling has no departure angle) count 25 each (5 σ), as in calibration.
+
+The report (:meth:`Diagnosis.report`) writes the ranking table, each candidate's signature
+beside the residual pattern, what each fixes or worsens, and the error history (baseline →
+with the chosen effect at its screened value → recalibrated).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+import types
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import polars as pl
+
+from . import _core
+from . import effects as _effects
+from . import measurements as _meas
+from .calibrate import MISS_PENALTY, set_params
+from .compare import Comparison, compare, history, predict_many
+from .errors import invalid
+from .measurements import OBSERVABLES
+
+__all__ = ["diagnose", "Diagnosis", "CandidateResult", "Spec", "SEARCH", "spec_for", "chi2_table"]
+
+
+# ---------------------------------------------------------------------------------------
+# Candidates: main parameter, null value, probe value, search range
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Spec:
+    """How the diagnosis treats one candidate effect (SI units)."""
+
+    effect: str
+    param: str
+    """The fitted parameter (other parameters keep their catalog defaults)."""
+    null: float | None
+    """Value at which the effect does nothing (None: no such value, e.g. Hertz)."""
+    probe: float
+    """Value of the screening run."""
+    lower: float
+    upper: float
+    log: bool
+    """Search on a logarithmic scale."""
+
+    @property
+    def path(self) -> str:
+        return f"{self.effect}.{self.param}"
+
+    def to_x(self, u: float) -> float:
+        u = min(max(u, 0.0), 1.0)
+        if self.log:
+            return math.exp(math.log(self.lower) + u * (math.log(self.upper) - math.log(self.lower)))
+        return self.lower + u * (self.upper - self.lower)
+
+    def to_u(self, x: float) -> float:
+        if self.log:
+            return (math.log(x) - math.log(self.lower)) / (math.log(self.upper) - math.log(self.lower))
+        return (x - self.lower) / (self.upper - self.lower)
+
+    def dx_du(self, u: float) -> float:
+        if self.log:
+            return self.to_x(u) * (math.log(self.upper) - math.log(self.lower))
+        return self.upper - self.lower
+
+
+#: Search ranges of the catalog's effects (functions of the model, whose own μ and Ĉn set
+#: the wall effects' null values): (parameter, null, probe, lower, upper, log).
+SEARCH: dict[str, Any] = {
+    "floor_friction": lambda m: ("friction", 0.0, 0.6, 0.0, 2.0, False),
+    "rolling_resistance": lambda m: ("coefficient", 0.0, 0.05, 0.0, 0.2, False),
+    "wall_friction": lambda m: ("friction", m.friction, 0.6 * m.friction, 0.05, 1.5, False),
+    "wall_damping": lambda m: ("normal_damping", m.normal_damping, 2.0 * m.normal_damping, m.normal_damping / 5.0, m.normal_damping * 10.0, True),
+    "adhesion": lambda m: ("strength", 0.0, 1.5e7, 0.0, 8e7, False),
+    "viscous_drag": lambda m: ("coefficient", 0.0, 0.05, 0.0, 0.3, False),
+    "mill_speed_factor": lambda m: ("factor", 1.0, 0.93, 0.7, 1.15, False),
+    "hertz": lambda m: ("modulus", None, 3.36e10, 8e9, 1.5e11, True),
+}
+
+
+def spec_for(model: Any, effect: Any) -> Spec:
+    """The :class:`Spec` of ``effect`` (a catalog name or :class:`~pmill_rs.effects.EffectInfo`)
+    for ``model``: :data:`SEARCH`, or for an effect it does not list its first parameter,
+    null value 0 if its lower bound is 0, probe at the catalog default, the catalog bounds."""
+    info = _effects.get(effect) if isinstance(effect, str) else effect
+    name = info.name
+    if name in SEARCH:
+        param, null, probe, lo, hi, log = SEARCH[name](model)
+        return Spec(name, param, null, probe, lo, hi, log)
+    p = next(iter(info.params.values()))
+    null = 0.0 if p.lower == 0.0 else None
+    log = p.lower > 0 and p.upper / p.lower >= 20
+    return Spec(name, p.name, null, p.default, p.lower, p.upper, log)
+
+
+# ---------------------------------------------------------------------------------------
+# χ² with the discrepancy floor
+# ---------------------------------------------------------------------------------------
+
+
+def chi2_table(comp: Comparison, floor: float) -> pl.DataFrame:
+    """The comparison's rows with ``sigma_eff`` (σ_meas² + σ_pred² + (floor × pred)²)^½
+    and ``z_eff`` = residual / sigma_eff (null where unpredicted)."""
+    t = comp.table
+    return t.with_columns(
+        (pl.col("combined_sigma") ** 2 + (floor * pl.col("prediction")) ** 2).sqrt().alias("sigma_eff"),
+    ).with_columns(pl.when(pl.col("used")).then(pl.col("residual") / pl.col("sigma_eff")).otherwise(None).alias("z_eff"))
+
+
+@dataclass
+class _Score:
+    comp: Comparison
+    table: pl.DataFrame
+    chi2: float
+    n: int
+    lost: int
+
+    @classmethod
+    def of(cls, comp: Comparison, floor: float, scored: np.ndarray) -> _Score:
+        t = chi2_table(comp, floor)
+        z = dict(zip(t["row"].to_list(), t["z_eff"].to_list()))
+        chi2, lost = 0.0, 0
+        for r in scored.tolist():
+            v = z.get(r)
+            if v is None or not math.isfinite(v):
+                lost += 1
+                chi2 += MISS_PENALTY
+            else:
+                chi2 += v * v
+        return cls(comp, t, chi2, int(scored.size), lost)
+
+
+# ---------------------------------------------------------------------------------------
+# Results
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(eq=False)
+class CandidateResult:
+    """One candidate effect: its screening and (if refined) its full fit."""
+
+    effect: str
+    path: str
+    spec: Spec
+    # screening
+    signature: np.ndarray = field(repr=False)
+    """∂prediction/∂θ per scored row (row unit per parameter unit; for Hertz the switch)."""
+    linear_value: float
+    linear_error: float
+    linear_delta_chi2: float
+    # refinement
+    refined: bool = False
+    value: float = math.nan
+    error: float = math.nan
+    chi2: float = math.nan
+    dof: int = 0
+    n_lost: int = 0
+    comparison: Comparison | None = field(default=None, repr=False)
+    table: pl.DataFrame | None = field(default=None, repr=False)
+    fit_points: list[tuple[float, float]] = field(default_factory=list, repr=False)
+    note: str = ""
+    base_chi2: float = math.nan
+    n: int = 0
+
+    @property
+    def chi2_dof(self) -> float:
+        return self.chi2 / self.dof if self.dof > 0 else math.nan
+
+    @property
+    def delta_chi2(self) -> float:
+        """χ²_baseline − χ²_fit (positive: the effect helps)."""
+        return self.base_chi2 - self.chi2
+
+    @property
+    def delta_aic(self) -> float:
+        """AIC_baseline − AIC_fit = Δχ² − 2 k (k = 1 fitted parameter)."""
+        return self.delta_chi2 - 2.0
+
+    @property
+    def delta_bic(self) -> float:
+        """BIC_baseline − BIC_fit = Δχ² − k ln n."""
+        return self.delta_chi2 - math.log(max(self.n, 1))
+
+
+@dataclass(eq=False)
+class Diagnosis:
+    """The result of :func:`diagnose` (SI units)."""
+
+    model: Any
+    measurements: pl.DataFrame = field(repr=False)
+    baseline: Comparison = field(repr=False)
+    baseline_table: pl.DataFrame = field(repr=False)
+    baseline_chi2: float
+    n: int
+    """Scored rows (those the baseline predicts)."""
+    candidates: list[CandidateResult] = field(repr=False)
+    floor: float
+    threshold: float
+    acceptable: float
+    best: CandidateResult | None
+    """The claimed missing effect, or None."""
+    verdict: str
+    screened_comparison: Comparison | None = field(default=None, repr=False)
+    """The best candidate at its screened (linear) value: the middle step of the history."""
+    wall_time_s: float = 0.0
+    timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def baseline_dof(self) -> int:
+        return self.n
+
+    @property
+    def baseline_chi2_dof(self) -> float:
+        return self.baseline_chi2 / self.n if self.n else math.nan
+
+    @property
+    def fitted_model(self) -> Any:
+        """The model with the claimed effect at its fitted value (None without a claim)."""
+        if self.best is None:
+            return None
+        return set_params(self.model, {self.best.path: self.best.value})
+
+    @property
+    def unexplained(self) -> dict[str, float]:
+        """What misfit remains: χ², dof, χ²/dof and the excess χ² − dof of the best refined
+        candidate (or the baseline without one), and the fraction of the baseline's excess
+        it removed."""
+        best = self.best or self._best_refined()
+        chi2, dof = (best.chi2, best.dof) if best else (self.baseline_chi2, self.n)
+        base_excess = self.baseline_chi2 - self.n
+        frac = (self.baseline_chi2 - chi2) / base_excess if base_excess > 0 else math.nan
+        return {"chi2": chi2, "dof": float(dof), "chi2_dof": chi2 / dof if dof else math.nan, "excess": chi2 - dof, "explained_fraction": frac}
+
+    def _best_refined(self) -> CandidateResult | None:
+        ref = [c for c in self.candidates if c.refined and math.isfinite(c.chi2)]
+        return min(ref, key=lambda c: c.chi2 + math.log(max(self.n, 1))) if ref else None
+
+    @property
+    def ranking(self) -> pl.DataFrame:
+        """One row per candidate, best first: refined candidates by ΔBIC, then the others by
+        their screened Δχ². Columns: ``rank``, ``effect``, ``param``, ``linear_value``,
+        ``linear_error``, ``linear_delta_chi2``, ``refined``, ``value``, ``error``,
+        ``chi2``, ``dof``, ``chi2_dof``, ``delta_chi2``, ``delta_aic``, ``delta_bic``,
+        ``fixes``, ``worsens``, ``note``."""
+        rows = []
+        for i, c in enumerate(self.ordered()):
+            fx, wo = self.fixes_worsens(c)
+            rows.append(
+                {
+                    "rank": i + 1,
+                    "effect": c.effect,
+                    "param": c.path,
+                    "linear_value": c.linear_value,
+                    "linear_error": c.linear_error,
+                    "linear_delta_chi2": c.linear_delta_chi2,
+                    "refined": c.refined,
+                    "value": c.value,
+                    "error": c.error,
+                    "chi2": c.chi2,
+                    "dof": c.dof,
+                    "chi2_dof": c.chi2_dof,
+                    "delta_chi2": c.delta_chi2 if c.refined else math.nan,
+                    "delta_aic": c.delta_aic if c.refined else math.nan,
+                    "delta_bic": c.delta_bic if c.refined else math.nan,
+                    "fixes": ", ".join(fx),
+                    "worsens": ", ".join(wo),
+                    "note": c.note,
+                }
+            )
+        return pl.DataFrame(rows)
+
+    def ordered(self) -> list[CandidateResult]:
+        ref = sorted((c for c in self.candidates if c.refined), key=lambda c: -(c.delta_bic if math.isfinite(c.chi2) else -math.inf))
+        rest = sorted((c for c in self.candidates if not c.refined), key=lambda c: -np.nan_to_num(c.linear_delta_chi2, nan=-1.0))
+        return ref + rest
+
+    def rank_of(self, effect: str) -> int:
+        """1-based rank of ``effect`` in :attr:`ranking`."""
+        for i, c in enumerate(self.ordered()):
+            if c.effect == effect:
+                return i + 1
+        raise KeyError(effect)
+
+    def candidate(self, effect: str) -> CandidateResult:
+        for c in self.candidates:
+            if c.effect == effect:
+                return c
+        raise KeyError(f"no candidate {effect!r} (have: {', '.join(c.effect for c in self.candidates)})")
+
+    def by_observable(self, c: CandidateResult | None = None) -> pl.DataFrame:
+        """χ² per observable (with the floor): baseline, and with candidate ``c`` fitted."""
+        base = self.baseline_table.filter(pl.col("row").is_in(self._scored)).group_by("observable", maintain_order=True).agg((pl.col("z_eff") ** 2).sum().alias("chi2_baseline"), pl.len().alias("n"))
+        if c is None or c.table is None:
+            return base
+        fit = c.table.filter(pl.col("row").is_in(self._scored)).group_by("observable", maintain_order=True).agg((pl.col("z_eff").fill_null(5.0) ** 2).sum().alias("chi2_fit"))
+        return base.join(fit, on="observable", how="left")
+
+    @property
+    def _scored(self) -> list[int]:
+        return self.baseline_table.filter(pl.col("used"))["row"].to_list()
+
+    def fixes_worsens(self, c: CandidateResult) -> tuple[list[str], list[str]]:
+        """Observables (and mill / drop-test condition groups) whose χ² the fitted candidate
+        lowers by at least a third and by more than 4 (fixes), or raises by more than a half
+        and by more than 4 (worsens)."""
+        if c.table is None:
+            return [], []
+        fixes, worse = [], []
+        for r in self.by_observable(c).iter_rows(named=True):
+            b, f = r["chi2_baseline"], r["chi2_fit"]
+            if f is None:
+                continue
+            if b - f > 4 and f < b * 2 / 3:
+                fixes.append(r["observable"])
+            elif f - b > 4 and f > 1.5 * b:
+                worse.append(r["observable"])
+        return fixes, worse
+
+    def history(self) -> pl.DataFrame:
+        """The score history (plain χ² of :func:`pmill_rs.compare.compare`): baseline → with
+        the chosen effect at its screened value → recalibrated (the full fit)."""
+        entries: list[tuple[str, Comparison]] = [("baseline", self.baseline)]
+        best = self.best or self._best_refined()
+        if best is not None and self.screened_comparison is not None:
+            entries.append((f"+ {best.effect} (screened)", self.screened_comparison))
+        if best is not None and best.comparison is not None:
+            entries.append((f"+ {best.effect} (recalibrated)", best.comparison))
+        return history(entries)
+
+    def summary(self) -> str:
+        """The verdict and ranking as text."""
+        lines = [
+            f"diagnosis over {len(self.candidates)} candidates, {self.n} scored rows, model-discrepancy floor {self.floor:.0%} ({self.wall_time_s:.0f} s)",
+            f"  baseline χ²/dof = {self.baseline_chi2_dof:.3g} (χ² = {self.baseline_chi2:.4g}; plain χ²/dof without the floor {self.baseline.chi2_dof:.3g})",
+        ]
+        for i, c in enumerate(self.ordered()):
+            if c.refined:
+                lines.append(
+                    f"  {i + 1}. {c.effect:<19} {c.path} = {c.value:.4g} ± {c.error:.2g}  χ²/dof = {c.chi2_dof:.3g}  Δχ² = {c.delta_chi2:.1f}  ΔBIC = {c.delta_bic:.1f}"
+                    + (f"  ({c.note})" if c.note else "")
+                )
+            else:
+                lines.append(f"  {i + 1}. {c.effect:<19} screened only: {c.path} ≈ {c.linear_value:.3g} ± {c.linear_error:.2g}, linear Δχ² = {c.linear_delta_chi2:.1f}")
+        u = self.unexplained
+        lines.append(f"  verdict: {self.verdict}")
+        lines.append(f"  unexplained misfit: χ²/dof = {u['chi2_dof']:.3g} (excess χ² − dof = {u['excess']:.1f}; {np.nan_to_num(u['explained_fraction'], nan=0.0):.0%} of the baseline's excess explained)")
+        return "\n".join(lines)
+
+    def __str__(self) -> str:
+        return self.summary()
+
+    # ----------------------------------------------------------------- report
+
+    def plot_signatures(self, path: str | Path | None = None, *, k: int | None = None) -> Any:
+        """One panel per candidate (best first, ``k`` of them): the baseline's residual
+        pattern z (black, in σ_eff) beside the change the candidate's signature predicts at
+        its fitted (or screened) value, in the same units (colour), over the scored rows
+        grouped by observable."""
+        from matplotlib.figure import Figure
+
+        cands = self.ordered()[: k or len(self.candidates)]
+        rows = self._scored
+        bt = self.baseline_table.filter(pl.col("row").is_in(rows))
+        z = bt["z_eff"].to_numpy()
+        sig = bt["sigma_eff"].to_numpy()
+        obs = bt["observable"].to_list()
+        ncol = 2
+        nrow = max(1, math.ceil(len(cands) / ncol))
+        fig = Figure(figsize=(7.0 * ncol, 2.6 * nrow), layout="constrained")
+        x = np.arange(len(rows))
+        bounds = [i for i in range(1, len(obs)) if obs[i] != obs[i - 1]]
+        for i, c in enumerate(cands):
+            ax = fig.add_subplot(nrow, ncol, i + 1)
+            theta = c.value if c.refined and math.isfinite(c.value) else c.linear_value
+            dtheta = theta - (c.spec.null if c.spec.null is not None else 0.0) if c.spec.null is not None else 1.0
+            shift = c.signature * dtheta / sig
+            ax.bar(x - 0.2, z, width=0.4, color="0.2", label="residual z (baseline)")
+            ax.bar(x + 0.2, np.nan_to_num(shift), width=0.4, color="C1" if c is (self.best or None) else "C0", label="signature × fitted Δθ / σ")
+            for b in bounds:
+                ax.axvline(b - 0.5, color="0.8", lw=0.8)
+            ax.axhline(0, color="0.5", lw=0.6)
+            ax.set_title(f"{i + 1}. {c.effect}" + (f"  (χ²/dof {c.chi2_dof:.2g})" if c.refined else "  (screened)"), fontsize=9)
+            ax.set_ylabel("σ_eff")
+            if i == 0:
+                ax.legend(fontsize=7, loc="best")
+            centers = []
+            start = 0
+            for b in bounds + [len(obs)]:
+                centers.append(((start + b - 1) / 2, obs[start]))
+                start = b
+            ax.set_xticks([cc for cc, _ in centers])
+            ax.set_xticklabels([o.replace("_", "\n") for _, o in centers], fontsize=6)
+        if path is not None:
+            p = Path(path)
+            p.parent.mkdir(parents=True, exist_ok=True)
+            fig.savefig(p, dpi=100)
+        return fig
+
+    def plot_fits(self, path: str | Path | None = None) -> Any:
+        """χ² (with the floor) against the parameter for every refined candidate."""
+        from matplotlib.figure import Figure
+
+        ref = [c for c in self.ordered() if c.refined]
+        fig = Figure(figsize=(4.2 * max(1, len(ref)), 3.0), layout="constrained")
+        for i, c in enumerate(ref):
+            ax = fig.add_subplot(1, max(1, len(ref)), i + 1)
+            pts = sorted(c.fit_points)
+            if pts:
+                ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", ms=3)
+            ax.axhline(self.baseline_chi2, color="0.5", ls="--", lw=0.8, label="baseline")
+            if math.isfinite(c.value):
+                ax.axvline(c.value, color="C1", lw=0.8)
+            ax.set_xscale("log" if c.spec.log else "linear")
+            ax.set_yscale("log")
+            ax.set_xlabel(c.path)
+            ax.set_ylabel("χ² (with floor)")
+            ax.set_title(c.effect, fontsize=9)
+        if path is not None:
+            p = Path(path)
+            p.parent.mkdir(parents=True, exist_ok=True)
+            fig.savefig(p, dpi=100)
+        return fig
+
+    def report(self, directory: str | Path, *, title: str = "Diagnosis: which effect is missing?") -> Path:
+        """Write ``diagnosis.md`` (verdict, ranking table, per-observable χ² of the best
+        candidates, error history), ``figures/signatures.png``, ``figures/fits.png``,
+        ``figures/error_history.png``, ``ranking.csv`` and ``history.csv`` in
+        ``directory``, plus the recalibrated comparison's own report under
+        ``recalibrated/``. Returns the path of ``diagnosis.md``."""
+        from .plot import error_history, markdown_table
+
+        d = Path(directory)
+        (d / "figures").mkdir(parents=True, exist_ok=True)
+        self.plot_signatures(d / "figures" / "signatures.png")
+        self.plot_fits(d / "figures" / "fits.png")
+        h = self.history()
+        error_history(h, d / "figures" / "error_history.png")
+        rk = self.ranking
+        rk.write_csv(d / "ranking.csv")
+        h.write_csv(d / "history.csv")
+        u = self.unexplained
+        lines = [
+            f"# {title}",
+            "",
+            f"**Verdict:** {self.verdict}",
+            "",
+            f"Baseline: χ²/dof = {self.baseline_chi2_dof:.3g} over {self.n} rows (σ_eff includes a {self.floor:.0%} model-discrepancy floor; without it χ²/dof = {self.baseline.chi2_dof:.3g}).",
+            f"Unexplained misfit after the best candidate: χ²/dof = {u['chi2_dof']:.3g}, excess χ² − dof = {u['excess']:.1f} "
+            f"({np.nan_to_num(u['explained_fraction'], nan=0.0):.0%} of the baseline's excess explained).",
+            f"A candidate is claimed when ΔBIC ≥ {self.threshold:g} and its χ²/dof ≤ {self.acceptable:g}.",
+            "",
+            "## Ranking",
+            "",
+            markdown_table(rk.drop("note"), None),
+            "",
+            "Screened: linear projection of the residuals on the signature (`linear_*`); refined: a full fit of the parameter (`value ± error`, χ² with the floor).",
+            "",
+            "## Signatures beside the residual pattern",
+            "",
+            "Black: the baseline's residuals z (in σ_eff). Colour: how the candidate moves each prediction at its fitted value, in the same units. "
+            "An effect that explains the misfit reproduces the black pattern.",
+            "",
+            "![signatures](figures/signatures.png)",
+            "",
+            "![fits](figures/fits.png)",
+            "",
+            "## χ² by observable (with the floor)",
+            "",
+        ]
+        for c in [c for c in self.ordered() if c.refined][:3]:
+            lines += [f"### {c.effect}", "", markdown_table(self.by_observable(c), None), ""]
+        lines += ["## Error history", "", markdown_table(h.filter(pl.col("observable") == "overall"), None), "", "![error history](figures/error_history.png)", ""]
+        best = self.best or self._best_refined()
+        if best is not None and best.comparison is not None:
+            best.comparison.report(d / "recalibrated", history=h, title=f"Recalibrated: + {best.effect}")
+            lines += [f"The recalibrated model's comparison: [recalibrated/report.md](recalibrated/report.md).", ""]
+        p = d / "diagnosis.md"
+        p.write_text("\n".join(lines), encoding="utf-8")
+        return p
+
+
+# ---------------------------------------------------------------------------------------
+# diagnose
+# ---------------------------------------------------------------------------------------
+
+
+class _Say:
+    def __init__(self, enabled: bool | None) -> None:
+        if enabled is None:
+            enabled = bool(getattr(sys.stderr, "isatty", lambda: False)())
+        self.enabled = enabled
+        self.t0 = time.perf_counter()
+
+    def __call__(self, msg: str) -> None:
+        if self.enabled:
+            sys.stderr.write(f"diagnose [{time.perf_counter() - self.t0:5.0f} s] {msg}\n")
+            sys.stderr.flush()
+
+
+def _comparisons(models: list[Any], meas: pl.DataFrame, revolutions: float, warmup: float, workers: int, progress: bool | None, rate_constant: float | None, n_fitted: int = 0) -> list[Comparison]:
+    preds = predict_many(models, meas, revolutions, warmup, workers=workers, progress=progress)
+    return [compare(m, meas, predictions=p, rate_constant=rate_constant, n_fitted=n_fitted) for m, p in zip(models, preds)]
+
+
+def _spec_model(model: Any, spec: Spec, x: float) -> Any:
+    return set_params(model, {spec.path: x})
+
+
+def diagnose(
+    model: Any,
+    measurements: _meas.Source,
+    candidates: Sequence[Any] | None = None,
+    *,
+    top: int = 3,
+    grid: int = 6,
+    refine: int = 4,
+    floor: float = 0.02,
+    threshold: float = 10.0,
+    acceptable: float = 2.0,
+    revolutions: float = 20,
+    warmup: float = 5,
+    workers: int = 2,
+    rate_constant: float | None = None,
+    progress: bool | None = None,
+) -> Diagnosis:
+    """Which effect of ``candidates`` (default: the whole catalog,
+    :func:`pmill_rs.effects.catalog`; names, :class:`~pmill_rs.effects.EffectInfo` or
+    :class:`Spec`) is missing from ``model`` to explain ``measurements`` (a path or
+    DataFrame)? See the module docstring.
+
+    ``top``: candidates refined with full fits after the screening. ``grid``: grid points
+    over each search range; ``refine``: points between the best grid point's neighbours.
+    ``floor``: model-discrepancy floor (fraction of each prediction). ``threshold``: ΔBIC a
+    claim needs; ``acceptable``: the largest χ²/dof a claim may leave. ``revolutions``,
+    ``warmup``, ``workers``, ``rate_constant``: as :func:`pmill_rs.compare.compare`; all
+    simulations of a phase share one pool of ``workers`` threads. ``progress``: phase
+    messages and progress bars on stderr (default: when it is a terminal).
+    """
+    t0 = time.perf_counter()
+    if not isinstance(model, _core.Model):
+        raise invalid("model", type(model).__name__, "must be a pmill_rs.Model (the diagnosis adds effects to it)")
+    for name, v, lo in (("floor", floor, 0.0), ("threshold", threshold, -math.inf), ("acceptable", acceptable, 0.0)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < lo:
+            raise invalid(name, v, "must be a finite number" + (f" >= {lo:g}" if lo > -math.inf else ""))
+    for name, v, lo in (("top", top, 1), ("grid", grid, 3), ("refine", refine, 0)):
+        if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+            raise invalid(name, v, f"must be an integer >= {lo}")
+    say = _Say(progress)
+    bars = False  # the phase messages are the progress; the runs' own bars would interleave
+    meas = _meas.load(measurements)
+    cands = list(_effects.catalog()) if candidates is None else list(candidates)
+    specs: list[Spec] = []
+    have = set((model.effects or {}).keys())
+    for c in cands:
+        s = c if isinstance(c, Spec) else spec_for(model, c)
+        if s.effect in have:
+            continue  # already in the model: not a missing effect
+        specs.append(s)
+    if not specs:
+        raise invalid("candidates", [getattr(c, "name", c) for c in cands], "no candidate effect the model does not already have")
+    timings: dict[str, float] = {}
+
+    # 1. baseline and 2. screening, in one pool.
+    say(f"baseline and screening of {len(specs)} candidates ({1 + len(specs)} model variants)")
+    probes = [_spec_model(model, s, s.probe) for s in specs]
+    comps = _comparisons([model, *probes], meas, revolutions, warmup, workers, bars, rate_constant)
+    base_comp = comps[0]
+    scored = base_comp.used["row"].to_numpy()
+    base = _Score.of(base_comp, floor, scored)
+    n = int(scored.size)
+    timings["screening"] = time.perf_counter() - t0
+    if n == 0:
+        raise invalid("measurements", "no predicted rows", "the model predicts none of the measurement rows")
+    bt = base.table.filter(pl.col("row").is_in(scored.tolist()))
+    r_vec = bt["residual"].to_numpy()
+    s_vec = bt["sigma_eff"].to_numpy()
+    p_base = bt["prediction"].to_numpy()
+    results: list[CandidateResult] = []
+    for s, comp in zip(specs, comps[1:]):
+        pp = dict(zip(comp.table["row"].to_list(), comp.table["prediction"].to_list()))
+        p_probe = np.array([np.nan if pp.get(r) is None else pp[r] for r in scored.tolist()], dtype=float)
+        dtheta = (s.probe - s.null) if s.null is not None else 1.0
+        sig = (p_probe - p_base) / dtheta
+        ok = np.isfinite(sig)
+        w = 1.0 / s_vec[ok] ** 2
+        ss = float(np.sum(w * sig[ok] ** 2))
+        sr = float(np.sum(w * sig[ok] * r_vec[ok]))
+        if ss > 0:
+            a = sr / ss
+            err = 1.0 / math.sqrt(ss)
+            dchi = sr * sr / ss
+        else:
+            a, err, dchi = math.nan, math.nan, 0.0
+        lin = (s.null + a) if s.null is not None else (s.probe if a > 0 else math.nan)
+        note = "" if s.null is not None else f"switch amplitude {a:.2g} ± {err:.2g} (1 = the effect at {s.probe:.3g})"
+        results.append(CandidateResult(effect=s.effect, path=s.path, spec=s, signature=sig, linear_value=lin, linear_error=err if s.null is not None else math.nan, linear_delta_chi2=dchi, note=note, base_chi2=base.chi2, n=n))
+    order = sorted(results, key=lambda c: -c.linear_delta_chi2)
+    say("screening: " + ", ".join(f"{c.effect} {c.linear_delta_chi2:.0f}" for c in order))
+
+    # 3. refinement of the best few: a grid for all of them in one pool, then the brackets.
+    # Candidates whose screened Δχ² is below a tenth of the leader's (and below the claim
+    # threshold) cannot win after a full fit unless the linearisation fails badly: only
+    # the leader is refined then, which keeps the cost down.
+    lead = max(order[0].linear_delta_chi2, 0.0)
+    chosen = [c for c in order[: min(top, len(order))] if c is order[0] or c.linear_delta_chi2 >= min(0.1 * lead, threshold)]
+    t1 = time.perf_counter()
+    say(f"refining {', '.join(c.effect for c in chosen)}: grid of {grid} points each")
+    us = np.linspace(0.0, 1.0, grid)
+    pts: dict[str, dict[float, _Score]] = {c.effect: {} for c in chosen}
+
+    def evaluate(batch: list[tuple[CandidateResult, float]]) -> None:
+        todo = [(c, u) for c, u in batch if u not in pts[c.effect]]
+        if not todo:
+            return
+        models = [_spec_model(model, c.spec, c.spec.to_x(u)) for c, u in todo]
+        say(f"  simulating {len(models)} parameter values")
+        cs = _comparisons(models, meas, revolutions, warmup, workers, bars, rate_constant, n_fitted=1)
+        for (c, u), comp in zip(todo, cs):
+            pts[c.effect][u] = _Score.of(comp, floor, scored)
+
+    batch: list[tuple[CandidateResult, float]] = []
+    for c in chosen:
+        batch += [(c, float(u)) for u in us]
+        if c.spec.null is not None and c.spec.lower <= c.spec.null <= c.spec.upper:
+            pass  # the null value is the baseline itself; the grid brackets it
+        if math.isfinite(c.linear_value) and c.spec.lower < c.linear_value < c.spec.upper:
+            batch.append((c, float(c.spec.to_u(c.linear_value))))
+    evaluate(batch)
+    brackets: dict[str, tuple[float, float]] = {}
+    batch = []
+    for c in chosen:
+        uu = sorted(pts[c.effect])
+        j = int(np.argmin([pts[c.effect][u].chi2 for u in uu]))
+        lo, hi = uu[max(j - 1, 0)], uu[min(j + 1, len(uu) - 1)]
+        brackets[c.effect] = (lo, hi)
+        batch += [(c, float(u)) for u in np.linspace(lo, hi, refine + 2)[1:-1]]
+    say(f"refining: {refine} points in each bracket")
+    evaluate(batch)
+    batch = []
+    vertex: dict[str, tuple[float, float] | None] = {}
+    for c in chosen:
+        lo, hi = brackets[c.effect]
+        sub = [(u, sc.chi2) for u, sc in pts[c.effect].items() if lo - 1e-12 <= u <= hi + 1e-12]
+        v = None
+        if len(sub) >= 3:
+            a2, b2, _ = np.polyfit([p[0] for p in sub], [p[1] for p in sub], 2)
+            if a2 > 0:
+                v = (float(np.clip(-b2 / (2 * a2), lo, hi)), 1.0 / math.sqrt(a2))
+        vertex[c.effect] = v
+        if v is not None:
+            batch.append((c, v[0]))
+    evaluate(batch)
+    for c in chosen:
+        v = vertex[c.effect]
+        cand_pts = pts[c.effect]
+        if v is not None:
+            u0, su = v
+            sc = cand_pts[u0]
+            c.value = c.spec.to_x(u0)
+            c.error = su * c.spec.dx_du(u0)
+            # The vertex stands for the trend's minimum; its χ² is the lower of the
+            # vertex run and the parabola's evaluation there is not taken (noise).
+        else:
+            u0 = min(cand_pts, key=lambda u: cand_pts[u].chi2)
+            sc = cand_pts[u0]
+            c.value = c.spec.to_x(u0)
+            c.error = math.nan
+            c.note = (c.note + "; " if c.note else "") + "χ² not convex near the best grid point: best evaluation taken, no error"
+        c.refined = True
+        c.chi2 = sc.chi2
+        c.dof = max(n - 1, 1)
+        c.n_lost = sc.lost
+        c.comparison = sc.comp
+        c.table = sc.table
+        c.fit_points = [(c.spec.to_x(u), s_.chi2) for u, s_ in cand_pts.items()]
+        if sc.lost:
+            c.note = (c.note + "; " if c.note else "") + f"{sc.lost} rows unpredicted at the fit"
+        if min(abs(u0), abs(1 - u0)) < 1e-3:
+            c.note = (c.note + "; " if c.note else "") + "at the edge of the search range"
+    timings["refinement"] = time.perf_counter() - t1
+
+    # 4. verdict.
+    ref = sorted(chosen, key=lambda c: -c.delta_bic)
+    best = ref[0] if ref else None
+    base_ok = base.chi2 / n <= acceptable
+    claimed: CandidateResult | None = None
+    if best is not None and best.delta_bic >= threshold and best.chi2_dof <= acceptable:
+        claimed = best
+        others = [c for c in ref[1:] if c.delta_bic >= threshold and c.chi2_dof <= acceptable and best.delta_bic - c.delta_bic < 6.0]
+        verdict = f"most likely missing effect: {best.effect} with {best.path} = {best.value:.4g} ± {best.error:.2g} (χ²/dof {base.chi2 / n:.3g} → {best.chi2_dof:.3g}, ΔBIC = {best.delta_bic:.1f})"
+        if others:
+            verdict += "; not decisively better than " + ", ".join(f"{c.effect} (ΔBIC {c.delta_bic:.1f})" for c in others)
+    elif base_ok and (best is None or best.delta_bic < threshold):
+        verdict = f"no missing effect: the model fits within the noise (χ²/dof = {base.chi2 / n:.3g}) and no candidate beats it by ΔBIC ≥ {threshold:g}"
+    elif best is not None and best.delta_bic >= threshold:
+        verdict = (
+            f"no candidate explains the misfit: the best, {best.effect} ({best.path} = {best.value:.3g}), improves χ² by {best.delta_chi2:.0f} "
+            f"but leaves χ²/dof = {best.chi2_dof:.3g} > {acceptable:g}: an effect outside the catalog (see pmill_rs.trajectory), or several at once"
+        )
+    else:
+        verdict = f"no candidate explains the misfit (χ²/dof = {base.chi2 / n:.3g}): none improves it by ΔBIC ≥ {threshold:g}; an effect outside the catalog (see pmill_rs.trajectory)?"
+
+    screened = None
+    shown = claimed or best
+    if shown is not None:
+        x = shown.linear_value if math.isfinite(shown.linear_value) else shown.spec.probe
+        x = min(max(x, shown.spec.lower), shown.spec.upper)
+        screened = _comparisons([_spec_model(model, shown.spec, x)], meas, revolutions, warmup, workers, False, rate_constant)[0]
+    say("verdict: " + verdict)
+    return Diagnosis(
+        model=model,
+        measurements=meas,
+        baseline=base_comp,
+        baseline_table=base.table,
+        baseline_chi2=base.chi2,
+        n=n,
+        candidates=results,
+        floor=float(floor),
+        threshold=float(threshold),
+        acceptable=float(acceptable),
+        best=claimed,
+        verdict=verdict,
+        screened_comparison=screened,
+        wall_time_s=time.perf_counter() - t0,
+        timings=timings,
+    )
+
+
+# ---------------------------------------------------------------------------------------
+# ``pmill_rs.diagnose`` is both this module and :func:`diagnose`.
+# ---------------------------------------------------------------------------------------
+
+
+class _CallableModule(types.ModuleType):
+    def __call__(self, *args: Any, **kwargs: Any) -> Diagnosis:
+        return diagnose(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule
