@@ -59,6 +59,14 @@ def _parser() -> argparse.ArgumentParser:
     qp = q.add_mutually_exclusive_group()
     qp.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show the progress bar")
     qp.add_argument("--no-progress", dest="progress", action="store_false", help="never show the progress bar")
+
+    m = sub.add_parser("demo", help="the whole loop on bundled measurements with a hidden effect: compare, diagnose, add, recalibrate, report")
+    m.add_argument("--out", type=Path, default=Path("pmill-demo"), help="output directory (default ./pmill-demo)")
+    m.add_argument("--revolutions", type=float, default=None, help="recorded revolutions per condition (default 15)")
+    m.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
+    mp = m.add_mutually_exclusive_group()
+    mp.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show progress messages")
+    mp.add_argument("--no-progress", dest="progress", action="store_false", help="never show progress messages")
     return p
 
 
@@ -208,6 +216,13 @@ def _reproduce(a: argparse.Namespace) -> int:
     return 0
 
 
+def _demo(a: argparse.Namespace) -> int:
+    from .demo import DEMO_REVOLUTIONS, run
+
+    run(a.out, revolutions=a.revolutions or DEMO_REVOLUTIONS, workers=a.workers, progress=a.progress)
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``pmill`` and ``python -m pmill_rs``; returns the exit code."""
     a = _parser().parse_args(argv)
@@ -216,6 +231,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _run(a)
         if a.command == "reproduce":
             return _reproduce(a)
+        if a.command == "demo":
+            return _demo(a)
         return _drop(a)
     except PmillError as e:
         print(f"pmill: error: {e}", file=sys.stderr)

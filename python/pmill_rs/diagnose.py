@@ -120,7 +120,7 @@ class Spec:
 SEARCH: dict[str, Any] = {
     "floor_friction": lambda m: ("friction", 0.0, 0.6, 0.0, 2.0, False),
     "rolling_resistance": lambda m: ("coefficient", 0.0, 0.05, 0.0, 0.2, False),
-    "wall_friction": lambda m: ("friction", m.friction, 0.6 * m.friction, 0.05, 1.5, False),
+    "wall_friction": lambda m: ("friction", m.friction, 0.6 * m.friction, 0.05, 1.5, True),
     "wall_damping": lambda m: ("normal_damping", m.normal_damping, 2.0 * m.normal_damping, m.normal_damping / 5.0, m.normal_damping * 10.0, True),
     "adhesion": lambda m: ("strength", 0.0, 1.5e7, 0.0, 8e7, False),
     "viscous_drag": lambda m: ("coefficient", 0.0, 0.05, 0.0, 0.3, False),
@@ -678,29 +678,45 @@ def diagnose(
             batch.append((c, float(c.spec.to_u(c.linear_value))))
     evaluate(batch)
     brackets: dict[str, tuple[float, float]] = {}
-    batch = []
-    for c in chosen:
-        uu = sorted(pts[c.effect])
-        j = int(np.argmin([pts[c.effect][u].chi2 for u in uu]))
-        lo, hi = uu[max(j - 1, 0)], uu[min(j + 1, len(uu) - 1)]
-        brackets[c.effect] = (lo, hi)
-        batch += [(c, float(u)) for u in np.linspace(lo, hi, refine + 2)[1:-1]]
-    say(f"refining: {refine} points in each bracket")
-    evaluate(batch)
-    batch = []
     vertex: dict[str, tuple[float, float] | None] = {}
-    for c in chosen:
-        lo, hi = brackets[c.effect]
-        sub = [(u, sc.chi2) for u, sc in pts[c.effect].items() if lo - 1e-12 <= u <= hi + 1e-12]
-        v = None
-        if len(sub) >= 3:
-            a2, b2, _ = np.polyfit([p[0] for p in sub], [p[1] for p in sub], 2)
-            if a2 > 0:
-                v = (float(np.clip(-b2 / (2 * a2), lo, hi)), 1.0 / math.sqrt(a2))
-        vertex[c.effect] = v
-        if v is not None:
-            batch.append((c, v[0]))
-    evaluate(batch)
+    active = list(chosen)
+    for round_ in range(2):
+        # Bracket the best point so far between its neighbours, sample it evenly, take the
+        # vertex of a parabola through the bracket (the trend's minimum, not a noise dip).
+        # A vertex clearly worse than the best evaluation means χ² is not parabolic there
+        # (e.g. a regime change of the charge): a second round brackets the best evaluation.
+        batch = []
+        for c in active:
+            uu = sorted(pts[c.effect])
+            j = int(np.argmin([pts[c.effect][u].chi2 for u in uu]))
+            lo, hi = uu[max(j - 1, 0)], uu[min(j + 1, len(uu) - 1)]
+            brackets[c.effect] = (lo, hi)
+            batch += [(c, float(u)) for u in np.linspace(lo, hi, refine + 2)[1:-1]]
+        say(f"refining (round {round_ + 1}): {refine} points in each bracket")
+        evaluate(batch)
+        batch = []
+        for c in active:
+            lo, hi = brackets[c.effect]
+            sub = [(u, sc.chi2) for u, sc in pts[c.effect].items() if lo - 1e-12 <= u <= hi + 1e-12]
+            v = None
+            if len(sub) >= 3:
+                a2, b2, _ = np.polyfit([p[0] for p in sub], [p[1] for p in sub], 2)
+                if a2 > 0:
+                    v = (float(np.clip(-b2 / (2 * a2), lo, hi)), 1.0 / math.sqrt(a2))
+            vertex[c.effect] = v
+            if v is not None:
+                batch.append((c, v[0]))
+        evaluate(batch)
+        again = []
+        for c in active:
+            v = vertex[c.effect]
+            best_eval = min(sc.chi2 for sc in pts[c.effect].values())
+            if v is None or pts[c.effect][v[0]].chi2 > best_eval + max(4.0, 0.1 * best_eval):
+                vertex[c.effect] = None
+                again.append(c)
+        active = again
+        if not active:
+            break
     for c in chosen:
         v = vertex[c.effect]
         cand_pts = pts[c.effect]
@@ -709,14 +725,12 @@ def diagnose(
             sc = cand_pts[u0]
             c.value = c.spec.to_x(u0)
             c.error = su * c.spec.dx_du(u0)
-            # The vertex stands for the trend's minimum; its χ² is the lower of the
-            # vertex run and the parabola's evaluation there is not taken (noise).
         else:
             u0 = min(cand_pts, key=lambda u: cand_pts[u].chi2)
             sc = cand_pts[u0]
             c.value = c.spec.to_x(u0)
             c.error = math.nan
-            c.note = (c.note + "; " if c.note else "") + "χ² not convex near the best grid point: best evaluation taken, no error"
+            c.note = (c.note + "; " if c.note else "") + "χ² not parabolic near its minimum: best evaluation taken, no error"
         c.refined = True
         c.chi2 = sc.chi2
         c.dof = max(n - 1, 1)
