@@ -1,0 +1,124 @@
+"""The diagnosis names the hidden effect, claims nothing on data without one and says so
+when the catalog lacks the effect. Small configurations (three fillings, 8 revolutions per
+condition) keep the default run short; ``benches/diagnose_bench.py`` runs the full-strength
+versions (12 conditions, 20 revolutions)."""
+
+from __future__ import annotations
+
+import math
+
+import polars as pl
+import pytest
+
+import pmill_rs
+from pmill_rs import diagnose, synthetic
+
+FILLINGS = (7, 10, 13)
+RUN = {"revolutions": 8, "warmup": 3, "top": 2, "grid": 5, "refine": 3, "progress": False}
+
+#: Hidden effects at moderate strength: (parameter, true value).
+HIDDEN = {
+    "wall_damping": ("normal_damping", 1.4e9),
+    "adhesion": ("strength", 3e7),
+    "mill_speed_factor": ("factor", 0.88),
+    "wall_friction": ("friction", 0.2),
+    "hertz": ("modulus", 5e10),
+}
+
+SADDLE = {"fx": "-k*mass*y", "fy": "-k*mass*x", "k": 6000.0}
+
+_cache: dict[str, diagnose.Diagnosis] = {}
+
+
+def _data(hidden, seed: int, noise: float = 0.03) -> pl.DataFrame:
+    return synthetic.measurements(hidden=hidden, n_balls=FILLINGS, revolutions=30, noise=noise, seed=seed, progress=False)
+
+
+def _diagnosis(key: str) -> diagnose.Diagnosis:
+    if key not in _cache:
+        if key == "none":
+            hidden = None
+        elif key == "saddle":
+            hidden = lambda m: m.with_expression("saddle", **SADDLE)  # noqa: E731
+        else:
+            p, v = HIDDEN[key]
+            hidden = {key: {p: v}}
+        meas = _data(hidden, seed=11 + [*HIDDEN, "none", "saddle"].index(key))
+        _cache[key] = pmill_rs.diagnose(pmill_rs.Model.paper(), meas, **RUN)
+    return _cache[key]
+
+
+@pytest.mark.parametrize("effect", list(HIDDEN))
+def test_hidden_catalog_effect_is_found(effect: str) -> None:
+    d = _diagnosis(effect)
+    param, truth = HIDDEN[effect]
+    assert d.baseline_chi2_dof >= 10, d.summary()
+    assert d.best is not None and d.best.effect == effect, d.summary()
+    assert d.rank_of(effect) == 1
+    assert abs(d.best.value / truth - 1) < 0.25, d.summary()
+    assert d.best.chi2_dof <= 2, d.summary()
+    assert d.best.delta_bic >= d.threshold
+    assert effect in d.verdict
+    assert d.fitted_model.get(f"{effect}.{param}") == pytest.approx(d.best.value)
+
+
+def test_null_case_claims_nothing() -> None:
+    d = _diagnosis("none")
+    assert d.best is None, d.summary()
+    assert d.verdict.startswith("no "), d.verdict
+    assert d.unexplained["chi2_dof"] < 2
+
+
+def test_out_of_catalog_effect_is_not_explained_and_regression_finds_it() -> None:
+    d = _diagnosis("saddle")
+    assert d.baseline_chi2_dof > 2, d.summary()
+    assert d.best is None, d.summary()
+    assert "no candidate explains" in d.verdict
+    assert d.unexplained["excess"] > 0
+    # The trajectory regression recovers the term's form and coefficient.
+    traj = synthetic.trajectory(hidden=lambda m: m.with_expression("saddle", **SADDLE), n_balls=8, revolutions=2, warmup=1)
+    reg = pmill_rs.trajectory.regress(traj, pmill_rs.Model.paper(n_balls=8))
+    assert set(reg.terms["ax"]) == {"y"} and set(reg.terms["ay"]) == {"x"}, reg.summary()
+    assert reg.terms["ax"]["y"][0] == pytest.approx(-SADDLE["k"], rel=0.02)
+    assert reg.terms["ay"]["x"][0] == pytest.approx(-SADDLE["k"], rel=0.02)
+    # Adding it as an expression effect makes the error fall.
+    fixed = reg.add_to(pmill_rs.Model.paper())
+    c = pmill_rs.compare(fixed, d.measurements, revolutions=RUN["revolutions"], warmup=RUN["warmup"], progress=False)
+    assert c.chi2 < 0.3 * d.baseline.chi2
+
+
+def test_ranking_signatures_and_report(tmp_path) -> None:
+    d = _diagnosis("wall_damping")
+    r = d.ranking
+    assert r["rank"].to_list() == list(range(1, len(d.candidates) + 1))
+    assert r["effect"][0] == "wall_damping"
+    assert {"linear_value", "delta_chi2", "delta_aic", "delta_bic", "fixes", "worsens"} <= set(r.columns)
+    c = d.candidate("wall_damping")
+    assert c.signature.shape == (d.n,) and math.isfinite(c.linear_value)
+    assert "restitution" in d.fixes_worsens(c)[0]
+    h = d.history().filter(pl.col("observable") == "overall")
+    assert h.height == 3 and h["chi2_dof"][2] < h["chi2_dof"][0] / 5
+    p = d.report(tmp_path)
+    text = p.read_text()
+    assert "Verdict" in text and "wall_damping" in text
+    for f in ("signatures.png", "fits.png", "error_history.png"):
+        assert (tmp_path / "figures" / f).stat().st_size > 1000
+    assert (tmp_path / "recalibrated" / "report.md").exists()
+    assert "wall_damping" in str(d)
+
+
+def test_bad_arguments() -> None:
+    meas = synthetic.measurement_set(n_balls=(), impact_speeds=(2.0,), surfaces=("wall",))
+    with pytest.raises(pmill_rs.InvalidParameterError):
+        pmill_rs.diagnose("not a model", meas)
+    with pytest.raises(pmill_rs.InvalidParameterError):
+        pmill_rs.diagnose(pmill_rs.Model.paper(), meas, floor=-1)
+    with pytest.raises(pmill_rs.InvalidParameterError):
+        pmill_rs.diagnose(pmill_rs.Model.paper().with_effect("hertz"), meas, candidates=["hertz"])
+
+
+def test_drop_only_diagnosis_is_fast_and_exact() -> None:
+    meas = synthetic.measurements(hidden={"wall_damping": {"normal_damping": 2e9}}, n_balls=(), noise=0.02, seed=3)
+    d = pmill_rs.diagnose(pmill_rs.Model.paper(), meas, progress=False)
+    assert d.best is not None and d.best.effect == "wall_damping"
+    assert d.best.value == pytest.approx(2e9, rel=0.1)
