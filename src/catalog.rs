@@ -104,7 +104,7 @@ pub fn catalog() -> Vec<EffectInfo> {
         },
         EffectInfo {
             name: "hertz",
-            description: "Hertz normal law instead of the volume law, as LIGGGHTS and Yade: F_n = 4/3 E* √(R* δ) δ plus a viscoelastic dashpot 2√(5/6) β √(S_n m*) v_n chosen for a restitution e (β = ln e / √(ln² e + π²), S_n = 2 E* √(R* δ)). The default E* gives the paper's 62.5 µs contact at 2 m/s.",
+            description: "Hertz normal law instead of the volume law, as LIGGGHTS and Yade: F_n = 4/3 E* √(R* δ) δ plus a viscoelastic dashpot 2√(5/6) β √(S_n m*) v_n chosen for a restitution e (β = ln e / √(ln² e + π²), S_n = 2 E* √(R* δ)); the dashpot acts both ways, so the rebound is e at every speed. The default E* gives the paper's 62.5 µs contact at 2 m/s without damping (longer with it).",
             params: vec![
                 p("modulus", "Pa", 3.36e10, 1e7, 1e13, "effective Young's modulus E*"),
                 p("restitution", "-", 0.5, 0.01, 1.0, "coefficient of restitution of the dashpot"),
@@ -164,11 +164,16 @@ pub fn resolve(model: &Model) -> Result<Model> {
                 let mu = v("friction")?;
                 match &mut m.ball_wall.tangential {
                     TangentialModel::KelvinCoulomb { friction, .. } => *friction = mu,
-                    TangentialModel::Frictionless => {}
+                    TangentialModel::Frictionless => {
+                        return Err(invalid("wall_friction", "frictionless ball-wall law", "needs the Kelvin–Coulomb tangential law to set its friction"));
+                    }
                 }
             }
             "wall_damping" => {
                 let c = v("normal_damping")?;
+                if model.effects.iter().any(|x| x.name == "hertz") {
+                    return Err(invalid("wall_damping", "with hertz", "sets the volume law's dashpot Ĉn; with the hertz effect set hertz.restitution instead"));
+                }
                 if let NormalModel::VolumeKelvin { damping, .. } = &mut m.ball_wall.normal {
                     *damping = c;
                 }

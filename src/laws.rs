@@ -97,6 +97,9 @@ pub struct ContactState {
     pub xi: f64,
     /// Rolling-resistance torque carried by the rolling spring (N m), on ball i.
     pub roll: f64,
+    /// Rolling-spring stiffness k_r at the last step (N m/rad); k_r follows the overlap, so
+    /// the spring's energy ½ M²/k_r is booked with the stiffness it had.
+    pub roll_stiffness: f64,
     /// Whether the Coulomb slider slid at the last step.
     pub sliding: bool,
 }
@@ -140,7 +143,8 @@ pub enum NormalModel {
     },
     /// Hertz, as LIGGGHTS' `hertz` and Yade: F_n = 4/3 E* √(R* δ) δ − γ_n v_n with the
     /// viscoelastic dashpot γ_n = −2 √(5/6) β √(S_n m*), S_n = 2 E* √(R* δ),
-    /// β = ln e / √(ln² e + π²); the dashpot acts both ways and F_n is kept ≥ 0.
+    /// β = ln e / √(ln² e + π²); the dashpot acts both ways (it may pull at the end of the
+    /// rebound, as LIGGGHTS without `limitForce`), so the rebound is exactly e.
     Hertz {
         /// Effective Young's modulus E* (Pa).
         modulus: f64,
@@ -175,7 +179,8 @@ impl NormalModel {
         }
     }
 
-    /// Normal force (N, ≥ 0) and the dashpot power (W, ≥ 0) at this overlap and approach speed.
+    /// Normal force (N; ≥ 0 for the volume law, may pull at the end of a Hertz rebound) and
+    /// the dashpot power (W, ≥ 0) at this overlap and approach speed.
     #[inline]
     pub fn force(&self, k: &ContactKinematics) -> (f64, f64) {
         match *self {
@@ -195,14 +200,9 @@ impl NormalModel {
                 let spring = 4.0 / 3.0 * modulus * root * k.overlap;
                 let s_n = 2.0 * modulus * root;
                 let gamma = -2.0 * (5.0f64 / 6.0).sqrt() * hertz_beta(restitution) * (s_n * k.eff_mass).sqrt();
-                let f = spring + gamma * k.v_n;
-                if f >= 0.0 {
-                    (f, gamma * k.v_n * k.v_n)
-                } else {
-                    // The dashpot would pull: F_n is clamped at zero, and only the work the
-                    // clamped force takes out of the spring is lost.
-                    (0.0, -spring * k.v_n)
-                }
+                // As LIGGGHTS' default (no `limitForce`): the dashpot acts both ways and may
+                // pull at the end of the rebound; that is what makes e exactly the set value.
+                (spring + gamma * k.v_n, gamma * k.v_n * k.v_n)
             }
         }
     }
@@ -384,16 +384,17 @@ impl ContactLaw {
     /// Evaluate the law for one contact at one step, updating its history.
     #[inline]
     pub fn respond(&self, k: &ContactKinematics, state: &mut ContactState, dt: f64) -> ContactResponse {
-        let (f_contact, p_dashpot) = self.normal.force(k);
-        let f_contact = f_contact.max(0.0);
+        let (f_law, p_dashpot) = self.normal.force(k);
+        // The paper's F_n for friction and the recorded peak: never negative.
+        let f_contact = f_law.max(0.0);
         let (f_n, e_coh) = match self.cohesion {
-            CohesionModel::None => (f_contact, 0.0),
+            CohesionModel::None => (f_law, 0.0),
             CohesionModel::Adhesion { strength } => {
                 if k.v_n < 0.0 {
                     let pull = strength * k.shape.area(k.overlap, k.radius);
-                    (f_contact - pull, -pull * k.v_n * dt)
+                    (f_law - pull, -pull * k.v_n * dt)
                 } else {
-                    (f_contact, 0.0)
+                    (f_law, 0.0)
                 }
             }
         };
@@ -405,7 +406,9 @@ impl ContactLaw {
                 let (kn, _) = self.normal.linearised(k.overlap, k.radius, k.shape);
                 let kr = 2.25 * coefficient * coefficient * rs * rs * kn;
                 let old = state.roll;
-                let stored_old = if kr > 0.0 { 0.5 * old * old / kr } else { 0.0 };
+                let kr_old = if state.roll_stiffness > 0.0 { state.roll_stiffness } else { kr };
+                let stored_old = if kr_old > 0.0 { 0.5 * old * old / kr_old } else { 0.0 };
+                state.roll_stiffness = kr;
                 let mut m = old - kr * k.rolling_rate * dt;
                 let limit = coefficient * rs * f_contact;
                 if m.abs() > limit {

@@ -62,8 +62,8 @@ struct Flight {
     /// Net angle (rad) the ball has been carried round the vial centre, in the wall's
     /// direction of motion, while in contact since the last counted departure.
     carried_angle: f64,
-    /// Polar angle at the previous step (rad), NaN when unknown.
-    last_angle: f64,
+    /// Polar angle at the previous step (rad), None near the vial centre.
+    last_angle: Option<f64>,
     start: [f64; 2],
     velocity: [f64; 2],
     time: f64,
@@ -87,7 +87,7 @@ pub struct DepartureTracker {
 
 impl DepartureTracker {
     fn new(n: usize, min_flight: f64, rearm_time: f64, rearm_angle: f64, wall_sign: f64, min_radius: f64) -> Self {
-        let armed = Flight { armed: true, last_angle: f64::NAN, ..Default::default() };
+        let armed = Flight { armed: true, ..Default::default() };
         DepartureTracker { min_flight, rearm_time, rearm_angle, wall_sign, min_radius, flights: vec![armed; n], departures: Vec::new() }
     }
 
@@ -97,15 +97,18 @@ impl DepartureTracker {
         let BallView { pos, vel, contacts, touches_wall } = *b;
         let f = &mut self.flights[ball];
         let r2 = pos.x * pos.x + pos.y * pos.y;
-        let angle = if r2 >= self.min_radius * self.min_radius { pos.y.atan2(pos.x) } else { f64::NAN };
-        let turned = {
-            let mut d = angle - f.last_angle;
-            if d > std::f64::consts::PI {
-                d -= 2.0 * std::f64::consts::PI;
-            } else if d < -std::f64::consts::PI {
-                d += 2.0 * std::f64::consts::PI;
+        let angle = (r2 >= self.min_radius * self.min_radius).then(|| pos.y.atan2(pos.x));
+        let turned = match (angle, f.last_angle) {
+            (Some(a), Some(b)) => {
+                let mut d = a - b;
+                if d > std::f64::consts::PI {
+                    d -= 2.0 * std::f64::consts::PI;
+                } else if d < -std::f64::consts::PI {
+                    d += 2.0 * std::f64::consts::PI;
+                }
+                d * self.wall_sign
             }
-            if d.is_finite() { d * self.wall_sign } else { 0.0 }
+            _ => 0.0,
         };
         f.last_angle = angle;
         if contacts > 0 {

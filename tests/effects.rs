@@ -684,7 +684,7 @@ fn hertz_damped_restitution_is_independent_of_impact_speed_unlike_the_volume_law
             "the volume law's e falls with speed: {ev:?}"
         );
         // And it is the restitution of the documented law (integrated independently).
-        let reference = hertz_restitution_reference(0.5, true);
+        let reference = hertz_restitution_reference(0.5, false);
         assert!(
             eh.iter().all(|e| (e - reference).abs() < 0.003),
             "Hertz e {eh:?} vs the law's {reference}"
