@@ -557,6 +557,47 @@ def _spec_model(model: Any, spec: Spec, x: float) -> Any:
     return set_params(model, {spec.path: x})
 
 
+def _trend_error(points: dict[float, _Score]) -> float | None:
+    """Uncertainty (in the search coordinate u) of a fitted parameter from the trend of χ²
+    round its minimum, or None when χ² shows no convex trend.
+
+    Mill observables are chaotic: runs at nearly equal parameters differ by more than
+    their batch-means σ, so χ² jitters by a few units from one evaluation to the next and
+    a parabola through a narrow bracket measures that jitter, not the curvature. The
+    window of evaluations with χ² ≤ χ²_min + Δ is therefore widened (Δ = 25, 50, ...) until
+    the fitted parabola rises across it by at least ten times the scatter of the
+    evaluations about it. The error is then √(1/a + var(u₀)): the Δχ² = 1 half-width of the
+    trend plus the vertex's own uncertainty from that scatter (delta method on the
+    least-squares coefficients)."""
+    uu = np.array(sorted(points))
+    chi = np.array([points[u].chi2 for u in uu])
+    ok = np.isfinite(chi)
+    uu, chi = uu[ok], chi[ok]
+    if uu.size < 5:
+        return None
+    j = int(np.argmin(chi))
+    m = float(chi[j])
+    delta = 25.0
+    last: float | None = None
+    while True:
+        sel = chi <= m + delta
+        us, cs = uu[sel], chi[sel]
+        if us.size >= 5 and us.min() < uu[j] < us.max():
+            (a, b, c0), cov = np.polyfit(us, cs, 2, cov=True)
+            if a > 0:
+                g = np.array([b / (2 * a * a), -1.0 / (2 * a), 0.0])
+                var_u0 = float(g @ cov @ g)
+                err = math.sqrt(1.0 / a + max(var_u0, 0.0))
+                scatter = float(np.sqrt(np.mean((cs - np.polyval((a, b, c0), us)) ** 2)))
+                rise = a * (0.5 * (us.max() - us.min())) ** 2
+                last = err
+                if rise >= 10.0 * scatter:
+                    return err
+        if sel.all():
+            return last
+        delta *= 2.0
+
+
 def diagnose(
     model: Any,
     measurements: _meas.Source,
@@ -720,17 +761,24 @@ def diagnose(
     for c in chosen:
         v = vertex[c.effect]
         cand_pts = pts[c.effect]
+        trend = _trend_error(cand_pts)
         if v is not None:
-            u0, su = v
-            sc = cand_pts[u0]
-            c.value = c.spec.to_x(u0)
-            c.error = su * c.spec.dx_du(u0)
+            u0 = v[0]
         else:
             u0 = min(cand_pts, key=lambda u: cand_pts[u].chi2)
-            sc = cand_pts[u0]
-            c.value = c.spec.to_x(u0)
-            c.error = math.nan
-            c.note = (c.note + "; " if c.note else "") + "χ² not parabolic near its minimum: best evaluation taken, no error"
+            c.note = (c.note + "; " if c.note else "") + "χ² not parabolic in the bracket: best evaluation taken"
+        sc = cand_pts[u0]
+        c.value = c.spec.to_x(u0)
+        if trend is not None:
+            c.error = trend * c.spec.dx_du(u0)
+        else:
+            # No convex trend at all: the spacing of the evaluations round the best one is
+            # the most that can be said.
+            uu = sorted(cand_pts)
+            j = uu.index(u0)
+            half = 0.5 * (uu[min(j + 1, len(uu) - 1)] - uu[max(j - 1, 0)])
+            c.error = half * c.spec.dx_du(u0)
+            c.note = (c.note + "; " if c.note else "") + "no convex χ² trend: error = half the spacing of the evaluations"
         c.refined = True
         c.chi2 = sc.chi2
         c.dof = max(n - 1, 1)

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 import polars as pl
 import pytest
 
@@ -56,6 +58,7 @@ def test_hidden_catalog_effect_is_found(effect: str) -> None:
     assert d.best is not None and d.best.effect == effect, d.summary()
     assert d.rank_of(effect) == 1
     assert abs(d.best.value / truth - 1) < 0.25, d.summary()
+    assert math.isfinite(d.best.error) and 0 < d.best.error < d.best.value, d.summary()
     assert d.best.chi2_dof <= 2, d.summary()
     assert d.best.delta_bic >= d.threshold
     assert effect in d.verdict
@@ -122,3 +125,26 @@ def test_drop_only_diagnosis_is_fast_and_exact() -> None:
     d = pmill_rs.diagnose(pmill_rs.Model.paper(), meas, progress=False)
     assert d.best is not None and d.best.effect == "wall_damping"
     assert d.best.value == pytest.approx(2e9, rel=0.1)
+
+
+def test_trend_error_sees_the_curvature_through_chaotic_jitter() -> None:
+    """χ² = 20 + ((u − 0.5)/0.05)² with a jitter of ±3 (as chaotic mill observables give):
+    a parabola through the densely sampled minimum alone would fit the jitter; the widened
+    window recovers the true Δχ² = 1 half-width, 0.05, within the vertex's own scatter."""
+    from pmill_rs.diagnose import _trend_error
+
+    rng = np.random.default_rng(7)
+    us = np.concatenate([np.linspace(0, 1, 6), np.linspace(0.47, 0.53, 9), [0.6, 0.7, 0.8]])
+
+    class Pt:
+        def __init__(self, chi2: float) -> None:
+            self.chi2 = chi2
+
+    pts = {float(u): Pt(20 + ((u - 0.5) / 0.05) ** 2 + rng.normal(0, 3)) for u in us}
+    err = _trend_error(pts)  # type: ignore[arg-type]
+    assert err is not None and 0.04 <= err < 0.08
+    # Deterministic χ² (drop tests only): the plain Δχ² = 1 half-width.
+    exact = {float(u): Pt(5 + ((u - 0.3) / 0.02) ** 2) for u in us}
+    assert _trend_error(exact) == pytest.approx(0.02, rel=1e-6)  # type: ignore[arg-type]
+    # No convex trend: no error claimed.
+    assert _trend_error({float(u): Pt(10 - u) for u in us}) is None  # type: ignore[arg-type]
