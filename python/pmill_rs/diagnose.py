@@ -390,6 +390,8 @@ class Diagnosis:
                     f"  {i + 1}. {c.effect:<19} {c.path} = {c.value:.4g} ± {c.error:.2g}  χ²/dof = {c.chi2_dof:.3g}  Δχ² = {c.delta_chi2:.1f}  ΔBIC = {c.delta_bic:.1f}"
                     + (f"  ({c.note})" if c.note else "")
                 )
+            elif not np.any(np.nan_to_num(c.signature) != 0):
+                lines.append(f"  {i + 1}. {c.effect:<19} screened only: moves none of these predictions (no signature)")
             else:
                 lines.append(f"  {i + 1}. {c.effect:<19} screened only: {c.path} ≈ {c.linear_value:.3g} ± {c.linear_error:.2g}, linear Δχ² = {c.linear_delta_chi2:.1f}")
         u = self.unexplained
@@ -411,7 +413,10 @@ class Diagnosis:
 
         cands = self.ordered()[: k or len(self.candidates)]
         rows = self._scored
-        bt = self.baseline_table.filter(pl.col("row").is_in(rows))
+        # Rows grouped by observable (stable, so conditions keep their order within a group);
+        # ``order`` carries the signatures, which are in scored-row order, along.
+        bt = self.baseline_table.filter(pl.col("row").is_in(rows)).with_row_index("_i").sort("observable", maintain_order=True)
+        order = bt["_i"].to_numpy()
         z = bt["z_eff"].to_numpy()
         sig = bt["sigma_eff"].to_numpy()
         obs = bt["observable"].to_list()
@@ -424,7 +429,7 @@ class Diagnosis:
             ax = fig.add_subplot(nrow, ncol, i + 1)
             theta = c.value if c.refined and math.isfinite(c.value) else c.linear_value
             dtheta = theta - (c.spec.null if c.spec.null is not None else 0.0) if c.spec.null is not None else 1.0
-            shift = c.signature * dtheta / sig
+            shift = c.signature[order] * dtheta / sig
             ax.bar(x - 0.2, z, width=0.4, color="0.2", label="residual z (baseline)")
             ax.bar(x + 0.2, np.nan_to_num(shift), width=0.4, color="C1" if c is (self.best or None) else "C0", label="signature × fitted Δθ / σ")
             for b in bounds:
