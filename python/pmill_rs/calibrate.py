@@ -510,6 +510,51 @@ def _dx_du(axis: _Axis, u: float) -> float:
     return axis.upper - axis.lower
 
 
+def _evaluated(obj: _Objective, axis: _Axis) -> dict[float, float]:
+    """Scaled coordinate u -> χ² of every finite evaluation of a one-parameter objective."""
+    return {axis.to_u(k[0]): f for k, (f, c) in obj.memo.items() if c is not None and f < DIVERGED_PENALTY}
+
+
+def trend_error(u: np.ndarray, chi2: np.ndarray) -> float | None:
+    """Uncertainty of a one-parameter fit, in the coordinate ``u``, from the trend of the
+    evaluations ``chi2(u)`` round their minimum; None when χ² shows no convex trend.
+
+    Mill observables are chaotic: runs at nearly equal parameters differ by more than
+    their batch-means σ, so χ² jitters by a few units from one evaluation to the next, and
+    a parabola through a narrow bracket measures that jitter, not the curvature. The window
+    of evaluations with χ² ≤ χ²_min + Δ is therefore widened (Δ = 25, 50, ...) until the
+    fitted parabola a u² + b u + c rises across it by at least ten times the scatter of the
+    evaluations about it. The error is √(1/a + var(u₀)): the Δχ² = 1 half-width of the
+    trend plus the vertex's own uncertainty from that scatter (delta method on the
+    least-squares coefficients). Deterministic χ² (drop tests only) gives plain 1/√a."""
+    u = np.asarray(u, dtype=float)
+    chi = np.asarray(chi2, dtype=float)
+    ok = np.isfinite(chi) & (chi < DIVERGED_PENALTY)
+    order = np.argsort(u[ok])
+    uu, chi = u[ok][order], chi[ok][order]
+    if uu.size < 5:
+        return None
+    j = int(np.argmin(chi))
+    m = float(chi[j])
+    delta = 25.0
+    last: float | None = None
+    while True:
+        sel = chi <= m + delta
+        us, cs = uu[sel], chi[sel]
+        if us.size >= 5 and us.min() < uu[j] < us.max():
+            (a, b, c0), cov = np.polyfit(us, cs, 2, cov=True)
+            if a > 0:
+                g = np.array([b / (2 * a * a), -1.0 / (2 * a), 0.0])
+                err = math.sqrt(1.0 / a + max(float(g @ cov @ g), 0.0))
+                scatter = float(np.sqrt(np.mean((cs - np.polyval((a, b, c0), us)) ** 2)))
+                last = err
+                if a * (0.5 * (us.max() - us.min())) ** 2 >= 10.0 * scatter:
+                    return err
+        if sel.all():
+            return last
+        delta *= 2.0
+
+
 def _quadratic_vertex(obj: _Objective, axis: _Axis, lo: float, hi: float) -> tuple[float, float] | None:
     """(u of the vertex, σ_u) of a least-squares parabola χ²(u) = a (u - u0)² + c through the
     evaluations in [lo, hi] (σ_u = 1/√a, where χ² rises by 1), or None if not convex."""
@@ -681,18 +726,35 @@ def calibrate(
                 # χ² of a chaotic simulation is a smooth trend plus noise: sample the
                 # bracket evenly and take the vertex of a least-squares parabola, rather
                 # than chase noise dips with an exact line search.
+                # Far from its minimum χ² is not a parabola (it saturates, or the charge
+                # changes regime): a vertex clearly worse than the best evaluation sends
+                # the search back to bracket the best evaluation between its neighbours.
                 used = "grid + local quadratic"
-                obj.many_u([[u] for u in np.linspace(lo, hi, 9)[1:-1]])
-                vertex = _quadratic_vertex(obj, axes[0], lo, hi)
-                if vertex is not None:
-                    u0, sigma_u = vertex
-                    obj.phase = "vertex"
-                    obj.of_u([u0])
-                    chosen = (axes[0].to_x(u0),)
-                    curvature_error = {axes[0].path: sigma_u * _dx_du(axes[0], u0)}
-                    message = "minimum of a parabola fitted to χ² over the bracket; error from its curvature (Δχ² = 1)"
+                ax = axes[0]
+                for _round in range(3):
+                    obj.phase = "refine"
+                    obj.many_u([[u] for u in np.linspace(lo, hi, 9)[1:-1]])
+                    vertex = _quadratic_vertex(obj, ax, lo, hi)
+                    best_now = obj.best[0]
+                    if vertex is not None:
+                        obj.phase = "vertex"
+                        if obj.of_u([vertex[0]]) <= best_now + max(4.0, 0.1 * best_now):
+                            chosen = (ax.to_x(vertex[0]),)
+                            break
+                    uu = sorted(_evaluated(obj, ax))
+                    jb = uu.index(ax.to_u(obj.best[1][0]))
+                    lo, hi = uu[max(jb - 1, 0)], uu[min(jb + 1, len(uu) - 1)]
+                u_fit = ax.to_u(chosen[0]) if chosen is not None else ax.to_u(obj.best[1][0])
+                ev = _evaluated(obj, ax)
+                sigma_u = trend_error(np.array(list(ev)), np.array(list(ev.values())))
+                if sigma_u is None and vertex is not None:
+                    sigma_u = vertex[1]
+                if sigma_u is not None:
+                    curvature_error = {ax.path: sigma_u * _dx_du(ax, u_fit)}
+                if chosen is not None:
+                    message = "minimum of a parabola fitted to χ² round the best evaluations; error from the χ² trend (Δχ² = 1)"
                 else:
-                    message = "χ² not convex over the bracket: the best evaluation is taken"
+                    message = "χ² not parabolic round its minimum: the best evaluation is taken"
             else:
                 res = minimize_scalar(lambda u: obj.of_u([u]), bounds=(lo, hi), method="bounded", options={"xatol": xatol, "maxiter": max_evals})
                 message = str(res.message) if hasattr(res, "message") else ""

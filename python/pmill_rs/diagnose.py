@@ -65,7 +65,7 @@ import polars as pl
 from . import _core
 from . import effects as _effects
 from . import measurements as _meas
-from .calibrate import MISS_PENALTY, set_params
+from .calibrate import MISS_PENALTY, set_params, trend_error
 from .compare import Comparison, compare, history, predict_many
 from .errors import invalid
 from .measurements import OBSERVABLES
@@ -563,44 +563,9 @@ def _spec_model(model: Any, spec: Spec, x: float) -> Any:
 
 
 def _trend_error(points: dict[float, _Score]) -> float | None:
-    """Uncertainty (in the search coordinate u) of a fitted parameter from the trend of χ²
-    round its minimum, or None when χ² shows no convex trend.
-
-    Mill observables are chaotic: runs at nearly equal parameters differ by more than
-    their batch-means σ, so χ² jitters by a few units from one evaluation to the next and
-    a parabola through a narrow bracket measures that jitter, not the curvature. The
-    window of evaluations with χ² ≤ χ²_min + Δ is therefore widened (Δ = 25, 50, ...) until
-    the fitted parabola rises across it by at least ten times the scatter of the
-    evaluations about it. The error is then √(1/a + var(u₀)): the Δχ² = 1 half-width of the
-    trend plus the vertex's own uncertainty from that scatter (delta method on the
-    least-squares coefficients)."""
-    uu = np.array(sorted(points))
-    chi = np.array([points[u].chi2 for u in uu])
-    ok = np.isfinite(chi)
-    uu, chi = uu[ok], chi[ok]
-    if uu.size < 5:
-        return None
-    j = int(np.argmin(chi))
-    m = float(chi[j])
-    delta = 25.0
-    last: float | None = None
-    while True:
-        sel = chi <= m + delta
-        us, cs = uu[sel], chi[sel]
-        if us.size >= 5 and us.min() < uu[j] < us.max():
-            (a, b, c0), cov = np.polyfit(us, cs, 2, cov=True)
-            if a > 0:
-                g = np.array([b / (2 * a * a), -1.0 / (2 * a), 0.0])
-                var_u0 = float(g @ cov @ g)
-                err = math.sqrt(1.0 / a + max(var_u0, 0.0))
-                scatter = float(np.sqrt(np.mean((cs - np.polyval((a, b, c0), us)) ** 2)))
-                rise = a * (0.5 * (us.max() - us.min())) ** 2
-                last = err
-                if rise >= 10.0 * scatter:
-                    return err
-        if sel.all():
-            return last
-        delta *= 2.0
+    """:func:`pmill_rs.calibrate.trend_error` of the evaluations u -> score."""
+    uu = sorted(points)
+    return trend_error(np.array(uu), np.array([points[u].chi2 for u in uu]))
 
 
 def diagnose(

@@ -246,3 +246,21 @@ def test_comparison_sees_effects_in_the_cache() -> None:
     b = C.predict(drag, meas, 3, 1)
     assert a["prediction"][0] != b["prediction"][0]
     assert math.isfinite(b["prediction"][0])
+
+
+def test_noisy_one_parameter_fit_does_not_leave_its_minimum() -> None:
+    """Drop tests plus one mill filling, a linear search range 25× the optimum's value: a
+    parabola through the grid's wide bracket has its vertex far from the minimum (χ² is far
+    from parabolic there). The fit must come back to bracket the best evaluation, not take
+    that vertex, and give a finite error from the χ² trend."""
+    from pmill_rs import demo
+
+    meas = demo.load().filter(pl.col("impact_speed").is_not_null() | (pl.col("n_balls") == 8))
+    truth = demo.DEMO_TRUTH["wall_damping"]["normal_damping"]
+    start = pmill_rs.Model.paper().with_effect("wall_damping", normal_damping=truth)
+    fit = cal.calibrate(start, meas, params=["wall_damping.normal_damping"], revolutions=5, warmup=2, progress=False)
+    value = fit.params["wall_damping.normal_damping"]
+    assert value == pytest.approx(truth, rel=0.05)
+    assert fit.comparison.chi2_dof < 2
+    err = fit.errors["wall_damping.normal_damping"]
+    assert math.isfinite(err) and 0 < err < 0.2 * value
