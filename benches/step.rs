@@ -74,7 +74,11 @@ fn bench_expression_cost(c: &mut Criterion) {
     let mut group = c.benchmark_group("effect_cost");
     group.throughput(Throughput::Elements(STEPS));
     group.sample_size(20);
-    for (name, model) in [("none", base), ("drag_builtin", builtin), ("drag_expression", expression)] {
+    for (name, model) in [
+        ("none", base),
+        ("drag_builtin", builtin),
+        ("drag_expression", expression),
+    ] {
         let mut sim = Simulation::new(model).unwrap();
         sim.run_steps(sim.steps_for_revolutions(3.0)).unwrap();
         group.bench_function(format!("8_balls_{name}"), |b| b.iter(|| sim.run_steps(STEPS).unwrap()));

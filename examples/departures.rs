@@ -8,7 +8,9 @@ fn main() {
             let mut line = format!("e={e} N={n:2}:");
             for deg in [0.0f64, 45.0, 90.0, 135.0] {
                 let mut m = Model::paper(n, e).unwrap();
-                m.recording.departure_rearm_time = 0.0; m.recording.departure_rearm_angle = deg.to_radians(); let _ = period;
+                m.recording.departure_rearm_time = 0.0;
+                m.recording.departure_rearm_angle = deg.to_radians();
+                let _ = period;
                 let mut sim = Simulation::new(m).unwrap();
                 sim.run_steps(sim.steps_for_revolutions(5.0)).unwrap();
                 sim.reset_observers();

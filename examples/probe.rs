@@ -5,7 +5,15 @@ fn main() {
         let m = Model::paper(8, c).unwrap();
         let d = drop_test(&m, v, Surface::Wall).unwrap();
         let b = drop_test(&m, v, Surface::Ball).unwrap();
-        println!("e={c} v={v}: e={:.4} dur={:.2}us ov={:.2}um F={:.1} | ball e={:.4} dur={:.2}", d.restitution, d.contact_duration*1e6, d.max_overlap*1e6, d.peak_force, b.restitution, b.contact_duration*1e6);
+        println!(
+            "e={c} v={v}: e={:.4} dur={:.2}us ov={:.2}um F={:.1} | ball e={:.4} dur={:.2}",
+            d.restitution,
+            d.contact_duration * 1e6,
+            d.max_overlap * 1e6,
+            d.peak_force,
+            b.restitution,
+            b.contact_duration * 1e6
+        );
     }
     for dt in [1e-6, 1e-7] {
         let mut m = Model::paper(8, 0.5).unwrap();
@@ -27,8 +35,14 @@ fn main() {
         let ev = sim.drain_events();
         let neg_s = ev.iter().filter(|e| e.e_tangential_slider < -1e-12).count();
         let neg_d = ev.iter().filter(|e| e.e_tangential_dashpot < -1e-12).count();
-        let worst = ev.iter().map(|e| e.e_tangential_slider.min(e.e_tangential_dashpot)).fold(0.0f64, f64::min);
-        println!("events {}: negative slider {neg_s}, negative dashpot {neg_d}, most negative {worst:.3e} J", ev.len());
+        let worst = ev
+            .iter()
+            .map(|e| e.e_tangential_slider.min(e.e_tangential_dashpot))
+            .fold(0.0f64, f64::min);
+        println!(
+            "events {}: negative slider {neg_s}, negative dashpot {neg_d}, most negative {worst:.3e} J",
+            ev.len()
+        );
     }
     for nb in [3usize, 8, 12, 16] {
         let m = Model::paper(nb, 0.5).unwrap();
@@ -40,7 +54,16 @@ fn main() {
         sim.run_steps(n).unwrap();
         let el = t.elapsed().as_secs_f64();
         let s = sim.summary();
-        println!("N={nb}: {:.3e} steps/s, fs={:.3} En={:.4} Et={:.4} impacts/rev={:.0} Pin={:.2} Ptot={:.2}", n as f64/el, s.slip_factor.value, s.energy_normal.value, s.energy_tangential.value, s.impacts_per_rev.value, s.power_input.value, s.power_total.value);
+        println!(
+            "N={nb}: {:.3e} steps/s, fs={:.3} En={:.4} Et={:.4} impacts/rev={:.0} Pin={:.2} Ptot={:.2}",
+            n as f64 / el,
+            s.slip_factor.value,
+            s.energy_normal.value,
+            s.energy_tangential.value,
+            s.impacts_per_rev.value,
+            s.power_input.value,
+            s.power_total.value
+        );
     }
 }
 #[allow(dead_code)]

@@ -57,8 +57,22 @@ impl EffectSpec {
     }
 }
 
-fn p(name: &'static str, unit: &'static str, default: f64, lower: f64, upper: f64, description: &'static str) -> ParamInfo {
-    ParamInfo { name, unit, default, lower, upper, description }
+fn p(
+    name: &'static str,
+    unit: &'static str,
+    default: f64,
+    lower: f64,
+    upper: f64,
+    description: &'static str,
+) -> ParamInfo {
+    ParamInfo {
+        name,
+        unit,
+        default,
+        lower,
+        upper,
+        description,
+    }
 }
 
 /// The catalog: every effect with its parameters.
@@ -115,11 +129,14 @@ pub fn catalog() -> Vec<EffectInfo> {
 
 /// Look up an effect by name.
 pub fn info(name: &str) -> Result<EffectInfo> {
-    catalog().into_iter().find(|e| e.name == name).ok_or_else(|| PmillError::UnknownName {
-        what: "effect".into(),
-        name: name.into(),
-        valid: catalog().iter().map(|e| e.name).collect::<Vec<_>>().join(", "),
-    })
+    catalog()
+        .into_iter()
+        .find(|e| e.name == name)
+        .ok_or_else(|| PmillError::UnknownName {
+            what: "effect".into(),
+            name: name.into(),
+            valid: catalog().iter().map(|e| e.name).collect::<Vec<_>>().join(", "),
+        })
 }
 
 /// An effect with its defaults, overridden by `values` (name, value); unknown parameter
@@ -137,13 +154,24 @@ pub fn spec(name: &str, values: &[(&str, f64)]) -> Result<EffectSpec> {
     }
     let mut params = Vec::new();
     for q in &e.params {
-        let v = values.iter().find(|(k, _)| *k == q.name).map(|(_, v)| *v).unwrap_or(q.default);
+        let v = values
+            .iter()
+            .find(|(k, _)| *k == q.name)
+            .map(|(_, v)| *v)
+            .unwrap_or(q.default);
         if !(v.is_finite() && v >= q.lower && v <= q.upper) {
-            return Err(invalid(&format!("{name}.{}", q.name), v, &format!("must be in [{:e}, {:e}] {}", q.lower, q.upper, q.unit)));
+            return Err(invalid(
+                &format!("{name}.{}", q.name),
+                v,
+                &format!("must be in [{:e}, {:e}] {}", q.lower, q.upper, q.unit),
+            ));
         }
         params.push((q.name.to_string(), v));
     }
-    Ok(EffectSpec { name: name.to_string(), params })
+    Ok(EffectSpec {
+        name: name.to_string(),
+        params,
+    })
 }
 
 /// The physics the step loop runs: the model with every effect applied to its laws, body
@@ -152,9 +180,20 @@ pub fn resolve(model: &Model) -> Result<Model> {
     let mut m = model.clone();
     m.effects.clear();
     for e in &model.effects {
-        let v = |k: &str| e.get(k).ok_or_else(|| invalid(&format!("{}.{k}", e.name), "missing", "every catalog parameter must be set"));
+        let v = |k: &str| {
+            e.get(k).ok_or_else(|| {
+                invalid(
+                    &format!("{}.{k}", e.name),
+                    "missing",
+                    "every catalog parameter must be set",
+                )
+            })
+        };
         match e.name.as_str() {
-            "floor_friction" => m.body_forces.push(BodyForce::FloorFriction { friction: v("friction")?, gravity: v("gravity")? }),
+            "floor_friction" => m.body_forces.push(BodyForce::FloorFriction {
+                friction: v("friction")?,
+                gravity: v("gravity")?,
+            }),
             "rolling_resistance" => {
                 let mu = v("coefficient")?;
                 m.ball_ball.rolling = RollingModel::Epsd2 { coefficient: mu };
@@ -165,14 +204,22 @@ pub fn resolve(model: &Model) -> Result<Model> {
                 match &mut m.ball_wall.tangential {
                     TangentialModel::KelvinCoulomb { friction, .. } => *friction = mu,
                     TangentialModel::Frictionless => {
-                        return Err(invalid("wall_friction", "frictionless ball-wall law", "needs the Kelvin–Coulomb tangential law to set its friction"));
+                        return Err(invalid(
+                            "wall_friction",
+                            "frictionless ball-wall law",
+                            "needs the Kelvin–Coulomb tangential law to set its friction",
+                        ));
                     }
                 }
             }
             "wall_damping" => {
                 let c = v("normal_damping")?;
                 if model.effects.iter().any(|x| x.name == "hertz") {
-                    return Err(invalid("wall_damping", "with hertz", "sets the volume law's dashpot Ĉn; with the hertz effect set hertz.restitution instead"));
+                    return Err(invalid(
+                        "wall_damping",
+                        "with hertz",
+                        "sets the volume law's dashpot Ĉn; with the hertz effect set hertz.restitution instead",
+                    ));
                 }
                 if let NormalModel::VolumeKelvin { damping, .. } = &mut m.ball_wall.normal {
                     *damping = c;
@@ -183,10 +230,15 @@ pub fn resolve(model: &Model) -> Result<Model> {
                 m.ball_ball.cohesion = CohesionModel::Adhesion { strength: k };
                 m.ball_wall.cohesion = CohesionModel::Adhesion { strength: k };
             }
-            "viscous_drag" => m.body_forces.push(BodyForce::ViscousDrag { coefficient: v("coefficient")? }),
+            "viscous_drag" => m.body_forces.push(BodyForce::ViscousDrag {
+                coefficient: v("coefficient")?,
+            }),
             "mill_speed_factor" => m.mill.speed_factor *= v("factor")?,
             "hertz" => {
-                let law = NormalModel::Hertz { modulus: v("modulus")?, restitution: v("restitution")? };
+                let law = NormalModel::Hertz {
+                    modulus: v("modulus")?,
+                    restitution: v("restitution")?,
+                };
                 m.ball_ball.normal = law;
                 m.ball_wall.normal = law;
             }

@@ -125,7 +125,12 @@ pub struct ContactMap {
 impl ContactMap {
     /// An empty map for `n_balls` balls.
     pub fn new(n_balls: usize) -> Self {
-        ContactMap { n_balls, pair_slot: vec![NONE; n_balls * n_balls], wall_slot: vec![NONE; n_balls], records: Vec::new() }
+        ContactMap {
+            n_balls,
+            pair_slot: vec![NONE; n_balls * n_balls],
+            wall_slot: vec![NONE; n_balls],
+            records: Vec::new(),
+        }
     }
 
     #[inline]
@@ -177,7 +182,11 @@ impl ContactMap {
 
     /// The record of pair (i, j), if in contact.
     pub fn get(&self, i: u32, j: u32) -> Option<&ContactRecord> {
-        let slot = if j == WALL { self.wall_slot[i as usize] } else { self.pair_slot[i as usize * self.n_balls + j as usize] };
+        let slot = if j == WALL {
+            self.wall_slot[i as usize]
+        } else {
+            self.pair_slot[i as usize * self.n_balls + j as usize]
+        };
         (slot != NONE).then(|| &self.records[slot as usize])
     }
 

@@ -27,7 +27,11 @@ impl Surface {
         match name {
             "wall" => Ok(Surface::Wall),
             "ball" => Ok(Surface::Ball),
-            _ => Err(PmillError::UnknownName { what: "surface".into(), name: name.into(), valid: "wall, ball".into() }),
+            _ => Err(PmillError::UnknownName {
+                what: "surface".into(),
+                name: name.into(),
+                valid: "wall, ball".into(),
+            }),
         }
     }
 }
@@ -101,7 +105,16 @@ pub fn drop_test(model: &Model, impact_speed: f64, surface: Surface) -> Result<D
             });
         }
         let u_pred = u_half + 0.5 * a * dt;
-        let kin = ContactKinematics { overlap: delta, v_n: u_pred, v_t: 0.0, rolling_rate: 0.0, radius: r, shape, eff_mass: m_eff, relax: law.tangential.relaxation(dt) };
+        let kin = ContactKinematics {
+            overlap: delta,
+            v_n: u_pred,
+            v_t: 0.0,
+            rolling_rate: 0.0,
+            radius: r,
+            shape,
+            eff_mass: m_eff,
+            relax: law.tangential.relaxation(dt),
+        };
         let resp = law.respond(&kin, &mut state, dt);
         a = -resp.f_n / m_eff;
         u = u_half + 0.5 * a * dt;

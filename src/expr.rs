@@ -42,7 +42,9 @@ pub struct ExpressionSpec {
 }
 
 /// Names of the body variables, in slot order.
-pub const BODY_VARS: [&str; 12] = ["x", "y", "r", "vx", "vy", "ux", "uy", "spin", "mass", "radius", "t", "g0"];
+pub const BODY_VARS: [&str; 12] = [
+    "x", "y", "r", "vx", "vy", "ux", "uy", "spin", "mass", "radius", "t", "g0",
+];
 /// Names of the contact variables, in slot order.
 pub const CONTACT_VARS: [&str; 9] = ["overlap", "vn", "vt", "fn", "area", "radius", "mass", "wall", "t"];
 
@@ -110,7 +112,11 @@ impl Compiled {
     #[inline]
     pub fn body(&mut self, vars: &[f64; 12]) -> (f64, f64, f64) {
         self.values[..12].copy_from_slice(vars);
-        (self.terms[0].eval(&self.values), self.terms[1].eval(&self.values), self.terms[2].eval(&self.values))
+        (
+            self.terms[0].eval(&self.values),
+            self.terms[1].eval(&self.values),
+            self.terms[2].eval(&self.values),
+        )
     }
 
     /// Extra normal and tangential force at one contact: values in [`CONTACT_VARS`] order.
@@ -127,13 +133,21 @@ fn compile(s: &ExpressionSpec) -> Result<Compiled> {
         ExpressionKind::Contact => (&CONTACT_VARS, &["normal", "tangential"]),
     };
     if s.terms.len() != names.len() {
-        return Err(invalid(&format!("{}.terms", s.name), s.terms.len(), &format!("must give {} expressions: {}", names.len(), names.join(", "))));
+        return Err(invalid(
+            &format!("{}.terms", s.name),
+            s.terms.len(),
+            &format!("must give {} expressions: {}", names.len(), names.join(", ")),
+        ));
     }
     let mut slot_names: Vec<String> = vars.iter().map(|v| v.to_string()).collect();
     let mut values = vec![0.0; vars.len()];
     for (k, v) in &s.params {
         if vars.contains(&k.as_str()) {
-            return Err(invalid(&format!("{}.{k}", s.name), v, "is a variable of the step and cannot be a parameter"));
+            return Err(invalid(
+                &format!("{}.{k}", s.name),
+                v,
+                "is a variable of the step and cannot be a parameter",
+            ));
         }
         if !v.is_finite() {
             return Err(invalid(&format!("{}.{k}", s.name), v, "must be finite"));
@@ -142,12 +156,17 @@ fn compile(s: &ExpressionSpec) -> Result<Compiled> {
         values.push(*v);
     }
     if slot_names.len() > MAX_SLOTS {
-        return Err(invalid(&format!("{}.params", s.name), s.params.len(), &format!("at most {} parameters", MAX_SLOTS - vars.len())));
+        return Err(invalid(
+            &format!("{}.params", s.name),
+            s.params.len(),
+            &format!("at most {} parameters", MAX_SLOTS - vars.len()),
+        ));
     }
     let mut terms = Vec::new();
     for (text, tname) in s.terms.iter().zip(names) {
         let field = format!("{}.{tname}", s.name);
-        let expr = FlatEx::<f64>::parse(text).map_err(|e| invalid(&field, format!("{text:?}"), &format!("does not parse: {e}")))?;
+        let expr = FlatEx::<f64>::parse(text)
+            .map_err(|e| invalid(&field, format!("{text:?}"), &format!("does not parse: {e}")))?;
         let mut slots = Vec::new();
         for v in expr.var_names() {
             match slot_names.iter().position(|n| n == v) {
@@ -163,7 +182,11 @@ fn compile(s: &ExpressionSpec) -> Result<Compiled> {
         }
         terms.push(Term { expr, slots });
     }
-    Ok(Compiled { kind: s.kind, terms, values })
+    Ok(Compiled {
+        kind: s.kind,
+        terms,
+        values,
+    })
 }
 
 #[cfg(test)]
@@ -188,10 +211,20 @@ mod tests {
 
     #[test]
     fn unknown_variable_and_bad_syntax_are_named() {
-        let bad = ExpressionSpec { name: "e".into(), kind: ExpressionKind::Contact, terms: vec!["k*overlap".into(), "0".into()], params: vec![] };
+        let bad = ExpressionSpec {
+            name: "e".into(),
+            kind: ExpressionKind::Contact,
+            terms: vec!["k*overlap".into(), "0".into()],
+            params: vec![],
+        };
         let err = CompiledExpressions::new(&[bad]).unwrap_err().to_string();
         assert!(err.contains("`k`") && err.contains("overlap"), "{err}");
-        let bad = ExpressionSpec { name: "e".into(), kind: ExpressionKind::Contact, terms: vec!["(overlap".into(), "0".into()], params: vec![] };
+        let bad = ExpressionSpec {
+            name: "e".into(),
+            kind: ExpressionKind::Contact,
+            terms: vec!["(overlap".into(), "0".into()],
+            params: vec![],
+        };
         let err = CompiledExpressions::new(&[bad]).unwrap_err().to_string();
         assert!(err.contains("e.normal"), "{err}");
     }

@@ -169,9 +169,7 @@ impl NormalModel {
     #[inline]
     pub fn stored_energy(&self, delta: f64, r: f64, shape: OverlapShape) -> f64 {
         match *self {
-            NormalModel::VolumeKelvin { stiffness, .. } => {
-                stiffness * shape.volume_integral(delta, r)
-            }
+            NormalModel::VolumeKelvin { stiffness, .. } => stiffness * shape.volume_integral(delta, r),
             NormalModel::Hertz { modulus, .. } => {
                 let rs = shape.effective_radius(r);
                 8.0 / 15.0 * modulus * rs.sqrt() * delta.powf(2.5)
@@ -269,7 +267,11 @@ impl TangentialModel {
     pub fn force(&self, k: &ContactKinematics, f_n: f64, state: &mut ContactState, dt: f64) -> (f64, f64, f64) {
         match *self {
             TangentialModel::Frictionless => (0.0, 0.0, 0.0),
-            TangentialModel::KelvinCoulomb { stiffness, damping, friction } => {
+            TangentialModel::KelvinCoulomb {
+                stiffness,
+                damping,
+                friction,
+            } => {
                 let xi_old = state.xi;
                 let xi_trial = xi_old + k.v_t * dt;
                 let trial = -(stiffness * xi_trial + damping * k.v_t);
@@ -368,9 +370,18 @@ pub struct ContactLaw {
 
 impl ContactLaw {
     /// The paper's law: modified Kelvin normal, Kelvin–Coulomb tangential.
-    pub fn paper(normal_stiffness: f64, normal_damping: f64, tangential_stiffness: f64, tangential_damping: f64, friction: f64) -> Self {
+    pub fn paper(
+        normal_stiffness: f64,
+        normal_damping: f64,
+        tangential_stiffness: f64,
+        tangential_damping: f64,
+        friction: f64,
+    ) -> Self {
         ContactLaw {
-            normal: NormalModel::VolumeKelvin { stiffness: normal_stiffness, damping: normal_damping },
+            normal: NormalModel::VolumeKelvin {
+                stiffness: normal_stiffness,
+                damping: normal_damping,
+            },
             tangential: TangentialModel::KelvinCoulomb {
                 stiffness: tangential_stiffness,
                 damping: tangential_damping,
@@ -406,7 +417,11 @@ impl ContactLaw {
                 let (kn, _) = self.normal.linearised(k.overlap, k.radius, k.shape);
                 let kr = 2.25 * coefficient * coefficient * rs * rs * kn;
                 let old = state.roll;
-                let kr_old = if state.roll_stiffness > 0.0 { state.roll_stiffness } else { kr };
+                let kr_old = if state.roll_stiffness > 0.0 {
+                    state.roll_stiffness
+                } else {
+                    kr
+                };
                 let stored_old = if kr_old > 0.0 { 0.5 * old * old / kr_old } else { 0.0 };
                 state.roll_stiffness = kr;
                 let mut m = old - kr * k.rolling_rate * dt;
@@ -442,7 +457,11 @@ impl ContactLaw {
                 let rs = shape.effective_radius(r);
                 let (kn, _) = self.normal.linearised(delta, r, shape);
                 let kr = 2.25 * coefficient * coefficient * rs * rs * kn;
-                if kr > 0.0 { 0.5 * state.roll * state.roll / kr } else { 0.0 }
+                if kr > 0.0 {
+                    0.5 * state.roll * state.roll / kr
+                } else {
+                    0.0
+                }
             }
         };
         self.normal.stored_energy(delta, r, shape) + self.tangential.stored_energy(state) + rolling
@@ -490,8 +509,20 @@ mod tests {
 
     #[test]
     fn dashpot_only_while_approaching() {
-        let m = NormalModel::VolumeKelvin { stiffness: 3250e10, damping: 700e6 };
-        let mut k = ContactKinematics { overlap: 20e-6, v_n: 1.0, v_t: 0.0, rolling_rate: 0.0, radius: R, shape: OverlapShape::Cap, eff_mass: 8.366e-3, relax: (-17.3e6f64 * 1e-6 / 460.0).exp() };
+        let m = NormalModel::VolumeKelvin {
+            stiffness: 3250e10,
+            damping: 700e6,
+        };
+        let mut k = ContactKinematics {
+            overlap: 20e-6,
+            v_n: 1.0,
+            v_t: 0.0,
+            rolling_rate: 0.0,
+            radius: R,
+            shape: OverlapShape::Cap,
+            eff_mass: 8.366e-3,
+            relax: (-17.3e6f64 * 1e-6 / 460.0).exp(),
+        };
         let (f_in, p_in) = m.force(&k);
         k.v_n = -1.0;
         let (f_out, p_out) = m.force(&k);
@@ -505,9 +536,22 @@ mod tests {
 
     #[test]
     fn coulomb_slider_caps_force_and_holds_spring() {
-        let law = TangentialModel::KelvinCoulomb { stiffness: 17.3e6, damping: 460.0, friction: 0.65 };
+        let law = TangentialModel::KelvinCoulomb {
+            stiffness: 17.3e6,
+            damping: 460.0,
+            friction: 0.65,
+        };
         // Slow slip (C_t v_t = 23 N < μ F_n = 65 N): it sticks at first and the spring loads.
-        let k = ContactKinematics { overlap: 20e-6, v_n: 0.0, v_t: 0.05, rolling_rate: 0.0, radius: R, shape: OverlapShape::Cap, eff_mass: 8.366e-3, relax: (-17.3e6f64 * 1e-6 / 460.0).exp() };
+        let k = ContactKinematics {
+            overlap: 20e-6,
+            v_n: 0.0,
+            v_t: 0.05,
+            rolling_rate: 0.0,
+            radius: R,
+            shape: OverlapShape::Cap,
+            eff_mass: 8.366e-3,
+            relax: (-17.3e6f64 * 1e-6 / 460.0).exp(),
+        };
         let mut s = ContactState::default();
         let f_n = 100.0;
         let (f1, ed, es) = law.force(&k, f_n, &mut s, 1e-6);
@@ -531,13 +575,26 @@ mod tests {
     #[test]
     fn tangential_booking_closes_with_spring() {
         // Over a load–unload cycle, Σ(−F_t v_t dt) = Σ dissipated + final stored energy.
-        let law = TangentialModel::KelvinCoulomb { stiffness: 17.3e6, damping: 460.0, friction: 0.65 };
+        let law = TangentialModel::KelvinCoulomb {
+            stiffness: 17.3e6,
+            damping: 460.0,
+            friction: 0.65,
+        };
         let mut s = ContactState::default();
         let (mut work, mut diss, mut negative) = (0.0, 0.0, 0.0);
         for i in 0..4000 {
             let v_t = (i as f64 * 0.003).sin();
             let f_n = 50.0 + 40.0 * (i as f64 * 0.001).cos();
-            let k = ContactKinematics { overlap: 1e-5, v_n: 0.0, v_t, rolling_rate: 0.0, radius: R, shape: OverlapShape::Cap, eff_mass: 8.366e-3, relax: (-17.3e6f64 * 1e-6 / 460.0).exp() };
+            let k = ContactKinematics {
+                overlap: 1e-5,
+                v_n: 0.0,
+                v_t,
+                rolling_rate: 0.0,
+                radius: R,
+                shape: OverlapShape::Cap,
+                eff_mass: 8.366e-3,
+                relax: (-17.3e6f64 * 1e-6 / 460.0).exp(),
+            };
             let (f, ed, es) = law.force(&k, f_n, &mut s, 1e-6);
             work += -f * v_t * 1e-6;
             diss += ed + es;
@@ -546,6 +603,9 @@ mod tests {
         }
         let stored = law.stored_energy(&s);
         assert!((work - diss - stored).abs() < 1e-12 * work.abs().max(1e-9));
-        assert!(diss > 0.0 && negative < 1e-6 * diss, "diss {diss}, negative part {negative}");
+        assert!(
+            diss > 0.0 && negative < 1e-6 * diss,
+            "diss {diss}, negative part {negative}"
+        );
     }
 }

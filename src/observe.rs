@@ -87,14 +87,30 @@ pub struct DepartureTracker {
 
 impl DepartureTracker {
     fn new(n: usize, min_flight: f64, rearm_time: f64, rearm_angle: f64, wall_sign: f64, min_radius: f64) -> Self {
-        let armed = Flight { armed: true, ..Default::default() };
-        DepartureTracker { min_flight, rearm_time, rearm_angle, wall_sign, min_radius, flights: vec![armed; n], departures: Vec::new() }
+        let armed = Flight {
+            armed: true,
+            ..Default::default()
+        };
+        DepartureTracker {
+            min_flight,
+            rearm_time,
+            rearm_angle,
+            wall_sign,
+            min_radius,
+            flights: vec![armed; n],
+            departures: Vec::new(),
+        }
     }
 
     /// Update with one step of length `dt`; returns how many departures were completed.
     #[inline]
     fn on_step(&mut self, ball: usize, t: f64, dt: f64, b: &BallView) -> u32 {
-        let BallView { pos, vel, contacts, touches_wall } = *b;
+        let BallView {
+            pos,
+            vel,
+            contacts,
+            touches_wall,
+        } = *b;
         let f = &mut self.flights[ball];
         let r2 = pos.x * pos.x + pos.y * pos.y;
         let angle = (r2 >= self.min_radius * self.min_radius).then(|| pos.y.atan2(pos.x));
@@ -226,14 +242,24 @@ pub struct ImpactMaps {
 
 impl ImpactMaps {
     fn new(bins: usize, half_width: f64) -> Self {
-        ImpactMaps { bins, half_width, count: vec![0.0; bins * bins], e_normal: vec![0.0; bins * bins], e_tangential: vec![0.0; bins * bins] }
+        ImpactMaps {
+            bins,
+            half_width,
+            count: vec![0.0; bins * bins],
+            e_normal: vec![0.0; bins * bins],
+            e_tangential: vec![0.0; bins * bins],
+        }
     }
 
     /// Cell index of a point, clamped into the square.
     pub fn cell(&self, x: f64, y: f64) -> usize {
         let b = self.bins as f64;
-        let ix = (((x + self.half_width) / (2.0 * self.half_width)) * b).floor().clamp(0.0, b - 1.0) as usize;
-        let iy = (((y + self.half_width) / (2.0 * self.half_width)) * b).floor().clamp(0.0, b - 1.0) as usize;
+        let ix = (((x + self.half_width) / (2.0 * self.half_width)) * b)
+            .floor()
+            .clamp(0.0, b - 1.0) as usize;
+        let iy = (((y + self.half_width) / (2.0 * self.half_width)) * b)
+            .floor()
+            .clamp(0.0, b - 1.0) as usize;
         iy * self.bins + ix
     }
 
@@ -258,7 +284,11 @@ pub struct EnergyHistograms {
 
 impl EnergyHistograms {
     fn new(bins: usize, width: f64) -> Self {
-        EnergyHistograms { bin_width: width, normal: vec![0; bins], tangential: vec![0; bins] }
+        EnergyHistograms {
+            bin_width: width,
+            normal: vec![0; bins],
+            tangential: vec![0; bins],
+        }
     }
 
     /// Bin of an energy (J).
@@ -298,13 +328,28 @@ pub struct Observers {
 
 impl Observers {
     /// Observers for `n_balls` balls in a vial of radius `vial_radius`.
-    pub fn new(n_balls: usize, vial_radius: f64, period: f64, dt: f64, wall_sign: f64, radius: f64, rec: &Recording) -> Self {
+    pub fn new(
+        n_balls: usize,
+        vial_radius: f64,
+        period: f64,
+        dt: f64,
+        wall_sign: f64,
+        radius: f64,
+        rec: &Recording,
+    ) -> Self {
         Observers {
             t_start: 0.0,
             period,
             revolutions: Vec::new(),
             current: Tally::default(),
-            departures: DepartureTracker::new(n_balls, rec.departure_min_flight, rec.departure_rearm_time, rec.departure_rearm_angle, wall_sign, 0.5 * radius),
+            departures: DepartureTracker::new(
+                n_balls,
+                rec.departure_min_flight,
+                rec.departure_rearm_time,
+                rec.departure_rearm_angle,
+                wall_sign,
+                0.5 * radius,
+            ),
             maps: ImpactMaps::new(rec.map_bins, vial_radius),
             histograms: EnergyHistograms::new(rec.histogram_bins, rec.histogram_bin),
             n_balls,
@@ -413,26 +458,40 @@ pub struct Summary {
 fn batch_estimate(values: &[f64]) -> Estimate {
     let n = values.len();
     if n == 0 {
-        return Estimate { value: f64::NAN, stderr: f64::NAN };
+        return Estimate {
+            value: f64::NAN,
+            stderr: f64::NAN,
+        };
     }
     let mean = values.iter().sum::<f64>() / n as f64;
     if n < 2 {
-        return Estimate { value: mean, stderr: f64::NAN };
+        return Estimate {
+            value: mean,
+            stderr: f64::NAN,
+        };
     }
     // Batch means: up to 20 batches of consecutive revolutions, so that correlation between
     // neighbouring revolutions does not shrink the error bar.
     let b = n.min(20);
     let size = n / b;
-    let means: Vec<f64> = (0..b).map(|k| values[k * size..(k + 1) * size].iter().sum::<f64>() / size as f64).collect();
+    let means: Vec<f64> = (0..b)
+        .map(|k| values[k * size..(k + 1) * size].iter().sum::<f64>() / size as f64)
+        .collect();
     let m = means.iter().sum::<f64>() / b as f64;
     let var = means.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (b - 1) as f64;
-    Estimate { value: mean, stderr: (var / b as f64).sqrt() }
+    Estimate {
+        value: mean,
+        stderr: (var / b as f64).sqrt(),
+    }
 }
 
 /// Summarise per-revolution tallies.
 pub fn summarize(revs: &[Tally], n_balls: usize, period: f64) -> Summary {
     let col = |f: &dyn Fn(&Tally) -> f64| -> Vec<f64> { revs.iter().map(f).collect() };
-    let scale = |e: Estimate, s: f64| Estimate { value: e.value * s, stderr: e.stderr * s };
+    let scale = |e: Estimate, s: f64| Estimate {
+        value: e.value * s,
+        stderr: e.stderr * s,
+    };
     let en = batch_estimate(&col(&|t| t.e_normal));
     let et = batch_estimate(&col(&|t| t.e_tangential));
     let etot = batch_estimate(&col(&|t| t.e_normal + t.e_tangential + t.e_other));
@@ -481,7 +540,12 @@ mod tests {
     }
 
     fn bv(pos: Vector2<f64>, vel: Vector2<f64>, contacts: u32, touches_wall: bool) -> BallView {
-        BallView { pos, vel, contacts, touches_wall }
+        BallView {
+            pos,
+            vel,
+            contacts,
+            touches_wall,
+        }
     }
 
     #[test]
@@ -492,13 +556,26 @@ mod tests {
         // In contact, then free: a rattle of 1 mm is not a departure.
         assert_eq!(d.on_step(0, 0.0, dt, &bv(Vector2::new(0.02, 0.0), v, 1, true)), 0);
         for k in 0..10 {
-            assert_eq!(d.on_step(0, k as f64, dt, &bv(Vector2::new(0.02 - 1e-4 * k as f64, 0.0), v, 0, false)), 0);
+            assert_eq!(
+                d.on_step(
+                    0,
+                    k as f64,
+                    dt,
+                    &bv(Vector2::new(0.02 - 1e-4 * k as f64, 0.0), v, 0, false)
+                ),
+                0
+            );
         }
         assert_eq!(d.on_step(0, 11.0, dt, &bv(Vector2::new(0.019, 0.0), v, 1, false)), 0);
         // A real flight of 7 mm is one departure, counted once.
         let mut n = 0;
         for k in 0..20 {
-            n += d.on_step(0, 20.0 + k as f64, dt, &bv(Vector2::new(0.019 - 5e-4 * k as f64, 0.0), v, 0, false));
+            n += d.on_step(
+                0,
+                20.0 + k as f64,
+                dt,
+                &bv(Vector2::new(0.019 - 5e-4 * k as f64, 0.0), v, 0, false),
+            );
         }
         assert_eq!(n, 1);
         assert_eq!(d.departures.len(), 1);
@@ -507,7 +584,12 @@ mod tests {
         // A bounce (one short contact) and a second long flight: the same departure cycle.
         let mut n = d.on_step(0, 40.0, dt, &bv(Vector2::new(0.009, 0.0), v, 1, false));
         for k in 0..20 {
-            n += d.on_step(0, 41.0 + k as f64, dt, &bv(Vector2::new(0.009 - 5e-4 * k as f64, 0.0), v, 0, false));
+            n += d.on_step(
+                0,
+                41.0 + k as f64,
+                dt,
+                &bv(Vector2::new(0.009 - 5e-4 * k as f64, 0.0), v, 0, false),
+            );
         }
         assert_eq!(n, 0, "a rebound flight is not a new departure");
         // Carried with the charge for longer than the re-arm time: the next flight counts.
@@ -515,7 +597,12 @@ mod tests {
             n += d.on_step(0, 70.0 + k as f64, dt, &bv(Vector2::new(0.0, 0.0), v, 2, true));
         }
         for k in 0..20 {
-            n += d.on_step(0, 90.0 + k as f64, dt, &bv(Vector2::new(5e-4 * k as f64, 0.0), v, 0, false));
+            n += d.on_step(
+                0,
+                90.0 + k as f64,
+                dt,
+                &bv(Vector2::new(5e-4 * k as f64, 0.0), v, 0, false),
+            );
         }
         assert_eq!(n, 1);
         assert!(d.departures[1].from_wall);
@@ -528,7 +615,16 @@ mod tests {
         let v = Vector2::zeros();
         let at = |deg: f64| Vector2::new(0.02 * deg.to_radians().cos(), 0.02 * deg.to_radians().sin());
         let fly = |d: &mut DepartureTracker, from: Vector2<f64>, t: f64| -> u32 {
-            (0..20).map(|k| d.on_step(0, t + k as f64, 1e-6, &bv(from + Vector2::new(-5e-4 * k as f64, 0.0), v, 0, false))).sum()
+            (0..20)
+                .map(|k| {
+                    d.on_step(
+                        0,
+                        t + k as f64,
+                        1e-6,
+                        &bv(from + Vector2::new(-5e-4 * k as f64, 0.0), v, 0, false),
+                    )
+                })
+                .sum()
         };
         d.on_step(0, 0.0, 1e-6, &bv(at(0.0), v, 1, true));
         assert_eq!(fly(&mut d, at(0.0), 1.0), 1);
@@ -553,7 +649,12 @@ mod tests {
     fn maps_and_histograms_sum_to_events() {
         let rec = Recording::default();
         let mut o = Observers::new(3, 0.032, 0.1, 1e-6, -1.0, 0.00635, &rec);
-        let events = [ev(0.03, 0.0, 2.5e-3, 0.1e-3), ev(-0.031, 0.01, 0.2e-3, 1.5e-3), ev(0.0, 0.0, 0.0, 0.0), ev(0.032, 0.032, 0.5, 0.0)];
+        let events = [
+            ev(0.03, 0.0, 2.5e-3, 0.1e-3),
+            ev(-0.031, 0.01, 0.2e-3, 1.5e-3),
+            ev(0.0, 0.0, 0.0, 0.0),
+            ev(0.032, 0.032, 0.5, 0.0),
+        ];
         for e in &events {
             o.on_event(e);
         }
@@ -572,7 +673,14 @@ mod tests {
     #[test]
     fn summary_scales_per_revolution() {
         let revs: Vec<Tally> = (0..10)
-            .map(|k| Tally { e_normal: 1.0 + (k % 2) as f64, e_tangential: 0.5, departures: 2, impacts: 10, work_wall: 2.0, ..Default::default() })
+            .map(|k| Tally {
+                e_normal: 1.0 + (k % 2) as f64,
+                e_tangential: 0.5,
+                departures: 2,
+                impacts: 10,
+                work_wall: 2.0,
+                ..Default::default()
+            })
             .collect();
         let s = summarize(&revs, 4, 0.1);
         assert!((s.energy_normal.value - 1.5).abs() < 1e-12);

@@ -2,11 +2,11 @@
 //! Pulverisette 5 as the default preset. A [`Model`] is plain data (serialisable, part of a
 //! checkpoint); [`Model::validate`] checks it and says what would be valid.
 
-use crate::error::{finite, invalid, non_negative, positive, PmillError, Result};
-use crate::laws::{ContactLaw, NormalModel, OverlapShape, TangentialModel};
 use crate::catalog::EffectSpec;
-use crate::expr::ExpressionSpec;
 use crate::effects::BodyForce;
+use crate::error::{finite, invalid, non_negative, positive, PmillError, Result};
+use crate::expr::ExpressionSpec;
+use crate::laws::{ContactLaw, NormalModel, OverlapShape, TangentialModel};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -119,7 +119,11 @@ impl Frame {
         match name {
             "rotating" => Ok(Frame::Rotating),
             "lab" => Ok(Frame::Lab),
-            _ => Err(PmillError::UnknownName { what: "frame".into(), name: name.into(), valid: "rotating, lab".into() }),
+            _ => Err(PmillError::UnknownName {
+                what: "frame".into(),
+                name: name.into(),
+                valid: "rotating, lab".into(),
+            }),
         }
     }
     /// The frame's name.
@@ -222,10 +226,27 @@ impl Model {
     /// balls. `restitution` selects the paper's damping: 0.5 → Ĉn = 700e6, 0.3 → 1800e6.
     pub fn paper(n_balls: usize, restitution: f64) -> Result<Model> {
         let damping = paper_damping(restitution)?;
-        let law = ContactLaw::paper(PAPER_NORMAL_STIFFNESS, damping, PAPER_TANGENTIAL_STIFFNESS, PAPER_TANGENTIAL_DAMPING, PAPER_FRICTION);
+        let law = ContactLaw::paper(
+            PAPER_NORMAL_STIFFNESS,
+            damping,
+            PAPER_TANGENTIAL_STIFFNESS,
+            PAPER_TANGENTIAL_DAMPING,
+            PAPER_FRICTION,
+        );
         let m = Model {
-            mill: Mill { arm_radius: 0.122, arm_speed: 300.0 * 2.0 * PI / 60.0, speed_ratio: -1.25, vial_radius: 0.032, spin_up_time: 0.0, speed_factor: 1.0 },
-            balls: Balls { count: n_balls, radius: 6.35e-3, density: 7800.0 },
+            mill: Mill {
+                arm_radius: 0.122,
+                arm_speed: 300.0 * 2.0 * PI / 60.0,
+                speed_ratio: -1.25,
+                vial_radius: 0.032,
+                spin_up_time: 0.0,
+                speed_factor: 1.0,
+            },
+            balls: Balls {
+                count: n_balls,
+                radius: 6.35e-3,
+                density: 7800.0,
+            },
             ball_ball: law,
             ball_wall: law,
             body_forces: Vec::new(),
@@ -265,7 +286,12 @@ impl Model {
             return Err(PmillError::UnknownName {
                 what: "effect of this model".into(),
                 name: name.into(),
-                valid: self.effects.iter().map(|e| e.name.as_str()).collect::<Vec<_>>().join(", "),
+                valid: self
+                    .effects
+                    .iter()
+                    .map(|e| e.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
             });
         }
         let mut m = self.clone();
@@ -342,7 +368,11 @@ impl Model {
         }
         finite("speed_ratio", mill.speed_ratio)?;
         if mill.speed_ratio == 1.0 {
-            return Err(invalid("speed_ratio", 1.0, "must differ from 1 (k = 1 means the vial does not turn relative to the arm)"));
+            return Err(invalid(
+                "speed_ratio",
+                1.0,
+                "must differ from 1 (k = 1 means the vial does not turn relative to the arm)",
+            ));
         }
         positive("vial_radius", mill.vial_radius)?;
         non_negative("spin_up_time", mill.spin_up_time)?;
@@ -385,17 +415,33 @@ impl Model {
         }
         positive("histogram_bin", r.histogram_bin)?;
         if r.histogram_bins == 0 || r.histogram_bins > 1_000_000 {
-            return Err(invalid("histogram_bins", r.histogram_bins, "must be between 1 and 1000000"));
+            return Err(invalid(
+                "histogram_bins",
+                r.histogram_bins,
+                "must be between 1 and 1000000",
+            ));
         }
         if !(r.max_overlap_fraction.is_finite() && r.max_overlap_fraction > 0.0 && r.max_overlap_fraction <= 1.0) {
-            return Err(invalid("max_overlap_fraction", r.max_overlap_fraction, "must be in (0, 1]"));
+            return Err(invalid(
+                "max_overlap_fraction",
+                r.max_overlap_fraction,
+                "must be in (0, 1]",
+            ));
         }
-        let physics = if self.effects.is_empty() { self.clone() } else { crate::catalog::resolve(self)? };
+        let physics = if self.effects.is_empty() {
+            self.clone()
+        } else {
+            crate::catalog::resolve(self)?
+        };
         let dt_max = physics.max_time_step();
         if self.dt > dt_max {
             let wall = physics.shortest_contact(&physics.ball_wall, OverlapShape::Cap);
             let ball = physics.shortest_contact(&physics.ball_ball, OverlapShape::Lens);
-            let (duration, surface) = if wall <= ball { (wall, "ball-wall") } else { (ball, "ball-ball") };
+            let (duration, surface) = if wall <= ball {
+                (wall, "ball-wall")
+            } else {
+                (ball, "ball-ball")
+            };
             return Err(PmillError::TimeStepTooLarge {
                 dt: self.dt,
                 dt_max,
@@ -433,13 +479,21 @@ fn validate_law(name: &str, law: &ContactLaw) -> Result<()> {
         NormalModel::Hertz { modulus, restitution } => {
             positive(&format!("{name}.hertz.modulus"), modulus)?;
             if !(restitution.is_finite() && restitution > 0.0 && restitution <= 1.0) {
-                return Err(invalid(&format!("{name}.hertz.restitution"), restitution, "must be in (0, 1]"));
+                return Err(invalid(
+                    &format!("{name}.hertz.restitution"),
+                    restitution,
+                    "must be in (0, 1]",
+                ));
             }
         }
     }
     match law.tangential {
         TangentialModel::Frictionless => {}
-        TangentialModel::KelvinCoulomb { stiffness, damping, friction } => {
+        TangentialModel::KelvinCoulomb {
+            stiffness,
+            damping,
+            friction,
+        } => {
             positive(&format!("{name}.tangential_stiffness"), stiffness)?;
             non_negative(&format!("{name}.tangential_damping"), damping)?;
             non_negative(&format!("{name}.friction"), friction)?;

@@ -110,7 +110,10 @@ impl EnergyLedger {
     }
     /// Total dissipated (J).
     pub fn dissipated(&self) -> f64 {
-        self.dissipated_normal + self.dissipated_tangential_dashpot + self.dissipated_tangential_slider + self.dissipated_other
+        self.dissipated_normal
+            + self.dissipated_tangential_dashpot
+            + self.dissipated_tangential_slider
+            + self.dissipated_other
     }
 }
 
@@ -276,7 +279,11 @@ impl Simulation {
         let physics = crate::catalog::resolve(&model)?;
         let n = model.balls.count;
         let sites = hex_sites(model.balls.radius, model.mill.vial_radius, 1.001);
-        let sites = if sites.len() >= n { sites } else { hex_sites(model.balls.radius, model.mill.vial_radius, 1.0) };
+        let sites = if sites.len() >= n {
+            sites
+        } else {
+            hex_sites(model.balls.radius, model.mill.vial_radius, 1.0)
+        };
         let pos_vial: Vec<Vector2<f64>> = sites.iter().take(n).map(|p| Vector2::new(p[0], p[1])).collect();
         let mut sim = Simulation {
             observers: Observers::new(
@@ -410,7 +417,9 @@ impl Simulation {
     pub fn kinetic_energy(&self) -> f64 {
         let d = Derived::new(&self.physics);
         let b = &self.balls;
-        (0..b.pos.len()).map(|i| 0.5 * d.mass * b.vel[i].norm_squared() + 0.5 * d.inertia * b.spin[i] * b.spin[i]).sum()
+        (0..b.pos.len())
+            .map(|i| 0.5 * d.mass * b.vel[i].norm_squared() + 0.5 * d.inertia * b.spin[i] * b.spin[i])
+            .sum()
     }
 
     /// Energy stored in the springs of all contacts in progress (J).
@@ -420,7 +429,11 @@ impl Simulation {
             .records()
             .iter()
             .map(|c| {
-                let law = if c.j == WALL { &self.physics.ball_wall } else { &self.physics.ball_ball };
+                let law = if c.j == WALL {
+                    &self.physics.ball_wall
+                } else {
+                    &self.physics.ball_ball
+                };
                 law.stored_energy(c.overlap, r, c.shape, &c.state)
             })
             .sum()
@@ -489,7 +502,16 @@ impl Simulation {
     pub fn set_state(&mut self, pos: &[Vector2<f64>], vel: &[Vector2<f64>], spin: &[f64]) -> Result<()> {
         let n = self.balls.pos.len();
         if pos.len() != n || vel.len() != n || spin.len() != n {
-            return Err(crate::error::invalid("state", format!("{} positions, {} velocities, {} spins", pos.len(), vel.len(), spin.len()), &format!("must give {n} of each")));
+            return Err(crate::error::invalid(
+                "state",
+                format!(
+                    "{} positions, {} velocities, {} spins",
+                    pos.len(),
+                    vel.len(),
+                    spin.len()
+                ),
+                &format!("must give {n} of each"),
+            ));
         }
         self.balls.pos.copy_from_slice(pos);
         self.balls.vel.copy_from_slice(vel);
@@ -546,7 +568,19 @@ impl Simulation {
         let r = d.radius;
         let half_dt = 0.5 * dt;
 
-        let Scratch { derived: _, exprs, vpred, wpred, force, torque, contacts, touches_wall, order, candidates, verlet } = &mut self.scratch;
+        let Scratch {
+            derived: _,
+            exprs,
+            vpred,
+            wpred,
+            force,
+            torque,
+            contacts,
+            touches_wall,
+            order,
+            candidates,
+            verlet,
+        } = &mut self.scratch;
         let b = &self.balls;
         // 2. predict.
         for i in 0..n {
@@ -608,9 +642,14 @@ impl Simulation {
                 relax: d.relax_wall,
             };
             if overlap > d.max_overlap && diverged.is_none() {
-                diverged = Some((i, format!("ball-wall overlap {overlap:.3e} m exceeds {:.3e} m", d.max_overlap)));
+                diverged = Some((
+                    i,
+                    format!("ball-wall overlap {overlap:.3e} m exceeds {:.3e} m", d.max_overlap),
+                ));
             }
-            let (rec, _new) = contact_map.touch(i as u32, WALL, || new_record(i as u32, WALL, t, vial_point(w.centre + nrm * d.vial_radius), &kin));
+            let (rec, _new) = contact_map.touch(i as u32, WALL, || {
+                new_record(i as u32, WALL, t, vial_point(w.centre + nrm * d.vial_radius), &kin)
+            });
             let mut resp = law_w.respond(&kin, &mut rec.state, dt);
             if !exprs.contact.is_empty() {
                 contact_expressions(&mut exprs.contact, &kin, &mut resp, 1.0, t, dt);
@@ -638,7 +677,10 @@ impl Simulation {
         let skin = VERLET_SKIN * r;
         let stale = !verlet.valid
             || verlet.reference.len() != n
-            || b.pos.iter().zip(&verlet.reference).any(|(p, q)| (p - q).norm_squared() > 0.25 * skin * skin);
+            || b.pos
+                .iter()
+                .zip(&verlet.reference)
+                .any(|(p, q)| (p - q).norm_squared() > 0.25 * skin * skin);
         if stale {
             verlet.rebuild(&b.pos, 2.0 * r + skin, order);
         }
@@ -653,7 +695,9 @@ impl Simulation {
             let (i, j) = (i as usize, j as usize);
             let dx = b.pos[j] - b.pos[i];
             let pos12 = Isometry2::translation(dx.x, dx.y);
-            let Some(c) = contact_ball_ball(&pos12, &ball, &ball, 0.0) else { continue };
+            let Some(c) = contact_ball_ball(&pos12, &ball, &ball, 0.0) else {
+                continue;
+            };
             let overlap = -c.dist;
             if overlap <= 0.0 {
                 continue;
@@ -675,10 +719,15 @@ impl Simulation {
                 relax: d.relax_ball,
             };
             if overlap > d.max_overlap && diverged.is_none() {
-                diverged = Some((i, format!("overlap {overlap:.3e} m with ball {j} exceeds {:.3e} m", d.max_overlap)));
+                diverged = Some((
+                    i,
+                    format!("overlap {overlap:.3e} m with ball {j} exceeds {:.3e} m", d.max_overlap),
+                ));
             }
             let point = b.pos[i] + nrm * lever;
-            let (rec, _new) = contact_map.touch(i as u32, j as u32, || new_record(i as u32, j as u32, t, vial_point(point), &kin));
+            let (rec, _new) = contact_map.touch(i as u32, j as u32, || {
+                new_record(i as u32, j as u32, t, vial_point(point), &kin)
+            });
             let mut resp = law_b.respond(&kin, &mut rec.state, dt);
             if !exprs.contact.is_empty() {
                 contact_expressions(&mut exprs.contact, &kin, &mut resp, 0.0, t, dt);
@@ -732,7 +781,20 @@ impl Simulation {
             if !exprs.body.is_empty() {
                 let v_vial = w.centre_vel + perp(rel) * w.wall_spin;
                 let u = vpred[i] - v_vial;
-                let vars = [rel.x, rel.y, rel.norm(), vpred[i].x, vpred[i].y, u.x, u.y, wpred[i], d.mass, r, t, 9.80665];
+                let vars = [
+                    rel.x,
+                    rel.y,
+                    rel.norm(),
+                    vpred[i].x,
+                    vpred[i].y,
+                    u.x,
+                    u.y,
+                    wpred[i],
+                    d.mass,
+                    r,
+                    t,
+                    9.80665,
+                ];
                 for e in exprs.body.iter_mut() {
                     let (fx, fy, tq) = e.body(&vars);
                     let f = Vector2::new(fx, fy);
@@ -775,7 +837,12 @@ impl Simulation {
             self.observers.on_step_end(t, &flows);
         }
         if let Some((ball, reason)) = diverged {
-            return Err(PmillError::Diverged { step, time: t, ball, reason });
+            return Err(PmillError::Diverged {
+                step,
+                time: t,
+                ball,
+                reason,
+            });
         }
         Ok(())
     }
@@ -795,7 +862,11 @@ impl Simulation {
             ev.duration = t - ev.start_time;
             // Energy left in the tangential and rolling springs when the surfaces part is
             // lost: the free Kelvin element relaxes through its dashpot.
-            let law = if rec.j == WALL { &physics.ball_wall } else { &physics.ball_ball };
+            let law = if rec.j == WALL {
+                &physics.ball_wall
+            } else {
+                &physics.ball_ball
+            };
             let left = law.stored_energy(0.0, radius, rec.shape, &rec.state);
             let left_t = law.tangential.stored_energy(&rec.state);
             ev.e_tangential_dashpot += left_t;
@@ -816,8 +887,18 @@ impl Simulation {
         let n = self.balls.pos.len();
         for i in 0..n {
             let (x, v) = (self.balls.pos[i], self.balls.vel[i]);
-            if !(x.x.is_finite() && x.y.is_finite() && v.x.is_finite() && v.y.is_finite() && self.balls.spin[i].is_finite()) {
-                return Err(PmillError::Diverged { step, time: t, ball: i, reason: "non-finite position, velocity or spin".into() });
+            if !(x.x.is_finite()
+                && x.y.is_finite()
+                && v.x.is_finite()
+                && v.y.is_finite()
+                && self.balls.spin[i].is_finite())
+            {
+                return Err(PmillError::Diverged {
+                    step,
+                    time: t,
+                    ball: i,
+                    reason: "non-finite position, velocity or spin".into(),
+                });
             }
             let (pv, vv) = self.to_vial_frame(&w, x, v);
             if self.trajectory_every > 0 && step.is_multiple_of(self.trajectory_every) {
@@ -825,9 +906,22 @@ impl Simulation {
                     Frame::Rotating => self.balls.spin[i],
                     Frame::Lab => self.balls.spin[i] - w.omega,
                 };
-                self.trajectory.push(TrajectorySample { time: t, ball: i as u32, x: pv.x, y: pv.y, vx: vv.x, vy: vv.y, spin });
+                self.trajectory.push(TrajectorySample {
+                    time: t,
+                    ball: i as u32,
+                    x: pv.x,
+                    y: pv.y,
+                    vx: vv.x,
+                    vy: vv.y,
+                    spin,
+                });
             }
-            let view = BallView { pos: pv, vel: vv, contacts: self.scratch.contacts[i], touches_wall: self.scratch.touches_wall[i] };
+            let view = BallView {
+                pos: pv,
+                vel: vv,
+                contacts: self.scratch.contacts[i],
+                touches_wall: self.scratch.touches_wall[i],
+            };
             self.observers.on_ball(i, t, self.physics.dt, &view);
         }
         Ok(())
@@ -845,7 +939,9 @@ impl Simulation {
         let mut sim: Simulation = crate::checkpoint::load(bytes)?;
         sim.model.validate()?;
         if crate::catalog::resolve(&sim.model)? != sim.physics {
-            return Err(PmillError::Checkpoint("the saved physics does not match the saved model's effects".into()));
+            return Err(PmillError::Checkpoint(
+                "the saved physics does not match the saved model's effects".into(),
+            ));
         }
         sim.scratch = Scratch::new(&sim.physics)?;
         Ok(sim)
@@ -855,8 +951,25 @@ impl Simulation {
 /// Add the user's contact expressions to a law's response. The extra forces' work on the
 /// relative motion is booked as `e_other` (dissipated if positive).
 #[inline]
-fn contact_expressions(exprs: &mut [crate::expr::Compiled], kin: &ContactKinematics, resp: &mut crate::laws::ContactResponse, wall: f64, t: f64, dt: f64) {
-    let vars = [kin.overlap, kin.v_n, kin.v_t, resp.f_n_contact, kin.shape.area(kin.overlap, kin.radius), kin.radius, kin.eff_mass, wall, t];
+fn contact_expressions(
+    exprs: &mut [crate::expr::Compiled],
+    kin: &ContactKinematics,
+    resp: &mut crate::laws::ContactResponse,
+    wall: f64,
+    t: f64,
+    dt: f64,
+) {
+    let vars = [
+        kin.overlap,
+        kin.v_n,
+        kin.v_t,
+        resp.f_n_contact,
+        kin.shape.area(kin.overlap, kin.radius),
+        kin.radius,
+        kin.eff_mass,
+        wall,
+        t,
+    ];
     for e in exprs.iter_mut() {
         let (f_n, f_t) = e.contact(&vars);
         resp.f_n += f_n;
@@ -874,7 +987,11 @@ fn new_record(i: u32, j: u32, t: f64, point: Vector2<f64>, kin: &ContactKinemati
         overlap: kin.overlap,
         shape: kin.shape,
         event: CollisionEvent {
-            kind: if j == WALL { ContactKind::BallWall } else { ContactKind::BallBall },
+            kind: if j == WALL {
+                ContactKind::BallWall
+            } else {
+                ContactKind::BallBall
+            },
             ball_i: i,
             ball_j: j,
             start_time: t,

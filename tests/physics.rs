@@ -24,16 +24,36 @@ fn drop_test_matches_model_md_table() {
         let m = Model::paper(8, e_preset).unwrap();
         for surface in [Surface::Wall, Surface::Ball] {
             let d = drop_test(&m, v, surface).unwrap();
-            assert!((d.restitution - e_ref).abs() <= 0.003, "{surface:?} e at {v} m/s: {} vs {e_ref}", d.restitution);
-            assert!((d.contact_duration * 1e6 - dur_ref).abs() <= 0.5, "{surface:?} duration at {v} m/s: {} µs vs {dur_ref}", d.contact_duration * 1e6);
+            assert!(
+                (d.restitution - e_ref).abs() <= 0.003,
+                "{surface:?} e at {v} m/s: {} vs {e_ref}",
+                d.restitution
+            );
+            assert!(
+                (d.contact_duration * 1e6 - dur_ref).abs() <= 0.5,
+                "{surface:?} duration at {v} m/s: {} µs vs {dur_ref}",
+                d.contact_duration * 1e6
+            );
             // The table's overlap is for the flat wall; ball-ball overlaps are shared by two lenses.
             if surface == Surface::Wall {
-                assert!((d.max_overlap * 1e6 - ov_ref).abs() <= 0.2, "overlap at {v} m/s: {} µm vs {ov_ref}", d.max_overlap * 1e6);
+                assert!(
+                    (d.max_overlap * 1e6 - ov_ref).abs() <= 0.2,
+                    "overlap at {v} m/s: {} µm vs {ov_ref}",
+                    d.max_overlap * 1e6
+                );
             }
             // Energy: ½ m_eff v² (1 − e²) is what the dashpot took.
-            let m_eff = if surface == Surface::Wall { m.ball_mass() } else { 0.5 * m.ball_mass() };
+            let m_eff = if surface == Surface::Wall {
+                m.ball_mass()
+            } else {
+                0.5 * m.ball_mass()
+            };
             let lost = 0.5 * m_eff * v * v * (1.0 - d.restitution * d.restitution);
-            assert!((d.dissipated - lost).abs() < 0.01 * lost, "dissipated {} vs {lost}", d.dissipated);
+            assert!(
+                (d.dissipated - lost).abs() < 0.01 * lost,
+                "dissipated {} vs {lost}",
+                d.dissipated
+            );
         }
     }
 }
@@ -69,11 +89,17 @@ fn energy_audit_closes_and_shrinks_with_dt() {
     fine.dt = 1e-7;
     let (r1, w1) = audit(coarse, 1.0);
     let (r2, w2) = audit(fine, 1.0);
-    assert!(w1 > 0.1 && w2 > 0.1, "the wall must do work on a tumbling charge: {w1} {w2}");
+    assert!(
+        w1 > 0.1 && w2 > 0.1,
+        "the wall must do work on a tumbling charge: {w1} {w2}"
+    );
     let (rel1, rel2) = ((r1 / w1).abs(), (r2 / w2).abs());
     assert!(rel1 < 0.01, "dt = 1e-6: residual {rel1:.2e} of the wall's work");
     assert!(rel2 < 0.001, "dt = 1e-7: residual {rel2:.2e} of the wall's work");
-    assert!(rel2 < rel1 / 10.0, "residual must shrink with dt: {rel1:.2e} -> {rel2:.2e}");
+    assert!(
+        rel2 < rel1 / 10.0,
+        "residual must shrink with dt: {rel1:.2e} -> {rel2:.2e}"
+    );
 }
 
 #[test]
@@ -84,10 +110,18 @@ fn energy_audit_closes_with_a_body_force_effect() {
     let ke0 = sim.kinetic_energy();
     sim.run_steps(sim.steps_for_revolutions(0.5)).unwrap();
     let l = *sim.ledger();
-    assert!(l.work_body > 0.0, "the co-rotating air drags the charge along: {}", l.work_body);
+    assert!(
+        l.work_body > 0.0,
+        "the co-rotating air drags the charge along: {}",
+        l.work_body
+    );
     assert!(l.dissipated_other > 0.0, "drag dissipates: {}", l.dissipated_other);
     let residual = l.work_input() - (sim.kinetic_energy() - ke0) - l.dissipated() - sim.stored_energy();
-    assert!((residual / l.work_wall).abs() < 0.01, "residual {residual} of {}", l.work_wall);
+    assert!(
+        (residual / l.work_wall).abs() < 0.01,
+        "residual {residual} of {}",
+        l.work_wall
+    );
 }
 
 fn one_ball(frictionless: bool, damping: f64) -> Model {
@@ -107,7 +141,8 @@ fn jacobi_drift(dt: f64) -> (f64, u64, f64) {
     let mut m = one_ball(true, 0.0);
     m.dt = dt;
     let mut sim = Simulation::new(m.clone()).unwrap();
-    sim.set_state(&[Vector2::new(-0.01, 0.005)], &[Vector2::new(0.3, 1.2)], &[5.0]).unwrap();
+    sim.set_state(&[Vector2::new(-0.01, 0.005)], &[Vector2::new(0.3, 1.2)], &[5.0])
+        .unwrap();
     let omega = m.mill.arm_speed;
     let mass = m.ball_mass();
     let jacobi = |s: &Simulation| {
@@ -127,7 +162,10 @@ fn jacobi_drift(dt: f64) -> (f64, u64, f64) {
         }
     }
     assert_eq!(sim.balls.spin[0], 5.0, "no torque without friction");
-    assert!(sim.ledger().work_wall.abs() < 1e-12, "a frictionless turning wall does no work");
+    assert!(
+        sim.ledger().work_wall.abs() < 1e-12,
+        "a frictionless turning wall does no work"
+    );
     let o = sim.observers();
     let contacts = o.current.impacts + o.revolutions.iter().map(|t| t.impacts).sum::<u64>();
     (worst, contacts, sim.ledger().dissipated())
@@ -141,9 +179,15 @@ fn jacobi_integral_conserved_without_damping_and_friction() {
     // integrator conserves it up to an error that must vanish as dt → 0.
     let (d1, contacts, diss) = jacobi_drift(1e-6);
     let (d2, _, _) = jacobi_drift(5e-7);
-    assert!(contacts >= 4, "the ball must bounce off the wall several times: {contacts}");
+    assert!(
+        contacts >= 4,
+        "the ball must bounce off the wall several times: {contacts}"
+    );
     assert_eq!(diss, 0.0);
-    assert!(d1 < 1e-5, "Jacobi integral drifted by {d1:.2e} of the energy scale at dt = 1e-6");
+    assert!(
+        d1 < 1e-5,
+        "Jacobi integral drifted by {d1:.2e} of the energy scale at dt = 1e-6"
+    );
     assert!(d2 < d1 / 2.5, "drift must shrink with dt: {d1:.2e} -> {d2:.2e}");
 }
 
@@ -168,7 +212,10 @@ fn rotating_and_lab_frames_agree_for_one_ball() {
     // differences between the two forms of the equations, not a model difference.
     assert!((pr - pl).norm() < 2e-7, "positions differ: {pr:?} vs {pl:?}");
     assert!((vr - vl).norm() < 1e-4, "velocities differ: {vr:?} vs {vl:?}");
-    assert!((dr - dl).abs() <= 1e-3 * dr.abs().max(1e-9), "dissipation differs: {dr} vs {dl}");
+    assert!(
+        (dr - dl).abs() <= 1e-3 * dr.abs().max(1e-9),
+        "dissipation differs: {dr} vs {dl}"
+    );
 }
 
 #[test]
@@ -204,7 +251,11 @@ fn tangential_spring_persists_and_resets_on_separation() {
     let rec = sim.contacts().get(0, WALL).expect("still in contact");
     assert_ne!(xi1, 0.0, "the turning wall loads the spring");
     assert_ne!(rec.state.xi, xi1, "the spring state carries over and evolves");
-    assert_eq!(sim.observers().current.impacts, 0, "one continuing contact, no event yet");
+    assert_eq!(
+        sim.observers().current.impacts,
+        0,
+        "one continuing contact, no event yet"
+    );
     // Lift the ball off the wall: the contact ceases and becomes one event.
     let v = sim.balls.vel[0];
     sim.set_state(&[Vector2::zeros()], &[v], &[0.0]).unwrap();
@@ -215,7 +266,10 @@ fn tangential_spring_persists_and_resets_on_separation() {
     sim.set_state(&[x0], &[Vector2::zeros()], &[0.0]).unwrap();
     sim.step().unwrap();
     let fresh = sim.contacts().get(0, WALL).expect("new contact").state.xi;
-    assert!(fresh.abs() < xi1.abs(), "fresh spring {fresh} should start near zero (old {xi1})");
+    assert!(
+        fresh.abs() < xi1.abs(),
+        "fresh spring {fresh} should start near zero (old {xi1})"
+    );
 }
 
 fn run_events(model: &Model, steps: u64) -> (Simulation, Vec<pmill_rs::CollisionEvent>) {
@@ -269,7 +323,10 @@ fn checkpoint_is_bit_exact() {
 
 #[test]
 fn corrupt_checkpoint_is_an_error() {
-    assert!(matches!(Simulation::restore(b"nonsense"), Err(PmillError::Checkpoint(_))));
+    assert!(matches!(
+        Simulation::restore(b"nonsense"),
+        Err(PmillError::Checkpoint(_))
+    ));
     let sim = Simulation::new(Model::paper(3, 0.5).unwrap()).unwrap();
     let mut bytes = sim.checkpoint().unwrap();
     bytes.truncate(bytes.len() / 2);
@@ -287,7 +344,10 @@ fn divergence_names_step_and_ball() {
         PmillError::Diverged { step, ball, .. } => {
             assert!(*step > 0 && *ball < 8);
             let msg = err.to_string();
-            assert!(msg.contains(&format!("step {step}")) && msg.contains(&format!("ball {ball}")), "{msg}");
+            assert!(
+                msg.contains(&format!("step {step}")) && msg.contains(&format!("ball {ball}")),
+                "{msg}"
+            );
         }
         other => panic!("expected Diverged, got {other:?}"),
     }
@@ -308,8 +368,14 @@ fn bad_inputs_are_named() {
         ("n_balls", Box::new(|m| m.balls.count = 20)),
         ("dt", Box::new(|m| m.dt = 1e-4)),
         ("dt", Box::new(|m| m.dt = 0.0)),
-        ("ball_wall.friction", Box::new(|m| m.ball_wall = pmill_rs::laws::ContactLaw::paper(3250e10, 700e6, 17.3e6, 460.0, -0.1))),
-        ("ball_ball.normal_stiffness", Box::new(|m| m.ball_ball = pmill_rs::laws::ContactLaw::paper(0.0, 700e6, 17.3e6, 460.0, 0.65))),
+        (
+            "ball_wall.friction",
+            Box::new(|m| m.ball_wall = pmill_rs::laws::ContactLaw::paper(3250e10, 700e6, 17.3e6, 460.0, -0.1)),
+        ),
+        (
+            "ball_ball.normal_stiffness",
+            Box::new(|m| m.ball_ball = pmill_rs::laws::ContactLaw::paper(0.0, 700e6, 17.3e6, 460.0, 0.65)),
+        ),
     ];
     for (field, change) in cases {
         let mut m = base.clone();
@@ -320,7 +386,6 @@ fn bad_inputs_are_named() {
         assert!(Simulation::new(m).is_err());
     }
 }
-
 
 #[test]
 fn trajectory_samples_match_state() {

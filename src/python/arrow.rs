@@ -23,58 +23,26 @@ fn field(name: &str, dt: DataType, nullable: bool, unit: &str, doc: &str) -> Fie
 /// Event columns: (name, unit, description). `kind`, `ball_i`, `ball_j` come first.
 const EVENT_FLOATS: &[(&str, &str, &str)] = &[
     ("start_time", "s", "time of the first step with overlap"),
-    (
-        "duration",
-        "s",
-        "from the first step with overlap to the first without",
-    ),
-    (
-        "impact_x",
-        "m",
-        "contact point x at the first step, vial frame",
-    ),
-    (
-        "impact_y",
-        "m",
-        "contact point y at the first step, vial frame",
-    ),
-    (
-        "impact_normal_speed",
-        "m/s",
-        "approach speed v_n at the first step",
-    ),
+    ("duration", "s", "from the first step with overlap to the first without"),
+    ("impact_x", "m", "contact point x at the first step, vial frame"),
+    ("impact_y", "m", "contact point y at the first step, vial frame"),
+    ("impact_normal_speed", "m/s", "approach speed v_n at the first step"),
     (
         "impact_tangential_speed",
         "m/s",
         "tangential slip speed v_t at the first step",
     ),
     ("max_overlap", "m", "largest overlap during the contact"),
-    (
-        "peak_normal_force",
-        "N",
-        "largest normal force during the contact",
-    ),
+    ("peak_normal_force", "N", "largest normal force during the contact"),
     ("e_normal", "J", "energy dissipated in the normal dashpot"),
     (
         "e_tangential_dashpot",
         "J",
         "energy dissipated in the tangential dashpot",
     ),
-    (
-        "e_tangential_slider",
-        "J",
-        "energy dissipated in the Coulomb slider",
-    ),
-    (
-        "e_tangential",
-        "J",
-        "tangential dissipation, dashpot + slider",
-    ),
-    (
-        "e_other",
-        "J",
-        "energy dissipated by other contact-law parts",
-    ),
+    ("e_tangential_slider", "J", "energy dissipated in the Coulomb slider"),
+    ("e_tangential", "J", "tangential dissipation, dashpot + slider"),
+    ("e_other", "J", "energy dissipated by other contact-law parts"),
 ];
 
 fn event_float(ev: &CollisionEvent, k: usize) -> f64 {
@@ -101,13 +69,7 @@ pub fn event_schema() -> SchemaRef {
     static S: OnceLock<SchemaRef> = OnceLock::new();
     S.get_or_init(|| {
         let mut fields = vec![
-            field(
-                "kind",
-                DataType::Utf8,
-                false,
-                "-",
-                "\"ball-ball\" or \"ball-wall\"",
-            ),
+            field("kind", DataType::Utf8, false, "-", "\"ball-ball\" or \"ball-wall\""),
             field(
                 "ball_i",
                 DataType::UInt32,
@@ -115,23 +77,14 @@ pub fn event_schema() -> SchemaRef {
                 "-",
                 "first ball (the lower index for ball-ball)",
             ),
-            field(
-                "ball_j",
-                DataType::UInt32,
-                true,
-                "-",
-                "second ball; null for the wall",
-            ),
+            field("ball_j", DataType::UInt32, true, "-", "second ball; null for the wall"),
         ];
         for (name, unit, doc) in EVENT_FLOATS {
             fields.push(field(name, DataType::Float64, false, unit, doc));
         }
         let mut md = HashMap::new();
         md.insert("pmill_rs.table".to_string(), "collision_events".to_string());
-        md.insert(
-            "pmill_rs.version".to_string(),
-            env!("CARGO_PKG_VERSION").to_string(),
-        );
+        md.insert("pmill_rs.version".to_string(), env!("CARGO_PKG_VERSION").to_string());
         Arc::new(Schema::new_with_metadata(fields, md))
     })
     .clone()
@@ -152,11 +105,7 @@ pub fn events_batch(events: &[CollisionEvent]) -> Result<RecordBatch, ArrowError
             bj.append_value(ev.ball_j);
         }
     }
-    let mut cols: Vec<ArrayRef> = vec![
-        Arc::new(kind.finish()),
-        Arc::new(bi.finish()),
-        Arc::new(bj.finish()),
-    ];
+    let mut cols: Vec<ArrayRef> = vec![Arc::new(kind.finish()), Arc::new(bi.finish()), Arc::new(bj.finish())];
     for k in 0..EVENT_FLOATS.len() {
         let mut b = Float64Builder::with_capacity(n);
         for ev in events {
@@ -194,10 +143,7 @@ pub fn departure_schema() -> SchemaRef {
         ];
         let mut md = HashMap::new();
         md.insert("pmill_rs.table".to_string(), "departures".to_string());
-        md.insert(
-            "pmill_rs.version".to_string(),
-            env!("CARGO_PKG_VERSION").to_string(),
-        );
+        md.insert("pmill_rs.version".to_string(), env!("CARGO_PKG_VERSION").to_string());
         Arc::new(Schema::new_with_metadata(fields, md))
     })
     .clone()
@@ -240,10 +186,7 @@ pub fn trajectory_schema() -> SchemaRef {
         ];
         let mut md = HashMap::new();
         md.insert("pmill_rs.table".to_string(), "trajectory".to_string());
-        md.insert(
-            "pmill_rs.version".to_string(),
-            env!("CARGO_PKG_VERSION").to_string(),
-        );
+        md.insert("pmill_rs.version".to_string(), env!("CARGO_PKG_VERSION").to_string());
         Arc::new(Schema::new_with_metadata(fields, md))
     })
     .clone()

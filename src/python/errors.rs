@@ -39,13 +39,11 @@ create_exception!(
 static INVALID_PARAMETER: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 static SIMULATION_DIVERGED: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 
-const INVALID_DOC: &str =
-    "A parameter or argument is outside its valid range, has the wrong type, or is an \
+const INVALID_DOC: &str = "A parameter or argument is outside its valid range, has the wrong type, or is an \
 unknown name. A ValueError. Attributes: `field` (the parameter as the user spells it), `value` \
 (the offending value, formatted) and `expected` (the valid range or the valid names).";
 
-const DIVERGED_DOC: &str =
-    "The integration produced a non-physical state (non-finite numbers, or an overlap \
+const DIVERGED_DOC: &str = "The integration produced a non-physical state (non-finite numbers, or an overlap \
 beyond `max_overlap_fraction` of the ball radius). A RuntimeError. Attributes: `step` (step \
 index), `ball` (index of the first offending ball), `time` (simulated time, s) and `reason`. \
 Events emitted before that step are valid.";
@@ -71,11 +69,8 @@ fn new_exception_type(
 pub fn invalid_parameter_error(py: Python<'_>) -> &Bound<'_, PyType> {
     INVALID_PARAMETER
         .get_or_init(py, || {
-            let bases = PyTuple::new(
-                py,
-                [py.get_type::<PmillError>(), py.get_type::<PyValueError>()],
-            )
-            .expect("a tuple of two types");
+            let bases = PyTuple::new(py, [py.get_type::<PmillError>(), py.get_type::<PyValueError>()])
+                .expect("a tuple of two types");
             new_exception_type(
                 py,
                 "InvalidParameterError",
@@ -92,11 +87,8 @@ pub fn invalid_parameter_error(py: Python<'_>) -> &Bound<'_, PyType> {
 pub fn simulation_diverged(py: Python<'_>) -> &Bound<'_, PyType> {
     SIMULATION_DIVERGED
         .get_or_init(py, || {
-            let bases = PyTuple::new(
-                py,
-                [py.get_type::<PmillError>(), py.get_type::<PyRuntimeError>()],
-            )
-            .expect("a tuple of two types");
+            let bases = PyTuple::new(py, [py.get_type::<PmillError>(), py.get_type::<PyRuntimeError>()])
+                .expect("a tuple of two types");
             new_exception_type(
                 py,
                 "SimulationDiverged",
@@ -110,11 +102,7 @@ pub fn simulation_diverged(py: Python<'_>) -> &Bound<'_, PyType> {
 }
 
 /// An instance of `ty` with message `msg` and the given attributes.
-fn raise_with<'py>(
-    ty: &Bound<'py, PyType>,
-    msg: String,
-    attrs: &[(&str, Bound<'py, PyAny>)],
-) -> PyErr {
+fn raise_with<'py>(ty: &Bound<'py, PyType>, msg: String, attrs: &[(&str, Bound<'py, PyAny>)]) -> PyErr {
     match ty.call1((msg,)) {
         Ok(inst) => {
             for (k, v) in attrs {
@@ -135,18 +123,10 @@ pub fn to_pyerr(e: CoreError) -> PyErr {
         let msg = e.to_string();
         let s = |x: &str| x.into_pyobject(py).expect("str").into_any();
         match e {
-            CoreError::InvalidParameter {
-                field,
-                value,
-                expected,
-            } => raise_with(
+            CoreError::InvalidParameter { field, value, expected } => raise_with(
                 invalid_parameter_error(py),
                 msg,
-                &[
-                    ("field", s(&field)),
-                    ("value", s(&value)),
-                    ("expected", s(&expected)),
-                ],
+                &[("field", s(&field)), ("value", s(&value)), ("expected", s(&expected))],
             ),
             CoreError::TimeStepTooLarge { dt, dt_max, .. } => raise_with(
                 invalid_parameter_error(py),
@@ -156,9 +136,7 @@ pub fn to_pyerr(e: CoreError) -> PyErr {
                     ("value", s(&format!("{dt:e}"))),
                     (
                         "expected",
-                        s(&format!(
-                            "dt <= {dt_max:.3e} s (stable for the contact law)"
-                        )),
+                        s(&format!("dt <= {dt_max:.3e} s (stable for the contact law)")),
                     ),
                 ],
             ),

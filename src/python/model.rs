@@ -8,9 +8,7 @@
 use super::errors::{guard, invalid, to_pyerr};
 use crate::error::PmillError as CoreError;
 use crate::laws::{NormalModel, TangentialModel};
-use crate::params::{
-    Frame, Model, PAPER_FRICTION, PAPER_TANGENTIAL_DAMPING, PAPER_TANGENTIAL_STIFFNESS,
-};
+use crate::params::{Frame, Model, PAPER_FRICTION, PAPER_TANGENTIAL_DAMPING, PAPER_TANGENTIAL_STIFFNESS};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyString, PyTuple};
 use std::collections::hash_map::DefaultHasher;
@@ -83,9 +81,7 @@ fn tangential_parts(m: &Model) -> (f64, f64, f64) {
             damping,
             friction,
         } => (stiffness, damping, friction),
-        TangentialModel::Frictionless => {
-            (PAPER_TANGENTIAL_STIFFNESS, PAPER_TANGENTIAL_DAMPING, 0.0)
-        }
+        TangentialModel::Frictionless => (PAPER_TANGENTIAL_STIFFNESS, PAPER_TANGENTIAL_DAMPING, 0.0),
     }
 }
 
@@ -125,11 +121,7 @@ fn unit_of(name: &str) -> &'static str {
     if name == RPM {
         return "rev/min";
     }
-    FIELDS
-        .iter()
-        .find(|(n, _)| *n == name)
-        .map(|(_, u)| *u)
-        .unwrap_or("-")
+    FIELDS.iter().find(|(n, _)| *n == name).map(|(_, u)| *u).unwrap_or("-")
 }
 
 fn is_bool(v: &Bound<'_, PyAny>) -> bool {
@@ -155,22 +147,14 @@ pub fn float_arg(name: &str, v: &Bound<'_, PyAny>) -> PyResult<f64> {
         return Err(invalid(
             name,
             repr(v),
-            &format!(
-                "must be a real number ({}), not {}",
-                unit_of(name),
-                type_name(v)
-            ),
+            &format!("must be a real number ({}), not {}", unit_of(name), type_name(v)),
         ));
     }
     v.extract::<f64>().map_err(|_| {
         invalid(
             name,
             repr(v),
-            &format!(
-                "must be a real number ({}), not {}",
-                unit_of(name),
-                type_name(v)
-            ),
+            &format!("must be a real number ({}), not {}", unit_of(name), type_name(v)),
         )
     })
 }
@@ -184,13 +168,9 @@ pub fn count_arg(name: &str, v: &Bound<'_, PyAny>) -> PyResult<usize> {
             &format!("must be an integer, not {}", type_name(v)),
         ));
     }
-    let i: i64 = v.extract().map_err(|_| {
-        invalid(
-            name,
-            repr(v),
-            &format!("must be an integer, not {}", type_name(v)),
-        )
-    })?;
+    let i: i64 = v
+        .extract()
+        .map_err(|_| invalid(name, repr(v), &format!("must be an integer, not {}", type_name(v))))?;
     usize::try_from(i).map_err(|_| invalid(name, i, "must be a positive integer"))
 }
 
@@ -308,15 +288,28 @@ fn get_path(m: &Model, path: &str) -> PyResult<f64> {
             to_pyerr(CoreError::UnknownName {
                 what: format!("parameter of effect `{e}`"),
                 name: p.into(),
-                valid: spec.params.iter().map(|(k, _)| k.clone()).collect::<Vec<_>>().join(", "),
+                valid: spec
+                    .params
+                    .iter()
+                    .map(|(k, _)| k.clone())
+                    .collect::<Vec<_>>()
+                    .join(", "),
             })
         });
     }
     match get(m, path) {
         Some(Val::F(x)) => Ok(x),
         Some(Val::U(x)) => Ok(x as f64),
-        Some(Val::S(_)) => Err(invalid(path, "(a string field)", "get() returns numbers; read the attribute instead")),
-        None => Err(to_pyerr(CoreError::UnknownName { what: "Model field".into(), name: path.into(), valid: valid_names() })),
+        Some(Val::S(_)) => Err(invalid(
+            path,
+            "(a string field)",
+            "get() returns numbers; read the attribute instead",
+        )),
+        None => Err(to_pyerr(CoreError::UnknownName {
+            what: "Model field".into(),
+            name: path.into(),
+            valid: valid_names(),
+        })),
     }
 }
 
@@ -329,7 +322,14 @@ fn expressions_dict<'py>(py: Python<'py>, m: &Model) -> PyResult<Bound<'py, PyDi
             ExpressionKind::Body => &["fx", "fy", "torque"],
             ExpressionKind::Contact => &["normal", "tangential"],
         };
-        x.set_item("kind", if e.kind == ExpressionKind::Body { "body" } else { "contact" })?;
+        x.set_item(
+            "kind",
+            if e.kind == ExpressionKind::Body {
+                "body"
+            } else {
+                "contact"
+            },
+        )?;
         for (n, t) in names.iter().zip(&e.terms) {
             x.set_item(*n, t)?;
         }
@@ -374,7 +374,11 @@ fn expression_spec(
     }
     Ok(ExpressionSpec {
         name: name.to_string(),
-        kind: if is_body { ExpressionKind::Body } else { ExpressionKind::Contact },
+        kind: if is_body {
+            ExpressionKind::Body
+        } else {
+            ExpressionKind::Contact
+        },
         terms,
         params: ps,
     })
@@ -424,11 +428,15 @@ fn set(m: &mut Model, name: &str, v: &Bound<'_, PyAny>) -> PyResult<()> {
         "histogram_bins" => m.recording.histogram_bins = count_arg(name, v)?,
         "max_overlap_fraction" => m.recording.max_overlap_fraction = f(name)?,
         "expressions" => {
-            let d = v.cast::<PyDict>().map_err(|_| invalid(name, repr(v), "must be a dict {name: {kind, terms..., params}}"))?;
+            let d = v
+                .cast::<PyDict>()
+                .map_err(|_| invalid(name, repr(v), "must be a dict {name: {kind, terms..., params}}"))?;
             m.expressions.clear();
             for (k, x) in d.iter() {
                 let ename: String = k.extract()?;
-                let x = x.cast::<PyDict>().map_err(|_| invalid(&ename, repr(&x), "must be a dict"))?;
+                let x = x
+                    .cast::<PyDict>()
+                    .map_err(|_| invalid(&ename, repr(&x), "must be a dict"))?;
                 let term = |key: &str| -> PyResult<Option<String>> {
                     match x.get_item(key)? {
                         Some(t) => Ok(Some(t.extract()?)),
@@ -436,25 +444,39 @@ fn set(m: &mut Model, name: &str, v: &Bound<'_, PyAny>) -> PyResult<()> {
                     }
                 };
                 let params = match x.get_item("params")? {
-                    Some(p) => Some(p.cast_into::<PyDict>().map_err(|_| invalid(&ename, "params", "must be a dict"))?),
+                    Some(p) => Some(
+                        p.cast_into::<PyDict>()
+                            .map_err(|_| invalid(&ename, "params", "must be a dict"))?,
+                    ),
                     None => None,
                 };
-                let spec = expression_spec(&ename, [term("fx")?, term("fy")?, term("torque")?], [term("normal")?, term("tangential")?], params.as_ref())?;
+                let spec = expression_spec(
+                    &ename,
+                    [term("fx")?, term("fy")?, term("torque")?],
+                    [term("normal")?, term("tangential")?],
+                    params.as_ref(),
+                )?;
                 m.expressions.push(spec);
             }
         }
         "effects" => {
-            let d = v.cast::<PyDict>().map_err(|_| {
-                invalid(name, repr(v), "must be a dict {effect name: {parameter: value}}")
-            })?;
+            let d = v
+                .cast::<PyDict>()
+                .map_err(|_| invalid(name, repr(v), "must be a dict {effect name: {parameter: value}}"))?;
             m.effects.clear();
             for (k, params) in d.iter() {
                 let ename: String = k
                     .extract()
                     .map_err(|_| invalid(name, repr(&k), "effect names are strings"))?;
-                *m = effect_added(m, &ename, Some(params.cast::<PyDict>().map_err(|_| {
-                    invalid(&ename, repr(&params), "must be a dict {parameter: value}")
-                })?))?;
+                *m = effect_added(
+                    m,
+                    &ename,
+                    Some(
+                        params
+                            .cast::<PyDict>()
+                            .map_err(|_| invalid(&ename, repr(&params), "must be a dict {parameter: value}"))?,
+                    ),
+                )?;
             }
         }
         _ => {
@@ -465,7 +487,7 @@ fn set(m: &mut Model, name: &str, v: &Bound<'_, PyAny>) -> PyResult<()> {
                 what: "Model field".into(),
                 name: name.into(),
                 valid: valid_names(),
-            }))
+            }));
         }
     }
     Ok(())
@@ -500,21 +522,13 @@ pub fn effect_catalog<'py>(py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::
 /// from field names: the flat Python fields set both laws.
 fn validate(m: &Model) -> PyResult<()> {
     m.validate().map_err(|e| match e {
-        CoreError::InvalidParameter {
-            field,
-            value,
-            expected,
-        } => {
+        CoreError::InvalidParameter { field, value, expected } => {
             let field = field
                 .strip_prefix("ball_ball.")
                 .or_else(|| field.strip_prefix("ball_wall."))
                 .map(str::to_string)
                 .unwrap_or(field);
-            to_pyerr(CoreError::InvalidParameter {
-                field,
-                value,
-                expected,
-            })
+            to_pyerr(CoreError::InvalidParameter { field, value, expected })
         }
         other => to_pyerr(other),
     })
@@ -613,10 +627,7 @@ impl PyModel {
 
     /// A model from a dict of fields (as returned by `to_dict`).
     #[classmethod]
-    fn from_dict(
-        _cls: &Bound<'_, pyo3::types::PyType>,
-        fields: &Bound<'_, PyDict>,
-    ) -> PyResult<Self> {
+    fn from_dict(_cls: &Bound<'_, pyo3::types::PyType>, fields: &Bound<'_, PyDict>) -> PyResult<Self> {
         Self::py_new(Some(fields))
     }
 
@@ -630,10 +641,7 @@ impl PyModel {
     fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         for (name, _) in FIELDS {
-            d.set_item(
-                *name,
-                get(&self.inner, name).expect("listed field").to_py(py)?,
-            )?;
+            d.set_item(*name, get(&self.inner, name).expect("listed field").to_py(py)?)?;
         }
         d.set_item("effects", effects_dict(py, &self.inner)?)?;
         d.set_item("expressions", expressions_dict(py, &self.inner)?)?;
@@ -904,7 +912,11 @@ impl PyModel {
                 .effects
                 .iter()
                 .map(|e| {
-                    let ps: Vec<String> = e.params.iter().map(|(k, v)| format!("'{k}': {}", format_float(*v))).collect();
+                    let ps: Vec<String> = e
+                        .params
+                        .iter()
+                        .map(|(k, v)| format!("'{k}': {}", format_float(*v)))
+                        .collect();
                     format!("'{}': {{{}}}", e.name, ps.join(", "))
                 })
                 .collect();
@@ -941,9 +953,7 @@ impl PyModel {
         h.finish()
     }
 
-    fn __reduce__<'py>(
-        slf: &Bound<'py, Self>,
-    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
         let py = slf.py();
         let ctor = slf.get_type().getattr("from_dict")?;
         let d = slf.get().to_dict(py)?;

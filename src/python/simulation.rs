@@ -23,10 +23,7 @@ const SUBCHUNK_TARGET_S: f64 = 0.05;
 const SUBCHUNK_MIN: u64 = 1_000;
 const SUBCHUNK_MAX: u64 = 4_000_000;
 
-pub(crate) fn vec2_array<'py>(
-    py: Python<'py>,
-    v: &[Vector2<f64>],
-) -> Bound<'py, numpy::PyArray2<f64>> {
+pub(crate) fn vec2_array<'py>(py: Python<'py>, v: &[Vector2<f64>]) -> Bound<'py, numpy::PyArray2<f64>> {
     Array2::from_shape_fn((v.len(), 2), |(i, k)| v[i][k]).into_pyarray(py)
 }
 
@@ -176,13 +173,7 @@ impl PySimulation {
             let max = match max_events {
                 None => usize::MAX,
                 Some(m) if m >= 1 => m as usize,
-                Some(m) => {
-                    return Err(invalid(
-                        "max_events",
-                        m,
-                        "must be an integer >= 1 (or None for all)",
-                    ))
-                }
+                Some(m) => return Err(invalid("max_events", m, "must be an integer >= 1 (or None for all)")),
             };
             self.carry.extend(self.sim.drain_events());
             let k = max.min(self.carry.len());
@@ -195,11 +186,7 @@ impl PySimulation {
     /// (0 turns sampling off and discards samples not yet drained).
     fn set_trajectory_sampling(&mut self, every_steps: i64) -> PyResult<()> {
         if every_steps < 0 {
-            return Err(invalid(
-                "every_steps",
-                every_steps,
-                "must be an integer >= 0 (0 = off)",
-            ));
+            return Err(invalid("every_steps", every_steps, "must be an integer >= 0 (0 = off)"));
         }
         self.sim.set_trajectory_sampling(every_steps as u64);
         Ok(())
@@ -210,9 +197,7 @@ impl PySimulation {
     fn drain_trajectory(&mut self) -> PyResult<PyRecordBatch> {
         guard(|| {
             let samples = self.sim.drain_trajectory();
-            Ok(PyRecordBatch::new(
-                trajectory_batch(&samples).map_err(arrow_err)?,
-            ))
+            Ok(PyRecordBatch::new(trajectory_batch(&samples).map_err(arrow_err)?))
         })
     }
 
@@ -221,9 +206,7 @@ impl PySimulation {
     fn departures(&self) -> PyResult<PyRecordBatch> {
         guard(|| {
             let deps = &self.sim.observers().departures.departures;
-            Ok(PyRecordBatch::new(
-                departures_batch(deps).map_err(arrow_err)?,
-            ))
+            Ok(PyRecordBatch::new(departures_batch(deps).map_err(arrow_err)?))
         })
     }
 
@@ -272,10 +255,7 @@ impl PySimulation {
             }
             d.set_item("bins", b)?;
             d.set_item("half_width", m.half_width)?;
-            d.set_item(
-                "extent",
-                (-m.half_width, m.half_width, -m.half_width, m.half_width),
-            )?;
+            d.set_item("extent", (-m.half_width, m.half_width, -m.half_width, m.half_width))?;
             Ok(d)
         })
     }
@@ -288,9 +268,7 @@ impl PySimulation {
             let h = &self.sim.observers().histograms;
             let d = PyDict::new(py);
             d.set_item("bin_width", h.bin_width)?;
-            let edges: Vec<f64> = (0..=h.normal.len())
-                .map(|k| k as f64 * h.bin_width)
-                .collect();
+            let edges: Vec<f64> = (0..=h.normal.len()).map(|k| k as f64 * h.bin_width).collect();
             d.set_item("edges", PyArray1::from_vec(py, edges))?;
             d.set_item("normal", PyArray1::from_slice(py, &h.normal))?;
             d.set_item("tangential", PyArray1::from_slice(py, &h.tangential))?;
@@ -309,14 +287,8 @@ impl PySimulation {
             d.set_item("work_pseudo", l.work_pseudo)?;
             d.set_item("work_body", l.work_body)?;
             d.set_item("dissipated_normal", l.dissipated_normal)?;
-            d.set_item(
-                "dissipated_tangential_dashpot",
-                l.dissipated_tangential_dashpot,
-            )?;
-            d.set_item(
-                "dissipated_tangential_slider",
-                l.dissipated_tangential_slider,
-            )?;
+            d.set_item("dissipated_tangential_dashpot", l.dissipated_tangential_dashpot)?;
+            d.set_item("dissipated_tangential_slider", l.dissipated_tangential_slider)?;
             d.set_item("dissipated_other", l.dissipated_other)?;
             d.set_item("work_input", l.work_input())?;
             d.set_item("dissipated", l.dissipated())?;
@@ -361,10 +333,7 @@ impl PySimulation {
             d.set_item("raw_velocities", vec2_array(py, &b.vel))?;
             d.set_item("raw_spin", PyArray1::from_slice(py, &b.spin))?;
             d.set_item("raw_accelerations", vec2_array(py, &b.acc))?;
-            d.set_item(
-                "raw_angular_accelerations",
-                PyArray1::from_slice(py, &b.alpha),
-            )?;
+            d.set_item("raw_angular_accelerations", PyArray1::from_slice(py, &b.alpha))?;
             Ok(d)
         })
     }
@@ -392,18 +361,14 @@ impl PySimulation {
         guard(|| {
             let sim = Simulation::restore(data).map_err(|e| match e {
                 crate::error::PmillError::Checkpoint(_) => to_pyerr(e),
-                other => {
-                    CheckpointError::new_err(format!("checkpoint holds an invalid model: {other}"))
-                }
+                other => CheckpointError::new_err(format!("checkpoint holds an invalid model: {other}")),
             })?;
             Ok(Self::wrap(sim))
         })
     }
 
     /// Pickling (and `copy.deepcopy`) through the checkpoint.
-    fn __reduce__<'py>(
-        slf: &Bound<'py, Self>,
-    ) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyBytes>,))> {
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyBytes>,))> {
         let py = slf.py();
         let restore = slf.get_type().getattr("restore")?;
         let data = slf.borrow().checkpoint(py)?;
