@@ -79,6 +79,7 @@ import numpy as np
 import polars as pl
 
 from . import _core
+from ._runner import advance
 from . import measurements as _meas
 from ._progress import Progress
 from .errors import InvalidParameterError, invalid
@@ -219,23 +220,10 @@ class _Stop(Exception):
 def _run_mill(model: Any, revolutions: float, warmup: float, counter: list[int], lock: threading.Lock, stop: threading.Event) -> MillRun:
     t0 = time.perf_counter()
     sim = _core.Simulation(model, record_events=False)
-    chunk = 20_000
-
-    def advance(steps: int) -> None:
-        done = 0
-        while done < steps:
-            if stop.is_set():
-                raise _Stop
-            n = min(chunk, steps - done)
-            sim.run(n)
-            done += n
-            with lock:
-                counter[0] += n
-
-    advance(sim.steps_for_revolutions(warmup))
+    advance(sim, sim.steps_for_revolutions(warmup), counter=counter, lock=lock, stop=stop, stopped=_Stop)
     sim.reset_observers()
     t_start = sim.time
-    advance(sim.steps_for_revolutions(revolutions))
+    advance(sim, sim.steps_for_revolutions(revolutions), counter=counter, lock=lock, stop=stop, stopped=_Stop)
     s = sim.summary()
     h = sim.histograms()
     deps = pl.DataFrame(sim.departures())

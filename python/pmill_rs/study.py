@@ -30,6 +30,7 @@ import numpy as np
 import polars as pl
 
 from . import _core
+from ._runner import advance
 from ._progress import Progress
 from .errors import invalid
 
@@ -112,29 +113,19 @@ def _run_condition(
 ) -> ConditionResult:
     t0 = time.perf_counter()
     sim = _core.Simulation(model, record_events=False)
-    chunk = 20_000
+    parts: list[pl.DataFrame] = []
 
-    def advance(steps: int, drain: bool) -> list[pl.DataFrame]:
-        frames = []
-        done = 0
-        while done < steps:
-            if stop.is_set():
-                raise KeyboardInterrupt
-            n = min(chunk, steps - done)
-            sim.run(n)
-            done += n
-            with lock:
-                counter[0] += n
-            if drain and sim.pending_events() > 0:
-                frames.append(pl.DataFrame(sim.drain_events()))
-        return frames
+    def drain() -> None:
+        # Events leave the engine in bounded batches, chunk by chunk.
+        if sim.pending_events() > 0:
+            parts.append(pl.DataFrame(sim.drain_events()))
 
-    advance(sim.steps_for_revolutions(warmup), drain=False)
+    advance(sim, sim.steps_for_revolutions(warmup), counter=counter, lock=lock, stop=stop)
     sim.reset_observers()
     sim.set_record_events(True)
     if trajectory_every > 0:
         sim.set_trajectory_sampling(trajectory_every)
-    parts = advance(sim.steps_for_revolutions(revolutions), drain=True)
+    advance(sim, sim.steps_for_revolutions(revolutions), counter=counter, lock=lock, stop=stop, after_chunk=drain)
     if sim.pending_events() > 0:
         parts.append(pl.DataFrame(sim.drain_events()))
     events = pl.concat(parts) if parts else pl.DataFrame(sim.drain_events())
