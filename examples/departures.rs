@@ -2,7 +2,6 @@
 //! (`cargo run --release --example departures`; 30 counted revolutions per cell).
 use pmill_rs::{Model, Simulation};
 fn main() {
-    let period = Model::paper(3, 0.5).unwrap().mill.revolution_period();
     for e in [0.5, 0.3] {
         for n in [4usize, 5, 8, 12, 14, 16] {
             let mut line = format!("e={e} N={n:2}:");
@@ -10,7 +9,6 @@ fn main() {
                 let mut m = Model::paper(n, e).unwrap();
                 m.recording.departure_rearm_time = 0.0;
                 m.recording.departure_rearm_angle = deg.to_radians();
-                let _ = period;
                 let mut sim = Simulation::new(m).unwrap();
                 sim.run_steps(sim.steps_for_revolutions(5.0)).unwrap();
                 sim.reset_observers();

@@ -40,8 +40,11 @@ Uncertainties and model discrepancy
     symplectic Euler shifts e by 2 %), and the chaos of the ball motion, which moves mill
     observables between runs of nearly equal parameters by more than their batch-means
     standard error. It keeps a diagnosis of data from an independent implementation from
-    claiming effects to absorb that discrepancy. ``floor=0`` gives the plain χ² of
-    :func:`pmill_rs.compare.compare`. Rows a candidate stops predicting (a charge that stops
+    claiming effects to absorb that discrepancy. Observables that hang on a definition an
+    implementation must choose — the slip factor and departure angle (what counts as a
+    departure), impacts per revolution (how chattering contacts are split) — get the larger
+    floors of :data:`DEFINITION_FLOORS` (``floors=``). ``floor=0, floors={}`` gives the
+    plain χ² of :func:`pmill_rs.compare.compare`. Rows a candidate stops predicting (a charge that stops
     tumbling has no departure angle) count 25 each (5 σ), as in calibration.
 
 The report (:meth:`Diagnosis.report`) writes the ranking table, each candidate's signature
@@ -149,12 +152,42 @@ def spec_for(model: Any, effect: Any) -> Spec:
 # ---------------------------------------------------------------------------------------
 
 
-def chi2_table(comp: Comparison, floor: float) -> pl.DataFrame:
-    """The comparison's rows with ``sigma_eff`` (σ_meas² + σ_pred² + (floor × pred)²)^½
-    and ``z_eff`` = residual / sigma_eff (null where unpredicted)."""
+#: Observables whose value depends on a definition an implementation must choose, not only
+#: on the physics: (relative, absolute) model-discrepancy floors that replace ``floor`` for
+#: them. The slip factor hangs on what counts as a departure, which the paper leaves open
+#: and MODEL.md asks each implementation to choose: across re-arm angles of 45°, 90° and
+#: 135° this code's f_s moves by 0.1–0.4 in tumbling charges (e = 0.5, N = 5–14: 0.73 /
+#: 0.84 / 0.89 at N = 5, 0.14 / 0.43 / 0.58 at N = 12; ``cargo run --release --example
+#: departures``), so an independent implementation's slip factor is only known to about
+#: ±0.1 — the absolute floor; the departure angle, which the same choice moves less, gets
+#: 0.1 rad. Impacts per revolution count contact episodes, which chattering splits
+#: differently under another integrator or time step: 5 %.
+DEFINITION_FLOORS: dict[str, tuple[float, float]] = {
+    "slip_factor": (0.0, 0.1),
+    "departure_angle": (0.0, 0.1),
+    "impacts_per_rev": (0.05, 0.0),
+}
+
+
+def _floor_exprs(floor: float, floors: dict[str, tuple[float, float]]) -> tuple[pl.Expr, pl.Expr]:
+    rel: pl.Expr = pl.lit(float(floor))
+    ab: pl.Expr = pl.lit(0.0)
+    for name, (r, a) in floors.items():
+        hit = pl.col("observable") == name
+        rel = pl.when(hit).then(pl.lit(float(r))).otherwise(rel)
+        ab = pl.when(hit).then(pl.lit(float(a))).otherwise(ab)
+    return rel, ab
+
+
+def chi2_table(comp: Comparison, floor: float, floors: dict[str, tuple[float, float]] | None = None) -> pl.DataFrame:
+    """The comparison's rows with ``sigma_eff`` = (σ_meas² + σ_pred² + (f × pred)² + a²)^½
+    — f = ``floor`` and a = 0, or the (relative, absolute) pair ``floors`` gives the row's
+    observable (default :data:`DEFINITION_FLOORS`; ``{}`` for none) — and ``z_eff`` =
+    residual / sigma_eff (null where unpredicted)."""
+    rel, ab = _floor_exprs(floor, DEFINITION_FLOORS if floors is None else floors)
     t = comp.table
     return t.with_columns(
-        (pl.col("combined_sigma") ** 2 + (floor * pl.col("prediction")) ** 2).sqrt().alias("sigma_eff"),
+        (pl.col("combined_sigma") ** 2 + (rel * pl.col("prediction")) ** 2 + ab**2).sqrt().alias("sigma_eff"),
     ).with_columns(pl.when(pl.col("used")).then(pl.col("residual") / pl.col("sigma_eff")).otherwise(None).alias("z_eff"))
 
 
@@ -167,8 +200,8 @@ class _Score:
     lost: int
 
     @classmethod
-    def of(cls, comp: Comparison, floor: float, scored: np.ndarray) -> _Score:
-        t = chi2_table(comp, floor)
+    def of(cls, comp: Comparison, floor: float, scored: np.ndarray, floors: dict[str, tuple[float, float]] | None = None) -> _Score:
+        t = chi2_table(comp, floor, floors)
         z = dict(zip(t["row"].to_list(), t["z_eff"].to_list()))
         chi2, lost = 0.0, 0
         for r in scored.tolist():
@@ -246,6 +279,8 @@ class Diagnosis:
     """Scored rows (those the baseline predicts)."""
     candidates: list[CandidateResult] = field(repr=False)
     floor: float
+    floors: dict[str, tuple[float, float]]
+    """The definition-dependent observables' (relative, absolute) floors."""
     threshold: float
     acceptable: float
     best: CandidateResult | None
@@ -381,7 +416,7 @@ class Diagnosis:
     def summary(self) -> str:
         """The verdict and ranking as text."""
         lines = [
-            f"diagnosis over {len(self.candidates)} candidates, {self.n} scored rows, model-discrepancy floor {self.floor:.0%} ({self.wall_time_s:.0f} s)",
+            f"diagnosis over {len(self.candidates)} candidates, {self.n} scored rows, model-discrepancy floor {self.floor:.0%}{self._floors_text()} ({self.wall_time_s:.0f} s)",
             f"  baseline χ²/dof = {self.baseline_chi2_dof:.3g} (χ² = {self.baseline_chi2:.4g}; plain χ²/dof without the floor {self.baseline.chi2_dof:.3g})",
         ]
         for i, c in enumerate(self.ordered()):
@@ -401,6 +436,11 @@ class Diagnosis:
 
     def __str__(self) -> str:
         return self.summary()
+
+    def _floors_text(self) -> str:
+        used = set(self.baseline_table.filter(pl.col("used"))["observable"].to_list())
+        parts = [f"{k} {r:.0%}" + (f" + {a:g}" if a else "") for k, (r, a) in self.floors.items() if k in used]
+        return f" ({', '.join(parts)})" if parts else ""
 
     # ----------------------------------------------------------------- report
 
@@ -500,7 +540,7 @@ class Diagnosis:
             "",
             f"**Verdict:** {self.verdict}",
             "",
-            f"Baseline: χ²/dof = {self.baseline_chi2_dof:.3g} over {self.n} rows (σ_eff includes a {self.floor:.0%} model-discrepancy floor; without it χ²/dof = {self.baseline.chi2_dof:.3g}).",
+            f"Baseline: χ²/dof = {self.baseline_chi2_dof:.3g} over {self.n} rows (σ_eff includes a {self.floor:.0%} model-discrepancy floor{self._floors_text()}; without it χ²/dof = {self.baseline.chi2_dof:.3g}).",
             f"Unexplained misfit after the best candidate: χ²/dof = {u['chi2_dof']:.3g}, excess χ² − dof = {u['excess']:.1f} "
             f"({np.nan_to_num(u['explained_fraction'], nan=0.0):.0%} of the baseline's excess explained).",
             f"A candidate is claimed when ΔBIC ≥ {self.threshold:g} and its χ²/dof ≤ {self.acceptable:g}.",
@@ -562,6 +602,18 @@ def _spec_model(model: Any, spec: Spec, x: float) -> Any:
     return set_params(model, {spec.path: x})
 
 
+def _resolved(points: dict[float, _Score], u0: float) -> bool:
+    """Whether the minimum at ``u0`` is resolved: on at least one side its nearest
+    evaluation lies within Δχ² = 25 of it. When both neighbours are far higher, the
+    evaluations are coarser than the width of the minimum and the vertex can be off by
+    much more than its error."""
+    uu = sorted(points)
+    j = uu.index(u0)
+    c0 = points[u0].chi2
+    near = [points[uu[k]].chi2 for k in (j - 1, j + 1) if 0 <= k < len(uu)]
+    return any(c <= c0 + 25.0 for c in near)
+
+
 def _trend_error(points: dict[float, _Score]) -> float | None:
     """:func:`pmill_rs.calibrate.trend_error` of the evaluations u -> score."""
     uu = sorted(points)
@@ -577,6 +629,7 @@ def diagnose(
     grid: int = 6,
     refine: int = 4,
     floor: float = 0.02,
+    floors: dict[str, tuple[float, float]] | None = None,
     threshold: float = 10.0,
     acceptable: float = 2.0,
     revolutions: float = 20,
@@ -592,7 +645,9 @@ def diagnose(
 
     ``top``: candidates refined with full fits after the screening. ``grid``: grid points
     over each search range; ``refine``: points between the best grid point's neighbours.
-    ``floor``: model-discrepancy floor (fraction of each prediction). ``threshold``: ΔBIC a
+    ``floor``: model-discrepancy floor (fraction of each prediction); ``floors``:
+    observable -> (relative, absolute) floors that replace it for definition-dependent
+    observables (default :data:`DEFINITION_FLOORS`; ``{}`` for none). ``threshold``: ΔBIC a
     claim needs; ``acceptable``: the largest χ²/dof a claim may leave. ``revolutions``,
     ``warmup``, ``workers``, ``rate_constant``: as :func:`pmill_rs.compare.compare`; all
     simulations of a phase share one pool of ``workers`` threads. ``progress``: phase
@@ -604,6 +659,13 @@ def diagnose(
     for name, v, lo in (("floor", floor, 0.0), ("threshold", threshold, -math.inf), ("acceptable", acceptable, 0.0)):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < lo:
             raise invalid(name, v, "must be a finite number" + (f" >= {lo:g}" if lo > -math.inf else ""))
+    floors = dict(DEFINITION_FLOORS if floors is None else floors)
+    for name_, pair in floors.items():
+        if name_ not in OBSERVABLES:
+            raise invalid("floors", name_, f"must name an observable ({', '.join(sorted(OBSERVABLES))})")
+        ok = isinstance(pair, (tuple, list)) and len(pair) == 2 and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x >= 0 for x in pair)
+        if not ok:
+            raise invalid(f"floors[{name_!r}]", pair, "must be a pair (relative, absolute) of finite numbers >= 0")
     for name, v, lo in (("top", top, 1), ("grid", grid, 3), ("refine", refine, 0)):
         if isinstance(v, bool) or not isinstance(v, int) or v < lo:
             raise invalid(name, v, f"must be an integer >= {lo}")
@@ -628,7 +690,7 @@ def diagnose(
     comps = _comparisons([model, *probes], meas, revolutions, warmup, workers, bars, rate_constant)
     base_comp = comps[0]
     scored = base_comp.used["row"].to_numpy()
-    base = _Score.of(base_comp, floor, scored)
+    base = _Score.of(base_comp, floor, scored, floors)
     n = int(scored.size)
     timings["screening"] = time.perf_counter() - t0
     if n == 0:
@@ -678,7 +740,7 @@ def diagnose(
         say(f"  simulating {len(models)} parameter values")
         cs = _comparisons(models, meas, revolutions, warmup, workers, bars, rate_constant, n_fitted=1)
         for (c, u), comp in zip(todo, cs):
-            pts[c.effect][u] = _Score.of(comp, floor, scored)
+            pts[c.effect][u] = _Score.of(comp, floor, scored, floors)
 
     batch: list[tuple[CandidateResult, float]] = []
     for c in chosen:
@@ -691,11 +753,12 @@ def diagnose(
     brackets: dict[str, tuple[float, float]] = {}
     vertex: dict[str, tuple[float, float] | None] = {}
     active = list(chosen)
-    for round_ in range(2):
+    for round_ in range(3):
         # Bracket the best point so far between its neighbours, sample it evenly, take the
         # vertex of a parabola through the bracket (the trend's minimum, not a noise dip).
         # A vertex clearly worse than the best evaluation means χ² is not parabolic there
-        # (e.g. a regime change of the charge): a second round brackets the best evaluation.
+        # (e.g. a regime change of the charge), and a vertex whose nearest evaluations both lie
+        # far above it is not resolved: up to two more rounds bracket the best evaluation.
         batch = []
         for c in active:
             uu = sorted(pts[c.effect])
@@ -725,6 +788,8 @@ def diagnose(
             if v is None or pts[c.effect][v[0]].chi2 > best_eval + max(4.0, 0.1 * best_eval):
                 vertex[c.effect] = None
                 again.append(c)
+            elif not _resolved(pts[c.effect], v[0]):
+                again.append(c)  # a steep minimum: bracket it again, more finely
         active = again
         if not active:
             break
@@ -799,6 +864,7 @@ def diagnose(
         n=n,
         candidates=results,
         floor=float(floor),
+        floors=floors,
         threshold=float(threshold),
         acceptable=float(acceptable),
         best=claimed,

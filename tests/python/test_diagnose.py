@@ -54,8 +54,10 @@ def _diagnosis(key: str) -> diagnose.Diagnosis:
 def test_hidden_catalog_effect_is_found(effect: str) -> None:
     d = _diagnosis(effect)
     param, truth = HIDDEN[effect]
-    assert d.baseline_chi2_dof >= 10, d.summary()
+    # The comparison's own χ²/dof (no discrepancy floor) goes from ≥ 10 to ≤ 2.
+    assert d.baseline.chi2_dof >= 10, d.summary()
     assert d.best is not None and d.best.effect == effect, d.summary()
+    assert d.best.comparison is not None and d.best.comparison.chi2_dof <= 2, d.summary()
     assert d.rank_of(effect) == 1
     assert abs(d.best.value / truth - 1) < 0.25, d.summary()
     assert math.isfinite(d.best.error) and 0 < d.best.error < d.best.value, d.summary()
