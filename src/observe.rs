@@ -62,8 +62,9 @@ struct Flight {
     /// Net angle (rad) the ball has been carried round the vial centre, in the wall's
     /// direction of motion, while in contact since the last counted departure.
     carried_angle: f64,
-    /// Polar angle at the previous step (rad), None near the vial centre.
-    last_angle: Option<f64>,
+    /// Position at the previous step (m), None near the vial centre, where the polar angle
+    /// is ill-defined.
+    last_pos: Option<[f64; 2]>,
     start: [f64; 2],
     velocity: [f64; 2],
     time: f64,
@@ -113,20 +114,8 @@ impl DepartureTracker {
         } = *b;
         let f = &mut self.flights[ball];
         let r2 = pos.x * pos.x + pos.y * pos.y;
-        let angle = (r2 >= self.min_radius * self.min_radius).then(|| pos.y.atan2(pos.x));
-        let turned = match (angle, f.last_angle) {
-            (Some(a), Some(b)) => {
-                let mut d = a - b;
-                if d > std::f64::consts::PI {
-                    d -= 2.0 * std::f64::consts::PI;
-                } else if d < -std::f64::consts::PI {
-                    d += 2.0 * std::f64::consts::PI;
-                }
-                d * self.wall_sign
-            }
-            _ => 0.0,
-        };
-        f.last_angle = angle;
+        let here = (r2 >= self.min_radius * self.min_radius).then_some([pos.x, pos.y]);
+        let prev = std::mem::replace(&mut f.last_pos, here);
         if contacts > 0 {
             f.in_flight = false;
             f.last_touched_wall = touches_wall;
@@ -135,7 +124,14 @@ impl DepartureTracker {
                 // ball against the wall's motion; being carried up with the charge is long
                 // and turns the ball with the wall.
                 f.carried += dt;
-                f.carried_angle += turned;
+                if let (Some(a), Some(b)) = (prev, here) {
+                    // The angle turned about the vial centre in one step, from sin Δθ =
+                    // (a × b)/(|a||b|) with the first term of asin's series: a ball moves
+                    // microns per step at r ≥ min_radius, so Δθ ~ 1e-3 rad and the series'
+                    // remainder (~Δθ⁵/12) is far below rounding; no atan2 per ball per step.
+                    let s = (a[0] * b[1] - a[1] * b[0]) / (r2 * (a[0] * a[0] + a[1] * a[1])).sqrt();
+                    f.carried_angle += s * (1.0 + s * s * (1.0 / 6.0)) * self.wall_sign;
+                }
                 f.armed = f.carried >= self.rearm_time && f.carried_angle >= self.rearm_angle;
             }
             return 0;
