@@ -80,6 +80,85 @@ def reproduce(
     return path
 
 
+def _findings(t: pl.DataFrame, checked: list) -> list[str]:
+    """For each claim short of "reproduced", what this run's table shows about why (the
+    numbers are this run's; the explanations are the investigations written in the issue
+    notes and README, checked here against the table)."""
+    out: list[str] = []
+    verdicts = {c.id: c.verdict for c in checked}
+    e05 = t.filter(pl.col("restitution") == 0.5).sort("n_balls")
+    tumbling = e05.filter(pl.col("slip_factor") < 0.9)
+
+    def row_text(r: dict, key: str, scale: float = 1e3, unit: str = "mJ/rev") -> str:
+        return f"{scale * r[key]:.0f} ± {scale * r[key + '_stderr']:.0f} {unit} at n_v = {r['filling_fraction']:.2f}"
+
+    if verdicts.get("C2", "reproduced") != "reproduced":
+        rolling = t.filter((pl.col("n_balls") >= 5) & (pl.col("slip_factor") >= 0.9)).sort(["restitution", "n_balls"])
+        items = []
+        for r in rolling.iter_rows(named=True):
+            other = t.filter((pl.col("n_balls") == r["n_balls"]) & (pl.col("restitution") != r["restitution"]))
+            alt = f"; at e = {other['restitution'][0]} the same filling has f_s = {other['slip_factor'][0]:.2f}" if other.height else ""
+            items.append(f"N = {r['n_balls']} (e = {r['restitution']}): f_s = {r['slip_factor']:.3f}, normal energy {1e3 * r['energy_normal']:.0f} mJ/rev{alt}")
+        out.append(
+            "- **C2** — the fillings that do not tumble: "
+            + "; ".join(items)
+            + ". Near the bottom of the tumbling range the charge is bistable: it can lock into rolling (every ball "
+            "kept on the wall or on its neighbours, almost no normal impacts) and stay there for hundreds of "
+            "revolutions, or tumble; which state a run ends in depends on the start and on the damping, not on the "
+            "frame (a lab-frame run of such a filling need not agree with a rotating-frame run either). The paper's "
+            "runs started from its own placement; this is the one claim where the outcome is a matter of state, not "
+            "of a biased model figure."
+        )
+    if verdicts.get("C4", "reproduced") != "reproduced" and tumbling.height:
+        top = tumbling.sort("energy_normal", descending=True)
+        best = top.row(0, named=True)
+        flat = tumbling.filter(pl.col("energy_normal") >= 0.95 * best["energy_normal"]).sort("n_balls")
+        paper = e05.filter((pl.col("filling_fraction") - 0.63).abs() < 0.02)
+        ptxt = ""
+        if paper.height:
+            pr = paper.row(0, named=True)
+            ptxt = f"; at the paper's n_v = 0.63 it is {1e3 * pr['energy_normal']:.0f} ± {1e3 * pr['energy_normal_stderr']:.0f} mJ/rev"
+        out.append(
+            f"- **C4** — the normal energy's maximum is {row_text(best, 'energy_normal')}, but it is flat within 5 % "
+            f"over n_v = {flat['filling_fraction'].min():.2f}–{flat['filling_fraction'].max():.2f}{ptxt}: the location of "
+            "the maximum of a plateau moves with the simulation noise. The rise to the plateau and the fall beyond it "
+            "(where the charge packs the vial) are as in the paper."
+        )
+    if verdicts.get("C5", "reproduced") != "reproduced" and tumbling.height:
+        tb = tumbling.sort("energy_tangential", descending=True).row(0, named=True)
+        overall = e05.sort("energy_tangential", descending=True).row(0, named=True)
+        ev = e05.sort("energy_tangential_events", descending=True).row(0, named=True)
+        out.append(
+            f"- **C5** — over the fillings that tumble (f_s < 0.9) the tangential energy peaks at "
+            f"{row_text(tb, 'energy_tangential')} (the paper: 0.37); the overall maximum, {row_text(overall, 'energy_tangential')}, "
+            f"is a rolling charge (f_s = {overall['slip_factor']:.2f}, normal energy {1e3 * overall['energy_normal']:.1f} mJ/rev) whose "
+            "balls slide on the wall without pause: a rolling charge dissipates by sliding, not by impacts. "
+            + (
+                f"With the paper's bookkeeping (energy written when a contact ends) the maximum moves to n_v = {ev['filling_fraction']:.2f}: "
+                "PMILL never booked the permanent contacts of a rolling charge, which is why its Fig 4 shows little energy there."
+                if ev["slip_factor"] < 0.9
+                else f"The paper's bookkeeping (energy written when a contact ends) leaves the maximum at n_v = {ev['filling_fraction']:.2f} "
+                "in this run — the rolling balls' contacts with each other end often enough to be booked — so bookkeeping "
+                "alone does not explain the paper's low tangential energy at 4 balls; how much a rolling charge slides "
+                "depends on the tangential law at near-permanent contacts, which the paper does not detail."
+            )
+        )
+    if verdicts.get("C9", "reproduced") != "reproduced" and tumbling.height:
+        top = tumbling.sort("normal_energy_p99", descending=True).head(3)
+        low = tumbling.row(0, named=True)
+        out.append(
+            "- **C9** — the largest normal impacts (99th percentile of normal energy per impact) by filling: "
+            + ", ".join(f"{1e3 * r['normal_energy_p99']:.1f} mJ at n_v = {r['filling_fraction']:.2f}" for r in top.iter_rows(named=True))
+            + f"; at the lowest tumbling filling (n_v = {low['filling_fraction']:.2f}) {1e3 * low['normal_energy_p99']:.1f} mJ. "
+            "The trend (fewer, harder impacts at low filling; many soft ones at high filling) holds; the very top of the "
+            "distribution is set by a few cataracting balls and is flat over the middle fillings."
+        )
+    for c in checked:
+        if c.verdict != "reproduced" and c.id not in ("C2", "C4", "C5", "C9"):
+            out.append(f"- **{c.id}** — {c.found} (rule: {c.rule}).")
+    return out
+
+
 def _fmt(x: float, digits: int = 4) -> str:
     return "nan" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}g}"
 
@@ -99,8 +178,9 @@ def _claims_markdown(main: Any, checked: list, paper_booking: list, frames_tab: 
         "step with the consistent tangential split (dashpot while sticking, slider = −F_t·v_t·dt − Δ(½K_tξ²) "
         "while sliding; MODEL.md), not the naive μF_n|v_t| booking. A departure is a contact-free flight whose "
         "displacement from its departure point reaches one ball radius; after a counted departure a ball must "
-        "spend 5 % of a revolution in contact before its next flight counts (rebounds at the toe are not new "
-        "departures). Verdicts are decided by the rules in `pmill_rs.study.claims`, quoted per claim.",
+        f"be carried {math.degrees(first.get('departure_rearm_angle', math.pi / 2)):.0f}° round the vial in contact, "
+        "with the wall's motion, before its next flight counts (rebounds at the toe and hops down the face are not "
+        "new departures). Verdicts are decided by the rules in `pmill_rs.study.claims`, quoted per claim.",
         "",
         "| claim | statement | paper | this run | verdict |",
         "|---|---|---|---|---|",
@@ -110,6 +190,9 @@ def _claims_markdown(main: Any, checked: list, paper_booking: list, frames_tab: 
     lines += ["", "Rules:", ""]
     for c in checked:
         lines.append(f"- {c.id}: {c.rule}")
+    found = _findings(t, checked)
+    if found:
+        lines += ["", "## What the claims that did not fully reproduce show", "", *found]
     lines += [
         "",
         "## The same energy claims with the paper's bookkeeping",

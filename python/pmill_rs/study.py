@@ -168,6 +168,7 @@ def _run_condition(
         "revolutions": s["revolutions"],
         "period": s["period"],
         "warmup": warmup,
+        "departure_rearm_angle": model.departure_rearm_angle,
     }
     for key in (
         "slip_factor",

@@ -127,3 +127,25 @@ def test_sweep_bad_arguments() -> None:
         sweep(n_balls=[20], revolutions=1, progress=False)
     with pytest.raises(pmill_rs.InvalidParameterError, match="revolutions"):
         sweep(n_balls=[3], revolutions=0, progress=False)
+
+
+def test_findings_explain_only_what_did_not_reproduce() -> None:
+    """The report's "what the claims show" section: empty for a table that satisfies every
+    claim it tests; for a table whose normal energy peaks at 0.79 on a plateau, a C4 entry
+    quoting the plateau's range from the table."""
+    from pmill_rs.reproduce import _findings
+
+    def with_events(t: pl.DataFrame) -> pl.DataFrame:
+        return t.with_columns(pl.col("energy_tangential").alias("energy_tangential_events"))
+
+    good = with_events(_synthetic())
+    assert not [f for f in _findings(good, claims(good)) if f.startswith("- **C4**")]
+    # A broad plateau of normal energy whose top is at the wrong filling.
+    bad = with_events(_synthetic(normal_peak=0.79))
+    cs = {c.id: c for c in claims(bad)}
+    assert cs["C4"].verdict != REPRODUCED
+    c4 = [f for f in _findings(bad, list(cs.values())) if f.startswith("- **C4**")]
+    assert len(c4) == 1 and "flat within 5 %" in c4[0]
+    nv = bad.filter((pl.col("restitution") == 0.5) & (pl.col("slip_factor") < 0.9))
+    top = nv.sort("energy_normal", descending=True).row(0, named=True)
+    assert f"at n_v = {top['filling_fraction']:.2f}" in c4[0]
