@@ -604,14 +604,15 @@ def _spec_model(model: Any, spec: Spec, x: float) -> Any:
 
 def _resolved(points: dict[float, _Score], u0: float) -> bool:
     """Whether the minimum at ``u0`` is resolved: on at least one side its nearest
-    evaluation lies within Δχ² = 25 of it. When both neighbours are far higher, the
+    evaluation lies within Δχ² = max(25, χ²/10) of it (the tenth, as for a rejected vertex:
+    a poor fit's χ² jitters in proportion). When both neighbours are far higher, the
     evaluations are coarser than the width of the minimum and the vertex can be off by
     much more than its error."""
     uu = sorted(points)
     j = uu.index(u0)
     c0 = points[u0].chi2
     near = [points[uu[k]].chi2 for k in (j - 1, j + 1) if 0 <= k < len(uu)]
-    return any(c <= c0 + 25.0 for c in near)
+    return any(c <= c0 + max(25.0, 0.1 * c0) for c in near)
 
 
 def _trend_error(points: dict[float, _Score]) -> float | None:
