@@ -427,6 +427,8 @@ class Diagnosis:
                 )
             elif not np.any(np.nan_to_num(c.signature) != 0):
                 lines.append(f"  {i + 1}. {c.effect:<19} screened only: moves none of these predictions (no signature)")
+            elif c.spec.null is None:
+                lines.append(f"  {i + 1}. {c.effect:<19} screened only: {c.note}, linear Δχ² = {c.linear_delta_chi2:.1f}")
             else:
                 lines.append(f"  {i + 1}. {c.effect:<19} screened only: {c.path} ≈ {c.linear_value:.3g} ± {c.linear_error:.2g}, linear Δχ² = {c.linear_delta_chi2:.1f}")
         u = self.unexplained
