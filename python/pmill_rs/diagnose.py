@@ -441,7 +441,10 @@ class Diagnosis:
 
     def _floors_text(self) -> str:
         used = set(self.baseline_table.filter(pl.col("used"))["observable"].to_list())
-        parts = [f"{k} {r:.0%}" + (f" + {a:g}" if a else "") for k, (r, a) in self.floors.items() if k in used]
+        def pair(r: float, a: float) -> str:
+            return " + ".join(([f"{r:.0%}"] if r else []) + ([f"{a:g} absolute"] if a else [])) or "none"
+
+        parts = [f"{k} {pair(r, a)}" for k, (r, a) in self.floors.items() if k in used]
         return f" ({', '.join(parts)})" if parts else ""
 
     # ----------------------------------------------------------------- report
