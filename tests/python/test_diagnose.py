@@ -118,6 +118,10 @@ def test_bad_arguments() -> None:
         pmill_rs.diagnose("not a model", meas)
     with pytest.raises(pmill_rs.InvalidParameterError):
         pmill_rs.diagnose(pmill_rs.Model.paper(), meas, floor=-1)
+    with pytest.raises(pmill_rs.InvalidParameterError, match="floors"):
+        pmill_rs.diagnose(pmill_rs.Model.paper(), meas, floors={"slip": (0.0, 0.1)})
+    with pytest.raises(pmill_rs.InvalidParameterError, match="slip_factor"):
+        pmill_rs.diagnose(pmill_rs.Model.paper(), meas, floors={"slip_factor": (0.0, -0.1)})
     with pytest.raises(pmill_rs.InvalidParameterError):
         pmill_rs.diagnose(pmill_rs.Model.paper().with_effect("hertz"), meas, candidates=["hertz"])
 
