@@ -154,3 +154,26 @@ def test_trend_error_sees_the_curvature_through_chaotic_jitter() -> None:
     assert _trend_error(exact) == pytest.approx(0.02, rel=1e-6)  # type: ignore[arg-type]
     # No convex trend: no error claimed.
     assert _trend_error({float(u): Pt(10 - u) for u in us}) is None  # type: ignore[arg-type]
+
+
+def test_definition_floors_widen_only_their_observables() -> None:
+    """σ_eff = (σ² + (f·pred)² + a²)^½ with the observable's own (f, a): the slip factor gets
+    its absolute 0.1, impacts per revolution 5 %, every other observable the 2 % floor."""
+    from types import SimpleNamespace
+
+    t = pl.DataFrame(
+        {
+            "observable": ["slip_factor", "impacts_per_rev", "power_total"],
+            "prediction": [0.5, 400.0, 6.0],
+            "combined_sigma": [0.01, 4.0, 0.06],
+            "residual": [0.05, 10.0, 0.3],
+            "used": [True, True, True],
+        }
+    )
+    out = diagnose.chi2_table(SimpleNamespace(table=t), 0.02)  # type: ignore[arg-type]
+    s = out["sigma_eff"].to_list()
+    assert s[0] == pytest.approx(math.hypot(0.01, 0.1))
+    assert s[1] == pytest.approx(math.hypot(4.0, 0.05 * 400.0))
+    assert s[2] == pytest.approx(math.hypot(0.06, 0.02 * 6.0))
+    plain = diagnose.chi2_table(SimpleNamespace(table=t), 0.0, {})  # type: ignore[arg-type]
+    assert plain["z_eff"].to_list() == pytest.approx([5.0, 2.5, 5.0])
