@@ -558,8 +558,7 @@ def trend_error(u: np.ndarray, chi2: np.ndarray) -> float | None:
 def _quadratic_vertex(obj: _Objective, axis: _Axis, lo: float, hi: float) -> tuple[float, float] | None:
     """(u of the vertex, σ_u) of a least-squares parabola χ²(u) = a (u - u0)² + c through the
     evaluations in [lo, hi] (σ_u = 1/√a, where χ² rises by 1), or None if not convex."""
-    pts = [(axis.to_u(k[0]), f) for k, (f, c) in obj.memo.items() if c is not None and f < DIVERGED_PENALTY]
-    pts = [(u, f) for u, f in pts if lo - 1e-12 <= u <= hi + 1e-12]
+    pts = [(u, f) for u, f in _evaluated(obj, axis).items() if lo - 1e-12 <= u <= hi + 1e-12]
     if len(pts) < 4:
         return None
     uu = np.array([p[0] for p in pts])

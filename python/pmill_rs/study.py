@@ -126,8 +126,6 @@ def _run_condition(
     if trajectory_every > 0:
         sim.set_trajectory_sampling(trajectory_every)
     advance(sim, sim.steps_for_revolutions(revolutions), counter=counter, lock=lock, stop=stop, after_chunk=drain)
-    if sim.pending_events() > 0:
-        parts.append(pl.DataFrame(sim.drain_events()))
     events = pl.concat(parts) if parts else pl.DataFrame(sim.drain_events())
     s = sim.summary()
     deps = pl.DataFrame(sim.departures())

@@ -6,6 +6,7 @@ import json
 import shutil
 import subprocess
 import sys
+import sysconfig
 from pathlib import Path
 
 import polars as pl
@@ -29,9 +30,9 @@ def test_run_json() -> None:
 
 
 def test_pmill_script_is_installed() -> None:
-    exe = shutil.which("pmill")
-    if exe is None:
-        pytest.skip("the pmill script is not on PATH")
+    # pip puts the console script beside this interpreter's own scripts, whatever PATH says.
+    exe = shutil.which("pmill", path=sysconfig.get_path("scripts")) or shutil.which("pmill")
+    assert exe is not None, f"no pmill script in {sysconfig.get_path('scripts')} or on PATH: is the package installed?"
     p = subprocess.run([exe, "drop-test", "--json"], capture_output=True, text=True, timeout=60)
     assert p.returncode == 0, p.stderr
     assert json.loads(p.stdout)["restitution"] == pytest.approx(0.506, abs=0.003)
