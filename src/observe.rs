@@ -9,7 +9,7 @@
 //! is counted once.
 
 use crate::contact::{CollisionEvent, WALL};
-use crate::params::Recording;
+use crate::params::{DepartureRule, Recording};
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
@@ -71,9 +71,12 @@ struct Flight {
     last_touched_wall: bool,
 }
 
-/// Tracks free flights and records departures.
+/// Tracks free flights and records departures under the model's [`DepartureRule`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DepartureTracker {
+    rule: DepartureRule,
+    /// Radial rule: a departure once |r| falls below this (m), R_v − R − depth.
+    inner_radius: f64,
     min_flight: f64,
     rearm_time: f64,
     rearm_angle: f64,
@@ -87,15 +90,19 @@ pub struct DepartureTracker {
 }
 
 impl DepartureTracker {
-    fn new(n: usize, min_flight: f64, rearm_time: f64, rearm_angle: f64, wall_sign: f64, min_radius: f64) -> Self {
+    fn new(rec: &Recording, n: usize, inner_radius: f64, wall_sign: f64, min_radius: f64) -> Self {
+        // The flight rule may count a ball's first flight; the radial rule needs a wall
+        // contact first (the starting lattice lies inside the inner circle).
         let armed = Flight {
-            armed: true,
+            armed: rec.departure_rule == DepartureRule::Flight,
             ..Default::default()
         };
         DepartureTracker {
-            min_flight,
-            rearm_time,
-            rearm_angle,
+            rule: rec.departure_rule,
+            inner_radius,
+            min_flight: rec.departure_min_flight,
+            rearm_time: rec.departure_rearm_time,
+            rearm_angle: rec.departure_rearm_angle,
             wall_sign,
             min_radius,
             flights: vec![armed; n],
@@ -106,6 +113,73 @@ impl DepartureTracker {
     /// Update with one step of length `dt`; returns how many departures were completed.
     #[inline]
     fn on_step(&mut self, ball: usize, t: f64, dt: f64, b: &BallView) -> u32 {
+        match self.rule {
+            DepartureRule::Flight => self.on_step_flight(ball, t, dt, b),
+            DepartureRule::Radial => self.on_step_radial(ball, t, dt, b),
+        }
+    }
+
+    /// The angle turned about the vial centre in one step, in the wall's direction, from
+    /// sin Δθ = (a × b)/(|a||b|) with the first term of asin's series: a ball moves
+    /// microns per step at r ≥ min_radius, so Δθ ~ 1e-3 rad and the series' remainder
+    /// (~Δθ⁵/12) is far below rounding; no atan2 per ball per step.
+    #[inline]
+    fn turned(&self, a: [f64; 2], b: [f64; 2]) -> f64 {
+        let r2 = b[0] * b[0] + b[1] * b[1];
+        let s = (a[0] * b[1] - a[1] * b[0]) / (r2 * (a[0] * a[0] + a[1] * a[1])).sqrt();
+        s * (1.0 + s * s * (1.0 / 6.0)) * self.wall_sign
+    }
+
+    /// The radial rule ([`DepartureRule::Radial`]): armed by a wall contact (and, with a
+    /// re-arm angle, by being carried that far with the wall), counted when the centre
+    /// then gets deeper than the inner circle before the next wall contact.
+    #[inline]
+    fn on_step_radial(&mut self, ball: usize, t: f64, dt: f64, b: &BallView) -> u32 {
+        let (pos, vel) = (b.pos, b.vel);
+        let r2 = pos.x * pos.x + pos.y * pos.y;
+        let here = (r2 >= self.min_radius * self.min_radius).then_some([pos.x, pos.y]);
+        let f = &mut self.flights[ball];
+        let prev = std::mem::replace(&mut f.last_pos, here);
+        if b.touches_wall {
+            // Where and how the ball last touched the wall: the departure point if it
+            // now goes inward.
+            f.start = [pos.x, pos.y];
+            f.velocity = [vel.x, vel.y];
+            f.time = t;
+            if !f.armed {
+                f.carried += dt;
+                if let (Some(a), Some(c)) = (prev, here) {
+                    let d = self.turned(a, c);
+                    self.flights[ball].carried_angle += d;
+                }
+                let f = &mut self.flights[ball];
+                f.armed = f.carried >= self.rearm_time && (self.rearm_angle <= 0.0 || f.carried_angle >= self.rearm_angle);
+            }
+            return 0;
+        }
+        if f.armed && r2 < self.inner_radius * self.inner_radius {
+            f.armed = false;
+            f.carried = 0.0;
+            f.carried_angle = 0.0;
+            let (start, velocity, time) = (f.start, f.velocity, f.time);
+            self.departures.push(Departure {
+                ball: ball as u32,
+                time,
+                x: start[0],
+                y: start[1],
+                vx: velocity[0],
+                vy: velocity[1],
+                angle: start[1].atan2(start[0]),
+                from_wall: true,
+            });
+            return 1;
+        }
+        0
+    }
+
+    /// The flight rule ([`DepartureRule::Flight`]).
+    #[inline]
+    fn on_step_flight(&mut self, ball: usize, t: f64, dt: f64, b: &BallView) -> u32 {
         let BallView {
             pos,
             vel,
@@ -124,14 +198,11 @@ impl DepartureTracker {
                 // ball against the wall's motion; being carried up with the charge is long
                 // and turns the ball with the wall.
                 f.carried += dt;
-                if let (Some(a), Some(b)) = (prev, here) {
-                    // The angle turned about the vial centre in one step, from sin Δθ =
-                    // (a × b)/(|a||b|) with the first term of asin's series: a ball moves
-                    // microns per step at r ≥ min_radius, so Δθ ~ 1e-3 rad and the series'
-                    // remainder (~Δθ⁵/12) is far below rounding; no atan2 per ball per step.
-                    let s = (a[0] * b[1] - a[1] * b[0]) / (r2 * (a[0] * a[0] + a[1] * a[1])).sqrt();
-                    f.carried_angle += s * (1.0 + s * s * (1.0 / 6.0)) * self.wall_sign;
+                if let (Some(a), Some(c)) = (prev, here) {
+                    let d = self.turned(a, c);
+                    self.flights[ball].carried_angle += d;
                 }
+                let f = &mut self.flights[ball];
                 f.armed = f.carried >= self.rearm_time && f.carried_angle >= self.rearm_angle;
             }
             return 0;
@@ -339,10 +410,9 @@ impl Observers {
             revolutions: Vec::new(),
             current: Tally::default(),
             departures: DepartureTracker::new(
+                rec,
                 n_balls,
-                rec.departure_min_flight,
-                rec.departure_rearm_time,
-                rec.departure_rearm_angle,
+                vial_radius - radius - rec.departure_depth,
                 wall_sign,
                 0.5 * radius,
             ),
@@ -544,9 +614,26 @@ mod tests {
         }
     }
 
+    fn flight_rule(min_flight: f64, rearm_time: f64, rearm_angle: f64) -> Recording {
+        Recording {
+            departure_min_flight: min_flight,
+            departure_rearm_time: rearm_time,
+            departure_rearm_angle: rearm_angle,
+            ..Recording::default()
+        }
+    }
+
+    fn radial_rule(rearm_angle: f64) -> Recording {
+        Recording {
+            departure_rule: DepartureRule::Radial,
+            departure_rearm_angle: rearm_angle,
+            ..Recording::default()
+        }
+    }
+
     #[test]
     fn departures_need_the_minimum_flight() {
-        let mut d = DepartureTracker::new(1, 0.006, 1e-3, 0.0, -1.0, 0.003);
+        let mut d = DepartureTracker::new(&flight_rule(0.006, 1e-3, 0.0), 1, 0.0, -1.0, 0.003);
         let dt = 1e-4;
         let v = Vector2::new(1.0, 0.0);
         // In contact, then free: a rattle of 1 mm is not a departure.
@@ -607,7 +694,7 @@ mod tests {
     #[test]
     fn departures_rearm_only_after_being_carried_round() {
         // Wall turning clockwise (sign −1): "carried" means the polar angle decreases.
-        let mut d = DepartureTracker::new(1, 0.006, 0.0, std::f64::consts::FRAC_PI_2, -1.0, 0.003);
+        let mut d = DepartureTracker::new(&flight_rule(0.006, 0.0, std::f64::consts::FRAC_PI_2), 1, 0.0, -1.0, 0.003);
         let v = Vector2::zeros();
         let at = |deg: f64| Vector2::new(0.02 * deg.to_radians().cos(), 0.02 * deg.to_radians().sin());
         let fly = |d: &mut DepartureTracker, from: Vector2<f64>, t: f64| -> u32 {
@@ -639,6 +726,50 @@ mod tests {
             d.on_step(0, 400.0 + k as f64, 1e-6, &bv(at(-130.0 + k as f64), v, 1, true));
         }
         assert_eq!(fly(&mut d, at(-10.0), 600.0), 0);
+    }
+
+    #[test]
+    fn radial_rule_counts_each_inward_move_after_a_wall_contact() {
+        // Vial R_v = 0.032, R = 0.00635: the inner circle is R_v − 2R = 0.0193 m.
+        let mut d = DepartureTracker::new(&radial_rule(0.0), 1, 0.032 - 2.0 * 0.00635, -1.0, 0.003);
+        let v = Vector2::zeros();
+        let x = |r: f64| Vector2::new(r, 0.0);
+        // The starting lattice is inside the inner circle: no departure before a wall contact.
+        assert_eq!(d.on_step(0, 0.0, 1e-6, &bv(x(0.0), v, 0, false)), 0);
+        assert_eq!(d.on_step(0, 1.0, 1e-6, &bv(x(0.01), v, 1, false)), 0);
+        // Touch the wall, move inward in contact with other balls only: counted when past
+        // the inner circle, whatever else the ball touches.
+        assert_eq!(d.on_step(0, 2.0, 1e-6, &bv(x(0.0257), v, 1, true)), 0);
+        assert_eq!(d.on_step(0, 3.0, 1e-6, &bv(x(0.0200), v, 2, false)), 0);
+        assert_eq!(d.on_step(0, 4.0, 1e-6, &bv(x(0.0190), v, 2, false)), 1);
+        assert_eq!(d.departures[0].x, 0.0257, "the departure point is the last wall contact");
+        assert_eq!(d.departures[0].time, 2.0);
+        // Deeper still before the next wall contact: the same departure.
+        assert_eq!(d.on_step(0, 5.0, 1e-6, &bv(x(0.0100), v, 0, false)), 0);
+        // A rebound at the toe (one wall step) and a fall inward: counted again, no re-arm.
+        assert_eq!(d.on_step(0, 6.0, 1e-6, &bv(x(0.0257), v, 1, true)), 0);
+        assert_eq!(d.on_step(0, 7.0, 1e-6, &bv(x(0.0150), v, 0, false)), 1);
+        // Off the wall but not deep enough: nothing.
+        assert_eq!(d.on_step(0, 8.0, 1e-6, &bv(x(0.0257), v, 1, true)), 0);
+        assert_eq!(d.on_step(0, 9.0, 1e-6, &bv(x(0.0200), v, 0, false)), 0);
+        assert_eq!(d.departures.len(), 2);
+    }
+
+    #[test]
+    fn radial_rule_with_rearm_needs_a_carry_with_the_wall() {
+        let mut d = DepartureTracker::new(&radial_rule(std::f64::consts::FRAC_PI_2), 1, 0.0193, -1.0, 0.003);
+        let v = Vector2::zeros();
+        let at = |deg: f64, r: f64| Vector2::new(r * deg.to_radians().cos(), r * deg.to_radians().sin());
+        // Carried 100° clockwise with the wall (the wall's sense): armed; then inward: one.
+        for k in 0..=100 {
+            d.on_step(0, k as f64, 1e-6, &bv(at(-(k as f64), 0.0257), v, 1, true));
+        }
+        assert_eq!(d.on_step(0, 200.0, 1e-6, &bv(at(-100.0, 0.015), v, 0, false)), 1);
+        // Back on the wall and carried only 30°: a fall inward is not a new departure.
+        for k in 0..=30 {
+            d.on_step(0, 300.0 + k as f64, 1e-6, &bv(at(-100.0 - k as f64, 0.0257), v, 1, true));
+        }
+        assert_eq!(d.on_step(0, 400.0, 1e-6, &bv(at(-130.0, 0.015), v, 0, false)), 0);
     }
 
     #[test]

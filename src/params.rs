@@ -135,9 +135,57 @@ impl Frame {
     }
 }
 
+/// What counts as a departure (the slip factor's D_actual, Eqn 3). The paper leaves it
+/// open; another implementation or a laboratory may count by either rule, and the slip
+/// factor moves by 0.1–0.3 between them in tumbling charges, so a comparison must predict
+/// under the rule the measurement used.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum DepartureRule {
+    /// A contact-free flight (touching neither the wall nor any ball) whose displacement
+    /// from where the ball lost its last contact reaches
+    /// [`Recording::departure_min_flight`]; re-armed by
+    /// [`Recording::departure_rearm_angle`] / [`Recording::departure_rearm_time`]. The
+    /// project's default.
+    Flight,
+    /// A ball that has left the wall counts once its centre is more than
+    /// [`Recording::departure_depth`] inward from the wall-contact circle
+    /// (|r| < R_v − R − depth) before it touches the wall again, whatever it touches on the
+    /// way; the next departure needs a new wall contact, and with a non-zero
+    /// [`Recording::departure_rearm_angle`] the ball must also have been carried that far
+    /// round the vial (in contact with the wall) since its last counted departure.
+    Radial,
+}
+
+impl DepartureRule {
+    /// The rule named `name` ("flight" or "radial").
+    pub fn from_name(name: &str) -> Result<DepartureRule> {
+        match name {
+            "flight" => Ok(DepartureRule::Flight),
+            "radial" => Ok(DepartureRule::Radial),
+            _ => Err(PmillError::UnknownName {
+                what: "departure rule".into(),
+                name: name.into(),
+                valid: "flight, radial".into(),
+            }),
+        }
+    }
+    /// The rule's name.
+    pub fn name(self) -> &'static str {
+        match self {
+            DepartureRule::Flight => "flight",
+            DepartureRule::Radial => "radial",
+        }
+    }
+}
+
 /// What the observers record, and how a departure is defined.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Recording {
+    /// Which rule counts departures (default [`DepartureRule::Flight`]).
+    pub departure_rule: DepartureRule,
+    /// Radial rule: how far inward from the wall-contact circle R_v − R the centre must move
+    /// for a departure (m). Default: one ball radius (|r| < R_v − 2R).
+    pub departure_depth: f64,
     /// A *departure* is a contact-free flight of a ball (touching neither the wall nor any
     /// other ball) whose straight-line displacement from the point where it lost its last
     /// contact reaches this distance (m). Default: one ball radius R. Rattling inside the
@@ -168,6 +216,8 @@ pub struct Recording {
 impl Default for Recording {
     fn default() -> Self {
         Recording {
+            departure_rule: DepartureRule::Flight,
+            departure_depth: 6.35e-3,
             departure_min_flight: 6.35e-3,
             departure_rearm_time: 0.0,
             departure_rearm_angle: 0.5 * PI,
@@ -203,6 +253,12 @@ pub struct Model {
     pub dt: f64,
     /// Observers' settings.
     pub recording: Recording,
+    /// Which start of an ensemble (0: the hexagonal lattice at rest, as the paper). Start
+    /// k ≥ 1 turns the lattice by k times the golden angle about the vial centre and gives
+    /// each ball a velocity of 0.05 m/s in a direction drawn from (k, ball): the same
+    /// charge, another realisation of its chaotic motion, for conditions whose outcome
+    /// (rolling or tumbling) depends on the start.
+    pub start: u32,
 }
 
 /// Paper's normal spring coefficient K̂n (N m⁻³).
@@ -255,6 +311,7 @@ impl Model {
             frame: Frame::Rotating,
             dt: 1e-6,
             recording: Recording::default(),
+            start: 0,
         };
         m.validate()?;
         Ok(m)
@@ -408,6 +465,14 @@ impl Model {
         positive("dt", self.dt)?;
         let r = &self.recording;
         positive("departure_min_flight", r.departure_min_flight)?;
+        positive("departure_depth", r.departure_depth)?;
+        if r.departure_depth >= self.mill.vial_radius - self.balls.radius {
+            return Err(invalid(
+                "departure_depth",
+                r.departure_depth,
+                &format!("must be below R_v - R = {:.4e} m (the wall-contact circle's radius)", self.mill.vial_radius - self.balls.radius),
+            ));
+        }
         non_negative("departure_rearm_time", r.departure_rearm_time)?;
         non_negative("departure_rearm_angle", r.departure_rearm_angle)?;
         if r.map_bins == 0 || r.map_bins > 10_000 {

@@ -285,6 +285,7 @@ impl Simulation {
             hex_sites(model.balls.radius, model.mill.vial_radius, 1.0)
         };
         let pos_vial: Vec<Vector2<f64>> = sites.iter().take(n).map(|p| Vector2::new(p[0], p[1])).collect();
+        let (pos_vial, vel_vial) = ensemble_start(pos_vial, model.start);
         let mut sim = Simulation {
             observers: Observers::new(
                 n,
@@ -297,7 +298,7 @@ impl Simulation {
             ),
             balls: BallState {
                 pos: pos_vial.clone(),
-                vel: vec![Vector2::zeros(); n],
+                vel: vel_vial.clone(),
                 spin: vec![0.0; n],
                 acc: vec![Vector2::zeros(); n],
                 alpha: vec![0.0; n],
@@ -320,7 +321,7 @@ impl Simulation {
             for (i, p) in pos_vial.iter().enumerate() {
                 let x = w.centre + rotate(*p, -w.to_vial);
                 sim.balls.pos[i] = x;
-                sim.balls.vel[i] = perp(x) * w.omega;
+                sim.balls.vel[i] = perp(x) * w.omega + rotate(vel_vial[i], -w.to_vial);
                 sim.balls.spin[i] = w.omega;
             }
         }
@@ -976,6 +977,34 @@ fn contact_expressions(
         resp.f_t += f_t;
         resp.e_other += (f_n * kin.v_n - f_t * kin.v_t) * dt;
     }
+}
+
+/// Speed given to each ball of an ensemble start k ≥ 1 (m/s): small beside the wall's
+/// ~1.5 m/s, enough to send a bistable charge down either branch.
+const START_SPEED: f64 = 0.05;
+
+/// Start `k` of an ensemble (see [`Model::start`]): 0 is the lattice at rest; k ≥ 1 turns
+/// it by k golden angles and gives each ball [`START_SPEED`] in a direction drawn from
+/// (k, ball) by splitmix64, so every start is reproducible.
+fn ensemble_start(pos: Vec<Vector2<f64>>, k: u32) -> (Vec<Vector2<f64>>, Vec<Vector2<f64>>) {
+    let n = pos.len();
+    if k == 0 {
+        return (pos, vec![Vector2::zeros(); n]);
+    }
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    let turn = golden * k as f64;
+    let pos = pos.into_iter().map(|p| rotate(p, turn)).collect();
+    let vel = (0..n)
+        .map(|i| {
+            let mut z = ((k as u64) << 32 | i as u64).wrapping_add(0x9E37_79B9_7F4A_7C15);
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^= z >> 31;
+            let a = (z >> 11) as f64 / (1u64 << 53) as f64 * 2.0 * std::f64::consts::PI;
+            Vector2::new(a.cos(), a.sin()) * START_SPEED
+        })
+        .collect();
+    (pos, vel)
 }
 
 fn new_record(i: u32, j: u32, t: f64, point: Vector2<f64>, kin: &ContactKinematics) -> ContactRecord {

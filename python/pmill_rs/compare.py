@@ -97,6 +97,9 @@ __all__ = [
     "PAPER_DAMPING_RATIO",
     "PREDICTION_COLUMNS",
     "clear_cache",
+    "EnsembleInfo",
+    "ensemble_info",
+    "member_revolutions",
 ]
 
 #: Ĉn(e = 0.3) / Ĉn(e = 0.5) in the paper: 1800e6 / 700e6 N s m^-3.
@@ -129,15 +132,26 @@ class Predictor(Protocol):
 # ---------------------------------------------------------------------------------------
 
 
-def mill_model(model: Any, n_balls: int, rpm: float = 300.0, restitution_preset: float = 0.5, histogram_bins: int | None = None) -> Any:
+def mill_model(
+    model: Any, n_balls: int, rpm: float = 300.0, restitution_preset: float = 0.5, counting_rule: str | None = None, histogram_bins: int | None = None, start: int | None = None
+) -> Any:
     """The model of one mill condition: ``model`` with ``n_balls`` balls at ``rpm`` (arm
     speed, rev/min), and for ``restitution_preset`` = 0.3 its normal dashpot Ĉn raised by
     the paper's factor 1800e6 / 700e6 (the paper's e = 0.3 sensitivity case; 0.5 keeps
     the model's own Ĉn, the paper's e = 0.5 characterisation). Calibrating Ĉn therefore
     moves both presets together (an effect's own dashpot, e.g. ``wall_damping`` or
     ``hertz``, is left as it is). The impact-energy histogram is set to 1 mJ bins, at least
-    ``histogram_bins`` of them (only the observers change, not the dynamics)."""
+    ``histogram_bins`` of them (only the observers change, not the dynamics). A
+    ``counting_rule`` (:data:`pmill_rs.measurements.COUNTING_RULES`; None: the model's
+    own) sets the departure rule, also only in the observers. ``start``: the ensemble
+    start (``Model.start``; None keeps the model's)."""
     fields: dict[str, Any] = {"n_balls": int(n_balls), "histogram_bin": 1e-3}
+    if counting_rule is not None:
+        if counting_rule not in _meas.COUNTING_RULES:
+            raise invalid("counting_rule", counting_rule, f"must be one of {', '.join(_meas.COUNTING_RULES)}")
+        fields.update(_meas.COUNTING_RULES[counting_rule])
+    if start is not None:
+        fields["start"] = int(start)
     if abs(model.rpm - rpm) > 1e-12 * max(rpm, 1.0):
         fields["rpm"] = float(rpm)
     if restitution_preset == 0.3:
@@ -149,8 +163,11 @@ def mill_model(model: Any, n_balls: int, rpm: float = 300.0, restitution_preset:
     return model.replace(**fields)
 
 
-def _mill_key(r: dict[str, Any]) -> tuple[int, float, float]:
-    return (int(r["n_balls"]), float(r["rpm"]), float(r["restitution_preset"]))
+MillKey = tuple[int, float, float, "str | None"]
+
+
+def _mill_key(r: dict[str, Any]) -> MillKey:
+    return (int(r["n_balls"]), float(r["rpm"]), float(r["restitution_preset"]), r.get("counting_rule"))
 
 
 def _drop_key(r: dict[str, Any]) -> tuple[float, str]:
@@ -261,26 +278,28 @@ def clear_cache() -> None:
         _CACHE.clear()
 
 
-def _run_many(jobs: list[Any], revolutions: float, warmup: float, workers: int, progress: bool | None) -> list[MillRun]:
-    """Simulate each model in ``jobs`` (cached ones are not rerun), ``workers`` at a time."""
+def _run_many(jobs: list[Any], revolutions: float | Sequence[float], warmup: float, workers: int, progress: bool | None) -> list[MillRun]:
+    """Simulate each model in ``jobs`` (cached ones are not rerun), ``workers`` at a time,
+    for ``revolutions`` recorded revolutions (one figure, or one per job)."""
+    revs = [float(revolutions)] * len(jobs) if isinstance(revolutions, (int, float)) else [float(x) for x in revolutions]
     results: dict[int, MillRun] = {}
     todo: list[tuple[int, Any]] = []
     with _CACHE_LOCK:
         for i, m in enumerate(jobs):
-            hit = _CACHE.get(_cache_key(m, revolutions, warmup))
+            hit = _CACHE.get(_cache_key(m, revs[i], warmup))
             if hit is not None:
-                _CACHE.move_to_end(_cache_key(m, revolutions, warmup))
+                _CACHE.move_to_end(_cache_key(m, revs[i], warmup))
                 results[i] = hit
             else:
                 todo.append((i, m))
     # One simulation per distinct model among those left.
     distinct: dict[tuple[Any, ...], tuple[int, Any]] = {}
     for i, m in todo:
-        distinct.setdefault(_cache_key(m, revolutions, warmup), (i, m))
+        distinct.setdefault(_cache_key(m, revs[i], warmup), (i, m))
     if distinct:
         # Cost ∝ steps × (balls + contacts overhead): longest first, so workers end together.
-        order = sorted(distinct.items(), key=lambda kv: -(kv[1][1].n_balls + 4) / kv[1][1].rpm)
-        total = int(sum((revolutions + warmup) * m.revolution_period / m.dt for _, (_, m) in order))
+        order = sorted(distinct.items(), key=lambda kv: -(kv[1][1].n_balls + 4) * (revs[kv[1][0]] + warmup) / kv[1][1].rpm)
+        total = int(sum((revs[i] + warmup) * m.revolution_period / m.dt for _, (i, m) in order))
         per_rev = sum(m.revolution_period / m.dt for _, (_, m) in order) / len(order)
         bar = Progress(progress, total, per_rev * len(order))
         counter = [0]
@@ -288,7 +307,7 @@ def _run_many(jobs: list[Any], revolutions: float, warmup: float, workers: int, 
         stop = threading.Event()
         done: dict[tuple[Any, ...], MillRun] = {}
         with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-            futures = {key: pool.submit(_run_mill, m, revolutions, warmup, counter, lock, stop) for key, (_, m) in order}
+            futures = {key: pool.submit(_run_mill, m, revs[i], warmup, counter, lock, stop) for key, (i, m) in order}
             try:
                 pending = set(futures)
                 while pending:
@@ -315,7 +334,7 @@ def _run_many(jobs: list[Any], revolutions: float, warmup: float, workers: int, 
             while len(_CACHE) > _CACHE_SIZE:
                 _CACHE.popitem(last=False)
         for i, m in todo:
-            results[i] = done[_cache_key(m, revolutions, warmup)]
+            results[i] = done[_cache_key(m, revs[i], warmup)]
     return [results[i] for i in range(len(jobs))]
 
 
@@ -342,14 +361,34 @@ def _histogram_bins_needed(meas: pl.DataFrame) -> int | None:
     return int(h["energy_bin_mj"].max()) + 2  # type: ignore[arg-type, operator]
 
 
-def _mill_variants(model: Any, meas: pl.DataFrame) -> dict[tuple[int, float, float], Any]:
+def _row_keys(meas: pl.DataFrame) -> dict[int, MillKey]:
+    """Each mill row's simulation key. The counting rule changes only the observers, so the
+    rows of one condition that state no rule share the run of the rule its other rows
+    state (when they state exactly one): one simulation per condition, not one per rule."""
+    stated: dict[tuple[int, float, float], set[str]] = {}
+    rows = [r for r in meas.iter_rows(named=True) if OBSERVABLES[r["observable"]].kind == "mill"]
+    for r in rows:
+        k = _mill_key(r)
+        if k[3] is not None:
+            stated.setdefault(k[:3], set()).add(k[3])
+    out: dict[int, MillKey] = {}
+    for r in rows:
+        k = _mill_key(r)
+        if k[3] is None and len(stated.get(k[:3], ())) == 1:
+            k = (*k[:3], next(iter(stated[k[:3]])))
+        out[int(r["row"])] = k
+    return out
+
+
+def _mill_variants(model: Any, meas: pl.DataFrame) -> dict[MillKey, Any]:
     bins = _histogram_bins_needed(meas)
-    out: dict[tuple[int, float, float], Any] = {}
-    bad: dict[tuple[int, float, float], tuple[list[int], InvalidParameterError]] = {}
+    out: dict[MillKey, Any] = {}
+    bad: dict[MillKey, tuple[list[int], InvalidParameterError]] = {}
+    keys = _row_keys(meas)
     for r in meas.iter_rows(named=True):
         if OBSERVABLES[r["observable"]].kind != "mill":
             continue
-        key = _mill_key(r)
+        key = keys[int(r["row"])]
         if key in out:
             continue
         if key in bad:
@@ -362,7 +401,7 @@ def _mill_variants(model: Any, meas: pl.DataFrame) -> dict[tuple[int, float, flo
     if bad:
         key, (rows, first) = next(iter(bad.items()))
         err = InvalidParameterError(
-            f"measurement rows {rows} ask for a mill condition (n_balls, rpm, restitution_preset) = {key} this model cannot run: {first}"
+            f"measurement rows {rows} ask for a mill condition (n_balls, rpm, restitution_preset, counting_rule) = {key} this model cannot run: {first}"
         )
         err.field, err.value, err.expected = first.field, first.value, first.expected
         err.row = rows[0]  # type: ignore[attr-defined]
@@ -406,6 +445,154 @@ def _attach(meas: pl.DataFrame, preds: list[tuple[Any, ...]]) -> pl.DataFrame:
     return pl.concat([meas, pl.DataFrame(data, schema=PREDICTION_COLUMNS)], how="horizontal")
 
 
+Ensemble = dict[tuple[int, float, float], int]
+"""Starts per mill condition (n_balls, rpm, restitution_preset); conditions not named run
+one start."""
+
+
+def _check_ensemble(ensemble: Any) -> Ensemble:
+    if ensemble is None:
+        return {}
+    if isinstance(ensemble, bool) or not isinstance(ensemble, (int, dict)):
+        raise invalid("ensemble", ensemble, "must be an integer >= 1 (starts for every mill condition) or a dict {(n_balls, rpm, restitution_preset): starts}")
+    if isinstance(ensemble, int):
+        if ensemble < 1:
+            raise invalid("ensemble", ensemble, "must be >= 1 (the number of starts per mill condition)")
+        return {"*": ensemble}  # type: ignore[dict-item]
+    out: Ensemble = {}
+    for k, v in ensemble.items():
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise invalid(f"ensemble[{k!r}]", v, "must be an integer >= 1 (the number of starts)")
+        if not (isinstance(k, tuple) and len(k) == 3):
+            raise invalid("ensemble", k, "keys must be (n_balls, rpm, restitution_preset) tuples")
+        out[(int(k[0]), float(k[1]), float(k[2]))] = v
+    return out
+
+
+def _starts(ens: Ensemble, key: MillKey) -> int:
+    return ens.get(key[:3], ens.get("*", 1))  # type: ignore[call-overload, no-any-return]
+
+
+#: Each start of an ensemble runs this fraction of ``revolutions`` (at least 4): the spread
+#: between starts, not each start's own noise, is what an ensemble is for.
+ENSEMBLE_FRACTION = 0.5
+
+
+def member_revolutions(revolutions: float, starts: int) -> float:
+    """Recorded revolutions of each start of a ``starts``-member ensemble."""
+    return float(revolutions) if starts <= 1 else max(4.0, float(revolutions) * ENSEMBLE_FRACTION)
+
+
+def _combine(members: list[tuple[float, float, float | None, float | None, str | None]]) -> tuple[Any, ...]:
+    """One row's prediction from the starts of an ensemble: the moment-matched mixture of
+    the starts (a realisation drawn from the ensemble: mean over starts, variance over
+    starts (1 + 1/K), floored at the starts' own mean squared standard error / K)."""
+    if len(members) == 1:
+        return members[0]
+    p = np.array([m[0] if m[0] is not None else math.nan for m in members], dtype=float)
+    se = np.array([m[1] if m[1] is not None else math.nan for m in members], dtype=float)
+    ok = np.isfinite(p)
+    note = next((m[4] for m in members if m[4]), None)
+    if members[0][2] is not None:  # reaction rows: the specific energy is combined instead
+        e = np.array([m[2] for m in members], dtype=float)
+        es = np.array([m[3] for m in members], dtype=float)
+        k = e.size
+        var = max(float(np.var(e, ddof=1)) * (1 + 1 / k), float(np.mean(es**2)) / k)
+        return None, None, float(np.mean(e)), math.sqrt(var), None
+    if ok.sum() < max(2, (len(members) + 1) // 2):
+        return math.nan, math.nan, None, None, note or f"predicted by only {int(ok.sum())} of {len(members)} starts"
+    p, se = p[ok], se[ok]
+    k = p.size
+    var = max(float(np.var(p, ddof=1)) * (1 + 1 / k), float(np.mean(np.nan_to_num(se) ** 2)) / k)
+    return float(np.mean(p)), math.sqrt(var), None, None, None
+
+
+@dataclass(frozen=True)
+class EnsembleInfo:
+    """What an ensemble of starts says about one mill condition."""
+
+    key: tuple[Any, ...]
+    """(n_balls, rpm, restitution_preset, counting_rule)."""
+    starts: int
+    slip_factor: np.ndarray
+    power_input: np.ndarray
+    impacts_per_rev: np.ndarray
+    regimes: list[tuple[float, float, float]]
+    """(fraction of starts, mean slip factor, mean power input W) of each regime."""
+    summaries: list[dict[str, Any]] = field(default_factory=list, repr=False)
+    """Each start's run summary."""
+    labels: list[int] = field(default_factory=list, repr=False)
+    """Each start's regime (0 or 1)."""
+
+    def spread(self) -> dict[str, float]:
+        """Half the distance between the two regimes' means, per summary observable (empty
+        for one regime): how far a realisation of this condition can sit from a prediction
+        made in the other regime. The diagnosis floors the σ of a multistable condition's
+        rows with it for every candidate, since a few starts cannot tell whether a nearby
+        parameter value has moved the regimes' fractions or only not sampled one."""
+        if not self.multistable:
+            return {}
+        lab = np.array(self.labels)
+        out = {}
+        for name in _SUMMARY_OBSERVABLES:
+            v = np.array([float(sm[name]) for sm in self.summaries])
+            out[name] = 0.5 * abs(float(np.mean(v[lab == 0])) - float(np.mean(v[lab == 1])))
+        return out
+
+    @property
+    def multistable(self) -> bool:
+        return len(self.regimes) > 1
+
+    def describe(self) -> str:
+        n, rpm, pre, rule = self.key
+        where = f"N = {n}, {rpm:g} rpm" + (f", e preset {pre:g}" if pre != 0.5 else "")
+        if not self.multistable:
+            return f"{where}: {self.starts} starts, one regime (f_s {np.mean(self.slip_factor):.2f}, P_in {np.mean(self.power_input):.3g} W)"
+        parts = [f"{w:.0%} with f_s {fs:.2f}, P_in {pw:.3g} W" for w, fs, pw in self.regimes]
+        return f"{where}: multistable over {self.starts} starts: " + "; ".join(parts)
+
+
+def regimes_of(slip: np.ndarray, power: np.ndarray, impacts: np.ndarray, se: np.ndarray, *, separation: float = 6.0) -> list[int]:
+    """Regime label (0, 1) of each start: split at the widest gap of the standardised
+    power and impact rate (first principal direction) when that gap is at least
+    ``separation`` pooled standard errors and wider than every spread within the two
+    sides; otherwise all 0. ``se``: (starts, 2) standard errors of power and impacts."""
+    k = power.size
+    if k < 2:
+        return [0] * k
+    x = np.column_stack([power, impacts]) / np.maximum(np.sqrt(np.mean(se**2, axis=0)), 1e-300)
+    x = x - x.mean(axis=0)
+    if not np.all(np.isfinite(x)):
+        return [0] * k
+    u, sv, vt = np.linalg.svd(x, full_matrices=False)
+    proj = x @ vt[0]
+    order = np.argsort(proj)
+    gaps = np.diff(proj[order])
+    j = int(np.argmax(gaps))
+    gap = float(gaps[j])
+    lo, hi = proj[order[: j + 1]], proj[order[j + 1 :]]
+    inner = max(float(np.ptp(lo)) if lo.size else 0.0, float(np.ptp(hi)) if hi.size else 0.0)
+    if gap < separation or gap < inner:
+        return [0] * k
+    labels = np.zeros(k, dtype=int)
+    labels[order[j + 1 :]] = 1
+    return labels.tolist()
+
+
+def ensemble_info(key: tuple[Any, ...], runs: list[MillRun]) -> EnsembleInfo:
+    """:class:`EnsembleInfo` of the runs of one condition's starts."""
+    g = lambda name: np.array([float(r.summary[name]) for r in runs])  # noqa: E731
+    slip, power, imp = g("slip_factor"), g("power_input"), g("impacts_per_rev")
+    se = np.column_stack([g("power_input_stderr"), g("impacts_per_rev_stderr")])
+    labels = np.array(regimes_of(slip, power, imp, np.nan_to_num(se, nan=0.0)))
+    regimes = []
+    for lab in sorted(set(labels.tolist())):
+        sel = labels == lab
+        regimes.append((float(sel.mean()), float(np.mean(slip[sel])), float(np.mean(power[sel]))))
+    regimes.sort(key=lambda t: -t[1])
+    return EnsembleInfo(key=key, starts=len(runs), slip_factor=slip, power_input=power, impacts_per_rev=imp, regimes=regimes, summaries=[r.summary for r in runs], labels=labels.tolist())
+
+
 def predict_many(
     models: Sequence[Any],
     measurements: _meas.Source,
@@ -414,16 +601,40 @@ def predict_many(
     *,
     workers: int = 2,
     progress: bool | None = None,
+    ensemble: int | Ensemble | None = None,
+    ensembles_out: list[dict[Any, EnsembleInfo]] | None = None,
+    spread: dict[tuple[int, float, float], dict[str, float]] | None = None,
 ) -> list[pl.DataFrame]:
     """:func:`predict` for several models at once, all their mill conditions sharing one
-    pool of ``workers`` threads (e.g. the perturbed models of a sensitivity)."""
+    pool of ``workers`` threads (e.g. the perturbed models of a sensitivity).
+
+    ``ensemble``: starts per mill condition (an integer for all, or a dict
+    {(n_balls, rpm, restitution_preset): starts}; default 1, the lattice start). A
+    condition with K > 1 starts runs starts 0..K-1 (``Model.start``) for
+    :func:`member_revolutions` each and predicts every row as the moment-matched mixture of
+    its starts, so that a condition whose starts split into regimes (rolling or tumbling)
+    carries that spread in its σ. ``ensembles_out``: a list that receives, per model, the
+    :class:`EnsembleInfo` of each ensemble condition. ``spread``: per condition
+    (n_balls, rpm, restitution_preset), a floor on the prediction σ of each summary
+    observable (:meth:`EnsembleInfo.spread`)."""
     revolutions, warmup, workers = _check_run_args(revolutions, warmup, workers)
+    ens = _check_ensemble(ensemble)
     meas = _meas.load(measurements)
     rows = meas.to_dicts()
+    keys = _row_keys(meas)
     variants = [_mill_variants(m, meas) for m in models]
-    jobs = [(mi, key, v) for mi, vs in enumerate(variants) for key, v in vs.items()]
-    runs = _run_many([v for _, _, v in jobs], revolutions, warmup, workers, progress)
-    by: dict[tuple[int, tuple[int, float, float]], MillRun] = {(mi, key): run for (mi, key, _), run in zip(jobs, runs)}
+    jobs: list[tuple[int, MillKey, int, Any, float]] = []
+    for mi, vs in enumerate(variants):
+        for key, v in vs.items():
+            k = _starts(ens, key)
+            jobs += [(mi, key, st, v if st == 0 else v.replace(start=st), member_revolutions(revolutions, k)) for st in range(k)]
+    runs = _run_many([j[3] for j in jobs], [j[4] for j in jobs], warmup, workers, progress)
+    by: dict[tuple[int, MillKey], list[MillRun]] = {}
+    for (mi, key, _, _, _), run in zip(jobs, runs):
+        by.setdefault((mi, key), []).append(run)
+    if ensembles_out is not None:
+        for mi in range(len(models)):
+            ensembles_out.append({key: ensemble_info(key, rs) for (m2, key), rs in by.items() if m2 == mi and len(rs) > 1})
     out = []
     for mi, model in enumerate(models):
         drops: dict[tuple[float, str], Any] = {}
@@ -436,7 +647,11 @@ def predict_many(
                     drops[key] = _drop(model, *key)
                 preds.append(_drop_prediction(r, drops[key]))
             else:
-                preds.append(_mill_prediction(r, by[(mi, _mill_key(r))]))
+                pr = _combine([_mill_prediction(r, run) for run in by[(mi, keys[int(r["row"])])]])
+                fl = (spread or {}).get(keys[int(r["row"])][:3], {}).get(r["observable"], 0.0)
+                if fl > 0 and pr[1] is not None and math.isfinite(pr[1]) and pr[1] < fl:
+                    pr = (pr[0], fl, *pr[2:])
+                preds.append(pr)
         out.append(_attach(meas, preds))
     return out
 
@@ -455,6 +670,7 @@ def predict(
     *,
     workers: int = 2,
     progress: bool | None = None,
+    ensemble: int | Ensemble | None = None,
 ) -> pl.DataFrame:
     """The DEM's predictions for every row of ``measurements`` (a path or DataFrame,
     validated by :func:`pmill_rs.measurements.load`).
@@ -466,18 +682,22 @@ def predict(
     simulation's standard error, in the row's unit), ``specific_energy`` and
     ``specific_energy_sigma`` (J/kg, ``reaction_fraction`` rows, whose ``prediction`` is
     left to the kinetic law of :func:`compare`) and a ``note`` where a row has no
-    prediction."""
-    return predict_many([model], measurements, revolutions, warmup, workers=workers, progress=progress)[0]
+    prediction. ``ensemble``: starts per condition, see :func:`predict_many`."""
+    return predict_many([model], measurements, revolutions, warmup, workers=workers, progress=progress, ensemble=ensemble)[0]
 
 
 class DEM:
     """The PMILL DEM as a :class:`Predictor`: ``model`` simulated for ``revolutions``
     recorded vial revolutions after ``warmup``, on ``workers`` threads."""
 
-    def __init__(self, model: Any, revolutions: float = 50, warmup: float = 5, *, workers: int = 2, progress: bool | None = None, name: str | None = None) -> None:
+    def __init__(
+        self, model: Any, revolutions: float = 50, warmup: float = 5, *, workers: int = 2, progress: bool | None = None, name: str | None = None, ensemble: int | Ensemble | None = None
+    ) -> None:
         if not isinstance(model, _core.Model):
             raise invalid("model", type(model).__name__, "must be a pmill_rs.Model")
         self.model = model
+        self.ensemble = ensemble
+        _check_ensemble(ensemble)
         self.revolutions, self.warmup, self.workers = _check_run_args(revolutions, warmup, workers)
         self.progress = progress
         effects = getattr(model, "effects", None) or {}
@@ -485,13 +705,13 @@ class DEM:
 
     def predict(self, measurements: _meas.Source) -> pl.DataFrame:
         """See :func:`predict`."""
-        return predict(self.model, measurements, self.revolutions, self.warmup, workers=self.workers, progress=self.progress)
+        return predict(self.model, measurements, self.revolutions, self.warmup, workers=self.workers, progress=self.progress, ensemble=self.ensemble)
 
     def with_params(self, values: dict[str, float]) -> DEM:
         """The same runs of the model with parameters set (see :func:`pmill_rs.calibrate.set_params`)."""
         from .calibrate import set_params
 
-        return DEM(set_params(self.model, values), self.revolutions, self.warmup, workers=self.workers, progress=self.progress, name=self.name)
+        return DEM(set_params(self.model, values), self.revolutions, self.warmup, workers=self.workers, progress=self.progress, name=self.name, ensemble=self.ensemble)
 
     def __repr__(self) -> str:
         return f"DEM(revolutions={self.revolutions:g}, warmup={self.warmup:g})"
@@ -777,9 +997,9 @@ def _fmt(x: Any) -> str:
     return str(x)
 
 
-def _predictions_of(model: Any, meas: pl.DataFrame, revolutions: float, warmup: float, workers: int, progress: bool | None) -> tuple[pl.DataFrame, str]:
+def _predictions_of(model: Any, meas: pl.DataFrame, revolutions: float, warmup: float, workers: int, progress: bool | None, ensemble: Any = None) -> tuple[pl.DataFrame, str]:
     if isinstance(model, _core.Model):
-        d = DEM(model, revolutions, warmup, workers=workers, progress=progress)
+        d = DEM(model, revolutions, warmup, workers=workers, progress=progress, ensemble=ensemble)
         return d.predict(meas), d.name
     if isinstance(model, Predictor):
         name = getattr(model, "name", None) or type(model).__name__
@@ -821,6 +1041,7 @@ def compare(
     n_fitted: int = 0,
     name: str | None = None,
     predictions: pl.DataFrame | None = None,
+    ensemble: int | Ensemble | None = None,
 ) -> Comparison:
     """Compare ``model`` with ``measurements`` and return a :class:`Comparison`.
 
@@ -831,7 +1052,9 @@ def compare(
     :func:`pmill_rs.measurements.load`. ``rate_constant`` (kg/J) fixes k of the kinetic law
     of ``reaction_fraction`` (default: fitted). ``n_fitted``: model parameters already
     fitted to these measurements (lowers the dof). ``predictions``: reuse a predictor's
-    output instead of predicting again.
+    output instead of predicting again. ``ensemble``: starts per mill condition (see
+    :func:`predict_many`; the diagnosis finds where they are needed with
+    :func:`pmill_rs.diagnose.probe_multistable`).
     """
     if rate_constant is not None and not (isinstance(rate_constant, (int, float)) and math.isfinite(rate_constant) and rate_constant >= 0):
         raise invalid("rate_constant", rate_constant, "must be None (fitted) or finite and >= 0 (kg/J)")
@@ -840,7 +1063,7 @@ def compare(
     meas = _meas.load(measurements)
     t0 = time.perf_counter()
     if predictions is None:
-        raw, default_name = _predictions_of(model, meas, revolutions, warmup, workers, progress)
+        raw, default_name = _predictions_of(model, meas, revolutions, warmup, workers, progress, ensemble)
     else:
         raw = predictions
         default_name = DEM(model).name if isinstance(model, _core.Model) else (getattr(model, "name", None) or type(model).__name__)

@@ -9,7 +9,12 @@ This module is also callable: ``pmill_rs.diagnose(model, measurements, ...)`` is
 :func:`diagnose`.
 
 How it works
-    1. *Baseline*: the model as given is compared with the measurements.
+    0. *Probes*: every mill condition is run briefly from several starts
+       (:func:`probe_multistable`); a condition whose starts split into regimes (rolling or
+       tumbling) is predicted from an ensemble of starts from then on, by the baseline and
+       every candidate alike, and scored as one realisation of that mixture.
+    1. *Baseline*: the model as given is compared with the measurements, under the
+       counting rule each row states (``counting_rule``, :mod:`pmill_rs.measurements`).
     2. *Screening* (cheap, linearised): each candidate effect is switched on at a probe value
        of its main parameter (one simulation per mill condition per candidate, all in one
        pool of ``workers`` threads). Its *signature* is the change of every prediction per
@@ -25,14 +30,17 @@ How it works
        points between the best grid point's neighbours and the vertex of a least-squares
        parabola through them (robust to the chaotic noise of mill observables). The
        uncertainty is where χ² rises by 1 on that parabola.
-    4. *Verdict*: the best refined candidate is claimed only if it beats the noise by the
-       information criterion — ΔBIC = χ²_baseline − χ²_fit − k ln n ≥ ``threshold``
-       (default 10, "very strong evidence") — *and* leaves an acceptable fit, χ²/dof ≤
-       ``acceptable`` (default 2). Otherwise the verdict is that no candidate explains the
-       misfit (or that there is no misfit to explain), and the unexplained misfit is
-       reported.
+    4. *Verdict* (``discrepancy="estimated"``, the default): every score is the
+       discrepancy score S of :mod:`pmill_rs.discrepancy` — each observable's
+       model-discrepancy scale estimated from the data under a log-normal prior and
+       profiled out. The best refined candidate is claimed when it beats the discrepancy
+       alone by ΔBIC = S_baseline − S_fit − k ln n ≥ ``threshold`` (default 10, "very
+       strong evidence") and the discrepancy it leaves is plausible (every scale ≤
+       ``plausible`` × its prior centre). Otherwise the model *fits* when the baseline's
+       own scales are plausible, and the misfit lies *outside the catalog* when they are
+       not. :attr:`Diagnosis.fits` and :attr:`Diagnosis.claimed` carry the verdict.
 
-Uncertainties and model discrepancy
+Uncertainties and model discrepancy (``discrepancy="fixed"``, the earlier rule)
     Every χ² here uses σ_eff² = σ_measurement² + σ_prediction² + (``floor`` × prediction)²:
     the measurement's uncertainty, the simulation's (batch means) and a model-discrepancy
     floor, default 2 % of each prediction. The floor stands for what no simulation σ
@@ -66,14 +74,15 @@ import numpy as np
 import polars as pl
 
 from . import _core
+from . import discrepancy as _disc
 from . import effects as _effects
 from . import measurements as _meas
 from .calibrate import MISS_PENALTY, set_params, trend_error
-from .compare import Comparison, compare, history, predict_many
+from .compare import Comparison, EnsembleInfo, compare, ensemble_info, history, predict_many, _row_keys, _mill_variants, _run_many
 from .errors import invalid
 from .measurements import OBSERVABLES
 
-__all__ = ["diagnose", "Diagnosis", "CandidateResult", "Spec", "SEARCH", "spec_for", "chi2_table"]
+__all__ = ["diagnose", "Diagnosis", "CandidateResult", "Claim", "Spec", "SEARCH", "spec_for", "chi2_table", "probe_multistable"]
 
 
 # ---------------------------------------------------------------------------------------
@@ -196,11 +205,19 @@ class _Score:
     comp: Comparison
     table: pl.DataFrame
     chi2: float
+    """What the search minimises: the discrepancy score S (estimated mode) or χ² with the
+    fixed floors."""
     n: int
     lost: int
+    fit: _disc.Fit | None = None
+    plain_chi2: float = math.nan
+    """Σ z_eff² at the fitted discrepancy (= ``chi2`` with fixed floors)."""
 
     @classmethod
-    def of(cls, comp: Comparison, floor: float, scored: np.ndarray, floors: dict[str, tuple[float, float]] | None = None) -> _Score:
+    def of(cls, comp: Comparison, floor: float, scored: np.ndarray, floors: dict[str, tuple[float, float]] | None = None, disc: _DiscSettings | None = None) -> _Score:
+        if disc is not None and disc.estimated:
+            f = _disc.fit(comp.table, scored.tolist(), width=disc.width, prior=disc.prior)
+            return cls(comp, f.table, f.score, int(scored.size), f.lost, f, f.chi2)
         t = chi2_table(comp, floor, floors)
         z = dict(zip(t["row"].to_list(), t["z_eff"].to_list()))
         chi2, lost = 0.0, 0
@@ -211,7 +228,27 @@ class _Score:
                 chi2 += MISS_PENALTY
             else:
                 chi2 += v * v
-        return cls(comp, t, chi2, int(scored.size), lost)
+        return cls(comp, t, chi2, int(scored.size), lost, None, chi2)
+
+
+@dataclass(frozen=True)
+class _DiscSettings:
+    estimated: bool
+    width: float
+    prior: dict[str, tuple[str, float]]
+    plausible: float
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One claimed missing effect or mis-set parameter (SI units)."""
+
+    effect: str
+    path: str
+    """The parameter's path (``effect.param``)."""
+    value: float
+    error: float
+    """Standard error (from the score's curvature through the chaotic jitter)."""
 
 
 # ---------------------------------------------------------------------------------------
@@ -245,6 +282,11 @@ class CandidateResult:
     note: str = ""
     base_chi2: float = math.nan
     n: int = 0
+    score: float = math.nan
+    """The discrepancy score S at the fit (:mod:`pmill_rs.discrepancy`; NaN with fixed floors)."""
+    base_score: float = math.nan
+    discrepancy: _disc.Fit | None = field(default=None, repr=False)
+    """The discrepancy fitted with the candidate in (None with fixed floors)."""
 
     @property
     def chi2_dof(self) -> float:
@@ -252,7 +294,11 @@ class CandidateResult:
 
     @property
     def delta_chi2(self) -> float:
-        """χ²_baseline − χ²_fit (positive: the effect helps)."""
+        """The evidence gain before the parameter penalty: S_baseline − S_fit with the
+        estimated discrepancy (−2 ln of the posterior ratio), χ²_baseline − χ²_fit with fixed
+        floors (positive: the effect helps)."""
+        if math.isfinite(self.score) and math.isfinite(self.base_score):
+            return self.base_score - self.score
         return self.base_chi2 - self.chi2
 
     @property
@@ -290,6 +336,27 @@ class Diagnosis:
     """The best candidate at its screened (linear) value: the middle step of the history."""
     wall_time_s: float = 0.0
     timings: dict[str, float] = field(default_factory=dict)
+    fits: bool = False
+    """The model as given fits: no candidate is claimed and every discrepancy scale the
+    baseline needs is plausible (:mod:`pmill_rs.discrepancy`)."""
+    claimed: list[Claim] = field(default_factory=list)
+    """What is claimed missing, as (effect, parameter path, value, error) records; empty
+    when nothing is."""
+    discrepancy: _disc.Fit | None = field(default=None, repr=False)
+    """The baseline's fitted discrepancy (None with fixed floors)."""
+    ensembles: dict[Any, EnsembleInfo] = field(default_factory=dict, repr=False)
+    """The probe of each mill condition's starts, by (n_balls, rpm, restitution_preset,
+    counting_rule)."""
+    ensemble: dict[tuple[int, float, float], int] = field(default_factory=dict)
+    """Starts each multistable condition was predicted from (the others: one)."""
+    plausible: float = 5.0
+    outside_catalog: bool = False
+    """The misfit is more than the discrepancy and no candidate explains it."""
+
+    @property
+    def multistable(self) -> list[EnsembleInfo]:
+        """Conditions whose probe starts split into regimes."""
+        return [e for e in self.ensembles.values() if e.multistable]
 
     @property
     def baseline_dof(self) -> int:
@@ -319,7 +386,7 @@ class Diagnosis:
 
     def _best_refined(self) -> CandidateResult | None:
         ref = [c for c in self.candidates if c.refined and math.isfinite(c.chi2)]
-        return min(ref, key=lambda c: c.chi2 + math.log(max(self.n, 1))) if ref else None
+        return max(ref, key=lambda c: c.delta_bic) if ref else None
 
     @property
     def ranking(self) -> pl.DataFrame:
@@ -415,10 +482,17 @@ class Diagnosis:
 
     def summary(self) -> str:
         """The verdict and ranking as text."""
-        lines = [
-            f"diagnosis over {len(self.candidates)} candidates, {self.n} scored rows, model-discrepancy floor {self.floor:.0%}{self._floors_text()} ({self.wall_time_s:.0f} s)",
-            f"  baseline χ²/dof = {self.baseline_chi2_dof:.3g} (χ² = {self.baseline_chi2:.4g}; plain χ²/dof without the floor {self.baseline.chi2_dof:.3g})",
-        ]
+        if self.discrepancy is not None:
+            head = f"diagnosis over {len(self.candidates)} candidates, {self.n} scored rows, model discrepancy estimated per observable ({self.wall_time_s:.0f} s)"
+            lines = [head, f"  baseline χ²/dof = {self.baseline_chi2_dof:.3g} with the discrepancy (plain χ²/dof {self.baseline.chi2_dof:.3g}); fits: {self.fits}"]
+            lines.append("  discrepancy scales (baseline; prior centre, plausible up to ×" + f"{self.plausible:g}): " + self.discrepancy_text(self.discrepancy))
+        else:
+            lines = [
+                f"diagnosis over {len(self.candidates)} candidates, {self.n} scored rows, model-discrepancy floor {self.floor:.0%}{self._floors_text()} ({self.wall_time_s:.0f} s)",
+                f"  baseline χ²/dof = {self.baseline_chi2_dof:.3g} (χ² = {self.baseline_chi2:.4g}; plain χ²/dof without the floor {self.baseline.chi2_dof:.3g})",
+            ]
+        for e in self.multistable:
+            lines.append(f"  multistable: {e.describe()} (predicted from {self.ensemble.get(e.key[:3], 1)} starts)")
         for i, c in enumerate(self.ordered()):
             if c.refined:
                 lines.append(
@@ -438,6 +512,15 @@ class Diagnosis:
 
     def __str__(self) -> str:
         return self.summary()
+
+    @staticmethod
+    def discrepancy_text(f: _disc.Fit) -> str:
+        def one(o: str) -> str:
+            kind, t0 = f.prior[o]
+            t = f.tau[o]
+            return f"{o} {t:.2%} (τ0 {t0:.0%})" if kind == "relative" else f"{o} {t:.3g} (τ0 {t0:g})"
+
+        return ", ".join(one(o) for o in f.tau)
 
     def _floors_text(self) -> str:
         used = set(self.baseline_table.filter(pl.col("used"))["observable"].to_list())
@@ -545,10 +628,21 @@ class Diagnosis:
             "",
             f"**Verdict:** {self.verdict}",
             "",
-            f"Baseline: χ²/dof = {self.baseline_chi2_dof:.3g} over {self.n} rows (σ_eff includes a {self.floor:.0%} model-discrepancy floor{self._floors_text()}; without it χ²/dof = {self.baseline.chi2_dof:.3g}).",
+            (
+                f"Baseline: χ²/dof = {self.baseline_chi2_dof:.3g} over {self.n} rows with the model discrepancy estimated per observable "
+                f"({self.discrepancy_text(self.discrepancy)}; plausible up to ×{self.plausible:g} the prior centre τ0); without it χ²/dof = {self.baseline.chi2_dof:.3g}. "
+                f"The model fits: **{self.fits}**. Claimed: " + (", ".join(f"{c.effect} ({c.path} = {c.value:.4g} ± {c.error:.2g})" for c in self.claimed) or "nothing") + "."
+                if self.discrepancy is not None
+                else f"Baseline: χ²/dof = {self.baseline_chi2_dof:.3g} over {self.n} rows (σ_eff includes a {self.floor:.0%} model-discrepancy floor{self._floors_text()}; without it χ²/dof = {self.baseline.chi2_dof:.3g})."
+            ),
+            *[f"Multistable: {e.describe()}; predicted from {self.ensemble.get(e.key[:3], 1)} starts." for e in self.multistable],
             f"Unexplained misfit after the best candidate: χ²/dof = {u['chi2_dof']:.3g}, excess χ² − dof = {u['excess']:.1f} "
             f"({np.nan_to_num(u['explained_fraction'], nan=0.0):.0%} of the baseline's excess explained).",
-            f"A candidate is claimed when ΔBIC ≥ {self.threshold:g} and its χ²/dof ≤ {self.acceptable:g}.",
+            (
+                f"A candidate is claimed when it beats the discrepancy alone by ΔBIC ≥ {self.threshold:g} and leaves every discrepancy scale plausible (ΔBIC and Δχ² columns: the score S of pmill_rs.discrepancy)."
+                if self.discrepancy is not None
+                else f"A candidate is claimed when ΔBIC ≥ {self.threshold:g} and its χ²/dof ≤ {self.acceptable:g}."
+            ),
             "",
             "## Ranking",
             "",
@@ -598,9 +692,43 @@ class _Say:
             sys.stderr.flush()
 
 
-def _comparisons(models: list[Any], meas: pl.DataFrame, revolutions: float, warmup: float, workers: int, progress: bool | None, rate_constant: float | None, n_fitted: int = 0) -> list[Comparison]:
-    preds = predict_many(models, meas, revolutions, warmup, workers=workers, progress=progress)
+def _comparisons(
+    models: list[Any],
+    meas: pl.DataFrame,
+    revolutions: float,
+    warmup: float,
+    workers: int,
+    progress: bool | None,
+    rate_constant: float | None,
+    n_fitted: int = 0,
+    ensemble: Any = None,
+    infos: dict[Any, EnsembleInfo] | None = None,
+) -> list[Comparison]:
+    spread = {k[:3]: e.spread() for k, e in (infos or {}).items() if e.multistable}
+    preds = predict_many(models, meas, revolutions, warmup, workers=workers, progress=progress, ensemble=ensemble, spread=spread)
     return [compare(m, meas, predictions=p, rate_constant=rate_constant, n_fitted=n_fitted) for m, p in zip(models, preds)]
+
+
+def probe_multistable(
+    model: Any, measurements: _meas.Source, *, starts: int = 6, revolutions: float = 4, warmup: float = 5, workers: int = 2, progress: bool | None = None
+) -> dict[Any, EnsembleInfo]:
+    """Short probes of every mill condition of ``measurements`` from ``starts`` starts
+    (``Model.start`` 0..starts-1), ``revolutions`` recorded revolutions each after
+    ``warmup``: which conditions' outcome depends on the start. Returns the
+    :class:`~pmill_rs.compare.EnsembleInfo` of each condition, by (n_balls, rpm,
+    restitution_preset, counting_rule); ``.multistable`` marks those whose starts split into
+    regimes (rolling or tumbling at 5–6 balls). A probe costs ``starts`` × (``warmup`` +
+    ``revolutions``) revolutions per condition, about as much as two 20-revolution runs."""
+    if isinstance(starts, bool) or not isinstance(starts, int) or starts < 2:
+        raise invalid("probe_starts", starts, "must be an integer >= 2 (starts to tell regimes apart)")
+    meas = _meas.load(measurements)
+    variants = _mill_variants(model, meas)
+    jobs = [(key, v.replace(start=k)) for key, v in variants.items() for k in range(starts)]
+    runs = _run_many([m for _, m in jobs], float(revolutions), float(warmup), workers, progress)
+    by: dict[Any, list[Any]] = {}
+    for (key, _), r in zip(jobs, runs):
+        by.setdefault(key, []).append(r)
+    return {key: ensemble_info(key, rs) for key, rs in by.items()}
 
 
 def _spec_model(model: Any, spec: Spec, x: float) -> Any:
@@ -643,6 +771,14 @@ def diagnose(
     workers: int = 2,
     rate_constant: float | None = None,
     progress: bool | None = None,
+    discrepancy: str = "estimated",
+    discrepancy_prior: dict[str, tuple[str, float]] | None = None,
+    width: float = 1.0,
+    plausible: float = 5.0,
+    ensemble: Any = "auto",
+    ensemble_size: int = 6,
+    probe_starts: int = 6,
+    probe_revolutions: float = 4,
 ) -> Diagnosis:
     """Which effect of ``candidates`` (default: the whole catalog,
     :func:`pmill_rs.effects.catalog`; names, :class:`~pmill_rs.effects.EffectInfo` or
@@ -658,6 +794,22 @@ def diagnose(
     ``warmup``, ``workers``, ``rate_constant``: as :func:`pmill_rs.compare.compare`; all
     simulations of a phase share one pool of ``workers`` threads. ``progress``: phase
     messages and progress bars on stderr (default: when it is a terminal).
+
+    ``discrepancy``: ``"estimated"`` (default): each observable's model-discrepancy scale
+    is estimated from the data with a log-normal prior (:mod:`pmill_rs.discrepancy`;
+    ``discrepancy_prior`` overrides its centres, ``width`` its width in ln τ), candidates
+    are compared by the score with the discrepancy profiled out, an effect is claimed when
+    its ΔBIC ≥ ``threshold`` and the discrepancy it leaves is plausible (every scale ≤
+    ``plausible`` × its prior centre), and the model *fits* when nothing is claimed and the
+    baseline's scales are plausible. ``"fixed"``: the earlier rule — fixed floors
+    (``floor``, ``floors``) and χ²/dof ≤ ``acceptable`` for a claim.
+
+    ``ensemble``: ``"auto"`` (default) probes every mill condition from ``probe_starts``
+    starts for ``probe_revolutions`` (:func:`probe_multistable`) and predicts the
+    conditions whose starts split into regimes from ``ensemble_size`` starts, for the
+    baseline and every candidate alike (the same starts: common random numbers); ``None``
+    or 1: one start everywhere; an integer K or a dict {(n_balls, rpm,
+    restitution_preset): K}: those starts, no probe.
     """
     t0 = time.perf_counter()
     if not isinstance(model, _core.Model):
@@ -672,9 +824,19 @@ def diagnose(
         ok = isinstance(pair, (tuple, list)) and len(pair) == 2 and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x >= 0 for x in pair)
         if not ok:
             raise invalid(f"floors[{name_!r}]", pair, "must be a pair (relative, absolute) of finite numbers >= 0")
-    for name, v, lo in (("top", top, 1), ("grid", grid, 3), ("refine", refine, 0)):
+    for name, v, lo in (("top", top, 1), ("grid", grid, 3), ("refine", refine, 0), ("ensemble_size", ensemble_size, 1), ("probe_starts", probe_starts, 2)):
         if isinstance(v, bool) or not isinstance(v, int) or v < lo:
             raise invalid(name, v, f"must be an integer >= {lo}")
+    if discrepancy not in ("estimated", "fixed"):
+        raise invalid("discrepancy", discrepancy, 'must be "estimated" (scales fitted to the data) or "fixed" (the floors)')
+    for name, v, lo in (("width", width, 0.0), ("plausible", plausible, 1.0), ("probe_revolutions", probe_revolutions, 2.0)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= lo:
+            raise invalid(name, v, f"must be a finite number > {lo:g}")
+    if not (ensemble is None or ensemble == "auto" or isinstance(ensemble, (int, dict))) or isinstance(ensemble, bool):
+        raise invalid("ensemble", ensemble, 'must be "auto", None, an integer >= 1 or a dict {(n_balls, rpm, restitution_preset): starts}')
+    if isinstance(ensemble, int) and ensemble < 1:
+        raise invalid("ensemble", ensemble, "must be >= 1 (starts per mill condition)")
+    disc = _DiscSettings(discrepancy == "estimated", float(width), _disc.check_prior(discrepancy_prior), float(plausible))
     say = _Say(progress)
     bars = False  # the phase messages are the progress; the runs' own bars would interleave
     meas = _meas.load(measurements)
@@ -690,13 +852,33 @@ def diagnose(
         raise invalid("candidates", [getattr(c, "name", c) for c in cands], "no candidate effect the model does not already have")
     timings: dict[str, float] = {}
 
+    # 0. Which conditions are multistable: short probes from several starts, once, for the
+    # model as given; those conditions are then predicted from an ensemble of starts by the
+    # baseline and every candidate alike.
+    infos: dict[Any, EnsembleInfo] = {}
+    ens: dict[tuple[int, float, float], int] = {}
+    has_mill = any(OBSERVABLES[o].kind == "mill" for o in meas["observable"].to_list())
+    if ensemble == "auto":
+        if has_mill and ensemble_size > 1:
+            say(f"probing every mill condition from {probe_starts} starts ({probe_revolutions:g} revolutions each)")
+            infos = probe_multistable(model, meas, starts=probe_starts, revolutions=probe_revolutions, warmup=warmup, workers=workers, progress=bars)
+            ens = {k[:3]: ensemble_size for k, e in infos.items() if e.multistable}
+            for e in infos.values():
+                if e.multistable:
+                    say("  " + e.describe())
+    elif isinstance(ensemble, int) and ensemble > 1:
+        ens = {k[:3]: ensemble for k in _mill_variants(model, meas)}
+    elif isinstance(ensemble, dict):
+        ens = {(int(k[0]), float(k[1]), float(k[2])): int(v) for k, v in ensemble.items()}
+    timings["probe"] = time.perf_counter() - t0
+
     # 1. baseline and 2. screening, in one pool.
     say(f"baseline and screening of {len(specs)} candidates ({1 + len(specs)} model variants)")
     probes = [_spec_model(model, s, s.probe) for s in specs]
-    comps = _comparisons([model, *probes], meas, revolutions, warmup, workers, bars, rate_constant)
+    comps = _comparisons([model, *probes], meas, revolutions, warmup, workers, bars, rate_constant, ensemble=ens, infos=infos)
     base_comp = comps[0]
     scored = base_comp.used["row"].to_numpy()
-    base = _Score.of(base_comp, floor, scored, floors)
+    base = _Score.of(base_comp, floor, scored, floors, disc)
     n = int(scored.size)
     timings["screening"] = time.perf_counter() - t0
     if n == 0:
@@ -723,7 +905,7 @@ def diagnose(
             a, err, dchi = math.nan, math.nan, 0.0
         lin = (s.null + a) if s.null is not None else (s.probe if a > 0 else math.nan)
         note = "" if s.null is not None else f"switch amplitude {a:.2g} ± {err:.2g} (1 = the effect at {s.probe:.3g})"
-        results.append(CandidateResult(effect=s.effect, path=s.path, spec=s, signature=sig, linear_value=lin, linear_error=err if s.null is not None else math.nan, linear_delta_chi2=dchi, note=note, base_chi2=base.chi2, n=n))
+        results.append(CandidateResult(effect=s.effect, path=s.path, spec=s, signature=sig, linear_value=lin, linear_error=err if s.null is not None else math.nan, linear_delta_chi2=dchi, note=note, base_chi2=base.plain_chi2, n=n, base_score=base.chi2 if disc.estimated else math.nan))
     order = sorted(results, key=lambda c: -c.linear_delta_chi2)
     say("screening: " + ", ".join(f"{c.effect} {c.linear_delta_chi2:.0f}" for c in order))
 
@@ -732,7 +914,10 @@ def diagnose(
     # threshold) cannot win after a full fit unless the linearisation fails badly: only
     # the leader is refined then, which keeps the cost down.
     lead = max(order[0].linear_delta_chi2, 0.0)
-    chosen = [c for c in order[: min(top, len(order))] if c is order[0] or c.linear_delta_chi2 >= min(0.1 * lead, threshold)]
+    # Below a quarter of the threshold a runner-up is not refined either: on data the model
+    # fits, every screened Δχ² is of the order of the jitter and refining all of them would
+    # only spend simulations.
+    chosen = [c for c in order[: min(top, len(order))] if c is order[0] or c.linear_delta_chi2 >= max(min(0.1 * lead, threshold), threshold / 4)]
     t1 = time.perf_counter()
     say(f"refining {', '.join(c.effect for c in chosen)}: grid of {grid} points each")
     us = np.linspace(0.0, 1.0, grid)
@@ -744,9 +929,9 @@ def diagnose(
             return
         models = [_spec_model(model, c.spec, c.spec.to_x(u)) for c, u in todo]
         say(f"  simulating {len(models)} parameter values")
-        cs = _comparisons(models, meas, revolutions, warmup, workers, bars, rate_constant, n_fitted=1)
+        cs = _comparisons(models, meas, revolutions, warmup, workers, bars, rate_constant, n_fitted=1, ensemble=ens, infos=infos)
         for (c, u), comp in zip(todo, cs):
-            pts[c.effect][u] = _Score.of(comp, floor, scored, floors)
+            pts[c.effect][u] = _Score.of(comp, floor, scored, floors, disc)
 
     batch: list[tuple[CandidateResult, float]] = []
     for c in chosen:
@@ -821,7 +1006,9 @@ def diagnose(
             c.error = half * c.spec.dx_du(u0)
             c.note = (c.note + "; " if c.note else "") + "no convex χ² trend: error = half the spacing of the evaluations"
         c.refined = True
-        c.chi2 = sc.chi2
+        c.chi2 = sc.plain_chi2
+        c.score = sc.chi2 if disc.estimated else math.nan
+        c.discrepancy = sc.fit
         c.dof = max(n - 1, 1)
         c.n_lost = sc.lost
         c.comparison = sc.comp
@@ -836,37 +1023,80 @@ def diagnose(
     # 4. verdict.
     ref = sorted(chosen, key=lambda c: -c.delta_bic)
     best = ref[0] if ref else None
-    base_ok = base.chi2 / n <= acceptable
     claimed: CandidateResult | None = None
-    if best is not None and best.delta_bic >= threshold and best.chi2_dof <= acceptable:
-        claimed = best
-        others = [c for c in ref[1:] if c.delta_bic >= threshold and c.chi2_dof <= acceptable and best.delta_bic - c.delta_bic < 6.0]
-        verdict = f"most likely missing effect: {best.effect} with {best.path} = {best.value:.4g} ± {best.error:.2g} (χ²/dof {base.chi2 / n:.3g} → {best.chi2_dof:.3g}, ΔBIC = {best.delta_bic:.1f})"
-        if others:
-            verdict += "; not decisively better than " + ", ".join(f"{c.effect} (ΔBIC {c.delta_bic:.1f})" for c in others)
-    elif base_ok and (best is None or best.delta_bic < threshold):
-        verdict = f"no missing effect: the model fits within the noise (χ²/dof = {base.chi2 / n:.3g}) and no candidate beats it by ΔBIC ≥ {threshold:g}"
-    elif best is not None and best.delta_bic >= threshold:
-        verdict = (
-            f"no candidate explains the misfit: the best, {best.effect} ({best.path} = {best.value:.3g}), improves χ² by {best.delta_chi2:.0f} "
-            f"but leaves χ²/dof = {best.chi2_dof:.3g} > {acceptable:g}: an effect outside the catalog (see pmill_rs.trajectory), or several at once"
-        )
+    fits = False
+    outside = False
+    if disc.estimated:
+        # The discrepancy alone explains the data when every scale it needs is plausible; an
+        # effect is claimed when it beats that by ΔBIC ≥ threshold and leaves a plausible
+        # discrepancy itself.
+        assert base.fit is not None
+        base_bad = base.fit.implausible(plausible)
+        def leaves_plausible(c: CandidateResult) -> bool:
+            return c.discrepancy is not None and not c.discrepancy.implausible(plausible) and c.n_lost == 0
+        if best is not None and best.delta_bic >= threshold and leaves_plausible(best):
+            claimed = best
+            others = [c for c in ref[1:] if c.delta_bic >= threshold and leaves_plausible(c) and best.delta_bic - c.delta_bic < 6.0]
+            verdict = f"missing effect: {best.effect} with {best.path} = {best.value:.4g} ± {best.error:.2g} (ΔBIC = {best.delta_bic:.1f} over the discrepancy alone; χ²/dof {base.plain_chi2 / n:.3g} → {best.chi2_dof:.3g})"
+            if others:
+                verdict += "; not decisively better than " + ", ".join(f"{c.effect} (ΔBIC {c.delta_bic:.1f})" for c in others)
+        elif not base_bad:
+            fits = True
+            lead = f"; the best candidate, {best.effect}, gains ΔBIC {best.delta_bic:.1f} < {threshold:g}" if best is not None else ""
+            verdict = f"the model fits (no missing effect): the misfit is within a plausible model discrepancy{lead}"
+        else:
+            outside = True
+            what = ", ".join(f"{o} (scale {t:.3g} > {b:.3g})" for o, (t, b) in base_bad.items())
+            hint = ""
+            unstated = [o for o in base_bad if o in _meas.RULED and base.fit.prior[o][1] > disc.prior.get(o, ("", 0.0))[1]]
+            if unstated:
+                hint = "; the rows state no counting_rule: if the measurement counted departures by another rule, say which (measurements.COUNTING_RULES)"
+            if best is not None and best.delta_bic >= threshold:
+                left = best.discrepancy.implausible(plausible) if best.discrepancy is not None else {}
+                verdict = (
+                    f"outside the catalog: the model misses {what} by more than implementations differ; the best candidate, {best.effect} "
+                    f"({best.path} = {best.value:.3g}), gains ΔBIC {best.delta_bic:.1f} but still leaves "
+                    + (", ".join(left) or f"{best.n_lost} rows unpredicted")
+                    + " implausible: an effect outside the catalog (see pmill_rs.trajectory), or several at once" + hint
+                )
+            else:
+                verdict = f"outside the catalog: the model misses {what} by more than implementations differ, and no candidate improves it by ΔBIC ≥ {threshold:g} (see pmill_rs.trajectory)" + hint
     else:
-        verdict = f"no candidate explains the misfit (χ²/dof = {base.chi2 / n:.3g}): none improves it by ΔBIC ≥ {threshold:g}; an effect outside the catalog (see pmill_rs.trajectory)?"
+        base_ok = base.chi2 / n <= acceptable
+        if best is not None and best.delta_bic >= threshold and best.chi2_dof <= acceptable:
+            claimed = best
+            others = [c for c in ref[1:] if c.delta_bic >= threshold and c.chi2_dof <= acceptable and best.delta_bic - c.delta_bic < 6.0]
+            verdict = f"missing effect: {best.effect} with {best.path} = {best.value:.4g} ± {best.error:.2g} (χ²/dof {base.chi2 / n:.3g} → {best.chi2_dof:.3g}, ΔBIC = {best.delta_bic:.1f})"
+            if others:
+                verdict += "; not decisively better than " + ", ".join(f"{c.effect} (ΔBIC {c.delta_bic:.1f})" for c in others)
+        elif base_ok and (best is None or best.delta_bic < threshold):
+            fits = True
+            verdict = f"the model fits (no missing effect): χ²/dof = {base.chi2 / n:.3g} and no candidate beats it by ΔBIC ≥ {threshold:g}"
+        elif best is not None and best.delta_bic >= threshold:
+            outside = True
+            verdict = (
+                f"outside the catalog: no candidate explains the misfit: the best, {best.effect} ({best.path} = {best.value:.3g}), improves χ² by {best.delta_chi2:.0f} "
+                f"but leaves χ²/dof = {best.chi2_dof:.3g} > {acceptable:g}: an effect outside the catalog (see pmill_rs.trajectory), or several at once"
+            )
+        else:
+            outside = True
+            verdict = f"outside the catalog: no candidate explains the misfit (χ²/dof = {base.chi2 / n:.3g}): none improves it by ΔBIC ≥ {threshold:g}; an effect outside the catalog (see pmill_rs.trajectory)?"
+    if infos and any(e.multistable for e in infos.values()):
+        verdict += "; multistable: " + "; ".join(e.describe() for e in infos.values() if e.multistable)
 
     screened = None
     shown = claimed or best
     if shown is not None:
         x = shown.linear_value if math.isfinite(shown.linear_value) else shown.spec.probe
         x = min(max(x, shown.spec.lower), shown.spec.upper)
-        screened = _comparisons([_spec_model(model, shown.spec, x)], meas, revolutions, warmup, workers, False, rate_constant)[0]
+        screened = _comparisons([_spec_model(model, shown.spec, x)], meas, revolutions, warmup, workers, False, rate_constant, ensemble=ens, infos=infos)[0]
     say("verdict: " + verdict)
     return Diagnosis(
         model=model,
         measurements=meas,
         baseline=base_comp,
         baseline_table=base.table,
-        baseline_chi2=base.chi2,
+        baseline_chi2=base.plain_chi2,
         n=n,
         candidates=results,
         floor=float(floor),
@@ -878,6 +1108,13 @@ def diagnose(
         screened_comparison=screened,
         wall_time_s=time.perf_counter() - t0,
         timings=timings,
+        fits=fits,
+        claimed=[Claim(claimed.effect, claimed.path, claimed.value, claimed.error)] if claimed is not None else [],
+        discrepancy=base.fit,
+        ensembles=infos,
+        ensemble=ens,
+        plausible=float(plausible),
+        outside_catalog=outside,
     )
 
 

@@ -38,6 +38,17 @@ characterisation or its e = 0.3 sensitivity case, see :func:`pmill_rs.compare.mi
 Drop-test conditions: ``impact_speed``* (m/s) and ``surface`` (``wall``: the paper's flat
 plate; ``ball``: an identical free ball head on; default ``wall``).
 
+Counting rules: ``slip_factor`` and ``departure_angle`` depend on what counts as a
+departure, which the paper leaves open; the optional condition ``counting_rule`` states the
+rule the measurement used (:data:`COUNTING_RULES`): ``flight`` (a contact-free flight of one
+ball radius, re-armed after a quarter turn with the wall: the project's default), ``radial``
+(after a wall contact, the centre moves more than one ball radius inward from the
+wall-contact circle, |r| < R_v − 2R, before the next wall contact; no re-arm) or
+``radial_rearm`` (the same with the quarter-turn re-arm). Empty: the model's own rule
+(``Model.departure_rule``). Stating a rule on any other observable is an error: impacts per
+revolution count every contact episode that ends (ball–ball and ball–wall), and the other
+observables do not count anything.
+
 Condition columns carry fixed SI units: ``impact_speed`` m/s, ``rpm`` rev/min, ``time_s``
 s, ``powder_mass_kg`` kg, ``energy_bin_mj`` the bin's lower edge in mJ (an integer).
 A condition an observable does not use may be present (e.g. ``rpm`` on a drop-test row); it
@@ -81,6 +92,7 @@ __all__ = [
     "CONDITIONS",
     "DROP_CONDITIONS",
     "MILL_CONDITIONS",
+    "COUNTING_RULES",
     "COLUMNS",
     "load",
     "write",
@@ -92,6 +104,17 @@ Source = Union[str, os.PathLike, pl.DataFrame]
 
 #: Mill conditions: one simulation per distinct combination.
 MILL_CONDITIONS: tuple[str, ...] = ("n_balls", "rpm", "restitution_preset")
+#: Observables whose value depends on what counts as a departure (``counting_rule``).
+RULED: tuple[str, ...] = ("slip_factor", "departure_angle")
+
+#: ``counting_rule`` values and the model fields each sets (see the module docstring);
+#: ``None`` in a field means "the model's own value".
+COUNTING_RULES: dict[str, dict[str, Any]] = {
+    "flight": {"departure_rule": "flight"},
+    "radial": {"departure_rule": "radial", "departure_rearm_angle": 0.0},
+    "radial_rearm": {"departure_rule": "radial", "departure_rearm_angle": math.pi / 2},
+}
+
 #: Drop-test conditions: one drop test per distinct combination.
 DROP_CONDITIONS: tuple[str, ...] = ("impact_speed", "surface")
 
@@ -115,7 +138,8 @@ class Observable:
 def _obs(name: str, unit: str, kind: str, extra: tuple[str, ...], description: str) -> Observable:
     base = DROP_CONDITIONS if kind == "drop" else MILL_CONDITIONS
     req = ("impact_speed",) if kind == "drop" else ("n_balls",)
-    return Observable(name, unit, kind, base + extra, req + extra, description)
+    ruled = ("counting_rule",) if name in RULED else ()
+    return Observable(name, unit, kind, base + extra + ruled, req + extra, description)
 
 
 #: Every observable, by name.
@@ -209,6 +233,13 @@ def _preset(x: Any) -> float:
     raise ValueError("must be 0.5 or 0.3 (the paper's restitution presets)")
 
 
+def _rule(x: Any) -> str:
+    s = str(x).strip().lower() if isinstance(x, str) else None
+    if s not in COUNTING_RULES:
+        raise ValueError(f"must be one of {', '.join(COUNTING_RULES)} (what counts as a departure), or empty for the model's own rule")
+    return s
+
+
 def _surface(x: Any) -> str:
     s = str(x).strip().lower() if isinstance(x, str) else None
     if s not in ("wall", "ball"):
@@ -228,6 +259,7 @@ CONDITIONS: dict[str, _Condition] = {
         _Condition("time_s", pl.Float64, "s", None, _positive("s, milling time")),
         _Condition("powder_mass_kg", pl.Float64, "kg", None, _positive("kg, powder mass")),
         _Condition("energy_bin_mj", pl.Int64, "mJ", None, _count(0, "lower edge of the 1 mJ bin, in mJ")),
+        _Condition("counting_rule", pl.Utf8, "-", None, _rule),
     )
 }
 
@@ -392,6 +424,14 @@ def _validate(df: pl.DataFrame, where: str, line_offset: int | None) -> pl.DataF
                     out[cname].append(cond.default)
                 else:
                     out[cname].append(None)
+                continue
+            if cname == "counting_rule" and obs is not None and not needed:
+                probs.add(
+                    i, oname, cname, raw,
+                    f"`{oname}` has no counting rule: only {', '.join(RULED)} depend on what counts as a departure "
+                    "(impacts per revolution count every contact episode that ends); leave it empty",
+                )
+                out[cname].append(None)
                 continue
             try:
                 out[cname].append(cond.parse(raw))

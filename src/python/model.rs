@@ -8,7 +8,7 @@
 use super::errors::{guard, invalid, to_pyerr};
 use crate::error::PmillError as CoreError;
 use crate::laws::{NormalModel, TangentialModel};
-use crate::params::{Frame, Model, PAPER_FRICTION, PAPER_TANGENTIAL_DAMPING, PAPER_TANGENTIAL_STIFFNESS};
+use crate::params::{DepartureRule, Frame, Model, PAPER_FRICTION, PAPER_TANGENTIAL_DAMPING, PAPER_TANGENTIAL_STIFFNESS};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyString, PyTuple};
 use std::collections::hash_map::DefaultHasher;
@@ -32,6 +32,8 @@ pub const FIELDS: &[(&str, &str)] = &[
     ("friction", "-"),
     ("dt", "s"),
     ("frame", "-"),
+    ("departure_rule", "-"),
+    ("departure_depth", "m"),
     ("departure_min_flight", "m"),
     ("departure_rearm_time", "s"),
     ("departure_rearm_angle", "rad"),
@@ -39,6 +41,7 @@ pub const FIELDS: &[(&str, &str)] = &[
     ("histogram_bin", "J"),
     ("histogram_bins", "-"),
     ("max_overlap_fraction", "-"),
+    ("start", "-"),
 ];
 
 /// `rpm` is accepted wherever `arm_speed` is (as an alternative, not together).
@@ -106,6 +109,8 @@ fn get(m: &Model, name: &str) -> Option<Val> {
         "friction" => F(mu),
         "dt" => F(m.dt),
         "frame" => S(m.frame.name()),
+        "departure_rule" => S(m.recording.departure_rule.name()),
+        "departure_depth" => F(m.recording.departure_depth),
         "departure_min_flight" => F(m.recording.departure_min_flight),
         "departure_rearm_time" => F(m.recording.departure_rearm_time),
         "departure_rearm_angle" => F(m.recording.departure_rearm_angle),
@@ -113,6 +118,7 @@ fn get(m: &Model, name: &str) -> Option<Val> {
         "histogram_bin" => F(m.recording.histogram_bin),
         "histogram_bins" => U(m.recording.histogram_bins),
         "max_overlap_fraction" => F(m.recording.max_overlap_fraction),
+        "start" => U(m.start as usize),
         _ => return None,
     })
 }
@@ -420,6 +426,13 @@ fn set(m: &mut Model, name: &str, v: &Bound<'_, PyAny>) -> PyResult<()> {
                 .map_err(|_| invalid(name, repr(v), "must be a string: one of rotating, lab"))?;
             m.frame = Frame::from_name(&s).map_err(to_pyerr)?;
         }
+        "departure_rule" => {
+            let s: String = v
+                .extract()
+                .map_err(|_| invalid(name, repr(v), "must be a string: one of flight, radial"))?;
+            m.recording.departure_rule = DepartureRule::from_name(&s).map_err(to_pyerr)?;
+        }
+        "departure_depth" => m.recording.departure_depth = f(name)?,
         "departure_min_flight" => m.recording.departure_min_flight = f(name)?,
         "departure_rearm_time" => m.recording.departure_rearm_time = f(name)?,
         "departure_rearm_angle" => m.recording.departure_rearm_angle = f(name)?,
@@ -427,6 +440,10 @@ fn set(m: &mut Model, name: &str, v: &Bound<'_, PyAny>) -> PyResult<()> {
         "histogram_bin" => m.recording.histogram_bin = f(name)?,
         "histogram_bins" => m.recording.histogram_bins = count_arg(name, v)?,
         "max_overlap_fraction" => m.recording.max_overlap_fraction = f(name)?,
+        "start" => {
+            let k = count_arg(name, v)?;
+            m.start = u32::try_from(k).map_err(|_| invalid(name, k, "must be a start index from 0 to 4294967295"))?;
+        }
         "expressions" => {
             let d = v
                 .cast::<PyDict>()
@@ -806,6 +823,30 @@ impl PyModel {
     #[getter]
     fn dt(&self) -> f64 {
         self.float("dt")
+    }
+
+    /// What counts as a departure: "flight" (a contact-free flight of
+    /// `departure_min_flight`, re-armed by `departure_rearm_angle`; the default) or
+    /// "radial" (after a wall contact, the centre moves more than `departure_depth` inward
+    /// from the wall-contact circle before the next wall contact; `departure_rearm_angle`
+    /// 0 for no re-arm).
+    #[getter]
+    fn departure_rule(&self) -> &'static str {
+        self.inner.recording.departure_rule.name()
+    }
+
+    /// Radial rule: inward distance from the wall-contact circle R_v − R that makes a
+    /// departure (m). Default: one ball radius.
+    #[getter]
+    fn departure_depth(&self) -> f64 {
+        self.float("departure_depth")
+    }
+
+    /// Ensemble start: 0 the lattice at rest (the paper); k ≥ 1 the lattice turned by k
+    /// golden angles with 0.05 m/s per ball in directions drawn from k.
+    #[getter]
+    fn start(&self) -> usize {
+        self.inner.start as usize
     }
 
     /// Minimum free-flight distance for a departure (m). Default: one ball radius.

@@ -64,21 +64,23 @@ def test_hidden_catalog_effect_is_found(effect: str) -> None:
     assert d.best.chi2_dof <= 2, d.summary()
     assert d.best.delta_bic >= d.threshold
     assert effect in d.verdict
+    assert [c.effect for c in d.claimed] == [effect] and d.claimed[0].value == d.best.value and not d.fits
     assert d.fitted_model.get(f"{effect}.{param}") == pytest.approx(d.best.value)
 
 
 def test_null_case_claims_nothing() -> None:
     d = _diagnosis("none")
     assert d.best is None, d.summary()
-    assert d.verdict.startswith("no "), d.verdict
+    assert d.fits and d.claimed == [], d.summary()
+    assert d.verdict.startswith("the model fits"), d.verdict
     assert d.unexplained["chi2_dof"] < 2
 
 
 def test_out_of_catalog_effect_is_not_explained_and_regression_finds_it() -> None:
     d = _diagnosis("saddle")
     assert d.baseline_chi2_dof > 2, d.summary()
-    assert d.best is None, d.summary()
-    assert "no candidate explains" in d.verdict
+    assert d.best is None and d.claimed == [] and not d.fits, d.summary()
+    assert d.outside_catalog and "outside the catalog" in d.verdict
     assert d.unexplained["excess"] > 0
     # The trajectory regression recovers the term's form and coefficient.
     traj = synthetic.trajectory(hidden=lambda m: m.with_expression("saddle", **SADDLE), n_balls=8, revolutions=2, warmup=1)

@@ -1,0 +1,210 @@
+"""Model discrepancy estimated from the data: how far an exact model may sit from measurements
+made by another implementation (or a real mill) before the difference counts as physics.
+
+The statistical model (Kennedy & O'Hagan 2001, with the discrepancy reduced to one
+independent scale per observable — the hierarchical form of their Gaussian-process term
+when the conditions are few and far apart)::
+
+    value_i = prediction_i(θ) + δ_i + ε_i,     ε_i ~ N(0, σ_i² + σ_pred,i²),
+    δ_i ~ N(0, (τ_o s_i)²)                     for row i of observable o,
+
+with s_i = |prediction_i| for an observable whose discrepancy is relative (powers, impact
+rates, drop-test figures) and s_i = 1 for one whose discrepancy is absolute (the slip
+factor and the departure angle, which another counting rule shifts by an amount, not a
+fraction). Each τ_o has a log-normal prior, ln τ_o ~ N(ln τ0_o, w²), centred on
+:data:`DISCREPANCY_PRIOR` (what an independent implementation of the same model differs
+by: another integrator, start and time step) with w = ``width`` (default 1: a factor e
+either way is unremarkable). The score of a model is the profile of the negative log
+posterior,
+
+    S(θ) = min_τ  Σ_i [ r_i² / v_i + ln(v_i / σ_i²) ] + Σ_o ((ln τ_o − ln τ0_o) / w)²,
+    v_i = σ_i² + σ_pred,i² + (τ_o s_i)²,
+
+(-2 ln of the posterior up to a constant; rows a model cannot predict add 25 each, as in
+calibration). Because the discrepancy is independent from row to row while a missing
+effect moves the rows in a pattern its signature fixes, an effect that is really there
+lowers S by far more than a re-estimated τ can, and one that only absorbs the scatter
+between codes does not. The diagnosis compares candidate models by ΔS − k ln n (a BIC
+with the discrepancy profiled out, τ counted alike in every model so it cancels).
+
+Plausibility: a discrepancy scale beyond ``plausible`` × τ0_o (default 5, the prior's
+upper 5 % point at w = 1) is more than implementations of one model differ by. The
+model *fits* when every scale it needs is plausible; a scale beyond it says the model
+misses physics (or the counting rule is not what the measurement used).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import polars as pl
+
+from .calibrate import MISS_PENALTY
+from .errors import invalid
+from .measurements import OBSERVABLES, RULED
+
+__all__ = ["DISCREPANCY_PRIOR", "UNSTATED_RULE_PRIOR", "Fit", "fit", "prior_for"]
+
+#: Prior median τ0 of each observable's discrepancy scale: ("relative", fraction) or
+#: ("absolute", amount in the observable's unit). Measured between this code and an
+#: independent implementation of the same model (``../shared/data/independent``'s D0 with
+#: the stated counting rule, and this code's own starts): powers and impact rates 1–3 %,
+#: drop-test durations 1–4 %, slip factors 0.02–0.04 under the same rule.
+DISCREPANCY_PRIOR: dict[str, tuple[str, float]] = {
+    "restitution": ("relative", 0.01),
+    "contact_duration": ("relative", 0.02),
+    "peak_force": ("relative", 0.02),
+    "slip_factor": ("absolute", 0.03),
+    "power_normal": ("relative", 0.02),
+    "power_tangential": ("relative", 0.02),
+    "power_total": ("relative", 0.02),
+    "power_input": ("relative", 0.02),
+    "impacts_per_rev": ("relative", 0.02),
+    "impact_histogram": ("relative", 0.1),
+    "departure_angle": ("absolute", 3.0),
+    "reaction_fraction": ("relative", 0.02),
+}
+
+#: Prior median for a definition-dependent observable whose rows state no counting rule:
+#: the rule itself is then unknown, and the rules this code offers move the slip factor by
+#: 0.1–0.3 over tumbling fillings (``cargo run --release --example departures``) and the
+#: departure point by ~10°.
+UNSTATED_RULE_PRIOR: dict[str, tuple[str, float]] = {
+    "slip_factor": ("absolute", 0.1),
+    "departure_angle": ("absolute", 10.0),
+}
+
+
+def prior_for(observable: str, rule_stated: bool, prior: dict[str, tuple[str, float]] | None = None) -> tuple[str, float]:
+    """The (kind, τ0) prior of ``observable``'s discrepancy."""
+    p = DISCREPANCY_PRIOR if prior is None else prior
+    if not rule_stated and observable in UNSTATED_RULE_PRIOR and observable in RULED:
+        kind, t0 = UNSTATED_RULE_PRIOR[observable]
+        return kind, max(t0, p.get(observable, (kind, t0))[1])
+    return p.get(observable, ("relative", 0.02))
+
+
+def check_prior(prior: Any) -> dict[str, tuple[str, float]]:
+    """Validate a user's ``prior`` {observable: (kind, τ0)} over :data:`DISCREPANCY_PRIOR`."""
+    out = dict(DISCREPANCY_PRIOR)
+    if prior is None:
+        return out
+    if not isinstance(prior, dict):
+        raise invalid("discrepancy_prior", prior, "must be a dict {observable: ('relative' | 'absolute', scale > 0)}")
+    for k, v in prior.items():
+        if k not in OBSERVABLES:
+            raise invalid("discrepancy_prior", k, f"must name an observable ({', '.join(sorted(OBSERVABLES))})")
+        ok = isinstance(v, (tuple, list)) and len(v) == 2 and v[0] in ("relative", "absolute") and isinstance(v[1], (int, float)) and not isinstance(v[1], bool) and math.isfinite(v[1]) and v[1] > 0
+        if not ok:
+            raise invalid(f"discrepancy_prior[{k!r}]", v, "must be ('relative' | 'absolute', a finite scale > 0)")
+        out[k] = (str(v[0]), float(v[1]))
+    return out
+
+
+@dataclass
+class Fit:
+    """The discrepancy fitted to one comparison."""
+
+    score: float
+    """S: the profile negative log posterior (see the module docstring); lower is better."""
+    chi2: float
+    """Σ r²/v at the fitted scales (plus 25 per unpredicted row)."""
+    n: int
+    lost: int
+    tau: dict[str, float]
+    """Fitted scale of each observable (fraction or amount, as its prior's kind)."""
+    prior: dict[str, tuple[str, float]]
+    """(kind, τ0) used for each observable."""
+    table: pl.DataFrame = field(repr=False)
+    """The comparison's table with ``sigma_eff`` = √v and ``z_eff`` = r / √v."""
+
+    def implausible(self, plausible: float) -> dict[str, tuple[float, float]]:
+        """Observables whose fitted scale exceeds ``plausible`` × τ0: name -> (τ, bound)."""
+        return {o: (t, plausible * self.prior[o][1]) for o, t in self.tau.items() if t > plausible * self.prior[o][1]}
+
+
+def _grid(t0: float, width: float) -> np.ndarray:
+    # ln τ from ln τ0 − 4w to ln τ0 + 4.5w: the prior makes anything beyond negligible
+    # unless the data demand it, and then the top of the grid says "implausible" anyway.
+    return t0 * np.exp(np.linspace(-4.0 * width, 4.5 * width, 69))
+
+
+def fit(comp_table: pl.DataFrame, scored: list[int], *, width: float = 1.0, prior: dict[str, tuple[str, float]] | None = None, fixed: dict[str, tuple[float, float]] | None = None, floor: float = 0.02) -> Fit:
+    """Fit the discrepancy scales to a comparison's table (columns ``row``, ``observable``,
+    ``value``, ``sigma``, ``prediction``, ``prediction_sigma``, ``used``, and
+    ``counting_rule`` if present) over the ``scored`` rows. Each observable's scale is the
+    minimiser of its own terms on a log grid (the terms separate by observable).
+
+    ``fixed``: instead of estimating, use fixed (relative, absolute) floors per observable
+    with ``floor`` for the rest (the earlier fixed-floor rule; ``fixed={}``, ``floor=0``:
+    the plain χ²)."""
+    pr = DISCREPANCY_PRIOR if prior is None else prior
+    t = comp_table
+    rule = t["counting_rule"].to_list() if "counting_rule" in t.columns else [None] * t.height
+    rows = t["row"].to_list()
+    want = set(int(r) for r in scored)
+    obs = t["observable"].to_list()
+    y = t["value"].to_numpy().astype(float)
+    sm = t["sigma"].to_numpy().astype(float)
+    p = t["prediction"].fill_null(float("nan")).to_numpy().astype(float)
+    sp = np.nan_to_num(t["prediction_sigma"].fill_null(0.0).to_numpy().astype(float), nan=0.0)
+    used = np.array([bool(u) for u in t["used"].fill_null(False).to_list()]) & np.isfinite(p)
+    inset = np.array([int(r) in want for r in rows])
+    base_v = sm**2 + sp**2
+    r2 = (y - p) ** 2
+    sig_eff = np.full(t.height, np.nan)
+    lost = int(np.sum(inset & ~used))
+    score = MISS_PENALTY * lost
+    chi2 = MISS_PENALTY * lost
+    tau: dict[str, float] = {}
+    priors: dict[str, tuple[str, float]] = {}
+    for o in dict.fromkeys(obs):
+        sel = np.array([ob == o for ob in obs]) & inset & used
+        if not sel.any():
+            continue
+        stated = all(rule[i] is not None for i in np.flatnonzero(sel))
+        kind, t0 = prior_for(o, stated, pr)
+        priors[o] = (kind, t0)
+        s = np.abs(p[sel]) if kind == "relative" else np.ones(int(sel.sum()))
+        if fixed is not None:
+            rel, ab = fixed.get(o, (floor, 0.0))
+            v = base_v[sel] + (rel * np.abs(p[sel])) ** 2 + ab**2
+            tau[o] = math.nan
+            sc = float(np.sum(r2[sel] / v))
+            score += sc
+            chi2 += sc
+        else:
+            g = _grid(t0, width)
+            v = base_v[sel][None, :] + (g[:, None] * s[None, :]) ** 2
+            terms = np.sum(r2[sel][None, :] / v + np.log(v / sm[sel][None, :] ** 2), axis=1) + ((np.log(g) - math.log(t0)) / width) ** 2
+            j = int(np.argmin(terms))
+            # A parabola through the grid's three best points refines ln τ (smooth terms).
+            lt = np.log(g)
+            if 0 < j < g.size - 1:
+                a, b, _ = np.polyfit(lt[j - 1 : j + 2], terms[j - 1 : j + 2], 2)
+                if a > 0:
+                    lt_star = float(np.clip(-b / (2 * a), lt[j - 1], lt[j + 1]))
+                    gj = math.exp(lt_star)
+                else:
+                    gj = float(g[j])
+            else:
+                gj = float(g[j])
+            v = base_v[sel] + (gj * s) ** 2
+            tau[o] = gj
+            score += float(np.sum(r2[sel] / v + np.log(v / sm[sel] ** 2)) + ((math.log(gj) - math.log(t0)) / width) ** 2)
+            chi2 += float(np.sum(r2[sel] / v))
+        sig_eff[np.flatnonzero(sel)] = np.sqrt(v)
+    # Rows outside the scored set keep a σ_eff with their observable's scale.
+    for i in np.flatnonzero(~inset & used):
+        o = obs[i]
+        if o in tau and fixed is None:
+            kind, _ = priors[o]
+            s1 = abs(p[i]) if kind == "relative" else 1.0
+            sig_eff[i] = math.sqrt(base_v[i] + (tau[o] * s1) ** 2)
+    table = t.with_columns(pl.Series("sigma_eff", sig_eff)).with_columns(
+        pl.when(pl.col("used") & pl.col("sigma_eff").is_not_nan()).then((pl.col("value") - pl.col("prediction")) / pl.col("sigma_eff")).otherwise(None).alias("z_eff")
+    )
+    return Fit(score=score, chi2=chi2, n=len(want), lost=lost, tau=tau, prior=priors, table=table)
