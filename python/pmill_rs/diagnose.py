@@ -440,12 +440,14 @@ class Diagnosis:
                 return c
         raise KeyError(f"no candidate {effect!r} (have: {', '.join(c.effect for c in self.candidates)})")
 
-    def by_observable(self, c: CandidateResult | None = None) -> pl.DataFrame:
-        """χ² per observable (with the floor): baseline, and with candidate ``c`` fitted."""
-        base = self.baseline_table.filter(pl.col("row").is_in(self._scored)).group_by("observable", maintain_order=True).agg((pl.col("z_eff") ** 2).sum().alias("chi2_baseline"), pl.len().alias("n"))
+    def by_observable(self, c: CandidateResult | None = None, *, plain: bool = False) -> pl.DataFrame:
+        """χ² per observable (with the discrepancy term; ``plain``: without it, measurement
+        and simulation σ only): baseline, and with candidate ``c`` fitted."""
+        z = "z" if plain else "z_eff"
+        base = self.baseline_table.filter(pl.col("row").is_in(self._scored)).group_by("observable", maintain_order=True).agg((pl.col(z) ** 2).sum().alias("chi2_baseline"), pl.len().alias("n"))
         if c is None or c.table is None:
             return base
-        fit = c.table.filter(pl.col("row").is_in(self._scored)).group_by("observable", maintain_order=True).agg((pl.col("z_eff").fill_null(5.0) ** 2).sum().alias("chi2_fit"))
+        fit = c.table.filter(pl.col("row").is_in(self._scored)).group_by("observable", maintain_order=True).agg((pl.col(z).fill_null(5.0) ** 2).sum().alias("chi2_fit"))
         return base.join(fit, on="observable", how="left")
 
     @property
@@ -455,11 +457,13 @@ class Diagnosis:
     def fixes_worsens(self, c: CandidateResult) -> tuple[list[str], list[str]]:
         """Observables (and mill / drop-test condition groups) whose χ² the fitted candidate
         lowers by at least a third and by more than 4 (fixes), or raises by more than a half
-        and by more than 4 (worsens)."""
+        and by more than 4 (worsens). With the estimated discrepancy the yardstick is the
+        plain χ² (measurement and simulation σ), since each fit has its own discrepancy
+        scales and a baseline's inflated scale would hide what the candidate fixes."""
         if c.table is None:
             return [], []
         fixes, worse = [], []
-        for r in self.by_observable(c).iter_rows(named=True):
+        for r in self.by_observable(c, plain=self.discrepancy is not None).iter_rows(named=True):
             b, f = r["chi2_baseline"], r["chi2_fit"]
             if f is None:
                 continue

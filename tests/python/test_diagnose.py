@@ -78,7 +78,9 @@ def test_null_case_claims_nothing() -> None:
 
 def test_out_of_catalog_effect_is_not_explained_and_regression_finds_it() -> None:
     d = _diagnosis("saddle")
-    assert d.baseline_chi2_dof > 2, d.summary()
+    # The plain χ²/dof: with the estimated discrepancy in, χ²/dof is near 1 by construction,
+    # and the failure shows as scales beyond the plausible (not fits).
+    assert d.baseline.chi2_dof > 2, d.summary()
     assert d.best is None and d.claimed == [] and not d.fits, d.summary()
     assert d.outside_catalog and "outside the catalog" in d.verdict
     assert d.unexplained["excess"] > 0
