@@ -153,7 +153,8 @@ impl DepartureTracker {
                     self.flights[ball].carried_angle += d;
                 }
                 let f = &mut self.flights[ball];
-                f.armed = f.carried >= self.rearm_time && (self.rearm_angle <= 0.0 || f.carried_angle >= self.rearm_angle);
+                f.armed =
+                    f.carried >= self.rearm_time && (self.rearm_angle <= 0.0 || f.carried_angle >= self.rearm_angle);
             }
             return 0;
         }
@@ -694,7 +695,13 @@ mod tests {
     #[test]
     fn departures_rearm_only_after_being_carried_round() {
         // Wall turning clockwise (sign −1): "carried" means the polar angle decreases.
-        let mut d = DepartureTracker::new(&flight_rule(0.006, 0.0, std::f64::consts::FRAC_PI_2), 1, 0.0, -1.0, 0.003);
+        let mut d = DepartureTracker::new(
+            &flight_rule(0.006, 0.0, std::f64::consts::FRAC_PI_2),
+            1,
+            0.0,
+            -1.0,
+            0.003,
+        );
         let v = Vector2::zeros();
         let at = |deg: f64| Vector2::new(0.02 * deg.to_radians().cos(), 0.02 * deg.to_radians().sin());
         let fly = |d: &mut DepartureTracker, from: Vector2<f64>, t: f64| -> u32 {
@@ -742,7 +749,10 @@ mod tests {
         assert_eq!(d.on_step(0, 2.0, 1e-6, &bv(x(0.0257), v, 1, true)), 0);
         assert_eq!(d.on_step(0, 3.0, 1e-6, &bv(x(0.0200), v, 2, false)), 0);
         assert_eq!(d.on_step(0, 4.0, 1e-6, &bv(x(0.0190), v, 2, false)), 1);
-        assert_eq!(d.departures[0].x, 0.0257, "the departure point is the last wall contact");
+        assert_eq!(
+            d.departures[0].x, 0.0257,
+            "the departure point is the last wall contact"
+        );
         assert_eq!(d.departures[0].time, 2.0);
         // Deeper still before the next wall contact: the same departure.
         assert_eq!(d.on_step(0, 5.0, 1e-6, &bv(x(0.0100), v, 0, false)), 0);
@@ -767,7 +777,12 @@ mod tests {
         assert_eq!(d.on_step(0, 200.0, 1e-6, &bv(at(-100.0, 0.015), v, 0, false)), 1);
         // Back on the wall and carried only 30°: a fall inward is not a new departure.
         for k in 0..=30 {
-            d.on_step(0, 300.0 + k as f64, 1e-6, &bv(at(-100.0 - k as f64, 0.0257), v, 1, true));
+            d.on_step(
+                0,
+                300.0 + k as f64,
+                1e-6,
+                &bv(at(-100.0 - k as f64, 0.0257), v, 1, true),
+            );
         }
         assert_eq!(d.on_step(0, 400.0, 1e-6, &bv(at(-130.0, 0.015), v, 0, false)), 0);
     }

@@ -470,7 +470,10 @@ impl Model {
             return Err(invalid(
                 "departure_depth",
                 r.departure_depth,
-                &format!("must be below R_v - R = {:.4e} m (the wall-contact circle's radius)", self.mill.vial_radius - self.balls.radius),
+                &format!(
+                    "must be below R_v - R = {:.4e} m (the wall-contact circle's radius)",
+                    self.mill.vial_radius - self.balls.radius
+                ),
             ));
         }
         non_negative("departure_rearm_time", r.departure_rearm_time)?;

@@ -8,7 +8,9 @@
 use super::errors::{guard, invalid, to_pyerr};
 use crate::error::PmillError as CoreError;
 use crate::laws::{NormalModel, TangentialModel};
-use crate::params::{DepartureRule, Frame, Model, PAPER_FRICTION, PAPER_TANGENTIAL_DAMPING, PAPER_TANGENTIAL_STIFFNESS};
+use crate::params::{
+    DepartureRule, Frame, Model, PAPER_FRICTION, PAPER_TANGENTIAL_DAMPING, PAPER_TANGENTIAL_STIFFNESS,
+};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyString, PyTuple};
 use std::collections::hash_map::DefaultHasher;
