@@ -161,6 +161,10 @@ def spec_for(model: Any, effect: Any) -> Spec:
 # ---------------------------------------------------------------------------------------
 
 
+#: Share of the baseline's excess misfit (at the prior-centre discrepancy) a candidate must
+#: remove to be claimed although some discrepancy scale it leaves is still implausible.
+EXPLAINED = 0.75
+
 #: Observables whose value depends on a definition an implementation must choose, not only
 #: on the physics: (relative, absolute) model-discrepancy floors that replace ``floor`` for
 #: them. The slip factor hangs on what counts as a departure, which the paper leaves open
@@ -1036,14 +1040,37 @@ def diagnose(
         # discrepancy itself.
         assert base.fit is not None
         base_bad = base.fit.implausible(plausible)
+        def explained(c: CandidateResult) -> float:
+            # The share of the baseline's excess misfit (χ² at the prior-centre discrepancy,
+            # above its dof) that the candidate removes: a yardstick common to both.
+            assert base.fit is not None
+            excess = base.fit.chi2_at_prior - n
+            if c.discrepancy is None or excess <= 0:
+                return math.nan
+            return (base.fit.chi2_at_prior - c.discrepancy.chi2_at_prior) / excess
+
         def leaves_plausible(c: CandidateResult) -> bool:
             return c.discrepancy is not None and not c.discrepancy.implausible(plausible) and c.n_lost == 0
-        if best is not None and best.delta_bic >= threshold and leaves_plausible(best):
+
+        def claimable(c: CandidateResult) -> bool:
+            # Explains the data better than the discrepancy alone can, and either leaves a
+            # plausible discrepancy or removes nearly all (EXPLAINED) of the misfit — the
+            # rest then points to a second, smaller effect, said in the verdict.
+            return c.delta_bic >= threshold and c.n_lost == 0 and (leaves_plausible(c) or explained(c) >= EXPLAINED)
+
+        if best is not None and claimable(best):
             claimed = best
-            others = [c for c in ref[1:] if c.delta_bic >= threshold and leaves_plausible(c) and best.delta_bic - c.delta_bic < 6.0]
+            others = [c for c in ref[1:] if claimable(c) and best.delta_bic - c.delta_bic < 6.0]
             verdict = f"missing effect: {best.effect} with {best.path} = {best.value:.4g} ± {best.error:.2g} (ΔBIC = {best.delta_bic:.1f} over the discrepancy alone; χ²/dof {base.plain_chi2 / n:.3g} → {best.chi2_dof:.3g})"
             if others:
                 verdict += "; not decisively better than " + ", ".join(f"{c.effect} (ΔBIC {c.delta_bic:.1f})" for c in others)
+            left = best.discrepancy.implausible(plausible) if best.discrepancy is not None else {}
+            if left:
+                verdict += (
+                    f"; it removes {explained(best):.0%} of the misfit, but "
+                    + ", ".join(f"{o} (scale {t:.3g} > {b:.3g})" for o, (t, b) in left.items())
+                    + " still exceed a plausible discrepancy: a second effect, or one outside the catalog"
+                )
         elif not base_bad:
             fits = True
             lead = f"; the best candidate, {best.effect}, gains ΔBIC {best.delta_bic:.1f} < {threshold:g}" if best is not None else ""

@@ -120,6 +120,9 @@ class Fit:
     """(kind, τ0) used for each observable."""
     table: pl.DataFrame = field(repr=False)
     """The comparison's table with ``sigma_eff`` = √v and ``z_eff`` = r / √v."""
+    chi2_at_prior: float = math.nan
+    """Σ r²/v with every scale at its prior centre τ0 (plus 25 per unpredicted row): a
+    yardstick common to all models, for how much of a misfit a candidate removes."""
 
     def implausible(self, plausible: float) -> dict[str, tuple[float, float]]:
         """Observables whose fitted scale exceeds ``plausible`` × τ0: name -> (τ, bound)."""
@@ -159,6 +162,7 @@ def fit(comp_table: pl.DataFrame, scored: list[int], *, width: float = 1.0, prio
     lost = int(np.sum(inset & ~used))
     score = MISS_PENALTY * lost
     chi2 = MISS_PENALTY * lost
+    chi2_prior = MISS_PENALTY * lost
     tau: dict[str, float] = {}
     priors: dict[str, tuple[str, float]] = {}
     for o in dict.fromkeys(obs):
@@ -169,6 +173,7 @@ def fit(comp_table: pl.DataFrame, scored: list[int], *, width: float = 1.0, prio
         kind, t0 = prior_for(o, stated, pr)
         priors[o] = (kind, t0)
         s = np.abs(p[sel]) if kind == "relative" else np.ones(int(sel.sum()))
+        chi2_prior += float(np.sum(r2[sel] / (base_v[sel] + (t0 * s) ** 2)))
         if fixed is not None:
             rel, ab = fixed.get(o, (floor, 0.0))
             v = base_v[sel] + (rel * np.abs(p[sel])) ** 2 + ab**2
@@ -207,4 +212,4 @@ def fit(comp_table: pl.DataFrame, scored: list[int], *, width: float = 1.0, prio
     table = t.with_columns(pl.Series("sigma_eff", sig_eff)).with_columns(
         pl.when(pl.col("used") & pl.col("sigma_eff").is_not_nan()).then((pl.col("value") - pl.col("prediction")) / pl.col("sigma_eff")).otherwise(None).alias("z_eff")
     )
-    return Fit(score=score, chi2=chi2, n=len(want), lost=lost, tau=tau, prior=priors, table=table)
+    return Fit(score=score, chi2=chi2, n=len(want), lost=lost, tau=tau, prior=priors, table=table, chi2_at_prior=chi2_prior)
