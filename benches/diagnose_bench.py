@@ -17,6 +17,13 @@ whose effect moves the data by ΔBIC ≥ 10 (the true candidate's own fitted ΔB
 claims on null data, the parameter error, how often ±1σ and ±2σ cover the truth, and the
 wall time per diagnosis.
 
+``--selection``: forward selection with the mis-set-parameter candidates (``select=True,
+parameters=True``) on own-model data with two hidden catalog effects (``PAIRS``), the speed
+ratio at −1.30 instead of −1.25, and the null case, ``--seeds`` seeds each (fixed: 505,
+606, ...), same conditions as the matrix. Prints the exact-set recovery rate, parameter
+errors, P("nothing missing") on null data, a reliability table of the most probable set's
+probability, and the wall time.
+
 Each case: synthetic measurements (drop tests at 0.5-4 m/s on wall and ball, five mill
 observables at 12 fillings, 3 % noise, 60 revolutions of the truth) and a diagnosis at
 20 revolutions per condition over the whole catalog on 2 workers. Prints, per case, the
@@ -167,10 +174,74 @@ def _rates(rows, wall) -> None:
     print(f"| whole matrix | {wall / 60:.1f} min |")
 
 
+#: Two hidden effects at once (effect -> (parameter, value)).
+PAIRS = [
+    {"wall_damping": ("normal_damping", 1.4e9), "wall_friction": ("friction", 0.3)},
+    {"adhesion": ("strength", 2e7), "mill_speed_factor": ("factor", 0.92)},
+    {"hertz": ("modulus", 6e10), "wall_friction": ("friction", 0.35)},
+    {"wall_damping": ("normal_damping", 1.3e9), "viscous_drag": ("coefficient", 0.15)},
+]
+SELECTION_SEEDS = (505, 606, 707)
+
+
+def selection(a) -> None:
+    import math
+
+    import polars as pl
+
+    template = _independent("D0")[0].with_columns(pl_null_rule())
+    cases = []
+    for seed in SELECTION_SEEDS[: a.seeds]:
+        for pair in PAIRS:
+            hidden = {e: {p: v} for e, (p, v) in pair.items()}
+            truth = {e: v for e, (_, v) in pair.items()}
+            cases.append((" + ".join(f"{e}={v:g}" for e, (_, v) in pair.items()) + f" s{seed}", hidden, seed, truth))
+        cases.append((f"speed_ratio=-1.30 s{seed}", lambda m: m.replace(speed_ratio=-1.30), seed, {"speed_ratio": -1.30}))
+        cases.append((f"none s{seed}", None, seed, {}))
+    if a.cases:
+        cases = [c for c in cases if any(c[0].startswith(k) for k in a.cases)]
+    rows = []
+    t_all = time.perf_counter()
+    for name, hidden, seed, truth in cases:
+        meas = synthetic.measurements(hidden=hidden, template=template, revolutions=a.truth_revolutions, noise=0.03, seed=seed, progress=False)
+        d = pmill_rs.diagnose(pmill_rs.Model.paper(), meas, revolutions=a.revolutions, warmup=5, progress=a.progress, select=True, parameters=True)
+        got = {c.effect: c for c in d.claimed}
+        exact = set(got) == set(truth)
+        errs = [abs(got[e].value / v - 1) for e, v in truth.items() if e in got]
+        top = d.probabilities.row(0, named=True) if d.probabilities is not None and d.probabilities.height else None
+        p_top = top["probability"] if top else math.nan
+        top_right = top is not None and set(top["members"]) == set(truth)
+        p_null = float(d.probabilities.filter(pl.col("set") == "nothing missing")["probability"].sum()) if d.probabilities is not None else math.nan
+        rows.append({"case": name, "exact": exact, "errs": errs, "p_top": p_top, "top_right": top_right, "p_null": p_null, "null": not truth, "time": d.wall_time_s})
+        claims = ", ".join(f"{c.effect}={c.value:.4g}±{c.error:.2g} ({c.kind})" for c in d.claimed) or "nothing"
+        print(f"{name:<52} {d.wall_time_s:5.0f} s  claimed {claims}  exact {exact}  P(top) {p_top:.2f} ({'right' if top_right else 'wrong'})  P(nothing) {p_null:.2g}", flush=True)
+        if a.progress:
+            print(d.summary(), flush=True)
+    wall = time.perf_counter() - t_all
+    eff = [r for r in rows if not r["null"]]
+    nul = [r for r in rows if r["null"]]
+    errs = [e for r in eff for e in r["errs"]]
+    print()
+    print("| measure | result |")
+    print("|---|---|")
+    print(f"| exact set recovered (hidden effects or parameter) | {sum(r['exact'] for r in eff)}/{len(eff)} |")
+    if errs:
+        print(f"| parameter error of the right claims, median / max | {sorted(errs)[len(errs) // 2]:.1%} / {max(errs):.1%} |")
+    print(f"| null: nothing claimed | {sum(r['exact'] for r in nul)}/{len(nul)} |")
+    if nul:
+        print(f"| null: P(nothing missing), min | {min(r['p_null'] for r in nul):.2f} |")
+    for lo, hi in ((0.0, 0.5), (0.5, 0.9), (0.9, 1.01)):
+        sel = [r for r in rows if lo <= r["p_top"] < hi]
+        print(f"| most probable set with P in [{lo:.1f}, {min(hi, 1.0):.1f}]: right | {sum(r['top_right'] for r in sel)}/{len(sel)} |")
+    print(f"| wall time per diagnosis, median | {sorted(r['time'] for r in rows)[len(rows) // 2]:.0f} s |")
+    print(f"| whole run | {wall / 60:.1f} min |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--sweep", action="store_true")
     ap.add_argument("--matrix", action="store_true")
+    ap.add_argument("--selection", action="store_true")
     ap.add_argument("--cases", nargs="+", default=None)
     ap.add_argument("--revolutions", type=float, default=20)
     ap.add_argument("--truth-revolutions", type=float, default=40)
@@ -180,6 +251,9 @@ def main() -> None:
     a = ap.parse_args()
     if a.matrix:
         matrix(a)
+        return
+    if a.selection:
+        selection(a)
         return
     cases = a.cases or (list(CASES) if a.sweep else ["mill_speed_factor"])
     for case in cases:

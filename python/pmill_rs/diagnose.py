@@ -79,7 +79,7 @@ from . import effects as _effects
 from . import measurements as _meas
 from .calibrate import MISS_PENALTY, set_params, trend_error
 from .compare import Comparison, EnsembleInfo, compare, ensemble_info, history, predict_many, _row_keys, _mill_variants, _run_many
-from .errors import invalid
+from .errors import InvalidParameterError, invalid
 from .measurements import OBSERVABLES
 
 __all__ = ["diagnose", "Diagnosis", "CandidateResult", "Claim", "Spec", "SEARCH", "spec_for", "chi2_table", "probe_multistable"]
@@ -105,10 +105,15 @@ class Spec:
     upper: float
     log: bool
     """Search on a logarithmic scale."""
+    kind: str = "effect"
+    """``"effect"``: physics the model lacks (add it); ``"parameter"``: a model parameter
+    that may be mis-set (calibrate it)."""
 
     @property
     def path(self) -> str:
-        return f"{self.effect}.{self.param}"
+        """The parameter's path for :func:`pmill_rs.calibrate.set_params`: ``effect.param``,
+        or the model field itself for a plain-field parameter."""
+        return self.param if self.effect == self.param else f"{self.effect}.{self.param}"
 
     def to_x(self, u: float) -> float:
         u = min(max(u, 0.0), 1.0)
@@ -141,19 +146,47 @@ SEARCH: dict[str, Any] = {
 }
 
 
+#: Model parameters that a real mill may have mis-set, as candidates beside the effects:
+#: name -> function of the model giving (null = the model's own value, probe, lower, upper,
+#: log). Ranges are wide enough for a mis-set gear or a wrong material, not a new mill.
+PARAMETERS: dict[str, Any] = {
+    # The gearing: the vial's absolute speed as a multiple of the arm's (P5: −1.25).
+    "speed_ratio": lambda m: (m.speed_ratio, m.speed_ratio * 1.02, min(m.speed_ratio * 1.1, m.speed_ratio * 0.9), max(m.speed_ratio * 1.1, m.speed_ratio * 0.9), False),
+    # Ball–ball (and ball–wall) Coulomb friction μ.
+    "friction": lambda m: (m.friction, 0.8 * m.friction, 0.1, 1.5, True),
+    # The normal dashpot Ĉn of every contact (the drop-test calibration).
+    "normal_damping": lambda m: (m.normal_damping, 1.5 * m.normal_damping, m.normal_damping / 4.0, m.normal_damping * 4.0, True),
+    # Ball material.
+    "ball_density": lambda m: (m.ball_density, 1.05 * m.ball_density, 0.85 * m.ball_density, 1.15 * m.ball_density, False),
+}
+
+#: Catalog effects that are mis-set parameters rather than missing physics: a mill that
+#: turns slower than its nominal speed is a speed that was mis-set.
+PARAMETER_EFFECTS = frozenset({"mill_speed_factor"})
+
+
+def parameter_spec(model: Any, name: str) -> Spec:
+    """The :class:`Spec` of mis-set-parameter candidate ``name`` (:data:`PARAMETERS`)."""
+    if name not in PARAMETERS:
+        raise invalid("parameters", name, f"must be one of {', '.join(PARAMETERS)}")
+    null, probe, lo, hi, log = PARAMETERS[name](model)
+    return Spec(name, name, null, probe, lo, hi, log, kind="parameter")
+
+
 def spec_for(model: Any, effect: Any) -> Spec:
     """The :class:`Spec` of ``effect`` (a catalog name or :class:`~pmill_rs.effects.EffectInfo`)
     for ``model``: :data:`SEARCH`, or for an effect it does not list its first parameter,
     null value 0 if its lower bound is 0, probe at the catalog default, the catalog bounds."""
     info = _effects.get(effect) if isinstance(effect, str) else effect
     name = info.name
+    kind = "parameter" if name in PARAMETER_EFFECTS else "effect"
     if name in SEARCH:
         param, null, probe, lo, hi, log = SEARCH[name](model)
-        return Spec(name, param, null, probe, lo, hi, log)
+        return Spec(name, param, null, probe, lo, hi, log, kind=kind)
     p = next(iter(info.params.values()))
     null = 0.0 if p.lower == 0.0 else None
     log = p.lower > 0 and p.upper / p.lower >= 20
-    return Spec(name, p.name, null, p.default, p.lower, p.upper, log)
+    return Spec(name, p.name, null, p.default, p.lower, p.upper, log, kind=kind)
 
 
 # ---------------------------------------------------------------------------------------
@@ -253,6 +286,8 @@ class Claim:
     value: float
     error: float
     """Standard error (from the score's curvature through the chaotic jitter)."""
+    kind: str = "effect"
+    """``"effect"`` (physics missing: add it) or ``"parameter"`` (mis-set: calibrate it)."""
 
 
 # ---------------------------------------------------------------------------------------
@@ -356,6 +391,30 @@ class Diagnosis:
     plausible: float = 5.0
     outside_catalog: bool = False
     """The misfit is more than the discrepancy and no candidate explains it."""
+    selected: list[CandidateResult] = field(default_factory=list, repr=False)
+    """The forward selection's choices, in order (their one-parameter fits)."""
+    rounds: list[list[CandidateResult]] = field(default_factory=list, repr=False)
+    """Every round's candidates (round 0 is :attr:`candidates`)."""
+    joint: _JointFit | None = field(default=None, repr=False)
+    """The joint refit of the selected set (two or more)."""
+    path_steps: list[tuple[str, Comparison, float]] = field(default_factory=list, repr=False)
+    """(label, comparison, score S) of baseline → + A → + A + B → joint refit."""
+    probabilities: pl.DataFrame | None = field(default=None, repr=False)
+    """One row per candidate set considered ("nothing missing" included): ``set``,
+    ``members``, ``k``, ``score``, ``bic``, ``delta_bic`` (against nothing missing),
+    ``probability`` (BIC weights with a multiplicity prior, summing to 1; see
+    :func:`_probabilities`), ``source`` (``fit``, ``screened``: the linear screening's Δχ²,
+    ``joint``), most probable first."""
+
+    @property
+    def path(self) -> pl.DataFrame:
+        """The selection path, baseline → + A → + A + B (→ joint refit): ``step``,
+        ``version``, ``score`` (S, lower is better), ``chi2_dof`` (plain, of the comparison)
+        and ``nrmse``, the error falling at each step."""
+        rows = []
+        for i, (lbl, comp, sc) in enumerate(self.path_steps):
+            rows.append({"step": i, "version": lbl, "score": float(sc), "chi2_dof": comp.chi2_dof, "nrmse": comp.nrmse})
+        return pl.DataFrame(rows, schema={"step": pl.Int64, "version": pl.Utf8, "score": pl.Float64, "chi2_dof": pl.Float64, "nrmse": pl.Float64})
 
     @property
     def multistable(self) -> list[EnsembleInfo]:
@@ -372,10 +431,10 @@ class Diagnosis:
 
     @property
     def fitted_model(self) -> Any:
-        """The model with the claimed effect at its fitted value (None without a claim)."""
-        if self.best is None:
+        """The model with every claim at its fitted value (None without a claim)."""
+        if not self.claimed:
             return None
-        return set_params(self.model, {self.best.path: self.best.value})
+        return set_params(self.model, {c.path: c.value for c in self.claimed})
 
     @property
     def unexplained(self) -> dict[str, float]:
@@ -513,6 +572,14 @@ class Diagnosis:
                 lines.append(f"  {i + 1}. {c.effect:<19} screened only: {c.note}, linear Δχ² = {c.linear_delta_chi2:.1f}")
             else:
                 lines.append(f"  {i + 1}. {c.effect:<19} screened only: {c.path} ≈ {c.linear_value:.3g} ± {c.linear_error:.2g}, linear Δχ² = {c.linear_delta_chi2:.1f}")
+        if len(self.path_steps) > 1:
+            lines.append("  selection path: " + " → ".join(f"{lbl} (S {sc:.1f}, plain χ²/dof {comp.chi2_dof:.3g})" for lbl, comp, sc in self.path_steps))
+        if self.joint is not None:
+            j = self.joint
+            corr = ", ".join(f"ρ({j.paths[a]}, {j.paths[b]}) = {j.correlation[a, b]:+.2f}" for a in range(len(j.paths)) for b in range(a + 1, len(j.paths)))
+            lines.append(f"  joint refit ({j.evaluations} evaluations{'; ' + j.note if j.note else ''}): " + ", ".join(f"{p} = {j.values[p]:.4g} ± {j.errors[p]:.2g}" for p in j.paths) + (f"; {corr}" if corr else ""))
+        if self.probabilities is not None and self.probabilities.height:
+            lines.append("  most probable sets: " + ", ".join(f"{r['set']} {r['probability']:.3g}" for r in self.probabilities.head(4).iter_rows(named=True)))
         u = self.unexplained
         lines.append(f"  verdict: {self.verdict}")
         lines.append(f"  unexplained misfit: χ²/dof = {u['chi2_dof']:.3g} (excess χ² − dof = {u['excess']:.1f}; {np.nan_to_num(u['explained_fraction'], nan=0.0):.0%} of the baseline's excess explained)")
@@ -673,6 +740,17 @@ class Diagnosis:
         for c in [c for c in self.ordered() if c.refined][:3]:
             lines += [f"### {c.effect}", "", markdown_table(self.by_observable(c), None), ""]
         lines += ["## Error history", "", markdown_table(h.filter(pl.col("observable") == "overall"), None), "", "![error history](figures/error_history.png)", ""]
+        if len(self.path_steps) > 1:
+            lines += ["## Selection path", "", "Forward selection: each step adds the candidate that most improves the score S (lower is better) of the model before it.", "", markdown_table(self.path, None), ""]
+        if self.probabilities is not None and self.probabilities.height:
+            lines += [
+                "## Probabilities of the candidate sets",
+                "",
+                "BIC weights, P ∝ exp(−BIC/2) with BIC = S + k ln n; `screened` rows use the linear screening's Δχ² (a first-order estimate).",
+                "",
+                markdown_table(self.probabilities.drop("members").head(12), None),
+                "",
+            ]
         best = self.best or self._best_refined()
         if best is not None and best.comparison is not None:
             best.comparison.report(d / "recalibrated", history=h, title=f"Recalibrated: + {best.effect}")
@@ -762,6 +840,169 @@ def _trend_error(points: dict[float, _Score]) -> float | None:
     return trend_error(np.array(uu), np.array([points[u].chi2 for u in uu]))
 
 
+@dataclass
+class _JointFit:
+    """The joint refit of a selected set (see :func:`diagnose`)."""
+
+    paths: list[str]
+    values: dict[str, float]
+    errors: dict[str, float]
+    covariance: np.ndarray
+    """Covariance of the parameters (SI units, in ``paths`` order)."""
+    correlation: np.ndarray
+    score: _Score
+    accepted: bool
+    """The surrogate's vertex was at least as good as the design's best point; otherwise
+    the sequential values stand."""
+    evaluations: int
+    note: str = ""
+
+
+def _respec(current: Any, sp: Spec) -> Spec:
+    """``sp`` for the model so far: null values and ranges that hang on the model's own
+    parameters (a wall friction's null is the model's μ) follow a parameter chosen earlier."""
+    if sp.kind == "parameter" and sp.effect in PARAMETERS:
+        return parameter_spec(current, sp.effect)
+    if sp.effect in SEARCH:
+        return spec_for(current, sp.effect)
+    return sp
+
+
+def _joint_fit(model: Any, selected: list[CandidateResult], *, say: Any, evaluate: Any) -> _JointFit:
+    specs = [c.spec for c in selected]
+    k = len(specs)
+    u0 = np.array([sp.to_u(c.value) for sp, c in zip(specs, selected)])
+    # Steps: twice each one-parameter error (in the unit search axis), within [0.03, 0.15]
+    # of the range, so that the design spans the minimum without leaving it.
+    h = np.array([min(max(2.0 * c.error / max(sp.dx_du(u), 1e-300), 0.03), 0.15) if math.isfinite(c.error) else 0.08 for sp, c, u in zip(specs, selected, u0)])
+    design = [np.zeros(k)]
+    for i in range(k):
+        for sgn in (-1.0, 1.0):
+            d = np.zeros(k)
+            d[i] = sgn * h[i]
+            design.append(d)
+    for i in range(k):
+        for j in range(i + 1, k):
+            for si, sj in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
+                d = np.zeros(k)
+                d[i], d[j] = si * h[i], sj * h[j]
+                design.append(d)
+    pts = [np.clip(u0 + d, 0.0, 1.0) for d in design]
+
+    def model_at(u: np.ndarray) -> Any:
+        return set_params(model, {sp.path: sp.to_x(float(x)) for sp, x in zip(specs, u)})
+
+    say(f"joint refit of {', '.join(sp.path for sp in specs)}: {len(pts)} design points")
+    scores = evaluate([model_at(u) for u in pts])
+    y = np.array([sc.chi2 for sc in scores])
+    # Quadratic surrogate in the offsets d = u − u0: S ≈ c + g·d + ½ dᵀ H d.
+    D = np.array([u - u0 for u in pts])
+    cols = [np.ones(len(pts))] + [D[:, i] for i in range(k)] + [D[:, i] * D[:, j] * (0.5 if i == j else 1.0) for i in range(k) for j in range(i, k)]
+    X = np.column_stack(cols)
+    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+    g = coef[1 : 1 + k]
+    H = np.zeros((k, k))
+    idx = 1 + k
+    for i in range(k):
+        for j in range(i, k):
+            H[i, j] = H[j, i] = coef[idx]
+            idx += 1
+    ib = int(np.argmin(y))
+    note = ""
+    accepted = False
+    u_best, sc_best = pts[ib], scores[ib]
+    evals = len(pts)
+    try:
+        ev = np.linalg.eigvalsh(H)
+        pd = bool(np.all(ev > 0))
+    except np.linalg.LinAlgError:
+        pd = False
+    if pd:
+        d_star = np.clip(-np.linalg.solve(H, g), -2 * h, 2 * h)
+        u_star = np.clip(u0 + d_star, 0.0, 1.0)
+        sc_star = evaluate([model_at(u_star)])[0]
+        evals += 1
+        if sc_star.chi2 <= y[ib] + max(4.0, 0.1 * y[ib]):
+            u_best, sc_best, accepted = u_star, sc_star, True
+        else:
+            note = "the surrogate's vertex was worse than the design's best point"
+        cov_u = 2.0 * np.linalg.inv(H)
+    else:
+        note = "the score is not convex over the design: sequential errors kept"
+        cov_u = np.diag([(c.error / max(sp.dx_du(u), 1e-300)) ** 2 if math.isfinite(c.error) else math.nan for sp, c, u in zip(specs, selected, u0)])
+    J = np.diag([sp.dx_du(float(u)) for sp, u in zip(specs, u_best)])
+    cov = J @ cov_u @ J
+    sd = np.sqrt(np.abs(np.diag(cov)))
+    corr = cov / np.outer(sd, sd) if np.all(sd > 0) else np.full((k, k), math.nan)
+    values = {sp.path: sp.to_x(float(u)) for sp, u in zip(specs, u_best)}
+    if not accepted:
+        values = {c.path: c.value for c in selected}
+    errors = {sp.path: float(e) for sp, e in zip(specs, sd)}
+    return _JointFit([sp.path for sp in specs], values, errors, cov, corr, sc_best if accepted else scores[0], accepted, evals, note)
+
+
+def _probabilities(rounds: list[Any], selected: list[CandidateResult], joint: _JointFit | None, n: int) -> pl.DataFrame:
+    """BIC weights of every candidate set the selection considered, with a prior that
+    corrects for multiplicity: P(set) ∝ π(set) exp(−BIC/2), BIC = S + k ln n (S the
+    discrepancy score, or χ² with fixed floors; screened-only candidates by S − their linear
+    Δχ², a first-order estimate), π(set) = 2^−k / C(M, k) for a set of k of the M
+    candidates: half the prior on "nothing missing", a quarter on one missing, shared by the
+    M singles, and so on (Scott & Berger's correction: without it, M candidates that fit no
+    better than nothing would share most of the probability between them). A set reached
+    twice (sequential and joint) keeps its lower BIC."""
+    ln_n = math.log(max(n, 1))
+    m_cands = max(len(rounds[0][2]) if rounds else 1, 1)
+    best: dict[frozenset[str], tuple[float, int, str]] = {}
+
+    def put(members: list[str], score: float, source: str) -> None:
+        if not math.isfinite(score):
+            return
+        key = frozenset(members)
+        bic = score + len(members) * ln_n
+        if key not in best or bic < best[key][0]:
+            best[key] = (bic, len(members), source)
+
+    for r, (base_r, _comp, results_r, _chosen) in enumerate(rounds):
+        prefix = [c.effect for c in selected[:r]]
+        if r == 0:
+            put([], base_r.chi2, "fit")
+        for c in results_r:
+            if c.refined:
+                put(prefix + [c.effect], c.score if math.isfinite(c.score) else c.chi2, "fit")
+            elif math.isfinite(c.linear_delta_chi2):
+                put(prefix + [c.effect], base_r.chi2 - c.linear_delta_chi2, "screened")
+    if joint is not None and joint.accepted:
+        put([c.effect for c in selected], joint.score.chi2, "joint")
+    items = sorted(best.items(), key=lambda kv: kv[1][0])
+    b0 = best.get(frozenset(), (math.nan, 0, ""))[0]
+    bics = np.array([v[0] for _, v in items])
+    log_prior = np.array([-v[1] * math.log(2.0) - math.log(math.comb(max(m_cands, v[1]), v[1])) for _, v in items])
+    lw = -0.5 * bics + log_prior
+    w = np.exp(lw - lw.max())
+    w = w / w.sum()
+    order_idx = np.argsort(-w, kind="stable")
+    items = [items[i] for i in order_idx]
+    bics, w = bics[order_idx], w[order_idx]
+    order = {name: i for i, name in enumerate([c.effect for c in selected])}
+
+    def label(key: frozenset[str]) -> str:
+        return "nothing missing" if not key else " + ".join(sorted(key, key=lambda e: (order.get(e, 99), e)))
+
+    return pl.DataFrame(
+        {
+            "set": [label(k) for k, _ in items],
+            "members": [sorted(k) for k, _ in items],
+            "k": [v[1] for _, v in items],
+            "score": [v[0] - v[1] * ln_n for _, v in items],
+            "bic": bics,
+            "delta_bic": [b0 - v[0] for _, v in items],
+            "probability": w,
+            "source": [v[2] for _, v in items],
+        },
+        schema={"set": pl.Utf8, "members": pl.List(pl.Utf8), "k": pl.Int64, "score": pl.Float64, "bic": pl.Float64, "delta_bic": pl.Float64, "probability": pl.Float64, "source": pl.Utf8},
+    )
+
+
 def diagnose(
     model: Any,
     measurements: _meas.Source,
@@ -787,6 +1028,9 @@ def diagnose(
     ensemble_size: int = 6,
     probe_starts: int = 6,
     probe_revolutions: float = 4,
+    select: bool = False,
+    max_effects: int = 3,
+    parameters: Sequence[str] | bool = False,
 ) -> Diagnosis:
     """Which effect of ``candidates`` (default: the whole catalog,
     :func:`pmill_rs.effects.catalog`; names, :class:`~pmill_rs.effects.EffectInfo` or
@@ -818,6 +1062,13 @@ def diagnose(
     baseline and every candidate alike (the same starts: common random numbers); ``None``
     or 1: one start everywhere; an integer K or a dict {(n_balls, rpm,
     restitution_preset): K}: those starts, no probe.
+
+    ``select``: forward selection — after the best candidate is claimed, the others are
+    screened again on top of it, and the next best is added while it gains ΔBIC ≥
+    ``threshold`` (at most ``max_effects``); two or more are then refitted jointly (a
+    quadratic surrogate of the score). Default False (one candidate at most) until its
+    held-out benchmark is run. ``parameters``: mis-set-parameter candidates beside the
+    effects (True: all of :data:`PARAMETERS`; a list of their names; default False: none).
     """
     t0 = time.perf_counter()
     if not isinstance(model, _core.Model):
@@ -856,6 +1107,16 @@ def diagnose(
         if s.effect in have:
             continue  # already in the model: not a missing effect
         specs.append(s)
+    if parameters is True:
+        pnames = list(PARAMETERS) if candidates is None else []
+    elif parameters is False or parameters is None:
+        pnames = []
+    else:
+        pnames = list(parameters)
+    for pn in pnames:
+        specs.append(parameter_spec(model, pn))
+    if isinstance(max_effects, bool) or not isinstance(max_effects, int) or max_effects < 1:
+        raise invalid("max_effects", max_effects, "must be an integer >= 1")
     if not specs:
         raise invalid("candidates", [getattr(c, "name", c) for c in cands], "no candidate effect the model does not already have")
     timings: dict[str, float] = {}
@@ -880,198 +1141,268 @@ def diagnose(
         ens = {(int(k[0]), float(k[1]), float(k[2])): int(v) for k, v in ensemble.items()}
     timings["probe"] = time.perf_counter() - t0
 
-    # 1. baseline and 2. screening, in one pool.
-    say(f"baseline and screening of {len(specs)} candidates ({1 + len(specs)} model variants)")
-    probes = [_spec_model(model, s, s.probe) for s in specs]
-    comps = _comparisons([model, *probes], meas, revolutions, warmup, workers, bars, rate_constant, ensemble=ens, infos=infos)
-    base_comp = comps[0]
-    scored = base_comp.used["row"].to_numpy()
-    base = _Score.of(base_comp, floor, scored, floors, disc)
-    n = int(scored.size)
-    timings["screening"] = time.perf_counter() - t0
-    if n == 0:
-        raise invalid("measurements", "no predicted rows", "the model predicts none of the measurement rows")
-    bt = base.table.filter(pl.col("row").is_in(scored.tolist()))
-    r_vec = bt["residual"].to_numpy()
-    s_vec = bt["sigma_eff"].to_numpy()
-    p_base = bt["prediction"].to_numpy()
-    results: list[CandidateResult] = []
-    for s, comp in zip(specs, comps[1:]):
-        pp = dict(zip(comp.table["row"].to_list(), comp.table["prediction"].to_list()))
-        p_probe = np.array([np.nan if pp.get(r) is None else pp[r] for r in scored.tolist()], dtype=float)
-        dtheta = (s.probe - s.null) if s.null is not None else 1.0
-        sig = (p_probe - p_base) / dtheta
-        ok = np.isfinite(sig)
-        w = 1.0 / s_vec[ok] ** 2
-        ss = float(np.sum(w * sig[ok] ** 2))
-        sr = float(np.sum(w * sig[ok] * r_vec[ok]))
-        if ss > 0:
-            a = sr / ss
-            err = 1.0 / math.sqrt(ss)
-            dchi = sr * sr / ss
-        else:
-            a, err, dchi = math.nan, math.nan, 0.0
-        lin = (s.null + a) if s.null is not None else (s.probe if a > 0 else math.nan)
-        note = "" if s.null is not None else f"switch amplitude {a:.2g} ± {err:.2g} (1 = the effect at {s.probe:.3g})"
-        results.append(CandidateResult(effect=s.effect, path=s.path, spec=s, signature=sig, linear_value=lin, linear_error=err if s.null is not None else math.nan, linear_delta_chi2=dchi, note=note, base_chi2=base.plain_chi2, n=n, base_score=base.chi2 if disc.estimated else math.nan))
-    order = sorted(results, key=lambda c: -c.linear_delta_chi2)
-    say("screening: " + ", ".join(f"{c.effect} {c.linear_delta_chi2:.0f}" for c in order))
+    # 1–3. Forward selection. Each round screens the remaining candidates on top of the
+    # model so far (one probe simulation per condition each, with the baseline in the same
+    # pool), refines the best few with full one-parameter fits, and adds the best while it
+    # beats the model so far by ΔBIC ≥ threshold (and is claimable); the chosen set is then
+    # refitted jointly.
+    def one_round(current: Any, round_specs: list[Spec], label: str, scored: np.ndarray | None, min_lead: float | None) -> tuple[_Score, Comparison, np.ndarray, list[CandidateResult], list[CandidateResult]]:
+        t_round = time.perf_counter()
+        # 1. baseline and 2. screening, in one pool.
+        say(f"{label}: screening of {len(round_specs)} candidates ({1 + len(round_specs)} model variants)")
+        probes = [_spec_model(current, s, s.probe) for s in round_specs]
+        comps = _comparisons([current, *probes], meas, revolutions, warmup, workers, bars, rate_constant, ensemble=ens, infos=infos)
+        base_comp = comps[0]
+        if scored is None:
+            scored = base_comp.used["row"].to_numpy()
+        base = _Score.of(base_comp, floor, scored, floors, disc)
+        n = int(scored.size)
+        timings["screening"] = timings.get("screening", 0.0) + time.perf_counter() - t_round
+        if n == 0:
+            raise invalid("measurements", "no predicted rows", "the model predicts none of the measurement rows")
+        bt = base.table.filter(pl.col("row").is_in(scored.tolist()))
+        r_vec = bt["residual"].to_numpy()
+        s_vec = bt["sigma_eff"].to_numpy()
+        p_base = bt["prediction"].to_numpy()
+        results: list[CandidateResult] = []
+        for s, comp in zip(round_specs, comps[1:]):
+            pp = dict(zip(comp.table["row"].to_list(), comp.table["prediction"].to_list()))
+            p_probe = np.array([np.nan if pp.get(r) is None else pp[r] for r in scored.tolist()], dtype=float)
+            dtheta = (s.probe - s.null) if s.null is not None else 1.0
+            sig = (p_probe - p_base) / dtheta
+            ok = np.isfinite(sig)
+            w = 1.0 / s_vec[ok] ** 2
+            ss = float(np.sum(w * sig[ok] ** 2))
+            sr = float(np.sum(w * sig[ok] * r_vec[ok]))
+            if ss > 0:
+                a = sr / ss
+                err = 1.0 / math.sqrt(ss)
+                dchi = sr * sr / ss
+            else:
+                a, err, dchi = math.nan, math.nan, 0.0
+            lin = (s.null + a) if s.null is not None else (s.probe if a > 0 else math.nan)
+            note = "" if s.null is not None else f"switch amplitude {a:.2g} ± {err:.2g} (1 = the effect at {s.probe:.3g})"
+            results.append(CandidateResult(effect=s.effect, path=s.path, spec=s, signature=sig, linear_value=lin, linear_error=err if s.null is not None else math.nan, linear_delta_chi2=dchi, note=note, base_chi2=base.plain_chi2, n=n, base_score=base.chi2 if disc.estimated else math.nan))
+        order = sorted(results, key=lambda c: -c.linear_delta_chi2)
+        say("screening: " + ", ".join(f"{c.effect} {c.linear_delta_chi2:.0f}" for c in order))
 
-    # 3. refinement of the best few: a grid for all of them in one pool, then the brackets.
-    # Candidates whose screened Δχ² is below a tenth of the leader's (and below the claim
-    # threshold) cannot win after a full fit unless the linearisation fails badly: only
-    # the leader is refined then, which keeps the cost down.
-    lead = max(order[0].linear_delta_chi2, 0.0)
-    # Below a quarter of the threshold a runner-up is not refined either: on data the model
-    # fits, every screened Δχ² is of the order of the jitter and refining all of them would
-    # only spend simulations.
-    chosen = [c for c in order[: min(top, len(order))] if c is order[0] or c.linear_delta_chi2 >= max(min(0.1 * lead, threshold), threshold / 4)]
-    t1 = time.perf_counter()
-    say(f"refining {', '.join(c.effect for c in chosen)}: grid of {grid} points each")
-    us = np.linspace(0.0, 1.0, grid)
-    pts: dict[str, dict[float, _Score]] = {c.effect: {} for c in chosen}
+        # 3. refinement of the best few: a grid for all of them in one pool, then the brackets.
+        # Candidates whose screened Δχ² is below a tenth of the leader's (and below the claim
+        # threshold) cannot win after a full fit unless the linearisation fails badly: only
+        # the leader is refined then, which keeps the cost down.
+        lead = max(order[0].linear_delta_chi2, 0.0)
+        # Below a quarter of the threshold a runner-up is not refined either: on data the model
+        # fits, every screened Δχ² is of the order of the jitter and refining all of them would
+        # only spend simulations.
+        chosen = [c for c in order[: min(top, len(order))] if c is order[0] or c.linear_delta_chi2 >= max(min(0.1 * lead, threshold), threshold / 4)]
+        if min_lead is not None and lead < min_lead:
+            # A later round of the selection: nothing screened comes near the threshold.
+            say(f"{label}: no candidate screens above Δχ² {min_lead:g}: none refined")
+            return base, base_comp, scored, results, []
+        t1 = time.perf_counter()
+        say(f"refining {', '.join(c.effect for c in chosen)}: grid of {grid} points each")
+        us = np.linspace(0.0, 1.0, grid)
+        pts: dict[str, dict[float, _Score]] = {c.effect: {} for c in chosen}
 
-    def evaluate(batch: list[tuple[CandidateResult, float]]) -> None:
-        todo = [(c, u) for c, u in batch if u not in pts[c.effect]]
-        if not todo:
-            return
-        models = [_spec_model(model, c.spec, c.spec.to_x(u)) for c, u in todo]
-        say(f"  simulating {len(models)} parameter values")
-        cs = _comparisons(models, meas, revolutions, warmup, workers, bars, rate_constant, n_fitted=1, ensemble=ens, infos=infos)
-        for (c, u), comp in zip(todo, cs):
-            pts[c.effect][u] = _Score.of(comp, floor, scored, floors, disc)
+        def evaluate(batch: list[tuple[CandidateResult, float]]) -> None:
+            todo = [(c, u) for c, u in batch if u not in pts[c.effect]]
+            if not todo:
+                return
+            models = [_spec_model(current, c.spec, c.spec.to_x(u)) for c, u in todo]
+            say(f"  simulating {len(models)} parameter values")
+            cs = _comparisons(models, meas, revolutions, warmup, workers, bars, rate_constant, n_fitted=1, ensemble=ens, infos=infos)
+            for (c, u), comp in zip(todo, cs):
+                pts[c.effect][u] = _Score.of(comp, floor, scored, floors, disc)
 
-    batch: list[tuple[CandidateResult, float]] = []
-    for c in chosen:
-        batch += [(c, float(u)) for u in us]
-        if c.spec.null is not None and c.spec.lower <= c.spec.null <= c.spec.upper:
-            pass  # the null value is the baseline itself; the grid brackets it
-        if math.isfinite(c.linear_value) and c.spec.lower < c.linear_value < c.spec.upper:
-            batch.append((c, float(c.spec.to_u(c.linear_value))))
-    evaluate(batch)
-    brackets: dict[str, tuple[float, float]] = {}
-    vertex: dict[str, tuple[float, float] | None] = {}
-    active = list(chosen)
-    for round_ in range(3):
-        # Bracket the best point so far between its neighbours, sample it evenly, take the
-        # vertex of a parabola through the bracket (the trend's minimum, not a noise dip).
-        # A vertex clearly worse than the best evaluation means χ² is not parabolic there
-        # (e.g. a regime change of the charge), and a vertex whose nearest evaluations both lie
-        # far above it is not resolved: up to two more rounds bracket the best evaluation.
-        batch = []
-        for c in active:
-            uu = sorted(pts[c.effect])
-            j = int(np.argmin([pts[c.effect][u].chi2 for u in uu]))
-            lo, hi = uu[max(j - 1, 0)], uu[min(j + 1, len(uu) - 1)]
-            brackets[c.effect] = (lo, hi)
-            batch += [(c, float(u)) for u in np.linspace(lo, hi, refine + 2)[1:-1]]
-        say(f"refining (round {round_ + 1}): {refine} points in each bracket")
+        batch: list[tuple[CandidateResult, float]] = []
+        for c in chosen:
+            batch += [(c, float(u)) for u in us]
+            if c.spec.null is not None and c.spec.lower <= c.spec.null <= c.spec.upper:
+                pass  # the null value is the baseline itself; the grid brackets it
+            if math.isfinite(c.linear_value) and c.spec.lower < c.linear_value < c.spec.upper:
+                batch.append((c, float(c.spec.to_u(c.linear_value))))
         evaluate(batch)
-        batch = []
-        for c in active:
-            lo, hi = brackets[c.effect]
-            sub = [(u, sc.chi2) for u, sc in pts[c.effect].items() if lo - 1e-12 <= u <= hi + 1e-12]
-            v = None
-            if len(sub) >= 3:
-                a2, b2, _ = np.polyfit([p[0] for p in sub], [p[1] for p in sub], 2)
-                if a2 > 0:
-                    v = (float(np.clip(-b2 / (2 * a2), lo, hi)), 1.0 / math.sqrt(a2))
-            vertex[c.effect] = v
-            if v is not None:
-                batch.append((c, v[0]))
-        evaluate(batch)
-        again = []
-        for c in active:
+        brackets: dict[str, tuple[float, float]] = {}
+        vertex: dict[str, tuple[float, float] | None] = {}
+        active = list(chosen)
+        for round_ in range(3):
+            # Bracket the best point so far between its neighbours, sample it evenly, take the
+            # vertex of a parabola through the bracket (the trend's minimum, not a noise dip).
+            # A vertex clearly worse than the best evaluation means χ² is not parabolic there
+            # (e.g. a regime change of the charge), and a vertex whose nearest evaluations both lie
+            # far above it is not resolved: up to two more rounds bracket the best evaluation.
+            batch = []
+            for c in active:
+                uu = sorted(pts[c.effect])
+                j = int(np.argmin([pts[c.effect][u].chi2 for u in uu]))
+                lo, hi = uu[max(j - 1, 0)], uu[min(j + 1, len(uu) - 1)]
+                brackets[c.effect] = (lo, hi)
+                batch += [(c, float(u)) for u in np.linspace(lo, hi, refine + 2)[1:-1]]
+            say(f"refining (round {round_ + 1}): {refine} points in each bracket")
+            evaluate(batch)
+            batch = []
+            for c in active:
+                lo, hi = brackets[c.effect]
+                sub = [(u, sc.chi2) for u, sc in pts[c.effect].items() if lo - 1e-12 <= u <= hi + 1e-12]
+                v = None
+                if len(sub) >= 3:
+                    a2, b2, _ = np.polyfit([p[0] for p in sub], [p[1] for p in sub], 2)
+                    if a2 > 0:
+                        v = (float(np.clip(-b2 / (2 * a2), lo, hi)), 1.0 / math.sqrt(a2))
+                vertex[c.effect] = v
+                if v is not None:
+                    batch.append((c, v[0]))
+            evaluate(batch)
+            again = []
+            for c in active:
+                v = vertex[c.effect]
+                best_eval = min(sc.chi2 for sc in pts[c.effect].values())
+                if v is None or pts[c.effect][v[0]].chi2 > best_eval + max(4.0, 0.1 * best_eval):
+                    vertex[c.effect] = None
+                    again.append(c)
+                elif not _resolved(pts[c.effect], v[0]):
+                    again.append(c)  # a steep minimum: bracket it again, more finely
+            active = again
+            if not active:
+                break
+        for c in chosen:
             v = vertex[c.effect]
-            best_eval = min(sc.chi2 for sc in pts[c.effect].values())
-            if v is None or pts[c.effect][v[0]].chi2 > best_eval + max(4.0, 0.1 * best_eval):
-                vertex[c.effect] = None
-                again.append(c)
-            elif not _resolved(pts[c.effect], v[0]):
-                again.append(c)  # a steep minimum: bracket it again, more finely
-        active = again
-        if not active:
+            cand_pts = pts[c.effect]
+            trend = _trend_error(cand_pts)
+            if v is not None:
+                u0 = v[0]
+            else:
+                u0 = min(cand_pts, key=lambda u: cand_pts[u].chi2)
+                c.note = (c.note + "; " if c.note else "") + "χ² not parabolic in the bracket: best evaluation taken"
+            sc = cand_pts[u0]
+            c.value = c.spec.to_x(u0)
+            if trend is not None:
+                c.error = trend * c.spec.dx_du(u0)
+            else:
+                # No convex trend at all: the spacing of the evaluations round the best one is
+                # the most that can be said.
+                uu = sorted(cand_pts)
+                j = uu.index(u0)
+                half = 0.5 * (uu[min(j + 1, len(uu) - 1)] - uu[max(j - 1, 0)])
+                c.error = half * c.spec.dx_du(u0)
+                c.note = (c.note + "; " if c.note else "") + "no convex χ² trend: error = half the spacing of the evaluations"
+            c.refined = True
+            c.chi2 = sc.plain_chi2
+            c.score = sc.chi2 if disc.estimated else math.nan
+            c.discrepancy = sc.fit
+            c.dof = max(n - 1, 1)
+            c.n_lost = sc.lost
+            c.comparison = sc.comp
+            c.table = sc.table
+            c.fit_points = [(c.spec.to_x(u), s_.chi2) for u, s_ in cand_pts.items()]
+            if sc.lost:
+                c.note = (c.note + "; " if c.note else "") + f"{sc.lost} rows unpredicted at the fit"
+            if min(abs(u0), abs(1 - u0)) < 1e-3:
+                c.note = (c.note + "; " if c.note else "") + "at the edge of the search range"
+        timings["refinement"] = timings.get("refinement", 0.0) + time.perf_counter() - t1
+        return base, base_comp, scored, results, chosen
+
+
+    def explained(c: CandidateResult, base_r: _Score) -> float:
+        # The share of the model-so-far's excess misfit (χ² at the prior-centre discrepancy,
+        # above its dof) that the candidate removes: a yardstick common to both.
+        if base_r.fit is None or c.discrepancy is None:
+            return math.nan
+        excess = base_r.fit.chi2_at_prior - base_r.n
+        return (base_r.fit.chi2_at_prior - c.discrepancy.chi2_at_prior) / excess if excess > 0 else math.nan
+
+    def leaves_plausible(c: CandidateResult) -> bool:
+        return c.discrepancy is not None and not c.discrepancy.implausible(plausible) and c.n_lost == 0
+
+    def claimable(c: CandidateResult, base_r: _Score) -> bool:
+        if not c.refined or c.delta_bic < threshold:
+            return False
+        if not disc.estimated:
+            return c.chi2_dof <= acceptable
+        # Explains the data better than the discrepancy alone can, and either leaves a
+        # plausible discrepancy or removes nearly all (EXPLAINED) of the misfit — the rest
+        # then points to a further, smaller effect, which the next round looks for.
+        return c.n_lost == 0 and (leaves_plausible(c) or explained(c, base_r) >= EXPLAINED)
+
+    rounds: list[tuple[_Score, Comparison, list[CandidateResult], list[CandidateResult]]] = []
+    selected: list[CandidateResult] = []
+    current = model
+    remaining = list(specs)
+    scored_rows: np.ndarray | None = None
+    for step in range(max_effects if select else 1):
+        label = "baseline" if step == 0 else "with " + " + ".join(c.effect for c in selected)
+        round_specs = []
+        for sp in remaining:
+            sp = _respec(current, sp)
+            try:
+                _spec_model(current, sp, sp.probe)
+            except InvalidParameterError as e:
+                # A candidate that cannot join what was chosen (wall_damping sets the volume
+                # law's dashpot, which a chosen Hertz law does not have): not a candidate now.
+                say(f"{label}: {sp.effect} cannot be combined with the model so far ({e.expected or e})")
+                continue
+            round_specs.append(sp)
+        if not round_specs:
+            if step == 0:
+                raise invalid("candidates", [sp.effect for sp in remaining], "none of them can be added to this model")
             break
-    for c in chosen:
-        v = vertex[c.effect]
-        cand_pts = pts[c.effect]
-        trend = _trend_error(cand_pts)
-        if v is not None:
-            u0 = v[0]
-        else:
-            u0 = min(cand_pts, key=lambda u: cand_pts[u].chi2)
-            c.note = (c.note + "; " if c.note else "") + "χ² not parabolic in the bracket: best evaluation taken"
-        sc = cand_pts[u0]
-        c.value = c.spec.to_x(u0)
-        if trend is not None:
-            c.error = trend * c.spec.dx_du(u0)
-        else:
-            # No convex trend at all: the spacing of the evaluations round the best one is
-            # the most that can be said.
-            uu = sorted(cand_pts)
-            j = uu.index(u0)
-            half = 0.5 * (uu[min(j + 1, len(uu) - 1)] - uu[max(j - 1, 0)])
-            c.error = half * c.spec.dx_du(u0)
-            c.note = (c.note + "; " if c.note else "") + "no convex χ² trend: error = half the spacing of the evaluations"
-        c.refined = True
-        c.chi2 = sc.plain_chi2
-        c.score = sc.chi2 if disc.estimated else math.nan
-        c.discrepancy = sc.fit
-        c.dof = max(n - 1, 1)
-        c.n_lost = sc.lost
-        c.comparison = sc.comp
-        c.table = sc.table
-        c.fit_points = [(c.spec.to_x(u), s_.chi2) for u, s_ in cand_pts.items()]
-        if sc.lost:
-            c.note = (c.note + "; " if c.note else "") + f"{sc.lost} rows unpredicted at the fit"
-        if min(abs(u0), abs(1 - u0)) < 1e-3:
-            c.note = (c.note + "; " if c.note else "") + "at the edge of the search range"
-    timings["refinement"] = time.perf_counter() - t1
+        base_r, comp_r, scored_rows, results_r, chosen_r = one_round(current, round_specs, label, scored_rows, None if step == 0 else threshold / 2)
+        rounds.append((base_r, comp_r, results_r, chosen_r))
+        ref_r = sorted(chosen_r, key=lambda c: -c.delta_bic)
+        if not ref_r or not claimable(ref_r[0], base_r):
+            break
+        selected.append(ref_r[0])
+        say(f"selected {ref_r[0].effect}: {ref_r[0].path} = {ref_r[0].value:.4g} (ΔBIC {ref_r[0].delta_bic:.1f})")
+        current = set_params(current, {ref_r[0].path: ref_r[0].value})
+        remaining = [sp for sp in remaining if sp.effect != ref_r[0].effect]
+        if not remaining:
+            break
+    base, base_comp, results, chosen = rounds[0]
+    scored = scored_rows if scored_rows is not None else base_comp.used["row"].to_numpy()
+    n = int(scored.size)
+
+    # Joint refit of the chosen set: a quadratic surrogate of the score over all their
+    # parameters at once, from a small design round the sequential values (centre, ± along
+    # each axis, ± along each pair's diagonals), its vertex evaluated once more; the
+    # covariance is 2 H⁻¹ of the surrogate's Hessian (the score is −2 ln of the posterior).
+    joint: _JointFit | None = None
+    if len(selected) >= 2:
+        t2 = time.perf_counter()
+        joint = _joint_fit(model, selected, say=say, evaluate=lambda ms: [_Score.of(c, floor, scored, floors, disc) for c in _comparisons(ms, meas, revolutions, warmup, workers, bars, rate_constant, n_fitted=len(selected), ensemble=ens, infos=infos)])
+        timings["joint"] = time.perf_counter() - t2
 
     # 4. verdict.
     ref = sorted(chosen, key=lambda c: -c.delta_bic)
     best = ref[0] if ref else None
-    claimed: CandidateResult | None = None
+    claimed: CandidateResult | None = selected[0] if selected else None
+    values = {c.path: c.value for c in selected}
+    errors = {c.path: c.error for c in selected}
+    if joint is not None and joint.accepted:
+        values, errors = dict(joint.values), dict(joint.errors)
+    final_fit = joint.score.fit if joint is not None and joint.accepted else (selected[-1].discrepancy if selected else base.fit)
     fits = False
     outside = False
-    if disc.estimated:
-        # The discrepancy alone explains the data when every scale it needs is plausible; an
-        # effect is claimed when it beats that by ΔBIC ≥ threshold and leaves a plausible
-        # discrepancy itself.
+
+    def describe(c: CandidateResult) -> str:
+        v, e = values[c.path], errors[c.path]
+        if c.spec.kind == "parameter":
+            was = c.spec.null if c.spec.null is not None else float("nan")
+            return f"mis-set parameter: {c.path} = {v:.4g} ± {e:.2g} (the model has {was:.4g}; calibrate it)"
+        return f"missing effect: {c.effect} with {c.path} = {v:.4g} ± {e:.2g}"
+
+    if selected:
+        verdict = "; ".join(describe(c) for c in selected)
+        verdict += f" (ΔBIC " + ", ".join(f"{c.delta_bic:.1f}" for c in selected) + " over the model before each; χ²/dof " + f"{base.plain_chi2 / n:.3g} → {(joint.score.plain_chi2 if joint is not None and joint.accepted else selected[-1].chi2) / max(n - len(selected), 1):.3g})"
+        others = [c for c in ref[1:] if claimable(c, base) and selected[0].delta_bic - c.delta_bic < 6.0]
+        if others and len(selected) == 1:
+            verdict += "; not decisively better than " + ", ".join(f"{c.effect} (ΔBIC {c.delta_bic:.1f})" for c in others)
+        left = final_fit.implausible(plausible) if (disc.estimated and final_fit is not None) else {}
+        if left:
+            verdict += "; still beyond a plausible discrepancy: " + ", ".join(f"{o} (scale {t:.3g} > {b:.3g})" for o, (t, b) in left.items()) + ": a further effect, or one outside the catalog"
+    elif disc.estimated:
         assert base.fit is not None
         base_bad = base.fit.implausible(plausible)
-        def explained(c: CandidateResult) -> float:
-            # The share of the baseline's excess misfit (χ² at the prior-centre discrepancy,
-            # above its dof) that the candidate removes: a yardstick common to both.
-            assert base.fit is not None
-            excess = base.fit.chi2_at_prior - n
-            if c.discrepancy is None or excess <= 0:
-                return math.nan
-            return (base.fit.chi2_at_prior - c.discrepancy.chi2_at_prior) / excess
-
-        def leaves_plausible(c: CandidateResult) -> bool:
-            return c.discrepancy is not None and not c.discrepancy.implausible(plausible) and c.n_lost == 0
-
-        def claimable(c: CandidateResult) -> bool:
-            # Explains the data better than the discrepancy alone can, and either leaves a
-            # plausible discrepancy or removes nearly all (EXPLAINED) of the misfit — the
-            # rest then points to a second, smaller effect, said in the verdict.
-            return c.delta_bic >= threshold and c.n_lost == 0 and (leaves_plausible(c) or explained(c) >= EXPLAINED)
-
-        if best is not None and claimable(best):
-            claimed = best
-            others = [c for c in ref[1:] if claimable(c) and best.delta_bic - c.delta_bic < 6.0]
-            verdict = f"missing effect: {best.effect} with {best.path} = {best.value:.4g} ± {best.error:.2g} (ΔBIC = {best.delta_bic:.1f} over the discrepancy alone; χ²/dof {base.plain_chi2 / n:.3g} → {best.chi2_dof:.3g})"
-            if others:
-                verdict += "; not decisively better than " + ", ".join(f"{c.effect} (ΔBIC {c.delta_bic:.1f})" for c in others)
-            left = best.discrepancy.implausible(plausible) if best.discrepancy is not None else {}
-            if left:
-                verdict += (
-                    f"; it removes {explained(best):.0%} of the misfit, but "
-                    + ", ".join(f"{o} (scale {t:.3g} > {b:.3g})" for o, (t, b) in left.items())
-                    + " still exceed a plausible discrepancy: a second effect, or one outside the catalog"
-                )
-        elif not base_bad:
+        if not base_bad:
             fits = True
             lead = f"; the best candidate, {best.effect}, gains ΔBIC {best.delta_bic:.1f} < {threshold:g}" if best is not None else ""
             verdict = f"the model fits (no missing effect): the misfit is within a plausible model discrepancy{lead}"
@@ -1088,19 +1419,13 @@ def diagnose(
                     f"outside the catalog: the model misses {what} by more than implementations differ; the best candidate, {best.effect} "
                     f"({best.path} = {best.value:.3g}), gains ΔBIC {best.delta_bic:.1f} but still leaves "
                     + (", ".join(left) or f"{best.n_lost} rows unpredicted")
-                    + " implausible: an effect outside the catalog (see pmill_rs.trajectory), or several at once" + hint
+                    + " implausible: an effect outside the catalog (see pmill_rs.trajectory), or several at once"
+                    + hint
                 )
             else:
                 verdict = f"outside the catalog: the model misses {what} by more than implementations differ, and no candidate improves it by ΔBIC ≥ {threshold:g} (see pmill_rs.trajectory)" + hint
     else:
-        base_ok = base.chi2 / n <= acceptable
-        if best is not None and best.delta_bic >= threshold and best.chi2_dof <= acceptable:
-            claimed = best
-            others = [c for c in ref[1:] if c.delta_bic >= threshold and c.chi2_dof <= acceptable and best.delta_bic - c.delta_bic < 6.0]
-            verdict = f"missing effect: {best.effect} with {best.path} = {best.value:.4g} ± {best.error:.2g} (χ²/dof {base.chi2 / n:.3g} → {best.chi2_dof:.3g}, ΔBIC = {best.delta_bic:.1f})"
-            if others:
-                verdict += "; not decisively better than " + ", ".join(f"{c.effect} (ΔBIC {c.delta_bic:.1f})" for c in others)
-        elif base_ok and (best is None or best.delta_bic < threshold):
+        if base.chi2 / n <= acceptable and (best is None or best.delta_bic < threshold):
             fits = True
             verdict = f"the model fits (no missing effect): χ²/dof = {base.chi2 / n:.3g} and no candidate beats it by ΔBIC ≥ {threshold:g}"
         elif best is not None and best.delta_bic >= threshold:
@@ -1112,8 +1437,23 @@ def diagnose(
         else:
             outside = True
             verdict = f"outside the catalog: no candidate explains the misfit (χ²/dof = {base.chi2 / n:.3g}): none improves it by ΔBIC ≥ {threshold:g}; an effect outside the catalog (see pmill_rs.trajectory)?"
+
+    probabilities = _probabilities(rounds, selected, joint, n)
+    if probabilities.height > 1:
+        top2 = probabilities.head(2).rows(named=True)
+        ratio = top2[0]["probability"] / max(top2[1]["probability"], 1e-300)
+        verdict += f"; most probable: {top2[0]['set']} (P = {top2[0]['probability']:.2f}), runner-up {top2[1]['set']} (P = {top2[1]['probability']:.2g}, {ratio:.3g}× less probable)"
     if infos and any(e.multistable for e in infos.values()):
         verdict += "; multistable: " + "; ".join(e.describe() for e in infos.values() if e.multistable)
+
+    path_rows: list[tuple[str, Comparison, float]] = [("baseline", base_comp, base.chi2)]
+    for k, c in enumerate(selected):
+        assert c.comparison is not None
+        sc_k = rounds[k + 1][0] if k + 1 < len(rounds) else None
+        lbl = "+ " + " + ".join(x.effect for x in selected[: k + 1])
+        path_rows.append((lbl, sc_k.comp, sc_k.chi2) if sc_k is not None else (lbl, c.comparison, c.score))
+    if joint is not None and joint.accepted:
+        path_rows.append(("joint refit of " + " + ".join(x.effect for x in selected), joint.score.comp, joint.score.chi2))
 
     screened = None
     shown = claimed or best
@@ -1140,7 +1480,12 @@ def diagnose(
         wall_time_s=time.perf_counter() - t0,
         timings=timings,
         fits=fits,
-        claimed=[Claim(claimed.effect, claimed.path, claimed.value, claimed.error)] if claimed is not None else [],
+        claimed=[Claim(c.effect, c.path, values[c.path], errors[c.path], c.spec.kind) for c in selected],
+        selected=selected,
+        rounds=[r[2] for r in rounds],
+        joint=joint,
+        path_steps=path_rows,
+        probabilities=probabilities,
         discrepancy=base.fit,
         ensembles=infos,
         ensemble=ens,
