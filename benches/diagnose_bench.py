@@ -101,18 +101,24 @@ def matrix(a) -> None:
             for v in values:
                 cases.append((f"{eff}={v:g} s{seed}", {eff: {param: v}}, seed, (eff, param, v)))
         cases.append((f"none s{seed}", None, seed, None))
-    if a.cases:
-        cases = [c for c in cases if any(c[0].startswith(k) for k in a.cases)]
     rows = []
     t_all = time.perf_counter()
-    for name, hidden, seed, truth in cases:
-        meas = synthetic.measurements(hidden=hidden, template=template, revolutions=a.truth_revolutions, noise=0.03, seed=seed, progress=False)
+    for name, meas, truth in _synthetic_cases(cases, template, a):
         rows.append(_judge(name, meas, truth, a))
     if not a.no_independent:
         for name, truth in INDEPENDENT.items():
             meas, _ = _independent(name)
             rows.append(_judge(name, meas, truth, a))
     _rates(rows, time.perf_counter() - t_all)
+
+
+def _synthetic_cases(cases, template, a):
+    """(name, measurements, truth) of each case named by ``--cases`` (all by default): the
+    truth's data on the template's conditions, 3 % noise, the case's own seed."""
+    for name, hidden, seed, truth in cases:
+        if a.cases and not any(name.startswith(k) for k in a.cases):
+            continue
+        yield name, synthetic.measurements(hidden=hidden, template=template, revolutions=a.truth_revolutions, noise=0.03, seed=seed, progress=False), truth
 
 
 def pl_null_rule():
@@ -198,12 +204,9 @@ def selection(a) -> None:
             cases.append((" + ".join(f"{e}={v:g}" for e, (_, v) in pair.items()) + f" s{seed}", hidden, seed, truth))
         cases.append((f"speed_ratio=-1.30 s{seed}", lambda m: m.replace(speed_ratio=-1.30), seed, {"speed_ratio": -1.30}))
         cases.append((f"none s{seed}", None, seed, {}))
-    if a.cases:
-        cases = [c for c in cases if any(c[0].startswith(k) for k in a.cases)]
     rows = []
     t_all = time.perf_counter()
-    for name, hidden, seed, truth in cases:
-        meas = synthetic.measurements(hidden=hidden, template=template, revolutions=a.truth_revolutions, noise=0.03, seed=seed, progress=False)
+    for name, meas, truth in _synthetic_cases(cases, template, a):
         d = pmill_rs.diagnose(pmill_rs.Model.paper(), meas, revolutions=a.revolutions, warmup=5, progress=a.progress, select=True, parameters=True)
         got = {c.effect: c for c in d.claimed}
         exact = set(got) == set(truth)

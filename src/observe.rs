@@ -130,6 +130,21 @@ impl DepartureTracker {
         s * (1.0 + s * s * (1.0 / 6.0)) * self.wall_sign
     }
 
+    /// Being carried since the last counted departure (in contact for the flight rule, on
+    /// the wall for the radial one): time and net angle in the wall's direction.
+    #[inline]
+    fn carry(&mut self, ball: usize, dt: f64, prev: Option<[f64; 2]>, here: Option<[f64; 2]>) {
+        let turned = match (prev, here) {
+            (Some(a), Some(c)) => Some(self.turned(a, c)),
+            _ => None,
+        };
+        let f = &mut self.flights[ball];
+        f.carried += dt;
+        if let Some(d) = turned {
+            f.carried_angle += d;
+        }
+    }
+
     /// The radial rule ([`DepartureRule::Radial`]): armed by a wall contact (and, with a
     /// re-arm angle, by being carried that far with the wall), counted when the centre
     /// then gets deeper than the inner circle before the next wall contact.
@@ -147,11 +162,7 @@ impl DepartureTracker {
             f.velocity = [vel.x, vel.y];
             f.time = t;
             if !f.armed {
-                f.carried += dt;
-                if let (Some(a), Some(c)) = (prev, here) {
-                    let d = self.turned(a, c);
-                    self.flights[ball].carried_angle += d;
-                }
+                self.carry(ball, dt, prev, here);
                 let f = &mut self.flights[ball];
                 f.armed =
                     f.carried >= self.rearm_time && (self.rearm_angle <= 0.0 || f.carried_angle >= self.rearm_angle);
@@ -198,11 +209,7 @@ impl DepartureTracker {
                 // Rebounds at the toe and hops down the charge face are short and carry the
                 // ball against the wall's motion; being carried up with the charge is long
                 // and turns the ball with the wall.
-                f.carried += dt;
-                if let (Some(a), Some(c)) = (prev, here) {
-                    let d = self.turned(a, c);
-                    self.flights[ball].carried_angle += d;
-                }
+                self.carry(ball, dt, prev, here);
                 let f = &mut self.flights[ball];
                 f.armed = f.carried >= self.rearm_time && f.carried_angle >= self.rearm_angle;
             }
