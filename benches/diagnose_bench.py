@@ -92,8 +92,6 @@ def _independent(name: str):
 
 
 def matrix(a) -> None:
-    import math
-
     template = _independent("D0")[0].with_columns(pl_null_rule())
     cases = []
     for seed in SEEDS[: a.seeds]:

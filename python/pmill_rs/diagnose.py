@@ -78,7 +78,7 @@ from . import discrepancy as _disc
 from . import effects as _effects
 from . import measurements as _meas
 from .calibrate import MISS_PENALTY, set_params, trend_error
-from .compare import Comparison, EnsembleInfo, compare, ensemble_info, history, predict_many, _row_keys, _mill_variants, _run_many
+from .compare import Comparison, EnsembleInfo, _mill_variants, _run_many, compare, ensemble_info, history, predict_many
 from .errors import InvalidParameterError, invalid
 from .measurements import OBSERVABLES
 
@@ -1392,7 +1392,7 @@ def diagnose(
 
     if selected:
         verdict = "; ".join(describe(c) for c in selected)
-        verdict += f" (ΔBIC " + ", ".join(f"{c.delta_bic:.1f}" for c in selected) + " over the model before each; χ²/dof " + f"{base.plain_chi2 / n:.3g} → {(joint.score.plain_chi2 if joint is not None and joint.accepted else selected[-1].chi2) / max(n - len(selected), 1):.3g})"
+        verdict += " (ΔBIC " + ", ".join(f"{c.delta_bic:.1f}" for c in selected) + " over the model before each; χ²/dof " + f"{base.plain_chi2 / n:.3g} → {(joint.score.plain_chi2 if joint is not None and joint.accepted else selected[-1].chi2) / max(n - len(selected), 1):.3g})"
         others = [c for c in ref[1:] if claimable(c, base) and selected[0].delta_bic - c.delta_bic < 6.0]
         if others and len(selected) == 1:
             verdict += "; not decisively better than " + ", ".join(f"{c.effect} (ΔBIC {c.delta_bic:.1f})" for c in others)

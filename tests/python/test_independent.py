@@ -8,7 +8,6 @@ of the same methods is ``python benches/diagnose_bench.py --matrix``."""
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +15,6 @@ import polars as pl
 import pytest
 
 import pmill_rs
-from pmill_rs import compare as _compare
 from pmill_rs import diagnose, discrepancy, measurements
 from pmill_rs.errors import InvalidParameterError
 

@@ -4,8 +4,6 @@ configurations as in ``test_diagnose.py``; the held-out rates belong to a benchm
 
 from __future__ import annotations
 
-import math
-
 import polars as pl
 import pytest
 
