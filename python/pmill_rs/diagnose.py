@@ -1349,7 +1349,11 @@ def diagnose(
         base_r, comp_r, scored_rows, results_r, chosen_r = one_round(current, round_specs, label, scored_rows, None if step == 0 else threshold / 2)
         rounds.append((base_r, comp_r, results_r, chosen_r))
         ref_r = sorted(chosen_r, key=lambda c: -c.delta_bic)
-        if not ref_r or not claimable(ref_r[0], base_r):
+        # With the selection on, a round's best only has to beat the model before it: with
+        # two effects in the data neither alone leaves a plausible discrepancy, and whether
+        # the chosen set as a whole explains the data is judged after the last round.
+        ok = ref_r and (claimable(ref_r[0], base_r) if not select else (ref_r[0].refined and ref_r[0].delta_bic >= threshold and ref_r[0].n_lost == 0))
+        if not ok:
             break
         selected.append(ref_r[0])
         say(f"selected {ref_r[0].effect}: {ref_r[0].path} = {ref_r[0].value:.4g} (ΔBIC {ref_r[0].delta_bic:.1f})")
@@ -1382,6 +1386,16 @@ def diagnose(
     final_fit = joint.score.fit if joint is not None and joint.accepted else (selected[-1].discrepancy if selected else base.fit)
     fits = False
     outside = False
+    partial: list[CandidateResult] = []
+    if select and selected and disc.estimated and final_fit is not None and base.fit is not None:
+        # The chosen set must explain the data as a whole: a plausible discrepancy left, or
+        # nearly all (EXPLAINED) of the baseline's misfit removed; otherwise nothing is
+        # claimed and the verdict says how far the best set got.
+        excess = base.fit.chi2_at_prior - n
+        share = (base.fit.chi2_at_prior - final_fit.chi2_at_prior) / excess if excess > 0 else math.nan
+        if final_fit.implausible(plausible) and not share >= EXPLAINED:
+            partial, selected = selected, []
+            claimed = None
 
     def describe(c: CandidateResult) -> str:
         v, e = values[c.path], errors[c.path]
@@ -1413,7 +1427,14 @@ def diagnose(
             unstated = [o for o in base_bad if o in _meas.RULED and base.fit.prior[o][1] > disc.prior.get(o, ("", 0.0))[1]]
             if unstated:
                 hint = "; the rows state no counting_rule: if the measurement counted departures by another rule, say which (measurements.COUNTING_RULES)"
-            if best is not None and best.delta_bic >= threshold:
+            if partial:
+                verdict = (
+                    f"outside the catalog: the model misses {what} by more than implementations differ; the best set found, "
+                    + " + ".join(f"{c.effect} ({c.path} = {values.get(c.path, c.value):.3g})" for c in partial)
+                    + ", still leaves " + ", ".join(final_fit.implausible(plausible) if final_fit is not None else {})
+                    + " implausible: an effect outside the catalog (see pmill_rs.trajectory)" + hint
+                )
+            elif best is not None and best.delta_bic >= threshold:
                 left = best.discrepancy.implausible(plausible) if best.discrepancy is not None else {}
                 verdict = (
                     f"outside the catalog: the model misses {what} by more than implementations differ; the best candidate, {best.effect} "
