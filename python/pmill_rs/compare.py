@@ -380,11 +380,11 @@ def _row_keys(meas: pl.DataFrame) -> dict[int, MillKey]:
     return out
 
 
-def _mill_variants(model: Any, meas: pl.DataFrame) -> dict[MillKey, Any]:
+def _mill_variants(model: Any, meas: pl.DataFrame, keys: dict[int, MillKey] | None = None) -> dict[MillKey, Any]:
     bins = _histogram_bins_needed(meas)
     out: dict[MillKey, Any] = {}
     bad: dict[MillKey, tuple[list[int], InvalidParameterError]] = {}
-    keys = _row_keys(meas)
+    keys = _row_keys(meas) if keys is None else keys
     for r in meas.iter_rows(named=True):
         if OBSERVABLES[r["observable"]].kind != "mill":
             continue
@@ -622,7 +622,7 @@ def predict_many(
     meas = _meas.load(measurements)
     rows = meas.to_dicts()
     keys = _row_keys(meas)
-    variants = [_mill_variants(m, meas) for m in models]
+    variants = [_mill_variants(m, meas, keys) for m in models]
     jobs: list[tuple[int, MillKey, int, Any, float]] = []
     for mi, vs in enumerate(variants):
         for key, v in vs.items():

@@ -1303,13 +1303,16 @@ def diagnose(
         return base, base_comp, scored, results, chosen
 
 
-    def explained(c: CandidateResult, base_r: _Score) -> float:
-        # The share of the model-so-far's excess misfit (χ² at the prior-centre discrepancy,
-        # above its dof) that the candidate removes: a yardstick common to both.
-        if base_r.fit is None or c.discrepancy is None:
+    def share(before: _disc.Fit | None, after: _disc.Fit | None) -> float:
+        # The share of the excess misfit before (χ² at the prior-centre discrepancy, above its
+        # dof) that is gone after: a yardstick common to both models.
+        if before is None or after is None:
             return math.nan
-        excess = base_r.fit.chi2_at_prior - base_r.n
-        return (base_r.fit.chi2_at_prior - c.discrepancy.chi2_at_prior) / excess if excess > 0 else math.nan
+        excess = before.chi2_at_prior - before.n
+        return (before.chi2_at_prior - after.chi2_at_prior) / excess if excess > 0 else math.nan
+
+    def explained(c: CandidateResult, base_r: _Score) -> float:
+        return share(base_r.fit, c.discrepancy)
 
     def leaves_plausible(c: CandidateResult) -> bool:
         return c.discrepancy is not None and not c.discrepancy.implausible(plausible) and c.n_lost == 0
@@ -1391,9 +1394,7 @@ def diagnose(
         # The chosen set must explain the data as a whole: a plausible discrepancy left, or
         # nearly all (EXPLAINED) of the baseline's misfit removed; otherwise nothing is
         # claimed and the verdict says how far the best set got.
-        excess = base.fit.chi2_at_prior - n
-        share = (base.fit.chi2_at_prior - final_fit.chi2_at_prior) / excess if excess > 0 else math.nan
-        if final_fit.implausible(plausible) and not share >= EXPLAINED:
+        if final_fit.implausible(plausible) and not share(base.fit, final_fit) >= EXPLAINED:
             partial, selected = selected, []
             claimed = None
 
