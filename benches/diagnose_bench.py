@@ -39,7 +39,7 @@ import time
 import pmill_rs
 from pmill_rs import synthetic
 
-FILLINGS = tuple(range(4, 16))  # 12 mill conditions
+FILLINGS = tuple(range(4, 17))  # 13 mill conditions (the budget: 13 conditions + drop tests ≤ 5 min)
 CASES = {
     "wall_damping": ("normal_damping", 1.4e9),
     "adhesion": ("strength", 3e7),

@@ -474,8 +474,9 @@ def _starts(ens: Ensemble, key: MillKey) -> int:
 
 
 #: Each start of an ensemble runs this fraction of ``revolutions`` (at least 4): the spread
-#: between starts, not each start's own noise, is what an ensemble is for.
-ENSEMBLE_FRACTION = 0.5
+#: between starts, not each start's own noise, is what an ensemble is for, and the K starts
+#: together still record more than one full-length run (K/4 of it; 1.5× at K = 6).
+ENSEMBLE_FRACTION = 0.25
 
 
 def member_revolutions(revolutions: float, starts: int) -> float:

@@ -1038,7 +1038,8 @@ def diagnose(
     DataFrame)? See the module docstring.
 
     ``top``: candidates refined with full fits after the screening. ``grid``: grid points
-    over each search range; ``refine``: points between the best grid point's neighbours.
+    over the search range of the screening's leader (a runner-up: two fewer, at least 3);
+    ``refine``: points between the best grid point's neighbours.
     ``floor``: model-discrepancy floor (fraction of each prediction); ``floors``:
     observable -> (relative, absolute) floors that replace it for definition-dependent
     observables (default :data:`DEFINITION_FLOORS`; ``{}`` for none). ``threshold``: ΔBIC a
@@ -1200,8 +1201,11 @@ def diagnose(
             say(f"{label}: no candidate screens above Δχ² {min_lead:g}: none refined")
             return base, base_comp, scored, results, []
         t1 = time.perf_counter()
-        say(f"refining {', '.join(c.effect for c in chosen)}: grid of {grid} points each")
-        us = np.linspace(0.0, 1.0, grid)
+        # The screening's leader gets the full grid; a runner-up, refined as a guard against a
+        # linearisation that misranks, a coarser one (two points fewer): if it is in truth the
+        # better candidate, its coarse grid beats the leader's and its bracket rounds follow.
+        runner_grid = max(3, grid - 2)
+        say(f"refining {', '.join(c.effect for c in chosen)}: grid of {grid} points" + (f" ({runner_grid} for the runners-up)" if len(chosen) > 1 else ""))
         pts: dict[str, dict[float, _Score]] = {c.effect: {} for c in chosen}
 
         def evaluate(batch: list[tuple[CandidateResult, float]]) -> None:
@@ -1216,7 +1220,7 @@ def diagnose(
 
         batch: list[tuple[CandidateResult, float]] = []
         for c in chosen:
-            batch += [(c, float(u)) for u in us]
+            batch += [(c, float(u)) for u in np.linspace(0.0, 1.0, grid if c is order[0] else runner_grid)]
             if c.spec.null is not None and c.spec.lower <= c.spec.null <= c.spec.upper:
                 pass  # the null value is the baseline itself; the grid brackets it
             if math.isfinite(c.linear_value) and c.spec.lower < c.linear_value < c.spec.upper:
@@ -1224,7 +1228,25 @@ def diagnose(
         evaluate(batch)
         brackets: dict[str, tuple[float, float]] = {}
         vertex: dict[str, tuple[float, float] | None] = {}
-        active = list(chosen)
+        # A runner-up whose best grid point scores far above the best grid point of any
+        # candidate, at a resolved minimum (a neighbour close to it: no deep, narrow dip can
+        # hide between the points), cannot win the round or be claimed: its bracket rounds
+        # are skipped and its fit is the grid's (trend error). The margin is twice the claim
+        # threshold, or a tenth of its score where a poor fit's score jitters more.
+        best_grid = {c.effect: min(sc.chi2 for sc in pts[c.effect].values()) for c in chosen}
+        lead_grid = min(best_grid.values())
+        gridded: set[str] = set()
+        for c in chosen:
+            b = best_grid[c.effect]
+            u_b = min(pts[c.effect], key=lambda u: pts[c.effect][u].chi2)
+            if b > lead_grid + max(2.0 * threshold, 0.1 * b) and _resolved(pts[c.effect], u_b):
+                gridded.add(c.effect)
+                c.note = (c.note + "; " if c.note else "") + f"fitted on the grid only (its best point scores {b - lead_grid:.0f} above the round's best)"
+        if gridded:
+            say("not refined past the grid: " + ", ".join(sorted(gridded)))
+        active = [c for c in chosen if c.effect not in gridded]
+        for c in chosen:
+            vertex[c.effect] = None
         for round_ in range(3):
             # Bracket the best point so far between its neighbours, sample it evenly, take the
             # vertex of a parabola through the bracket (the trend's minimum, not a noise dip).
@@ -1273,7 +1295,8 @@ def diagnose(
                 u0 = v[0]
             else:
                 u0 = min(cand_pts, key=lambda u: cand_pts[u].chi2)
-                c.note = (c.note + "; " if c.note else "") + "χ² not parabolic in the bracket: best evaluation taken"
+                if c.effect not in gridded:
+                    c.note = (c.note + "; " if c.note else "") + "χ² not parabolic in the bracket: best evaluation taken"
             sc = cand_pts[u0]
             c.value = c.spec.to_x(u0)
             if trend is not None:
