@@ -1,6 +1,6 @@
 """Full-strength diagnosis benchmark (the default test run uses small configurations).
 
-    python benches/diagnose_bench.py                 # speed: one diagnosis, whole catalog, 12 mill conditions
+    python benches/diagnose_bench.py                 # speed: one diagnosis, whole catalog, 13 mill conditions
     python benches/diagnose_bench.py --sweep         # + every hidden-effect case, null and out-of-catalog
     python benches/diagnose_bench.py --sweep --cases wall_damping hertz
     python benches/diagnose_bench.py --matrix        # how often it is right (see below)
@@ -25,7 +25,7 @@ errors, P("nothing missing") on null data, a reliability table of the most proba
 probability, and the wall time.
 
 Each case: synthetic measurements (drop tests at 0.5-4 m/s on wall and ball, five mill
-observables at 12 fillings, 3 % noise, 60 revolutions of the truth) and a diagnosis at
+observables at 13 fillings, 3 % noise, 60 revolutions of the truth) and a diagnosis at
 20 revolutions per condition over the whole catalog on 2 workers. Prints, per case, the
 rank of the hidden effect, its recovered parameter against the truth, χ²/dof before and
 after (with the 2 % discrepancy floor, and plain), the verdict and the wall time.

@@ -116,6 +116,17 @@ PREDICTION_COLUMNS: dict[str, Any] = {
 
 # Summary fields that are observables as such.
 _SUMMARY_OBSERVABLES = ("slip_factor", "power_normal", "power_tangential", "power_total", "power_input", "impacts_per_rev")
+#: Observables of the mill's motion (camera tracks): the model states them exactly.
+KINEMATIC_OBSERVABLES = ("arm_speed", "wall_speed")
+
+
+def _kinematic_prediction(r: dict[str, Any], model: Any) -> tuple[float, float, None, None, None]:
+    """The arm speed Ω (times the model's ``mill_speed_factor``) or the wall's speed in the
+    arm frame, (k − 1) Ω, of the condition's model: no simulation noise."""
+    factor = float((model.effects or {}).get("mill_speed_factor", {}).get("factor", 1.0))
+    omega = float(model.arm_speed) * factor
+    value = omega if r["observable"] == "arm_speed" else (float(model.speed_ratio) - 1.0) * omega
+    return value, 0.0, None, None, None
 
 
 @runtime_checkable
@@ -647,6 +658,8 @@ def predict_many(
                 if key not in drops:
                     drops[key] = _drop(model, *key)
                 preds.append(_drop_prediction(r, drops[key]))
+            elif r["observable"] in KINEMATIC_OBSERVABLES:
+                preds.append(_kinematic_prediction(r, variants[mi][keys[int(r["row"])]]))
             else:
                 pr = _combine([_mill_prediction(r, run) for run in by[(mi, keys[int(r["row"])])]])
                 fl = (spread or {}).get(keys[int(r["row"])][:3], {}).get(r["observable"], 0.0)
@@ -1043,6 +1056,7 @@ def compare(
     name: str | None = None,
     predictions: pl.DataFrame | None = None,
     ensemble: int | Ensemble | None = None,
+    tracks: pl.DataFrame | None = None,
 ) -> Comparison:
     """Compare ``model`` with ``measurements`` and return a :class:`Comparison`.
 
@@ -1055,8 +1069,14 @@ def compare(
     fitted to these measurements (lowers the dof). ``predictions``: reuse a predictor's
     output instead of predicting again. ``ensemble``: starts per mill condition (see
     :func:`predict_many`; the diagnosis finds where they are needed with
-    :func:`pmill_rs.diagnose.probe_multistable`).
+    :func:`pmill_rs.diagnose.probe_multistable`). ``tracks``: camera tracks beside the
+    table; the speeds they show (:func:`pmill_rs.tracks.observables`: ``arm_speed``,
+    ``wall_speed``) join it as rows (read with ``model``'s geometry).
     """
+    if tracks is not None:
+        from .tracks import with_tracks
+
+        measurements = with_tracks(measurements, tracks, model if isinstance(model, _core.Model) else getattr(model, "model", None))
     if rate_constant is not None and not (isinstance(rate_constant, (int, float)) and math.isfinite(rate_constant) and rate_constant >= 0):
         raise invalid("rate_constant", rate_constant, "must be None (fitted) or finite and >= 0 (kg/J)")
     if isinstance(n_fitted, bool) or not isinstance(n_fitted, int) or n_fitted < 0:

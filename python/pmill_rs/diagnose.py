@@ -1031,6 +1031,7 @@ def diagnose(
     select: bool = False,
     max_effects: int = 3,
     parameters: Sequence[str] | bool = False,
+    tracks: pl.DataFrame | None = None,
 ) -> Diagnosis:
     """Which effect of ``candidates`` (default: the whole catalog,
     :func:`pmill_rs.effects.catalog`; names, :class:`~pmill_rs.effects.EffectInfo` or
@@ -1070,6 +1071,8 @@ def diagnose(
     quadratic surrogate of the score). Default False (one candidate at most) until its
     held-out benchmark is run. ``parameters``: mis-set-parameter candidates beside the
     effects (True: all of :data:`PARAMETERS`; a list of their names; default False: none).
+    ``tracks``: camera tracks beside the table: the speeds they show join it as rows
+    (:func:`pmill_rs.tracks.observables`), which pin a mis-set speed ratio or mill speed.
     """
     t0 = time.perf_counter()
     if not isinstance(model, _core.Model):
@@ -1099,6 +1102,10 @@ def diagnose(
     disc = _DiscSettings(discrepancy == "estimated", float(width), _disc.check_prior(discrepancy_prior), float(plausible))
     say = _Say(progress)
     bars = False  # the phase messages are the progress; the runs' own bars would interleave
+    if tracks is not None:
+        from .tracks import with_tracks
+
+        measurements = with_tracks(measurements, tracks, model)
     meas = _meas.load(measurements)
     cands = list(_effects.catalog()) if candidates is None else list(candidates)
     specs: list[Spec] = []

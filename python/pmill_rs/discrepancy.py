@@ -66,6 +66,10 @@ DISCREPANCY_PRIOR: dict[str, tuple[str, float]] = {
     "impact_histogram": ("relative", 0.1),
     "departure_angle": ("absolute", 3.0),
     "reaction_fraction": ("relative", 0.02),
+    # Speeds read from tracks: the model states them exactly; what is left is the reading's
+    # own bias (overlap at the wall, the tracker's clock), a few parts in 1e4.
+    "arm_speed": ("relative", 0.001),
+    "wall_speed": ("relative", 0.001),
 }
 
 #: Prior median for a definition-dependent observable whose rows state no counting rule:

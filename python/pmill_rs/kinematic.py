@@ -277,6 +277,9 @@ class Kinematic:
             elif obs == "reaction_fraction":
                 e = p["power_total"] * float(r["time_s"]) / float(r["powder_mass_kg"])
                 out.append((None, None, e, 0.0, None))
+            elif obs in ("arm_speed", "wall_speed"):
+                omega = rpm * 2.0 * math.pi / 60.0
+                out.append((omega if obs == "arm_speed" else (self.model.speed_ratio - 1.0) * omega, 0.0, None, None, None))
             else:
                 out.append((p[obs], 0.0, None, None, None))
         cols = list(PREDICTION_COLUMNS)

@@ -30,6 +30,10 @@ departure_angle    ``deg`` mean point where balls leave the wall: elevation up t
                            ``study.shoulder_angle`` (mill)
 reaction_fraction  ``-``   remaining Ni fraction f_Ni after milling ``time_s``* seconds with
                            ``powder_mass_kg``* of powder (the paper's Fig 1) (mill)
+arm_speed          rad/s   the arm's angular speed Ω the mill actually ran at, read from
+                           camera tracks (:func:`pmill_rs.tracks.observables`) (mill)
+wall_speed         rad/s   the vial wall's angular speed in the arm frame, (k − 1) Ω (k the
+                           speed ratio), read from camera tracks with spin (mill)
 ================== ======= =================================================================
 
 "mill" conditions: ``n_balls``* (N_b, balls in the vial), ``rpm`` (arm speed, rev/min,
@@ -163,6 +167,8 @@ OBSERVABLES: dict[str, Observable] = {
             "impacts per vial revolution with normal dissipated energy in [k, k+1) mJ, k = energy_bin_mj",
         ),
         _obs("departure_angle", "deg", "mill", (), "mean departure point, elevation up the wall (0° bottom, 180° top)"),
+        _obs("arm_speed", "rad/s", "mill", (), "arm angular speed the mill ran at, from camera tracks"),
+        _obs("wall_speed", "rad/s", "mill", (), "vial wall's angular speed in the arm frame, (k - 1) Ω, from camera tracks"),
         _obs(
             "reaction_fraction",
             "-",
@@ -275,6 +281,7 @@ UNIT_ALIASES: dict[str, dict[str, float]] = {
     "W": {"W": 1.0, "mW": 1e-3, "kW": 1e3},
     "1/rev": {"1/rev": 1.0, "/rev": 1.0, "rev^-1": 1.0, "rev-1": 1.0, "impacts/rev": 1.0},
     "deg": {"deg": 1.0, "°": 1.0, "degree": 1.0, "degrees": 1.0, "rad": 180.0 / math.pi},
+    "rad/s": {"rad/s": 1.0, "1/s": 1.0, "rpm": 2.0 * math.pi / 60.0, "rev/min": 2.0 * math.pi / 60.0},
 }
 
 

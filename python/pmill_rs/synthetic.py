@@ -166,13 +166,15 @@ def trajectory(
     rate_hz: float = 10_000.0,
     position_noise: float = 0.0,
     seed: int = 0,
+    spin: bool = False,
 ) -> pl.DataFrame:
     """Ball positions over time from the truth (``model`` with ``hidden``; ``n_balls``
     overrides its ball count), sampled at ``rate_hz`` (5–10 kHz: high-speed video) for
     ``revolutions`` vial revolutions after ``warmup``: columns ``time`` (s), ``ball``,
     ``x``, ``y`` (m, vial frame: origin at the vial centre, axes turning with the arm, +x
     away from the mill axis). ``position_noise`` (m) adds Gaussian noise to the positions
-    (a camera's tracking error)."""
+    (a camera's tracking error). ``spin``: also a ``spin`` column (rad/s, about +z in the
+    same frame; marked balls), noise-free."""
     m = truth(model, hidden)
     if n_balls is not None:
         m = m.replace(n_balls=int(n_balls))
@@ -190,7 +192,7 @@ def trajectory(
         sim.run(n)
         done += n
         frames.append(pl.DataFrame(sim.drain_trajectory()))
-    df = pl.concat(frames).select("time", "ball", "x", "y").sort("ball", "time")
+    df = pl.concat(frames).select("time", "ball", "x", "y", *(["spin"] if spin else [])).sort("ball", "time")
     if position_noise > 0:
         rng = np.random.default_rng(seed)
         df = df.with_columns(

@@ -1,0 +1,188 @@
+"""Camera tracks as measurements: weak-form regression, kinematics and counting rules on
+tracks (``pmill_rs.tracks``). Seeds here (7, 8, 9) are not the benchmark's (11, 22, ...)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+import pytest
+
+import pmill_rs
+from pmill_rs import _core, synthetic, tracks
+
+D0_TRACKS = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "independent" / "D0_traj.parquet"
+
+
+def three_fillings(hidden=None, noise=20e-6, seed=7, spin=True, **fields) -> pl.DataFrame:
+    """0.2 s at 10 kHz of N = 5, 8 and 11 balls (48 000 rows), as a camera gives them."""
+    parts = []
+    for n in (5, 8, 11):
+        m = pmill_rs.Model.paper(n_balls=n).replace(**fields) if fields else pmill_rs.Model.paper(n_balls=n)
+        t = synthetic.trajectory(m, hidden, revolutions=0.2 / m.revolution_period, warmup=3, position_noise=noise, seed=seed * 100 + n, spin=spin)
+        parts.append(t.with_columns(pl.lit(n).alias("n_balls")))
+    return pl.concat(parts)
+
+
+def force(fx: str, fy: str, c: float):
+    return lambda m: m.with_expression("hidden", fx=fx, fy=fy, c=c)
+
+
+@pytest.fixture(scope="module")
+def model() -> pmill_rs.Model:
+    return pmill_rs.Model.paper()
+
+
+@pytest.fixture(scope="module")
+def null_tracks() -> pl.DataFrame:
+    return three_fillings(None, seed=8)
+
+
+def test_weak_form_is_exact_on_a_noise_free_free_flight(model) -> None:
+    # No noise, no missing force: every row's left-hand side is the quadrature error of
+    # the weak form alone (the pseudo-forces enter exactly by parts).
+    rows = tracks.weak_rows(three_fillings(None, noise=0.0, spin=False), model)
+    assert rows.n_windows > 300
+    assert np.sqrt(np.mean(rows.lhs**2)) < 0.02, "m/s², against a centrifugal RMS of ~90"
+    assert rows.model_scale == pytest.approx(92, rel=0.1)
+
+
+def test_pointwise_residual_is_noise_bound_where_the_weak_one_is_not(model, null_tracks) -> None:
+    weak = tracks.regress(null_tracks, model)
+    point = tracks.pointwise_baseline(null_tracks, model)
+    assert point.rms_before > 100 * weak.rms_before
+    assert weak.rms_before < 3.0
+
+
+def test_no_term_on_null_tracks(model, null_tracks) -> None:
+    fit = tracks.regress(null_tracks, model)
+    assert not fit.found, fit.summary()
+    assert fit.table["inclusion"].max() < 0.5
+    assert fit.add_to(model) is model
+
+
+@pytest.mark.skipif(not D0_TRACKS.exists(), reason="independent development data not present")
+def test_no_term_on_the_independent_tracks(model) -> None:
+    t = pl.read_parquet(D0_TRACKS)  # N = 6 and 10 at 250 rpm: the condition columns pick the models
+    fit = tracks.regress(t, model)
+    assert not fit.found, fit.summary()
+    assert fit.table["inclusion"].max() < 0.5
+
+
+@pytest.mark.parametrize(
+    ("fx", "fy", "c", "term", "sign"),
+    [
+        ("-c*mass*ux", "-c*mass*uy", 3.0, "u", -1.0),  # linear drag relative to the vial air
+        ("-c*mass*sqrt(ux^2+uy^2)*ux", "-c*mass*sqrt(ux^2+uy^2)*uy", 1.5, "|u|u", -1.0),  # quadratic drag
+        ("-c*mass*spin*uy", "c*mass*spin*ux", 0.03, "spin*z×u", 1.0),  # Magnus-like
+        ("-c*mass*y", "-c*mass*x", 300.0, "saddle", -1.0),  # position-dependent
+    ],
+)
+def test_finds_the_missing_force_through_20um_noise(model, fx, fy, c, term, sign) -> None:
+    tr = three_fillings(force(fx, fy, c), seed=9)
+    fit = tracks.regress(tr, model)
+    assert set(fit.terms) == {term}, fit.summary()
+    value, err = fit.terms[term]
+    assert value == pytest.approx(sign * c, rel=0.10), fit.summary()
+    assert 0 < err < 0.1 * c
+    assert fit.inclusion(term) >= 0.9
+    assert fit.rms_after < fit.rms_before
+
+
+def test_quadratic_drag_through_50um_noise(model) -> None:
+    tr = three_fillings(force("-c*mass*sqrt(ux^2+uy^2)*ux", "-c*mass*sqrt(ux^2+uy^2)*uy", 1.5), noise=50e-6, seed=9)
+    fit = tracks.regress(tr, model)
+    assert set(fit.terms) == {"|u|u"}, fit.summary()
+    assert fit.terms["|u|u"][0] == pytest.approx(-1.5, rel=0.25)
+
+
+def test_the_found_law_added_in_one_call_leaves_nothing_to_find(model) -> None:
+    tr = three_fillings(force("-c*mass*ux", "-c*mass*uy", 3.0), seed=9)
+    fit = tracks.regress(tr, model)
+    better = fit.add_to(model)
+    assert "found" in better.expressions
+    again = tracks.regress(tr, better)
+    assert not again.found, again.summary()
+    # The error falls on the tracks: the residual against the new model is the noise.
+    assert again.rms_before == pytest.approx(fit.rms_after, rel=0.05)
+    assert again.rms_before < 0.6 * fit.rms_before
+
+
+def test_spin_terms_need_a_spin_column(model) -> None:
+    tr = three_fillings(None, seed=8, spin=False)
+    fit = tracks.regress(tr, model)
+    assert "spin*z×u" not in fit.table["term"].to_list()
+    k = tracks.kinematics(tr, model)
+    assert k.speed_ratio is None and k.wall_speed is None
+    assert "needs a spin column" in k.summary()
+
+
+@pytest.mark.parametrize("ratio", [-1.30, -1.22])
+def test_speed_ratio_read_from_the_tracks(model, ratio) -> None:
+    tr = three_fillings(None, seed=7, speed_ratio=ratio)
+    kin = tracks.kinematics(tr, model)  # the model still has the nominal -1.25
+    assert kin.model_speed_ratio == -1.25
+    k, dk = kin.speed_ratio
+    assert k == pytest.approx(ratio, rel=0.005), kin.summary()
+    assert dk < 0.005
+    om, dom = kin.arm_speed
+    assert om == pytest.approx(model.arm_speed, rel=0.002)
+    assert kin.slip_speed is not None and kin.slip_speed.height > 1000
+
+
+def test_departures_on_tracks_agree_with_the_simulation_s_radial_counter() -> None:
+    # The same rule on the simulation's own tracks (10 kHz, no noise) and in the engine's
+    # per-step counter: equal but for a departure armed before the tracks begin.
+    for n in (8, 11):
+        m = pmill_rs.Model.paper(n_balls=n).replace(departure_rule="radial", departure_rearm_angle=0.0)
+        sim = _core.Simulation(m)
+        sim.run(sim.steps_for_revolutions(3))
+        sim.reset_observers()
+        sim.set_trajectory_sampling(100)
+        sim.run(sim.steps_for_revolutions(3))
+        tr = pl.DataFrame(sim.drain_trajectory()).select("time", "ball", "x", "y")
+        engine = pl.DataFrame(sim.departures()).height
+        deps, impacts = tracks.departures(tr, m)
+        assert engine - n <= deps.height <= engine, (engine, deps.height)
+        assert engine > 5
+        assert impacts.height >= deps.height - n
+        kin = tracks.kinematics(tr, m)
+        assert kin.slip_factor[0] == pytest.approx(1 - deps.height / (n * 3), abs=0.02)
+
+
+def test_bad_tracks_get_clear_errors(model, null_tracks) -> None:
+    one = null_tracks.filter(pl.col("n_balls") == 5).drop("n_balls")
+    shuffled = pl.concat([one.slice(10, 5), one.slice(0, 10), one.slice(15)])
+    with pytest.raises(ValueError, match="times must increase"):
+        tracks.regress(shuffled, model)
+    with pytest.raises(ValueError, match="duplicate"):
+        tracks.regress(pl.concat([one, one.slice(0, 1)]), model)
+    with pytest.raises(ValueError, match="NaN"):
+        tracks.regress(one.with_columns(pl.when(pl.col("time") == pl.col("time").max()).then(float("nan")).otherwise(pl.col("x")).alias("x")), model)
+    slow = one.filter((pl.col("time") * 1e4).round().cast(pl.Int64) % 10 == 0)  # 1 kHz
+    with pytest.raises(ValueError, match="too low a frame rate"):
+        tracks.regress(slow, model)
+    with pytest.raises(ValueError, match="`x` is missing"):
+        tracks.regress(one.drop("x"), model)
+    with pytest.raises(ValueError, match="window"):
+        tracks.regress(one, model, window=-1.0)
+    with pytest.raises(ValueError, match="bags"):
+        tracks.regress(one, model, bags=0)
+
+
+def test_track_speeds_join_the_comparison_and_pin_the_speed_ratio(model) -> None:
+    tr = three_fillings(None, seed=7, speed_ratio=-1.30)
+    obs = tracks.observables(tr, model)
+    assert set(obs["observable"]) == {"arm_speed", "wall_speed"} and obs.height == 6
+    meas = synthetic.measurements(hidden=None, n_balls=(5, 8), revolutions=6, noise=0.03, seed=3, progress=False)
+    nominal = pmill_rs.compare(model, meas, tracks=tr, revolutions=4, warmup=2)
+    speeds = nominal.table.filter(pl.col("observable") == "wall_speed")
+    assert speeds.height == 3
+    # The model states the speeds exactly: (k − 1) Ω at the nominal k = −1.25.
+    assert speeds["prediction"].to_numpy() == pytest.approx((-1.25 - 1.0) * model.arm_speed)
+    assert speeds["value"].to_numpy() == pytest.approx((-1.30 - 1.0) * model.arm_speed, rel=0.005)
+    right = pmill_rs.compare(model.replace(speed_ratio=-1.30), meas, tracks=tr, revolutions=4, warmup=2)
+    assert right.chi2 < 0.1 * nominal.chi2
+    with pytest.raises(ValueError, match="tracks"):
+        pmill_rs.compare(model, meas, tracks=tr.drop("x"), revolutions=4, warmup=2)
