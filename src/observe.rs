@@ -38,6 +38,83 @@ pub struct Departure {
     pub from_wall: bool,
 }
 
+/// Sampled tracks of `n_balls` balls, frame-major: frame k's ball i at `k * n_balls + i`
+/// (vial frame), with what a track reader detected at each sample.
+#[derive(Debug, Clone, Copy)]
+pub struct Tracks<'a> {
+    /// Balls per frame.
+    pub n_balls: usize,
+    /// Time of each frame (s), increasing.
+    pub times: &'a [f64],
+    /// Centre positions (m).
+    pub pos: &'a [Vector2<f64>],
+    /// Centre velocities (m/s).
+    pub vel: &'a [Vector2<f64>],
+    /// Contacts (wall and balls) detected at each sample.
+    pub contacts: &'a [u32],
+    /// Whether one of them is the wall.
+    pub touches_wall: &'a [bool],
+}
+
+/// The engine's departure counter run over sampled tracks (a camera's, or the engine's own
+/// trajectory samples), frame by frame, under `model`'s departure rule: measured and
+/// simulated tracks are counted by the same code as a simulation counts its steps. A ball
+/// starts as at the start of a run (armed under the flight rule, waiting for a wall
+/// contact under the radial one). Errors name the array whose length is wrong.
+pub fn departures_in_tracks(model: &crate::params::Model, tracks: &Tracks) -> crate::error::Result<Vec<Departure>> {
+    use crate::error::invalid;
+    let n = tracks.n_balls;
+    let frames = tracks.times.len();
+    if n == 0 {
+        return Err(invalid("n_balls", n, "must be at least 1"));
+    }
+    for (name, len) in [
+        ("pos", tracks.pos.len()),
+        ("vel", tracks.vel.len()),
+        ("contacts", tracks.contacts.len()),
+        ("touches_wall", tracks.touches_wall.len()),
+    ] {
+        if len != frames * n {
+            return Err(invalid(
+                name,
+                len,
+                &format!("must hold frames × balls = {frames} × {n} = {} values", frames * n),
+            ));
+        }
+    }
+    if let Some(k) = (1..frames).find(|&k| !(tracks.times[k] > tracks.times[k - 1])) {
+        return Err(invalid(
+            "times",
+            tracks.times[k],
+            &format!("must increase (frame {k} after {})", tracks.times[k - 1]),
+        ));
+    }
+    let rec = &model.recording;
+    let (vial, radius) = (model.mill.vial_radius, model.balls.radius);
+    let wall_sign = (model.mill.speed_ratio - 1.0).signum() * model.mill.arm_speed.signum();
+    let mut tracker = DepartureTracker::new(rec, n, vial - radius - rec.departure_depth, wall_sign, 0.5 * radius);
+    for k in 0..frames {
+        let dt = if k > 0 {
+            tracks.times[k] - tracks.times[k - 1]
+        } else if frames > 1 {
+            tracks.times[1] - tracks.times[0]
+        } else {
+            0.0
+        };
+        for i in 0..n {
+            let j = k * n + i;
+            let view = BallView {
+                pos: tracks.pos[j],
+                vel: tracks.vel[j],
+                contacts: tracks.contacts[j],
+                touches_wall: tracks.touches_wall[j],
+            };
+            tracker.on_step(i, tracks.times[k], dt, &view);
+        }
+    }
+    Ok(tracker.departures)
+}
+
 /// What the observers see of one ball at the end of a step (vial frame).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BallView {
@@ -839,5 +916,47 @@ mod tests {
         assert!((s.impacts_per_rev.value - 10.0).abs() < 1e-12);
         assert!(s.energy_normal.stderr > 0.0);
         assert_eq!(s.slip_factor.stderr, 0.0);
+    }
+
+    #[test]
+    fn tracks_are_counted_by_the_engine_s_counter() {
+        // One ball of the paper's model on a sampled track: at the wall (r = R_v − R), then
+        // inward past R_v − 2R, back to the wall, inward again — two radial departures;
+        // under the flight rule none: neither flight takes the centre one radius from the
+        // first contact-free sample.
+        let mut m = crate::params::Model::paper(1, 0.5).unwrap();
+        m.recording.departure_rule = DepartureRule::Radial;
+        m.recording.departure_rearm_angle = 0.0;
+        let rc = m.mill.vial_radius - m.balls.radius;
+        let radii = [rc, rc, 0.5 * rc, 0.4 * rc, rc, rc, 0.3 * rc, 0.3 * rc];
+        let times: Vec<f64> = (0..radii.len()).map(|k| k as f64 * 1e-4).collect();
+        let pos: Vec<Vector2<f64>> = radii.iter().map(|&r| Vector2::new(r, 0.0)).collect();
+        let vel = vec![Vector2::zeros(); radii.len()];
+        let wall: Vec<bool> = radii.iter().map(|&r| r >= rc).collect();
+        let contacts: Vec<u32> = wall.iter().map(|&w| w as u32).collect();
+        let tr = Tracks {
+            n_balls: 1,
+            times: &times,
+            pos: &pos,
+            vel: &vel,
+            contacts: &contacts,
+            touches_wall: &wall,
+        };
+        let deps = departures_in_tracks(&m, &tr).unwrap();
+        assert_eq!(deps.len(), 2);
+        assert!((deps[0].time - 1e-4).abs() < 1e-15 && (deps[1].time - 5e-4).abs() < 1e-15);
+        m.recording.departure_rule = DepartureRule::Flight;
+        m.recording.departure_rearm_angle = std::f64::consts::FRAC_PI_2;
+        assert_eq!(departures_in_tracks(&m, &tr).unwrap().len(), 0);
+        // Wrong lengths and unsorted times are errors naming the array.
+        let short = Tracks {
+            touches_wall: &wall[..3],
+            ..tr
+        };
+        assert!(format!("{}", departures_in_tracks(&m, &short).unwrap_err()).contains("touches_wall"));
+        let mut back = times.clone();
+        back.swap(2, 3);
+        let unsorted = Tracks { times: &back, ..tr };
+        assert!(format!("{}", departures_in_tracks(&m, &unsorted).unwrap_err()).contains("times"));
     }
 }

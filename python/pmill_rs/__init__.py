@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from . import effects
 from . import calibrate, compare, kinematic, measurements, plot, study  # noqa: E402  (compare and calibrate are callable modules)
-from . import diagnose, synthetic, trajectory  # noqa: E402  (diagnose is a callable module)
+from . import diagnose, synthetic, tracks, trajectory  # noqa: E402  (diagnose is a callable module)
 from ._api import DropTestResult, EventStream, Run, Summary, drop_test, simulate, stream
 from ._core import (
     CheckpointError,

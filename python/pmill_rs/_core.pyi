@@ -187,5 +187,16 @@ class Simulation:
 
 def drop_test(model: Model, impact_speed: float, surface: str | None = None) -> dict[str, Any]: ...
 def effect_catalog() -> list[dict[str, Any]]: ...
+def departures_in_tracks(
+    model: Model,
+    n_balls: int,
+    times: Any,
+    x: Any,
+    y: Any,
+    vx: Any,
+    vy: Any,
+    contacts: Any,
+    touches_wall: Any,
+) -> _RecordBatch: ...
 def _panic_for_tests(detached: bool) -> None:
     """Panics inside the guard (tests check that a PmillError arrives)."""

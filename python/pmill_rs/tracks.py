@@ -125,14 +125,14 @@ def _check_tracks(tracks: Any) -> pl.DataFrame:
         raise invalid("tracks", 0, "holds no rows")
     for c in [c for c in ("time", "x", "y", "spin") if c in tracks.columns]:
         v = tracks[c].cast(pl.Float64, strict=False)
-        bad = int(v.is_null().sum() + v.is_nan().sum() + (~v.is_finite()).sum() - v.is_nan().sum())
+        bad = int(v.is_null().sum()) + int((~v.fill_null(0.0).is_finite()).sum())
         if bad:
             raise invalid(f"tracks.{c}", f"{bad} missing, NaN or infinite values", "must be finite numbers in every row (drop the frames a tracker lost)")
     return tracks
 
 
 def _conditions(tracks: pl.DataFrame) -> list[tuple[dict[str, Any], pl.DataFrame]]:
-    keys = [c for c in ("n_balls", "rpm") if c in tracks.columns]
+    keys: list[str] = [c for c in ("n_balls", "rpm") if c in tracks.columns]
     if not keys:
         return [({}, tracks)]
     out = []
@@ -165,7 +165,7 @@ def _grid(part: pl.DataFrame, what: str) -> tuple[np.ndarray, np.ndarray, dict[s
     h = float(np.median(dts))
     if not np.allclose(dts, h, rtol=1e-3, atol=1e-9 * h):
         raise invalid(f"tracks{what}", "time", "frames must be evenly spaced in time")
-    cols = {c: part[c].cast(pl.Float64).to_numpy().reshape(nt, nb) for c in ("x", "y", "spin") if c in part.columns}
+    cols: dict[str, np.ndarray] = {c: part[c].cast(pl.Float64).to_numpy().reshape(nt, nb) for c in ("x", "y", "spin") if c in part.columns}
     return times, balls, cols, h
 
 
@@ -512,8 +512,8 @@ class TrackRegression:
         if others.height:
             lines.append("  not selected: " + ", ".join(f"{r['term']} ({r['inclusion']:.2f})" for r in others.iter_rows(named=True)))
         if self.terms:
-            e = self.expression()
-            lines.append(f"  as an expression effect: fx = {e['fx']}, fy = {e['fy']}")
+            ex = self.expression()
+            lines.append(f"  as an expression effect: fx = {ex['fx']}, fy = {ex['fy']}")
         return "\n".join(lines)
 
     def __str__(self) -> str:
@@ -771,48 +771,76 @@ def departures(
     tracks: pl.DataFrame,
     model: Any,
     *,
-    depth: float | None = None,
+    rule: str | None = "radial",
     contact_tolerance: float = 5e-5,
     smooth: int = 7,
 ) -> tuple[pl.DataFrame, pl.DataFrame]:
-    """Departures and wall impacts in the tracks under the radial rule (the rule of the
-    independent code and of ``Model(departure_rule="radial")``): a wall contact arms the
-    ball; a departure is counted when its centre then gets deeper than R_v − R − ``depth``
-    (default R, the model's ``departure_depth``) before the next wall contact; the next wall
-    contact after a departure is its impact. A wall contact is a smoothed centre within
-    ``contact_tolerance`` (m) of the contact circle R_v − R (tracking noise and the
-    overlap). Returns (departures, impacts): ``condition``, ``ball``, ``time``, ``x``,
-    ``y``, ``angle`` (rad, atan2(y, x) of the last wall contact / the impact)."""
+    """Departures and wall impacts in the tracks, counted by the engine's own departure
+    counter (``_core.departures_in_tracks``, the code a simulation counts its steps with),
+    fed frame by frame with what the tracks show: smoothed centres and velocities, and a
+    contact wherever a centre lies within ``contact_tolerance`` (m; tracking noise and
+    overlap) of the wall-contact circle R_v − R or of another ball's (2R). ``rule``: a
+    counting rule of :data:`pmill_rs.measurements.COUNTING_RULES` (default ``radial``, the
+    independent code's: a wall contact arms the ball, a departure is counted when its
+    centre then gets deeper than R_v − 2R before the next wall contact), or None for
+    ``model``'s own. A ball already in flight when the tracks begin is not counted (its
+    wall contact is not in them). The ``flight`` rule needs every ball–ball contact, and at
+    10 kHz most (≈ 60 µs) fall between two frames: on tracks it counts about twice what the
+    engine counts per step, so the radial rule, which needs only wall contacts, is the one
+    to use on tracks (measured: the engine's count minus the flights begun before the first
+    frame). Impacts: the first wall contact after each departure.
+    Returns (departures, impacts): ``condition``, ``ball``, ``time``, ``x``, ``y``,
+    ``angle`` (rad, atan2(y, x) of the departure point / the impact point)."""
+    from . import _core
+    from . import measurements as _meas
+
     tracks = _check_tracks(tracks)
-    dep_rows: list[dict[str, Any]] = []
+    if rule is not None and rule not in _meas.COUNTING_RULES:
+        raise invalid("rule", rule, f"must be None (the model's) or one of {', '.join(_meas.COUNTING_RULES)}")
+    if isinstance(contact_tolerance, bool) or not isinstance(contact_tolerance, (int, float)) or not math.isfinite(contact_tolerance) or contact_tolerance < 0:
+        raise invalid("contact_tolerance", contact_tolerance, "must be a finite number >= 0 (m)")
+    dep_parts: list[pl.DataFrame] = []
     imp_rows: list[dict[str, Any]] = []
     for ci, (cond, part) in enumerate(_conditions(tracks)):
         m = _condition_model(model, cond)
+        if rule is not None:
+            m = m.replace(**_meas.COUNTING_RULES[rule])
         times, balls, cols, h = _grid(part, "".join(f"[{k}={v}]" for k, v in cond.items()))
-        xs, _ = _smooth(cols["x"], smooth, h)
-        ys, _ = _smooth(cols["y"], smooth, h)
+        xs, vx = _smooth(cols["x"], smooth, h)
+        ys, vy = _smooth(cols["y"], smooth, h)
         R, Rv = float(m.ball_radius), float(m.vial_radius)
-        d = R if depth is None else float(depth)
         r = np.sqrt(xs * xs + ys * ys)
         wall = r >= Rv - R - contact_tolerance
-        deep = r < Rv - R - d
-        for b in range(balls.size):
-            armed = False
-            flying = False
-            last = None
-            for i in range(times.size):
-                if wall[i, b]:
-                    if flying:
-                        imp_rows.append({"condition": ci, "ball": int(balls[b]), "time": float(times[i]), "x": float(xs[i, b]), "y": float(ys[i, b]), "angle": math.atan2(ys[i, b], xs[i, b])})
-                        flying = False
-                    armed = True
-                    last = i
-                elif armed and deep[i, b] and last is not None:
-                    dep_rows.append({"condition": ci, "ball": int(balls[b]), "time": float(times[last]), "x": float(xs[last, b]), "y": float(ys[last, b]), "angle": math.atan2(ys[last, b], xs[last, b])})
-                    armed = False
-                    flying = True
+        d = np.sqrt((xs[:, :, None] - xs[:, None, :]) ** 2 + (ys[:, :, None] - ys[:, None, :]) ** 2)
+        idx = np.arange(balls.size)
+        d[:, idx, idx] = np.inf
+        contacts = (d <= 2.0 * R + contact_tolerance).sum(axis=2) + wall
+        nb = balls.size
+        batch = _core.departures_in_tracks(
+            m,
+            nb,
+            np.ascontiguousarray(times, dtype=np.float64),
+            np.ascontiguousarray(xs.ravel(), dtype=np.float64),
+            np.ascontiguousarray(ys.ravel(), dtype=np.float64),
+            np.ascontiguousarray(vx.ravel(), dtype=np.float64),
+            np.ascontiguousarray(vy.ravel(), dtype=np.float64),
+            np.ascontiguousarray(contacts.ravel(), dtype=np.uint32),
+            np.ascontiguousarray(wall.ravel(), dtype=np.bool_),
+        )
+        dep = pl.DataFrame(batch)
+        if dep.height:
+            dep = dep.with_columns(pl.col("ball").cast(pl.Int64).map_elements(lambda i: int(balls[i]), return_dtype=pl.Int64).alias("ball"), pl.lit(ci, dtype=pl.Int64).alias("condition"))
+        dep_parts.append(dep.select("condition", "ball", "time", "x", "y", "angle") if dep.height else pl.DataFrame(schema={"condition": pl.Int64, "ball": pl.Int64, "time": pl.Float64, "x": pl.Float64, "y": pl.Float64, "angle": pl.Float64}))
+        # The impact ending each flight: the first wall contact after its departure.
+        for row in dep.iter_rows(named=True) if dep.height else []:
+            b = int(np.flatnonzero(balls == row["ball"])[0])
+            after = np.flatnonzero(wall[:, b] & (times > row["time"]))  # the departure's time is its last wall contact
+            if after.size:
+                k = int(after[0])
+                imp_rows.append({"condition": ci, "ball": int(row["ball"]), "time": float(times[k]), "x": float(xs[k, b]), "y": float(ys[k, b]), "angle": math.atan2(ys[k, b], xs[k, b])})
     schema = {"condition": pl.Int64, "ball": pl.Int64, "time": pl.Float64, "x": pl.Float64, "y": pl.Float64, "angle": pl.Float64}
-    return pl.DataFrame(dep_rows, schema=schema), pl.DataFrame(imp_rows, schema=schema)
+    deps = pl.concat([p.cast(schema) for p in dep_parts]) if dep_parts else pl.DataFrame(schema=schema)  # type: ignore[arg-type]
+    return deps, pl.DataFrame(imp_rows, schema=schema)
 
 
 def _condition_model(model: Any, cond: dict[str, Any]) -> Any:
@@ -836,7 +864,7 @@ def kinematics(
     tracks: pl.DataFrame,
     model: Any,
     *,
-    depth: float | None = None,
+    rule: str | None = "radial",
     contact_tolerance: float = 5e-5,
     smooth: int = 21,
 ) -> TrackKinematics:
@@ -846,8 +874,8 @@ def kinematics(
     θ̇ (R_v − R) + ω_ball R = ω_rel R_v (θ̇ the centre's angular speed about the vial
     centre), so each wall-contact sample gives an estimate and the sticking ones pile up at
     the true value (their densest point, :func:`_mode`) — and hence the speed ratio; the
-    wall slip speed; departures, impacts, slip factor and departure elevation under the
-    radial rule (:func:`departures`). ``smooth``: samples of the local fits for the
+    wall slip speed; departures, impacts, slip factor and departure elevation under
+    ``rule`` (:func:`departures`). ``smooth``: samples of the local fits for the
     velocities at the wall (21 at 10 kHz: 2 ms)."""
     tracks = _check_tracks(tracks)
     om, dom = arm_speed(tracks, model)
@@ -858,7 +886,7 @@ def kinematics(
     revs = 0.0
     n_ball_revs = 0.0
     rev_of: list[np.ndarray] = []
-    deps, imps = departures(tracks, model, depth=depth, contact_tolerance=contact_tolerance)
+    deps, imps = departures(tracks, model, rule=rule, contact_tolerance=contact_tolerance)
     for ci, (cond, part) in enumerate(_conditions(tracks)):
         m = _condition_model(model, cond)
         times, balls, cols, h = _grid(part, "")

@@ -7,6 +7,7 @@ mod droptest;
 mod errors;
 mod model;
 mod simulation;
+mod tracks;
 
 use pyo3::prelude::*;
 
@@ -21,6 +22,7 @@ fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<simulation::PySimulation>()?;
     m.add_function(wrap_pyfunction!(droptest::drop_test, m)?)?;
     m.add_function(wrap_pyfunction!(model::effect_catalog, m)?)?;
+    m.add_function(wrap_pyfunction!(tracks::departures_in_tracks, m)?)?;
     m.add_function(wrap_pyfunction!(_panic_for_tests, m)?)?;
     Ok(())
 }
