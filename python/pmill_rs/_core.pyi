@@ -13,6 +13,7 @@ __all__ = [
     "Simulation",
     "drop_test",
     "effect_catalog",
+    "departures_in_tracks",
     "_panic_for_tests",
 ]
 

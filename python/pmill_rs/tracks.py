@@ -176,6 +176,16 @@ def _windows(window: Any) -> tuple[float, ...]:
     return tuple(sorted(float(w) for w in ws))
 
 
+def _gaps(x: np.ndarray, y: np.ndarray, R: float, Rv: float) -> tuple[np.ndarray, np.ndarray]:
+    """(time × ball) gap of each centre to the wall-contact circle R_v − R (m, > 0 inside),
+    and (time × ball × ball) centre distances (∞ on the diagonal)."""
+    wall_gap = (Rv - R) - np.sqrt(x * x + y * y)
+    d = np.sqrt((x[:, :, None] - x[:, None, :]) ** 2 + (y[:, :, None] - y[:, None, :]) ** 2)
+    idx = np.arange(x.shape[1])
+    d[:, idx, idx] = np.inf
+    return wall_gap, d
+
+
 def _sg(window: int, h: float) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares quadratic filters over ``window`` samples: position and velocity at the centre."""
     m = window // 2
@@ -294,11 +304,7 @@ def weak_rows(
     n_windows = 0
     for cond, part in _conditions(tracks):
         what = "".join(f"[{k}={v}]" for k, v in cond.items())
-        m = model
-        if "n_balls" in cond and int(cond["n_balls"]) != model.n_balls:
-            m = m.replace(n_balls=int(cond["n_balls"]))
-        if "rpm" in cond and float(cond["rpm"]) != model.rpm:
-            m = m.replace(rpm=float(cond["rpm"]))
+        m = _condition_model(model, cond)
         times, balls, cols, h = _grid(part, what)
         shortest = min(windows)
         if int(round(shortest / h)) + 1 < MIN_WINDOW_SAMPLES:
@@ -316,10 +322,7 @@ def weak_rows(
         R, Rv = float(m.ball_radius), float(m.vial_radius)
         omega, L, w_rel = _model_parts(m)
         # Clearance of the smoothed centres.
-        wall_gap = (Rv - R) - np.sqrt(xs * xs + ys * ys)
-        d = np.sqrt((xs[:, :, None] - xs[:, None, :]) ** 2 + (ys[:, :, None] - ys[:, None, :]) ** 2)
-        idx = np.arange(balls.size)
-        d[:, idx, idx] = np.inf
+        wall_gap, d = _gaps(xs, ys, R, Rv)
         gap = np.minimum(wall_gap, d.min(axis=2) - 2.0 * R)
         travel = np.sqrt(vx * vx + vy * vy) * h
         free = gap > margin + 2.0 * travel
@@ -619,11 +622,7 @@ def pointwise_baseline(tracks: pl.DataFrame, model: Any, *, margin: float = 2e-4
     fid = 0
     names: list[str] = []
     for cond, part in _conditions(tracks):
-        m = model
-        if "n_balls" in cond and int(cond["n_balls"]) != model.n_balls:
-            m = m.replace(n_balls=int(cond["n_balls"]))
-        if "rpm" in cond and float(cond["rpm"]) != model.rpm:
-            m = m.replace(rpm=float(cond["rpm"]))
+        m = _condition_model(model, cond)
         times, balls, cols, h = _grid(part, "")
         X, Y = cols["x"], cols["y"]
         lib = {k: v for k, v in LIBRARY.items() if not v[0] or "spin" in cols}
@@ -640,10 +639,7 @@ def pointwise_baseline(tracks: pl.DataFrame, model: Any, *, margin: float = 2e-4
         tt = np.broadcast_to(times[:, None], X.shape)
         mx, my = model_acceleration(m, X, Y, vx, vy, tt)
         R, Rv = float(m.ball_radius), float(m.vial_radius)
-        wall_gap = (Rv - R) - np.sqrt(X * X + Y * Y)
-        d = np.sqrt((X[:, :, None] - X[:, None, :]) ** 2 + (Y[:, :, None] - Y[:, None, :]) ** 2)
-        idx = np.arange(balls.size)
-        d[:, idx, idx] = np.inf
+        wall_gap, d = _gaps(X, Y, R, Rv)
         free = np.minimum(wall_gap, d.min(axis=2) - 2.0 * R) > margin + 2.0 * np.sqrt(vx * vx + vy * vy) * h
         free[0] = free[-1] = False
         state = {"x": X, "y": Y, "ux": vx + w_rel * Y, "uy": vy - w_rel * X, "spin": cols.get("spin", np.zeros_like(X))}
@@ -809,11 +805,8 @@ def departures(
         xs, vx = _smooth(cols["x"], smooth, h)
         ys, vy = _smooth(cols["y"], smooth, h)
         R, Rv = float(m.ball_radius), float(m.vial_radius)
-        r = np.sqrt(xs * xs + ys * ys)
-        wall = r >= Rv - R - contact_tolerance
-        d = np.sqrt((xs[:, :, None] - xs[:, None, :]) ** 2 + (ys[:, :, None] - ys[:, None, :]) ** 2)
-        idx = np.arange(balls.size)
-        d[:, idx, idx] = np.inf
+        wall_gap, d = _gaps(xs, ys, R, Rv)
+        wall = wall_gap <= contact_tolerance
         contacts = (d <= 2.0 * R + contact_tolerance).sum(axis=2) + wall
         nb = balls.size
         batch = _core.departures_in_tracks(

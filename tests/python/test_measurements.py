@@ -33,6 +33,8 @@ def good_rows() -> list[dict[str, Any]]:
         {"observable": "impact_histogram", "n_balls": 8, "energy_bin_mj": 3, "value": 5.0, "sigma": 1.0, "unit": "1/rev"},
         {"observable": "departure_angle", "n_balls": 8, "value": math.pi / 2, "sigma": 0.1, "unit": "rad"},
         {"observable": "reaction_fraction", "n_balls": 8, "time_s": 10800.0, "powder_mass_kg": 0.003, "value": 0.2, "sigma": 0.02, "unit": "-"},
+        {"observable": "arm_speed", "n_balls": 8, "value": 300.0, "sigma": 0.1, "unit": "rpm"},
+        {"observable": "wall_speed", "n_balls": 8, "value": -70.7, "sigma": 0.05, "unit": "rad/s"},
     ]
 
 
@@ -62,6 +64,7 @@ def test_load_every_observable_with_defaults_and_units() -> None:
     assert r["power_tangential"]["value"] == pytest.approx(3.0) and r["power_tangential"]["unit"] == "W"
     assert r["departure_angle"]["value"] == pytest.approx(90.0) and r["departure_angle"]["unit"] == "deg"
     assert r["impact_histogram"]["energy_bin_mj"] == 3
+    assert r["arm_speed"]["value"] == pytest.approx(10 * math.pi) and r["arm_speed"]["unit"] == "rad/s"
 
 
 def test_extra_columns_kept_and_order_preserved() -> None:
