@@ -186,3 +186,15 @@ def test_track_speeds_join_the_comparison_and_pin_the_speed_ratio(model) -> None
     assert right.chi2 < 0.1 * nominal.chi2
     with pytest.raises(ValueError, match="tracks"):
         pmill_rs.compare(model, meas, tracks=tr.drop("x"), revolutions=4, warmup=2)
+
+
+def test_the_found_law_lowers_the_error_on_the_tables_too(model) -> None:
+    # A drag relative to the vial air that the model lacks shows in the tables (it
+    # dissipates power); found on the tracks and added in one call, the tables' χ² falls.
+    drag = force("-c*mass*ux", "-c*mass*uy", 15.0)
+    fit = tracks.regress(three_fillings(drag, seed=9), model)
+    assert set(fit.terms) == {"u"}, fit.summary()
+    meas = synthetic.measurements(hidden=drag, n_balls=(5, 8, 11), mill_observables=("power_total", "power_input", "impacts_per_rev"), drop_observables=(), revolutions=8, noise=0.01, seed=4, progress=False)
+    before = pmill_rs.compare(model, meas, revolutions=6, warmup=2)
+    after = pmill_rs.compare(fit.add_to(model), meas, revolutions=6, warmup=2)
+    assert after.chi2 < 0.5 * before.chi2, (before.chi2, after.chi2)
