@@ -1,6 +1,10 @@
 """Effects outside the catalog, from trajectory measurements: residual accelerations of the
 balls in free flight against the model's, regressed on a library of candidate terms.
 
+Pointwise accelerations need near noise-free positions (simulated tracks, µm tracking).
+For camera tracks (tens of µm of noise) use :mod:`pmill_rs.tracks`, whose weak form never
+differentiates positions twice.
+
 >>> from pmill_rs import synthetic, trajectory
 >>> traj = synthetic.trajectory(hidden=lambda m: m.with_expression(
 ...     "saddle", fx="-k*mass*y", fy="-k*mass*x", k=1000.0), n_balls=8)     # doctest: +SKIP
