@@ -29,7 +29,10 @@ How it works
        each: a grid over the candidate's search range (:data:`SEARCH`), then evenly spaced
        points between the best grid point's neighbours and the vertex of a least-squares
        parabola through them (robust to the chaotic noise of mill observables). The
-       uncertainty is where χ² rises by 1 on that parabola.
+       uncertainty is where χ² rises by 1 on that parabola. The screening's runners-up
+       get a grid two points coarser, and one whose best grid point is far worse than the
+       round's best at a resolved minimum keeps its grid fit (the cost of a diagnosis is
+       its simulations; these cannot change the verdict).
     4. *Verdict* (``discrepancy="estimated"``, the default): every score is the
        discrepancy score S of :mod:`pmill_rs.discrepancy` — each observable's
        model-discrepancy scale estimated from the data under a log-normal prior and
