@@ -67,6 +67,12 @@ def _parser() -> argparse.ArgumentParser:
     mp = m.add_mutually_exclusive_group()
     mp.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show progress messages")
     mp.add_argument("--no-progress", dest="progress", action="store_false", help="never show progress messages")
+
+    t = sub.add_parser("tracks", help="camera tracks: the body force missing from the paper's model (weak-form regression) and the mill's motion")
+    t.add_argument("file", type=Path, help="tracks as .parquet or .csv: time (s), ball, x, y (m, vial frame), optional spin (rad/s), n_balls, rpm")
+    t.add_argument("--balls", type=int, default=None, help="balls in the vial when the file has no n_balls column (default: the balls in the file)")
+    t.add_argument("--rpm", type=float, default=None, help="arm speed in rev/min when the file has no rpm column (default 300)")
+    t.add_argument("--json", action="store_true", help="print the terms, inclusion probabilities and speeds as JSON")
     return p
 
 
@@ -223,6 +229,44 @@ def _demo(a: argparse.Namespace) -> int:
     return 0
 
 
+def _tracks(a: argparse.Namespace) -> int:
+    import polars as pl
+
+    from . import tracks as _tracks_mod
+
+    suffix = a.file.suffix.lower()
+    if suffix not in (".parquet", ".csv"):
+        raise invalid("file", str(a.file), "must end in .parquet or .csv")
+    if not a.file.exists():
+        raise invalid("file", str(a.file), "does not exist")
+    tr = pl.read_parquet(a.file) if suffix == ".parquet" else pl.read_csv(a.file)
+    n = a.balls if a.balls is not None else (None if "n_balls" in tr.columns else int(tr["ball"].n_unique()) if "ball" in tr.columns else None)
+    overrides: dict[str, Any] = {}
+    if a.rpm is not None:
+        overrides["rpm"] = a.rpm
+    model = Model.paper(**({"n_balls": n} if n is not None else {}), **overrides)
+    fit = _tracks_mod.regress(tr, model)
+    # The free flights give the arm speed only against a model with every body force in
+    # it: a missing drag leans on the Coriolis term. Hence the model with the law found.
+    kin = _tracks_mod.kinematics(tr, fit.add_to(model))
+    if a.json:
+        out = {
+            "terms": {k: {"coefficient": c, "error": e} for k, (c, e) in fit.terms.items()},
+            "inclusion": dict(zip(fit.table["term"].to_list(), fit.table["inclusion"].to_list())),
+            "expression": fit.expression(),
+            "arm_speed": kin.arm_speed,
+            "wall_speed": kin.wall_speed,
+            "speed_ratio": kin.speed_ratio,
+            "slip_factor": kin.slip_factor,
+            "departures": kin.departures.height,
+        }
+        print(json.dumps(_json_safe(out), indent=2))
+    else:
+        print(fit.summary())
+        print(kin.summary())
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``pmill`` and ``python -m pmill_rs``; returns the exit code."""
     a = _parser().parse_args(argv)
@@ -233,6 +277,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _reproduce(a)
         if a.command == "demo":
             return _demo(a)
+        if a.command == "tracks":
+            return _tracks(a)
         return _drop(a)
     except PmillError as e:
         print(f"pmill: error: {e}", file=sys.stderr)

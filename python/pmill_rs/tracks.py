@@ -257,12 +257,12 @@ def _model_parts(model: Any) -> tuple[float, float, float]:
     return omega, float(model.arm_radius), (float(model.speed_ratio) - 1.0) * omega
 
 
-def _extra_acceleration(model: Any, x: np.ndarray, y: np.ndarray, vx: np.ndarray, vy: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _extra_acceleration(model: Any, x: np.ndarray, y: np.ndarray, vx: np.ndarray, vy: np.ndarray, t: np.ndarray, spin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The model's body-effect acceleration (beyond the pseudo-forces) of a free ball."""
     from .trajectory import model_acceleration
 
     omega, L, _ = _model_parts(model)
-    ax, ay = model_acceleration(model, x, y, vx, vy, t)
+    ax, ay = model_acceleration(model, x, y, vx, vy, t, spin)
     return ax - (omega * omega * (x + L) + 2.0 * omega * vy), ay - (omega * omega * y - 2.0 * omega * vx)
 
 
@@ -327,7 +327,7 @@ def weak_rows(
         travel = np.sqrt(vx * vx + vy * vy) * h
         free = gap > margin + 2.0 * travel
         tt = np.broadcast_to(times[:, None], X.shape)
-        ex, ey = _extra_acceleration(m, xs, ys, vx, vy, tt)
+        ex, ey = _extra_acceleration(m, xs, ys, vx, vy, tt, spin)
         ux, uy = vx + w_rel * ys, vy - w_rel * xs
         state = {"x": xs, "y": ys, "ux": ux, "uy": uy, "spin": spin}
         fields = [lib[k][2](state) for k in names]
@@ -637,7 +637,7 @@ def pointwise_baseline(tracks: pl.DataFrame, model: Any, *, margin: float = 2e-4
         from .trajectory import model_acceleration
 
         tt = np.broadcast_to(times[:, None], X.shape)
-        mx, my = model_acceleration(m, X, Y, vx, vy, tt)
+        mx, my = model_acceleration(m, X, Y, vx, vy, tt, cols.get("spin"))
         R, Rv = float(m.ball_radius), float(m.vial_radius)
         wall_gap, d = _gaps(X, Y, R, Rv)
         free = np.minimum(wall_gap, d.min(axis=2) - 2.0 * R) > margin + 2.0 * np.sqrt(vx * vx + vy * vy) * h
@@ -869,7 +869,12 @@ def kinematics(
     the true value (their densest point, :func:`_mode`) — and hence the speed ratio; the
     wall slip speed; departures, impacts, slip factor and departure elevation under
     ``rule`` (:func:`departures`). ``smooth``: samples of the local fits for the
-    velocities at the wall (21 at 10 kHz: 2 ms)."""
+    velocities at the wall (21 at 10 kHz: 2 ms).
+
+    A body force the model lacks biases the arm speed (a drag leans on the Coriolis term,
+    both linear in the velocity) and with it the speed ratio: pass the model with the law
+    :func:`regress` found, ``kinematics(tracks, regress(tracks, model).add_to(model))``
+    (measured: a drag of 5 /s missing turns k = −1.25 into −1.285; with it, −1.25)."""
     tracks = _check_tracks(tracks)
     om, dom = arm_speed(tracks, model)
     has_spin = "spin" in tracks.columns
@@ -943,13 +948,17 @@ def observables(tracks: pl.DataFrame, model: Any, **kinematics_kw: Any) -> pl.Da
     """Measurement rows read from camera ``tracks`` (one set per condition: ``n_balls``,
     ``rpm``): ``arm_speed`` always, ``wall_speed`` with a ``spin`` column (rad/s, with their
     standard errors as ``sigma``), in the long form :func:`pmill_rs.measurements.load`
-    reads. ``compare`` and ``diagnose`` take them through their ``tracks`` argument and
+    reads. The speeds are read against ``model`` plus the body force :func:`regress` finds
+    in the same tracks. ``compare`` and ``diagnose`` take them through their ``tracks`` argument and
     concatenate them to the measurement table, where they pin the speed ratio and the arm
     speed (``diagnose(..., parameters=True)``'s ``speed_ratio`` and ``mill_speed_factor``)."""
     tracks = _check_tracks(tracks)
+    # The speeds are read against the model plus whatever body force the tracks show
+    # (:func:`kinematics`: a missing force would bias the arm speed).
+    found = regress(tracks, model).add_to(model)
     rows: list[dict[str, Any]] = []
     for cond, part in _conditions(tracks):
-        m = _condition_model(model, cond)
+        m = _condition_model(found, cond)
         kin = kinematics(part, m, **kinematics_kw)
         n = int(cond.get("n_balls", m.n_balls))
         rpm = float(cond.get("rpm", m.rpm))

@@ -171,9 +171,10 @@ def _omega(model: Any) -> float:
     return float(model.arm_speed) * float(s)
 
 
-def model_acceleration(model: Any, x: np.ndarray, y: np.ndarray, vx: np.ndarray, vy: np.ndarray, t: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """The model's acceleration (m/s²) of a free ball at (x, y) with velocity (vx, vy) in
-    the vial frame: pseudo-forces plus the model's body effects (module docstring)."""
+def model_acceleration(model: Any, x: np.ndarray, y: np.ndarray, vx: np.ndarray, vy: np.ndarray, t: np.ndarray | None = None, spin: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The model's acceleration (m/s²) of a free ball at (x, y) with velocity (vx, vy) and
+    ``spin`` (rad/s; default 0) in the vial frame: pseudo-forces plus the model's body
+    effects (module docstring)."""
     w = _omega(model)
     L = float(model.arm_radius)
     ax = w * w * (x + L) + 2.0 * w * vy
@@ -199,7 +200,7 @@ def model_acceleration(model: Any, x: np.ndarray, y: np.ndarray, vx: np.ndarray,
         if e.get("kind") != "body":
             continue
         ns: dict[str, Any] = {k: getattr(np, k) for k in ("sqrt", "sin", "cos", "tan", "exp", "log", "abs", "tanh", "sinh", "cosh", "arctan2", "sign")}
-        ns.update({"atan2": np.arctan2, "signum": np.sign, "x": x, "y": y, "r": np.sqrt(x * x + y * y), "vx": vx, "vy": vy, "ux": ux, "uy": uy, "spin": np.zeros_like(x)})
+        ns.update({"atan2": np.arctan2, "signum": np.sign, "x": x, "y": y, "r": np.sqrt(x * x + y * y), "vx": vx, "vy": vy, "ux": ux, "uy": uy, "spin": np.zeros_like(x) if spin is None else spin})
         ns.update({"mass": mass, "radius": float(model.ball_radius), "t": np.zeros_like(x) if t is None else t, "g0": 9.80665})
         ns.update(e.get("params", {}))
         for comp in ("fx", "fy"):

@@ -87,3 +87,23 @@ def test_drop_test_table(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["drop-test", "--speed", "2", "--surface", "ball", "--restitution", "0.3"]) == 0
     out = capsys.readouterr().out
     assert "restitution" in out and "0.308" in out and "contact_duration" in out
+
+
+def test_tracks_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from pmill_rs import Model, synthetic
+
+    m = Model.paper(n_balls=8)
+    tr = synthetic.trajectory(m, lambda mm: mm.with_expression("drag", fx="-c*mass*ux", fy="-c*mass*uy", c=5.0), revolutions=0.2 / m.revolution_period, warmup=3, position_noise=20e-6, seed=3, spin=True)
+    f = tmp_path / "tracks.parquet"
+    tr.write_parquet(f)
+    assert main(["tracks", str(f), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out["terms"]) == {"u"}
+    assert out["terms"]["u"]["coefficient"] == pytest.approx(-5.0, rel=0.1)
+    assert out["speed_ratio"][0] == pytest.approx(-1.25, rel=0.005)
+    assert main(["tracks", str(f)]) == 0
+    assert "weak track regression" in capsys.readouterr().out
+    assert main(["tracks", str(tmp_path / "missing.parquet")]) == 2
+    assert "does not exist" in capsys.readouterr().err

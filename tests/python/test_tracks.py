@@ -198,3 +198,13 @@ def test_the_found_law_lowers_the_error_on_the_tables_too(model) -> None:
     before = pmill_rs.compare(model, meas, revolutions=6, warmup=2)
     after = pmill_rs.compare(fit.add_to(model), meas, revolutions=6, warmup=2)
     assert after.chi2 < 0.5 * before.chi2, (before.chi2, after.chi2)
+
+
+def test_a_found_magnus_law_is_evaluated_with_the_tracks_spin(model) -> None:
+    # The law found goes back into the weak form through the model's expression effect,
+    # evaluated with the tracks' own spin: nothing is left to find.
+    tr = three_fillings(force("-c*mass*spin*uy", "c*mass*spin*ux", 0.03), seed=9)
+    fit = tracks.regress(tr, model)
+    assert set(fit.terms) == {"spin*z×u"}
+    again = tracks.regress(tr, fit.add_to(model))
+    assert not again.found, again.summary()
