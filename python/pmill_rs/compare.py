@@ -123,8 +123,9 @@ KINEMATIC_OBSERVABLES = ("arm_speed", "wall_speed")
 def _kinematic_prediction(r: dict[str, Any], model: Any) -> tuple[float, float, None, None, None]:
     """The arm speed Ω (times the model's ``mill_speed_factor``) or the wall's speed in the
     arm frame, (k − 1) Ω, of the condition's model: no simulation noise."""
-    factor = float((model.effects or {}).get("mill_speed_factor", {}).get("factor", 1.0))
-    omega = float(model.arm_speed) * factor
+    from .trajectory import _omega
+
+    omega = _omega(model)
     value = omega if r["observable"] == "arm_speed" else (float(model.speed_ratio) - 1.0) * omega
     return value, 0.0, None, None, None
 

@@ -186,6 +186,25 @@ def _gaps(x: np.ndarray, y: np.ndarray, R: float, Rv: float) -> tuple[np.ndarray
     return wall_gap, d
 
 
+def _free(x: np.ndarray, y: np.ndarray, vx: np.ndarray, vy: np.ndarray, R: float, Rv: float, margin: float, h: float) -> np.ndarray:
+    """(time × ball) whether a centre is clear of the wall and of every other ball by
+    ``margin`` plus twice the distance it travels in one frame (no contact can hide
+    between two frames)."""
+    wall_gap, d = _gaps(x, y, R, Rv)
+    return np.minimum(wall_gap, d.min(axis=2) - 2.0 * R) > margin + 2.0 * np.sqrt(vx * vx + vy * vy) * h
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(start, stop) of each run of True in a 1-D mask: one free flight each."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
+
+
+def _centrifugal_rms(x: np.ndarray, y: np.ndarray, omega: float, L: float) -> float:
+    """RMS per component of the centrifugal acceleration Ω² (r + L e_x) (m/s²), as the rows are."""
+    return float(np.sqrt(0.5 * np.mean((omega * omega * (x + L)) ** 2 + (omega * omega * y) ** 2)))
+
+
 def _sg(window: int, h: float) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares quadratic filters over ``window`` samples: position and velocity at the centre."""
     m = window // 2
@@ -252,8 +271,11 @@ class _Rows:
 
 
 def _model_parts(model: Any) -> tuple[float, float, float]:
-    s = (getattr(model, "effects", None) or {}).get("mill_speed_factor", {}).get("factor", 1.0)
-    omega = float(model.arm_speed) * float(s)
+    """(Ω, L, ω_rel): the arm speed the model runs at, its arm radius, the wall's speed in
+    the arm frame (k − 1) Ω."""
+    from .trajectory import _omega
+
+    omega = _omega(model)
     return omega, float(model.arm_radius), (float(model.speed_ratio) - 1.0) * omega
 
 
@@ -307,25 +329,22 @@ def weak_rows(
         m = _condition_model(model, cond)
         times, balls, cols, h = _grid(part, what)
         shortest = min(windows)
-        if int(round(shortest / h)) + 1 < MIN_WINDOW_SAMPLES:
+        n_short = int(round(shortest / h)) + 1
+        if n_short < MIN_WINDOW_SAMPLES:
             raise invalid(
                 f"tracks{what}",
                 f"{1.0 / h:.4g} Hz",
                 f"is too low a frame rate for windows of {shortest:g} s: a window needs >= {MIN_WINDOW_SAMPLES} frames ({(MIN_WINDOW_SAMPLES - 1) / shortest:.4g} Hz), or pass longer windows",
             )
-        if times.size < max(int(round(shortest / h)) + 1, smooth):
-            raise invalid(f"tracks{what}", times.size, f"needs at least {max(int(round(shortest / h)) + 1, smooth)} frames for windows of {shortest:g} s")
+        if times.size < max(n_short, smooth):
+            raise invalid(f"tracks{what}", times.size, f"needs at least {max(n_short, smooth)} frames for windows of {shortest:g} s")
         X, Y = cols["x"], cols["y"]
         xs, vx = _smooth(X, smooth, h)
         ys, vy = _smooth(Y, smooth, h)
         spin = _smooth(cols["spin"], smooth, h)[0] if has_spin else np.zeros_like(X)
         R, Rv = float(m.ball_radius), float(m.vial_radius)
         omega, L, w_rel = _model_parts(m)
-        # Clearance of the smoothed centres.
-        wall_gap, d = _gaps(xs, ys, R, Rv)
-        gap = np.minimum(wall_gap, d.min(axis=2) - 2.0 * R)
-        travel = np.sqrt(vx * vx + vy * vy) * h
-        free = gap > margin + 2.0 * travel
+        free = _free(xs, ys, vx, vy, R, Rv, margin, h)  # clearance of the smoothed centres
         tt = np.broadcast_to(times[:, None], X.shape)
         ex, ey = _extra_acceleration(m, xs, ys, vx, vy, tt, spin)
         ux, uy = vx + w_rel * ys, vy - w_rel * xs
@@ -340,12 +359,9 @@ def weak_rows(
             norm = float(phi.sum())
             amp2 = (float(d2 @ d2) + omega**4 * float(phi @ phi) + 4.0 * omega * omega * float(d1 @ d1)) / norm**2
             kernels.append((nw, max(1, int(round(stride * (nw - 1)))), phi, d1, d2, norm, 1.0 / amp2))
-        scales.append(float(np.sqrt(0.5 * np.mean((omega * omega * (xs + L)) ** 2 + (omega * omega * ys) ** 2))))  # per component, as the rows
+        scales.append(_centrifugal_rms(xs, ys, omega, L))
         for b in range(balls.size):
-            f = free[:, b]
-            # Runs of free frames: each is one flight.
-            edges = np.flatnonzero(np.diff(np.concatenate([[0], f.astype(np.int8), [0]])))
-            for start, stop in zip(edges[::2], edges[1::2]):
+            for start, stop in _runs(free[:, b]):
                 used = False
                 for nw, step_w, phi, d1, d2, norm, wt in kernels:
                     starts = np.arange(start, stop - nw + 1, step_w)
@@ -639,16 +655,13 @@ def pointwise_baseline(tracks: pl.DataFrame, model: Any, *, margin: float = 2e-4
         tt = np.broadcast_to(times[:, None], X.shape)
         mx, my = model_acceleration(m, X, Y, vx, vy, tt, cols.get("spin"))
         R, Rv = float(m.ball_radius), float(m.vial_radius)
-        wall_gap, d = _gaps(X, Y, R, Rv)
-        free = np.minimum(wall_gap, d.min(axis=2) - 2.0 * R) > margin + 2.0 * np.sqrt(vx * vx + vy * vy) * h
+        free = _free(X, Y, vx, vy, R, Rv, margin, h)
         free[0] = free[-1] = False
         state = {"x": X, "y": Y, "ux": vx + w_rel * Y, "uy": vy - w_rel * X, "spin": cols.get("spin", np.zeros_like(X))}
         fields = [lib[k][2](state) for k in names]
-        scales.append(float(np.sqrt(0.5 * np.mean((omega * omega * (X + L)) ** 2 + (omega * omega * Y) ** 2))))
+        scales.append(_centrifugal_rms(X, Y, omega, L))
         for b in range(balls.size):
-            f = free[:, b]
-            edges = np.flatnonzero(np.diff(np.concatenate([[0], f.astype(np.int8), [0]])))
-            for start, stop in zip(edges[::2], edges[1::2]):
+            for start, stop in _runs(free[:, b]):
                 sl = slice(start, stop)
                 n = stop - start
                 lhs = np.empty(2 * n)
