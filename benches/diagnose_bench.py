@@ -1,6 +1,7 @@
 """Full-strength diagnosis benchmark (the default test run uses small configurations).
 
     python benches/diagnose_bench.py                 # speed: one diagnosis, whole catalog, 13 mill conditions
+    python benches/diagnose_bench.py --select        # the same with the forward selection and the mis-set parameters
     python benches/diagnose_bench.py --sweep         # + every hidden-effect case, null and out-of-catalog
     python benches/diagnose_bench.py --sweep --cases wall_damping hertz
     python benches/diagnose_bench.py --matrix        # how often it is right (see below)
@@ -20,7 +21,8 @@ wall time per diagnosis.
 ``--selection``: forward selection with the mis-set-parameter candidates (``select=True,
 parameters=True``) on own-model data with two hidden catalog effects (``PAIRS``), the speed
 ratio at −1.30 instead of −1.25, and the null case, ``--seeds`` seeds each (fixed: 505,
-606, ...), same conditions as the matrix. Prints the exact-set recovery rate, parameter
+606, ...), same conditions as the matrix, with camera tracks of the truth beside the table
+as the independent set has them (``_tracks``; ``--no-tracks``: without). Prints the exact-set recovery rate, parameter
 errors, P("nothing missing") on null data, a reliability table of the most probable set's
 probability, and the wall time.
 
@@ -94,7 +96,7 @@ def _independent(name: str):
 def matrix(a) -> None:
     template = _independent("D0")[0].with_columns(pl_null_rule())
     cases = []
-    for seed in SEEDS[: a.seeds]:
+    for seed in SEEDS[a.seed_offset : a.seed_offset + a.seeds]:
         for eff, (param, values) in MATRIX.items():
             for v in values:
                 cases.append((f"{eff}={v:g} s{seed}", {eff: {param: v}}, seed, (eff, param, v)))
@@ -132,6 +134,7 @@ def _judge(name, meas, truth, a):
     claim = d.claimed[0] if d.claimed else None
     first = d.ordered()[0].effect if d.candidates else None
     r = {"case": name, "truth": truth, "fits": d.fits, "claim": claim, "first": first, "time": d.wall_time_s}
+    r["p_top"], r["top_right"] = _top_set(d, set() if truth is None else {truth[0]})
     if truth is not None:
         c = d.candidate(truth[0])
         r["true_dbic"] = c.delta_bic if c.refined else c.linear_delta_chi2 - math.log(max(d.n, 1))
@@ -174,8 +177,28 @@ def _rates(rows, wall) -> None:
         print(f"| parameter error, median / max | {sorted(errs)[len(errs) // 2]:.1%} / {max(errs):.1%} |")
         print(f"| ±1σ covers the truth | {frac(c1, len(right_all))} |")
         print(f"| ±2σ covers the truth | {frac(c2, len(right_all))} |")
+    _reliability([r for r in rows if "p_top" in r])
     print(f"| wall time per diagnosis, median | {sorted(r['time'] for r in rows)[len(rows) // 2]:.0f} s |")
     print(f"| whole matrix | {wall / 60:.1f} min |")
+
+
+def _top_set(d, truth: set) -> tuple[float, bool]:
+    """P of the most probable set of ``d.probabilities`` and whether it is ``truth``."""
+    import math
+
+    pr = d.probabilities
+    if pr is None or not pr.height:
+        return math.nan, False
+    top = pr.row(0, named=True)
+    return float(top["probability"]), set(top["members"]) == truth
+
+
+def _reliability(rows) -> None:
+    """Rows of the reliability table: of the most probable sets with P in a band, how many
+    are the truth."""
+    for lo, hi in ((0.0, 0.5), (0.5, 0.9), (0.9, 1.01)):
+        sel = [r for r in rows if lo <= r["p_top"] < hi]
+        print(f"| most probable set with P in [{lo:.1f}, {min(hi, 1.0):.1f}]: the truth | {sum(r['top_right'] for r in sel)}/{len(sel)} |")
 
 
 #: Two hidden effects at once (effect -> (parameter, value)).
@@ -188,6 +211,20 @@ PAIRS = [
 SELECTION_SEEDS = (505, 606, 707)
 
 
+def _tracks(hidden, seed):
+    """Camera tracks of the truth as the independent set has them (``D0_traj``: N = 6 and
+    10 at 250 rpm, 0.2 s at 10 kHz, 20 µm tracking noise), with the spin of marked balls
+    (which gives the wall speed, and so the speed ratio)."""
+    import polars as pl
+
+    parts = []
+    for n in (6, 10):
+        m = pmill_rs.Model.paper(n_balls=n, rpm=250.0)
+        t = synthetic.trajectory(m, hidden, revolutions=0.2 / m.revolution_period, warmup=3, position_noise=20e-6, seed=seed * 100 + n, spin=True)
+        parts.append(t.with_columns(pl.lit(n).alias("n_balls"), pl.lit(float(m.rpm)).alias("rpm")))
+    return pl.concat(parts)
+
+
 def selection(a) -> None:
     import math
 
@@ -195,7 +232,7 @@ def selection(a) -> None:
 
     template = _independent("D0")[0].with_columns(pl_null_rule())
     cases = []
-    for seed in SELECTION_SEEDS[: a.seeds]:
+    for seed in SELECTION_SEEDS[a.seed_offset : a.seed_offset + a.seeds]:
         for pair in PAIRS:
             hidden = {e: {p: v} for e, (p, v) in pair.items()}
             truth = {e: v for e, (_, v) in pair.items()}
@@ -204,14 +241,14 @@ def selection(a) -> None:
         cases.append((f"none s{seed}", None, seed, {}))
     rows = []
     t_all = time.perf_counter()
+    hidden_by = {name: (hidden, seed) for name, hidden, seed, _ in cases}
     for name, meas, truth in _synthetic_cases(cases, template, a):
-        d = pmill_rs.diagnose(pmill_rs.Model.paper(), meas, revolutions=a.revolutions, warmup=5, progress=a.progress, select=True, parameters=True)
+        tr = None if a.no_tracks else _tracks(*hidden_by[name])
+        d = pmill_rs.diagnose(pmill_rs.Model.paper(), meas, revolutions=a.revolutions, warmup=5, progress=a.progress, select=True, parameters=True, tracks=tr, refinement=a.refinement)
         got = {c.effect: c for c in d.claimed}
         exact = set(got) == set(truth)
         errs = [abs(got[e].value / v - 1) for e, v in truth.items() if e in got]
-        top = d.probabilities.row(0, named=True) if d.probabilities is not None and d.probabilities.height else None
-        p_top = top["probability"] if top else math.nan
-        top_right = top is not None and set(top["members"]) == set(truth)
+        p_top, top_right = _top_set(d, set(truth))
         p_null = float(d.probabilities.filter(pl.col("set") == "nothing missing")["probability"].sum()) if d.probabilities is not None else math.nan
         rows.append({"case": name, "exact": exact, "errs": errs, "p_top": p_top, "top_right": top_right, "p_null": p_null, "null": not truth, "time": d.wall_time_s})
         claims = ", ".join(f"{c.effect}={c.value:.4g}±{c.error:.2g} ({c.kind})" for c in d.claimed) or "nothing"
@@ -231,9 +268,7 @@ def selection(a) -> None:
     print(f"| null: nothing claimed | {sum(r['exact'] for r in nul)}/{len(nul)} |")
     if nul:
         print(f"| null: P(nothing missing), min | {min(r['p_null'] for r in nul):.2f} |")
-    for lo, hi in ((0.0, 0.5), (0.5, 0.9), (0.9, 1.01)):
-        sel = [r for r in rows if lo <= r["p_top"] < hi]
-        print(f"| most probable set with P in [{lo:.1f}, {min(hi, 1.0):.1f}]: right | {sum(r['top_right'] for r in sel)}/{len(sel)} |")
+    _reliability(rows)
     print(f"| wall time per diagnosis, median | {sorted(r['time'] for r in rows)[len(rows) // 2]:.0f} s |")
     print(f"| whole run | {wall / 60:.1f} min |")
 
@@ -243,11 +278,15 @@ def main() -> None:
     ap.add_argument("--sweep", action="store_true")
     ap.add_argument("--matrix", action="store_true")
     ap.add_argument("--selection", action="store_true")
+    ap.add_argument("--refinement", default="auto", choices=("auto", "grid", "surrogate"), help="diagnose(refinement=...): A/B of the fits' cost")
+    ap.add_argument("--select", action="store_true", help="the speed run with the forward selection and the mis-set parameters")
     ap.add_argument("--cases", nargs="+", default=None)
     ap.add_argument("--revolutions", type=float, default=20)
     ap.add_argument("--truth-revolutions", type=float, default=40)
     ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--seed-offset", type=int, default=0, help="skip this many of the fixed seeds (e.g. 1: the selection's 606 only)")
     ap.add_argument("--no-independent", action="store_true")
+    ap.add_argument("--no-tracks", action="store_true", help="--selection without the camera tracks")
     ap.add_argument("--progress", action="store_true")
     a = ap.parse_args()
     if a.matrix:
@@ -261,7 +300,7 @@ def main() -> None:
         t0 = time.perf_counter()
         meas = synthetic.measurements(hidden=hidden_of(case), n_balls=FILLINGS, revolutions=60, noise=0.03, seed=7, progress=False)
         t1 = time.perf_counter()
-        d = pmill_rs.diagnose(pmill_rs.Model.paper(), meas, revolutions=a.revolutions, warmup=5, progress=True)
+        d = pmill_rs.diagnose(pmill_rs.Model.paper(), meas, revolutions=a.revolutions, warmup=5, progress=True, select=a.select, parameters=a.select, refinement=a.refinement)
         spec = CASES[case]
         line = f"{case:<19} synth {t1 - t0:5.0f} s  diagnose {d.wall_time_s:5.0f} s  baseline χ²/dof {d.baseline_chi2_dof:6.3g} (plain {d.baseline.chi2_dof:.3g})"
         if isinstance(spec, tuple):
@@ -269,6 +308,7 @@ def main() -> None:
             line += f"  rank {d.rank_of(case)}  {c.path} = {c.value:.4g} (truth {spec[1]:.4g}, {c.value / spec[1] - 1:+.1%})  χ²/dof after {c.chi2_dof:.3g}"
         print(line)
         print("   verdict:", d.verdict, flush=True)
+        print(f"   {d.evaluations} model variants simulated ({d.mill_runs} mill runs); phases: " + ", ".join(f"{k} {v:.0f} s" for k, v in d.timings.items()), flush=True)
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@
 //! - [`sim`]: the step pipeline ([`Simulation`]);
 //! - [`observe`]: departures, slip factor, energies, maps, histograms;
 //! - [`droptest`]: the paper's calibration experiment;
+//! - [`timestep`]: the accuracy-controlled time step (`dt = "auto"`);
 //! - [`checkpoint`]: bit-exact save and restore.
 //!
 //! ```
@@ -37,6 +38,7 @@ pub mod laws;
 pub mod observe;
 pub mod params;
 pub mod sim;
+pub mod timestep;
 
 #[cfg(feature = "python")]
 mod python;

@@ -406,3 +406,41 @@ fn trajectory_samples_match_state() {
         assert!(sim.drain_trajectory().is_empty());
     }
 }
+
+#[test]
+fn auto_time_step_meets_its_own_tolerances() {
+    use pmill_rs::timestep::{audit_error, auto_time_step, AUDIT_TOLERANCE, DROP_SPEEDS, RESTITUTION_TOLERANCE};
+    let model = Model::paper(8, 0.5).unwrap();
+    let c = auto_time_step(&model, RESTITUTION_TOLERANCE, AUDIT_TOLERANCE).unwrap();
+    assert!(c.dt <= c.max_time_step && c.dt > 0.1 * c.max_time_step, "{c:?}");
+    // Checked afresh, not from the search's own books: the drop tests against a fine step
+    // and MODEL.md's e = 0.506 at 2 m/s, and the audit.
+    let mut at = model.clone();
+    at.dt = c.dt;
+    let mut fine = model.clone();
+    fine.dt = 1e-8;
+    for surface in [Surface::Wall, Surface::Ball] {
+        for v in DROP_SPEEDS {
+            let (a, b) = (drop_test(&at, v, surface).unwrap(), drop_test(&fine, v, surface).unwrap());
+            assert!((a.restitution - b.restitution).abs() <= RESTITUTION_TOLERANCE, "{surface:?} {v}: {} vs {}", a.restitution, b.restitution);
+        }
+    }
+    assert!((drop_test(&at, 2.0, Surface::Wall).unwrap().restitution - 0.506).abs() < 0.003);
+    let audit = audit_error(&at, 1.0, 1.0).unwrap();
+    assert!(audit <= AUDIT_TOLERANCE, "audit {audit:.2e} at dt = {:.3e}", c.dt);
+    // The candidate before the chosen one failed a tolerance: the choice is the largest.
+    if c.tried.len() > 1 {
+        let (_, e, a) = c.tried[c.tried.len() - 2];
+        assert!(e > RESTITUTION_TOLERANCE || a > AUDIT_TOLERANCE, "{:?}", c.tried);
+    }
+    // A tighter audit asks for a smaller step; the model's own dt plays no part.
+    let tight = auto_time_step(&model, RESTITUTION_TOLERANCE, AUDIT_TOLERANCE / 4.0).unwrap();
+    assert!(tight.dt < c.dt, "{} vs {}", tight.dt, c.dt);
+    let mut other = model.clone();
+    other.dt = 5e-7;
+    assert_eq!(auto_time_step(&other, RESTITUTION_TOLERANCE, AUDIT_TOLERANCE).unwrap().dt, c.dt);
+    assert!(matches!(
+        auto_time_step(&model, 0.0, AUDIT_TOLERANCE),
+        Err(PmillError::InvalidParameter { ref field, .. }) if field == "restitution_tolerance"
+    ));
+}

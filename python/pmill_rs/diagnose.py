@@ -43,6 +43,29 @@ How it works
        own scales are plausible, and the misfit lies *outside the catalog* when they are
        not. :attr:`Diagnosis.fits` and :attr:`Diagnosis.claimed` carry the verdict.
 
+Several effects and mis-set parameters (``select=True``, ``parameters=True``)
+    5. *Forward selection*: after a round's best candidate is chosen (ΔBIC ≥ ``threshold``
+       over the model before it) it is set at its fitted value, and the remaining
+       candidates are screened and refined again on top of it; the selection stops when
+       no candidate gains ΔBIC ≥ ``threshold`` (at most ``max_effects``). Two or more
+       chosen are refitted jointly: a quadratic surrogate of the score over all their
+       parameters from a small design round the sequential values, its vertex evaluated,
+       the covariance 2 H⁻¹ (uncertainties and correlations). :attr:`Diagnosis.path` is
+       the score falling step by step. Mis-set parameters (:data:`PARAMETERS`: speed
+       ratio, ball–ball μ, normal dashpot, ball density; the mill speed through the
+       ``mill_speed_factor`` effect) compete beside the effects, and the verdict says
+       "mis-set parameter: … calibrate it" or "missing effect: … add it".
+    6. *Refinement by surrogate* (the default with ``select=True``): a trust region round
+       each screened estimate, a least-squares parabola of the score through few
+       evaluations (:func:`_surrogate_refine`), instead of the grid and brackets. Every
+       candidate is simulated from the same starts (common random numbers), so that the
+       differences between them are the physics, not the chaos.
+    7. *Probabilities* (:attr:`Diagnosis.probabilities`): every candidate set the selection
+       considered, "nothing missing" included, with its BIC weight under a prior that
+       charges each member the claim threshold (:func:`_probabilities`). The claimed set is
+       the most probable one; the verdict names the runner-up and how much less probable
+       it is.
+
 Uncertainties and model discrepancy (``discrepancy="fixed"``, the earlier rule)
     Every χ² here uses σ_eff² = σ_measurement² + σ_prediction² + (``floor`` × prediction)²:
     the measurement's uncertainty, the simulation's (batch means) and a model-discrepancy
@@ -329,6 +352,10 @@ class CandidateResult:
     base_score: float = math.nan
     discrepancy: _disc.Fit | None = field(default=None, repr=False)
     """The discrepancy fitted with the candidate in (None with fixed floors)."""
+    linear_delta_score: float = math.nan
+    """The screening's Δχ² at the discrepancy fitted to the model it was screened on (the
+    first-order score gain of a set never refined; with ``select=True``
+    ``linear_delta_chi2`` weighs by the prior-centre discrepancy instead)."""
 
     @property
     def chi2_dof(self) -> float:
@@ -378,6 +405,11 @@ class Diagnosis:
     """The best candidate at its screened (linear) value: the middle step of the history."""
     wall_time_s: float = 0.0
     timings: dict[str, float] = field(default_factory=dict)
+    evaluations: int = 0
+    """Model variants simulated (each on every condition of the table): the diagnosis's
+    cost in simulator calls, the probes apart."""
+    mill_runs: int = 0
+    """Mill simulations those variants took (conditions × starts; drop tests apart)."""
     fits: bool = False
     """The model as given fits: no candidate is claimed and every discrepancy scale the
     baseline needs is plausible (:mod:`pmill_rs.discrepancy`)."""
@@ -553,7 +585,7 @@ class Diagnosis:
     def summary(self) -> str:
         """The verdict and ranking as text."""
         if self.discrepancy is not None:
-            head = f"diagnosis over {len(self.candidates)} candidates, {self.n} scored rows, model discrepancy estimated per observable ({self.wall_time_s:.0f} s)"
+            head = f"diagnosis over {len(self.candidates)} candidates, {self.n} scored rows, model discrepancy estimated per observable ({self.wall_time_s:.0f} s, {self.evaluations} model variants simulated)"
             lines = [head, f"  baseline χ²/dof = {self.baseline_chi2_dof:.3g} with the discrepancy (plain χ²/dof {self.baseline.chi2_dof:.3g}); fits: {self.fits}"]
             lines.append("  discrepancy scales (baseline; prior centre, plausible up to ×" + f"{self.plausible:g}): " + self.discrepancy_text(self.discrepancy))
         else:
@@ -843,6 +875,204 @@ def _trend_error(points: dict[float, _Score]) -> float | None:
     return trend_error(np.array(uu), np.array([points[u].chi2 for u in uu]))
 
 
+def _quadratic(points: dict[float, _Score]) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """Least-squares parabola S(u) ≈ a u² + b u + c through the evaluations: coefficients,
+    their covariance (scaled by the scatter about the parabola) and the scatter σ_S — the
+    chaotic jitter of the score between nearby parameter values. None below 4 points."""
+    uu = np.array(sorted(points))
+    if uu.size < 4:
+        return None
+    ss = np.array([points[u].chi2 for u in uu])
+    ok = np.isfinite(ss) & (ss < 1e9)
+    if ok.sum() < 4:
+        return None
+    X = np.column_stack([uu[ok] ** 2, uu[ok], np.ones(int(ok.sum()))])
+    coef, *_ = np.linalg.lstsq(X, ss[ok], rcond=None)
+    res = ss[ok] - X @ coef
+    dof = int(ok.sum()) - 3
+    sigma = math.sqrt(float(res @ res) / dof) if dof > 0 else math.nan
+    try:
+        cov = np.linalg.inv(X.T @ X) * (sigma**2 if math.isfinite(sigma) else 0.0)
+    except np.linalg.LinAlgError:
+        return None
+    return coef, cov, sigma
+
+
+#: Smallest half-width of the surrogate's trust region on the unit search axis.
+MIN_REGION = 0.015
+
+
+def _surrogate_refine(points: dict[float, _Score], evaluate: Any, u_c: float, h: float, rounds: int = 5) -> tuple[float, float | None, float, str]:
+    """A one-parameter fit from few evaluations, by a trust region round the screening's
+    linear estimate ``u_c`` on the unit search axis: four points at ± h and ± h/3, then a
+    least-squares parabola through the evaluations within ± 1.5 h of the centre.
+
+    - A convex parabola that explains the local scores (its scatter σ_S at most
+      max(3, 5 % of the best score, 15 % of their range): a poor fit's score jitters in
+      proportion, as in :func:`_resolved`) with its vertex inside the region: the vertex is
+      evaluated, and accepted unless it scores worse than the best evaluation by
+      max(4, 3 σ_S); otherwise the region halves round the best evaluation.
+    - Its vertex outside the region: the region moves there (at most 3 h) at the same size.
+    - No such parabola (not convex, or the score is not parabolic at this scale, e.g. a
+      regime change of the charge): the region halves round the best evaluation.
+
+    Each move costs two or three evaluations; after ``rounds`` moves, or once the region
+    would shrink below ± :data:`MIN_REGION` (the score's jitter, not its trend, decides
+    below that), the best evaluation is taken. ``points`` (u -> score) may already hold evaluations (the baseline at the null
+    value); ``evaluate(us)`` adds evaluations to it. Returns (u of the fit, its error in u or
+    None, σ_S of the last parabola, a note). The error is √(1/a + var(u₀)) as in
+    :func:`pmill_rs.calibrate.trend_error`: the Δχ² = 1 half-width plus the vertex's own
+    uncertainty from the jitter."""
+
+    def design(c: float, w: float, offs: tuple[float, ...]) -> list[float]:
+        out: list[float] = []
+        for o in offs:
+            u = float(np.clip(c + o * w, 0.0, 1.0))
+            if all(abs(u - v) > 1e-4 for v in list(points) + out):
+                out.append(u)
+        return out
+
+    def region(c: float, w: float) -> dict[float, _Score]:
+        return {u: sc for u, sc in points.items() if c - 1.5 * w - 1e-12 <= u <= c + 1.5 * w + 1e-12}
+
+    def parabola(local: dict[float, _Score]) -> tuple[float, float, float, np.ndarray] | None:
+        q = _quadratic(local)
+        if q is None:
+            return None
+        (a, b, _c0), cov, sigma = q
+        ss = [sc.chi2 for sc in local.values()]
+        if not (a > 0 and math.isfinite(sigma) and sigma <= max(3.0, 0.05 * min(ss), 0.15 * (max(ss) - min(ss)))):
+            return None
+        return a, b, sigma, cov
+
+    c, w = float(u_c), float(h)
+    evaluate(design(c, w, (-1.0, -1.0 / 3.0, 1.0 / 3.0, 1.0)))
+    last_sigma = math.nan
+    for _ in range(rounds):
+        local = region(c, w)
+        u_best = min(local, key=lambda u: local[u].chi2)
+        fit = parabola(local)
+        if fit is not None:
+            a, b, sigma, cov = fit
+            last_sigma = sigma
+            v = float(np.clip(-b / (2 * a), 0.0, 1.0))
+            if abs(v - c) <= 1.5 * w + 1e-12:
+                evaluate(design(v, 0.0, (0.0,)))
+                u_v = min(points, key=lambda u: abs(u - v))
+                if points[u_v].chi2 <= local[u_best].chi2 + max(4.0, 3.0 * sigma):
+                    # Refit with the vertex in: the error is that parabola's.
+                    fit2 = parabola(region(c, w)) or fit
+                    a, b, sigma, cov = fit2
+                    g = np.array([b / (2 * a * a), -1.0 / (2 * a), 0.0])
+                    err = math.sqrt(1.0 / a + max(float(g @ cov @ g), 0.0))
+                    return u_v, err, sigma, ""
+                if 0.5 * w < MIN_REGION:
+                    break
+                c, w = u_best, 0.5 * w
+                evaluate(design(c, w, (-1.0, 1.0)))
+                continue
+            c = float(np.clip(v, c - 3.0 * w, c + 3.0 * w))
+            evaluate(design(c, w, (-1.0, 0.0, 1.0)))
+            continue
+        if 0.5 * w < MIN_REGION:
+            break
+        c, w = u_best, 0.5 * w
+        evaluate(design(c, w, (-1.0, 1.0)))
+    local = region(c, w)
+    u_best = min(local, key=lambda u: local[u].chi2)
+    return u_best, None, last_sigma, "no parabola explains the score round the fit: best evaluation taken"
+
+
+def _linear_fit(sig: np.ndarray, r: np.ndarray, sigma: np.ndarray, spec: Spec, clip: bool) -> tuple[float, float, float]:
+    """The screening's weighted projection of the residuals ``r`` on a signature: (the
+    parameter's offset from its null value — for a switch, the amplitude —, its error, the
+    Δχ² it removes). ``clip``: the offset is held to the search range (a switch's amplitude
+    to ≥ 0), and Δχ² = 2 a Σwsr − a² Σws² is what that offset removes — an unphysical
+    negative friction gains nothing it could not have."""
+    w = 1.0 / sigma**2
+    ss = float(np.sum(w * sig**2))
+    sr = float(np.sum(w * sig * r))
+    if not ss > 0:
+        return math.nan, math.nan, 0.0
+    a = sr / ss
+    err = 1.0 / math.sqrt(ss)
+    if not clip:
+        return a, err, sr * sr / ss
+    if spec.null is not None:
+        a = min(max(a, spec.lower - spec.null), spec.upper - spec.null)
+    else:
+        a = max(a, 0.0)
+    return a, err, 2.0 * a * sr - a * a * ss
+
+
+def _prior_sigma(table: pl.DataFrame, prior: dict[str, tuple[str, float]]) -> np.ndarray:
+    """σ of each row of ``table`` with its observable's discrepancy at the prior centre τ0:
+    √(σ² + σ_pred² + (τ0 × prediction)²) for a relative prior, √(σ² + σ_pred² + τ0²) for an
+    absolute one (rows of an observable without a prior keep ``sigma_eff``)."""
+    sm = table["sigma"].to_numpy().astype(float)
+    sp = np.nan_to_num(table["prediction_sigma"].fill_null(0.0).to_numpy().astype(float), nan=0.0)
+    p = table["prediction"].fill_null(float("nan")).to_numpy().astype(float)
+    out = table["sigma_eff"].to_numpy().astype(float).copy()
+    for i, o in enumerate(table["observable"].to_list()):
+        if o in prior:
+            kind, t0 = prior[o]
+            d = t0 * abs(p[i]) if kind == "relative" else t0
+            out[i] = math.sqrt(sm[i] ** 2 + sp[i] ** 2 + d * d)
+    return out
+
+
+def _surrogate_round(chosen: list[CandidateResult], pts: dict[str, dict[float, _Score]], evaluate: Any, base: _Score, threshold: float, fitted: dict[str, tuple[float, float | None, str]]) -> None:
+    """The surrogate refinement of a round's ``chosen`` candidates (see :func:`diagnose`,
+    ``refinement``): every candidate's first design in one pool, then
+    :func:`_surrogate_refine` for those that can still win the round. The baseline is the
+    evaluation at a candidate's null value, free. Fills ``fitted`` (effect -> (u, error in
+    u or None, note))."""
+    start: dict[str, tuple[float, float]] = {}
+    batch: list[tuple[CandidateResult, float]] = []
+    for c in chosen:
+        sp = c.spec
+        if sp.null is not None and sp.lower <= sp.null <= sp.upper:
+            pts[c.effect][float(sp.to_u(sp.null))] = base
+        x = c.linear_value if math.isfinite(c.linear_value) else sp.probe
+        u_c = float(np.clip(sp.to_u(min(max(x, sp.lower), sp.upper)), 0.0, 1.0))
+        s_u = c.linear_error / max(sp.dx_du(u_c), 1e-300) if math.isfinite(c.linear_error) else 0.1
+        h = float(np.clip(2.0 * s_u, 0.06, 0.2))
+        start[c.effect] = (u_c, h)
+        for o in (-1.0, -1.0 / 3.0, 1.0 / 3.0, 1.0):
+            u = float(np.clip(u_c + o * h, 0.0, 1.0))
+            if all(abs(u - v) > 1e-3 for v in pts[c.effect]) and all(abs(u - v) > 1e-3 for cc, v in batch if cc is c):
+                batch.append((c, u))
+    evaluate(batch)
+    best = {c.effect: min(sc.chi2 for sc in pts[c.effect].values()) for c in chosen}
+    lead = min(best.values())
+    for c in chosen:
+        u_c, h = start[c.effect]
+        b = best[c.effect]
+        u_b = min(pts[c.effect], key=lambda u: pts[c.effect][u].chi2)
+        uu = sorted(pts[c.effect])
+        # Bracketed: evaluations within two design widths on both sides of the best one (the
+        # baseline at a distant null value does not count), or the best at a bound of the
+        # search range. A best point at the design's edge may still be falling steeply
+        # towards a minimum that wins the round.
+        near = [u for u in uu if abs(u - u_b) <= 2.0 * h]
+        bracketed = min(near) < u_b < max(near) or u_b <= 1e-9 or u_b >= 1 - 1e-9
+        if c is not chosen[0] and bracketed and b > lead + max(2.0 * threshold, 0.1 * b):
+            # A clear loser of the round: the parabola through its design, or its best point.
+            q = _quadratic(pts[c.effect])
+            err = None
+            if q is not None and q[0][0] > 0:
+                err = 1.0 / math.sqrt(q[0][0])
+            fitted[c.effect] = (u_b, err, f"fitted on its first design only (its best point scores {b - lead:.0f} above the round's best)")
+            continue
+        fitted[c.effect] = _surrogate_fit(pts[c.effect], lambda us, c=c: evaluate([(c, u) for u in us]), u_c, h)
+
+
+def _surrogate_fit(points: dict[float, _Score], evaluate: Any, u_c: float, h: float) -> tuple[float, float | None, str]:
+    u, err, sigma, note = _surrogate_refine(points, evaluate, u_c, h)
+    jitter = f"score jitter σ_S {sigma:.2g} about the parabola" if math.isfinite(sigma) else ""
+    return u, err, "; ".join(x for x in (note, jitter) if x)
+
+
 @dataclass
 class _JointFit:
     """The joint refit of a selected set (see :func:`diagnose`)."""
@@ -944,17 +1174,19 @@ def _joint_fit(model: Any, selected: list[CandidateResult], *, say: Any, evaluat
     return _JointFit([sp.path for sp in specs], values, errors, cov, corr, sc_best if accepted else scores[0], accepted, evals, note)
 
 
-def _probabilities(rounds: list[Any], selected: list[CandidateResult], joint: _JointFit | None, n: int) -> pl.DataFrame:
-    """BIC weights of every candidate set the selection considered, with a prior that
-    corrects for multiplicity: P(set) ∝ π(set) exp(−BIC/2), BIC = S + k ln n (S the
-    discrepancy score, or χ² with fixed floors; screened-only candidates by S − their linear
-    Δχ², a first-order estimate), π(set) = 2^−k / C(M, k) for a set of k of the M
-    candidates: half the prior on "nothing missing", a quarter on one missing, shared by the
-    M singles, and so on (Scott & Berger's correction: without it, M candidates that fit no
-    better than nothing would share most of the probability between them). A set reached
-    twice (sequential and joint) keeps its lower BIC."""
+def _probabilities(rounds: list[Any], selected: list[CandidateResult], joint: _JointFit | None, n: int, threshold: float) -> pl.DataFrame:
+    """Posterior probabilities of every candidate set the selection considered, as BIC
+    weights: P(set) ∝ π(set) exp(−BIC/2), BIC = S + k ln n (S the discrepancy score, or χ²
+    with fixed floors; a screened-only candidate by S − its linear Δχ², a first-order
+    estimate) and a prior π(set) ∝ exp(−k ``threshold``/2) for a set of k members: each
+    member must earn the claim threshold in ΔBIC before its set outweighs the set without
+    it. The claim rule and the probabilities then agree (the claimed set is the most
+    probable one), and the prior carries what a plain BIC weight would miss: a fit to a
+    chaotic simulator gains a few units of score by chance (the jitter σ_S), and with M
+    candidates the best of them gains more (the single-effect benchmark matrix set the
+    threshold at 10 on held-out data: no false claim on null data). A set reached twice
+    (sequential and joint) keeps its lower BIC."""
     ln_n = math.log(max(n, 1))
-    m_cands = max(len(rounds[0][2]) if rounds else 1, 1)
     best: dict[frozenset[str], tuple[float, int, str]] = {}
 
     def put(members: list[str], score: float, source: str) -> None:
@@ -972,14 +1204,16 @@ def _probabilities(rounds: list[Any], selected: list[CandidateResult], joint: _J
         for c in results_r:
             if c.refined:
                 put(prefix + [c.effect], c.score if math.isfinite(c.score) else c.chi2, "fit")
-            elif math.isfinite(c.linear_delta_chi2):
-                put(prefix + [c.effect], base_r.chi2 - c.linear_delta_chi2, "screened")
+            else:
+                gain = c.linear_delta_score if math.isfinite(c.linear_delta_score) else c.linear_delta_chi2
+                if math.isfinite(gain):
+                    put(prefix + [c.effect], base_r.chi2 - max(gain, 0.0), "screened")
     if joint is not None and joint.accepted:
         put([c.effect for c in selected], joint.score.chi2, "joint")
     items = sorted(best.items(), key=lambda kv: kv[1][0])
     b0 = best.get(frozenset(), (math.nan, 0, ""))[0]
     bics = np.array([v[0] for _, v in items])
-    log_prior = np.array([-v[1] * math.log(2.0) - math.log(math.comb(max(m_cands, v[1]), v[1])) for _, v in items])
+    log_prior = np.array([-0.5 * threshold * v[1] for _, v in items])
     lw = -0.5 * bics + log_prior
     w = np.exp(lw - lw.max())
     w = w / w.sum()
@@ -1035,6 +1269,7 @@ def diagnose(
     max_effects: int = 3,
     parameters: Sequence[str] | bool = False,
     tracks: pl.DataFrame | None = None,
+    refinement: str = "auto",
 ) -> Diagnosis:
     """Which effect of ``candidates`` (default: the whole catalog,
     :func:`pmill_rs.effects.catalog`; names, :class:`~pmill_rs.effects.EffectInfo` or
@@ -1071,11 +1306,23 @@ def diagnose(
     ``select``: forward selection — after the best candidate is claimed, the others are
     screened again on top of it, and the next best is added while it gains ΔBIC ≥
     ``threshold`` (at most ``max_effects``); two or more are then refitted jointly (a
-    quadratic surrogate of the score). Default False (one candidate at most) until its
-    held-out benchmark is run. ``parameters``: mis-set-parameter candidates beside the
+    quadratic surrogate of the score). The claim is the most probable set of
+    :attr:`Diagnosis.probabilities`. Default False (one candidate at most: the rule the
+    single-effect benchmark matrix measured). ``parameters``: mis-set-parameter candidates beside the
     effects (True: all of :data:`PARAMETERS`; a list of their names; default False: none).
     ``tracks``: camera tracks beside the table: the speeds they show join it as rows
     (:func:`pmill_rs.tracks.observables`), which pin a mis-set speed ratio or mill speed.
+
+    ``refinement``: how a refined candidate is fitted. ``"grid"``: the grid and brackets of
+    step 3 (about 15 simulations of the conditions per candidate). ``"surrogate"``: a
+    least-squares parabola of the score round the screening's linear estimate — four
+    points at ± 2σ and ± 2σ/3 of its error (at least 0.06, at most 0.2 of the search axis),
+    the baseline at the null value for free, the vertex evaluated; a vertex outside the
+    design moves it (:func:`_surrogate_refine`); about 5–8 simulations per candidate; the
+    fit's error adds the vertex's own uncertainty from the score's jitter about the
+    parabola (σ_S, noted with the candidate). ``"auto"`` (default): the surrogate with
+    ``select=True`` (several rounds of fits), the grid otherwise (the refinement the
+    held-out single-effect matrix was measured with).
     """
     t0 = time.perf_counter()
     if not isinstance(model, _core.Model):
@@ -1093,6 +1340,9 @@ def diagnose(
     for name, v, lo in (("top", top, 1), ("grid", grid, 3), ("refine", refine, 0), ("ensemble_size", ensemble_size, 1), ("probe_starts", probe_starts, 2)):
         if isinstance(v, bool) or not isinstance(v, int) or v < lo:
             raise invalid(name, v, f"must be an integer >= {lo}")
+    if refinement not in ("auto", "grid", "surrogate"):
+        raise invalid("refinement", refinement, 'must be "auto", "grid" or "surrogate"')
+    method = ("surrogate" if select else "grid") if refinement == "auto" else refinement
     if discrepancy not in ("estimated", "fixed"):
         raise invalid("discrepancy", discrepancy, 'must be "estimated" (scales fitted to the data) or "fixed" (the floors)')
     for name, v, lo in (("width", width, 0.0), ("plausible", plausible, 1.0), ("probe_revolutions", probe_revolutions, 2.0)):
@@ -1157,12 +1407,25 @@ def diagnose(
     # pool), refines the best few with full one-parameter fits, and adds the best while it
     # beats the model so far by ΔBIC ≥ threshold (and is claimable); the chosen set is then
     # refitted jointly.
-    def one_round(current: Any, round_specs: list[Spec], label: str, scored: np.ndarray | None, min_lead: float | None) -> tuple[_Score, Comparison, np.ndarray, list[CandidateResult], list[CandidateResult]]:
+    # Every simulation of the diagnosis goes through here: ``evaluations`` counts model
+    # variants, each simulated on every mill condition (its ensemble of starts where
+    # multistable) and every drop test of the table.
+    evaluations = {"variants": 0, "runs": 0}
+    n_runs_per_variant = sum(ens.get(k[:3], 1) for k in _mill_variants(model, meas)) if has_mill else 0
+
+    def comparisons(models: list[Any], n_fitted: int = 0) -> list[Comparison]:
+        evaluations["variants"] += len(models)
+        evaluations["runs"] += len(models) * n_runs_per_variant
+        return _comparisons(models, meas, revolutions, warmup, workers, bars, rate_constant, n_fitted=n_fitted, ensemble=ens, infos=infos)
+
+    def one_round(current: Any, round_specs: list[Spec], label: str, scored: np.ndarray | None, min_lead: float | None, method: str = "grid", current_comp: Comparison | None = None) -> tuple[_Score, Comparison, np.ndarray, list[CandidateResult], list[CandidateResult]]:
         t_round = time.perf_counter()
         # 1. baseline and 2. screening, in one pool.
         say(f"{label}: screening of {len(round_specs)} candidates ({1 + len(round_specs)} model variants)")
         probes = [_spec_model(current, s, s.probe) for s in round_specs]
-        comps = _comparisons([current, *probes], meas, revolutions, warmup, workers, bars, rate_constant, ensemble=ens, infos=infos)
+        # The model so far was simulated already as the last round's fit (same model, same
+        # starts: the same predictions); only the probes are new.
+        comps = [current_comp, *comparisons(probes)] if current_comp is not None else comparisons([current, *probes])
         base_comp = comps[0]
         if scored is None:
             scored = base_comp.used["row"].to_numpy()
@@ -1174,7 +1437,14 @@ def diagnose(
         bt = base.table.filter(pl.col("row").is_in(scored.tolist()))
         r_vec = bt["residual"].to_numpy()
         s_vec = bt["sigma_eff"].to_numpy()
+        s_fit = s_vec
         p_base = bt["prediction"].to_numpy()
+        if select and base.fit is not None:
+            # With the selection, signatures are weighed at the prior-centre discrepancy,
+            # not at the scales fitted to the model so far: a scale inflated by a misfit (a
+            # restitution 20 % off before the wall damping is found) would hide the very
+            # signature that removes it, and the later rounds would not see it.
+            s_vec = _prior_sigma(bt, base.fit.prior)
         results: list[CandidateResult] = []
         for s, comp in zip(round_specs, comps[1:]):
             pp = dict(zip(comp.table["row"].to_list(), comp.table["prediction"].to_list()))
@@ -1182,18 +1452,13 @@ def diagnose(
             dtheta = (s.probe - s.null) if s.null is not None else 1.0
             sig = (p_probe - p_base) / dtheta
             ok = np.isfinite(sig)
-            w = 1.0 / s_vec[ok] ** 2
-            ss = float(np.sum(w * sig[ok] ** 2))
-            sr = float(np.sum(w * sig[ok] * r_vec[ok]))
-            if ss > 0:
-                a = sr / ss
-                err = 1.0 / math.sqrt(ss)
-                dchi = sr * sr / ss
-            else:
-                a, err, dchi = math.nan, math.nan, 0.0
+            a, err, dchi = _linear_fit(sig[ok], r_vec[ok], s_vec[ok], s, clip=select)
+            # The same projection at the scales fitted to the model so far: the first-order
+            # score gain the probabilities use for a set never refined.
+            dchi_fit = _linear_fit(sig[ok], r_vec[ok], s_fit[ok], s, clip=True)[2] if select else dchi
             lin = (s.null + a) if s.null is not None else (s.probe if a > 0 else math.nan)
             note = "" if s.null is not None else f"switch amplitude {a:.2g} ± {err:.2g} (1 = the effect at {s.probe:.3g})"
-            results.append(CandidateResult(effect=s.effect, path=s.path, spec=s, signature=sig, linear_value=lin, linear_error=err if s.null is not None else math.nan, linear_delta_chi2=dchi, note=note, base_chi2=base.plain_chi2, n=n, base_score=base.chi2 if disc.estimated else math.nan))
+            results.append(CandidateResult(effect=s.effect, path=s.path, spec=s, signature=sig, linear_value=lin, linear_error=err if s.null is not None else math.nan, linear_delta_chi2=dchi, note=note, base_chi2=base.plain_chi2, n=n, base_score=base.chi2 if disc.estimated else math.nan, linear_delta_score=dchi_fit))
         order = sorted(results, key=lambda c: -c.linear_delta_chi2)
         say("screening: " + ", ".join(f"{c.effect} {c.linear_delta_chi2:.0f}" for c in order))
 
@@ -1215,7 +1480,6 @@ def diagnose(
         # linearisation that misranks, a coarser one (two points fewer): if it is in truth the
         # better candidate, its coarse grid beats the leader's and its bracket rounds follow.
         runner_grid = max(3, grid - 2)
-        say(f"refining {', '.join(c.effect for c in chosen)}: grid of {grid} points" + (f" ({runner_grid} for the runners-up)" if len(chosen) > 1 else ""))
         pts: dict[str, dict[float, _Score]] = {c.effect: {} for c in chosen}
 
         def evaluate(batch: list[tuple[CandidateResult, float]]) -> None:
@@ -1224,89 +1488,105 @@ def diagnose(
                 return
             models = [_spec_model(current, c.spec, c.spec.to_x(u)) for c, u in todo]
             say(f"  simulating {len(models)} parameter values")
-            cs = _comparisons(models, meas, revolutions, warmup, workers, bars, rate_constant, n_fitted=1, ensemble=ens, infos=infos)
+            cs = comparisons(models, n_fitted=1)
             for (c, u), comp in zip(todo, cs):
                 pts[c.effect][u] = _Score.of(comp, floor, scored, floors, disc)
 
-        batch: list[tuple[CandidateResult, float]] = []
-        for c in chosen:
-            batch += [(c, float(u)) for u in np.linspace(0.0, 1.0, grid if c is order[0] else runner_grid)]
-            if c.spec.null is not None and c.spec.lower <= c.spec.null <= c.spec.upper:
-                pass  # the null value is the baseline itself; the grid brackets it
-            if math.isfinite(c.linear_value) and c.spec.lower < c.linear_value < c.spec.upper:
-                batch.append((c, float(c.spec.to_u(c.linear_value))))
-        evaluate(batch)
-        brackets: dict[str, tuple[float, float]] = {}
-        vertex: dict[str, tuple[float, float] | None] = {}
-        # A runner-up whose best grid point scores far above the best grid point of any
-        # candidate, at a resolved minimum (a neighbour close to it: no deep, narrow dip can
-        # hide between the points), cannot win the round or be claimed: its bracket rounds
-        # are skipped and its fit is the grid's (trend error). The margin is twice the claim
-        # threshold, or a tenth of its score where a poor fit's score jitters more.
-        best_grid = {c.effect: min(sc.chi2 for sc in pts[c.effect].values()) for c in chosen}
-        lead_grid = min(best_grid.values())
+        fitted: dict[str, tuple[float, float | None, str]] = {}
+        """effect -> (u of the fit, its error in u or None, note) of the surrogate fits."""
+        vertex: dict[str, tuple[float, float] | None] = {c.effect: None for c in chosen}
         gridded: set[str] = set()
-        for c in chosen:
-            b = best_grid[c.effect]
-            u_b = min(pts[c.effect], key=lambda u: pts[c.effect][u].chi2)
-            if b > lead_grid + max(2.0 * threshold, 0.1 * b) and _resolved(pts[c.effect], u_b):
-                gridded.add(c.effect)
-                c.note = (c.note + "; " if c.note else "") + f"fitted on the grid only (its best point scores {b - lead_grid:.0f} above the round's best)"
-        if gridded:
-            say("not refined past the grid: " + ", ".join(sorted(gridded)))
-        active = [c for c in chosen if c.effect not in gridded]
-        for c in chosen:
-            vertex[c.effect] = None
-        for round_ in range(3):
-            # Bracket the best point so far between its neighbours, sample it evenly, take the
-            # vertex of a parabola through the bracket (the trend's minimum, not a noise dip).
-            # A vertex clearly worse than the best evaluation means χ² is not parabolic there
-            # (e.g. a regime change of the charge), and a vertex whose nearest evaluations both lie
-            # far above it is not resolved: up to two more rounds bracket the best evaluation.
-            batch = []
-            for c in active:
-                uu = sorted(pts[c.effect])
-                j = int(np.argmin([pts[c.effect][u].chi2 for u in uu]))
-                lo, hi = uu[max(j - 1, 0)], uu[min(j + 1, len(uu) - 1)]
-                brackets[c.effect] = (lo, hi)
-                batch += [(c, float(u)) for u in np.linspace(lo, hi, refine + 2)[1:-1]]
-            say(f"refining (round {round_ + 1}): {refine} points in each bracket")
+        if method == "surrogate":
+            say(f"refining {', '.join(c.effect for c in chosen)}: parabola round each screened estimate")
+            _surrogate_round(chosen, pts, evaluate, base, threshold, fitted)
+        else:
+            say(f"refining {', '.join(c.effect for c in chosen)}: grid of {grid} points" + (f" ({runner_grid} for the runners-up)" if len(chosen) > 1 else ""))
+            batch: list[tuple[CandidateResult, float]] = []
+            for c in chosen:
+                batch += [(c, float(u)) for u in np.linspace(0.0, 1.0, grid if c is order[0] else runner_grid)]
+                if c.spec.null is not None and c.spec.lower <= c.spec.null <= c.spec.upper:
+                    pass  # the null value is the baseline itself; the grid brackets it
+                if math.isfinite(c.linear_value) and c.spec.lower < c.linear_value < c.spec.upper:
+                    batch.append((c, float(c.spec.to_u(c.linear_value))))
             evaluate(batch)
-            batch = []
-            for c in active:
-                lo, hi = brackets[c.effect]
-                sub = [(u, sc.chi2) for u, sc in pts[c.effect].items() if lo - 1e-12 <= u <= hi + 1e-12]
-                v = None
-                if len(sub) >= 3:
-                    a2, b2, _ = np.polyfit([p[0] for p in sub], [p[1] for p in sub], 2)
-                    if a2 > 0:
-                        v = (float(np.clip(-b2 / (2 * a2), lo, hi)), 1.0 / math.sqrt(a2))
-                vertex[c.effect] = v
-                if v is not None:
-                    batch.append((c, v[0]))
-            evaluate(batch)
-            again = []
-            for c in active:
-                v = vertex[c.effect]
-                best_eval = min(sc.chi2 for sc in pts[c.effect].values())
-                if v is None or pts[c.effect][v[0]].chi2 > best_eval + max(4.0, 0.1 * best_eval):
-                    vertex[c.effect] = None
-                    again.append(c)
-                elif not _resolved(pts[c.effect], v[0]):
-                    again.append(c)  # a steep minimum: bracket it again, more finely
-            active = again
-            if not active:
-                break
+            brackets: dict[str, tuple[float, float]] = {}
+            # A runner-up whose best grid point scores far above the best grid point of any
+            # candidate, at a resolved minimum (a neighbour close to it: no deep, narrow dip can
+            # hide between the points), cannot win the round or be claimed: its bracket rounds
+            # are skipped and its fit is the grid's (trend error). The margin is twice the claim
+            # threshold, or a tenth of its score where a poor fit's score jitters more.
+            best_grid = {c.effect: min(sc.chi2 for sc in pts[c.effect].values()) for c in chosen}
+            lead_grid = min(best_grid.values())
+            gridded.clear()
+            for c in chosen:
+                b = best_grid[c.effect]
+                u_b = min(pts[c.effect], key=lambda u: pts[c.effect][u].chi2)
+                if b > lead_grid + max(2.0 * threshold, 0.1 * b) and _resolved(pts[c.effect], u_b):
+                    gridded.add(c.effect)
+                    c.note = (c.note + "; " if c.note else "") + f"fitted on the grid only (its best point scores {b - lead_grid:.0f} above the round's best)"
+            if gridded:
+                say("not refined past the grid: " + ", ".join(sorted(gridded)))
+            active = [c for c in chosen if c.effect not in gridded]
+            for c in chosen:
+                vertex[c.effect] = None
+            for round_ in range(3):
+                # Bracket the best point so far between its neighbours, sample it evenly, take the
+                # vertex of a parabola through the bracket (the trend's minimum, not a noise dip).
+                # A vertex clearly worse than the best evaluation means χ² is not parabolic there
+                # (e.g. a regime change of the charge), and a vertex whose nearest evaluations both lie
+                # far above it is not resolved: up to two more rounds bracket the best evaluation.
+                batch = []
+                for c in active:
+                    uu = sorted(pts[c.effect])
+                    j = int(np.argmin([pts[c.effect][u].chi2 for u in uu]))
+                    lo, hi = uu[max(j - 1, 0)], uu[min(j + 1, len(uu) - 1)]
+                    brackets[c.effect] = (lo, hi)
+                    batch += [(c, float(u)) for u in np.linspace(lo, hi, refine + 2)[1:-1]]
+                say(f"refining (round {round_ + 1}): {refine} points in each bracket")
+                evaluate(batch)
+                batch = []
+                for c in active:
+                    lo, hi = brackets[c.effect]
+                    sub = [(u, sc.chi2) for u, sc in pts[c.effect].items() if lo - 1e-12 <= u <= hi + 1e-12]
+                    v = None
+                    if len(sub) >= 3:
+                        a2, b2, _ = np.polyfit([p[0] for p in sub], [p[1] for p in sub], 2)
+                        if a2 > 0:
+                            v = (float(np.clip(-b2 / (2 * a2), lo, hi)), 1.0 / math.sqrt(a2))
+                    vertex[c.effect] = v
+                    if v is not None:
+                        batch.append((c, v[0]))
+                evaluate(batch)
+                again = []
+                for c in active:
+                    v = vertex[c.effect]
+                    best_eval = min(sc.chi2 for sc in pts[c.effect].values())
+                    if v is None or pts[c.effect][v[0]].chi2 > best_eval + max(4.0, 0.1 * best_eval):
+                        vertex[c.effect] = None
+                        again.append(c)
+                    elif not _resolved(pts[c.effect], v[0]):
+                        again.append(c)  # a steep minimum: bracket it again, more finely
+                active = again
+                if not active:
+                    break
         for c in chosen:
-            v = vertex[c.effect]
             cand_pts = pts[c.effect]
-            trend = _trend_error(cand_pts)
-            if v is not None:
-                u0 = v[0]
+            if c.effect in fitted:
+                u0, err_u, why = fitted[c.effect]
+                # Without a parabola at the fit, the trend of all its evaluations (widened
+                # until it rises well above their scatter) gives the error.
+                trend = err_u if err_u is not None else _trend_error(cand_pts)
+                if why:
+                    c.note = (c.note + "; " if c.note else "") + why
             else:
-                u0 = min(cand_pts, key=lambda u: cand_pts[u].chi2)
-                if c.effect not in gridded:
-                    c.note = (c.note + "; " if c.note else "") + "χ² not parabolic in the bracket: best evaluation taken"
+                v = vertex[c.effect]
+                trend = _trend_error(cand_pts)
+                if v is not None:
+                    u0 = v[0]
+                else:
+                    u0 = min(cand_pts, key=lambda u: cand_pts[u].chi2)
+                    if c.effect not in gridded:
+                        c.note = (c.note + "; " if c.note else "") + "χ² not parabolic in the bracket: best evaluation taken"
             sc = cand_pts[u0]
             c.value = c.spec.to_x(u0)
             if trend is not None:
@@ -1382,13 +1662,13 @@ def diagnose(
             if step == 0:
                 raise invalid("candidates", [sp.effect for sp in remaining], "none of them can be added to this model")
             break
-        base_r, comp_r, scored_rows, results_r, chosen_r = one_round(current, round_specs, label, scored_rows, None if step == 0 else threshold / 2)
+        base_r, comp_r, scored_rows, results_r, chosen_r = one_round(current, round_specs, label, scored_rows, None if step == 0 else threshold / 2, method, selected[-1].comparison if selected else None)
         rounds.append((base_r, comp_r, results_r, chosen_r))
         ref_r = sorted(chosen_r, key=lambda c: -c.delta_bic)
         # With the selection on, a round's best only has to beat the model before it: with
         # two effects in the data neither alone leaves a plausible discrepancy, and whether
         # the chosen set as a whole explains the data is judged after the last round.
-        ok = ref_r and (claimable(ref_r[0], base_r) if not select else (ref_r[0].refined and ref_r[0].delta_bic >= threshold and ref_r[0].n_lost == 0))
+        ok = bool(ref_r) and (claimable(ref_r[0], base_r) if not select else (ref_r[0].refined and ref_r[0].delta_bic >= threshold and ref_r[0].n_lost == 0))
         if not ok:
             break
         selected.append(ref_r[0])
@@ -1408,8 +1688,24 @@ def diagnose(
     joint: _JointFit | None = None
     if len(selected) >= 2:
         t2 = time.perf_counter()
-        joint = _joint_fit(model, selected, say=say, evaluate=lambda ms: [_Score.of(c, floor, scored, floors, disc) for c in _comparisons(ms, meas, revolutions, warmup, workers, bars, rate_constant, n_fitted=len(selected), ensemble=ens, infos=infos)])
+        joint = _joint_fit(model, selected, say=say, evaluate=lambda ms: [_Score.of(c, floor, scored, floors, disc) for c in comparisons(ms, n_fitted=len(selected))])
         timings["joint"] = time.perf_counter() - t2
+
+    # The claim is the most probable set: the forward path and the prior of
+    # :func:`_probabilities` agree by construction, but a joint refit can make a shorter
+    # prefix of the path the more probable set, and then the later choices are not claimed.
+    probabilities = _probabilities(rounds, selected, joint, n, threshold)
+    if select and selected:
+        fitted_sets = probabilities.filter(pl.col("source") != "screened")
+        top_set: set[str] = set(fitted_sets["members"][0].to_list()) if fitted_sets.height else set()
+        names = [c.effect for c in selected]
+        k_top = len(top_set)
+        if top_set != set(names) and top_set == set(names[:k_top]):
+            say(f"most probable set: {' + '.join(names[:k_top]) or 'nothing missing'}; not claimed: {', '.join(names[k_top:])}")
+            selected = selected[:k_top]
+            if joint is not None and len(joint.paths) != len(selected):
+                joint = None
+            probabilities = _probabilities(rounds, selected, joint, n, threshold)
 
     # 4. verdict.
     ref = sorted(chosen, key=lambda c: -c.delta_bic)
@@ -1493,7 +1789,6 @@ def diagnose(
             outside = True
             verdict = f"outside the catalog: no candidate explains the misfit (χ²/dof = {base.chi2 / n:.3g}): none improves it by ΔBIC ≥ {threshold:g}; an effect outside the catalog (see pmill_rs.trajectory)?"
 
-    probabilities = _probabilities(rounds, selected, joint, n)
     if probabilities.height > 1:
         top2 = probabilities.head(2).rows(named=True)
         ratio = top2[0]["probability"] / max(top2[1]["probability"], 1e-300)
@@ -1515,7 +1810,7 @@ def diagnose(
     if shown is not None:
         x = shown.linear_value if math.isfinite(shown.linear_value) else shown.spec.probe
         x = min(max(x, shown.spec.lower), shown.spec.upper)
-        screened = _comparisons([_spec_model(model, shown.spec, x)], meas, revolutions, warmup, workers, False, rate_constant, ensemble=ens, infos=infos)[0]
+        screened = comparisons([_spec_model(model, shown.spec, x)])[0]
     say("verdict: " + verdict)
     return Diagnosis(
         model=model,
@@ -1534,6 +1829,8 @@ def diagnose(
         screened_comparison=screened,
         wall_time_s=time.perf_counter() - t0,
         timings=timings,
+        evaluations=evaluations["variants"],
+        mill_runs=evaluations["runs"],
         fits=fits,
         claimed=[Claim(c.effect, c.path, values[c.path], errors[c.path], c.spec.kind) for c in selected],
         selected=selected,

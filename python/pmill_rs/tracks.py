@@ -73,7 +73,7 @@ the same tracks, for comparison (``benches/tracks_bench.py``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
 import numpy as np
@@ -113,6 +113,12 @@ LIBRARY: dict[str, tuple[bool, tuple[str, str], Field]] = {
     "spin*z×u": (True, ("-spin*uy", "spin*ux"), lambda s: (-s["spin"] * s["uy"], s["spin"] * s["ux"])),
     "spin*u": (True, ("spin*ux", "spin*uy"), lambda s: (s["spin"] * s["ux"], s["spin"] * s["uy"])),
 }
+
+
+#: Library terms a change of the arm speed Ω produces in the vial frame: δa = 2Ω δΩ (r + L
+#: e_x) − 2 δΩ ẑ × v, and ẑ × v = ẑ × u − ω_rel r. On tracks alone a force of this shape
+#: cannot be told from a mis-set mill speed; :func:`observables` reads it as the speed.
+PSEUDO_TERMS = frozenset({"e_x", "r", "z×u"})
 
 
 def _check_tracks(tracks: Any) -> pl.DataFrame:
@@ -722,7 +728,9 @@ class TrackKinematics:
     """Ω (rad/s) ± standard error, from the free flights (:func:`arm_speed`)."""
     wall_speed: tuple[float, float] | None
     """The vial wall's angular speed in the arm frame, ω_rel = (k − 1) Ω (rad/s) ±
-    standard error, from the balls the wall carries without slip; None without spin."""
+    standard error, from the balls the wall carries without slip; None without spin, or
+    when no condition shows balls carried without slip (:func:`_sticks`: a charge that
+    slides on a low-friction wall does not show the wall's speed)."""
     speed_ratio: tuple[float, float] | None
     """k = 1 + ω_rel / Ω ± standard error; None without spin."""
     model_speed_ratio: float
@@ -739,14 +747,21 @@ class TrackKinematics:
     """Mean departure point up the wall (deg) ± standard error (:func:`pmill_rs.compare.departure_angle`)."""
     revolutions: float
     """Vial revolutions the tracks span (at the model's speeds)."""
+    not_sticking: list[dict[str, Any]] = field(default_factory=list)
+    """Conditions (``n_balls``, ``rpm``) whose wall contacts show no balls carried without
+    slip, left out of the wall speed."""
 
     def summary(self) -> str:
         om, dom = self.arm_speed
         lines = [f"track kinematics over {self.revolutions:.3g} vial revolutions:", f"  arm speed Ω = {om:.5g} ± {dom:.2g} rad/s ({om * 30 / math.pi:.5g} rpm)"]
         if self.wall_speed is not None and self.speed_ratio is not None:
             lines.append(f"  wall speed in the arm frame ω_rel = {self.wall_speed[0]:.5g} ± {self.wall_speed[1]:.2g} rad/s → speed ratio k = {self.speed_ratio[0]:.4f} ± {self.speed_ratio[1]:.2g} (the model has {self.model_speed_ratio:.4f})")
+        elif self.not_sticking:
+            lines.append("  speed ratio: no ball is carried without slip in these tracks (the charge slides on the wall), so they do not show the wall's speed")
         else:
             lines.append("  speed ratio: needs a spin column (marked balls); from positions alone a rolling ball's lag behind the wall cannot be told from the wall's speed")
+        if self.not_sticking and self.wall_speed is not None:
+            lines.append("  left out of the wall speed (no ball carried without slip): " + ", ".join(", ".join(f"{k} {v:g}" for k, v in c.items()) for c in self.not_sticking))
         if self.slip_speed is not None and self.slip_speed.height:
             sl = self.slip_speed["slip"].to_numpy()
             lines.append(f"  wall slip speed: median |slip| {np.median(np.abs(sl)):.3g} m/s, {np.mean(np.abs(sl) < 0.01):.0%} of wall-contact samples sticking (< 1 cm/s)")
@@ -756,6 +771,35 @@ class TrackKinematics:
 
     def __str__(self) -> str:
         return self.summary()
+
+
+#: Relative systematic error of the wall speed read from tracks, added to its statistical
+#: error: tracking noise widens the sticking contacts' peak into the slipping ones' tail
+#: on its slow side, which pulls the peak 0.07–0.27 % slow (mean 0.16 %) on synthetic
+#: tracks of this model (N = 6, 10; 250 rpm; 20 µm noise; 12 cases), where the exact
+#: velocities read the wall within 0.001 %.
+WALL_SPEED_SYSTEMATIC = 0.0025
+
+#: A wall-contact estimate pile-up counts as balls carried without slip when the density
+#: within ± width of its densest point is at least this multiple of the mean density within
+#: ± 5 widths: sticking contacts all read the wall's own speed (a peak about twice the
+#: width of the smoothing noise), slipping ones spread below it. Measured on synthetic
+#: tracks (N = 6, 10; 250 rpm; 20 µm): 2.3–2.8 for the paper's wall μ = 0.65, 1.0–1.8 for a
+#: wall μ of 0.3, where nothing sticks.
+STICK_PEAK = 2.0
+#: ... and it holds at least this share of the wall-contact samples.
+STICK_SHARE = 0.08
+
+
+def _sticks(e: np.ndarray, width: float) -> bool:
+    """Whether the wall-contact estimates ``e`` (rad/s) show balls carried without slip
+    (:data:`STICK_PEAK`, :data:`STICK_SHARE`)."""
+    if e.size < 20 or not width > 0:
+        return False
+    m = _mode(e, width)
+    n1 = int(np.sum(np.abs(e - m) <= width))
+    n5 = int(np.sum(np.abs(e - m) <= 5.0 * width))
+    return n5 > 0 and 5.0 * n1 / n5 >= STICK_PEAK and n1 / e.size >= STICK_SHARE
 
 
 def _mode(v: np.ndarray, width: float) -> float:
@@ -895,6 +939,8 @@ def kinematics(
     est_all: list[np.ndarray] = []
     slip_rows: list[pl.DataFrame] = []
     revs = 0.0
+    stick_revs = 0.0
+    no_stick: list[dict[str, Any]] = []
     n_ball_revs = 0.0
     rev_of: list[np.ndarray] = []
     deps, imps = departures(tracks, model, rule=rule, contact_tolerance=contact_tolerance)
@@ -913,12 +959,22 @@ def kinematics(
         ys, vy = _smooth(cols["y"], smooth, h)
         R, Rv = float(m.ball_radius), float(m.vial_radius)
         r2 = xs * xs + ys * ys
-        at = np.sqrt(r2) >= Rv - R - contact_tolerance
+        rho = np.sqrt(r2)
+        at = rho >= Rv - R - contact_tolerance
         theta_dot = (xs * vy - ys * vx) / r2
-        est = (theta_dot * (Rv - R) + cols["spin"] * R) / Rv
-        est_all.append(est[at])
+        # The contact point sits in the middle of the overlap δ = ρ − (R_v − R): the ball's
+        # surface there moves at θ̇ ρ + ω (R − δ/2), the wall's at ω_rel (R_v + δ/2). Taking
+        # ρ = R_v − R and δ = 0 instead reads the wall 0.1–0.2 % slow at the paper's overlaps.
+        delta = np.clip(rho - (Rv - R), 0.0, 0.5 * R)
+        est = (theta_dot * rho + cols["spin"] * (R - 0.5 * delta)) / (Rv + 0.5 * delta)
+        e_c = est[at]
         ti, bi = np.nonzero(at)
-        slip_rows.append(pl.DataFrame({"condition": np.full(ti.size, ci), "time": times[ti], "ball": balls[bi], "_est": est[at]}))
+        slip_rows.append(pl.DataFrame({"condition": np.full(ti.size, ci), "time": times[ti], "ball": balls[bi], "_est": e_c}))
+        if _sticks(e_c, 0.005 * abs((k_model - 1.0) * om)):
+            est_all.append(e_c)
+            stick_revs += span / period
+        else:
+            no_stick.append(cond)
     wall_speed = speed_ratio = None
     slip_df = None
     if has_spin and est_all:
@@ -929,8 +985,10 @@ def kinematics(
         near = e[np.abs(e - w_hat) <= width]
         # Sticking samples of one carry are correlated; count carries, not samples, for the
         # error: a carry lasts of the order of a tenth of a revolution.
-        n_eff = max(1.0, min(near.size, 10.0 * revs * max(1, len(est_all))))
+        n_eff = max(1.0, min(near.size, 10.0 * stick_revs * max(1, len(est_all))))
         dw = float(np.std(near) / math.sqrt(n_eff)) if near.size > 1 else math.nan
+        # The estimator's own bias (WALL_SPEED_SYSTEMATIC) joins the statistical error.
+        dw = math.hypot(dw, WALL_SPEED_SYSTEMATIC * abs(w_hat))
         wall_speed = (float(w_hat), dw)
         k = 1.0 + w_hat / om
         dk = math.hypot(dw / om, w_hat * dom / om**2)
@@ -954,6 +1012,7 @@ def kinematics(
         slip_factor=(fs, dfs),
         departure_elevation=(elev, delev),
         revolutions=revs,
+        not_sticking=no_stick,
     )
 
 
@@ -967,8 +1026,12 @@ def observables(tracks: pl.DataFrame, model: Any, **kinematics_kw: Any) -> pl.Da
     speed (``diagnose(..., parameters=True)``'s ``speed_ratio`` and ``mill_speed_factor``)."""
     tracks = _check_tracks(tracks)
     # The speeds are read against the model plus whatever body force the tracks show
-    # (:func:`kinematics`: a missing force would bias the arm speed).
-    found = regress(tracks, model).add_to(model)
+    # (:func:`kinematics`: a missing force would bias the arm speed) — but not the terms a
+    # different arm speed itself makes (PSEUDO_TERMS): a mill turning 8 % slow shows up in
+    # the regression as e_x, r and z×u, and adding those back would read the arm speed as
+    # nominal and hide the mis-set speed.
+    fit = regress(tracks, model)
+    found = replace(fit, terms={t: v for t, v in fit.terms.items() if t not in PSEUDO_TERMS}).add_to(model)
     rows: list[dict[str, Any]] = []
     for cond, part in _conditions(tracks):
         m = _condition_model(found, cond)

@@ -564,13 +564,31 @@ fn apply(base: &Model, overrides: Option<&Bound<'_, PyDict>>) -> PyResult<Model>
                 "give either arm_speed (rad/s) or rpm (rev/min), not both",
             ));
         }
+        let mut auto_dt = false;
         for (k, v) in kw.iter() {
             let name: String = k.extract()?;
+            if name == "dt" {
+                if let Ok(s) = v.extract::<String>() {
+                    if s != "auto" {
+                        return Err(invalid("dt", repr(&v), "must be a time step in s or \"auto\""));
+                    }
+                    auto_dt = true;
+                    continue;
+                }
+            }
             set(&mut m, &name, &v)?;
+        }
+        if auto_dt {
+            // Chosen for the model as it stands once every other field is set.
+            m.dt = auto_time_step_of(&m)?.dt;
         }
     }
     validate(&m)?;
     Ok(m)
+}
+
+fn auto_time_step_of(m: &Model) -> PyResult<crate::timestep::TimeStepChoice> {
+    crate::timestep::auto_time_step(m, crate::timestep::RESTITUTION_TOLERANCE, crate::timestep::AUDIT_TOLERANCE).map_err(to_pyerr)
 }
 
 fn paper_base(restitution: f64) -> PyResult<Model> {
@@ -586,6 +604,8 @@ fn paper_base(restitution: f64) -> PyResult<Model> {
 /// the given fields changed; `Model.paper(n_balls, restitution, **fields)` selects the
 /// paper's damping by restitution (0.5 → Ĉn = 700e6, 0.3 → 1800e6 N s m^-3). `replace`
 /// returns a validated changed copy. `rpm` may be given instead of `arm_speed`.
+/// `dt="auto"` chooses the accuracy-controlled time step for the model as the other fields
+/// make it (see `auto_time_step`); the default is the paper's 1e-6 s.
 #[pyclass(module = "pmill_rs", name = "Model", frozen, skip_from_py_object)]
 #[derive(Clone)]
 pub struct PyModel {
@@ -918,16 +938,45 @@ impl PyModel {
         self.inner.filling_fraction()
     }
 
-    /// Largest time step the contact laws accept (s).
+    /// Largest time step the contact laws accept (s), for the laws the effects resolve to
+    /// (a Hertz effect's contact time, not the base law's).
     #[getter]
     fn max_time_step(&self) -> f64 {
-        self.inner.max_time_step()
+        match crate::catalog::resolve(&self.inner) {
+            Ok(p) => p.max_time_step().min(self.inner.max_time_step()),
+            Err(_) => self.inner.max_time_step(),
+        }
     }
 
-    /// One vial revolution in the rotating frame, 2π / |(k − 1)Ω| (s).
+    /// The accuracy-controlled time step (what `dt="auto"` sets): the largest dt, from the
+    /// stability limit down by factors of 0.85, at which every drop test of the model's
+    /// laws and effects (wall and ball, 0.5 / 2 / 4 m/s) gives a restitution within
+    /// `restitution_tolerance` of its dt → 0 value and the energy audit of one vial
+    /// revolution of its mill closes within `audit_tolerance` of the wall's work. Returns
+    /// a dict: `dt` (s), `max_time_step` (s), `restitution_error`, `audit_error` and
+    /// `tried` (a list of (dt, restitution error, audit error) per candidate; the audit is
+    /// NaN where the drop tests already failed). The model's own `dt` is ignored. An
+    /// effect added later keeps the step chosen here: choose it once the model is complete.
+    #[pyo3(signature = (restitution_tolerance = 0.003, audit_tolerance = 1e-3))]
+    fn auto_time_step<'py>(&self, py: Python<'py>, restitution_tolerance: f64, audit_tolerance: f64) -> PyResult<Bound<'py, PyDict>> {
+        let c = guard(|| crate::timestep::auto_time_step(&self.inner, restitution_tolerance, audit_tolerance).map_err(to_pyerr))?;
+        let d = PyDict::new(py);
+        d.set_item("dt", c.dt)?;
+        d.set_item("max_time_step", c.max_time_step)?;
+        d.set_item("restitution_error", c.restitution_error)?;
+        d.set_item("audit_error", c.audit_error)?;
+        d.set_item("tried", c.tried)?;
+        Ok(d)
+    }
+
+    /// One vial revolution in the rotating frame, 2π / |(k − 1)Ω| (s), at the speed the
+    /// mill runs at (a `mill_speed_factor` effect included).
     #[getter]
     fn revolution_period(&self) -> f64 {
-        self.inner.mill.revolution_period()
+        match crate::catalog::resolve(&self.inner) {
+            Ok(p) => p.mill.revolution_period(),
+            Err(_) => self.inner.mill.revolution_period(),
+        }
     }
 
     /// Ball mass m (kg).

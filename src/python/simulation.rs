@@ -315,7 +315,8 @@ impl PySimulation {
         guard(|| {
             let (p, v) = self.sim.vial_frame_state();
             let b = &self.sim.balls;
-            let m = self.sim.model();
+            // The physics the step runs (a speed-factor effect changes Ω), not the model.
+            let m = self.sim.physics();
             // Lab-frame spins are absolute; the arm frame turns at Ω(t).
             let offset = match m.frame {
                 Frame::Rotating => 0.0,

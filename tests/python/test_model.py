@@ -10,6 +10,7 @@ import pytest
 
 import pmill_rs
 from pmill_rs import Model
+from pmill_rs.errors import InvalidParameterError
 
 
 def test_default_is_the_papers_p5_preset() -> None:
@@ -125,3 +126,36 @@ def test_numpy_scalars_are_accepted() -> None:
 
 def test_version() -> None:
     assert isinstance(pmill_rs.__version__, str) and pmill_rs.__version__.count(".") == 2
+
+
+def test_auto_time_step() -> None:
+    # dt="auto" sets the accuracy-controlled step for the model as the other fields make
+    # it; the report says what it was judged by (tolerances: tests/physics.rs).
+    m = pmill_rs.Model.paper()
+    auto = m.replace(dt="auto")
+    rep = m.auto_time_step()
+    assert auto.dt == rep["dt"] and 1e-6 <= auto.dt <= m.max_time_step
+    assert rep["restitution_error"] <= 0.003 and rep["audit_error"] <= 1e-3
+    assert rep["tried"][-1][0] == rep["dt"] and len(rep["tried"]) >= 1
+    assert pmill_rs.Model(dt="auto", n_balls=12).dt == pmill_rs.Model(n_balls=12).auto_time_step()["dt"]
+    with pytest.raises(InvalidParameterError) as e:
+        m.replace(dt="fast")
+    assert e.value.field == "dt" and "auto" in str(e.value)
+    with pytest.raises(InvalidParameterError) as e:
+        m.auto_time_step(audit_tolerance=-1.0)
+    assert e.value.field == "audit_tolerance"
+
+
+def test_derived_quantities_follow_the_effects() -> None:
+    # The period and the step limit are the physics the step runs, effects resolved.
+    m = pmill_rs.Model.paper()
+    slow = m.with_effect("mill_speed_factor", factor=0.9)
+    assert slow.revolution_period == pytest.approx(m.revolution_period / 0.9, rel=1e-12)
+    sim = pmill_rs.Simulation(slow)
+    assert sim.steps_for_revolutions(1.0) == round(slow.revolution_period / slow.dt)
+    stiff = m.with_effect("hertz", modulus=3e11)
+    assert stiff.max_time_step < 0.8 * m.max_time_step
+    # Lab frame: the balls start at rest in the arm frame, which turns at the resolved Ω.
+    lab = slow.replace(frame="lab")
+    st = pmill_rs.Simulation(lab).state()
+    assert abs(st["spin"]).max() < 1e-9, st["spin"]

@@ -125,10 +125,30 @@ def test_speed_ratio_read_from_the_tracks(model, ratio) -> None:
     assert kin.model_speed_ratio == -1.25
     k, dk = kin.speed_ratio
     assert k == pytest.approx(ratio, rel=0.005), kin.summary()
-    assert dk < 0.005
+    # The error holds the estimator's systematic 0.25 % of the wall speed (0.0056 in k).
+    assert dk < 0.008
+    assert abs(k - ratio) < 2 * dk
     om, dom = kin.arm_speed
     assert om == pytest.approx(model.arm_speed, rel=0.002)
     assert kin.slip_speed is not None and kin.slip_speed.height > 1000
+
+
+def test_a_charge_sliding_on_the_wall_does_not_show_the_wall_speed(model) -> None:
+    # With a wall μ of 0.3 the charges of 8 and 11 balls slide on the wall: nothing is
+    # carried without slip, and the densest wall-contact estimate is some slipping ball's
+    # speed (k = 0.39 and −0.09 at 6 and 10 balls before the sticking test). Those
+    # conditions are left out; 5 balls still stick at times and read the true ratio.
+    tr = three_fillings({"wall_friction": {"friction": 0.3}}, seed=7)
+    kin = tracks.kinematics(tr, model)
+    assert {c["n_balls"] for c in kin.not_sticking} == {8, 11}, kin.summary()
+    assert kin.speed_ratio is not None and abs(kin.speed_ratio[0] + 1.25) < 2 * kin.speed_ratio[1], kin.summary()
+    assert "left out of the wall speed" in kin.summary()
+    only_sliding = tr.filter(pl.col("n_balls") != 5)
+    kin = tracks.kinematics(only_sliding, model)
+    assert kin.wall_speed is None and kin.speed_ratio is None, kin.summary()
+    assert "no ball is carried without slip" in kin.summary()
+    obs = tracks.observables(only_sliding, model)
+    assert set(obs["observable"]) == {"arm_speed"}
 
 
 def test_departures_on_tracks_agree_with_the_simulation_s_radial_counter() -> None:
@@ -183,7 +203,13 @@ def test_track_speeds_join_the_comparison_and_pin_the_speed_ratio(model) -> None
     assert speeds["prediction"].to_numpy() == pytest.approx((-1.25 - 1.0) * model.arm_speed)
     assert speeds["value"].to_numpy() == pytest.approx((-1.30 - 1.0) * model.arm_speed, rel=0.005)
     right = pmill_rs.compare(model.replace(speed_ratio=-1.30), meas, tracks=tr, revolutions=4, warmup=2)
-    assert right.chi2 < 0.1 * nominal.chi2
+    assert right.chi2 < 0.5 * nominal.chi2
+
+    def speeds_chi2(c):
+        return float((c.table.filter(pl.col("observable") == "wall_speed")["z"] ** 2).sum())
+
+    # The wall-speed rows alone: each misses by 1.57 rad/s (8.7 σ) at the nominal ratio.
+    assert speeds_chi2(nominal) > 100 and speeds_chi2(right) < 12, (speeds_chi2(nominal), speeds_chi2(right))
     with pytest.raises(ValueError, match="tracks"):
         pmill_rs.compare(model, meas, tracks=tr.drop("x"), revolutions=4, warmup=2)
 
