@@ -179,9 +179,7 @@ impl NormalModel {
 
     /// Normal force (N; ≥ 0 for the volume law, may pull at the end of a Hertz rebound) and
     /// the dashpot power (W, ≥ 0) at this overlap and approach speed.
-    // Always inlined, as `respond` and the tangential force: returned through memory, their
-    // tuples and response struct cost store-to-load forwarding stalls in the step loop.
-    #[inline(always)]
+    #[inline]
     pub fn force(&self, k: &ContactKinematics) -> (f64, f64) {
         match *self {
             NormalModel::VolumeKelvin { stiffness, damping } => {
@@ -265,7 +263,7 @@ impl TangentialModel {
     /// dashpot's; while sliding the slider takes μ F_n × (its slip) and the dashpot the rest.
     /// Booking the slider as μ F_n |v_t| dt would count spring energy loaded during sliding
     /// (and handed back later) as lost.
-    #[inline(always)]
+    #[inline]
     pub fn force(&self, k: &ContactKinematics, f_n: f64, state: &mut ContactState, dt: f64) -> (f64, f64, f64) {
         match *self {
             TangentialModel::Frictionless => (0.0, 0.0, 0.0),
@@ -395,7 +393,7 @@ impl ContactLaw {
     }
 
     /// Evaluate the law for one contact at one step, updating its history.
-    #[inline(always)]
+    #[inline]
     pub fn respond(&self, k: &ContactKinematics, state: &mut ContactState, dt: f64) -> ContactResponse {
         let (f_law, p_dashpot) = self.normal.force(k);
         // The paper's F_n for friction and the recorded peak: never negative.
