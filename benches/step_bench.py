@@ -50,11 +50,11 @@ def main() -> None:
     print("| vial radius (m) | ball radius (m) | balls | filling | dt (s) | ns per ball-step |")
     print("|---|---|---|---|---|---|")
     base = pmill_rs.Model.paper()
-    cases = [(base.vial_radius, 2.5e-3, n) for n in (16, 64, 128)]
+    cases = [(base.vial_radius, 2.5e-3, n) for n in (16, 64, 110)]
     cases += [(base.vial_radius, 1e-3, n) for n in (100, 300, 600)]
     cases += [(2 * base.vial_radius, 1e-3, n) for n in (300, 1000)]
     for vial, r, n in cases:
-        m = pmill_rs.Model.paper(n_balls=1, vial_radius=vial, ball_radius=r).replace(n_balls=n)
+        m = pmill_rs.Model.paper(n_balls=1, vial_radius=vial, ball_radius=r, dt=1e-8).replace(n_balls=n)
         m = m.replace(dt=min(1e-6, 0.5 * m.max_time_step))
         rate, _ = timed(m, a.seconds / 4)
         print(f"| {vial:.4g} | {r:.2g} | {n} | {m.filling_fraction:.2f} | {m.dt:.2g} | {1e9 / (rate * n):.0f} |", flush=True)
