@@ -10,11 +10,17 @@ fn main() {
     for dt in [1e-6, 2e-6] {
         let mut m = model.clone();
         m.dt = dt;
-        println!("dt = {dt:e}: audit residual {:.2e} of the wall's work", audit_error(&m, 1.0, 1.0).unwrap());
+        println!(
+            "dt = {dt:e}: audit residual {:.2e} of the wall's work",
+            audit_error(&m, 1.0, 1.0).unwrap()
+        );
     }
     let c = auto_time_step(&model, RESTITUTION_TOLERANCE, AUDIT_TOLERANCE).unwrap();
     for (dt, e, a) in &c.tried {
         println!("  tried dt = {dt:.3e} s: restitution error {e:.2e}, audit {a:.2e}");
     }
-    println!("{n} balls: dt = {:.3e} s (limit {:.3e} s), restitution error {:.2e}, audit {:.2e}", c.dt, c.max_time_step, c.restitution_error, c.audit_error);
+    println!(
+        "{n} balls: dt = {:.3e} s (limit {:.3e} s), restitution error {:.2e}, audit {:.2e}",
+        c.dt, c.max_time_step, c.restitution_error, c.audit_error
+    );
 }

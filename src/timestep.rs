@@ -67,7 +67,11 @@ pub fn audit_error(model: &Model, warmup: f64, revolutions: f64) -> Result<f64> 
     let wall = l1.work_wall - l0.work_wall;
     if wall.abs() < 1e-12 {
         // A charge the wall does no work on (e.g. one ball at rest): judge by the input.
-        return Ok(if input.abs() > 1e-12 { (residual / input).abs() } else { 0.0 });
+        return Ok(if input.abs() > 1e-12 {
+            (residual / input).abs()
+        } else {
+            0.0
+        });
     }
     Ok((residual / wall).abs())
 }

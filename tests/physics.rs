@@ -421,8 +421,16 @@ fn auto_time_step_meets_its_own_tolerances() {
     fine.dt = 1e-8;
     for surface in [Surface::Wall, Surface::Ball] {
         for v in DROP_SPEEDS {
-            let (a, b) = (drop_test(&at, v, surface).unwrap(), drop_test(&fine, v, surface).unwrap());
-            assert!((a.restitution - b.restitution).abs() <= RESTITUTION_TOLERANCE, "{surface:?} {v}: {} vs {}", a.restitution, b.restitution);
+            let (a, b) = (
+                drop_test(&at, v, surface).unwrap(),
+                drop_test(&fine, v, surface).unwrap(),
+            );
+            assert!(
+                (a.restitution - b.restitution).abs() <= RESTITUTION_TOLERANCE,
+                "{surface:?} {v}: {} vs {}",
+                a.restitution,
+                b.restitution
+            );
         }
     }
     assert!((drop_test(&at, 2.0, Surface::Wall).unwrap().restitution - 0.506).abs() < 0.003);
@@ -438,7 +446,12 @@ fn auto_time_step_meets_its_own_tolerances() {
     assert!(tight.dt < c.dt, "{} vs {}", tight.dt, c.dt);
     let mut other = model.clone();
     other.dt = 5e-7;
-    assert_eq!(auto_time_step(&other, RESTITUTION_TOLERANCE, AUDIT_TOLERANCE).unwrap().dt, c.dt);
+    assert_eq!(
+        auto_time_step(&other, RESTITUTION_TOLERANCE, AUDIT_TOLERANCE)
+            .unwrap()
+            .dt,
+        c.dt
+    );
     assert!(matches!(
         auto_time_step(&model, 0.0, AUDIT_TOLERANCE),
         Err(PmillError::InvalidParameter { ref field, .. }) if field == "restitution_tolerance"

@@ -580,15 +580,17 @@ fn apply(base: &Model, overrides: Option<&Bound<'_, PyDict>>) -> PyResult<Model>
         }
         if auto_dt {
             // Chosen for the model as it stands once every other field is set.
-            m.dt = auto_time_step_of(&m)?.dt;
+            m.dt = crate::timestep::auto_time_step(
+                &m,
+                crate::timestep::RESTITUTION_TOLERANCE,
+                crate::timestep::AUDIT_TOLERANCE,
+            )
+            .map_err(to_pyerr)?
+            .dt;
         }
     }
     validate(&m)?;
     Ok(m)
-}
-
-fn auto_time_step_of(m: &Model) -> PyResult<crate::timestep::TimeStepChoice> {
-    crate::timestep::auto_time_step(m, crate::timestep::RESTITUTION_TOLERANCE, crate::timestep::AUDIT_TOLERANCE).map_err(to_pyerr)
 }
 
 fn paper_base(restitution: f64) -> PyResult<Model> {
@@ -958,8 +960,15 @@ impl PyModel {
     /// NaN where the drop tests already failed). The model's own `dt` is ignored. An
     /// effect added later keeps the step chosen here: choose it once the model is complete.
     #[pyo3(signature = (restitution_tolerance = 0.003, audit_tolerance = 1e-3))]
-    fn auto_time_step<'py>(&self, py: Python<'py>, restitution_tolerance: f64, audit_tolerance: f64) -> PyResult<Bound<'py, PyDict>> {
-        let c = guard(|| crate::timestep::auto_time_step(&self.inner, restitution_tolerance, audit_tolerance).map_err(to_pyerr))?;
+    fn auto_time_step<'py>(
+        &self,
+        py: Python<'py>,
+        restitution_tolerance: f64,
+        audit_tolerance: f64,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let c = guard(|| {
+            crate::timestep::auto_time_step(&self.inner, restitution_tolerance, audit_tolerance).map_err(to_pyerr)
+        })?;
         let d = PyDict::new(py);
         d.set_item("dt", c.dt)?;
         d.set_item("max_time_step", c.max_time_step)?;
