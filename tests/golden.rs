@@ -1,0 +1,148 @@
+//! Golden runs: the step pipeline must give bit-identical results when it is restructured
+//! for speed or clarity. Each case runs a fixed model for a fixed number of steps and hashes
+//! everything a user can read afterwards — every ball's state, the energy ledger, the
+//! contact map (with its spring states), the drained collision events and the summary — as
+//! their `Debug` text (Rust prints an `f64` with the shortest digits that read back to the
+//! same bits, so equal text means equal bits).
+//!
+//! The digests were recorded from the engine before the step was restructured (commit
+//! 4b5187e). A change that alters floating-point results on purpose (a different summation
+//! order, a new integrator) must say so and re-record them with
+//! `PMILL_GOLDEN_PRINT=1 cargo test --release --test golden -- --nocapture`; a change that
+//! is meant to be a pure refactor must leave them alone.
+
+use pmill_rs::expr::{ExpressionKind, ExpressionSpec};
+use pmill_rs::params::{DepartureRule, Frame};
+use pmill_rs::{Model, Simulation};
+
+/// FNV-1a, 64 bit: a stable hash with no dependency (std's hasher may change between
+/// releases).
+fn fnv1a(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+fn digest(model: Model, steps: u64) -> (u64, usize) {
+    let mut sim = Simulation::new(model).unwrap();
+    sim.set_record_events(true);
+    let mut text = String::new();
+    let mut events = 0;
+    let chunk = steps / 4;
+    for _ in 0..4 {
+        sim.run_steps(chunk).unwrap();
+        let ev = sim.drain_events();
+        events += ev.len();
+        text.push_str(&format!("{ev:?}"));
+    }
+    text.push_str(&format!("{:?}", sim.balls));
+    text.push_str(&format!("{:?} {:?}", sim.time, sim.step));
+    text.push_str(&format!("{:?}", sim.ledger()));
+    text.push_str(&format!("{:?}", sim.contacts().records()));
+    text.push_str(&format!("{:?}", sim.summary()));
+    text.push_str(&format!("{:?}", sim.observers()));
+    (fnv1a(text.as_bytes()), events)
+}
+
+fn cases() -> Vec<(&'static str, Model, u64)> {
+    let paper8 = Model::paper(8, 0.5).unwrap();
+    let steps = Simulation::new(paper8.clone()).unwrap().steps_for_revolutions(1.5);
+
+    let mut lab = Model::paper(8, 0.5).unwrap();
+    lab.frame = Frame::Lab;
+
+    let effects = Model::paper(8, 0.5)
+        .unwrap()
+        .with_effect("rolling_resistance", &[("coefficient", 0.02)])
+        .unwrap()
+        .with_effect("adhesion", &[])
+        .unwrap()
+        .with_effect("viscous_drag", &[("coefficient", 0.02)])
+        .unwrap()
+        .with_effect("wall_damping", &[])
+        .unwrap()
+        .with_effect("floor_friction", &[])
+        .unwrap();
+
+    let mut hertz_lab = Model::paper(12, 0.5)
+        .unwrap()
+        .with_effect("hertz", &[])
+        .unwrap()
+        .with_effect("mill_speed_factor", &[("factor", 0.95)])
+        .unwrap();
+    hertz_lab.frame = Frame::Lab;
+    hertz_lab.mill.spin_up_time = 0.02;
+    hertz_lab.recording.departure_rule = DepartureRule::Radial;
+
+    let expressions = Model::paper(6, 0.5)
+        .unwrap()
+        .with_expression(ExpressionSpec {
+            name: "drag".into(),
+            kind: ExpressionKind::Body,
+            terms: vec!["-c*ux".into(), "-c*uy".into(), "-0.0000001*spin".into()],
+            params: vec![("c".into(), 0.01)],
+        })
+        .unwrap()
+        .with_expression(ExpressionSpec {
+            name: "soft".into(),
+            kind: ExpressionKind::Contact,
+            terms: vec!["-0.05*fn*wall".into(), "0".into()],
+            params: vec![],
+        })
+        .unwrap();
+
+    // Many small balls: the sort-and-sweep broad phase (more than 48 balls).
+    let small = Model::paper(1, 0.5).unwrap();
+    let mut small = Model {
+        dt: 2e-7,
+        ..small
+    };
+    small.balls.radius = 1.5e-3;
+    small.balls.count = 120;
+    small.validate().unwrap();
+
+    vec![
+        ("paper_8_rotating", paper8, steps),
+        ("paper_8_lab", lab, steps),
+        ("effects_8", effects, steps),
+        ("hertz_12_lab_spin_up_radial", hertz_lab, steps),
+        ("expressions_6", expressions, steps),
+        ("small_120_sweep", small, 200_000),
+    ]
+}
+
+/// (case, digest, events), recorded at commit 4b5187e.
+const GOLDEN: [(&str, u64, usize); 6] = [
+    ("paper_8_rotating", 0x820f6193d10dda3a, 647),
+    ("paper_8_lab", 0xf636df752e7ed898, 642),
+    ("effects_8", 0x6e440b69120d3240, 260),
+    ("hertz_12_lab_spin_up_radial", 0xcf0f9e48dcf05498, 1197),
+    ("expressions_6", 0x733d04524bd34d11, 422),
+    ("small_120_sweep", 0x12dd1becf18c4808, 5950),
+];
+
+#[test]
+fn golden_runs_are_bit_identical() {
+    let print = std::env::var_os("PMILL_GOLDEN_PRINT").is_some();
+    let mut failed = Vec::new();
+    for ((name, model, steps), (gname, want, want_events)) in cases().into_iter().zip(GOLDEN) {
+        assert_eq!(name, gname);
+        let (got, events) = digest(model, steps);
+        if print {
+            println!("    (\"{name}\", 0x{got:016x}, {events}),");
+        }
+        if (got, events) != (want, want_events) {
+            failed.push(format!(
+                "{name}: digest 0x{got:016x} with {events} events, recorded 0x{want:016x} with {want_events}"
+            ));
+        }
+    }
+    assert!(
+        failed.is_empty() || print,
+        "results changed bit for bit:\n{}",
+        failed.join("\n")
+    );
+}
