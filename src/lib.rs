@@ -12,6 +12,9 @@
 //! - [`catalog`]: the physical effects the paper leaves out, by name, with parameters;
 //! - [`expr`]: user-defined effects as expressions evaluated in the step;
 //! - [`contact`]: the persistent contact map and collision events;
+//! - [`geometry`] and [`broad_phase`]: the narrow phase (closed-form, held equal to parry's)
+//!   and the neighbour list;
+//! - [`frame`]: the wall's kinematics, the pseudo-forces and the vial-frame mapping;
 //! - [`sim`]: the step pipeline ([`Simulation`]);
 //! - [`observe`]: departures, slip factor, energies, maps, histograms;
 //! - [`droptest`]: the paper's calibration experiment;
@@ -27,6 +30,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod broad_phase;
 pub mod catalog;
 pub mod checkpoint;
 pub mod contact;
@@ -34,6 +38,8 @@ pub mod droptest;
 pub mod effects;
 pub mod error;
 pub mod expr;
+pub mod frame;
+pub mod geometry;
 pub mod laws;
 pub mod observe;
 pub mod params;

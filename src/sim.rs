@@ -20,33 +20,16 @@
 //! `input = ΔKE + dissipated + Δstored` is then closed only up to the integrator's error,
 //! which shrinks with dt (see tests/physics.rs).
 
+use crate::broad_phase::{VerletList, VERLET_SKIN};
 use crate::contact::{CollisionEvent, ContactKind, ContactMap, ContactRecord, WALL};
 use crate::effects::BodyContext;
 use crate::error::{PmillError, Result};
-use crate::laws::{ContactKinematics, ContactState, OverlapShape};
+use crate::frame::{perp, rotate, WallKinematics};
+use crate::laws::{ContactKinematics, ContactLaw, ContactResponse, ContactState, OverlapShape};
 use crate::observe::{BallView, Observers, StepFlows, Summary};
 use crate::params::{hex_sites, Frame, Model};
-use nalgebra::{Isometry2, Vector2};
-use parry2d_f64::query::details::contact_ball_ball;
-use parry2d_f64::shape::Ball;
+use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
-
-/// Above this many balls the neighbour list is built by sort-and-sweep along x instead of all pairs.
-const SWEEP_THRESHOLD: usize = 48;
-/// Skin of the neighbour list, in ball radii: pairs closer than 2R + skin are listed.
-const VERLET_SKIN: f64 = 0.2;
-
-#[inline]
-fn perp(v: Vector2<f64>) -> Vector2<f64> {
-    // ẑ × v
-    Vector2::new(-v.y, v.x)
-}
-
-#[inline]
-fn rotate(v: Vector2<f64>, angle: f64) -> Vector2<f64> {
-    let (s, c) = angle.sin_cos();
-    Vector2::new(c * v.x - s * v.y, s * v.x + c * v.y)
-}
 
 /// Kinematic state of the balls (structure of arrays), in the integration frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -124,7 +107,6 @@ struct Derived {
     inertia: f64,
     radius: f64,
     vial_radius: f64,
-    arm_radius: f64,
     max_overlap: f64,
     relax_wall: f64,
     relax_ball: f64,
@@ -137,29 +119,11 @@ impl Derived {
             inertia: m.balls.inertia(),
             radius: m.balls.radius,
             vial_radius: m.mill.vial_radius,
-            arm_radius: m.mill.arm_radius,
             max_overlap: m.recording.max_overlap_fraction * m.balls.radius,
             relax_wall: m.ball_wall.tangential.relaxation(m.dt),
             relax_ball: m.ball_ball.tangential.relaxation(m.dt),
         }
     }
-}
-
-/// Where the vial is and how its wall moves, in the integration frame, at one instant.
-#[derive(Debug, Clone, Copy)]
-struct WallKinematics {
-    /// Vial centre (m).
-    centre: Vector2<f64>,
-    /// Vial centre velocity (m/s).
-    centre_vel: Vector2<f64>,
-    /// Wall angular velocity (rad/s).
-    wall_spin: f64,
-    /// Rotation taking integration-frame axes to vial-frame (arm) axes (rad).
-    to_vial: f64,
-    /// Arm angular velocity Ω (rad/s), for mapping velocities into the vial frame.
-    omega: f64,
-    /// dΩ/dt (rad/s²).
-    omega_dot: f64,
 }
 
 /// A planetary-mill simulation: the model, the state, the contact map, the energy ledger
@@ -191,65 +155,20 @@ pub struct Simulation {
     scratch: Scratch,
 }
 
+/// Per-step working arrays (not saved: rebuilt from the physics on restore).
 #[derive(Debug, Clone, Default)]
 struct Scratch {
     derived: Derived,
     exprs: crate::expr::CompiledExpressions,
+    /// Predicted full-step velocities v* and spins ω* (see the module docs).
     vpred: Vec<Vector2<f64>>,
     wpred: Vec<f64>,
     force: Vec<Vector2<f64>>,
     torque: Vec<f64>,
+    /// Contacts of each ball this step, and whether one is with the wall.
     contacts: Vec<u32>,
     touches_wall: Vec<bool>,
-    order: Vec<u32>,
-    candidates: Vec<(u32, u32)>,
     verlet: VerletList,
-}
-
-/// Neighbour list of the broad phase. Scratch: not saved, rebuilt after a restore. Its
-/// pairs are kept in canonical (i, j) order, so the contacts found and the order their
-/// forces are summed in do not depend on when it was built.
-#[derive(Debug, Clone, Default)]
-struct VerletList {
-    valid: bool,
-    pairs: Vec<(u32, u32)>,
-    reference: Vec<Vector2<f64>>,
-}
-
-impl VerletList {
-    fn rebuild(&mut self, pos: &[Vector2<f64>], cutoff: f64, order: &mut [u32]) {
-        let n = pos.len();
-        let c2 = cutoff * cutoff;
-        self.pairs.clear();
-        if n <= SWEEP_THRESHOLD {
-            for i in 0..n {
-                for j in i + 1..n {
-                    if (pos[j] - pos[i]).norm_squared() < c2 {
-                        self.pairs.push((i as u32, j as u32));
-                    }
-                }
-            }
-        } else {
-            // Sort-and-sweep along x with a total order (x, then index).
-            order.sort_unstable_by(|&a, &c| pos[a as usize].x.total_cmp(&pos[c as usize].x).then(a.cmp(&c)));
-            for a in 0..n {
-                let i = order[a] as usize;
-                for &jj in &order[a + 1..] {
-                    let j = jj as usize;
-                    if pos[j].x - pos[i].x >= cutoff {
-                        break;
-                    }
-                    if (pos[j] - pos[i]).norm_squared() < c2 {
-                        self.pairs.push((i.min(j) as u32, i.max(j) as u32));
-                    }
-                }
-            }
-            self.pairs.sort_unstable();
-        }
-        self.reference.clear();
-        self.reference.extend_from_slice(pos);
-        self.valid = true;
-    }
 }
 
 impl Scratch {
@@ -264,11 +183,64 @@ impl Scratch {
             torque: vec![0.0; n],
             contacts: vec![0; n],
             touches_wall: vec![false; n],
-            order: (0..n as u32).collect(),
-            candidates: Vec::with_capacity(4 * n),
             verlet: VerletList::default(),
         })
     }
+}
+
+/// What one step's force evaluation adds up: the work done on the balls, the energy the laws
+/// dissipated (booked into the ledger once per step) and the first divergence seen.
+#[derive(Debug, Default)]
+struct StepBooks {
+    work_wall: f64,
+    work_pseudo: f64,
+    work_body: f64,
+    dissipated: EnergyLedger,
+    diverged: Option<(usize, String)>,
+}
+
+impl StepBooks {
+    #[inline]
+    fn book_response(&mut self, resp: &ContactResponse) {
+        let l = &mut self.dissipated;
+        l.dissipated_normal += resp.e_normal;
+        l.dissipated_tangential_dashpot += resp.e_tangential_dashpot;
+        l.dissipated_tangential_slider += resp.e_tangential_slider;
+        l.dissipated_other += resp.e_other;
+    }
+
+    #[inline]
+    fn overlap_guard(&mut self, ball: usize, overlap: f64, max_overlap: f64, reason: impl FnOnce() -> String) {
+        if overlap > max_overlap && self.diverged.is_none() {
+            self.diverged = Some((ball, reason()));
+        }
+    }
+}
+
+/// One contact's response at one step, the same routine for wall and ball contacts: the law
+/// (and any contact expressions) updates the contact's history, the episode accumulates, and
+/// the step's books take the dissipation.
+#[inline]
+#[allow(clippy::too_many_arguments)]
+fn respond_contact(
+    law: &ContactLaw,
+    exprs: &mut [crate::expr::Compiled],
+    rec: &mut ContactRecord,
+    kin: &ContactKinematics,
+    wall: f64,
+    step: u64,
+    t: f64,
+    dt: f64,
+    books: &mut StepBooks,
+) -> ContactResponse {
+    let mut resp = law.respond(kin, &mut rec.state, dt);
+    if !exprs.is_empty() {
+        contact_expressions(exprs, kin, &mut resp, wall, t, dt);
+    }
+    rec.last_step = step;
+    rec.accumulate(kin.overlap, &resp);
+    books.book_response(&resp);
+    resp
 }
 
 impl Simulation {
@@ -317,7 +289,7 @@ impl Simulation {
         };
         if sim.physics.frame == Frame::Lab {
             // At rest in the arm frame: lab velocity Ω ẑ × x, lab spin Ω.
-            let w = sim.wall_kinematics(0.0);
+            let w = WallKinematics::at(&sim.physics, 0.0);
             for (i, p) in pos_vial.iter().enumerate() {
                 let x = w.centre + rotate(*p, -w.to_vial);
                 sim.balls.pos[i] = x;
@@ -443,58 +415,13 @@ impl Simulation {
     /// Positions (m) and velocities (m/s) of the balls in the vial frame (origin at the vial
     /// centre, axes turning with the arm), whatever the integration frame.
     pub fn vial_frame_state(&self) -> (Vec<Vector2<f64>>, Vec<Vector2<f64>>) {
-        let w = self.wall_kinematics(self.time);
-        let n = self.balls.pos.len();
-        let mut p = Vec::with_capacity(n);
-        let mut v = Vec::with_capacity(n);
-        for i in 0..n {
-            let (pi, vi) = self.to_vial_frame(&w, self.balls.pos[i], self.balls.vel[i]);
-            p.push(pi);
-            v.push(vi);
-        }
-        (p, v)
-    }
-
-    #[inline]
-    fn to_vial_frame(&self, w: &WallKinematics, x: Vector2<f64>, v: Vector2<f64>) -> (Vector2<f64>, Vector2<f64>) {
-        match self.physics.frame {
-            Frame::Rotating => (x, v),
-            Frame::Lab => {
-                // Velocity relative to the arm frame: subtract the frame's rigid rotation about
-                // the mill axis, then turn the axes with the arm.
-                let v_rel = v - perp(x) * w.omega;
-                (rotate(x - w.centre, w.to_vial), rotate(v_rel, w.to_vial))
-            }
-        }
-    }
-
-    #[inline]
-    fn wall_kinematics(&self, t: f64) -> WallKinematics {
-        let mill = &self.physics.mill;
-        let omega = mill.omega(t);
-        let omega_dot = mill.omega_dot(t);
-        match self.physics.frame {
-            Frame::Rotating => WallKinematics {
-                centre: Vector2::zeros(),
-                centre_vel: Vector2::zeros(),
-                wall_spin: mill.wall_speed_relative(t),
-                to_vial: 0.0,
-                omega,
-                omega_dot,
-            },
-            Frame::Lab => {
-                let theta = mill.arm_angle(t);
-                let c = Vector2::new(theta.cos(), theta.sin()) * mill.arm_radius;
-                WallKinematics {
-                    centre: c,
-                    centre_vel: perp(c) * omega,
-                    wall_spin: mill.speed_ratio * omega,
-                    to_vial: -theta,
-                    omega,
-                    omega_dot,
-                }
-            }
-        }
+        let w = WallKinematics::at(&self.physics, self.time);
+        self.balls
+            .pos
+            .iter()
+            .zip(&self.balls.vel)
+            .map(|(&x, &v)| w.to_vial_frame(x, v))
+            .unzip()
     }
 
     /// Replace the ball state (integration frame: see [`BallState`]) and recompute the
@@ -524,9 +451,22 @@ impl Simulation {
     /// uses, without changing the contact map or booking anything.
     fn refresh_accelerations(&mut self) -> Result<()> {
         let saved = self.contacts.clone();
-        let r = self.evaluate_forces(false);
+        let w = WallKinematics::at(&self.physics, self.time);
+        let mut books = StepBooks::default();
+        self.drift_and_predict(false);
+        self.wall_contacts(&w, &mut books);
+        self.ball_contacts(&w, &mut books);
+        self.body_forces_and_kick(&w, false, &mut books);
         self.contacts = saved;
-        r
+        match books.diverged {
+            Some((ball, reason)) => Err(PmillError::Diverged {
+                step: self.step,
+                time: self.time,
+                ball,
+                reason,
+            }),
+            None => Ok(()),
+        }
     }
 
     /// Advance `n` steps. On divergence the error names the step and ball; the state is
@@ -538,39 +478,77 @@ impl Simulation {
         Ok(())
     }
 
-    /// Advance one time step.
+    /// Advance one time step: the stages of the module docs, in order.
     pub fn step(&mut self) -> Result<()> {
-        let dt = self.physics.dt;
-        // 1. kick–drift.
-        {
-            let b = &mut self.balls;
-            for i in 0..b.pos.len() {
-                b.vel[i] += b.acc[i] * (0.5 * dt);
-                b.pos[i] += b.vel[i] * dt;
-                b.spin[i] += b.alpha[i] * (0.5 * dt);
-            }
-        }
-        self.time = (self.step + 1) as f64 * dt;
+        // 1.–2. kick–drift and predict.
+        self.drift_and_predict(true);
         self.step += 1;
-        // 2.–5.
-        self.evaluate_forces(true)?;
-        // 6. bookkeeping.
-        self.finish_step()
+        self.time = self.step as f64 * self.physics.dt;
+        let w = WallKinematics::at(&self.physics, self.time);
+        let mut books = StepBooks::default();
+        // 3. contacts.
+        self.wall_contacts(&w, &mut books);
+        self.ball_contacts(&w, &mut books);
+        // 4.–5. body forces and kick.
+        self.body_forces_and_kick(&w, true, &mut books);
+        // 6. books, ceased contacts, observers and the guard.
+        self.close_books(&books);
+        if let Some((ball, reason)) = books.diverged {
+            return Err(PmillError::Diverged {
+                step: self.step,
+                time: self.time,
+                ball,
+                reason,
+            });
+        }
+        self.cease_contacts();
+        self.observe_balls(&w)
     }
 
-    /// Steps 2–5 of the pipeline. With `book` off (initialisation) nothing is recorded.
-    fn evaluate_forces(&mut self, book: bool) -> Result<()> {
-        let d = self.scratch.derived;
+    /// Stages 1–2: with `drift`, the half kick v ← v + ½ a dt and the drift x ← x + v dt;
+    /// then the predicted velocities v* = v + ½ a dt, cleared force sums, and the
+    /// neighbour list rebuilt if some ball moved more than half its skin.
+    fn drift_and_predict(&mut self, drift: bool) {
         let dt = self.physics.dt;
-        let t = self.time;
-        let step = self.step;
-        let w = self.wall_kinematics(t);
-        let n = self.balls.pos.len();
-        let r = d.radius;
         let half_dt = 0.5 * dt;
+        let r = self.scratch.derived.radius;
+        let skin = VERLET_SKIN * r;
+        let b = &mut self.balls;
+        let n = b.pos.len();
+        let (pos, vel, spin) = (&mut b.pos[..n], &mut b.vel[..n], &mut b.spin[..n]);
+        let (acc, alpha) = (&b.acc[..n], &b.alpha[..n]);
+        let s = &mut self.scratch;
+        let (vpred, wpred) = (&mut s.vpred[..n], &mut s.wpred[..n]);
+        let (force, torque) = (&mut s.force[..n], &mut s.torque[..n]);
+        let (contacts, touches_wall) = (&mut s.contacts[..n], &mut s.touches_wall[..n]);
+        let mut stale = !s.verlet.is_valid_for(n);
+        for i in 0..n {
+            if drift {
+                vel[i] += acc[i] * half_dt;
+                pos[i] += vel[i] * dt;
+                spin[i] += alpha[i] * half_dt;
+            }
+            vpred[i] = vel[i] + acc[i] * half_dt;
+            wpred[i] = spin[i] + alpha[i] * half_dt;
+            force[i] = Vector2::zeros();
+            torque[i] = 0.0;
+            contacts[i] = 0;
+            touches_wall[i] = false;
+            stale = stale || s.verlet.is_stale_for(i, pos[i], skin);
+        }
+        if stale {
+            s.verlet.rebuild(pos, 2.0 * r + skin);
+        }
+    }
 
+    /// Stage 3a: ball-wall contacts, an exact test against the inside of the circle.
+    fn wall_contacts(&mut self, w: &WallKinematics, books: &mut StepBooks) {
+        let d = self.scratch.derived;
+        let (dt, t, step) = (self.physics.dt, self.time, self.step);
+        let law = self.physics.ball_wall;
+        let r = d.radius;
+        let reach = d.vial_radius - r;
         let Scratch {
-            derived: _,
             exprs,
             vpred,
             wpred,
@@ -578,54 +556,13 @@ impl Simulation {
             torque,
             contacts,
             touches_wall,
-            order,
-            candidates,
-            verlet,
+            ..
         } = &mut self.scratch;
-        let b = &self.balls;
-        // 2. predict.
-        for i in 0..n {
-            vpred[i] = b.vel[i] + b.acc[i] * half_dt;
-            wpred[i] = b.spin[i] + b.alpha[i] * half_dt;
-            force[i] = Vector2::zeros();
-            torque[i] = 0.0;
-            contacts[i] = 0;
-            touches_wall[i] = false;
-        }
-
-        let mut work_wall = 0.0;
-        let mut diverged: Option<(usize, String)> = None;
-        let contact_map = &mut self.contacts;
-        let ledger = &mut self.ledger;
-        let frame = self.physics.frame;
-        let to_vial = w.to_vial;
-        let vial_point = |p: Vector2<f64>| -> Vector2<f64> {
-            match frame {
-                Frame::Rotating => p,
-                Frame::Lab => rotate(p - w.centre, to_vial),
-            }
-        };
-        // This step's dissipation, summed locally and added to the ledger once.
-        let mut step_ledger = EnergyLedger::default();
-        let book_response = |l: &mut EnergyLedger, resp: &crate::laws::ContactResponse| {
-            l.dissipated_normal += resp.e_normal;
-            l.dissipated_tangential_dashpot += resp.e_tangential_dashpot;
-            l.dissipated_tangential_slider += resp.e_tangential_slider;
-            l.dissipated_other += resp.e_other;
-        };
-
-        // 3a. ball-wall contacts: exact test against the inside of the circle.
-        let law_w = self.physics.ball_wall;
-        let reach = d.vial_radius - r;
-        for i in 0..n {
-            let rel = b.pos[i] - w.centre;
-            let dist2 = rel.norm_squared();
-            if dist2 <= reach * reach {
+        let map = &mut self.contacts;
+        for (i, &x) in self.balls.pos.iter().enumerate() {
+            let Some((overlap, nrm)) = crate::geometry::ball_wall(x - w.centre, reach) else {
                 continue;
-            }
-            let dist = dist2.sqrt();
-            let overlap = dist - reach;
-            let nrm = rel / dist;
+            };
             let tng = perp(nrm);
             // Both surfaces' velocities are taken at one point, the middle of the overlap
             // (lever arms R − δ/2 and R_v + δ/2), so the slip speed is the same in every frame.
@@ -642,21 +579,13 @@ impl Simulation {
                 eff_mass: d.mass,
                 relax: d.relax_wall,
             };
-            if overlap > d.max_overlap && diverged.is_none() {
-                diverged = Some((
-                    i,
-                    format!("ball-wall overlap {overlap:.3e} m exceeds {:.3e} m", d.max_overlap),
-                ));
-            }
-            let (rec, _new) = contact_map.touch(i as u32, WALL, || {
-                new_record(i as u32, WALL, t, vial_point(w.centre + nrm * d.vial_radius), &kin)
+            books.overlap_guard(i, overlap, d.max_overlap, || {
+                format!("ball-wall overlap {overlap:.3e} m exceeds {:.3e} m", d.max_overlap)
             });
-            let mut resp = law_w.respond(&kin, &mut rec.state, dt);
-            if !exprs.contact.is_empty() {
-                contact_expressions(&mut exprs.contact, &kin, &mut resp, 1.0, t, dt);
-            }
-            rec.last_step = step;
-            rec.accumulate(overlap, &resp);
+            let (rec, _new) = map.touch(i as u32, WALL, || {
+                new_record(i as u32, WALL, t, w.vial_point(w.centre + nrm * d.vial_radius), &kin)
+            });
+            let resp = respond_contact(&law, &mut exprs.contact, rec, &kin, 1.0, step, t, dt, books);
             let f = -nrm * resp.f_n + tng * resp.f_t;
             force[i] += f;
             torque[i] += lever * resp.f_t + resp.torque_i;
@@ -664,46 +593,34 @@ impl Simulation {
             touches_wall[i] = true;
             // The wall's power: its surface velocity times the force, and its spin times the
             // rolling-resistance torque it exerts.
-            work_wall += (f.dot(&v_wall) + resp.torque_i * w.wall_spin) * dt;
-            book_response(&mut step_ledger, &resp);
+            books.work_wall += (f.dot(&v_wall) + resp.torque_i * w.wall_spin) * dt;
         }
+    }
 
-        // 3b. ball-ball contacts: broad phase, then parry's narrow phase.
-        let law_b = self.physics.ball_ball;
-        let ball = Ball::new(r);
-        let reach2 = 4.0 * r * r;
-        // Broad phase: a Verlet neighbour list (pairs closer than 2R + skin), rebuilt only
-        // when some ball has moved more than half the skin since the last build; then the
-        // pairs of the list whose centres are closer than 2R.
-        let skin = VERLET_SKIN * r;
-        let stale = !verlet.valid
-            || verlet.reference.len() != n
-            || b.pos
-                .iter()
-                .zip(&verlet.reference)
-                .any(|(p, q)| (p - q).norm_squared() > 0.25 * skin * skin);
-        if stale {
-            verlet.rebuild(&b.pos, 2.0 * r + skin, order);
-        }
-        candidates.clear();
+    /// Stage 3b: ball-ball contacts among the neighbour list's pairs (closed-form narrow
+    /// phase, held equal to parry's in `geometry`).
+    fn ball_contacts(&mut self, w: &WallKinematics, books: &mut StepBooks) {
+        let d = self.scratch.derived;
+        let (dt, t, step) = (self.physics.dt, self.time, self.step);
+        let law = self.physics.ball_ball;
+        let r = d.radius;
+        let pos = &self.balls.pos[..];
+        let Scratch {
+            exprs,
+            vpred,
+            wpred,
+            force,
+            torque,
+            contacts,
+            verlet,
+            ..
+        } = &mut self.scratch;
+        let map = &mut self.contacts;
         for &(i, j) in &verlet.pairs {
-            if (b.pos[j as usize] - b.pos[i as usize]).norm_squared() < reach2 {
-                candidates.push((i, j));
-            }
-        }
-        // Narrow phase (parry) and response.
-        for &(i, j) in candidates.iter() {
             let (i, j) = (i as usize, j as usize);
-            let dx = b.pos[j] - b.pos[i];
-            let pos12 = Isometry2::translation(dx.x, dx.y);
-            let Some(c) = contact_ball_ball(&pos12, &ball, &ball, 0.0) else {
+            let Some((overlap, nrm)) = crate::geometry::ball_ball(pos[j] - pos[i], r) else {
                 continue;
             };
-            let overlap = -c.dist;
-            if overlap <= 0.0 {
-                continue;
-            }
-            let nrm = c.normal1.into_inner();
             let tng = perp(nrm);
             // Contact point at the middle of the lens: lever arm R − δ/2 for both balls, which
             // makes the slip speed frame-independent.
@@ -719,22 +636,13 @@ impl Simulation {
                 eff_mass: 0.5 * d.mass,
                 relax: d.relax_ball,
             };
-            if overlap > d.max_overlap && diverged.is_none() {
-                diverged = Some((
-                    i,
-                    format!("overlap {overlap:.3e} m with ball {j} exceeds {:.3e} m", d.max_overlap),
-                ));
-            }
-            let point = b.pos[i] + nrm * lever;
-            let (rec, _new) = contact_map.touch(i as u32, j as u32, || {
-                new_record(i as u32, j as u32, t, vial_point(point), &kin)
+            books.overlap_guard(i, overlap, d.max_overlap, || {
+                format!("overlap {overlap:.3e} m with ball {j} exceeds {:.3e} m", d.max_overlap)
             });
-            let mut resp = law_b.respond(&kin, &mut rec.state, dt);
-            if !exprs.contact.is_empty() {
-                contact_expressions(&mut exprs.contact, &kin, &mut resp, 0.0, t, dt);
-            }
-            rec.last_step = step;
-            rec.accumulate(overlap, &resp);
+            let (rec, _new) = map.touch(i as u32, j as u32, || {
+                new_record(i as u32, j as u32, t, w.vial_point(pos[i] + nrm * lever), &kin)
+            });
+            let resp = respond_contact(&law, &mut exprs.contact, rec, &kin, 0.0, step, t, dt, books);
             let f = -nrm * resp.f_n + tng * resp.f_t;
             force[i] += f;
             force[j] -= f;
@@ -742,29 +650,64 @@ impl Simulation {
             torque[j] += lever * resp.f_t + resp.torque_j;
             contacts[i] += 1;
             contacts[j] += 1;
-            book_response(&mut step_ledger, &resp);
         }
+    }
 
-        // 4. body forces: the frame's pseudo-forces and effects.
-        let mut work_pseudo = 0.0;
-        let mut work_body = 0.0;
+    /// Stages 4–5: the frame's pseudo-forces and the body effects, then a ← F/m and, with
+    /// `kick`, v ← v + ½ a dt (and the same for spins).
+    fn body_forces_and_kick(&mut self, w: &WallKinematics, kick: bool, books: &mut StepBooks) {
+        let d = self.scratch.derived;
+        let (dt, t) = (self.physics.dt, self.time);
+        let half_dt = 0.5 * dt;
+        let r = d.radius;
+        let rotating = self.physics.frame == Frame::Rotating;
         let effects = &self.physics.body_forces;
+        let b = &mut self.balls;
+        let n = b.pos.len();
+        let Scratch {
+            exprs,
+            vpred,
+            wpred,
+            force,
+            torque,
+            ..
+        } = &mut self.scratch;
+        let (pos, vel, spin) = (&b.pos[..n], &mut b.vel[..n], &mut b.spin[..n]);
+        let (acc, alpha) = (&mut b.acc[..n], &mut b.alpha[..n]);
+        let (vpred, wpred, force, torque) = (&vpred[..n], &wpred[..n], &mut force[..n], &mut torque[..n]);
+        if effects.is_empty() && exprs.body.is_empty() {
+            // The paper's model: pseudo-forces only. A loop of its own keeps the general
+            // one's effect and expression state out of the registers.
+            let mut work_pseudo = 0.0;
+            for i in 0..n {
+                if rotating {
+                    let f = w.pseudo_acceleration(pos[i], vpred[i]) * d.mass;
+                    force[i] += f;
+                    work_pseudo += f.dot(&vpred[i]) * dt;
+                }
+                acc[i] = force[i] / d.mass;
+                alpha[i] = torque[i] / d.inertia;
+                if kick {
+                    vel[i] += acc[i] * half_dt;
+                    spin[i] += alpha[i] * half_dt;
+                }
+            }
+            books.work_pseudo += work_pseudo;
+            return;
+        }
         for i in 0..n {
-            let rel = b.pos[i] - w.centre;
-            if frame == Frame::Rotating {
-                // Position relative to the mill axis, which sits at (−L, 0) in the vial frame.
-                let s = b.pos[i] + Vector2::new(d.arm_radius, 0.0);
-                let a = s * (w.omega * w.omega) - perp(vpred[i]) * (2.0 * w.omega) - perp(s) * w.omega_dot;
-                let f = a * d.mass;
+            let rel = pos[i] - w.centre;
+            if rotating {
+                let f = w.pseudo_acceleration(pos[i], vpred[i]) * d.mass;
                 force[i] += f;
-                work_pseudo += f.dot(&vpred[i]) * dt;
+                books.work_pseudo += f.dot(&vpred[i]) * dt;
             }
             if !effects.is_empty() {
                 let ctx = BodyContext {
                     r: rel,
                     v: vpred[i],
                     spin: wpred[i],
-                    v_vial: w.centre_vel + perp(rel) * w.wall_spin,
+                    v_vial: w.medium_velocity(rel),
                     mass: d.mass,
                     radius: r,
                     t,
@@ -775,12 +718,12 @@ impl Simulation {
                     torque[i] += tq;
                     // Body effects act through the vial's medium (floor, air): its motion does
                     // work F·v_vial on the ball, and −F·(v − v_vial) is dissipated.
-                    work_body += f.dot(&ctx.v_vial) * dt;
-                    step_ledger.dissipated_other += -(f.dot(&(vpred[i] - ctx.v_vial)) + tq * wpred[i]) * dt;
+                    books.work_body += f.dot(&ctx.v_vial) * dt;
+                    books.dissipated.dissipated_other += -(f.dot(&(vpred[i] - ctx.v_vial)) + tq * wpred[i]) * dt;
                 }
             }
             if !exprs.body.is_empty() {
-                let v_vial = w.centre_vel + perp(rel) * w.wall_spin;
+                let v_vial = w.medium_velocity(rel);
                 let u = vpred[i] - v_vial;
                 let vars = [
                     rel.x,
@@ -801,64 +744,52 @@ impl Simulation {
                     let f = Vector2::new(fx, fy);
                     force[i] += f;
                     torque[i] += tq;
-                    work_body += f.dot(&v_vial) * dt;
-                    step_ledger.dissipated_other += -(f.dot(&u) + tq * wpred[i]) * dt;
+                    books.work_body += f.dot(&v_vial) * dt;
+                    books.dissipated.dissipated_other += -(f.dot(&u) + tq * wpred[i]) * dt;
                 }
             }
-        }
-
-        // 5. kick.
-        let b = &mut self.balls;
-        for i in 0..n {
-            b.acc[i] = force[i] / d.mass;
-            b.alpha[i] = torque[i] / d.inertia;
-            if book {
-                b.vel[i] += b.acc[i] * half_dt;
-                b.spin[i] += b.alpha[i] * half_dt;
+            acc[i] = force[i] / d.mass;
+            alpha[i] = torque[i] / d.inertia;
+            if kick {
+                vel[i] += acc[i] * half_dt;
+                spin[i] += alpha[i] * half_dt;
             }
         }
-
-        if book {
-            let s = &step_ledger;
-            ledger.work_wall += work_wall;
-            ledger.work_pseudo += work_pseudo;
-            ledger.work_body += work_body;
-            ledger.dissipated_normal += s.dissipated_normal;
-            ledger.dissipated_tangential_dashpot += s.dissipated_tangential_dashpot;
-            ledger.dissipated_tangential_slider += s.dissipated_tangential_slider;
-            ledger.dissipated_other += s.dissipated_other;
-            let flows = StepFlows {
-                work_wall,
-                work_pseudo,
-                work_body,
-                e_normal: s.dissipated_normal,
-                e_tangential: s.dissipated_tangential_dashpot + s.dissipated_tangential_slider,
-                e_other: s.dissipated_other,
-            };
-            self.observers.on_step_end(t, &flows);
-        }
-        if let Some((ball, reason)) = diverged {
-            return Err(PmillError::Diverged {
-                step,
-                time: t,
-                ball,
-                reason,
-            });
-        }
-        Ok(())
     }
 
-    /// Step 6: ceased contacts become events; observers see events and balls; guard.
-    fn finish_step(&mut self) -> Result<()> {
+    /// Stage 6a: this step's work and dissipation into the ledger and the revolution in
+    /// progress (which closes if the step crossed its end).
+    fn close_books(&mut self, books: &StepBooks) {
+        let s = &books.dissipated;
+        let ledger = &mut self.ledger;
+        ledger.work_wall += books.work_wall;
+        ledger.work_pseudo += books.work_pseudo;
+        ledger.work_body += books.work_body;
+        ledger.dissipated_normal += s.dissipated_normal;
+        ledger.dissipated_tangential_dashpot += s.dissipated_tangential_dashpot;
+        ledger.dissipated_tangential_slider += s.dissipated_tangential_slider;
+        ledger.dissipated_other += s.dissipated_other;
+        let flows = StepFlows {
+            work_wall: books.work_wall,
+            work_pseudo: books.work_pseudo,
+            work_body: books.work_body,
+            e_normal: s.dissipated_normal,
+            e_tangential: s.dissipated_tangential_dashpot + s.dissipated_tangential_slider,
+            e_other: s.dissipated_other,
+        };
+        self.observers.on_step_end(self.time, &flows);
+    }
+
+    /// Stage 6b: contacts not seen this step cease and become events.
+    fn cease_contacts(&mut self) {
         let t = self.time;
-        let step = self.step;
         let observers = &mut self.observers;
         let pending = &mut self.pending;
         let record = self.record_events;
         let physics = &self.physics;
         let radius = physics.balls.radius;
         let (mut released_t, mut released_other) = (0.0, 0.0);
-        self.contacts.sweep_ceased(step, |rec| {
+        self.contacts.sweep_ceased(self.step, |rec| {
             let mut ev = rec.event;
             ev.duration = t - ev.start_time;
             // Energy left in the tangential and rolling springs when the surfaces part is
@@ -884,16 +815,17 @@ impl Simulation {
             self.ledger.dissipated_other += released_other;
             self.observers.add_dissipation(released_t, released_other);
         }
-        let w = self.wall_kinematics(t);
-        let n = self.balls.pos.len();
-        for i in 0..n {
-            let (x, v) = (self.balls.pos[i], self.balls.vel[i]);
-            if !(x.x.is_finite()
-                && x.y.is_finite()
-                && v.x.is_finite()
-                && v.y.is_finite()
-                && self.balls.spin[i].is_finite())
-            {
+    }
+
+    /// Stage 6c: the divergence guard, trajectory samples, and the observers' view of each
+    /// ball in the vial frame.
+    fn observe_balls(&mut self, w: &WallKinematics) -> Result<()> {
+        let (t, step, dt) = (self.time, self.step, self.physics.dt);
+        let sample = self.trajectory_every > 0 && step.is_multiple_of(self.trajectory_every);
+        let b = &self.balls;
+        for i in 0..b.pos.len() {
+            let (x, v) = (b.pos[i], b.vel[i]);
+            if !(x.x.is_finite() && x.y.is_finite() && v.x.is_finite() && v.y.is_finite() && b.spin[i].is_finite()) {
                 return Err(PmillError::Diverged {
                     step,
                     time: t,
@@ -901,12 +833,8 @@ impl Simulation {
                     reason: "non-finite position, velocity or spin".into(),
                 });
             }
-            let (pv, vv) = self.to_vial_frame(&w, x, v);
-            if self.trajectory_every > 0 && step.is_multiple_of(self.trajectory_every) {
-                let spin = match self.physics.frame {
-                    Frame::Rotating => self.balls.spin[i],
-                    Frame::Lab => self.balls.spin[i] - w.omega,
-                };
+            let (pv, vv) = w.to_vial_frame(x, v);
+            if sample {
                 self.trajectory.push(TrajectorySample {
                     time: t,
                     ball: i as u32,
@@ -914,7 +842,7 @@ impl Simulation {
                     y: pv.y,
                     vx: vv.x,
                     vy: vv.y,
-                    spin,
+                    spin: w.vial_spin(b.spin[i]),
                 });
             }
             let view = BallView {
@@ -923,7 +851,7 @@ impl Simulation {
                 contacts: self.scratch.contacts[i],
                 touches_wall: self.scratch.touches_wall[i],
             };
-            self.observers.on_ball(i, t, self.physics.dt, &view);
+            self.observers.on_ball(i, t, dt, &view);
         }
         Ok(())
     }

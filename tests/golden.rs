@@ -96,10 +96,7 @@ fn cases() -> Vec<(&'static str, Model, u64)> {
 
     // Many small balls: the sort-and-sweep broad phase (more than 48 balls).
     let small = Model::paper(1, 0.5).unwrap();
-    let mut small = Model {
-        dt: 2e-7,
-        ..small
-    };
+    let mut small = Model { dt: 2e-7, ..small };
     small.balls.radius = 1.5e-3;
     small.balls.count = 120;
     small.validate().unwrap();
