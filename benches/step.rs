@@ -6,6 +6,11 @@
 //! throughput in elements (= steps) per second; the last line per size gives simulated mill
 //! seconds per wall second (= steps/s × dt). Floors of the engine issue, one core: 16 balls
 //! ≥ 1.5 M steps/s, 8 balls ≥ 4 M steps/s.
+//!
+//! Further groups: `effect_cost` (a built-in effect against the same effect as
+//! expressions), `auto_dt` (simulated seconds per wall second with `dt = "auto"` against
+//! dt = 1e-6 s) and `many_balls` (cost per ball-step from 16 to 1000 balls).
+//! `cargo bench --bench step -- auto_dt` runs one group.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
 use pmill_rs::{Model, Simulation};
@@ -86,5 +91,62 @@ fn bench_expression_cost(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_steps, bench_expression_cost);
+/// Simulated mill seconds per wall second with the accuracy-controlled time step against
+/// the fixed dt = 1e-6 s (issue: ≥ 2× at the stated accuracy). Throughput is in simulated
+/// microseconds, so criterion's elements/s divided by 1e6 is simulated s per wall s.
+fn bench_auto_time_step(c: &mut Criterion) {
+    let mut group = c.benchmark_group("auto_dt");
+    group.sample_size(20);
+    const SIMULATED: f64 = 0.01; // s per batch
+    group.throughput(Throughput::Elements((SIMULATED * 1e6) as u64));
+    for n in [3usize, 8, 16] {
+        let fixed = Model::paper(n, 0.5).unwrap();
+        let choice = pmill_rs::timestep::auto_time_step(&fixed, 0.003, 1e-3).unwrap();
+        let auto = Model {
+            dt: choice.dt,
+            ..fixed.clone()
+        };
+        for (name, model) in [("fixed_1e-6", fixed), ("auto", auto)] {
+            let mut sim = Simulation::new(model).unwrap();
+            sim.run_steps(sim.steps_for_revolutions(3.0)).unwrap();
+            let steps = (SIMULATED / sim.model().dt).round() as u64;
+            group.bench_function(format!("{n}_balls_{name}"), |b| {
+                b.iter(|| sim.run_steps(steps).unwrap())
+            });
+        }
+    }
+    group.finish();
+}
+
+/// Cost per ball-step from 16 to 1000 balls (the broad phase's scaling): 2 mm balls
+/// (radius 1 mm) in the P5 vial and in a vial of twice its radius, one batch = 200 steps;
+/// throughput in ball-steps, so criterion's time per element is the cost per ball-step.
+fn bench_many_balls(c: &mut Criterion) {
+    let mut group = c.benchmark_group("many_balls");
+    group.sample_size(10);
+    const STEPS_PER_BATCH: u64 = 200;
+    let base = Model::paper(1, 0.5).unwrap();
+    for (vial_scale, n) in [(1.0, 16usize), (1.0, 100), (1.0, 300), (1.0, 600), (2.0, 1000)] {
+        let mut m = base.clone();
+        m.mill.vial_radius *= vial_scale;
+        m.balls.radius = 1e-3;
+        m.balls.count = n;
+        m.dt = 1e-6f64.min(0.5 * m.max_time_step());
+        let mut sim = Simulation::new(m).unwrap();
+        sim.run_steps(sim.steps_for_revolutions(1.0)).unwrap();
+        group.throughput(Throughput::Elements(STEPS_PER_BATCH * n as u64));
+        group.bench_function(format!("{n}_balls_vial_x{vial_scale}"), |b| {
+            b.iter(|| sim.run_steps(STEPS_PER_BATCH).unwrap())
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(
+    benches,
+    bench_steps,
+    bench_expression_cost,
+    bench_auto_time_step,
+    bench_many_balls
+);
 criterion_main!(benches);

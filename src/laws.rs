@@ -153,8 +153,10 @@ pub enum NormalModel {
     },
 }
 
-/// β of the Hertz dashpot for a restitution e.
-#[inline]
+/// β of the Hertz dashpot for a restitution e. Not inlined: inlined, the optimiser hoists
+/// the logarithm out of the step's contact loops and evaluates it every step whatever the
+/// normal model.
+#[inline(never)]
 fn hertz_beta(e: f64) -> f64 {
     if e >= 1.0 {
         0.0
