@@ -659,7 +659,6 @@ impl Simulation {
         let d = self.scratch.derived;
         let (dt, t) = (self.physics.dt, self.time);
         let half_dt = 0.5 * dt;
-        let r = d.radius;
         let rotating = self.physics.frame == Frame::Rotating;
         let effects = &self.physics.body_forces;
         let b = &mut self.balls;
@@ -696,58 +695,21 @@ impl Simulation {
             return;
         }
         for i in 0..n {
-            let rel = pos[i] - w.centre;
             if rotating {
                 let f = w.pseudo_acceleration(pos[i], vpred[i]) * d.mass;
                 force[i] += f;
                 books.work_pseudo += f.dot(&vpred[i]) * dt;
             }
-            if !effects.is_empty() {
-                let ctx = BodyContext {
-                    r: rel,
-                    v: vpred[i],
-                    spin: wpred[i],
-                    v_vial: w.medium_velocity(rel),
-                    mass: d.mass,
-                    radius: r,
-                    t,
-                };
-                for e in effects {
-                    let (f, tq) = e.apply(&ctx);
-                    force[i] += f;
-                    torque[i] += tq;
-                    // Body effects act through the vial's medium (floor, air): its motion does
-                    // work F·v_vial on the ball, and −F·(v − v_vial) is dissipated.
-                    books.work_body += f.dot(&ctx.v_vial) * dt;
-                    books.dissipated.dissipated_other += -(f.dot(&(vpred[i] - ctx.v_vial)) + tq * wpred[i]) * dt;
-                }
-            }
-            if !exprs.body.is_empty() {
-                let v_vial = w.medium_velocity(rel);
-                let u = vpred[i] - v_vial;
-                let vars = [
-                    rel.x,
-                    rel.y,
-                    rel.norm(),
-                    vpred[i].x,
-                    vpred[i].y,
-                    u.x,
-                    u.y,
-                    wpred[i],
-                    d.mass,
-                    r,
-                    t,
-                    9.80665,
-                ];
-                for e in exprs.body.iter_mut() {
-                    let (fx, fy, tq) = e.body(&vars);
-                    let f = Vector2::new(fx, fy);
-                    force[i] += f;
-                    torque[i] += tq;
-                    books.work_body += f.dot(&v_vial) * dt;
-                    books.dissipated.dissipated_other += -(f.dot(&u) + tq * wpred[i]) * dt;
-                }
-            }
+            add_body_forces(
+                effects,
+                &mut exprs.body,
+                w,
+                &d,
+                (t, dt),
+                (pos[i], vpred[i], wpred[i]),
+                (&mut force[i], &mut torque[i]),
+                (&mut books.work_body, &mut books.dissipated.dissipated_other),
+            );
             acc[i] = force[i] / d.mass;
             alpha[i] = torque[i] / d.inertia;
             if kick {
@@ -874,6 +836,138 @@ impl Simulation {
         }
         sim.scratch = Scratch::new(&sim.physics)?;
         Ok(sim)
+    }
+}
+
+/// Add the body effects' and body expressions' forces on one ball (at `pos`, moving at `v`
+/// with spin `spin`, integration frame; time t and step dt) to `force` and `torque`, one
+/// term at a time in the model's order, and book each term over the step: the work the
+/// vial's medium does, F·v_vial dt, into `work`, and the dissipation −(F·(v − v_vial) + τ ω)
+/// dt into `lost` (body effects act through the vial's floor and air, whose motion does work
+/// on the ball while the slip dissipates).
+#[inline]
+#[allow(clippy::too_many_arguments)]
+fn add_body_forces(
+    effects: &[crate::effects::BodyForce],
+    exprs: &mut [crate::expr::Compiled],
+    w: &WallKinematics,
+    d: &Derived,
+    (t, dt): (f64, f64),
+    (pos, v, spin): (Vector2<f64>, Vector2<f64>, f64),
+    (force, torque): (&mut Vector2<f64>, &mut f64),
+    (work, lost): (&mut f64, &mut f64),
+) {
+    if effects.is_empty() && exprs.is_empty() {
+        return;
+    }
+    let rel = pos - w.centre;
+    let v_vial = w.medium_velocity(rel);
+    if !effects.is_empty() {
+        let ctx = BodyContext {
+            r: rel,
+            v,
+            spin,
+            v_vial,
+            mass: d.mass,
+            radius: d.radius,
+            t,
+        };
+        for e in effects {
+            let (f, tq) = e.apply(&ctx);
+            *force += f;
+            *torque += tq;
+            *work += f.dot(&v_vial) * dt;
+            *lost += -(f.dot(&(v - v_vial)) + tq * spin) * dt;
+        }
+    }
+    if !exprs.is_empty() {
+        let u = v - v_vial;
+        let vars = [
+            rel.x,
+            rel.y,
+            rel.norm(),
+            v.x,
+            v.y,
+            u.x,
+            u.y,
+            spin,
+            d.mass,
+            d.radius,
+            t,
+            9.80665,
+        ];
+        for e in exprs.iter_mut() {
+            let (fx, fy, tq) = e.body(&vars);
+            let f = Vector2::new(fx, fy);
+            *force += f;
+            *torque += tq;
+            *work += f.dot(&v_vial) * dt;
+            *lost += -(f.dot(&u) + tq * spin) * dt;
+        }
+    }
+}
+
+/// The acceleration of a free ball — one touching neither the wall nor another ball — in
+/// the vial frame, from the same code the step runs: the rotating frame's pseudo-forces at
+/// the mill's speed at time t (spin-up and `mill_speed_factor` included) plus the model's
+/// body effects and body expressions. What a trajectory analysis subtracts from measured
+/// accelerations to see what the model lacks.
+#[derive(Debug, Clone)]
+pub struct FreeFlight {
+    physics: Model,
+    derived: Derived,
+    exprs: crate::expr::CompiledExpressions,
+}
+
+impl FreeFlight {
+    /// For `model` (validated; its effects resolved; its integration frame is irrelevant:
+    /// the answer is in the vial frame).
+    pub fn new(model: &Model) -> Result<Self> {
+        model.validate()?;
+        let mut physics = crate::catalog::resolve(model)?;
+        physics.frame = Frame::Rotating;
+        Ok(FreeFlight {
+            derived: Derived::new(&physics),
+            exprs: crate::expr::CompiledExpressions::new(&physics.expressions)?,
+            physics,
+        })
+    }
+
+    /// Acceleration (m/s²) and angular acceleration (rad/s²) of a free ball at `pos` (m)
+    /// with velocity `vel` (m/s) and spin `spin` (rad/s) relative to the vial frame, at
+    /// time `t` (s).
+    pub fn acceleration(&mut self, pos: Vector2<f64>, vel: Vector2<f64>, spin: f64, t: f64) -> (Vector2<f64>, f64) {
+        self.acceleration_of(false, pos, vel, spin, t)
+    }
+
+    /// As [`FreeFlight::acceleration`]; with `body_only`, the body effects' part alone.
+    pub fn acceleration_of(
+        &mut self,
+        body_only: bool,
+        pos: Vector2<f64>,
+        vel: Vector2<f64>,
+        spin: f64,
+        t: f64,
+    ) -> (Vector2<f64>, f64) {
+        let w = WallKinematics::at(&self.physics, t);
+        let d = self.derived;
+        let mut force = if body_only {
+            Vector2::zeros()
+        } else {
+            w.pseudo_acceleration(pos, vel) * d.mass
+        };
+        let mut torque = 0.0;
+        add_body_forces(
+            &self.physics.body_forces,
+            &mut self.exprs.body,
+            &w,
+            &d,
+            (t, 0.0),
+            (pos, vel, spin),
+            (&mut force, &mut torque),
+            (&mut 0.0, &mut 0.0),
+        );
+        (force / d.mass, torque / d.inertia)
     }
 }
 

@@ -457,3 +457,43 @@ fn auto_time_step_meets_its_own_tolerances() {
         Err(PmillError::InvalidParameter { ref field, .. }) if field == "restitution_tolerance"
     ));
 }
+
+/// The free-flight acceleration the analyses subtract is the frame's: centrifugal Ω² s and
+/// Coriolis −2Ω ẑ × v with s measured from the mill axis, plus a body effect's force / m,
+/// whatever the integration frame; the step's own acceleration of a free ball is the same.
+#[test]
+fn free_flight_acceleration_is_the_frames_and_the_effects() {
+    use pmill_rs::sim::FreeFlight;
+    let m = Model::paper(1, 0.5).unwrap();
+    let w = m.mill.arm_speed;
+    let (l, mass) = (m.mill.arm_radius, m.ball_mass());
+    let (p, v) = (Vector2::new(0.01, -0.005), Vector2::new(0.3, 0.7));
+    let expect = Vector2::new(w * w * (p.x + l) + 2.0 * w * v.y, w * w * p.y - 2.0 * w * v.x);
+    let (a, alpha) = FreeFlight::new(&m).unwrap().acceleration(p, v, 0.0, 1.0);
+    assert!((a - expect).norm() < 1e-12 * expect.norm(), "{a:?} vs {expect:?}");
+    assert_eq!(alpha, 0.0);
+    let mut lab = m.clone();
+    lab.frame = Frame::Lab;
+    let (a_lab, _) = FreeFlight::new(&lab).unwrap().acceleration(p, v, 0.0, 1.0);
+    assert_eq!(a, a_lab);
+
+    // Viscous drag: −c (v − v_vial) / m, v_vial = (k − 1) Ω ẑ × r in the vial frame.
+    let c = 0.02;
+    let drag = m.with_effect("viscous_drag", &[("coefficient", c)]).unwrap();
+    let wall = (m.mill.speed_ratio - 1.0) * w;
+    let v_vial = Vector2::new(-p.y, p.x) * wall;
+    let (a_drag, _) = FreeFlight::new(&drag).unwrap().acceleration(p, v, 0.0, 1.0);
+    let want = expect - (v - v_vial) * (c / mass);
+    assert!((a_drag - want).norm() < 1e-12 * want.norm(), "{a_drag:?} vs {want:?}");
+
+    // The step's acceleration of a ball in free flight at rest in the vial centre region:
+    // predicted velocity = velocity for a ball whose acceleration is the frame's alone.
+    let mut one = Model::paper(1, 0.5).unwrap();
+    one.dt = 1e-7;
+    let sim = Simulation::new(one.clone()).unwrap();
+    let (a_step, _) =
+        FreeFlight::new(&one)
+            .unwrap()
+            .acceleration(sim.balls.pos[0], sim.balls.vel[0], sim.balls.spin[0], 0.0);
+    assert_eq!(sim.balls.acc[0], a_step);
+}

@@ -14,6 +14,8 @@ __all__ = [
     "drop_test",
     "effect_catalog",
     "departures_in_tracks",
+    "free_flight_acceleration",
+    "running_speeds",
     "_panic_for_tests",
 ]
 
@@ -200,5 +202,22 @@ def departures_in_tracks(
     contacts: Any,
     touches_wall: Any,
 ) -> _RecordBatch: ...
+def free_flight_acceleration(
+    model: Model,
+    x: Any,
+    y: Any,
+    vx: Any,
+    vy: Any,
+    spin: Any,
+    t: Any,
+    body_only: bool,
+) -> tuple[Any, Any]:
+    """The model's acceleration (m/s²) of free balls in the vial frame (pseudo-forces and
+    body effects, from the engine): ``(ax, ay)`` for equal-length float arrays; with
+    ``body_only`` the body effects' part alone."""
+
+def running_speeds(model: Model) -> tuple[float, float]:
+    """(arm speed Ω, wall speed in the arm frame (k − 1) Ω) (rad/s) the resolved model runs at."""
+
 def _panic_for_tests(detached: bool) -> None:
     """Panics inside the guard (tests check that a PmillError arrives)."""

@@ -123,10 +123,10 @@ KINEMATIC_OBSERVABLES = ("arm_speed", "wall_speed")
 def _kinematic_prediction(r: dict[str, Any], model: Any) -> tuple[float, float, None, None, None]:
     """The arm speed Ω (times the model's ``mill_speed_factor``) or the wall's speed in the
     arm frame, (k − 1) Ω, of the condition's model: no simulation noise."""
-    from .trajectory import _omega
+    from . import _core
 
-    omega = _omega(model)
-    value = omega if r["observable"] == "arm_speed" else (float(model.speed_ratio) - 1.0) * omega
+    omega, w_rel = _core.running_speeds(model)
+    value = omega if r["observable"] == "arm_speed" else w_rel
     return value, 0.0, None, None, None
 
 

@@ -279,19 +279,17 @@ class _Rows:
 def _model_parts(model: Any) -> tuple[float, float, float]:
     """(Ω, L, ω_rel): the arm speed the model runs at, its arm radius, the wall's speed in
     the arm frame (k − 1) Ω."""
-    from .trajectory import _omega
+    from . import _core
 
-    omega = _omega(model)
-    return omega, float(model.arm_radius), (float(model.speed_ratio) - 1.0) * omega
+    omega, w_rel = _core.running_speeds(model)
+    return float(omega), float(model.arm_radius), float(w_rel)
 
 
 def _extra_acceleration(model: Any, x: np.ndarray, y: np.ndarray, vx: np.ndarray, vy: np.ndarray, t: np.ndarray, spin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The model's body-effect acceleration (beyond the pseudo-forces) of a free ball."""
     from .trajectory import model_acceleration
 
-    omega, L, _ = _model_parts(model)
-    ax, ay = model_acceleration(model, x, y, vx, vy, t, spin)
-    return ax - (omega * omega * (x + L) + 2.0 * omega * vy), ay - (omega * omega * y - 2.0 * omega * vx)
+    return model_acceleration(model, x, y, vx, vy, t, spin, body_only=True)
 
 
 def weak_rows(

@@ -29,12 +29,12 @@ Free flights
 
 The model's acceleration
     In the vial frame a free ball feels the centrifugal and Coriolis accelerations of the
-    arm's rotation, a = Ω² (r + L e_x) − 2 Ω ẑ × v (Ω the arm speed, times the model's
-    ``mill_speed_factor`` if it has one; L the arm radius), plus the model's own body
-    effects: ``viscous_drag`` −c (v − v_vial)/m and ``floor_friction`` −μ g û (û the
-    direction of the velocity relative to the floor, v_vial = (k − 1) Ω ẑ × r the motion of
-    the vial's floor and air in this frame), and expression body effects (evaluated here
-    with numpy from their text). The residual a_measured − a_model is what the model lacks.
+    arm's rotation (Ω the arm speed at time t, spin-up and ``mill_speed_factor`` included;
+    L the arm radius; the Euler term while spinning up), plus the model's own body effects
+    (``viscous_drag``, ``floor_friction``, relative to the motion of the vial's floor and
+    air) and expression body effects. The engine computes all of it with the code its step
+    runs (``_core.free_flight_acceleration``), so analysis and simulation cannot disagree.
+    The residual a_measured − a_model is what the model lacks.
 
 Sparse regression
     Each residual component is regressed on the library :data:`LIBRARY` (polynomials in
@@ -57,6 +57,7 @@ from typing import Any, Callable
 import numpy as np
 import polars as pl
 
+from . import _core
 from .errors import invalid
 
 __all__ = ["free_flight_accelerations", "model_acceleration", "regress", "Regression", "LIBRARY"]
@@ -166,54 +167,24 @@ def free_flight_accelerations(trajectory: pl.DataFrame, model: Any, *, window: i
     )
 
 
-def _omega(model: Any) -> float:
-    s = (getattr(model, "effects", None) or {}).get("mill_speed_factor", {}).get("factor", 1.0)
-    return float(model.arm_speed) * float(s)
+def running_arm_speed(model: Any) -> float:
+    """The arm speed Ω (rad/s) the model runs at once spun up (its ``mill_speed_factor``
+    included), from the engine's resolved model."""
+    return float(_core.running_speeds(model)[0])
 
 
-def model_acceleration(model: Any, x: np.ndarray, y: np.ndarray, vx: np.ndarray, vy: np.ndarray, t: np.ndarray | None = None, spin: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """The model's acceleration (m/s²) of a free ball at (x, y) with velocity (vx, vy) and
-    ``spin`` (rad/s; default 0) in the vial frame: pseudo-forces plus the model's body
-    effects (module docstring)."""
-    w = _omega(model)
-    L = float(model.arm_radius)
-    ax = w * w * (x + L) + 2.0 * w * vy
-    ay = w * w * y - 2.0 * w * vx
-    mass = float(model.ball_mass)
-    wall = (float(model.speed_ratio) - 1.0) * w
-    # Velocity relative to the vial's floor and air.
-    ux = vx + wall * y
-    uy = vy - wall * x
-    eff = getattr(model, "effects", None) or {}
-    if "viscous_drag" in eff:
-        c = float(eff["viscous_drag"].get("coefficient", 0.0))
-        ax = ax - c * ux / mass
-        ay = ay - c * uy / mass
-    if "floor_friction" in eff:
-        mu = float(eff["floor_friction"].get("friction", 0.0))
-        g = float(eff["floor_friction"].get("gravity", 9.81))
-        u = np.sqrt(ux * ux + uy * uy)
-        scale = mu * g / np.maximum(u, 1e-3)
-        ax = ax - scale * ux
-        ay = ay - scale * uy
-    for name, e in (getattr(model, "expressions", None) or {}).items():
-        if e.get("kind") != "body":
-            continue
-        ns: dict[str, Any] = {k: getattr(np, k) for k in ("sqrt", "sin", "cos", "tan", "exp", "log", "abs", "tanh", "sinh", "cosh", "arctan2", "sign")}
-        ns.update({"atan2": np.arctan2, "signum": np.sign, "x": x, "y": y, "r": np.sqrt(x * x + y * y), "vx": vx, "vy": vy, "ux": ux, "uy": uy, "spin": np.zeros_like(x) if spin is None else spin})
-        ns.update({"mass": mass, "radius": float(model.ball_radius), "t": np.zeros_like(x) if t is None else t, "g0": 9.80665})
-        ns.update(e.get("params", {}))
-        for comp in ("fx", "fy"):
-            src = str(e.get(comp, "0")).replace("^", "**")
-            try:
-                f = eval(src, {"__builtins__": {}}, ns)  # noqa: S307 (the model's own expression text)
-            except Exception as err:  # pragma: no cover - unusual expression syntax
-                raise invalid("model", f"expression {name}.{comp} = {src!r}", f"cannot be evaluated with numpy here: {err}") from None
-            if comp == "fx":
-                ax = ax + np.asarray(f, dtype=float) / mass
-            else:
-                ay = ay + np.asarray(f, dtype=float) / mass
-    return ax, ay
+def model_acceleration(model: Any, x: np.ndarray, y: np.ndarray, vx: np.ndarray, vy: np.ndarray, t: np.ndarray | None = None, spin: np.ndarray | None = None, *, body_only: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """The model's acceleration (m/s²) of a free ball at (x, y) with velocity (vx, vy),
+    ``spin`` (rad/s; default 0) and time ``t`` (s; default 0) in the vial frame: the
+    pseudo-forces and the model's body effects and body expressions, computed by the
+    engine's own code (``_core.free_flight_acceleration``; module docstring). With
+    ``body_only``, the body effects' part alone."""
+    zero = np.zeros(())
+    arrays = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (x, y, vx, vy, zero if spin is None else spin, zero if t is None else t)))
+    shape = arrays[0].shape
+    flat = [np.ascontiguousarray(a.ravel()) for a in arrays]
+    ax, ay = _core.free_flight_acceleration(model, *flat, body_only)
+    return ax.reshape(shape), ay.reshape(shape)
 
 
 @dataclass(eq=False)

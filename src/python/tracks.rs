@@ -1,12 +1,15 @@
-//! `pmill_rs._core.departures_in_tracks`: the engine's departure counter over sampled
-//! tracks ([`crate::observe::departures_in_tracks`]).
+//! Track analysis from the engine: `departures_in_tracks`, the departure counter over
+//! sampled tracks ([`crate::observe::departures_in_tracks`]), and
+//! `free_flight_acceleration`, the model's acceleration of a free ball
+//! ([`crate::sim::FreeFlight`]).
 
 use super::arrow::departures_batch;
-use super::errors::{guard, to_pyerr, PmillError};
+use super::errors::{guard, invalid, to_pyerr, PmillError};
 use super::model::PyModel;
 use crate::observe::{departures_in_tracks as core_departures, Tracks};
+use crate::sim::FreeFlight;
 use nalgebra::Vector2;
-use numpy::PyReadonlyArray1;
+use numpy::{PyArray1, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3_arrow::PyRecordBatch;
 
@@ -53,5 +56,71 @@ pub fn departures_in_tracks(
         let batch = departures_batch(&deps)
             .map_err(|e| PmillError::new_err(format!("internal error building an Arrow batch: {e}")))?;
         Ok(PyRecordBatch::new(batch))
+    })
+}
+
+/// The model's acceleration of free balls in the vial frame, from the engine's own frame
+/// terms and body effects ([`crate::sim::FreeFlight`]): `x`, `y` (m), `vx`, `vy` (m/s),
+/// `spin` (rad/s) and `t` (s), equal-length arrays. Returns `(ax, ay)` (m/s²); with
+/// `body_only`, the body effects' part alone (without the pseudo-forces).
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+pub fn free_flight_acceleration<'py>(
+    py: Python<'py>,
+    model: &Bound<'py, PyModel>,
+    x: PyReadonlyArray1<'py, f64>,
+    y: PyReadonlyArray1<'py, f64>,
+    vx: PyReadonlyArray1<'py, f64>,
+    vy: PyReadonlyArray1<'py, f64>,
+    spin: PyReadonlyArray1<'py, f64>,
+    t: PyReadonlyArray1<'py, f64>,
+    body_only: bool,
+) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+    guard(|| {
+        let cols = [
+            x.as_slice()?,
+            y.as_slice()?,
+            vx.as_slice()?,
+            vy.as_slice()?,
+            spin.as_slice()?,
+            t.as_slice()?,
+        ];
+        let n = cols[0].len();
+        for (name, c) in ["y", "vx", "vy", "spin", "t"].iter().zip(&cols[1..]) {
+            if c.len() != n {
+                return Err(invalid(
+                    name,
+                    format!("{} values", c.len()),
+                    &format!("must have as many values as x ({n})"),
+                ));
+            }
+        }
+        let mut flight = FreeFlight::new(&model.get().inner).map_err(to_pyerr)?;
+        let (ax, ay): (Vec<f64>, Vec<f64>) = py.detach(|| {
+            (0..n)
+                .map(|k| {
+                    let (a, _) = flight.acceleration_of(
+                        body_only,
+                        Vector2::new(cols[0][k], cols[1][k]),
+                        Vector2::new(cols[2][k], cols[3][k]),
+                        cols[4][k],
+                        cols[5][k],
+                    );
+                    (a.x, a.y)
+                })
+                .unzip()
+        });
+        Ok((PyArray1::from_vec(py, ax), PyArray1::from_vec(py, ay)))
+    })
+}
+
+/// The speeds the mill runs at once spun up, from the resolved model (a `mill_speed_factor`
+/// effect included): `(arm speed Ω, wall speed in the arm frame (k − 1) Ω)` (rad/s).
+#[pyfunction]
+pub fn running_speeds(model: &Bound<'_, PyModel>) -> PyResult<(f64, f64)> {
+    guard(|| {
+        let physics = crate::catalog::resolve(&model.get().inner).map_err(to_pyerr)?;
+        let omega = physics.mill.omega(f64::INFINITY);
+        Ok((omega, physics.mill.wall_speed_relative(f64::INFINITY)))
     })
 }
