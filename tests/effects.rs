@@ -1,4 +1,4 @@
-//! Physics of each effect of the catalog (src/catalog.rs), each checked against a known
+//! Physics of each effect of the catalog (src/catalog/), each checked against a known
 //! answer — an analytic solution, a balance of forces or energies, or a scaling law — not
 //! only that it runs: floor friction, viscous drag, rolling resistance, wall friction, wall
 //! damping, adhesion, the mill speed factor and the Hertz normal law. Then the energy audit
@@ -20,8 +20,8 @@ use pmill_rs::params::{
 use pmill_rs::{Model, Simulation, WALL};
 use std::f64::consts::PI;
 
-/// Every effect of the catalog must have a physics test in this file: add its name here
-/// only with one.
+/// Every effect of the catalog must have a physics test: here (name listed) or as a
+/// `#[test]` in its own file in src/catalog/ (checked on the file's text).
 const TESTED: [&str; 8] = [
     "floor_friction",
     "rolling_resistance",
@@ -34,14 +34,24 @@ const TESTED: [&str; 8] = [
 ];
 
 #[test]
-fn every_catalog_effect_is_tested_here() {
+fn every_catalog_effect_is_tested() {
+    let sources = pmill_rs::catalog::effect_sources();
     for e in catalog() {
+        let own = sources
+            .iter()
+            .any(|(name, text)| *name == e.name && text.contains("#[test]"));
         assert!(
-            TESTED.contains(&e.name),
-            "effect `{}` has no physics test in tests/effects.rs",
+            TESTED.contains(&e.name) || own,
+            "effect `{}` has no physics test (in tests/effects.rs or src/catalog/{}.rs)",
+            e.name,
             e.name
         );
     }
+    assert_eq!(
+        sources.len(),
+        catalog().len(),
+        "every registered effect has its own file"
+    );
 }
 
 /// One ball in the paper's vial with the mill almost at rest (Ω = 1e-3 rad/s): the

@@ -13,6 +13,7 @@ __all__ = [
     "Simulation",
     "drop_test",
     "effect_catalog",
+    "effect_search",
     "departures_in_tracks",
     "free_flight_acceleration",
     "running_speeds",
@@ -191,6 +192,7 @@ class Simulation:
 
 def drop_test(model: Model, impact_speed: float, surface: str | None = None) -> dict[str, Any]: ...
 def effect_catalog() -> list[dict[str, Any]]: ...
+def effect_search(model: Model, name: str) -> dict[str, Any]: ...
 def departures_in_tracks(
     model: Model,
     n_balls: int,

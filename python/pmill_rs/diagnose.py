@@ -158,18 +158,18 @@ class Spec:
         return self.upper - self.lower
 
 
-#: Search ranges of the catalog's effects (functions of the model, whose own μ and Ĉn set
-#: the wall effects' null values): (parameter, null, probe, lower, upper, log).
-SEARCH: dict[str, Any] = {
-    "floor_friction": lambda m: ("friction", 0.0, 0.6, 0.0, 2.0, False),
-    "rolling_resistance": lambda m: ("coefficient", 0.0, 0.05, 0.0, 0.2, False),
-    "wall_friction": lambda m: ("friction", m.friction, 0.6 * m.friction, 0.05, 1.5, True),
-    "wall_damping": lambda m: ("normal_damping", m.normal_damping, 2.0 * m.normal_damping, m.normal_damping / 5.0, m.normal_damping * 10.0, True),
-    "adhesion": lambda m: ("strength", 0.0, 1.5e7, 0.0, 8e7, False),
-    "viscous_drag": lambda m: ("coefficient", 0.0, 0.05, 0.0, 0.3, False),
-    "mill_speed_factor": lambda m: ("factor", 1.0, 0.93, 0.7, 1.15, False),
-    "hertz": lambda m: ("modulus", None, 3.36e10, 8e9, 1.5e11, True),
-}
+def _catalog_search(name: str) -> Any:
+    def search(m: Any) -> tuple[str, float | None, float, float, float, bool]:
+        s = _core.effect_search(m, name)
+        return (s["param"], s["null"], s["probe"], s["lower"], s["upper"], s["log"])
+
+    return search
+
+
+#: Search ranges of the catalog's effects, from the catalog's own metadata (each effect's
+#: ``search`` in ``src/catalog/``; functions of the model, whose own μ and Ĉn set the wall
+#: effects' null values): name -> model -> (parameter, null, probe, lower, upper, log).
+SEARCH: dict[str, Any] = {e["name"]: _catalog_search(e["name"]) for e in _core.effect_catalog()}
 
 
 #: Model parameters that a real mill may have mis-set, as candidates beside the effects:
@@ -186,9 +186,9 @@ PARAMETERS: dict[str, Any] = {
     "ball_density": lambda m: (m.ball_density, 1.05 * m.ball_density, 0.85 * m.ball_density, 1.15 * m.ball_density, False),
 }
 
-#: Catalog effects that are mis-set parameters rather than missing physics: a mill that
-#: turns slower than its nominal speed is a speed that was mis-set.
-PARAMETER_EFFECTS = frozenset({"mill_speed_factor"})
+#: Catalog effects that are mis-set parameters rather than missing physics (the catalog's
+#: ``is_parameter``): a mill that turns slower than its nominal speed is a speed that was mis-set.
+PARAMETER_EFFECTS = frozenset(e["name"] for e in _core.effect_catalog() if _core.effect_search(_core.Model(), e["name"])["is_parameter"])
 
 
 def parameter_spec(model: Any, name: str) -> Spec:

@@ -3,6 +3,7 @@
 //! physics lives here; the Python package `python/pmill_rs/` builds the user API on top.
 
 mod arrow;
+mod catalog;
 mod droptest;
 mod errors;
 mod model;
@@ -21,7 +22,8 @@ fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<model::PyModel>()?;
     m.add_class::<simulation::PySimulation>()?;
     m.add_function(wrap_pyfunction!(droptest::drop_test, m)?)?;
-    m.add_function(wrap_pyfunction!(model::effect_catalog, m)?)?;
+    m.add_function(wrap_pyfunction!(catalog::effect_catalog, m)?)?;
+    m.add_function(wrap_pyfunction!(catalog::effect_search, m)?)?;
     m.add_function(wrap_pyfunction!(tracks::departures_in_tracks, m)?)?;
     m.add_function(wrap_pyfunction!(tracks::free_flight_acceleration, m)?)?;
     m.add_function(wrap_pyfunction!(tracks::running_speeds, m)?)?;

@@ -512,31 +512,6 @@ fn set(m: &mut Model, name: &str, v: &Bound<'_, PyAny>) -> PyResult<()> {
     Ok(())
 }
 
-/// The catalog of effects as a list of dicts: name, description, params
-/// `{name: {"unit", "default", "lower", "upper", "description"}}`.
-#[pyfunction]
-pub fn effect_catalog<'py>(py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyList>> {
-    let out = pyo3::types::PyList::empty(py);
-    for e in crate::catalog::catalog() {
-        let d = PyDict::new(py);
-        d.set_item("name", e.name)?;
-        d.set_item("description", e.description)?;
-        let ps = PyDict::new(py);
-        for p in e.params {
-            let q = PyDict::new(py);
-            q.set_item("unit", p.unit)?;
-            q.set_item("default", p.default)?;
-            q.set_item("lower", p.lower)?;
-            q.set_item("upper", p.upper)?;
-            q.set_item("description", p.description)?;
-            ps.set_item(p.name, q)?;
-        }
-        d.set_item("params", ps)?;
-        out.append(d)?;
-    }
-    Ok(out)
-}
-
 /// The core's validation, with the per-law prefix (`ball_ball.`, `ball_wall.`) dropped
 /// from field names: the flat Python fields set both laws.
 fn validate(m: &Model) -> PyResult<()> {
