@@ -1,8 +1,9 @@
 //! `pmill_rs._core.drop_test`: the paper's calibration experiment through the core's
 //! [`crate::droptest::drop_test`].
 
+use super::args::float_arg;
 use super::errors::{guard, invalid, to_pyerr};
-use super::model::{float_arg, PyModel};
+use super::model::PyModel;
 use crate::droptest::{drop_test as core_drop_test, Surface};
 use numpy::PyArray1;
 use pyo3::prelude::*;

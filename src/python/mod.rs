@@ -2,9 +2,11 @@
 //! layer: argument conversion, error mapping, GIL release and Arrow/numpy export. No
 //! physics lives here; the Python package `python/pmill_rs/` builds the user API on top.
 
+mod args;
 mod arrow;
 mod catalog;
 mod droptest;
+mod effects;
 mod errors;
 mod model;
 mod simulation;

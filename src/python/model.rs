@@ -4,7 +4,17 @@
 //! the ball-wall law together (both are `ContactLaw::paper(...)`); reading them returns the
 //! ball-ball law's value. Every change goes through [`Model::validate`], so errors name the
 //! field, the value and the valid range.
+//!
+//! Each field is written once, in the table of [`model_class!`]: its name, unit, docs,
+//! how it is read and how it is set. The table generates the field list, the generic get
+//! and set used by keywords, `replace`, `to_dict`, `__repr__` and `__hash__`, and one
+//! documented getter per field; `tests/python/test_stubs.py` checks the stub against it.
 
+use super::args::{count_arg, float_arg, repr};
+use super::effects::{
+    effect_added, effect_param_value, effects_dict, expression_spec, expressions_dict, set_effect_param, set_effects,
+    set_expressions,
+};
 use super::errors::{guard, invalid, to_pyerr};
 use crate::error::PmillError as CoreError;
 use crate::laws::{NormalModel, TangentialModel};
@@ -12,46 +22,13 @@ use crate::params::{
     DepartureRule, Frame, Model, PAPER_FRICTION, PAPER_TANGENTIAL_DAMPING, PAPER_TANGENTIAL_STIFFNESS,
 };
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyDict, PyString, PyTuple};
+use pyo3::types::{PyDict, PyTuple};
 use std::collections::hash_map::DefaultHasher;
 use std::f64::consts::PI;
 use std::hash::{Hash, Hasher};
 
-/// One settable field: name and unit (for docs, errors and tables).
-pub const FIELDS: &[(&str, &str)] = &[
-    ("n_balls", "-"),
-    ("ball_radius", "m"),
-    ("ball_density", "kg/m^3"),
-    ("arm_radius", "m"),
-    ("arm_speed", "rad/s"),
-    ("speed_ratio", "-"),
-    ("vial_radius", "m"),
-    ("spin_up_time", "s"),
-    ("normal_stiffness", "N m^-3"),
-    ("normal_damping", "N s m^-3"),
-    ("tangential_stiffness", "N/m"),
-    ("tangential_damping", "N s/m"),
-    ("friction", "-"),
-    ("dt", "s"),
-    ("frame", "-"),
-    ("departure_rule", "-"),
-    ("departure_depth", "m"),
-    ("departure_min_flight", "m"),
-    ("departure_rearm_time", "s"),
-    ("departure_rearm_angle", "rad"),
-    ("map_bins", "-"),
-    ("histogram_bin", "J"),
-    ("histogram_bins", "-"),
-    ("max_overlap_fraction", "-"),
-    ("start", "-"),
-];
-
 /// `rpm` is accepted wherever `arm_speed` is (as an alternative, not together).
 const RPM: &str = "rpm";
-
-fn rpm_to_rad_s(rpm: f64) -> f64 {
-    rpm * 2.0 * PI / 60.0
-}
 
 /// A field's value.
 #[derive(Debug, Clone, Copy)]
@@ -71,6 +48,88 @@ impl Val {
     }
 }
 
+impl From<f64> for Val {
+    fn from(x: f64) -> Self {
+        Val::F(x)
+    }
+}
+impl From<usize> for Val {
+    fn from(x: usize) -> Self {
+        Val::U(x)
+    }
+}
+impl From<&'static str> for Val {
+    fn from(x: &'static str) -> Self {
+        Val::S(x)
+    }
+}
+
+/// The unit of field `name` ("-" for dimensionless and unknown names).
+pub(crate) fn unit_of(name: &str) -> &'static str {
+    if name == RPM {
+        return "rev/min";
+    }
+    FIELDS.iter().find(|(n, _)| *n == name).map(|(_, u)| *u).unwrap_or("-")
+}
+
+fn valid_names() -> String {
+    let mut names: Vec<&str> = FIELDS.iter().map(|(n, _)| *n).collect();
+    names.push(RPM);
+    names.join(", ")
+}
+
+/// The field table and the class's methods: see the module docs. Each row is
+/// `docs name: type [unit] get |model| value, set |model, name, value| statement;`.
+macro_rules! model_class {
+    (
+        fields {
+            $( $(#[doc = $doc:literal])* $field:ident : $ty:ty [$unit:literal]
+               get |$gm:ident| $get:expr, set |$sm:ident, $sn:ident, $sv:ident| $set:expr; )*
+        }
+        methods { $($methods:tt)* }
+    ) => {
+        /// One settable field: name and unit (for docs, errors and tables).
+        pub const FIELDS: &[(&str, &str)] = &[$((stringify!($field), $unit)),*];
+
+        /// The value of field `name` (or `rpm`).
+        fn get(m: &Model, name: &str) -> Option<Val> {
+            match name {
+                $(stringify!($field) => {
+                    let $gm = m;
+                    Some(Val::from($get))
+                })*
+                RPM => Some(Val::F(m.mill.arm_speed * 60.0 / (2.0 * PI))),
+                _ => None,
+            }
+        }
+
+        /// Set field `name` from a Python value; `Ok(false)` when it is not a field.
+        fn set_field(m: &mut Model, name: &str, value: &Bound<'_, PyAny>) -> PyResult<bool> {
+            match name {
+                $(stringify!($field) => {
+                    let ($sm, $sn, $sv) = (&mut *m, name, value);
+                    $set;
+                })*
+                _ => return Ok(false),
+            }
+            Ok(true)
+        }
+
+        #[pymethods]
+        impl PyModel {
+            $(
+                $(#[doc = $doc])*
+                #[getter]
+                fn $field(&self) -> $ty {
+                    let $gm = &self.inner;
+                    $get
+                }
+            )*
+            $($methods)*
+        }
+    };
+}
+
 fn normal_parts(m: &Model) -> (f64, f64) {
     match m.ball_ball.normal {
         NormalModel::VolumeKelvin { stiffness, damping } => (stiffness, damping),
@@ -88,111 +147,6 @@ fn tangential_parts(m: &Model) -> (f64, f64, f64) {
         } => (stiffness, damping, friction),
         TangentialModel::Frictionless => (PAPER_TANGENTIAL_STIFFNESS, PAPER_TANGENTIAL_DAMPING, 0.0),
     }
-}
-
-fn get(m: &Model, name: &str) -> Option<Val> {
-    use Val::*;
-    let (kn, cn) = normal_parts(m);
-    let (kt, ct, mu) = tangential_parts(m);
-    Some(match name {
-        "n_balls" => U(m.balls.count),
-        "ball_radius" => F(m.balls.radius),
-        "ball_density" => F(m.balls.density),
-        "arm_radius" => F(m.mill.arm_radius),
-        "arm_speed" => F(m.mill.arm_speed),
-        "rpm" => F(m.mill.arm_speed * 60.0 / (2.0 * PI)),
-        "speed_ratio" => F(m.mill.speed_ratio),
-        "vial_radius" => F(m.mill.vial_radius),
-        "spin_up_time" => F(m.mill.spin_up_time),
-        "normal_stiffness" => F(kn),
-        "normal_damping" => F(cn),
-        "tangential_stiffness" => F(kt),
-        "tangential_damping" => F(ct),
-        "friction" => F(mu),
-        "dt" => F(m.dt),
-        "frame" => S(m.frame.name()),
-        "departure_rule" => S(m.recording.departure_rule.name()),
-        "departure_depth" => F(m.recording.departure_depth),
-        "departure_min_flight" => F(m.recording.departure_min_flight),
-        "departure_rearm_time" => F(m.recording.departure_rearm_time),
-        "departure_rearm_angle" => F(m.recording.departure_rearm_angle),
-        "map_bins" => U(m.recording.map_bins),
-        "histogram_bin" => F(m.recording.histogram_bin),
-        "histogram_bins" => U(m.recording.histogram_bins),
-        "max_overlap_fraction" => F(m.recording.max_overlap_fraction),
-        "start" => U(m.start as usize),
-        _ => return None,
-    })
-}
-
-fn unit_of(name: &str) -> &'static str {
-    if name == RPM {
-        return "rev/min";
-    }
-    FIELDS.iter().find(|(n, _)| *n == name).map(|(_, u)| *u).unwrap_or("-")
-}
-
-fn is_bool(v: &Bound<'_, PyAny>) -> bool {
-    if v.is_instance_of::<PyBool>() {
-        return true;
-    }
-    // numpy.bool_ is not a Python bool but converts to a number silently.
-    v.get_type()
-        .name()
-        .map(|n| n.to_string_lossy().starts_with("bool"))
-        .unwrap_or(false)
-}
-
-fn repr(v: &Bound<'_, PyAny>) -> String {
-    v.repr()
-        .map(|r| r.to_string_lossy().into_owned())
-        .unwrap_or_else(|_| "<unprintable>".into())
-}
-
-/// A real number for field `name`; bools and strings are refused (naming the field).
-pub fn float_arg(name: &str, v: &Bound<'_, PyAny>) -> PyResult<f64> {
-    if is_bool(v) || v.is_instance_of::<PyString>() {
-        return Err(invalid(
-            name,
-            repr(v),
-            &format!("must be a real number ({}), not {}", unit_of(name), type_name(v)),
-        ));
-    }
-    v.extract::<f64>().map_err(|_| {
-        invalid(
-            name,
-            repr(v),
-            &format!("must be a real number ({}), not {}", unit_of(name), type_name(v)),
-        )
-    })
-}
-
-/// A non-negative integer for field `name`.
-pub fn count_arg(name: &str, v: &Bound<'_, PyAny>) -> PyResult<usize> {
-    if is_bool(v) {
-        return Err(invalid(
-            name,
-            repr(v),
-            &format!("must be an integer, not {}", type_name(v)),
-        ));
-    }
-    let i: i64 = v
-        .extract()
-        .map_err(|_| invalid(name, repr(v), &format!("must be an integer, not {}", type_name(v))))?;
-    usize::try_from(i).map_err(|_| invalid(name, i, "must be a positive integer"))
-}
-
-fn type_name(v: &Bound<'_, PyAny>) -> String {
-    v.get_type()
-        .name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|_| "?".into())
-}
-
-fn valid_names() -> String {
-    let mut names: Vec<&str> = FIELDS.iter().map(|(n, _)| *n).collect();
-    names.push(RPM);
-    names.join(", ")
 }
 
 fn set_normal(m: &mut Model, k: Option<f64>, c: Option<f64>) {
@@ -236,47 +190,30 @@ fn set_tangential(m: &mut Model, k: Option<f64>, c: Option<f64>, mu: Option<f64>
     }
 }
 
-/// `m` with effect `name` added (defaults overridden by `params`), not yet validated as a
-/// whole.
-fn effect_added(m: &Model, name: &str, params: Option<&Bound<'_, PyDict>>) -> PyResult<Model> {
-    let mut values: Vec<(String, f64)> = Vec::new();
-    if let Some(p) = params {
-        for (k, v) in p.iter() {
-            let pname: String = k
-                .extract()
-                .map_err(|_| invalid(name, repr(&k), "parameter names are strings"))?;
-            let x = float_arg(&format!("{name}.{pname}"), &v)?;
-            values.push((pname, x));
-        }
-    }
-    let refs: Vec<(&str, f64)> = values.iter().map(|(k, v)| (k.as_str(), *v)).collect();
-    let spec = crate::catalog::spec(name, &refs).map_err(to_pyerr)?;
-    let mut out = m.clone();
-    out.effects.retain(|e| e.name != name);
-    out.effects.push(spec);
-    Ok(out)
+/// A name (string) for field `name`, one of `valid`.
+fn name_arg(name: &str, v: &Bound<'_, PyAny>, valid: &str) -> PyResult<String> {
+    v.extract()
+        .map_err(|_| invalid(name, repr(v), &format!("must be a string: one of {valid}")))
 }
 
-/// Set parameter `param` of the model's effect `effect` (path `effect.param`).
-fn set_effect_param(m: &mut Model, effect: &str, param: &str, v: &Bound<'_, PyAny>) -> PyResult<()> {
-    let path = format!("{effect}.{param}");
-    let x = float_arg(&path, v)?;
-    let Some(spec) = m.effects.iter().find(|e| e.name == effect) else {
-        return Err(to_pyerr(CoreError::UnknownName {
-            what: "effect of this model (add it with with_effect first)".into(),
-            name: effect.into(),
-            valid: m.effects.iter().map(|e| e.name.clone()).collect::<Vec<_>>().join(", "),
-        }));
-    };
-    let mut values: Vec<(&str, f64)> = spec.params.iter().map(|(k, v)| (k.as_str(), *v)).collect();
-    match values.iter_mut().find(|(k, _)| *k == param) {
-        Some(slot) => slot.1 = x,
-        None => values.push((param, x)),
+/// Set `name` (a field, `rpm`, `expressions`, `effects` or `effect.param`) from a Python value.
+fn set(m: &mut Model, name: &str, v: &Bound<'_, PyAny>) -> PyResult<()> {
+    if set_field(m, name, v)? {
+        return Ok(());
     }
-    let new = crate::catalog::spec(effect, &values).map_err(to_pyerr)?;
-    for e in m.effects.iter_mut() {
-        if e.name == effect {
-            *e = new.clone();
+    match name {
+        RPM => m.mill.arm_speed = float_arg(name, v)? * 2.0 * PI / 60.0,
+        "expressions" => set_expressions(m, name, v)?,
+        "effects" => set_effects(m, name, v)?,
+        _ => {
+            if let Some((e, p)) = name.split_once('.') {
+                return set_effect_param(m, e, p, v);
+            }
+            return Err(to_pyerr(CoreError::UnknownName {
+                what: "Model field".into(),
+                name: name.into(),
+                valid: valid_names(),
+            }));
         }
     }
     Ok(())
@@ -285,25 +222,7 @@ fn set_effect_param(m: &mut Model, effect: &str, param: &str, v: &Bound<'_, PyAn
 /// The value at `path`: a field name or `effect.param`.
 fn get_path(m: &Model, path: &str) -> PyResult<f64> {
     if let Some((e, p)) = path.split_once('.') {
-        let spec = m.effects.iter().find(|s| s.name == e).ok_or_else(|| {
-            to_pyerr(CoreError::UnknownName {
-                what: "effect of this model".into(),
-                name: e.into(),
-                valid: m.effects.iter().map(|s| s.name.clone()).collect::<Vec<_>>().join(", "),
-            })
-        })?;
-        return spec.get(p).ok_or_else(|| {
-            to_pyerr(CoreError::UnknownName {
-                what: format!("parameter of effect `{e}`"),
-                name: p.into(),
-                valid: spec
-                    .params
-                    .iter()
-                    .map(|(k, _)| k.clone())
-                    .collect::<Vec<_>>()
-                    .join(", "),
-            })
-        });
+        return effect_param_value(m, e, p);
     }
     match get(m, path) {
         Some(Val::F(x)) => Ok(x),
@@ -319,197 +238,6 @@ fn get_path(m: &Model, path: &str) -> PyResult<f64> {
             valid: valid_names(),
         })),
     }
-}
-
-fn expressions_dict<'py>(py: Python<'py>, m: &Model) -> PyResult<Bound<'py, PyDict>> {
-    use crate::expr::ExpressionKind;
-    let d = PyDict::new(py);
-    for e in &m.expressions {
-        let x = PyDict::new(py);
-        let names: &[&str] = match e.kind {
-            ExpressionKind::Body => &["fx", "fy", "torque"],
-            ExpressionKind::Contact => &["normal", "tangential"],
-        };
-        x.set_item(
-            "kind",
-            if e.kind == ExpressionKind::Body {
-                "body"
-            } else {
-                "contact"
-            },
-        )?;
-        for (n, t) in names.iter().zip(&e.terms) {
-            x.set_item(*n, t)?;
-        }
-        let p = PyDict::new(py);
-        for (k, v) in &e.params {
-            p.set_item(k, *v)?;
-        }
-        x.set_item("params", p)?;
-        d.set_item(&e.name, x)?;
-    }
-    Ok(d)
-}
-
-/// An expression spec from its parts; the kind follows from the terms given.
-fn expression_spec(
-    name: &str,
-    body: [Option<String>; 3],
-    contact: [Option<String>; 2],
-    params: Option<&Bound<'_, PyDict>>,
-) -> PyResult<crate::expr::ExpressionSpec> {
-    use crate::expr::{ExpressionKind, ExpressionSpec};
-    let is_body = body.iter().any(Option::is_some);
-    let is_contact = contact.iter().any(Option::is_some);
-    if is_body == is_contact {
-        return Err(invalid(
-            name,
-            "(terms)",
-            "give body terms (fx, fy, torque: N, N, N m) or contact terms (normal, tangential: N), not both or neither",
-        ));
-    }
-    let terms: Vec<String> = if is_body {
-        body.into_iter().map(|t| t.unwrap_or_else(|| "0".into())).collect()
-    } else {
-        contact.into_iter().map(|t| t.unwrap_or_else(|| "0".into())).collect()
-    };
-    let mut ps = Vec::new();
-    if let Some(p) = params {
-        for (k, v) in p.iter() {
-            let pname: String = k.extract()?;
-            ps.push((pname.clone(), float_arg(&format!("{name}.{pname}"), &v)?));
-        }
-    }
-    Ok(ExpressionSpec {
-        name: name.to_string(),
-        kind: if is_body {
-            ExpressionKind::Body
-        } else {
-            ExpressionKind::Contact
-        },
-        terms,
-        params: ps,
-    })
-}
-
-fn effects_dict<'py>(py: Python<'py>, m: &Model) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    for e in &m.effects {
-        let p = PyDict::new(py);
-        for (k, v) in &e.params {
-            p.set_item(k, *v)?;
-        }
-        d.set_item(&e.name, p)?;
-    }
-    Ok(d)
-}
-
-fn set(m: &mut Model, name: &str, v: &Bound<'_, PyAny>) -> PyResult<()> {
-    let f = |n: &str| float_arg(n, v);
-    match name {
-        "n_balls" => m.balls.count = count_arg(name, v)?,
-        "ball_radius" => m.balls.radius = f(name)?,
-        "ball_density" => m.balls.density = f(name)?,
-        "arm_radius" => m.mill.arm_radius = f(name)?,
-        "arm_speed" => m.mill.arm_speed = f(name)?,
-        "rpm" => m.mill.arm_speed = rpm_to_rad_s(f(name)?),
-        "speed_ratio" => m.mill.speed_ratio = f(name)?,
-        "vial_radius" => m.mill.vial_radius = f(name)?,
-        "spin_up_time" => m.mill.spin_up_time = f(name)?,
-        "normal_stiffness" => set_normal(m, Some(f(name)?), None),
-        "normal_damping" => set_normal(m, None, Some(f(name)?)),
-        "tangential_stiffness" => set_tangential(m, Some(f(name)?), None, None),
-        "tangential_damping" => set_tangential(m, None, Some(f(name)?), None),
-        "friction" => set_tangential(m, None, None, Some(f(name)?)),
-        "dt" => m.dt = f(name)?,
-        "frame" => {
-            let s: String = v
-                .extract()
-                .map_err(|_| invalid(name, repr(v), "must be a string: one of rotating, lab"))?;
-            m.frame = Frame::from_name(&s).map_err(to_pyerr)?;
-        }
-        "departure_rule" => {
-            let s: String = v
-                .extract()
-                .map_err(|_| invalid(name, repr(v), "must be a string: one of flight, radial"))?;
-            m.recording.departure_rule = DepartureRule::from_name(&s).map_err(to_pyerr)?;
-        }
-        "departure_depth" => m.recording.departure_depth = f(name)?,
-        "departure_min_flight" => m.recording.departure_min_flight = f(name)?,
-        "departure_rearm_time" => m.recording.departure_rearm_time = f(name)?,
-        "departure_rearm_angle" => m.recording.departure_rearm_angle = f(name)?,
-        "map_bins" => m.recording.map_bins = count_arg(name, v)?,
-        "histogram_bin" => m.recording.histogram_bin = f(name)?,
-        "histogram_bins" => m.recording.histogram_bins = count_arg(name, v)?,
-        "max_overlap_fraction" => m.recording.max_overlap_fraction = f(name)?,
-        "start" => {
-            let k = count_arg(name, v)?;
-            m.start = u32::try_from(k).map_err(|_| invalid(name, k, "must be a start index from 0 to 4294967295"))?;
-        }
-        "expressions" => {
-            let d = v
-                .cast::<PyDict>()
-                .map_err(|_| invalid(name, repr(v), "must be a dict {name: {kind, terms..., params}}"))?;
-            m.expressions.clear();
-            for (k, x) in d.iter() {
-                let ename: String = k.extract()?;
-                let x = x
-                    .cast::<PyDict>()
-                    .map_err(|_| invalid(&ename, repr(&x), "must be a dict"))?;
-                let term = |key: &str| -> PyResult<Option<String>> {
-                    match x.get_item(key)? {
-                        Some(t) => Ok(Some(t.extract()?)),
-                        None => Ok(None),
-                    }
-                };
-                let params = match x.get_item("params")? {
-                    Some(p) => Some(
-                        p.cast_into::<PyDict>()
-                            .map_err(|_| invalid(&ename, "params", "must be a dict"))?,
-                    ),
-                    None => None,
-                };
-                let spec = expression_spec(
-                    &ename,
-                    [term("fx")?, term("fy")?, term("torque")?],
-                    [term("normal")?, term("tangential")?],
-                    params.as_ref(),
-                )?;
-                m.expressions.push(spec);
-            }
-        }
-        "effects" => {
-            let d = v
-                .cast::<PyDict>()
-                .map_err(|_| invalid(name, repr(v), "must be a dict {effect name: {parameter: value}}"))?;
-            m.effects.clear();
-            for (k, params) in d.iter() {
-                let ename: String = k
-                    .extract()
-                    .map_err(|_| invalid(name, repr(&k), "effect names are strings"))?;
-                *m = effect_added(
-                    m,
-                    &ename,
-                    Some(
-                        params
-                            .cast::<PyDict>()
-                            .map_err(|_| invalid(&ename, repr(&params), "must be a dict {parameter: value}"))?,
-                    ),
-                )?;
-            }
-        }
-        _ => {
-            if let Some((e, p)) = name.split_once('.') {
-                return set_effect_param(m, e, p, v);
-            }
-            return Err(to_pyerr(CoreError::UnknownName {
-                what: "Model field".into(),
-                name: name.into(),
-                valid: valid_names(),
-            }));
-        }
-    }
-    Ok(())
 }
 
 /// The core's validation, with the per-law prefix (`ball_ball.`, `ball_wall.`) dropped
@@ -595,17 +323,72 @@ impl PyModel {
     }
 }
 
-impl PyModel {
-    fn float(&self, name: &str) -> f64 {
-        match get(&self.inner, name) {
-            Some(Val::F(x)) => x,
-            _ => f64::NAN,
-        }
+model_class! {
+    fields {
+        /// Number of balls N_b.
+        n_balls: usize ["-"] get |m| m.balls.count, set |m, n, v| m.balls.count = count_arg(n, v)?;
+        /// Ball radius R (m). Paper: 6.35e-3.
+        ball_radius: f64 ["m"] get |m| m.balls.radius, set |m, n, v| m.balls.radius = float_arg(n, v)?;
+        /// Ball density (kg/m^3). Paper: 7800.
+        ball_density: f64 ["kg/m^3"] get |m| m.balls.density, set |m, n, v| m.balls.density = float_arg(n, v)?;
+        /// Planetary arm radius L (m): mill axis to vial axis. Paper: 0.122.
+        arm_radius: f64 ["m"] get |m| m.mill.arm_radius, set |m, n, v| m.mill.arm_radius = float_arg(n, v)?;
+        /// Arm angular velocity Ω (rad/s). Paper: 31.416 (300 rpm).
+        arm_speed: f64 ["rad/s"] get |m| m.mill.arm_speed, set |m, n, v| m.mill.arm_speed = float_arg(n, v)?;
+        /// Speed ratio k: the vial turns at k·Ω absolute. Paper: -1.25.
+        speed_ratio: f64 ["-"] get |m| m.mill.speed_ratio, set |m, n, v| m.mill.speed_ratio = float_arg(n, v)?;
+        /// Internal vial radius R_v (m). Paper: 0.032.
+        vial_radius: f64 ["m"] get |m| m.mill.vial_radius, set |m, n, v| m.mill.vial_radius = float_arg(n, v)?;
+        /// Linear ramp time of Ω from 0 to `arm_speed` (s); 0 = start at full speed.
+        spin_up_time: f64 ["s"] get |m| m.mill.spin_up_time, set |m, n, v| m.mill.spin_up_time = float_arg(n, v)?;
+        /// Normal spring coefficient K̂n on overlap volume (N m^-3). Paper: 3250e10.
+        normal_stiffness: f64 ["N m^-3"] get |m| normal_parts(m).0, set |m, n, v| set_normal(m, Some(float_arg(n, v)?), None);
+        /// Normal dashpot coefficient Ĉn on contact area (N s m^-3). Paper: 700e6 (e = 0.5).
+        normal_damping: f64 ["N s m^-3"] get |m| normal_parts(m).1, set |m, n, v| set_normal(m, None, Some(float_arg(n, v)?));
+        /// Tangential spring K_t (N/m). Paper: 17.3e6.
+        tangential_stiffness: f64 ["N/m"] get |m| tangential_parts(m).0,
+            set |m, n, v| set_tangential(m, Some(float_arg(n, v)?), None, None);
+        /// Tangential dashpot C_t (N s/m). Paper: 460.
+        tangential_damping: f64 ["N s/m"] get |m| tangential_parts(m).1,
+            set |m, n, v| set_tangential(m, None, Some(float_arg(n, v)?), None);
+        /// Coulomb friction coefficient μ (-). Paper: 0.65.
+        friction: f64 ["-"] get |m| tangential_parts(m).2, set |m, n, v| set_tangential(m, None, None, Some(float_arg(n, v)?));
+        /// Time step (s). Paper: 1e-6.
+        dt: f64 ["s"] get |m| m.dt, set |m, n, v| m.dt = float_arg(n, v)?;
+        /// Integration frame: "rotating" (the paper's, with the arm) or "lab" (inertial).
+        frame: &'static str ["-"] get |m| m.frame.name(),
+            set |m, n, v| m.frame = Frame::from_name(&name_arg(n, v, "rotating, lab")?).map_err(to_pyerr)?;
+        /// What counts as a departure: "flight" (a contact-free flight of
+        /// `departure_min_flight`, re-armed by `departure_rearm_angle`; the default) or
+        /// "radial" (after a wall contact, the centre moves more than `departure_depth` inward
+        /// from the wall-contact circle before the next wall contact; `departure_rearm_angle`
+        /// 0 for no re-arm).
+        departure_rule: &'static str ["-"] get |m| m.recording.departure_rule.name(),
+            set |m, n, v| m.recording.departure_rule = DepartureRule::from_name(&name_arg(n, v, "flight, radial")?).map_err(to_pyerr)?;
+        /// Radial rule: inward distance from the wall-contact circle R_v − R that makes a
+        /// departure (m). Default: one ball radius.
+        departure_depth: f64 ["m"] get |m| m.recording.departure_depth, set |m, n, v| m.recording.departure_depth = float_arg(n, v)?;
+        /// Minimum free-flight distance for a departure (m). Default: one ball radius.
+        departure_min_flight: f64 ["m"] get |m| m.recording.departure_min_flight, set |m, n, v| m.recording.departure_min_flight = float_arg(n, v)?;
+        /// Time in contact after a departure before the next flight can count (s).
+        departure_rearm_time: f64 ["s"] get |m| m.recording.departure_rearm_time, set |m, n, v| m.recording.departure_rearm_time = float_arg(n, v)?;
+        /// Net angle (rad) a ball must be carried round the vial centre, in contact and in the
+        /// wall's direction, after a departure before its next flight can count. Default π/2.
+        departure_rearm_angle: f64 ["rad"] get |m| m.recording.departure_rearm_angle, set |m, n, v| m.recording.departure_rearm_angle = float_arg(n, v)?;
+        /// Cells per side of the square impact and energy maps. Paper: 41.
+        map_bins: usize ["-"] get |m| m.recording.map_bins, set |m, n, v| m.recording.map_bins = count_arg(n, v)?;
+        /// Width of the impact-energy histogram bins (J). Paper: 1e-3.
+        histogram_bin: f64 ["J"] get |m| m.recording.histogram_bin, set |m, n, v| m.recording.histogram_bin = float_arg(n, v)?;
+        /// Number of impact-energy histogram bins (the last collects everything above).
+        histogram_bins: usize ["-"] get |m| m.recording.histogram_bins, set |m, n, v| m.recording.histogram_bins = count_arg(n, v)?;
+        /// Divergence guard: overlap beyond this fraction of R stops the run (-).
+        max_overlap_fraction: f64 ["-"] get |m| m.recording.max_overlap_fraction, set |m, n, v| m.recording.max_overlap_fraction = float_arg(n, v)?;
+        /// Ensemble start: 0 the lattice at rest (the paper); k ≥ 1 the lattice turned by k
+        /// golden angles with 0.05 m/s per ball in directions drawn from k.
+        start: usize ["-"] get |m| m.start as usize,
+            set |m, n, v| m.start = u32::try_from(count_arg(n, v)?).map_err(|_| invalid(n, repr(v), "must be a start index from 0 to 4294967295"))?;
     }
-}
-
-#[pymethods]
-impl PyModel {
+    methods {
     #[new]
     #[pyo3(signature = (**fields))]
     fn py_new(fields: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
@@ -740,167 +523,10 @@ impl PyModel {
         Ok(d)
     }
 
-    /// Ball radius R (m). Paper: 6.35e-3.
-    #[getter]
-    fn ball_radius(&self) -> f64 {
-        self.float("ball_radius")
-    }
-
-    /// Ball density (kg/m^3). Paper: 7800.
-    #[getter]
-    fn ball_density(&self) -> f64 {
-        self.float("ball_density")
-    }
-
-    /// Planetary arm radius L (m): mill axis to vial axis. Paper: 0.122.
-    #[getter]
-    fn arm_radius(&self) -> f64 {
-        self.float("arm_radius")
-    }
-
-    /// Arm angular velocity Ω (rad/s). Paper: 31.416 (300 rpm).
-    #[getter]
-    fn arm_speed(&self) -> f64 {
-        self.float("arm_speed")
-    }
-
     /// Arm speed in revolutions per minute (derived from `arm_speed`).
     #[getter]
     fn rpm(&self) -> f64 {
-        self.float("rpm")
-    }
-
-    /// Speed ratio k: the vial turns at k·Ω absolute. Paper: -1.25.
-    #[getter]
-    fn speed_ratio(&self) -> f64 {
-        self.float("speed_ratio")
-    }
-
-    /// Internal vial radius R_v (m). Paper: 0.032.
-    #[getter]
-    fn vial_radius(&self) -> f64 {
-        self.float("vial_radius")
-    }
-
-    /// Linear ramp time of Ω from 0 to `arm_speed` (s); 0 = start at full speed.
-    #[getter]
-    fn spin_up_time(&self) -> f64 {
-        self.float("spin_up_time")
-    }
-
-    /// Normal spring coefficient K̂n on overlap volume (N m^-3). Paper: 3250e10.
-    #[getter]
-    fn normal_stiffness(&self) -> f64 {
-        self.float("normal_stiffness")
-    }
-
-    /// Normal dashpot coefficient Ĉn on contact area (N s m^-3). Paper: 700e6 (e = 0.5).
-    #[getter]
-    fn normal_damping(&self) -> f64 {
-        self.float("normal_damping")
-    }
-
-    /// Tangential spring K_t (N/m). Paper: 17.3e6.
-    #[getter]
-    fn tangential_stiffness(&self) -> f64 {
-        self.float("tangential_stiffness")
-    }
-
-    /// Tangential dashpot C_t (N s/m). Paper: 460.
-    #[getter]
-    fn tangential_damping(&self) -> f64 {
-        self.float("tangential_damping")
-    }
-
-    /// Coulomb friction coefficient μ (-). Paper: 0.65.
-    #[getter]
-    fn friction(&self) -> f64 {
-        self.float("friction")
-    }
-
-    /// Time step (s). Paper: 1e-6.
-    #[getter]
-    fn dt(&self) -> f64 {
-        self.float("dt")
-    }
-
-    /// What counts as a departure: "flight" (a contact-free flight of
-    /// `departure_min_flight`, re-armed by `departure_rearm_angle`; the default) or
-    /// "radial" (after a wall contact, the centre moves more than `departure_depth` inward
-    /// from the wall-contact circle before the next wall contact; `departure_rearm_angle`
-    /// 0 for no re-arm).
-    #[getter]
-    fn departure_rule(&self) -> &'static str {
-        self.inner.recording.departure_rule.name()
-    }
-
-    /// Radial rule: inward distance from the wall-contact circle R_v − R that makes a
-    /// departure (m). Default: one ball radius.
-    #[getter]
-    fn departure_depth(&self) -> f64 {
-        self.float("departure_depth")
-    }
-
-    /// Ensemble start: 0 the lattice at rest (the paper); k ≥ 1 the lattice turned by k
-    /// golden angles with 0.05 m/s per ball in directions drawn from k.
-    #[getter]
-    fn start(&self) -> usize {
-        self.inner.start as usize
-    }
-
-    /// Minimum free-flight distance for a departure (m). Default: one ball radius.
-    #[getter]
-    fn departure_min_flight(&self) -> f64 {
-        self.float("departure_min_flight")
-    }
-
-    /// Time in contact after a departure before the next flight can count (s).
-    #[getter]
-    fn departure_rearm_time(&self) -> f64 {
-        self.float("departure_rearm_time")
-    }
-
-    /// Net angle (rad) a ball must be carried round the vial centre, in contact and in the
-    /// wall's direction, after a departure before its next flight can count. Default π/2.
-    #[getter]
-    fn departure_rearm_angle(&self) -> f64 {
-        self.float("departure_rearm_angle")
-    }
-
-    /// Width of the impact-energy histogram bins (J). Paper: 1e-3.
-    #[getter]
-    fn histogram_bin(&self) -> f64 {
-        self.float("histogram_bin")
-    }
-
-    /// Divergence guard: overlap beyond this fraction of R stops the run (-).
-    #[getter]
-    fn max_overlap_fraction(&self) -> f64 {
-        self.float("max_overlap_fraction")
-    }
-
-    /// Number of balls N_b.
-    #[getter]
-    fn n_balls(&self) -> usize {
-        self.inner.balls.count
-    }
-
-    /// Integration frame: "rotating" (the paper's, with the arm) or "lab" (inertial).
-    #[getter]
-    fn frame(&self) -> &'static str {
-        self.inner.frame.name()
-    }
-
-    /// Cells per side of the square impact and energy maps. Paper: 41.
-    #[getter]
-    fn map_bins(&self) -> usize {
-        self.inner.recording.map_bins
-    }
-
-    /// Number of impact-energy histogram bins (the last collects everything above).
-    #[getter]
-    fn histogram_bins(&self) -> usize {
-        self.inner.recording.histogram_bins
+        self.inner.mill.arm_speed * 60.0 / (2.0 * PI)
     }
 
     /// N_b,max: balls that fit in the vial on a hexagonal close-packed layer (19 for the paper).
@@ -1034,6 +660,7 @@ impl PyModel {
         let ctor = slf.get_type().getattr("from_dict")?;
         let d = slf.get().to_dict(py)?;
         Ok((ctor, PyTuple::new(py, [d])?))
+    }
     }
 }
 

@@ -2,9 +2,10 @@
 //! in sub-chunks of about 50 ms and checks for signals between them, so Ctrl-C raises
 //! `KeyboardInterrupt` promptly.
 
+use super::args::float_arg;
 use super::arrow::{departures_batch, events_batch, trajectory_batch};
 use super::errors::{guard, invalid, to_pyerr, CheckpointError, PmillError};
-use super::model::{float_arg, PyModel};
+use super::model::PyModel;
 use crate::contact::CollisionEvent;
 use crate::observe::Estimate;
 use crate::params::Frame;
