@@ -59,6 +59,9 @@ pub fn departures_in_tracks(
     })
 }
 
+/// Two arrays: x and y components.
+type Components<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
+
 /// The model's acceleration of free balls in the vial frame, from the engine's own frame
 /// terms and body effects ([`crate::sim::FreeFlight`]): `x`, `y` (m), `vx`, `vy` (m/s),
 /// `spin` (rad/s) and `t` (s), equal-length arrays. Returns `(ax, ay)` (m/s²); with
@@ -75,7 +78,7 @@ pub fn free_flight_acceleration<'py>(
     spin: PyReadonlyArray1<'py, f64>,
     t: PyReadonlyArray1<'py, f64>,
     body_only: bool,
-) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+) -> PyResult<Components<'py>> {
     guard(|| {
         let cols = [
             x.as_slice()?,
