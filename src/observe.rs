@@ -188,7 +188,7 @@ impl DepartureTracker {
     }
 
     /// Update with one step of length `dt`; returns how many departures were completed.
-    #[inline]
+    #[inline(always)]
     fn on_step(&mut self, ball: usize, t: f64, dt: f64, b: &BallView) -> u32 {
         match self.rule {
             DepartureRule::Flight => self.on_step_flight(ball, t, dt, b),
@@ -225,7 +225,7 @@ impl DepartureTracker {
     /// The radial rule ([`DepartureRule::Radial`]): armed by a wall contact (and, with a
     /// re-arm angle, by being carried that far with the wall), counted when the centre
     /// then gets deeper than the inner circle before the next wall contact.
-    #[inline]
+    #[inline(always)]
     fn on_step_radial(&mut self, ball: usize, t: f64, dt: f64, b: &BallView) -> u32 {
         let (pos, vel) = (b.pos, b.vel);
         let r2 = pos.x * pos.x + pos.y * pos.y;
@@ -267,7 +267,7 @@ impl DepartureTracker {
     }
 
     /// The flight rule ([`DepartureRule::Flight`]).
-    #[inline]
+    #[inline(always)]
     fn on_step_flight(&mut self, ball: usize, t: f64, dt: f64, b: &BallView) -> u32 {
         let BallView {
             pos,
@@ -528,7 +528,10 @@ impl Observers {
     }
 
     /// One ball at the end of a step (vial-frame position and velocity).
-    #[inline]
+    // Always inlined into the step: called out of line, its view of the ball is stored
+    // field by field and reloaded whole, and the failed store forwarding cost a quarter of
+    // the step in the Python extension's build.
+    #[inline(always)]
     pub fn on_ball(&mut self, ball: usize, t: f64, dt: f64, view: &BallView) {
         self.current.departures += self.departures.on_step(ball, t, dt, view) as u64;
     }
@@ -606,7 +609,9 @@ pub struct Summary {
     pub impacts_per_rev: Estimate,
 }
 
-fn batch_estimate(values: &[f64]) -> Estimate {
+/// Mean of per-revolution values and its standard error from up to 20 batch means of
+/// consecutive revolutions (NaN error below two values), as every summary reports it.
+pub fn batch_estimate(values: &[f64]) -> Estimate {
     let n = values.len();
     if n == 0 {
         return Estimate {

@@ -220,7 +220,7 @@ impl StepBooks {
 /// One contact's response at one step, the same routine for wall and ball contacts: the law
 /// (and any contact expressions) updates the contact's history, the episode accumulates, and
 /// the step's books take the dissipation.
-#[inline]
+#[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn respond_contact(
     law: &ContactLaw,

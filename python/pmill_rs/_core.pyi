@@ -14,6 +14,8 @@ __all__ = [
     "drop_test",
     "effect_catalog",
     "effect_search",
+    "paper_damping",
+    "batch_estimate",
     "departures_in_tracks",
     "free_flight_acceleration",
     "running_speeds",
@@ -193,6 +195,8 @@ class Simulation:
 def drop_test(model: Model, impact_speed: float, surface: str | None = None) -> dict[str, Any]: ...
 def effect_catalog() -> list[dict[str, Any]]: ...
 def effect_search(model: Model, name: str) -> dict[str, Any]: ...
+def paper_damping(restitution: float) -> float: ...
+def batch_estimate(values: Any) -> tuple[float, float]: ...
 def departures_in_tracks(
     model: Model,
     n_balls: int,

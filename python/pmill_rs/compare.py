@@ -103,7 +103,7 @@ __all__ = [
 ]
 
 #: Ĉn(e = 0.3) / Ĉn(e = 0.5) in the paper: 1800e6 / 700e6 N s m^-3.
-PAPER_DAMPING_RATIO = 1800e6 / 700e6
+PAPER_DAMPING_RATIO = _core.paper_damping(0.3) / _core.paper_damping(0.5)
 
 #: Columns a predictor adds to the measurement table (see the module docstring).
 PREDICTION_COLUMNS: dict[str, Any] = {
@@ -123,8 +123,6 @@ KINEMATIC_OBSERVABLES = ("arm_speed", "wall_speed")
 def _kinematic_prediction(r: dict[str, Any], model: Any) -> tuple[float, float, None, None, None]:
     """The arm speed Ω (times the model's ``mill_speed_factor``) or the wall's speed in the
     arm frame, (k − 1) Ω, of the condition's model: no simulation noise."""
-    from . import _core
-
     omega, w_rel = _core.running_speeds(model)
     value = omega if r["observable"] == "arm_speed" else w_rel
     return value, 0.0, None, None, None

@@ -35,7 +35,8 @@ from ._progress import Progress
 from .errors import invalid
 
 #: The paper's normal dashpot coefficient Ĉn (N s m^-3) by coefficient of restitution.
-PAPER_DAMPING = {0.5: 700e6, 0.3: 1800e6}
+#: Ĉn (N s m^-3) of the paper's restitution presets, from the core.
+PAPER_DAMPING = {e: _core.paper_damping(e) for e in (0.5, 0.3)}
 #: The experiment's optimum (Fig 1): the CuO/Ni reaction is fastest at this filling.
 REACTION_OPTIMUM_NV = 0.42
 
@@ -91,15 +92,9 @@ def _elevation_deg(angles: np.ndarray, weights: np.ndarray | None) -> float:
 
 
 def _batch_stderr(values: np.ndarray) -> float:
-    """Standard error of the mean from up to 20 batch means of consecutive revolutions (as
-    the core's summaries)."""
-    n = values.size
-    if n < 2:
-        return float("nan")
-    b = min(n, 20)
-    size = n // b
-    means = values[: b * size].reshape(b, size).mean(axis=1)
-    return float(means.std(ddof=1) / math.sqrt(b))
+    """Standard error of the mean from up to 20 batch means of consecutive revolutions (the
+    core's own estimate, as in its summaries)."""
+    return float(_core.batch_estimate(np.asarray(values, dtype=float).tolist())[1])
 
 
 def _run_condition(

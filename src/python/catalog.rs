@@ -1,5 +1,6 @@
 //! The catalog of effects for Python: `effect_catalog` (names, descriptions, parameters)
-//! and `effect_search` (how a diagnosis searches an effect on a model).
+//! and `effect_search` (how a diagnosis searches an effect on a model); and the core's
+//! presets and statistics the analyses share: `paper_damping`, `batch_estimate`.
 
 use super::errors::{guard, to_pyerr};
 use super::model::PyModel;
@@ -47,4 +48,19 @@ pub fn effect_search<'py>(py: Python<'py>, model: &Bound<'py, PyModel>, name: &s
     d.set_item("log", s.log)?;
     d.set_item("is_parameter", s.is_parameter)?;
     Ok(d)
+}
+
+/// Ĉn (N s m^-3) of the paper's presets by coefficient of restitution (0.5 → 700e6,
+/// 0.3 → 1800e6); other values are an error.
+#[pyfunction]
+pub fn paper_damping(restitution: f64) -> PyResult<f64> {
+    guard(|| crate::params::paper_damping(restitution).map_err(to_pyerr))
+}
+
+/// `(mean, standard error)` of per-revolution values, the error from up to 20 batch means
+/// of consecutive revolutions (NaN below two values), as the core's summaries.
+#[pyfunction]
+pub fn batch_estimate(values: Vec<f64>) -> (f64, f64) {
+    let e = crate::observe::batch_estimate(&values);
+    (e.value, e.stderr)
 }
