@@ -2,13 +2,28 @@
 //! Pulverisette 5 as the default preset. A [`Model`] is plain data (serialisable, part of a
 //! checkpoint); [`Model::validate`] checks it and says what would be valid.
 
-use crate::catalog::EffectSpec;
 use crate::effects::BodyForce;
 use crate::error::{finite, invalid, non_negative, positive, PmillError, Result};
 use crate::expr::ExpressionSpec;
 use crate::laws::{ContactLaw, NormalModel, OverlapShape, TangentialModel};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
+
+/// An effect added to a model: its catalog name ([`crate::catalog`]) and parameter values (SI).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EffectSpec {
+    /// Catalog name.
+    pub name: String,
+    /// Parameter values by name, in the catalog's order.
+    pub params: Vec<(String, f64)>,
+}
+
+impl EffectSpec {
+    /// Value of parameter `name`.
+    pub fn get(&self, name: &str) -> Option<f64> {
+        self.params.iter().find(|(n, _)| n == name).map(|(_, v)| *v)
+    }
+}
 
 /// Mill kinematics and vial geometry.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -317,17 +332,6 @@ impl Model {
         Ok(m)
     }
 
-    /// This model with effect `name` added (replacing an effect of the same name), its
-    /// parameters at their catalog defaults overridden by `values`.
-    pub fn with_effect(&self, name: &str, values: &[(&str, f64)]) -> Result<Model> {
-        let spec = crate::catalog::spec(name, values)?;
-        let mut m = self.clone();
-        m.effects.retain(|e| e.name != name);
-        m.effects.push(spec);
-        m.validate()?;
-        Ok(m)
-    }
-
     /// This model with a user-defined expression effect added (replacing one of the same name).
     pub fn with_expression(&self, spec: ExpressionSpec) -> Result<Model> {
         let mut m = self.clone();
@@ -415,8 +419,9 @@ impl Model {
         a.min(b) / MIN_STEPS_PER_CONTACT as f64
     }
 
-    /// Check every parameter; the error names the field, the value and the valid range.
-    pub fn validate(&self) -> Result<()> {
+    /// Check every parameter of the description except the effects' (see
+    /// [`Model::validate`], in the catalog, which checks those and the time step).
+    pub(crate) fn validate_description(&self) -> Result<()> {
         let mill = &self.mill;
         positive("arm_radius", mill.arm_radius)?;
         finite("arm_speed", mill.arm_speed)?;
@@ -457,10 +462,6 @@ impl Model {
         for f in &self.body_forces {
             f.validate()?;
         }
-        for e in &self.effects {
-            let values: Vec<(&str, f64)> = e.params.iter().map(|(k, v)| (k.as_str(), *v)).collect();
-            crate::catalog::spec(&e.name, &values)?;
-        }
         crate::expr::CompiledExpressions::new(&self.expressions)?;
         positive("dt", self.dt)?;
         let r = &self.recording;
@@ -496,11 +497,11 @@ impl Model {
                 "must be in (0, 1]",
             ));
         }
-        let physics = if self.effects.is_empty() {
-            self.clone()
-        } else {
-            crate::catalog::resolve(self)?
-        };
+        Ok(())
+    }
+
+    /// The time step against the shortest contact of `physics` (this model resolved).
+    pub(crate) fn check_time_step(&self, physics: &Model) -> Result<()> {
         let dt_max = physics.max_time_step();
         if self.dt > dt_max {
             let wall = physics.shortest_contact(&physics.ball_wall, OverlapShape::Cap);

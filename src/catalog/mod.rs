@@ -9,8 +9,8 @@
 
 use crate::error::{invalid, PmillError, Result};
 use crate::laws::{NormalModel, TangentialModel};
+pub use crate::params::EffectSpec;
 use crate::params::Model;
-use serde::{Deserialize, Serialize};
 
 /// One parameter of an effect.
 #[derive(Debug, Clone, PartialEq)]
@@ -40,22 +40,6 @@ pub struct EffectInfo {
     pub params: Vec<ParamInfo>,
 }
 
-/// An effect added to a model: its catalog name and parameter values (SI).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EffectSpec {
-    /// Catalog name.
-    pub name: String,
-    /// Parameter values by name, in the catalog's order.
-    pub params: Vec<(String, f64)>,
-}
-
-impl EffectSpec {
-    /// Value of parameter `name`.
-    pub fn get(&self, name: &str) -> Option<f64> {
-        self.params.iter().find(|(n, _)| n == name).map(|(_, v)| *v)
-    }
-}
-
 fn p(
     name: &'static str,
     unit: &'static str,
@@ -76,7 +60,7 @@ fn p(
 
 /// How one effect of the catalog changes the physics. An effect lives in its own file in
 /// this directory (its description, parameters, search range and what it does to the laws,
-/// the body forces or the kinematics) and is registered by one line in [`register!`].
+/// the body forces or the kinematics) and is registered by one line in `register!` below.
 pub trait Effect: Sync {
     /// Name, description and parameters.
     fn info(&self) -> EffectInfo;
@@ -252,4 +236,35 @@ pub fn resolve(model: &Model) -> Result<Model> {
         effect(&e.name)?.apply(e, model, &mut m)?;
     }
     Ok(m)
+}
+
+/// The parts of the model's API that need the catalog live here, so that the catalog
+/// depends on the model and never the reverse.
+impl Model {
+    /// This model with effect `name` added (replacing an effect of the same name), its
+    /// parameters at their catalog defaults overridden by `values`.
+    pub fn with_effect(&self, name: &str, values: &[(&str, f64)]) -> Result<Model> {
+        let spec = spec(name, values)?;
+        let mut m = self.clone();
+        m.effects.retain(|e| e.name != name);
+        m.effects.push(spec);
+        m.validate()?;
+        Ok(m)
+    }
+
+    /// Check every parameter, the effects' included, and the time step against the
+    /// contacts of the physics the effects resolve to; the error names the field, the value
+    /// and the valid range.
+    pub fn validate(&self) -> Result<()> {
+        self.validate_description()?;
+        for e in &self.effects {
+            let values: Vec<(&str, f64)> = e.params.iter().map(|(k, v)| (k.as_str(), *v)).collect();
+            spec(&e.name, &values)?;
+        }
+        if self.effects.is_empty() {
+            self.check_time_step(self)
+        } else {
+            self.check_time_step(&resolve(self)?)
+        }
+    }
 }
