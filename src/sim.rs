@@ -219,7 +219,10 @@ impl StepBooks {
 
 /// One contact's response at one step, the same routine for wall and ball contacts: the law
 /// (and any contact expressions) updates the contact's history, the episode accumulates, and
-/// the step's books take the dissipation.
+/// the step's books take the dissipation. Always inlined: called out of line (as the
+/// extension's build chose), its response came back through memory and the callers' wider
+/// reloads of it stalled on store forwarding. The law itself stays `#[inline]`: inlining it
+/// too spills the contact loops' registers and runs 1.8× slower.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn respond_contact(
