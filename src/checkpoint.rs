@@ -8,7 +8,7 @@ use crate::sim::Simulation;
 
 const MAGIC: &[u8; 8] = b"PMILLCK\0";
 /// Checkpoint format version; bump when any saved structure changes.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 
 pub(crate) fn save(sim: &Simulation) -> Result<Vec<u8>> {
     let mut out = Vec::with_capacity(4096);

@@ -66,7 +66,12 @@ pub struct CollisionEvent {
     pub e_tangential_dashpot: f64,
     /// Energy dissipated in the Coulomb slider (J).
     pub e_tangential_slider: f64,
-    /// Energy dissipated by other contact-law parts (rolling resistance, cohesion) (J).
+    /// Energy dissipated by the rolling-resistance part, its spring's energy at the parting
+    /// included (J).
+    pub e_rolling: f64,
+    /// Energy dissipated by the cohesion part (J).
+    pub e_cohesion: f64,
+    /// Energy dissipated by contact expressions (J).
     pub e_other: f64,
 }
 
@@ -106,6 +111,8 @@ impl ContactRecord {
         ev.e_normal += resp.e_normal;
         ev.e_tangential_dashpot += resp.e_tangential_dashpot;
         ev.e_tangential_slider += resp.e_tangential_slider;
+        ev.e_rolling += resp.e_rolling;
+        ev.e_cohesion += resp.e_cohesion;
         ev.e_other += resp.e_other;
         self.overlap = overlap;
     }
@@ -228,6 +235,8 @@ mod tests {
                 e_normal: 0.0,
                 e_tangential_dashpot: 0.0,
                 e_tangential_slider: 0.0,
+                e_rolling: 0.0,
+                e_cohesion: 0.0,
                 e_other: 0.0,
             },
         }

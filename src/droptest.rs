@@ -62,9 +62,8 @@ pub struct DropTest {
 /// Run a drop test of `model`'s law at `impact_speed` (m/s) with the model's time step.
 pub fn drop_test(model: &Model, impact_speed: f64, surface: Surface) -> Result<DropTest> {
     positive("impact_speed", impact_speed)?;
-    model.validate()?;
     // The effects of the model apply (e.g. Hertz, wall damping, adhesion).
-    let physics = crate::catalog::resolve(model)?;
+    let physics = crate::physics::Physics::resolve(model.clone())?;
     let model = &physics;
     let r = model.balls.radius;
     let m = model.ball_mass();
@@ -120,7 +119,7 @@ pub fn drop_test(model: &Model, impact_speed: f64, surface: Surface) -> Result<D
         u = u_half + 0.5 * a * dt;
         peak = peak.max(resp.f_n_contact);
         max_overlap = max_overlap.max(delta);
-        dissipated += resp.e_normal + resp.e_other;
+        dissipated += resp.e_normal + (resp.e_rolling + resp.e_cohesion + resp.e_other);
         times.push(t);
         forces.push(resp.f_n);
         overlaps.push(delta);

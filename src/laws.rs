@@ -126,7 +126,11 @@ pub struct ContactResponse {
     pub e_tangential_dashpot: f64,
     /// Energy dissipated this step in the Coulomb slider (J), while sliding.
     pub e_tangential_slider: f64,
-    /// Energy dissipated this step by other parts (rolling resistance, cohesion) (J).
+    /// Energy dissipated this step by the rolling-resistance part (J).
+    pub e_rolling: f64,
+    /// Energy dissipated this step by the cohesion part (J).
+    pub e_cohesion: f64,
+    /// Energy dissipated this step by contact expressions (J; see `expr`).
     pub e_other: f64,
 }
 
@@ -357,6 +361,103 @@ pub enum CohesionModel {
     },
 }
 
+impl RollingModel {
+    /// The rolling spring's stiffness k_r = 2.25 μ_r² R*² k_n (N m/rad) at overlap `delta`,
+    /// k_n the normal part's linearised stiffness there; 0 without rolling resistance.
+    #[inline]
+    pub fn stiffness(&self, normal: &NormalModel, delta: f64, r: f64, shape: OverlapShape) -> f64 {
+        match *self {
+            RollingModel::None => 0.0,
+            RollingModel::Epsd2 { coefficient } => {
+                let rs = shape.effective_radius(r);
+                let (kn, _) = normal.linearised(delta, r, shape);
+                2.25 * coefficient * coefficient * rs * rs * kn
+            }
+        }
+    }
+
+    /// The resisting torques on ball i and ball j (N m) and the energy the part dissipates
+    /// this step (J), updating the rolling spring in `state`. The spring M is loaded by the
+    /// relative rolling rate and capped at μ_r R* F_n (`f_contact`, the paper's F_n).
+    #[inline]
+    pub fn torque(
+        &self,
+        normal: &NormalModel,
+        k: &ContactKinematics,
+        f_contact: f64,
+        state: &mut ContactState,
+        dt: f64,
+    ) -> (f64, f64, f64) {
+        match *self {
+            RollingModel::None => (0.0, 0.0, 0.0),
+            RollingModel::Epsd2 { coefficient } => {
+                let rs = k.shape.effective_radius(k.radius);
+                let kr = self.stiffness(normal, k.overlap, k.radius, k.shape);
+                let old = state.roll;
+                let kr_old = if state.roll_stiffness > 0.0 {
+                    state.roll_stiffness
+                } else {
+                    kr
+                };
+                let stored_old = if kr_old > 0.0 { 0.5 * old * old / kr_old } else { 0.0 };
+                state.roll_stiffness = kr;
+                let mut m = old - kr * k.rolling_rate * dt;
+                let limit = coefficient * rs * f_contact;
+                if m.abs() > limit {
+                    m = limit * m.signum();
+                }
+                state.roll = m;
+                let stored_new = if kr > 0.0 { 0.5 * m * m / kr } else { 0.0 };
+                // Work the torque takes out of the relative rotation, less what the spring keeps.
+                (m, -m, -m * k.rolling_rate * dt - (stored_new - stored_old))
+            }
+        }
+    }
+
+    /// Energy in the rolling spring at overlap `delta` (J): ½ M²/k_r.
+    #[inline]
+    pub fn stored_energy(
+        &self,
+        normal: &NormalModel,
+        delta: f64,
+        r: f64,
+        shape: OverlapShape,
+        state: &ContactState,
+    ) -> f64 {
+        match *self {
+            RollingModel::None => 0.0,
+            RollingModel::Epsd2 { .. } => {
+                let kr = self.stiffness(normal, delta, r, shape);
+                if kr > 0.0 {
+                    0.5 * state.roll * state.roll / kr
+                } else {
+                    0.0
+                }
+            }
+        }
+    }
+}
+
+impl CohesionModel {
+    /// The normal force with the cohesive pull added to the law's `f_law` (N, repulsive
+    /// positive) and the energy the pull dissipates this step (J). The pull acts while the
+    /// surfaces separate (v_n < 0) only, so over a contact it takes ∫ k_a a dδ.
+    #[inline]
+    pub fn force(&self, k: &ContactKinematics, f_law: f64, dt: f64) -> (f64, f64) {
+        match *self {
+            CohesionModel::None => (f_law, 0.0),
+            CohesionModel::Adhesion { strength } => {
+                if k.v_n < 0.0 {
+                    let pull = strength * k.shape.area(k.overlap, k.radius);
+                    (f_law - pull, -pull * k.v_n * dt)
+                } else {
+                    (f_law, 0.0)
+                }
+            }
+        }
+    }
+}
+
 /// A complete contact law for one kind of pair (ball-ball or ball-wall).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ContactLaw {
@@ -400,43 +501,9 @@ impl ContactLaw {
         let (f_law, p_dashpot) = self.normal.force(k);
         // The paper's F_n for friction and the recorded peak: never negative.
         let f_contact = f_law.max(0.0);
-        let (f_n, e_coh) = match self.cohesion {
-            CohesionModel::None => (f_law, 0.0),
-            CohesionModel::Adhesion { strength } => {
-                if k.v_n < 0.0 {
-                    let pull = strength * k.shape.area(k.overlap, k.radius);
-                    (f_law - pull, -pull * k.v_n * dt)
-                } else {
-                    (f_law, 0.0)
-                }
-            }
-        };
+        let (f_n, e_cohesion) = self.cohesion.force(k, f_law, dt);
         let (f_t, e_td, e_ts) = self.tangential.force(k, f_contact, state, dt);
-        let (torque_i, torque_j, e_roll) = match self.rolling {
-            RollingModel::None => (0.0, 0.0, 0.0),
-            RollingModel::Epsd2 { coefficient } => {
-                let rs = k.shape.effective_radius(k.radius);
-                let (kn, _) = self.normal.linearised(k.overlap, k.radius, k.shape);
-                let kr = 2.25 * coefficient * coefficient * rs * rs * kn;
-                let old = state.roll;
-                let kr_old = if state.roll_stiffness > 0.0 {
-                    state.roll_stiffness
-                } else {
-                    kr
-                };
-                let stored_old = if kr_old > 0.0 { 0.5 * old * old / kr_old } else { 0.0 };
-                state.roll_stiffness = kr;
-                let mut m = old - kr * k.rolling_rate * dt;
-                let limit = coefficient * rs * f_contact;
-                if m.abs() > limit {
-                    m = limit * m.signum();
-                }
-                state.roll = m;
-                let stored_new = if kr > 0.0 { 0.5 * m * m / kr } else { 0.0 };
-                // Work the torque takes out of the relative rotation, less what the spring keeps.
-                (m, -m, -m * k.rolling_rate * dt - (stored_new - stored_old))
-            }
-        };
+        let (torque_i, torque_j, e_rolling) = self.rolling.torque(&self.normal, k, f_contact, state, dt);
         ContactResponse {
             f_n,
             f_n_contact: f_contact,
@@ -446,26 +513,16 @@ impl ContactLaw {
             e_normal: p_dashpot * dt,
             e_tangential_dashpot: e_td,
             e_tangential_slider: e_ts,
-            e_other: e_roll + e_coh,
+            e_rolling,
+            e_cohesion,
+            e_other: 0.0,
         }
     }
 
     /// Energy stored in the contact's springs (J).
     #[inline]
     pub fn stored_energy(&self, delta: f64, r: f64, shape: OverlapShape, state: &ContactState) -> f64 {
-        let rolling = match self.rolling {
-            RollingModel::None => 0.0,
-            RollingModel::Epsd2 { coefficient } => {
-                let rs = shape.effective_radius(r);
-                let (kn, _) = self.normal.linearised(delta, r, shape);
-                let kr = 2.25 * coefficient * coefficient * rs * rs * kn;
-                if kr > 0.0 {
-                    0.5 * state.roll * state.roll / kr
-                } else {
-                    0.0
-                }
-            }
-        };
+        let rolling = self.rolling.stored_energy(&self.normal, delta, r, shape, state);
         self.normal.stored_energy(delta, r, shape) + self.tangential.stored_energy(state) + rolling
     }
 }

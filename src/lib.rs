@@ -43,6 +43,7 @@ pub mod geometry;
 pub mod laws;
 pub mod observe;
 pub mod params;
+pub mod physics;
 pub mod sim;
 pub mod timestep;
 
@@ -52,4 +53,5 @@ mod python;
 pub use contact::{CollisionEvent, ContactKind, WALL};
 pub use error::{PmillError, Result};
 pub use params::Model;
+pub use physics::Physics;
 pub use sim::Simulation;

@@ -338,7 +338,8 @@ pub struct StepFlows {
     pub e_normal: f64,
     /// Dissipated tangentially (dashpot + slider).
     pub e_tangential: f64,
-    /// Dissipated by other contact-law parts.
+    /// Dissipated otherwise: rolling resistance, cohesion, body effects and expressions
+    /// (the ledger books each apart).
     pub e_other: f64,
 }
 
@@ -351,7 +352,8 @@ pub struct Tally {
     pub e_normal: f64,
     /// Energy dissipated tangentially, dashpot + slider (J).
     pub e_tangential: f64,
-    /// Energy dissipated by other contact-law parts (J).
+    /// Energy dissipated otherwise (J): rolling resistance, cohesion, body effects and
+    /// expressions (the ledger books each apart).
     pub e_other: f64,
     /// Work done on the balls by the vial wall (J).
     pub work_wall: f64,
@@ -691,6 +693,8 @@ mod tests {
             e_normal: en,
             e_tangential_dashpot: et,
             e_tangential_slider: 0.0,
+            e_rolling: 0.0,
+            e_cohesion: 0.0,
             e_other: 0.0,
         }
     }

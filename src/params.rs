@@ -360,6 +360,65 @@ impl Model {
         Ok(m)
     }
 
+    /// The flat normal law (K̂n, Ĉn) of the description: the ball-ball law's (the paper's
+    /// laws are volume laws on both contacts; NaN for a Hertz base law, which comes in as an
+    /// effect instead).
+    pub fn flat_normal(&self) -> (f64, f64) {
+        match self.ball_ball.normal {
+            NormalModel::VolumeKelvin { stiffness, damping } => (stiffness, damping),
+            NormalModel::Hertz { .. } => (f64::NAN, f64::NAN),
+        }
+    }
+
+    /// The flat tangential law (K_t, C_t, μ): the ball-ball law's; a frictionless law reads
+    /// as the paper's spring and dashpot with μ = 0.
+    pub fn flat_tangential(&self) -> (f64, f64, f64) {
+        match self.ball_ball.tangential {
+            TangentialModel::KelvinCoulomb {
+                stiffness,
+                damping,
+                friction,
+            } => (stiffness, damping, friction),
+            TangentialModel::Frictionless => (PAPER_TANGENTIAL_STIFFNESS, PAPER_TANGENTIAL_DAMPING, 0.0),
+        }
+    }
+
+    /// Set K̂n and/or Ĉn of both the ball-ball and the ball-wall volume laws (the flat
+    /// description's fields set both; a per-contact value comes from an effect such as
+    /// `wall_damping`). Not validated.
+    pub fn set_flat_normal(&mut self, k: Option<f64>, c: Option<f64>) {
+        for law in [&mut self.ball_ball, &mut self.ball_wall] {
+            if let NormalModel::VolumeKelvin { stiffness, damping } = &mut law.normal {
+                *stiffness = k.unwrap_or(*stiffness);
+                *damping = c.unwrap_or(*damping);
+            }
+        }
+    }
+
+    /// Set K_t, C_t and/or μ of both laws; a frictionless law becomes the paper's
+    /// Kelvin–Coulomb law first. Not validated.
+    pub fn set_flat_tangential(&mut self, k: Option<f64>, c: Option<f64>, mu: Option<f64>) {
+        for law in [&mut self.ball_ball, &mut self.ball_wall] {
+            if law.tangential == TangentialModel::Frictionless {
+                law.tangential = TangentialModel::KelvinCoulomb {
+                    stiffness: PAPER_TANGENTIAL_STIFFNESS,
+                    damping: PAPER_TANGENTIAL_DAMPING,
+                    friction: PAPER_FRICTION,
+                };
+            }
+            if let TangentialModel::KelvinCoulomb {
+                stiffness,
+                damping,
+                friction,
+            } = &mut law.tangential
+            {
+                *stiffness = k.unwrap_or(*stiffness);
+                *damping = c.unwrap_or(*damping);
+                *friction = mu.unwrap_or(*friction);
+            }
+        }
+    }
+
     /// Ball mass (kg).
     pub fn ball_mass(&self) -> f64 {
         self.balls.mass()

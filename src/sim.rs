@@ -28,6 +28,7 @@ use crate::frame::{perp, rotate, WallKinematics};
 use crate::laws::{ContactKinematics, ContactLaw, ContactResponse, ContactState, OverlapShape};
 use crate::observe::{BallView, Observers, StepFlows, Summary};
 use crate::params::{hex_sites, Frame, Model};
+use crate::physics::Physics;
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
@@ -82,7 +83,15 @@ pub struct EnergyLedger {
     pub dissipated_tangential_dashpot: f64,
     /// Dissipated in Coulomb sliders.
     pub dissipated_tangential_slider: f64,
-    /// Dissipated by other contact-law parts.
+    /// Dissipated by the rolling-resistance part of the contact laws (its springs' energy
+    /// at the parting included).
+    pub dissipated_rolling: f64,
+    /// Dissipated by the cohesion part of the contact laws.
+    pub dissipated_cohesion: f64,
+    /// Dissipated by body-force effects and body expressions: −(F·(v − v_vial) + τ ω) dt,
+    /// the slip against the vial's floor and medium.
+    pub dissipated_body: f64,
+    /// Dissipated by contact expressions.
     pub dissipated_other: f64,
 }
 
@@ -96,6 +105,9 @@ impl EnergyLedger {
         self.dissipated_normal
             + self.dissipated_tangential_dashpot
             + self.dissipated_tangential_slider
+            + self.dissipated_rolling
+            + self.dissipated_cohesion
+            + self.dissipated_body
             + self.dissipated_other
     }
 }
@@ -131,10 +143,10 @@ impl Derived {
 /// saved by [`Simulation::checkpoint`].
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Simulation {
-    model: Model,
-    /// The model with its effects resolved into laws, body forces and kinematics: what the
-    /// step loop runs. Derived from `model` (saved too, and checked on restore).
-    physics: Model,
+    /// The user's description and what it resolves to: the step loop reads the resolved
+    /// laws, body forces and kinematics (both saved, and checked against each other on
+    /// restore).
+    physics: Physics,
     /// Ball state.
     pub balls: BallState,
     /// Simulated time (s).
@@ -206,6 +218,8 @@ impl StepBooks {
         l.dissipated_normal += resp.e_normal;
         l.dissipated_tangential_dashpot += resp.e_tangential_dashpot;
         l.dissipated_tangential_slider += resp.e_tangential_slider;
+        l.dissipated_rolling += resp.e_rolling;
+        l.dissipated_cohesion += resp.e_cohesion;
         l.dissipated_other += resp.e_other;
     }
 
@@ -250,8 +264,8 @@ impl Simulation {
     /// A new simulation: the model is validated; balls start at rest in the vial frame on
     /// the hexagonal close-packed sites nearest the vial centre (spacing 2R × 1.001).
     pub fn new(model: Model) -> Result<Self> {
-        model.validate()?;
-        let physics = crate::catalog::resolve(&model)?;
+        let physics = Physics::resolve(model)?;
+        let model = physics.description();
         let n = model.balls.count;
         let sites = hex_sites(model.balls.radius, model.mill.vial_radius, 1.001);
         let sites = if sites.len() >= n {
@@ -287,7 +301,6 @@ impl Simulation {
             trajectory_every: 0,
             trajectory: Vec::new(),
             scratch: Scratch::new(&physics)?,
-            model,
             physics,
         };
         if sim.physics.frame == Frame::Lab {
@@ -305,9 +318,9 @@ impl Simulation {
         Ok(sim)
     }
 
-    /// The model.
+    /// The model as described (base parameters and named effects).
     pub fn model(&self) -> &Model {
-        &self.model
+        self.physics.description()
     }
 
     /// The energy ledger since t = 0.
@@ -370,7 +383,7 @@ impl Simulation {
     }
 
     /// The physics the step loop runs: the model with its effects resolved.
-    pub fn physics(&self) -> &Model {
+    pub fn physics(&self) -> &Physics {
         &self.physics
     }
 
@@ -711,7 +724,7 @@ impl Simulation {
                 (t, dt),
                 (pos[i], vpred[i], wpred[i]),
                 (&mut force[i], &mut torque[i]),
-                (&mut books.work_body, &mut books.dissipated.dissipated_other),
+                (&mut books.work_body, &mut books.dissipated.dissipated_body),
             );
             acc[i] = force[i] / d.mass;
             alpha[i] = torque[i] / d.inertia;
@@ -733,6 +746,9 @@ impl Simulation {
         ledger.dissipated_normal += s.dissipated_normal;
         ledger.dissipated_tangential_dashpot += s.dissipated_tangential_dashpot;
         ledger.dissipated_tangential_slider += s.dissipated_tangential_slider;
+        ledger.dissipated_rolling += s.dissipated_rolling;
+        ledger.dissipated_cohesion += s.dissipated_cohesion;
+        ledger.dissipated_body += s.dissipated_body;
         ledger.dissipated_other += s.dissipated_other;
         let flows = StepFlows {
             work_wall: books.work_wall,
@@ -740,7 +756,7 @@ impl Simulation {
             work_body: books.work_body,
             e_normal: s.dissipated_normal,
             e_tangential: s.dissipated_tangential_dashpot + s.dissipated_tangential_slider,
-            e_other: s.dissipated_other,
+            e_other: s.dissipated_rolling + s.dissipated_cohesion + s.dissipated_body + s.dissipated_other,
         };
         self.observers.on_step_end(self.time, &flows);
     }
@@ -753,7 +769,7 @@ impl Simulation {
         let record = self.record_events;
         let physics = &self.physics;
         let radius = physics.balls.radius;
-        let (mut released_t, mut released_other) = (0.0, 0.0);
+        let (mut released_t, mut released_roll) = (0.0, 0.0);
         self.contacts.sweep_ceased(self.step, |rec| {
             let mut ev = rec.event;
             ev.duration = t - ev.start_time;
@@ -767,18 +783,18 @@ impl Simulation {
             let left = law.stored_energy(0.0, radius, rec.shape, &rec.state);
             let left_t = law.tangential.stored_energy(&rec.state);
             ev.e_tangential_dashpot += left_t;
-            ev.e_other += left - left_t;
+            ev.e_rolling += left - left_t;
             released_t += left_t;
-            released_other += left - left_t;
+            released_roll += left - left_t;
             observers.on_event(&ev);
             if record {
                 pending.push(ev);
             }
         });
-        if released_t != 0.0 || released_other != 0.0 {
+        if released_t != 0.0 || released_roll != 0.0 {
             self.ledger.dissipated_tangential_dashpot += released_t;
-            self.ledger.dissipated_other += released_other;
-            self.observers.add_dissipation(released_t, released_other);
+            self.ledger.dissipated_rolling += released_roll;
+            self.observers.add_dissipation(released_t, released_roll);
         }
     }
 
@@ -831,8 +847,7 @@ impl Simulation {
     /// Restore a simulation saved by [`Simulation::checkpoint`].
     pub fn restore(bytes: &[u8]) -> Result<Self> {
         let mut sim: Simulation = crate::checkpoint::load(bytes)?;
-        sim.model.validate()?;
-        if crate::catalog::resolve(&sim.model)? != sim.physics {
+        if Physics::resolve(sim.physics.description().clone())? != sim.physics {
             return Err(PmillError::Checkpoint(
                 "the saved physics does not match the saved model's effects".into(),
             ));
@@ -917,7 +932,7 @@ fn add_body_forces(
 /// accelerations to see what the model lacks.
 #[derive(Debug, Clone)]
 pub struct FreeFlight {
-    physics: Model,
+    physics: Physics,
     derived: Derived,
     exprs: crate::expr::CompiledExpressions,
 }
@@ -926,9 +941,7 @@ impl FreeFlight {
     /// For `model` (validated; its effects resolved; its integration frame is irrelevant:
     /// the answer is in the vial frame).
     pub fn new(model: &Model) -> Result<Self> {
-        model.validate()?;
-        let mut physics = crate::catalog::resolve(model)?;
-        physics.frame = Frame::Rotating;
+        let physics = Physics::resolve(model.clone())?.in_vial_frame();
         Ok(FreeFlight {
             derived: Derived::new(&physics),
             exprs: crate::expr::CompiledExpressions::new(&physics.expressions)?,
@@ -1059,6 +1072,8 @@ fn new_record(i: u32, j: u32, t: f64, point: Vector2<f64>, kin: &ContactKinemati
             e_normal: 0.0,
             e_tangential_dashpot: 0.0,
             e_tangential_slider: 0.0,
+            e_rolling: 0.0,
+            e_cohesion: 0.0,
             e_other: 0.0,
         },
     }

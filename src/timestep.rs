@@ -95,12 +95,9 @@ pub fn auto_time_step(model: &Model, restitution_tolerance: f64, audit_tolerance
     // The model's own dt is ignored: validate the rest with a step far below any limit.
     let mut m = model.clone();
     m.dt = 1e-12;
-    m.validate()?;
     // The stability limit hangs on the resolved laws (a Hertz effect changes the contact
-    // time), not on the model's base laws.
-    // (The base model's limit is taken too: its validation checks dt against it.)
-    let physics = crate::catalog::resolve(model)?;
-    let limit = physics.max_time_step().min(model.max_time_step());
+    // time), not on the model's base laws: the limit validation checks dt against.
+    let limit = crate::physics::Physics::resolve(m.clone())?.max_time_step();
     m.dt = limit * REFERENCE_FRACTION;
     let reference = restitutions(&m)?;
     let mut tried = Vec::new();

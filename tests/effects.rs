@@ -7,7 +7,7 @@
 //! The measured numbers are printed (`cargo test --release --test effects -- --nocapture`).
 
 use nalgebra::Vector2;
-use pmill_rs::catalog::{catalog, resolve};
+use pmill_rs::catalog::catalog;
 use pmill_rs::droptest::{drop_test, DropTest, Surface};
 use pmill_rs::effects::FLOOR_SLIP_REGULARISATION;
 use pmill_rs::laws::{
@@ -17,6 +17,7 @@ use pmill_rs::laws::{
 use pmill_rs::params::{
     PAPER_FRICTION, PAPER_NORMAL_DAMPING_E03, PAPER_NORMAL_DAMPING_E05, PAPER_TANGENTIAL_STIFFNESS,
 };
+use pmill_rs::sim::EnergyLedger;
 use pmill_rs::{Model, Simulation, WALL};
 use std::f64::consts::PI;
 
@@ -115,13 +116,13 @@ fn floor_friction_decelerates_a_lone_ball_at_mu_g() {
         let l = *sim.ledger();
         let lost = 0.5 * mass * (v0 * v0 - v * v);
         eprintln!(
-            "  dissipated_other = {:.6e} J, ½m(v0² − v²) = {lost:.6e} J, work_body = {:.2e} J",
-            l.dissipated_other, l.work_body
+            "  dissipated_body = {:.6e} J, ½m(v0² − v²) = {lost:.6e} J, work_body = {:.2e} J",
+            l.dissipated_body, l.work_body
         );
         assert!(
-            (l.dissipated_other - lost).abs() < 1e-3 * lost,
+            (l.dissipated_body - lost).abs() < 1e-3 * lost,
             "dissipated {} vs ½m(v0²−v²) = {lost}",
-            l.dissipated_other
+            l.dissipated_body
         );
         assert!(
             l.work_body.abs() < 1e-3 * lost,
@@ -213,9 +214,9 @@ fn viscous_drag_relaxes_a_free_ball_exponentially() {
     let l = *sim.ledger();
     let lost = 0.5 * mass * (v0 * v0 - v * v);
     assert!(
-        (l.dissipated_other / lost - 1.0).abs() < 1e-3,
+        (l.dissipated_body / lost - 1.0).abs() < 1e-3,
         "dissipated {} vs ½m(v0²−v²) = {lost}",
-        l.dissipated_other
+        l.dissipated_body
     );
 }
 
@@ -288,7 +289,7 @@ fn rolling_resistance_stops_a_spinning_ball_under_a_fixed_load() {
                 alpha = resp.torque_i / inertia;
                 w = predicted + 0.5 * alpha * dt;
                 t += dt;
-                diss += resp.e_other;
+                diss += resp.e_rolling;
                 match stop {
                     None if w * s <= 0.0 => stop = Some((t, angle)),
                     Some((_, a0)) => {
@@ -419,11 +420,11 @@ fn rolling_resistance_moves_a_rolling_ball_up_the_turning_wall() {
             angles.push(p.y.atan2(p.x));
             rates.push(sim.balls.spin[0] - sim.physics().mill.wall_speed_relative(sim.time));
             if k + 1 == steps / every / 4 {
-                d1 = sim.ledger().dissipated_other;
+                d1 = sim.ledger().dissipated_rolling;
                 t1 = sim.time;
             }
         }
-        let power = (sim.ledger().dissipated_other - d1) / (sim.time - t1);
+        let power = (sim.ledger().dissipated_rolling - d1) / (sim.time - t1);
         (sim, angles, rates, power)
     };
     let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
@@ -487,7 +488,7 @@ fn rolling_resistance_books_the_energy_it_takes_from_the_ball() {
     // A ball spinning at 300 rad/s hits a frictionless wall head-on at 1 m/s (mill almost at
     // rest): the rolling torque is the only torque, the spring is empty again when the contact
     // ends, so everything the torque takes out of the spin, ½ I (ω0² − ω²), is dissipated and
-    // must be what the ledger books as `dissipated_other`.
+    // must be what the ledger books as `dissipated_rolling`.
     let mut worst: (f64, f64, f64, f64) = (0.0, 0.0, 0.0, 0.0);
     for mu_r in [0.02, 0.1] {
         let mut model = calm_one_ball();
@@ -507,7 +508,7 @@ fn rolling_resistance_books_the_energy_it_takes_from_the_ball() {
         );
         let w = sim.balls.spin[0];
         let taken = 0.5 * inertia * (omega0 * omega0 - w * w);
-        let booked = sim.ledger().dissipated_other;
+        let booked = sim.ledger().dissipated_rolling;
         let off = booked / taken - 1.0;
         eprintln!("rolling booking μ_r={mu_r}: spin {omega0} -> {w:.3} rad/s, ½I(ω0² − ω²) = {taken:.4e} J, booked {booked:.4e} J ({:+.1} %)", 100.0 * off);
         assert!(w < omega0 && taken > 0.0);
@@ -832,7 +833,7 @@ fn wall_friction_and_damping_change_the_ball_wall_law_only() {
         .unwrap()
         .with_effect("wall_damping", &[])
         .unwrap();
-    let p = resolve(&m).unwrap();
+    let p = m.physics().unwrap();
     assert_eq!(p.ball_ball, base.ball_ball, "ball-ball law unchanged");
     assert_eq!(p.ball_wall.tangential.friction(), 0.45);
     assert_eq!(p.ball_ball.tangential.friction(), PAPER_FRICTION);
@@ -925,8 +926,8 @@ fn wall_friction_sets_the_coulomb_limit_of_ball_wall_contacts_in_the_mill() {
 // ---------------------------------------------------------------------------------------
 
 /// Residual of `input = ΔKE + dissipated + Δstored`, the wall's work, the rolling springs'
-/// share of the final stored energy, and the energy booked as `dissipated_other`.
-fn audit(model: Model, revolutions: f64) -> (f64, f64, f64, f64) {
+/// share of the final stored energy, and the ledger.
+fn audit(model: Model, revolutions: f64) -> (f64, f64, f64, EnergyLedger) {
     let mut sim = Simulation::new(model).unwrap();
     let ke0 = sim.kinetic_energy();
     let st0 = sim.stored_energy();
@@ -949,7 +950,7 @@ fn audit(model: Model, revolutions: f64) -> (f64, f64, f64, f64) {
                 - law.tangential.stored_energy(&c.state)
         })
         .sum();
-    (residual, l.work_wall, rolling, l.dissipated_other)
+    (residual, l.work_wall, rolling, l)
 }
 
 #[test]
@@ -963,8 +964,27 @@ fn energy_audit_closes_with_each_effect_on() {
     );
     for e in catalog() {
         let m = base.with_effect(e.name, &[]).unwrap();
-        let (res, wall, rolling, other) = audit(m, revs);
-        eprintln!("audit, {}: residual {res:.3e} J of wall work {wall:.4} J ({:.2e}, {:.1}× the run without effects); booked as other {other:.3e} J; rolling springs hold {rolling:.2e} J at the end", e.name, res / wall, (res / wall).abs() / (r0 / w0).abs());
+        let (res, wall, rolling, l) = audit(m, revs);
+        eprintln!("audit, {}: residual {res:.3e} J of wall work {wall:.4} J ({:.2e}, {:.1}× the run without effects); booked: rolling {:.3e} J, cohesion {:.3e} J, body {:.3e} J, other {:.3e} J; rolling springs hold {rolling:.2e} J at the end", e.name, res / wall, (res / wall).abs() / (r0 / w0).abs(), l.dissipated_rolling, l.dissipated_cohesion, l.dissipated_body, l.dissipated_other);
+        // Each part books into its own category and nowhere else.
+        let own = match e.name {
+            "rolling_resistance" => Some("rolling"),
+            "adhesion" => Some("cohesion"),
+            "viscous_drag" | "floor_friction" => Some("body"),
+            _ => None,
+        };
+        for (book, v) in [
+            ("rolling", l.dissipated_rolling),
+            ("cohesion", l.dissipated_cohesion),
+            ("body", l.dissipated_body),
+            ("other", l.dissipated_other),
+        ] {
+            if own == Some(book) {
+                assert!(v > 1e-4 * wall, "{}: books {v} J as {book}", e.name);
+            } else {
+                assert_eq!(v, 0.0, "{}: books {v} J as {book}, not its own", e.name);
+            }
+        }
         assert!(wall > 0.1, "{}: the wall must do work on the charge: {wall}", e.name);
         assert!(
             (res / wall).abs() < 0.01,
@@ -1016,7 +1036,8 @@ fn checkpoint_is_bit_exact_with_effects_on() {
     assert_eq!(straight.drain_events(), events);
     assert_eq!(second.summary(), straight.summary());
     assert_eq!(second.summary().revolutions, 3);
-    assert!(second.ledger().dissipated_other > 0.0);
+    assert!(second.ledger().dissipated_rolling > 0.0 && second.ledger().dissipated_cohesion > 0.0);
+    assert!(second.ledger().dissipated_body > 0.0);
     // The whole state, observers included, byte for byte. (`Observers: PartialEq` is not
     // reflexive: a ball within R/2 of the vial centre has its polar angle stored as NaN, and
     // NaN != NaN, so `assert_eq!(observers, observers)` can fail on identical states.)

@@ -6,7 +6,8 @@
 //! same bits, so equal text means equal bits).
 //!
 //! The digests were recorded from the engine before the step was restructured (commit
-//! 4b5187e). A change that alters floating-point results on purpose (a different summation
+//! 4b5187e); [`GOLDEN`] was re-recorded once since, when the energy books were split,
+//! with [`GOLDEN_STATE`] (the physical state alone) unchanged. A change that alters floating-point results on purpose (a different summation
 //! order, a new integrator) must say so and re-record them with
 //! `PMILL_GOLDEN_PRINT=1 cargo test --release --test golden -- --nocapture`; a change that
 //! is meant to be a pure refactor must leave them alone.
@@ -45,6 +46,58 @@ fn digest(model: Model, steps: u64) -> (u64, usize) {
     text.push_str(&format!("{:?}", sim.summary()));
     text.push_str(&format!("{:?}", sim.observers()));
     (fnv1a(text.as_bytes()), events)
+}
+
+/// The physical state alone, without the energy books: balls, time, every contact's pair,
+/// overlap and spring state, and each drained event's kinematics, forces and the normal
+/// and tangential dissipation, plus the ledger's work terms and those dissipations. A
+/// change of the books (a new category split from another) leaves it alone while it
+/// re-records [`GOLDEN`].
+fn state_digest(model: Model, steps: u64) -> u64 {
+    let mut sim = Simulation::new(model).unwrap();
+    sim.set_record_events(true);
+    let mut text = String::new();
+    let chunk = steps / 4;
+    for _ in 0..4 {
+        sim.run_steps(chunk).unwrap();
+        for e in sim.drain_events() {
+            text.push_str(&format!(
+                "{:?} {} {} {:?} {:?} {:?} {:?} {:?} {:?} {:?} {:?} {:?} {:?} {:?};",
+                e.kind,
+                e.ball_i,
+                e.ball_j,
+                e.start_time,
+                e.duration,
+                e.impact_x,
+                e.impact_y,
+                e.impact_normal_speed,
+                e.impact_tangential_speed,
+                e.max_overlap,
+                e.peak_normal_force,
+                e.e_normal,
+                e.e_tangential_dashpot,
+                e.e_tangential_slider
+            ));
+        }
+    }
+    text.push_str(&format!("{:?} {:?} {:?}", sim.balls, sim.time, sim.step));
+    for r in sim.contacts().records() {
+        text.push_str(&format!(
+            "{} {} {:?} {:?} {:?} {:?};",
+            r.i, r.j, r.state, r.last_step, r.overlap, r.shape
+        ));
+    }
+    let l = sim.ledger();
+    text.push_str(&format!(
+        "{:?} {:?} {:?} {:?} {:?} {:?}",
+        l.work_wall,
+        l.work_pseudo,
+        l.work_body,
+        l.dissipated_normal,
+        l.dissipated_tangential_dashpot,
+        l.dissipated_tangential_slider
+    ));
+    fnv1a(text.as_bytes())
 }
 
 fn cases() -> Vec<(&'static str, Model, u64)> {
@@ -111,14 +164,16 @@ fn cases() -> Vec<(&'static str, Model, u64)> {
     ]
 }
 
-/// (case, digest, events), recorded at commit 4b5187e.
+/// (case, digest, events), re-recorded when the rolling, cohesion and body dissipation got
+/// books of their own (ledger and event fields); the physical state is the same bit for
+/// bit as at 4b5187e ([`GOLDEN_STATE`]).
 const GOLDEN: [(&str, u64, usize); 6] = [
-    ("paper_8_rotating", 0x820f6193d10dda3a, 647),
-    ("paper_8_lab", 0xf636df752e7ed898, 642),
-    ("effects_8", 0x6e440b69120d3240, 260),
-    ("hertz_12_lab_spin_up_radial", 0xcf0f9e48dcf05498, 1197),
-    ("expressions_6", 0x733d04524bd34d11, 422),
-    ("small_120_sweep", 0x12dd1becf18c4808, 5950),
+    ("paper_8_rotating", 0x228a98bc6d575118, 647),
+    ("paper_8_lab", 0xb29d72f95cdda127, 642),
+    ("effects_8", 0x032e3092425f4da1, 260),
+    ("hertz_12_lab_spin_up_radial", 0x6de7bf6f3a8f5b2f, 1197),
+    ("expressions_6", 0x0d34b0992ac3dd6e, 422),
+    ("small_120_sweep", 0x7b90759add96a5af, 5950),
 ];
 
 #[test]
@@ -140,6 +195,38 @@ fn golden_runs_are_bit_identical() {
     assert!(
         failed.is_empty() || print,
         "results changed bit for bit:\n{}",
+        failed.join("\n")
+    );
+}
+
+/// (case, [`state_digest`]), recorded at commit 4b5187e (the engine before the step was
+/// restructured), before the rolling, cohesion and body dissipation got books of their own.
+const GOLDEN_STATE: [(&str, u64); 6] = [
+    ("paper_8_rotating", 0x0508e6fa77761261),
+    ("paper_8_lab", 0xd73b194ea97d1bb0),
+    ("effects_8", 0xf942da2f30ca9896),
+    ("hertz_12_lab_spin_up_radial", 0x20f63225409e3154),
+    ("expressions_6", 0x3d33de5a737fab61),
+    ("small_120_sweep", 0x30ee08e94c384a65),
+];
+
+#[test]
+fn golden_physical_state_is_bit_identical() {
+    let print = std::env::var_os("PMILL_GOLDEN_PRINT").is_some();
+    let mut failed = Vec::new();
+    for ((name, model, steps), (gname, want)) in cases().into_iter().zip(GOLDEN_STATE) {
+        assert_eq!(name, gname);
+        let got = state_digest(model, steps);
+        if print {
+            println!("    (\"{name}\", 0x{got:016x}),");
+        }
+        if got != want {
+            failed.push(format!("{name}: state digest 0x{got:016x}, recorded 0x{want:016x}"));
+        }
+    }
+    assert!(
+        failed.is_empty() || print,
+        "physical state changed bit for bit:\n{}",
         failed.join("\n")
     );
 }

@@ -115,7 +115,11 @@ fn energy_audit_closes_with_a_body_force_effect() {
         "the co-rotating air drags the charge along: {}",
         l.work_body
     );
-    assert!(l.dissipated_other > 0.0, "drag dissipates: {}", l.dissipated_other);
+    assert!(l.dissipated_body > 0.0, "drag dissipates: {}", l.dissipated_body);
+    assert_eq!(
+        l.dissipated_other, 0.0,
+        "no contact expression: nothing booked as other"
+    );
     let residual = l.work_input() - (sim.kinetic_energy() - ke0) - l.dissipated() - sim.stored_energy();
     assert!(
         (residual / l.work_wall).abs() < 0.01,

@@ -227,44 +227,14 @@ pub fn spec(name: &str, values: &[(&str, f64)]) -> Result<EffectSpec> {
     })
 }
 
-/// The physics the step loop runs: the model with every effect applied to its laws, body
-/// forces and kinematics.
-pub fn resolve(model: &Model) -> Result<Model> {
+/// `model` with every effect applied to its laws, body forces and kinematics, and its effect
+/// list emptied. Not validated: [`crate::physics::Physics::resolve`] is the one way to the
+/// physics a run uses.
+pub(crate) fn resolve(model: &Model) -> Result<Model> {
     let mut m = model.clone();
     m.effects.clear();
     for e in &model.effects {
         effect(&e.name)?.apply(e, model, &mut m)?;
     }
     Ok(m)
-}
-
-/// The parts of the model's API that need the catalog live here, so that the catalog
-/// depends on the model and never the reverse.
-impl Model {
-    /// This model with effect `name` added (replacing an effect of the same name), its
-    /// parameters at their catalog defaults overridden by `values`.
-    pub fn with_effect(&self, name: &str, values: &[(&str, f64)]) -> Result<Model> {
-        let spec = spec(name, values)?;
-        let mut m = self.clone();
-        m.effects.retain(|e| e.name != name);
-        m.effects.push(spec);
-        m.validate()?;
-        Ok(m)
-    }
-
-    /// Check every parameter, the effects' included, and the time step against the
-    /// contacts of the physics the effects resolve to; the error names the field, the value
-    /// and the valid range.
-    pub fn validate(&self) -> Result<()> {
-        self.validate_description()?;
-        for e in &self.effects {
-            let values: Vec<(&str, f64)> = e.params.iter().map(|(k, v)| (k.as_str(), *v)).collect();
-            spec(&e.name, &values)?;
-        }
-        if self.effects.is_empty() {
-            self.check_time_step(self)
-        } else {
-            self.check_time_step(&resolve(self)?)
-        }
-    }
 }

@@ -62,3 +62,42 @@ pub(crate) fn type_name(v: &Bound<'_, PyAny>) -> String {
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|_| "?".into())
 }
+
+/// A field's value.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Val {
+    F(f64),
+    U(usize),
+    S(&'static str),
+}
+
+impl Val {
+    pub(crate) fn to_py<'py>(self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        Ok(match self {
+            Val::F(x) => x.into_pyobject(py)?.into_any(),
+            Val::U(x) => x.into_pyobject(py)?.into_any(),
+            Val::S(x) => x.into_pyobject(py)?.into_any(),
+        })
+    }
+}
+
+impl From<f64> for Val {
+    fn from(x: f64) -> Self {
+        Val::F(x)
+    }
+}
+impl From<usize> for Val {
+    fn from(x: usize) -> Self {
+        Val::U(x)
+    }
+}
+impl From<&'static str> for Val {
+    fn from(x: &'static str) -> Self {
+        Val::S(x)
+    }
+}
+
+/// Shortest decimal that reads back to the same f64 (Python's float repr).
+pub(crate) fn format_float(x: f64) -> String {
+    format!("{x:?}")
+}

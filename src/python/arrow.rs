@@ -42,7 +42,9 @@ const EVENT_FLOATS: &[(&str, &str, &str)] = &[
     ),
     ("e_tangential_slider", "J", "energy dissipated in the Coulomb slider"),
     ("e_tangential", "J", "tangential dissipation, dashpot + slider"),
-    ("e_other", "J", "energy dissipated by other contact-law parts"),
+    ("e_rolling", "J", "energy dissipated by rolling resistance"),
+    ("e_cohesion", "J", "energy dissipated by cohesion (adhesion)"),
+    ("e_other", "J", "energy dissipated by contact expressions"),
 ];
 
 fn event_float(ev: &CollisionEvent, k: usize) -> f64 {
@@ -59,7 +61,9 @@ fn event_float(ev: &CollisionEvent, k: usize) -> f64 {
         9 => ev.e_tangential_dashpot,
         10 => ev.e_tangential_slider,
         11 => ev.e_tangential(),
-        12 => ev.e_other,
+        12 => ev.e_rolling,
+        13 => ev.e_cohesion,
+        14 => ev.e_other,
         _ => unreachable!("event column index"),
     }
 }

@@ -1,6 +1,6 @@
 //! A model's catalog effects and expression effects, to and from Python dicts.
 
-use super::args::{float_arg, repr};
+use super::args::{float_arg, format_float, repr};
 use super::errors::{invalid, to_pyerr};
 use crate::error::PmillError as CoreError;
 use crate::params::Model;
@@ -215,4 +215,24 @@ pub(crate) fn set_effects(m: &mut Model, name: &str, v: &Bound<'_, PyAny>) -> Py
         )?;
     }
     Ok(())
+}
+
+/// `, effects={'name': {'param': value, …}, …}` for a model's repr ("" without effects).
+pub(crate) fn effects_repr(m: &Model) -> String {
+    if m.effects.is_empty() {
+        return String::new();
+    }
+    let effs: Vec<String> = m
+        .effects
+        .iter()
+        .map(|e| {
+            let ps: Vec<String> = e
+                .params
+                .iter()
+                .map(|(k, v)| format!("'{k}': {}", format_float(*v)))
+                .collect();
+            format!("'{}': {{{}}}", e.name, ps.join(", "))
+        })
+        .collect();
+    format!(", effects={{{}}}", effs.join(", "))
 }

@@ -10,17 +10,14 @@
 //! and set used by keywords, `replace`, `to_dict`, `__repr__` and `__hash__`, and one
 //! documented getter per field; `tests/python/test_stubs.py` checks the stub against it.
 
-use super::args::{count_arg, float_arg, repr};
+use super::args::{count_arg, float_arg, format_float, repr, Val};
 use super::effects::{
-    effect_added, effect_param_value, effects_dict, expression_spec, expressions_dict, set_effect_param, set_effects,
-    set_expressions,
+    effect_added, effect_param_value, effects_dict, effects_repr, expression_spec, expressions_dict, set_effect_param,
+    set_effects, set_expressions,
 };
 use super::errors::{guard, invalid, to_pyerr};
 use crate::error::PmillError as CoreError;
-use crate::laws::{NormalModel, TangentialModel};
-use crate::params::{
-    DepartureRule, Frame, Model, PAPER_FRICTION, PAPER_TANGENTIAL_DAMPING, PAPER_TANGENTIAL_STIFFNESS,
-};
+use crate::params::{DepartureRule, Frame, Model};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 use std::collections::hash_map::DefaultHasher;
@@ -29,40 +26,6 @@ use std::hash::{Hash, Hasher};
 
 /// `rpm` is accepted wherever `arm_speed` is (as an alternative, not together).
 const RPM: &str = "rpm";
-
-/// A field's value.
-#[derive(Debug, Clone, Copy)]
-enum Val {
-    F(f64),
-    U(usize),
-    S(&'static str),
-}
-
-impl Val {
-    fn to_py<'py>(self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        Ok(match self {
-            Val::F(x) => x.into_pyobject(py)?.into_any(),
-            Val::U(x) => x.into_pyobject(py)?.into_any(),
-            Val::S(x) => x.into_pyobject(py)?.into_any(),
-        })
-    }
-}
-
-impl From<f64> for Val {
-    fn from(x: f64) -> Self {
-        Val::F(x)
-    }
-}
-impl From<usize> for Val {
-    fn from(x: usize) -> Self {
-        Val::U(x)
-    }
-}
-impl From<&'static str> for Val {
-    fn from(x: &'static str) -> Self {
-        Val::S(x)
-    }
-}
 
 /// The unit of field `name` ("-" for dimensionless and unknown names).
 pub(crate) fn unit_of(name: &str) -> &'static str {
@@ -85,6 +48,9 @@ macro_rules! model_class {
         fields {
             $( $(#[doc = $doc:literal])* $field:ident : $ty:ty [$unit:literal]
                get |$gm:ident| $get:expr, set |$sm:ident, $sn:ident, $sv:ident| $set:expr; )*
+        }
+        derived {
+            $( $(#[doc = $ddoc:literal])* $dname:ident : $dty:ty = |$dm:ident| $dget:expr; )*
         }
         methods { $($methods:tt)* }
     ) => {
@@ -125,69 +91,17 @@ macro_rules! model_class {
                     $get
                 }
             )*
+            $(
+                $(#[doc = $ddoc])*
+                #[getter]
+                fn $dname(&self) -> $dty {
+                    let $dm = &self.inner;
+                    $dget
+                }
+            )*
             $($methods)*
         }
     };
-}
-
-fn normal_parts(m: &Model) -> (f64, f64) {
-    match m.ball_ball.normal {
-        NormalModel::VolumeKelvin { stiffness, damping } => (stiffness, damping),
-        // Base laws stay volume laws; Hertz comes in as an effect, resolved at run time.
-        NormalModel::Hertz { .. } => (f64::NAN, f64::NAN),
-    }
-}
-
-fn tangential_parts(m: &Model) -> (f64, f64, f64) {
-    match m.ball_ball.tangential {
-        TangentialModel::KelvinCoulomb {
-            stiffness,
-            damping,
-            friction,
-        } => (stiffness, damping, friction),
-        TangentialModel::Frictionless => (PAPER_TANGENTIAL_STIFFNESS, PAPER_TANGENTIAL_DAMPING, 0.0),
-    }
-}
-
-fn set_normal(m: &mut Model, k: Option<f64>, c: Option<f64>) {
-    for law in [&mut m.ball_ball, &mut m.ball_wall] {
-        if let NormalModel::VolumeKelvin { stiffness, damping } = &mut law.normal {
-            if let Some(k) = k {
-                *stiffness = k;
-            }
-            if let Some(c) = c {
-                *damping = c;
-            }
-        }
-    }
-}
-
-fn set_tangential(m: &mut Model, k: Option<f64>, c: Option<f64>, mu: Option<f64>) {
-    for law in [&mut m.ball_ball, &mut m.ball_wall] {
-        if law.tangential == TangentialModel::Frictionless {
-            law.tangential = TangentialModel::KelvinCoulomb {
-                stiffness: PAPER_TANGENTIAL_STIFFNESS,
-                damping: PAPER_TANGENTIAL_DAMPING,
-                friction: PAPER_FRICTION,
-            };
-        }
-        if let TangentialModel::KelvinCoulomb {
-            stiffness,
-            damping,
-            friction,
-        } = &mut law.tangential
-        {
-            if let Some(k) = k {
-                *stiffness = k;
-            }
-            if let Some(c) = c {
-                *damping = c;
-            }
-            if let Some(mu) = mu {
-                *friction = mu;
-            }
-        }
-    }
 }
 
 /// A name (string) for field `name`, one of `valid`.
@@ -342,17 +256,17 @@ model_class! {
         /// Linear ramp time of Ω from 0 to `arm_speed` (s); 0 = start at full speed.
         spin_up_time: f64 ["s"] get |m| m.mill.spin_up_time, set |m, n, v| m.mill.spin_up_time = float_arg(n, v)?;
         /// Normal spring coefficient K̂n on overlap volume (N m^-3). Paper: 3250e10.
-        normal_stiffness: f64 ["N m^-3"] get |m| normal_parts(m).0, set |m, n, v| set_normal(m, Some(float_arg(n, v)?), None);
+        normal_stiffness: f64 ["N m^-3"] get |m| m.flat_normal().0, set |m, n, v| m.set_flat_normal(Some(float_arg(n, v)?), None);
         /// Normal dashpot coefficient Ĉn on contact area (N s m^-3). Paper: 700e6 (e = 0.5).
-        normal_damping: f64 ["N s m^-3"] get |m| normal_parts(m).1, set |m, n, v| set_normal(m, None, Some(float_arg(n, v)?));
+        normal_damping: f64 ["N s m^-3"] get |m| m.flat_normal().1, set |m, n, v| m.set_flat_normal(None, Some(float_arg(n, v)?));
         /// Tangential spring K_t (N/m). Paper: 17.3e6.
-        tangential_stiffness: f64 ["N/m"] get |m| tangential_parts(m).0,
-            set |m, n, v| set_tangential(m, Some(float_arg(n, v)?), None, None);
+        tangential_stiffness: f64 ["N/m"] get |m| m.flat_tangential().0,
+            set |m, n, v| m.set_flat_tangential(Some(float_arg(n, v)?), None, None);
         /// Tangential dashpot C_t (N s/m). Paper: 460.
-        tangential_damping: f64 ["N s/m"] get |m| tangential_parts(m).1,
-            set |m, n, v| set_tangential(m, None, Some(float_arg(n, v)?), None);
+        tangential_damping: f64 ["N s/m"] get |m| m.flat_tangential().1,
+            set |m, n, v| m.set_flat_tangential(None, Some(float_arg(n, v)?), None);
         /// Coulomb friction coefficient μ (-). Paper: 0.65.
-        friction: f64 ["-"] get |m| tangential_parts(m).2, set |m, n, v| set_tangential(m, None, None, Some(float_arg(n, v)?));
+        friction: f64 ["-"] get |m| m.flat_tangential().2, set |m, n, v| m.set_flat_tangential(None, None, Some(float_arg(n, v)?));
         /// Time step (s). Paper: 1e-6.
         dt: f64 ["s"] get |m| m.dt, set |m, n, v| m.dt = float_arg(n, v)?;
         /// Integration frame: "rotating" (the paper's, with the arm) or "lab" (inertial).
@@ -387,6 +301,22 @@ model_class! {
         /// golden angles with 0.05 m/s per ball in directions drawn from k.
         start: usize ["-"] get |m| m.start as usize,
             set |m, n, v| m.start = u32::try_from(count_arg(n, v)?).map_err(|_| invalid(n, repr(v), "must be a start index from 0 to 4294967295"))?;
+    }
+    derived {
+        /// Arm speed in revolutions per minute (derived from `arm_speed`).
+        rpm: f64 = |m| m.mill.arm_speed * 60.0 / (2.0 * PI);
+        /// N_b,max: balls that fit in the vial on a hexagonal close-packed layer (19 for the paper).
+        max_balls: usize = |m| guard(|| Ok(m.max_balls())).unwrap_or(0);
+        /// Filling fraction n_v = N_b / N_b,max (-).
+        filling_fraction: f64 = |m| m.filling_fraction();
+        /// Largest time step the contact laws accept (s), for the laws the effects resolve to
+        /// (a Hertz effect's contact time, not the base law's).
+        max_time_step: f64 = |m| m.physics().map(|p| p.max_time_step()).unwrap_or_else(|_| m.max_time_step());
+        /// One vial revolution in the rotating frame, 2π / |(k − 1)Ω| (s), at the speed the
+        /// mill runs at (a `mill_speed_factor` effect included).
+        revolution_period: f64 = |m| m.physics().map(|p| p.revolution_period()).unwrap_or_else(|_| m.mill.revolution_period());
+        /// Ball mass m (kg).
+        ball_mass: f64 = |m| m.ball_mass();
     }
     methods {
     #[new]
@@ -428,6 +358,24 @@ model_class! {
     #[classmethod]
     fn from_dict(_cls: &Bound<'_, pyo3::types::PyType>, fields: &Bound<'_, PyDict>) -> PyResult<Self> {
         Self::py_new(Some(fields))
+    }
+
+    /// A model from a TOML mill description: a path (str or os.PathLike) or the TOML text
+    /// itself (see `pmill_rs.millfile`); errors name the key and its line.
+    #[classmethod]
+    fn from_toml<'py>(cls: &Bound<'py, pyo3::types::PyType>, source: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        cls.py().import("pmill_rs.millfile")?.call_method1("from_source", (source,))
+    }
+
+    /// This model as a TOML mill description (`Model.from_toml` reads it back equal); with
+    /// `path`, also written to that file.
+    #[pyo3(signature = (path = None))]
+    fn to_toml<'py>(slf: &Bound<'py, Self>, path: Option<&Bound<'py, PyAny>>) -> PyResult<String> {
+        let millfile = slf.py().import("pmill_rs.millfile")?;
+        if let Some(p) = path {
+            millfile.call_method1("dump", (slf, p))?;
+        }
+        millfile.call_method1("dumps", (slf,))?.extract()
     }
 
     /// A validated copy with the given fields changed.
@@ -523,34 +471,6 @@ model_class! {
         Ok(d)
     }
 
-    /// Arm speed in revolutions per minute (derived from `arm_speed`).
-    #[getter]
-    fn rpm(&self) -> f64 {
-        self.inner.mill.arm_speed * 60.0 / (2.0 * PI)
-    }
-
-    /// N_b,max: balls that fit in the vial on a hexagonal close-packed layer (19 for the paper).
-    #[getter]
-    fn max_balls(&self) -> usize {
-        guard(|| Ok(self.inner.max_balls())).unwrap_or(0)
-    }
-
-    /// Filling fraction n_v = N_b / N_b,max (-).
-    #[getter]
-    fn filling_fraction(&self) -> f64 {
-        self.inner.filling_fraction()
-    }
-
-    /// Largest time step the contact laws accept (s), for the laws the effects resolve to
-    /// (a Hertz effect's contact time, not the base law's).
-    #[getter]
-    fn max_time_step(&self) -> f64 {
-        match crate::catalog::resolve(&self.inner) {
-            Ok(p) => p.max_time_step().min(self.inner.max_time_step()),
-            Err(_) => self.inner.max_time_step(),
-        }
-    }
-
     /// The accuracy-controlled time step (what `dt="auto"` sets): the largest dt, from the
     /// stability limit down by factors of 0.85, at which every drop test of the model's
     /// laws and effects (wall and ball, 0.5 / 2 / 4 m/s) gives a restitution within
@@ -579,22 +499,6 @@ model_class! {
         Ok(d)
     }
 
-    /// One vial revolution in the rotating frame, 2π / |(k − 1)Ω| (s), at the speed the
-    /// mill runs at (a `mill_speed_factor` effect included).
-    #[getter]
-    fn revolution_period(&self) -> f64 {
-        match crate::catalog::resolve(&self.inner) {
-            Ok(p) => p.mill.revolution_period(),
-            Err(_) => self.inner.mill.revolution_period(),
-        }
-    }
-
-    /// Ball mass m (kg).
-    #[getter]
-    fn ball_mass(&self) -> f64 {
-        self.inner.ball_mass()
-    }
-
     fn __repr__(&self) -> String {
         let parts: Vec<String> = FIELDS
             .iter()
@@ -607,25 +511,7 @@ model_class! {
                 format!("{name}={v}")
             })
             .collect();
-        let mut out = format!("Model({}", parts.join(", "));
-        if !self.inner.effects.is_empty() {
-            let effs: Vec<String> = self
-                .inner
-                .effects
-                .iter()
-                .map(|e| {
-                    let ps: Vec<String> = e
-                        .params
-                        .iter()
-                        .map(|(k, v)| format!("'{k}': {}", format_float(*v)))
-                        .collect();
-                    format!("'{}': {{{}}}", e.name, ps.join(", "))
-                })
-                .collect();
-            out.push_str(&format!(", effects={{{}}}", effs.join(", ")));
-        }
-        out.push(')');
-        out
+        format!("Model({}{})", parts.join(", "), effects_repr(&self.inner))
     }
 
     fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
@@ -662,10 +548,4 @@ model_class! {
         Ok((ctor, PyTuple::new(py, [d])?))
     }
     }
-}
-
-/// Shortest decimal that reads back to the same f64 (Python's float repr).
-fn format_float(x: f64) -> String {
-    let s = format!("{x:?}");
-    s
 }

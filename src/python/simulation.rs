@@ -279,7 +279,9 @@ impl PySimulation {
 
     /// Cumulative energy flows since t = 0 (J): work_wall, work_pseudo, work_body,
     /// dissipated_normal, dissipated_tangential_dashpot, dissipated_tangential_slider,
-    /// dissipated_other, and the totals work_input and dissipated.
+    /// dissipated_rolling, dissipated_cohesion, dissipated_body (body effects and body
+    /// expressions), dissipated_other (contact expressions), and the totals work_input and
+    /// dissipated.
     fn ledger<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         guard(|| {
             let l = self.sim.ledger();
@@ -290,6 +292,9 @@ impl PySimulation {
             d.set_item("dissipated_normal", l.dissipated_normal)?;
             d.set_item("dissipated_tangential_dashpot", l.dissipated_tangential_dashpot)?;
             d.set_item("dissipated_tangential_slider", l.dissipated_tangential_slider)?;
+            d.set_item("dissipated_rolling", l.dissipated_rolling)?;
+            d.set_item("dissipated_cohesion", l.dissipated_cohesion)?;
+            d.set_item("dissipated_body", l.dissipated_body)?;
             d.set_item("dissipated_other", l.dissipated_other)?;
             d.set_item("work_input", l.work_input())?;
             d.set_item("dissipated", l.dissipated())?;

@@ -122,7 +122,7 @@ pub fn free_flight_acceleration<'py>(
 #[pyfunction]
 pub fn running_speeds(model: &Bound<'_, PyModel>) -> PyResult<(f64, f64)> {
     guard(|| {
-        let physics = crate::catalog::resolve(&model.get().inner).map_err(to_pyerr)?;
+        let physics = model.get().inner.physics().map_err(to_pyerr)?;
         let omega = physics.mill.omega(f64::INFINITY);
         Ok((omega, physics.mill.wall_speed_relative(f64::INFINITY)))
     })
