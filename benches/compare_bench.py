@@ -21,7 +21,7 @@ import time
 import polars as pl
 
 import pmill_rs
-import pmill_rs.compare as C
+import pmill_rs.comparison as C
 from pmill_rs.kinematic import Kinematic
 
 N_BALLS = [3, 5, 6, 7, 8, 9, 10, 11, 12, 14, 15, 16]

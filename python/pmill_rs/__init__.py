@@ -15,13 +15,19 @@ All quantities are SI: m, kg, s, N, J, W, rad (rad/s for angular speeds).
 - :func:`stream`: the collision events in bounded Arrow batches.
 - :func:`drop_test`: the paper's calibration experiment.
 - :class:`Simulation`: the stepping engine itself (run, checkpoint, restore).
+- :func:`compare`, :func:`calibrate`, :func:`diagnose`: the model against measurements;
+  their results and tools live in the modules :mod:`comparison`, :mod:`calibration` and
+  :mod:`diagnosis`.
 """
 
 from __future__ import annotations
 
 from . import effects
-from . import calibrate, compare, kinematic, measurements, plot, study  # noqa: E402  (compare and calibrate are callable modules)
-from . import diagnose, synthetic, tracks, trajectory  # noqa: E402  (diagnose is a callable module)
+from . import calibration, comparison, diagnosis, kinematic, measurements, plot, study
+from . import synthetic, tracks, trajectory
+from .calibration import calibrate
+from .comparison import compare
+from .diagnosis import diagnose
 from ._api import DropTestResult, EventStream, Run, Summary, drop_test, simulate, stream
 from ._core import (
     CheckpointError,
@@ -51,6 +57,8 @@ EVENT_COLUMNS: dict[str, str] = {
     "e_tangential_dashpot": "J",
     "e_tangential_slider": "J",
     "e_tangential": "J",
+    "e_rolling": "J",
+    "e_cohesion": "J",
     "e_other": "J",
 }
 
@@ -58,12 +66,16 @@ __all__ = [
     "effects",
     "measurements",
     "compare",
+    "comparison",
     "calibrate",
+    "calibration",
     "kinematic",
     "plot",
     "study",
     "diagnose",
+    "diagnosis",
     "synthetic",
+    "tracks",
     "trajectory",
     "Model",
     "Simulation",

@@ -1,10 +1,21 @@
-"""A small progress bar on stderr: revolutions done / total, steps per second, ETA."""
+"""Progress on stderr, one place for every long job: a bar of revolutions done / total with
+steps per second and ETA (:class:`Progress`: runs, sweeps, comparisons), a status line
+redrawn in place (:class:`StatusLine`: calibration evaluations), and timestamped log
+lines (:class:`Log`: the diagnosis's phases). Each draws only when enabled, and
+``enabled=None`` means "only when the stream is a terminal"."""
 
 from __future__ import annotations
 
 import sys
 import time
 from typing import TextIO
+
+
+def _on_terminal(enabled: bool | None, stream: TextIO) -> bool:
+    if enabled is None:
+        isatty = getattr(stream, "isatty", None)
+        return bool(isatty and isatty())
+    return bool(enabled)
 
 
 class Progress:
@@ -16,10 +27,7 @@ class Progress:
 
     def __init__(self, enabled: bool | None, total_steps: int, steps_per_rev: float, stream: TextIO | None = None) -> None:
         self.stream = stream if stream is not None else sys.stderr
-        if enabled is None:
-            isatty = getattr(self.stream, "isatty", None)
-            enabled = bool(isatty and isatty())
-        self.enabled = enabled
+        self.enabled = _on_terminal(enabled, self.stream)
         self.total = max(total_steps, 1)
         self.per_rev = steps_per_rev
         self.t0 = time.perf_counter()
@@ -61,3 +69,44 @@ class Progress:
             self.stream.write("\n")
             self.stream.flush()
             self.drawn = False
+
+
+class StatusLine:
+    """One line redrawn in place (at most 5 times a second): ``show(text)``; ``close()``
+    ends it."""
+
+    def __init__(self, enabled: bool | None, stream: TextIO | None = None) -> None:
+        self.stream = stream if stream is not None else sys.stderr
+        self.enabled = _on_terminal(enabled, self.stream)
+        self.last = 0.0
+        self.drawn = False
+
+    def show(self, text: str) -> None:
+        now = time.perf_counter()
+        if not self.enabled or now - self.last < 0.2:
+            return
+        self.last = now
+        self.stream.write(f"\r{text}   ")
+        self.stream.flush()
+        self.drawn = True
+
+    def close(self) -> None:
+        if self.enabled and self.drawn:
+            self.stream.write("\n")
+            self.stream.flush()
+            self.drawn = False
+
+
+class Log:
+    """Timestamped lines, ``{name} [  12 s] message``, seconds since creation."""
+
+    def __init__(self, enabled: bool | None, name: str, stream: TextIO | None = None) -> None:
+        self.stream = stream if stream is not None else sys.stderr
+        self.enabled = _on_terminal(enabled, self.stream)
+        self.name = name
+        self.t0 = time.perf_counter()
+
+    def __call__(self, msg: str) -> None:
+        if self.enabled:
+            self.stream.write(f"{self.name} [{time.perf_counter() - self.t0:5.0f} s] {msg}\n")
+            self.stream.flush()

@@ -1,7 +1,7 @@
 """Calibration: fit model or effect parameters to measurements by minimising the
-comparison's χ² (:func:`pmill_rs.compare.compare`).
+comparison's χ² (:func:`pmill_rs.comparison.compare`).
 
->>> import pmill_rs.calibrate                                        # doctest: +SKIP
+>>> import pmill_rs.calibration                                        # doctest: +SKIP
 >>> cal = pmill_rs.calibrate(model, "mill.csv", params=["friction"], bounds={"friction": (0.2, 1.0)})  # doctest: +SKIP
 >>> cal.model, cal.params, cal.errors, cal.history                   # doctest: +SKIP
 
@@ -49,9 +49,7 @@ measured restitution and contact duration in the drop test; e = 0.506 and 62.5 �
 from __future__ import annotations
 
 import math
-import sys
 import time
-import types
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
@@ -60,9 +58,11 @@ import numpy as np
 import polars as pl
 
 from . import _core
+from ._fitting import DIVERGED_PENALTY, Axis, trend_error
+from ._progress import StatusLine
 from . import measurements as _meas
-from .compare import Comparison, Predictor, compare, predict_many
-from .compare import history as _history
+from .comparison import Comparison, Predictor, compare, predict_many
+from .comparison import history as _history
 from .errors import InvalidParameterError, SimulationDiverged, invalid
 from .measurements import OBSERVABLES
 
@@ -93,8 +93,6 @@ DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
 # departure angle) counts in the objective as a miss at this χ² (5 σ), so that losing rows
 # never lowers the objective.
 MISS_PENALTY = 25.0
-# Objective of parameters whose simulation diverges.
-DIVERGED_PENALTY = 1e12
 
 _INTEGER_FIELDS = {"n_balls", "map_bins", "histogram_bins"}
 
@@ -213,22 +211,10 @@ def default_bounds(model: Any, path: str) -> tuple[float, float]:
 
 
 @dataclass(frozen=True)
-class _Axis:
-    path: str
-    lower: float
-    upper: float
-    log: bool
+class _Axis(Axis):
+    """A calibrated parameter's search axis."""
 
-    def to_u(self, x: float) -> float:
-        if self.log:
-            return (math.log(x) - math.log(self.lower)) / (math.log(self.upper) - math.log(self.lower))
-        return (x - self.lower) / (self.upper - self.lower)
-
-    def to_x(self, u: float) -> float:
-        u = min(max(u, 0.0), 1.0)
-        if self.log:
-            return math.exp(math.log(self.lower) + u * (math.log(self.upper) - math.log(self.lower)))
-        return self.lower + u * (self.upper - self.lower)
+    path: str = ""
 
 
 def _axes(model: Any, params: Sequence[str], bounds: dict[str, tuple[float, float]] | None, scale: dict[str, str] | None) -> list[_Axis]:
@@ -249,7 +235,7 @@ def _axes(model: Any, params: Sequence[str], bounds: dict[str, tuple[float, floa
         log = (lo > 0 and hi / lo >= 20.0) if s == "auto" else s == "log"
         if log and lo <= 0:
             raise invalid("scale", (p, s), "a log scale needs bounds > 0")
-        out.append(_Axis(p, float(lo), float(hi), log))
+        out.append(_Axis(float(lo), float(hi), log, path=p))
     return out
 
 
@@ -313,7 +299,7 @@ class _Objective:
         self.rows.append(row)
         if f < self.best[0]:
             self.best = (f, key, comp)
-        self.printer.show(len(self.rows), f, self.best[0], self.values(key))
+        self.printer.report(len(self.rows), f, self.best[0], self.values(key))
         return f
 
     def of_u(self, u: Sequence[float]) -> float:
@@ -339,26 +325,10 @@ class _Objective:
         return pl.DataFrame(self.rows, schema=schema)
 
 
-class _Printer:
-    def __init__(self, enabled: bool | None) -> None:
-        if enabled is None:
-            enabled = bool(getattr(sys.stderr, "isatty", lambda: False)())
-        self.enabled = enabled
-        self.last = 0.0
-
-    def show(self, n: int, f: float, best: float, values: dict[str, float]) -> None:
-        now = time.perf_counter()
-        if not self.enabled or now - self.last < 0.2:
-            return
-        self.last = now
+class _Printer(StatusLine):
+    def report(self, n: int, f: float, best: float, values: dict[str, float]) -> None:
         ps = "  ".join(f"{k}={v:.4g}" for k, v in values.items())
-        sys.stderr.write(f"\rcalibrate: evaluation {n:4d}  χ² {f:10.4g}  best {best:10.4g}  {ps}   ")
-        sys.stderr.flush()
-
-    def close(self) -> None:
-        if self.enabled:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
+        self.show(f"calibrate: evaluation {n:4d}  χ² {f:10.4g}  best {best:10.4g}  {ps}")
 
 
 # ---------------------------------------------------------------------------------------
@@ -503,56 +473,9 @@ def _covariance(sens: Sensitivity, comp: Comparison) -> tuple[np.ndarray, str | 
 # ---------------------------------------------------------------------------------------
 
 
-def _dx_du(axis: _Axis, u: float) -> float:
-    """d(parameter)/d(scaled coordinate) at ``u``."""
-    if axis.log:
-        return axis.to_x(u) * (math.log(axis.upper) - math.log(axis.lower))
-    return axis.upper - axis.lower
-
-
 def _evaluated(obj: _Objective, axis: _Axis) -> dict[float, float]:
     """Scaled coordinate u -> χ² of every finite evaluation of a one-parameter objective."""
     return {axis.to_u(k[0]): f for k, (f, c) in obj.memo.items() if c is not None and f < DIVERGED_PENALTY}
-
-
-def trend_error(u: np.ndarray, chi2: np.ndarray) -> float | None:
-    """Uncertainty of a one-parameter fit, in the coordinate ``u``, from the trend of the
-    evaluations ``chi2(u)`` round their minimum; None when χ² shows no convex trend.
-
-    Mill observables are chaotic: runs at nearly equal parameters differ by more than
-    their batch-means σ, so χ² jitters by a few units from one evaluation to the next, and
-    a parabola through a narrow bracket measures that jitter, not the curvature. The window
-    of evaluations with χ² ≤ χ²_min + Δ is therefore widened (Δ = 25, 50, ...) until the
-    fitted parabola a u² + b u + c rises across it by at least ten times the scatter of the
-    evaluations about it. The error is √(1/a + var(u₀)): the Δχ² = 1 half-width of the
-    trend plus the vertex's own uncertainty from that scatter (delta method on the
-    least-squares coefficients). Deterministic χ² (drop tests only) gives plain 1/√a."""
-    u = np.asarray(u, dtype=float)
-    chi = np.asarray(chi2, dtype=float)
-    ok = np.isfinite(chi) & (chi < DIVERGED_PENALTY)
-    order = np.argsort(u[ok])
-    uu, chi = u[ok][order], chi[ok][order]
-    if uu.size < 5:
-        return None
-    j = int(np.argmin(chi))
-    m = float(chi[j])
-    delta = 25.0
-    last: float | None = None
-    while True:
-        sel = chi <= m + delta
-        us, cs = uu[sel], chi[sel]
-        if us.size >= 5 and us.min() < uu[j] < us.max():
-            (a, b, c0), cov = np.polyfit(us, cs, 2, cov=True)
-            if a > 0:
-                g = np.array([b / (2 * a * a), -1.0 / (2 * a), 0.0])
-                err = math.sqrt(1.0 / a + max(float(g @ cov @ g), 0.0))
-                scatter = float(np.sqrt(np.mean((cs - np.polyval((a, b, c0), us)) ** 2)))
-                last = err
-                if a * (0.5 * (us.max() - us.min())) ** 2 >= 10.0 * scatter:
-                    return err
-        if sel.all():
-            return last
-        delta *= 2.0
 
 
 def _quadratic_vertex(obj: _Objective, axis: _Axis, lo: float, hi: float) -> tuple[float, float] | None:
@@ -600,7 +523,7 @@ class Calibration:
     wall_time_s: float
 
     def score_history(self, before: str = "before calibration", after: str = "calibrated") -> pl.DataFrame:
-        """:func:`pmill_rs.compare.history` of (before, after)."""
+        """:func:`pmill_rs.comparison.history` of (before, after)."""
         return _history([(before, self.initial), (after, self.comparison)])
 
     def report(self, directory: str | Path, *, history: Any = None, title: str | None = None) -> Path:
@@ -651,7 +574,7 @@ def calibrate(
     progress: bool | None = None,
 ) -> Calibration:
     """Fit ``params`` of ``model`` to ``measurements`` by minimising the χ² of
-    :func:`pmill_rs.compare.compare` and return a :class:`Calibration`.
+    :func:`pmill_rs.comparison.compare` and return a :class:`Calibration`.
 
     ``params``: paths (``"friction"``, ``"rolling_resistance.coefficient"``, ...).
     ``bounds``: path -> (lower, upper) in SI units (defaults: :func:`default_bounds`).
@@ -663,7 +586,7 @@ def calibrate(
     (default 200 per parameter). ``xatol``: convergence in scaled units (default 1e-6 for
     drop tests only, 2e-3 with mill observables). ``step``: relative difference step of the
     uncertainty (see :func:`sensitivity`). ``revolutions``, ``warmup``, ``workers``,
-    ``rate_constant``: as :func:`pmill_rs.compare.compare`. ``progress`` prints the
+    ``rate_constant``: as :func:`pmill_rs.comparison.compare`. ``progress`` prints the
     evaluations on stderr (default: when it is a terminal).
     """
     from scipy.optimize import minimize, minimize_scalar
@@ -749,7 +672,7 @@ def calibrate(
                 if sigma_u is None and vertex is not None:
                     sigma_u = vertex[1]
                 if sigma_u is not None:
-                    curvature_error = {ax.path: sigma_u * _dx_du(ax, u_fit)}
+                    curvature_error = {ax.path: sigma_u * ax.dx_du(u_fit)}
                 if chosen is not None:
                     message = "minimum of a parabola fitted to χ² round the best evaluations; error from the χ² trend (Δχ² = 1)"
                 else:
@@ -862,17 +785,3 @@ def fit_normal_coefficients(
         }
     )
     return calibrate(m, meas, ["normal_stiffness", "normal_damping"], bounds=bounds, x0=x0, method="nelder-mead", max_evaluations=2000)
-
-
-# ---------------------------------------------------------------------------------------
-# ``pmill_rs.calibrate`` is both this module and :func:`calibrate`.
-# ---------------------------------------------------------------------------------------
-
-
-class _CallableModule(types.ModuleType):
-    def __call__(self, *args: Any, **kwargs: Any) -> Calibration:
-        return calibrate(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule
-

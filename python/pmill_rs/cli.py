@@ -2,7 +2,18 @@
 
 ``pmill run`` simulates the paper's Fritsch P5 preset (8 balls, e = 0.5, 300 rpm, 505
 revolutions after 5 of warm-up) and prints the summary with units; ``pmill drop-test`` runs
-the calibration experiment. Errors print one line and exit with code 2.
+the calibration experiment; ``pmill reproduce`` reruns the paper's study; ``pmill demo``
+the whole loop on bundled data.
+
+On the user's own data: ``pmill template`` writes a measurement table to fill in;
+``pmill compare FILE``, ``pmill diagnose FILE``, ``pmill calibrate FILE --param PATH`` and
+``pmill tracks FILE`` compare the model with it, name what is missing, fit parameters and
+read camera tracks. Each takes ``--mill MILL.toml`` (the user's mill, see
+:mod:`pmill_rs.millfile`; default the paper's P5), ``--json`` (a machine-readable result on
+stdout, progress on stderr) and, where it writes a report, ``--out DIR``.
+
+Exit codes: 0 whatever the verdict; 2 bad input (a file, a column, a value: the message
+names it); 3 a failed run (a simulation diverged); 130 interrupted (Ctrl-C).
 """
 
 from __future__ import annotations
@@ -16,11 +27,12 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from ._api import drop_test, simulate, stream
-from ._core import Model, PmillError
+from ._core import Model, PmillError, SimulationDiverged
 from .errors import invalid
 from .reproduce import FULL_REVOLUTIONS, QUICK_REVOLUTIONS
 
 EXIT_ERROR = 2
+EXIT_FAILED_RUN = 3
 EXIT_INTERRUPTED = 130
 
 
@@ -68,11 +80,36 @@ def _parser() -> argparse.ArgumentParser:
     mp.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show progress messages")
     mp.add_argument("--no-progress", dest="progress", action="store_false", help="never show progress messages")
 
+    tp = sub.add_parser("template", help="write a measurement table template (every observable, its conditions and units, one example row each)")
+    tp.add_argument("--out", type=Path, default=None, metavar="FILE", help="write to FILE.csv instead of stdout")
+
+    def own_data(name: str, help: str) -> argparse.ArgumentParser:
+        c = sub.add_parser(name, help=help)
+        c.add_argument("file", type=Path, help="measurements: a .csv (see `pmill template`) or .parquet table")
+        c.add_argument("--mill", type=Path, default=None, metavar="MILL.toml", help="the mill described in TOML (default: the paper's P5; see pmill_rs.millfile)")
+        c.add_argument("--out", type=Path, default=None, metavar="DIR", help="write a report with figures to DIR")
+        c.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+        c.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
+        c.add_argument("--revolutions", type=float, default=None, help="recorded vial revolutions per condition")
+        c.add_argument("--warmup", type=float, default=5, help="warm-up revolutions (default 5)")
+        g = c.add_mutually_exclusive_group()
+        g.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show progress")
+        g.add_argument("--no-progress", dest="progress", action="store_false", help="never show progress")
+        return c
+
+    own_data("compare", "compare the model with a measurement table: χ² per observable and condition")
+    dg = own_data("diagnose", "name what the model lacks: a missing effect of the catalog or a mis-set parameter")
+    dg.add_argument("--select", action="store_true", help="forward selection: several effects and mis-set parameters, with probabilities")
+    dg.add_argument("--tracks", type=Path, default=None, metavar="FILE", help="camera tracks (.parquet/.csv) to add their kinematics")
+    cb = own_data("calibrate", "fit model parameters to a measurement table")
+    cb.add_argument("--param", action="append", required=True, metavar="PATH", help="a parameter to fit: a Model field (e.g. normal_damping) or effect.param (repeatable)")
+
     t = sub.add_parser("tracks", help="camera tracks: the body force missing from the paper's model (weak-form regression) and the mill's motion")
     t.add_argument("file", type=Path, help="tracks as .parquet or .csv: time (s), ball, x, y (m, vial frame), optional spin (rad/s), n_balls, rpm")
     t.add_argument("--balls", type=int, default=None, help="balls in the vial when the file has no n_balls column (default: the balls in the file)")
     t.add_argument("--rpm", type=float, default=None, help="arm speed in rev/min when the file has no rpm column (default 300)")
     t.add_argument("--json", action="store_true", help="print the terms, inclusion probabilities and speeds as JSON")
+    t.add_argument("--mill", type=Path, default=None, metavar="MILL.toml", help="the mill described in TOML (default: the paper's P5)")
     return p
 
 
@@ -81,7 +118,146 @@ def _json_safe(x: Any) -> Any:
         return None
     if isinstance(x, dict):
         return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
     return x
+
+
+def _mill(path: Path | None) -> Model:
+    """The user's mill (``--mill``), or the paper's P5."""
+    if path is None:
+        return Model.paper()
+    from .millfile import load
+
+    return load(path)
+
+
+def _table(path: Path) -> Any:
+    from .measurements import load
+
+    if not path.exists():
+        raise invalid("file", str(path), "does not exist")
+    return load(path)
+
+
+def _rows(df: Any) -> list[dict[str, Any]]:
+    return [_json_safe(r) for r in df.iter_rows(named=True)]
+
+
+def _template(a: argparse.Namespace) -> int:
+    from .measurements import template
+
+    text = template()
+    if a.out is None:
+        sys.stdout.write(text)
+    else:
+        a.out.write_text(text, encoding="utf-8")
+        print(f"template written to {a.out}", file=sys.stderr)
+    return 0
+
+
+def _compare(a: argparse.Namespace) -> int:
+    from .comparison import compare
+
+    model, meas = _mill(a.mill), _table(a.file)
+    kw: dict[str, Any] = {"warmup": a.warmup, "workers": a.workers, "progress": a.progress}
+    if a.revolutions is not None:
+        kw["revolutions"] = a.revolutions
+    c = compare(model, meas, **kw)
+    report = c.report(a.out) if a.out is not None else None
+    if a.json:
+        out = {
+            "chi2": c.chi2,
+            "dof": c.dof,
+            "chi2_dof": c.chi2_dof,
+            "by_observable": _rows(c.scores),
+            "worst": _rows(c.worst(10)),
+            "unpredicted": c.unpredicted.height,
+            "report": str(report) if report else None,
+            "wall_time_s": c.wall_time_s,
+        }
+        print(json.dumps(_json_safe(out), indent=2, allow_nan=False))
+    else:
+        print(c.summary())
+        if report:
+            print(f"report: {report}")
+    return 0
+
+
+def _diagnose(a: argparse.Namespace) -> int:
+    from .diagnosis import diagnose
+
+    model, meas = _mill(a.mill), _table(a.file)
+    kw: dict[str, Any] = {"warmup": a.warmup, "workers": a.workers, "progress": a.progress}
+    if a.revolutions is not None:
+        kw["revolutions"] = a.revolutions
+    if a.select:
+        kw.update(select=True, parameters=True)
+    if a.tracks is not None:
+        kw["tracks"] = _read_tracks(a.tracks)
+    d = diagnose(model, meas, **kw)
+    report = d.report(a.out) if a.out is not None else None
+    if a.json:
+        out = {
+            "verdict": d.verdict,
+            "fits": d.fits,
+            "claimed": [{"effect": c.effect, "path": c.path, "value": c.value, "error": c.error, "kind": c.kind} for c in d.claimed],
+            "ranking": _rows(d.ranking),
+            "probabilities": _rows(d.probabilities.drop("members")) if d.probabilities is not None else None,
+            "separating": _rows(d.separating) if d.separating is not None else None,
+            "baseline_chi2_dof": d.baseline_chi2_dof,
+            "model_variants": d.evaluations,
+            "report": str(report) if report else None,
+            "wall_time_s": d.wall_time_s,
+        }
+        print(json.dumps(_json_safe(out), indent=2, allow_nan=False))
+    else:
+        print(d.summary())
+        if report:
+            print(f"report: {report}")
+    return 0
+
+
+def _calibrate(a: argparse.Namespace) -> int:
+    from .calibration import calibrate
+
+    model, meas = _mill(a.mill), _table(a.file)
+    kw: dict[str, Any] = {"warmup": a.warmup, "workers": a.workers, "progress": a.progress}
+    if a.revolutions is not None:
+        kw["revolutions"] = a.revolutions
+    c = calibrate(model, meas, a.param, **kw)
+    report = c.report(a.out) if a.out is not None else None
+    if a.json:
+        out = {
+            "params": c.params,
+            "errors": c.errors,
+            "chi2_before": c.initial.chi2,
+            "chi2_after": c.comparison.chi2,
+            "dof": c.comparison.dof,
+            "at_bound": c.at_bound,
+            "evaluations": c.n_evaluations,
+            "message": c.message,
+            "model": c.model.to_dict(),
+            "report": str(report) if report else None,
+            "wall_time_s": c.wall_time_s,
+        }
+        print(json.dumps(_json_safe(out), indent=2, allow_nan=False))
+    else:
+        print(c.summary())
+        if report:
+            print(f"report: {report}")
+    return 0
+
+
+def _read_tracks(path: Path) -> Any:
+    import polars as pl
+
+    suffix = path.suffix.lower()
+    if suffix not in (".parquet", ".csv"):
+        raise invalid("tracks", str(path), "must end in .parquet or .csv")
+    if not path.exists():
+        raise invalid("tracks", str(path), "does not exist")
+    return pl.read_parquet(path) if suffix == ".parquet" else pl.read_csv(path)
 
 
 class _EventWriter:
@@ -230,21 +406,15 @@ def _demo(a: argparse.Namespace) -> int:
 
 
 def _tracks(a: argparse.Namespace) -> int:
-    import polars as pl
-
     from . import tracks as _tracks_mod
 
-    suffix = a.file.suffix.lower()
-    if suffix not in (".parquet", ".csv"):
-        raise invalid("file", str(a.file), "must end in .parquet or .csv")
-    if not a.file.exists():
-        raise invalid("file", str(a.file), "does not exist")
-    tr = pl.read_parquet(a.file) if suffix == ".parquet" else pl.read_csv(a.file)
+    tr = _read_tracks(a.file)
     n = a.balls if a.balls is not None else (None if "n_balls" in tr.columns else int(tr["ball"].n_unique()) if "ball" in tr.columns else None)
     overrides: dict[str, Any] = {}
     if a.rpm is not None:
         overrides["rpm"] = a.rpm
-    model = Model.paper(**({"n_balls": n} if n is not None else {}), **overrides)
+    base = _mill(a.mill)
+    model = base.replace(**({"n_balls": n} if n is not None else {}), **overrides)
     fit = _tracks_mod.regress(tr, model)
     # The free flights give the arm speed only against a model with every body force in
     # it: a missing drag leans on the Coriolis term. Hence the model with the law found.
@@ -279,7 +449,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _demo(a)
         if a.command == "tracks":
             return _tracks(a)
+        if a.command == "template":
+            return _template(a)
+        if a.command == "compare":
+            return _compare(a)
+        if a.command == "diagnose":
+            return _diagnose(a)
+        if a.command == "calibrate":
+            return _calibrate(a)
         return _drop(a)
+    except SimulationDiverged as e:
+        print(f"pmill: a run failed: {e}", file=sys.stderr)
+        return EXIT_FAILED_RUN
     except PmillError as e:
         print(f"pmill: error: {e}", file=sys.stderr)
         return EXIT_ERROR

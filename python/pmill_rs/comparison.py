@@ -1,7 +1,7 @@
 """Compare a model with measurements: predictions with their uncertainty, residuals,
 scores, where the model fails, plots and a report.
 
->>> import pmill_rs.compare                                          # doctest: +SKIP
+>>> import pmill_rs.comparison                                          # doctest: +SKIP
 >>> comp = pmill_rs.compare(pmill_rs.Model.paper(), "mill.csv")     # doctest: +SKIP
 >>> comp.scores; comp.worst(5); comp.report("out/")                 # doctest: +SKIP
 
@@ -65,12 +65,9 @@ Models
 from __future__ import annotations
 
 import math
-import sys
 import threading
 import time
-import types
 from collections import OrderedDict
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Protocol, Sequence, runtime_checkable
@@ -79,9 +76,8 @@ import numpy as np
 import polars as pl
 
 from . import _core
-from ._runner import advance
+from ._runner import advance, run_pool
 from . import measurements as _meas
-from ._progress import Progress
 from .errors import InvalidParameterError, invalid
 from .measurements import CONDITIONS, DROP_CONDITIONS, MILL_CONDITIONS, OBSERVABLES
 
@@ -311,32 +307,8 @@ def _run_many(jobs: list[Any], revolutions: float | Sequence[float], warmup: flo
         order = sorted(distinct.items(), key=lambda kv: -(kv[1][1].n_balls + 4) * (revs[kv[1][0]] + warmup) / kv[1][1].rpm)
         total = int(sum((revs[i] + warmup) * m.revolution_period / m.dt for _, (i, m) in order))
         per_rev = sum(m.revolution_period / m.dt for _, (_, m) in order) / len(order)
-        bar = Progress(progress, total, per_rev * len(order))
-        counter = [0]
-        lock = threading.Lock()
-        stop = threading.Event()
-        done: dict[tuple[Any, ...], MillRun] = {}
-        with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-            futures = {key: pool.submit(_run_mill, m, revs[i], warmup, counter, lock, stop) for key, (i, m) in order}
-            try:
-                pending = set(futures)
-                while pending:
-                    for key in list(pending):
-                        fut = futures[key]
-                        if fut.done():
-                            done[key] = fut.result()
-                            pending.discard(key)
-                    bar.update(counter[0])
-                    if pending:
-                        time.sleep(0.02)
-            except BaseException:
-                stop.set()
-                for fut in futures.values():
-                    fut.cancel()
-                raise
-            finally:
-                bar.update(counter[0], force=True)
-                bar.close()
+        tasks = {key: (lambda sh, m=m, r=revs[i]: _run_mill(m, r, warmup, sh.counter, sh.lock, sh.stop)) for key, (i, m) in order}
+        done = run_pool(tasks, workers=workers, total_steps=total, steps_per_rev=per_rev * len(order), progress=progress)
         with _CACHE_LOCK:
             for key, run in done.items():
                 _CACHE[key] = run
@@ -721,8 +693,8 @@ class DEM:
         return predict(self.model, measurements, self.revolutions, self.warmup, workers=self.workers, progress=self.progress, ensemble=self.ensemble)
 
     def with_params(self, values: dict[str, float]) -> DEM:
-        """The same runs of the model with parameters set (see :func:`pmill_rs.calibrate.set_params`)."""
-        from .calibrate import set_params
+        """The same runs of the model with parameters set (see :func:`pmill_rs.calibration.set_params`)."""
+        from .calibration import set_params
 
         return DEM(set_params(self.model, values), self.revolutions, self.warmup, workers=self.workers, progress=self.progress, name=self.name, ensemble=self.ensemble)
 
@@ -1068,7 +1040,7 @@ def compare(
     fitted to these measurements (lowers the dof). ``predictions``: reuse a predictor's
     output instead of predicting again. ``ensemble``: starts per mill condition (see
     :func:`predict_many`; the diagnosis finds where they are needed with
-    :func:`pmill_rs.diagnose.probe_multistable`). ``tracks``: camera tracks beside the
+    :func:`pmill_rs.diagnosis.probe_multistable`). ``tracks``: camera tracks beside the
     table; the speeds they show (:func:`pmill_rs.tracks.observables`: ``arm_speed``,
     ``wall_speed``) join it as rows (read with ``model``'s geometry).
     """
@@ -1160,16 +1132,3 @@ def history(entries: Iterable[tuple[str, Comparison]]) -> pl.DataFrame:
     if not frames:
         raise invalid("history", [], "needs at least one (label, Comparison) entry")
     return pl.concat(frames).select("step", "version", "model", "observable", "n", "dof", "chi2", "chi2_dof", "nrmse")
-
-
-# ---------------------------------------------------------------------------------------
-# ``pmill_rs.compare`` is both this module and :func:`compare`.
-# ---------------------------------------------------------------------------------------
-
-
-class _CallableModule(types.ModuleType):
-    def __call__(self, *args: Any, **kwargs: Any) -> Comparison:
-        return compare(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule

@@ -26,8 +26,8 @@ import polars as pl
 
 from . import _core
 from . import measurements as _meas
-from .compare import Comparison, compare
-from .diagnose import Diagnosis, diagnose
+from .comparison import Comparison, compare
+from .diagnosis import Diagnosis, diagnose
 
 __all__ = ["run", "data_path", "load", "make_data", "DEMO_TRUTH", "DemoResult"]
 

@@ -19,7 +19,7 @@ How it works
        of its main parameter (one simulation per mill condition per candidate, all in one
        pool of ``workers`` threads). Its *signature* is the change of every prediction per
        unit of the parameter, S = (prediction(probe) − prediction(null)) / (probe − null)
-       (the one-sided form of :func:`pmill_rs.calibrate.sensitivity`; the null value is
+       (the one-sided form of :func:`pmill_rs.calibration.sensitivity`; the null value is
        where the effect does nothing: 0 for a friction or drag, the model's own μ for a
        wall friction, its own Ĉn for a wall damping, 1 for a speed factor; the Hertz law
        has no null value and its signature is the switch from the volume law). Projecting
@@ -47,7 +47,10 @@ Several effects and mis-set parameters (``select=True``, ``parameters=True``)
     5. *Forward selection*: after a round's best candidate is chosen (ΔBIC ≥ ``threshold``
        over the model before it) it is set at its fitted value, and the remaining
        candidates are screened and refined again on top of it; the selection stops when
-       no candidate gains ΔBIC ≥ ``threshold`` (at most ``max_effects``). Two or more
+       no candidate gains ΔBIC ≥ ``threshold`` (at most ``max_effects``). A fit that is
+       only the best of scattered evaluations (no parabola through them) is credited the
+       gain of its better neighbour (:attr:`CandidateResult.selection_gain`): the chaotic
+       score can dip at one evaluation by chance. Two or more
        chosen are refitted jointly: a quadratic surrogate of the score over all their
        parameters from a small design round the sequential values, its vertex evaluated,
        the covariance 2 H⁻¹ (uncertainties and correlations). :attr:`Diagnosis.path` is
@@ -57,7 +60,7 @@ Several effects and mis-set parameters (``select=True``, ``parameters=True``)
        "mis-set parameter: … calibrate it" or "missing effect: … add it".
     6. *Refinement by surrogate* (the default with ``select=True``): a trust region round
        each screened estimate, a least-squares parabola of the score through few
-       evaluations (:func:`_surrogate_refine`), instead of the grid and brackets. Every
+       evaluations (:func:`pmill_rs._fitting.surrogate_refine`), instead of the grid and brackets. Every
        candidate is simulated from the same starts (common random numbers), so that the
        differences between them are the physics, not the chaos.
     7. *Probabilities* (:attr:`Diagnosis.probabilities`): every candidate set the selection
@@ -78,7 +81,7 @@ Uncertainties and model discrepancy (``discrepancy="fixed"``, the earlier rule)
     implementation must choose — the slip factor and departure angle (what counts as a
     departure), impacts per revolution (how chattering contacts are split) — get the larger
     floors of :data:`DEFINITION_FLOORS` (``floors=``). ``floor=0, floors={}`` gives the
-    plain χ² of :func:`pmill_rs.compare.compare`. Rows a candidate stops predicting (a charge that stops
+    plain χ² of :func:`pmill_rs.comparison.compare`. Rows a candidate stops predicting (a charge that stops
     tumbling has no departure angle) count 25 each (5 σ), as in calibration.
 
 The report (:meth:`Diagnosis.report`) writes the ranking table, each candidate's signature
@@ -89,9 +92,7 @@ with the chosen effect at its screened value → recalibrated).
 from __future__ import annotations
 
 import math
-import sys
 import time
-import types
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
@@ -103,8 +104,10 @@ from . import _core
 from . import discrepancy as _disc
 from . import effects as _effects
 from . import measurements as _meas
-from .calibrate import MISS_PENALTY, set_params, trend_error
-from .compare import Comparison, EnsembleInfo, _mill_variants, _run_many, compare, ensemble_info, history, predict_many
+from ._progress import Log
+from ._fitting import Axis, points_trend_error, quadratic, resolved, surrogate_refine
+from .calibration import MISS_PENALTY, set_params
+from .comparison import Comparison, EnsembleInfo, _mill_variants, _run_many, compare, ensemble_info, history, predict_many
 from .errors import InvalidParameterError, invalid
 from .measurements import OBSERVABLES
 
@@ -137,25 +140,23 @@ class Spec:
 
     @property
     def path(self) -> str:
-        """The parameter's path for :func:`pmill_rs.calibrate.set_params`: ``effect.param``,
+        """The parameter's path for :func:`pmill_rs.calibration.set_params`: ``effect.param``,
         or the model field itself for a plain-field parameter."""
         return self.param if self.effect == self.param else f"{self.effect}.{self.param}"
 
+    @property
+    def axis(self) -> Axis:
+        """The search axis over [lower, upper] (:class:`pmill_rs._fitting.Axis`)."""
+        return Axis(self.lower, self.upper, self.log)
+
     def to_x(self, u: float) -> float:
-        u = min(max(u, 0.0), 1.0)
-        if self.log:
-            return math.exp(math.log(self.lower) + u * (math.log(self.upper) - math.log(self.lower)))
-        return self.lower + u * (self.upper - self.lower)
+        return self.axis.to_x(u)
 
     def to_u(self, x: float) -> float:
-        if self.log:
-            return (math.log(x) - math.log(self.lower)) / (math.log(self.upper) - math.log(self.lower))
-        return (x - self.lower) / (self.upper - self.lower)
+        return self.axis.to_u(x)
 
     def dx_du(self, u: float) -> float:
-        if self.log:
-            return self.to_x(u) * (math.log(self.upper) - math.log(self.lower))
-        return self.upper - self.lower
+        return self.axis.dx_du(u)
 
 
 def _catalog_search(name: str) -> Any:
@@ -223,6 +224,8 @@ def spec_for(model: Any, effect: Any) -> Spec:
 #: Share of the baseline's excess misfit (at the prior-centre discrepancy) a candidate must
 #: remove to be claimed although some discrepancy scale it leaves is still implausible.
 EXPLAINED = 0.75
+DECISIVE = 0.9
+"""Below this probability of the most probable set the verdict says what would decide."""
 
 #: Observables whose value depends on a definition an implementation must choose, not only
 #: on the physics: (relative, absolute) model-discrepancy floors that replace ``floor`` for
@@ -345,6 +348,10 @@ class CandidateResult:
     table: pl.DataFrame | None = field(default=None, repr=False)
     fit_points: list[tuple[float, float]] = field(default_factory=list, repr=False)
     note: str = ""
+    parabola_error: bool = False
+    """The fit is the vertex of a parabola the score follows round it (its error the
+    parabola's curvature), not the best of scattered evaluations (see
+    :attr:`selection_gain`)."""
     base_chi2: float = math.nan
     n: int = 0
     score: float = math.nan
@@ -379,6 +386,38 @@ class CandidateResult:
     def delta_bic(self) -> float:
         """BIC_baseline − BIC_fit = Δχ² − k ln n."""
         return self.delta_chi2 - math.log(max(self.n, 1))
+
+    @property
+    def null_z(self) -> float:
+        """How many fit errors the fitted value lies from the value at which the candidate
+        does nothing (its null; for a mis-set parameter its value in the model so far): NaN
+        when either is unknown."""
+        null = self.spec.null
+        if null is None or not (math.isfinite(self.error) and self.error > 0 and math.isfinite(self.value)):
+            return math.nan
+        return abs(self.value - null) / self.error
+
+    @property
+    def selection_gain(self) -> float:
+        """The score gain the forward selection and its probabilities credit. A fit whose
+        score follows a parabola round its vertex (:attr:`parabola_error`) is credited its
+        Δχ². A fit that is only the best of scattered evaluations is credited the gain of
+        its better neighbour on the search axis (the nearest evaluation on either side, the
+        null among them): a chaotic score can dip at one evaluation by 20–30 units — a
+        13-condition run gained Δχ² 27 at rolling resistance 0.006 with neither neighbour
+        lower than the model without it — while a real effect's minimum is wider than the
+        evaluations' spacing (the same run: mill_speed_factor 0.876, truth 0.88, Δχ² 214)."""
+        if self.parabola_error or len(self.fit_points) < 2 or not math.isfinite(self.base_score):
+            return self.delta_chi2
+        pts = sorted(self.fit_points)
+        k = min(range(len(pts)), key=lambda i: pts[i][1])
+        near = [pts[i][1] for i in (k - 1, k + 1) if 0 <= i < len(pts)]
+        return min(self.delta_chi2, self.base_score - min(near))
+
+    @property
+    def selection_delta_bic(self) -> float:
+        """:attr:`selection_gain` − k ln n: the forward selection's ΔBIC."""
+        return self.selection_gain - math.log(max(self.n, 1))
 
 
 @dataclass(eq=False)
@@ -434,6 +473,11 @@ class Diagnosis:
     """The joint refit of the selected set (two or more)."""
     path_steps: list[tuple[str, Comparison, float]] = field(default_factory=list, repr=False)
     """(label, comparison, score S) of baseline → + A → + A + B → joint refit."""
+    separating: pl.DataFrame | None = field(default=None, repr=False)
+    """When the most probable set is not decisive (P < :data:`DECISIVE`, ``select=True``):
+    the drop tests that would tell it from the runner-up (:func:`_separating_tests`:
+    ``observable``, ``surface``, ``impact_speed``, ``top``, ``runner_up``, ``sigma``, ``z``),
+    most separating first; None otherwise."""
     probabilities: pl.DataFrame | None = field(default=None, repr=False)
     """One row per candidate set considered ("nothing missing" included): ``set``,
     ``members``, ``k``, ``score``, ``bic``, ``delta_bic`` (against nothing missing),
@@ -572,7 +616,7 @@ class Diagnosis:
         return fixes, worse
 
     def history(self) -> pl.DataFrame:
-        """The score history (plain χ² of :func:`pmill_rs.compare.compare`): baseline → with
+        """The score history (plain χ² of :func:`pmill_rs.comparison.compare`): baseline → with
         the chosen effect at its screened value → recalibrated (the full fit)."""
         entries: list[tuple[str, Comparison]] = [("baseline", self.baseline)]
         best = self.best or self._best_refined()
@@ -786,6 +830,15 @@ class Diagnosis:
                 markdown_table(self.probabilities.drop("members").head(12), None),
                 "",
             ]
+        if self.separating is not None:
+            lines += [
+                "## What would decide",
+                "",
+                "The most probable set is not decisive. Drop tests predicted by it (`top`) and by the runner-up, and how many standard uncertainties of such a measurement apart they are (`z`):",
+                "",
+                markdown_table(self.separating, None),
+                "",
+            ]
         best = self.best or self._best_refined()
         if best is not None and best.comparison is not None:
             best.comparison.report(d / "recalibrated", history=h, title=f"Recalibrated: + {best.effect}")
@@ -798,19 +851,6 @@ class Diagnosis:
 # ---------------------------------------------------------------------------------------
 # diagnose
 # ---------------------------------------------------------------------------------------
-
-
-class _Say:
-    def __init__(self, enabled: bool | None) -> None:
-        if enabled is None:
-            enabled = bool(getattr(sys.stderr, "isatty", lambda: False)())
-        self.enabled = enabled
-        self.t0 = time.perf_counter()
-
-    def __call__(self, msg: str) -> None:
-        if self.enabled:
-            sys.stderr.write(f"diagnose [{time.perf_counter() - self.t0:5.0f} s] {msg}\n")
-            sys.stderr.flush()
 
 
 def _comparisons(
@@ -836,7 +876,7 @@ def probe_multistable(
     """Short probes of every mill condition of ``measurements`` from ``starts`` starts
     (``Model.start`` 0..starts-1), ``revolutions`` recorded revolutions each after
     ``warmup``: which conditions' outcome depends on the start. Returns the
-    :class:`~pmill_rs.compare.EnsembleInfo` of each condition, by (n_balls, rpm,
+    :class:`~pmill_rs.comparison.EnsembleInfo` of each condition, by (n_balls, rpm,
     restitution_preset, counting_rule); ``.multistable`` marks those whose starts split into
     regimes (rolling or tumbling at 5–6 balls). A probe costs ``starts`` × (``warmup`` +
     ``revolutions``) revolutions per condition, about as much as two 20-revolution runs."""
@@ -856,131 +896,8 @@ def _spec_model(model: Any, spec: Spec, x: float) -> Any:
     return set_params(model, {spec.path: x})
 
 
-def _resolved(points: dict[float, _Score], u0: float) -> bool:
-    """Whether the minimum at ``u0`` is resolved: on at least one side its nearest
-    evaluation lies within Δχ² = max(25, χ²/10) of it (the tenth, as for a rejected vertex:
-    a poor fit's χ² jitters in proportion). When both neighbours are far higher, the
-    evaluations are coarser than the width of the minimum and the vertex can be off by
-    much more than its error."""
-    uu = sorted(points)
-    j = uu.index(u0)
-    c0 = points[u0].chi2
-    near = [points[uu[k]].chi2 for k in (j - 1, j + 1) if 0 <= k < len(uu)]
-    return any(c <= c0 + max(25.0, 0.1 * c0) for c in near)
-
-
-def _trend_error(points: dict[float, _Score]) -> float | None:
-    """:func:`pmill_rs.calibrate.trend_error` of the evaluations u -> score."""
-    uu = sorted(points)
-    return trend_error(np.array(uu), np.array([points[u].chi2 for u in uu]))
-
-
-def _quadratic(points: dict[float, _Score]) -> tuple[np.ndarray, np.ndarray, float] | None:
-    """Least-squares parabola S(u) ≈ a u² + b u + c through the evaluations: coefficients,
-    their covariance (scaled by the scatter about the parabola) and the scatter σ_S — the
-    chaotic jitter of the score between nearby parameter values. None below 4 points."""
-    uu = np.array(sorted(points))
-    if uu.size < 4:
-        return None
-    ss = np.array([points[u].chi2 for u in uu])
-    ok = np.isfinite(ss) & (ss < 1e9)
-    if ok.sum() < 4:
-        return None
-    X = np.column_stack([uu[ok] ** 2, uu[ok], np.ones(int(ok.sum()))])
-    coef, *_ = np.linalg.lstsq(X, ss[ok], rcond=None)
-    res = ss[ok] - X @ coef
-    dof = int(ok.sum()) - 3
-    sigma = math.sqrt(float(res @ res) / dof) if dof > 0 else math.nan
-    try:
-        cov = np.linalg.inv(X.T @ X) * (sigma**2 if math.isfinite(sigma) else 0.0)
-    except np.linalg.LinAlgError:
-        return None
-    return coef, cov, sigma
-
-
-#: Smallest half-width of the surrogate's trust region on the unit search axis.
-MIN_REGION = 0.015
-
-
-def _surrogate_refine(points: dict[float, _Score], evaluate: Any, u_c: float, h: float, rounds: int = 5) -> tuple[float, float | None, float, str]:
-    """A one-parameter fit from few evaluations, by a trust region round the screening's
-    linear estimate ``u_c`` on the unit search axis: four points at ± h and ± h/3, then a
-    least-squares parabola through the evaluations within ± 1.5 h of the centre.
-
-    - A convex parabola that explains the local scores (its scatter σ_S at most
-      max(3, 5 % of the best score, 15 % of their range): a poor fit's score jitters in
-      proportion, as in :func:`_resolved`) with its vertex inside the region: the vertex is
-      evaluated, and accepted unless it scores worse than the best evaluation by
-      max(4, 3 σ_S); otherwise the region halves round the best evaluation.
-    - Its vertex outside the region: the region moves there (at most 3 h) at the same size.
-    - No such parabola (not convex, or the score is not parabolic at this scale, e.g. a
-      regime change of the charge): the region halves round the best evaluation.
-
-    Each move costs two or three evaluations; after ``rounds`` moves, or once the region
-    would shrink below ± :data:`MIN_REGION` (the score's jitter, not its trend, decides
-    below that), the best evaluation is taken. ``points`` (u -> score) may already hold evaluations (the baseline at the null
-    value); ``evaluate(us)`` adds evaluations to it. Returns (u of the fit, its error in u or
-    None, σ_S of the last parabola, a note). The error is √(1/a + var(u₀)) as in
-    :func:`pmill_rs.calibrate.trend_error`: the Δχ² = 1 half-width plus the vertex's own
-    uncertainty from the jitter."""
-
-    def design(c: float, w: float, offs: tuple[float, ...]) -> list[float]:
-        out: list[float] = []
-        for o in offs:
-            u = float(np.clip(c + o * w, 0.0, 1.0))
-            if all(abs(u - v) > 1e-4 for v in list(points) + out):
-                out.append(u)
-        return out
-
-    def region(c: float, w: float) -> dict[float, _Score]:
-        return {u: sc for u, sc in points.items() if c - 1.5 * w - 1e-12 <= u <= c + 1.5 * w + 1e-12}
-
-    def parabola(local: dict[float, _Score]) -> tuple[float, float, float, np.ndarray] | None:
-        q = _quadratic(local)
-        if q is None:
-            return None
-        (a, b, _c0), cov, sigma = q
-        ss = [sc.chi2 for sc in local.values()]
-        if not (a > 0 and math.isfinite(sigma) and sigma <= max(3.0, 0.05 * min(ss), 0.15 * (max(ss) - min(ss)))):
-            return None
-        return a, b, sigma, cov
-
-    c, w = float(u_c), float(h)
-    evaluate(design(c, w, (-1.0, -1.0 / 3.0, 1.0 / 3.0, 1.0)))
-    last_sigma = math.nan
-    for _ in range(rounds):
-        local = region(c, w)
-        u_best = min(local, key=lambda u: local[u].chi2)
-        fit = parabola(local)
-        if fit is not None:
-            a, b, sigma, cov = fit
-            last_sigma = sigma
-            v = float(np.clip(-b / (2 * a), 0.0, 1.0))
-            if abs(v - c) <= 1.5 * w + 1e-12:
-                evaluate(design(v, 0.0, (0.0,)))
-                u_v = min(points, key=lambda u: abs(u - v))
-                if points[u_v].chi2 <= local[u_best].chi2 + max(4.0, 3.0 * sigma):
-                    # Refit with the vertex in: the error is that parabola's.
-                    fit2 = parabola(region(c, w)) or fit
-                    a, b, sigma, cov = fit2
-                    g = np.array([b / (2 * a * a), -1.0 / (2 * a), 0.0])
-                    err = math.sqrt(1.0 / a + max(float(g @ cov @ g), 0.0))
-                    return u_v, err, sigma, ""
-                if 0.5 * w < MIN_REGION:
-                    break
-                c, w = u_best, 0.5 * w
-                evaluate(design(c, w, (-1.0, 1.0)))
-                continue
-            c = float(np.clip(v, c - 3.0 * w, c + 3.0 * w))
-            evaluate(design(c, w, (-1.0, 0.0, 1.0)))
-            continue
-        if 0.5 * w < MIN_REGION:
-            break
-        c, w = u_best, 0.5 * w
-        evaluate(design(c, w, (-1.0, 1.0)))
-    local = region(c, w)
-    u_best = min(local, key=lambda u: local[u].chi2)
-    return u_best, None, last_sigma, "no parabola explains the score round the fit: best evaluation taken"
+def _chi2(sc: _Score) -> float:
+    return sc.chi2
 
 
 def _linear_fit(sig: np.ndarray, r: np.ndarray, sigma: np.ndarray, spec: Spec, clip: bool) -> tuple[float, float, float]:
@@ -1024,7 +941,7 @@ def _prior_sigma(table: pl.DataFrame, prior: dict[str, tuple[str, float]]) -> np
 def _surrogate_round(chosen: list[CandidateResult], pts: dict[str, dict[float, _Score]], evaluate: Any, base: _Score, threshold: float, fitted: dict[str, tuple[float, float | None, str]]) -> None:
     """The surrogate refinement of a round's ``chosen`` candidates (see :func:`diagnose`,
     ``refinement``): every candidate's first design in one pool, then
-    :func:`_surrogate_refine` for those that can still win the round. The baseline is the
+    :func:`pmill_rs._fitting.surrogate_refine` for those that can still win the round. The baseline is the
     evaluation at a candidate's null value, free. Fills ``fitted`` (effect -> (u, error in
     u or None, note))."""
     start: dict[str, tuple[float, float]] = {}
@@ -1058,7 +975,7 @@ def _surrogate_round(chosen: list[CandidateResult], pts: dict[str, dict[float, _
         bracketed = min(near) < u_b < max(near) or u_b <= 1e-9 or u_b >= 1 - 1e-9
         if c is not chosen[0] and bracketed and b > lead + max(2.0 * threshold, 0.1 * b):
             # A clear loser of the round: the parabola through its design, or its best point.
-            q = _quadratic(pts[c.effect])
+            q = quadratic(pts[c.effect], _chi2)
             err = None
             if q is not None and q[0][0] > 0:
                 err = 1.0 / math.sqrt(q[0][0])
@@ -1068,7 +985,7 @@ def _surrogate_round(chosen: list[CandidateResult], pts: dict[str, dict[float, _
 
 
 def _surrogate_fit(points: dict[float, _Score], evaluate: Any, u_c: float, h: float) -> tuple[float, float | None, str]:
-    u, err, sigma, note = _surrogate_refine(points, evaluate, u_c, h)
+    u, err, sigma, note = surrogate_refine(points, evaluate, u_c, h, score=_chi2)
     jitter = f"score jitter σ_S {sigma:.2g} about the parabola" if math.isfinite(sigma) else ""
     return u, err, "; ".join(x for x in (note, jitter) if x)
 
@@ -1174,7 +1091,7 @@ def _joint_fit(model: Any, selected: list[CandidateResult], *, say: Any, evaluat
     return _JointFit([sp.path for sp in specs], values, errors, cov, corr, sc_best if accepted else scores[0], accepted, evals, note)
 
 
-def _probabilities(rounds: list[Any], selected: list[CandidateResult], joint: _JointFit | None, n: int, threshold: float) -> pl.DataFrame:
+def _probabilities(rounds: list[Any], selected: list[CandidateResult], joint: _JointFit | None, n: int, threshold: float, select: bool = False) -> pl.DataFrame:
     """Posterior probabilities of every candidate set the selection considered, as BIC
     weights: P(set) ∝ π(set) exp(−BIC/2), BIC = S + k ln n (S the discrepancy score, or χ²
     with fixed floors; a screened-only candidate by S − its linear Δχ², a first-order
@@ -1185,7 +1102,8 @@ def _probabilities(rounds: list[Any], selected: list[CandidateResult], joint: _J
     chaotic simulator gains a few units of score by chance (the jitter σ_S), and with M
     candidates the best of them gains more (the single-effect benchmark matrix set the
     threshold at 10 on held-out data: no false claim on null data). A set reached twice
-    (sequential and joint) keeps its lower BIC."""
+    (sequential and joint) keeps its lower BIC. With ``select`` a refined set is credited
+    its :attr:`CandidateResult.selection_gain`, as the selection is."""
     ln_n = math.log(max(n, 1))
     best: dict[frozenset[str], tuple[float, int, str]] = {}
 
@@ -1203,7 +1121,9 @@ def _probabilities(rounds: list[Any], selected: list[CandidateResult], joint: _J
             put([], base_r.chi2, "fit")
         for c in results_r:
             if c.refined:
-                put(prefix + [c.effect], c.score if math.isfinite(c.score) else c.chi2, "fit")
+                fitted = c.score if math.isfinite(c.score) else c.chi2
+                # The gain not credited to a fit its error cannot tell from the null.
+                put(prefix + [c.effect], fitted + (c.delta_chi2 - c.selection_gain if select else 0.0), "fit")
             else:
                 gain = c.linear_delta_score if math.isfinite(c.linear_delta_score) else c.linear_delta_chi2
                 if math.isfinite(gain):
@@ -1238,6 +1158,51 @@ def _probabilities(rounds: list[Any], selected: list[CandidateResult], joint: _J
         },
         schema={"set": pl.Utf8, "members": pl.List(pl.Utf8), "k": pl.Int64, "score": pl.Float64, "bic": pl.Float64, "delta_bic": pl.Float64, "probability": pl.Float64, "source": pl.Utf8},
     )
+
+
+#: Drop tests :func:`_separating_tests` tries: surfaces × impact speeds (m/s).
+SEPARATING_DROPS: tuple[tuple[str, float], ...] = tuple((surf, v) for surf in ("wall", "ball") for v in (0.5, 2.0, 4.0))
+#: Standard uncertainty assumed for a drop test the table lacks (the independent data's).
+DROP_SIGMA: dict[str, float] = {"restitution": 0.01, "contact_duration": 1e-6}
+
+
+def _set_values(rounds: list[Any], path_selected: list[CandidateResult], joint: _JointFit | None) -> dict[frozenset[str], dict[str, float]]:
+    """The fitted parameter values of every fitted candidate set (as in :func:`_probabilities`):
+    the chosen prefix at its sequential values plus the round's candidate; the joint refit's
+    values for the whole selected set."""
+    out: dict[frozenset[str], dict[str, float]] = {frozenset(): {}}
+    for r, (_base, _comp, results_r, _chosen) in enumerate(rounds):
+        prefix = {c.path: c.value for c in path_selected[:r]}
+        names = [c.effect for c in path_selected[:r]]
+        for c in results_r:
+            if c.refined and math.isfinite(c.value):
+                out.setdefault(frozenset(names + [c.effect]), {**prefix, c.path: c.value})
+    if joint is not None and joint.accepted:
+        out[frozenset(c.effect for c in path_selected[: len(joint.paths)])] = dict(joint.values)
+    return out
+
+
+def _separating_tests(model: Any, meas: pl.DataFrame, a: dict[str, float], b: dict[str, float]) -> pl.DataFrame:
+    """Drop tests that would tell two fitted candidate sets apart: each set's prediction of
+    restitution and contact duration on the wall and on a ball at 0.5, 2 and 4 m/s, and the
+    difference in standard uncertainties of such a measurement (the table's median σ of that
+    observable, else :data:`DROP_SIGMA`), largest first. Drop tests cost milliseconds, and
+    two sets that the mill cannot tell apart often differ there: a global dashpot against a
+    wall dashpot plus a drag differ in the ball-on-ball restitution."""
+    from ._api import drop_test
+
+    ma, mb = set_params(model, a), set_params(model, b)
+    sig = {}
+    for o, default in DROP_SIGMA.items():
+        rows = meas.filter(pl.col("observable") == o)["sigma"] if "observable" in meas.columns else pl.Series([], dtype=pl.Float64)
+        sig[o] = float(rows.median()) if rows.len() else default
+    recs = []
+    for surface, v in SEPARATING_DROPS:
+        da, db = drop_test(ma, v, surface), drop_test(mb, v, surface)
+        for o in DROP_SIGMA:
+            xa, xb = float(getattr(da, o)), float(getattr(db, o))
+            recs.append({"observable": o, "surface": surface, "impact_speed": v, "top": xa, "runner_up": xb, "sigma": sig[o], "z": abs(xa - xb) / sig[o]})
+    return pl.DataFrame(recs).sort("z", descending=True)
 
 
 def diagnose(
@@ -1283,7 +1248,7 @@ def diagnose(
     observable -> (relative, absolute) floors that replace it for definition-dependent
     observables (default :data:`DEFINITION_FLOORS`; ``{}`` for none). ``threshold``: ΔBIC a
     claim needs; ``acceptable``: the largest χ²/dof a claim may leave. ``revolutions``,
-    ``warmup``, ``workers``, ``rate_constant``: as :func:`pmill_rs.compare.compare`; all
+    ``warmup``, ``workers``, ``rate_constant``: as :func:`pmill_rs.comparison.compare`; all
     simulations of a phase share one pool of ``workers`` threads. ``progress``: phase
     messages and progress bars on stderr (default: when it is a terminal).
 
@@ -1318,7 +1283,7 @@ def diagnose(
     least-squares parabola of the score round the screening's linear estimate — four
     points at ± 2σ and ± 2σ/3 of its error (at least 0.06, at most 0.2 of the search axis),
     the baseline at the null value for free, the vertex evaluated; a vertex outside the
-    design moves it (:func:`_surrogate_refine`); about 5–8 simulations per candidate; the
+    design moves it (:func:`pmill_rs._fitting.surrogate_refine`); about 5–8 simulations per candidate; the
     fit's error adds the vertex's own uncertainty from the score's jitter about the
     parabola (σ_S, noted with the candidate). ``"auto"`` (default): the surrogate with
     ``select=True`` (several rounds of fits), the grid otherwise (the refinement the
@@ -1353,7 +1318,7 @@ def diagnose(
     if isinstance(ensemble, int) and ensemble < 1:
         raise invalid("ensemble", ensemble, "must be >= 1 (starts per mill condition)")
     disc = _DiscSettings(discrepancy == "estimated", float(width), _disc.check_prior(discrepancy_prior), float(plausible))
-    say = _Say(progress)
+    say = Log(progress, "diagnose")
     bars = False  # the phase messages are the progress; the runs' own bars would interleave
     if tracks is not None:
         from .tracks import with_tracks
@@ -1521,7 +1486,7 @@ def diagnose(
             for c in chosen:
                 b = best_grid[c.effect]
                 u_b = min(pts[c.effect], key=lambda u: pts[c.effect][u].chi2)
-                if b > lead_grid + max(2.0 * threshold, 0.1 * b) and _resolved(pts[c.effect], u_b):
+                if b > lead_grid + max(2.0 * threshold, 0.1 * b) and resolved(pts[c.effect], u_b, _chi2):
                     gridded.add(c.effect)
                     c.note = (c.note + "; " if c.note else "") + f"fitted on the grid only (its best point scores {b - lead_grid:.0f} above the round's best)"
             if gridded:
@@ -1564,7 +1529,7 @@ def diagnose(
                     if v is None or pts[c.effect][v[0]].chi2 > best_eval + max(4.0, 0.1 * best_eval):
                         vertex[c.effect] = None
                         again.append(c)
-                    elif not _resolved(pts[c.effect], v[0]):
+                    elif not resolved(pts[c.effect], v[0], _chi2):
                         again.append(c)  # a steep minimum: bracket it again, more finely
                 active = again
                 if not active:
@@ -1575,12 +1540,13 @@ def diagnose(
                 u0, err_u, why = fitted[c.effect]
                 # Without a parabola at the fit, the trend of all its evaluations (widened
                 # until it rises well above their scatter) gives the error.
-                trend = err_u if err_u is not None else _trend_error(cand_pts)
+                trend = err_u if err_u is not None else points_trend_error(cand_pts, _chi2)
+                c.parabola_error = err_u is not None
                 if why:
                     c.note = (c.note + "; " if c.note else "") + why
             else:
                 v = vertex[c.effect]
-                trend = _trend_error(cand_pts)
+                trend = points_trend_error(cand_pts, _chi2)
                 if v is not None:
                     u0 = v[0]
                 else:
@@ -1612,6 +1578,9 @@ def diagnose(
                 c.note = (c.note + "; " if c.note else "") + f"{sc.lost} rows unpredicted at the fit"
             if min(abs(u0), abs(1 - u0)) < 1e-3:
                 c.note = (c.note + "; " if c.note else "") + "at the edge of the search range"
+        for c in sorted(chosen, key=lambda c: -c.delta_bic):
+            z = f", {c.null_z:.1f} errors from its null" if math.isfinite(c.null_z) else ""
+            say(f"  fit {c.effect}: {c.path} = {c.value:.4g} ± {c.error:.2g} (ΔBIC {c.delta_bic:.1f}{z})" + (f"; {c.note}" if c.note else ""))
         timings["refinement"] = timings.get("refinement", 0.0) + time.perf_counter() - t1
         return base, base_comp, scored, results, chosen
 
@@ -1664,12 +1633,15 @@ def diagnose(
             break
         base_r, comp_r, scored_rows, results_r, chosen_r = one_round(current, round_specs, label, scored_rows, None if step == 0 else threshold / 2, method, selected[-1].comparison if selected else None)
         rounds.append((base_r, comp_r, results_r, chosen_r))
-        ref_r = sorted(chosen_r, key=lambda c: -c.delta_bic)
+        ref_r = sorted(chosen_r, key=lambda c: -(c.selection_delta_bic if select else c.delta_bic))
         # With the selection on, a round's best only has to beat the model before it: with
         # two effects in the data neither alone leaves a plausible discrepancy, and whether
         # the chosen set as a whole explains the data is judged after the last round.
-        ok = bool(ref_r) and (claimable(ref_r[0], base_r) if not select else (ref_r[0].refined and ref_r[0].delta_bic >= threshold and ref_r[0].n_lost == 0))
+        ok = bool(ref_r) and (claimable(ref_r[0], base_r) if not select else (ref_r[0].refined and ref_r[0].selection_delta_bic >= threshold and ref_r[0].n_lost == 0))
         if not ok:
+            if select and ref_r and ref_r[0].refined and ref_r[0].delta_bic >= threshold:
+                c = ref_r[0]
+                say(f"{label}: {c.effect} not selected: its best evaluation, {c.path} = {c.value:.4g}, gains ΔBIC {c.delta_bic:.1f} but its better neighbour only {c.selection_delta_bic:.1f} (a dip of the chaotic score, not a minimum)")
             break
         selected.append(ref_r[0])
         say(f"selected {ref_r[0].effect}: {ref_r[0].path} = {ref_r[0].value:.4g} (ΔBIC {ref_r[0].delta_bic:.1f})")
@@ -1694,7 +1666,8 @@ def diagnose(
     # The claim is the most probable set: the forward path and the prior of
     # :func:`_probabilities` agree by construction, but a joint refit can make a shorter
     # prefix of the path the more probable set, and then the later choices are not claimed.
-    probabilities = _probabilities(rounds, selected, joint, n, threshold)
+    probabilities = _probabilities(rounds, selected, joint, n, threshold, select)
+    path_selected, path_joint = list(selected), joint
     if select and selected:
         fitted_sets = probabilities.filter(pl.col("source") != "screened")
         top_set: set[str] = set(fitted_sets["members"][0].to_list()) if fitted_sets.height else set()
@@ -1705,7 +1678,7 @@ def diagnose(
             selected = selected[:k_top]
             if joint is not None and len(joint.paths) != len(selected):
                 joint = None
-            probabilities = _probabilities(rounds, selected, joint, n, threshold)
+            probabilities = _probabilities(rounds, selected, joint, n, threshold, select)
 
     # 4. verdict.
     ref = sorted(chosen, key=lambda c: -c.delta_bic)
@@ -1789,10 +1762,25 @@ def diagnose(
             outside = True
             verdict = f"outside the catalog: no candidate explains the misfit (χ²/dof = {base.chi2 / n:.3g}): none improves it by ΔBIC ≥ {threshold:g}; an effect outside the catalog (see pmill_rs.trajectory)?"
 
+    separating: pl.DataFrame | None = None
     if probabilities.height > 1:
         top2 = probabilities.head(2).rows(named=True)
         ratio = top2[0]["probability"] / max(top2[1]["probability"], 1e-300)
         verdict += f"; most probable: {top2[0]['set']} (P = {top2[0]['probability']:.2f}), runner-up {top2[1]['set']} (P = {top2[1]['probability']:.2g}, {ratio:.3g}× less probable)"
+        # Not decisive: say which cheap measurement would decide between the two.
+        fitted_values = _set_values(rounds, path_selected, path_joint)
+        ka, kb = frozenset(top2[0]["members"]), frozenset(top2[1]["members"])
+        if select and top2[0]["probability"] < DECISIVE and ka in fitted_values and kb in fitted_values:
+            separating = _separating_tests(model, meas, fitted_values[ka], fitted_values[kb])
+            t = separating.row(0, named=True)
+            if t["z"] >= 3.0:
+                unit, scale = ("µs", 1e6) if t["observable"] == "contact_duration" else ("", 1.0)
+                verdict += (
+                    f"; not decisive: a drop test would decide, {t['observable']} on the {t['surface']} at {t['impact_speed']:g} m/s "
+                    f"predicted {t['top'] * scale:.3g}{unit} by the first and {t['runner_up'] * scale:.3g}{unit} by the second ({t['z']:.0f} σ apart; Diagnosis.separating)"
+                )
+            else:
+                verdict += "; not decisive, and no drop test separates the two by 3 σ: more mill conditions (other fillings or speeds) would"
     if infos and any(e.multistable for e in infos.values()):
         verdict += "; multistable: " + "; ".join(e.describe() for e in infos.values() if e.multistable)
 
@@ -1837,6 +1825,7 @@ def diagnose(
         rounds=[r[2] for r in rounds],
         joint=joint,
         path_steps=path_rows,
+        separating=separating,
         probabilities=probabilities,
         discrepancy=base.fit,
         ensembles=infos,
@@ -1844,16 +1833,3 @@ def diagnose(
         plausible=float(plausible),
         outside_catalog=outside,
     )
-
-
-# ---------------------------------------------------------------------------------------
-# ``pmill_rs.diagnose`` is both this module and :func:`diagnose`.
-# ---------------------------------------------------------------------------------------
-
-
-class _CallableModule(types.ModuleType):
-    def __call__(self, *args: Any, **kwargs: Any) -> Diagnosis:
-        return diagnose(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule

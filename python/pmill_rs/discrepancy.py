@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 import polars as pl
 
-from .calibrate import MISS_PENALTY
+from .calibration import MISS_PENALTY
 from .errors import invalid
 from .measurements import OBSERVABLES, RULED
 

@@ -1,6 +1,6 @@
 """A kinematic baseline of the planetary mill (Burgio et al. 1991 and successors): no slip,
 no hindrance. The paper argues DEM is needed because these assumptions fail; this model
-lets :func:`pmill_rs.compare.compare` show by how much, on the same measurements.
+lets :func:`pmill_rs.comparison.compare` show by how much, on the same measurements.
 
 Assumptions (each ball on its own; all quantities SI)
 
@@ -46,7 +46,7 @@ Predictions: ``slip_factor`` = 0; ``impacts_per_rev`` = N_b; ``power_normal`` = 
 ``power_input`` = ``power_total`` (steady state: the wall's work is all dissipated);
 ``impact_histogram`` = N_b in the 1 mJ bin holding E_n, 0 in every other;
 ``departure_angle`` = |θ_d|; ``reaction_fraction`` through the kinetic law of
-:mod:`pmill_rs.compare` with ``power_total``. All with σ = 0 (the formulas are exact for
+:mod:`pmill_rs.comparison` with ``power_total``. All with σ = 0 (the formulas are exact for
 their assumptions). Energies scale as Ω², powers as Ω³, angles not at all.
 
 It cannot predict the drop-test observables (``restitution``, ``contact_duration``,
@@ -69,7 +69,7 @@ import polars as pl
 
 from . import _core
 from . import measurements as _meas
-from .compare import PREDICTION_COLUMNS
+from .comparison import PREDICTION_COLUMNS
 from .errors import invalid
 from .measurements import OBSERVABLES
 
@@ -252,7 +252,7 @@ class Kinematic:
         }
 
     def predict(self, measurements: _meas.Source) -> pl.DataFrame:
-        """Predictions for every row of ``measurements`` (see :func:`pmill_rs.compare.predict`
+        """Predictions for every row of ``measurements`` (see :func:`pmill_rs.comparison.predict`
         for the columns); drop tests get none, with a note."""
         meas = _meas.load(measurements)
         cache: dict[tuple[int, float], dict[str, float]] = {}

@@ -38,7 +38,7 @@ wall_speed         rad/s   the vial wall's angular speed in the arm frame, (k âˆ
 
 "mill" conditions: ``n_balls``* (N_b, balls in the vial), ``rpm`` (arm speed, rev/min,
 default 300) and ``restitution_preset`` (0.5 or 0.3, default 0.5: the paper's e = 0.5
-characterisation or its e = 0.3 sensitivity case, see :func:`pmill_rs.compare.mill_model`).
+characterisation or its e = 0.3 sensitivity case, see :func:`pmill_rs.comparison.mill_model`).
 Drop-test conditions: ``impact_speed``* (m/s) and ``surface`` (``wall``: the paper's flat
 plate; ``ball``: an identical free ball head on; default ``wall``).
 
@@ -59,7 +59,7 @@ A condition an observable does not use may be present (e.g. ``rpm`` on a drop-te
 is kept and ignored.
 
 ``reaction_fraction`` is linked to the model by a kinetic law documented in
-:mod:`pmill_rs.compare`: f = exp(-k E), E = power_total x time_s / powder_mass_kg the energy
+:mod:`pmill_rs.comparison`: f = exp(-k E), E = power_total x time_s / powder_mass_kg the energy
 dissipated per kilogram of powder (J/kg) and k (kg/J) a rate constant fitted in the
 comparison (a parameter of the chemistry, not of the DEM model).
 
@@ -92,6 +92,7 @@ from .errors import InvalidParameterError
 
 __all__ = [
     "Observable",
+    "template",
     "OBSERVABLES",
     "CONDITIONS",
     "DROP_CONDITIONS",
@@ -349,8 +350,15 @@ def _read(source: Source) -> tuple[pl.DataFrame, str, int | None]:
     if suffix == ".csv":
         # Read every cell as text so that a bad cell is reported by row, not by the CSV
         # reader's type inference (and so that "1e9" and "8" parse the same everywhere).
-        df = pl.read_csv(path, infer_schema=False, null_values=[""])
-        return df, path.name, 2  # line 1 holds the header
+        # Leading lines starting with '#' are comments (the template's key to the columns).
+        with open(path, encoding="utf-8", errors="replace") as fh:
+            lead = 0
+            for line in fh:
+                if not line.startswith("#"):
+                    break
+                lead += 1
+        df = pl.read_csv(path, infer_schema=False, null_values=[""], skip_rows=lead)
+        return df, path.name, 2 + lead  # the header follows the comments
     if suffix in (".parquet", ".pq"):
         return pl.read_parquet(path), path.name, None
     err = InvalidParameterError(f"invalid parameter `measurements` = {str(path)!r}: the file must end in .csv or .parquet")
@@ -522,3 +530,48 @@ def write(measurements: pl.DataFrame, path: str | os.PathLike) -> Path:
 
 def _is_number(x: Any) -> bool:
     return isinstance(x, numbers.Real) and not isinstance(x, bool)
+
+
+#: One plausible example row per observable for :func:`template` (conditions, value, sigma,
+#: unit): the paper's P5 at 300 rpm, e = 0.5.
+_EXAMPLES: dict[str, tuple[dict[str, Any], float, float, str]] = {
+    "restitution": ({"impact_speed": 2.0, "surface": "wall"}, 0.506, 0.01, "-"),
+    "contact_duration": ({"impact_speed": 2.0, "surface": "wall"}, 62.5, 1.0, "us"),
+    "peak_force": ({"impact_speed": 2.0, "surface": "wall"}, 1750.0, 50.0, "N"),
+    "slip_factor": ({"n_balls": 8, "rpm": 300.0}, 0.45, 0.02, "-"),
+    "power_normal": ({"n_balls": 8, "rpm": 300.0}, 8.0, 0.3, "W"),
+    "power_tangential": ({"n_balls": 8, "rpm": 300.0}, 4.0, 0.2, "W"),
+    "power_total": ({"n_balls": 8, "rpm": 300.0}, 12.0, 0.4, "W"),
+    "power_input": ({"n_balls": 8, "rpm": 300.0}, 12.0, 0.4, "W"),
+    "impacts_per_rev": ({"n_balls": 8, "rpm": 300.0}, 40.0, 2.0, "1/rev"),
+    "impact_histogram": ({"n_balls": 8, "rpm": 300.0, "energy_bin_mj": 2}, 3.0, 0.5, "1/rev"),
+    "departure_angle": ({"n_balls": 8, "rpm": 300.0}, 110.0, 5.0, "deg"),
+    "arm_speed": ({"n_balls": 8, "rpm": 300.0}, 31.4, 0.1, "rad/s"),
+    "wall_speed": ({"n_balls": 8, "rpm": 300.0}, -70.7, 0.3, "rad/s"),
+    "reaction_fraction": ({"n_balls": 8, "rpm": 300.0, "time_s": 3600.0, "powder_mass_kg": 0.01}, 0.5, 0.05, "-"),
+}
+
+
+def template() -> str:
+    """A measurement table template as CSV text: a comment block naming every observable,
+    its canonical unit, the units accepted for it and its conditions (``*`` required),
+    then one example row per observable. :func:`load` reads it back as it stands; replace
+    the example rows by measured ones (``pmill template > mine.csv``)."""
+    conds = [c for c in CONDITIONS]
+    lines = [
+        "# pmill_rs measurement table: one row per measured number (SI units unless the unit column says otherwise).",
+        "# Columns: row (an id), observable, the conditions, value, sigma (one standard uncertainty, same unit), unit.",
+        "# Condition units: " + ", ".join(f"{c} [{CONDITIONS[c].unit}]" for c in conds) + ".",
+        "# Observables (unit; accepted units; conditions, * required):",
+    ]
+    for name, o in OBSERVABLES.items():
+        accepted = ", ".join(UNIT_ALIASES.get(o.unit, {o.unit: 1.0}))
+        cs = ", ".join(c + ("*" if c in o.required else "") for c in o.conditions)
+        lines.append(f"#   {name}: {o.unit}; {accepted}; {cs}. {o.description}")
+    header = ["row", "observable", *conds, "value", "sigma", "unit"]
+    lines.append(",".join(header))
+    for k, name in enumerate(OBSERVABLES, start=1):
+        cond, value, sigma, unit = _EXAMPLES[name]
+        cells = [str(k), name] + [("" if cond.get(c) is None else str(cond[c])) for c in conds] + [repr(value), repr(sigma), unit]
+        lines.append(",".join(cells))
+    return "\n".join(lines) + "\n"

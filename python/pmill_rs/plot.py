@@ -19,7 +19,7 @@ from .errors import invalid
 from .measurements import CONDITIONS, OBSERVABLES
 
 if TYPE_CHECKING:
-    from .compare import Comparison
+    from .comparison import Comparison
 
 __all__ = ["measured_vs_predicted", "residuals", "error_history", "write_report", "markdown_table"]
 
@@ -141,12 +141,12 @@ def residuals(comp: Comparison, path: str | Path | None = None) -> Any:
 
 
 def _history_table(history: Any) -> pl.DataFrame:
-    from .compare import history as make_history
+    from .comparison import history as make_history
 
     if isinstance(history, pl.DataFrame):
         need = {"step", "version", "observable", "chi2_dof", "nrmse"}
         if not need <= set(history.columns):
-            raise invalid("history", history.columns, f"a history table needs the columns {sorted(need)} (see pmill_rs.compare.history)")
+            raise invalid("history", history.columns, f"a history table needs the columns {sorted(need)} (see pmill_rs.comparison.history)")
         return history
     return make_history(history)
 
@@ -154,7 +154,7 @@ def _history_table(history: Any) -> pl.DataFrame:
 def error_history(history: Any, path: str | Path | None = None) -> Any:
     """The score history across model versions ("watch the error fall"): χ²/dof (log scale,
     with the line χ²/dof = 1) and the normalised RMSE against the version, overall (bold)
-    and per observable. ``history``: a :func:`pmill_rs.compare.history` table or a list of
+    and per observable. ``history``: a :func:`pmill_rs.comparison.history` table or a list of
     (label, Comparison)."""
     h = _history_table(history)
     versions = h.select("step", "version").unique().sort("step")
@@ -213,7 +213,7 @@ def markdown_table(df: pl.DataFrame, columns: Sequence[str] | None = None) -> st
 
 
 def write_report(comp: Comparison, directory: Path, *, history: Any = None, title: str | None = None, worst: int = 10) -> Path:
-    """See :meth:`pmill_rs.compare.Comparison.report`."""
+    """See :meth:`pmill_rs.comparison.Comparison.report`."""
     directory.mkdir(parents=True, exist_ok=True)
     figdir = directory / "figures"
     figdir.mkdir(exist_ok=True)

@@ -220,7 +220,7 @@ def _claims_markdown(main: Any, checked: list, paper_booking: list, frames_tab: 
             "The two agree within the model's resolution."
             if abs(at - REACTION_OPTIMUM_NV) <= max(1.5 / 19, 2 * sd)
             else f"They differ by {abs(at - REACTION_OPTIMUM_NV):.2f} in n_v — as in the paper, where the model's total peaks at 0.58: "
-            "the energy dissipated in the 2D model is not by itself the reaction's rate law (see `pmill_rs.compare` for testing effects the model lacks)."
+            "the energy dissipated in the 2D model is not by itself the reaction's rate law (see `pmill_rs.compare` and `pmill_rs.diagnose` for testing effects the model lacks)."
         ),
         "",
         "## Table",

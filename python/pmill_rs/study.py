@@ -22,7 +22,6 @@ from __future__ import annotations
 import math
 import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Sequence
 
@@ -30,8 +29,7 @@ import numpy as np
 import polars as pl
 
 from . import _core
-from ._runner import advance
-from ._progress import Progress
+from ._runner import advance, run_pool
 from .errors import invalid
 
 #: The paper's normal dashpot coefficient Ĉn (N s m^-3) by coefficient of restitution.
@@ -126,7 +124,7 @@ def _run_condition(
     deps = pl.DataFrame(sim.departures())
     e_n = events["e_normal"].to_numpy()
     e_t = events["e_tangential"].to_numpy()
-    e_tot = e_n + e_t + events["e_other"].to_numpy()
+    e_tot = e_n + e_t + (events["e_rolling"] + events["e_cohesion"] + events["e_other"]).to_numpy()
     wall = events.filter(pl.col("kind") == "ball-wall")
     toe = _elevation_deg(np.arctan2(wall["impact_y"].to_numpy(), wall["impact_x"].to_numpy()), wall["e_normal"].to_numpy())
     shoulder = _elevation_deg(deps["angle"].to_numpy(), None)
@@ -242,37 +240,11 @@ def sweep(
     conditions.sort(key=lambda c: -c[0])
     per_rev = base.revolution_period / base.dt
     total = int(sum((revolutions + warmup) * per_rev for _ in conditions))
-    bar = Progress(progress, total, per_rev * max(len(conditions), 1))
-    counter = [0]
-    lock = threading.Lock()
-    stop = threading.Event()
     t0 = time.perf_counter()
-    results: dict[tuple[int, float, str], ConditionResult] = {}
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        futures = {
-            (n, e, f): pool.submit(_run_condition, m, revolutions, warmup, counter, lock, trajectory_every, stop)
-            for n, e, f, m in conditions
-        }
-        try:
-            pending = set(futures)
-            while pending:
-                for key in list(pending):
-                    fut = futures[key]
-                    if fut.done():
-                        res = fut.result()
-                        res.row["restitution"] = key[1]
-                        results[key] = res
-                        pending.discard(key)
-                bar.update(counter[0])
-                time.sleep(0.05)
-        except BaseException:
-            stop.set()
-            for fut in futures.values():
-                fut.cancel()
-            raise
-        finally:
-            bar.update(counter[0], force=True)
-            bar.close()
+    jobs = {(n, e, f): (lambda sh, m=m: _run_condition(m, revolutions, warmup, sh.counter, sh.lock, trajectory_every, sh.stop)) for n, e, f, m in conditions}
+    results = run_pool(jobs, workers=workers, total_steps=total, steps_per_rev=per_rev * max(len(conditions), 1), progress=progress, poll=0.05)
+    for key, res in results.items():
+        res.row["restitution"] = key[1]
     keys = sorted(results, key=lambda k: (k[2], -k[1], k[0]))
     table = pl.DataFrame([results[k].row for k in keys])
     out = Sweep(table=table, wall_time_s=time.perf_counter() - t0)

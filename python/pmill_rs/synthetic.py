@@ -33,7 +33,7 @@ import polars as pl
 
 from . import _core
 from . import measurements as _meas
-from .compare import predict
+from .comparison import predict
 from .errors import invalid
 
 __all__ = [

@@ -742,7 +742,7 @@ class TrackKinematics:
     slip_factor: tuple[float, float]
     """f_s = 1 − departures per ball per vial revolution (the paper's Eqn 3), ± error."""
     departure_elevation: tuple[float, float]
-    """Mean departure point up the wall (deg) ± standard error (:func:`pmill_rs.compare.departure_angle`)."""
+    """Mean departure point up the wall (deg) ± standard error (:func:`pmill_rs.comparison.departure_angle`)."""
     revolutions: float
     """Vial revolutions the tracks span (at the model's speeds)."""
     not_sticking: list[dict[str, Any]] = field(default_factory=list)
@@ -901,7 +901,7 @@ def _condition_model(model: Any, cond: dict[str, Any]) -> Any:
 
 
 class _Departures:
-    """The two fields :func:`pmill_rs.compare.departure_angle` reads of a run."""
+    """The two fields :func:`pmill_rs.comparison.departure_angle` reads of a run."""
 
     def __init__(self, angles: np.ndarray, revolution: np.ndarray) -> None:
         self.departure_angles = angles
@@ -996,7 +996,7 @@ def kinematics(
     n_dep = deps.height
     fs = 1.0 - n_dep / n_ball_revs if n_ball_revs > 0 else math.nan
     dfs = math.sqrt(max(n_dep, 1)) / n_ball_revs if n_ball_revs > 0 else math.nan  # Poisson counting error
-    from .compare import departure_angle
+    from .comparison import departure_angle
 
     elev, delev, _ = departure_angle(_Departures(deps["angle"].to_numpy(), rev_arr))  # type: ignore[arg-type]
     return TrackKinematics(

@@ -16,8 +16,8 @@ import polars as pl
 import pytest
 
 import pmill_rs
-import pmill_rs.calibrate as cal
-import pmill_rs.compare as C
+import pmill_rs.calibration as cal
+import pmill_rs.comparison as C
 import pmill_rs.plot
 from pmill_rs.errors import InvalidParameterError
 from pmill_rs.kinematic import Kinematic

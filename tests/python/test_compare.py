@@ -17,7 +17,7 @@ import pytest
 from scipy.stats import chi2 as chi2_dist
 
 import pmill_rs
-import pmill_rs.compare as C
+import pmill_rs.comparison as C
 from pmill_rs import measurements
 from pmill_rs.errors import InvalidParameterError
 
@@ -150,7 +150,7 @@ def test_bad_run_arguments(model: pmill_rs.Model) -> None:
 
 def test_same_model_gives_chi2_dof_near_one(model: pmill_rs.Model, preds: pl.DataFrame) -> None:
     meas = synthetic(preds, seed=7)
-    comp = pmill_rs.compare.compare(model, meas, revolutions=REVS, warmup=WARM)
+    comp = pmill_rs.comparison.compare(model, meas, revolutions=REVS, warmup=WARM)
     assert comp.unpredicted.height == 0
     dof = comp.dof
     assert dof == meas.height - 1  # the kinetic rate constant is fitted

@@ -13,7 +13,7 @@ import polars as pl
 import pytest
 
 import pmill_rs
-from pmill_rs import diagnose, synthetic
+from pmill_rs import diagnosis, synthetic
 
 FILLINGS = (7, 10, 13)
 RUN = {"revolutions": 8, "warmup": 3, "top": 2, "grid": 5, "refine": 3, "progress": False}
@@ -29,14 +29,14 @@ HIDDEN = {
 
 SADDLE = {"fx": "-k*mass*y", "fy": "-k*mass*x", "k": 6000.0}
 
-_cache: dict[str, diagnose.Diagnosis] = {}
+_cache: dict[str, diagnosis.Diagnosis] = {}
 
 
 def _data(hidden, seed: int, noise: float = 0.03) -> pl.DataFrame:
     return synthetic.measurements(hidden=hidden, n_balls=FILLINGS, revolutions=30, noise=noise, seed=seed, progress=False)
 
 
-def _diagnosis(key: str) -> diagnose.Diagnosis:
+def _diagnosis(key: str) -> diagnosis.Diagnosis:
     if key not in _cache:
         if key == "none":
             hidden = None
@@ -141,7 +141,7 @@ def test_trend_error_sees_the_curvature_through_chaotic_jitter() -> None:
     """χ² = 20 + ((u − 0.5)/0.05)² with a jitter of ±3 (as chaotic mill observables give):
     a parabola through the densely sampled minimum alone would fit the jitter; the widened
     window recovers the true Δχ² = 1 half-width, 0.05, within the vertex's own scatter."""
-    from pmill_rs.diagnose import _trend_error
+    from pmill_rs._fitting import points_trend_error
 
     rng = np.random.default_rng(7)
     us = np.concatenate([np.linspace(0, 1, 6), np.linspace(0.47, 0.53, 9), [0.6, 0.7, 0.8]])
@@ -151,13 +151,13 @@ def test_trend_error_sees_the_curvature_through_chaotic_jitter() -> None:
             self.chi2 = chi2
 
     pts = {float(u): Pt(20 + ((u - 0.5) / 0.05) ** 2 + rng.normal(0, 3)) for u in us}
-    err = _trend_error(pts)  # type: ignore[arg-type]
+    err = points_trend_error(pts, lambda p: p.chi2)
     assert err is not None and 0.04 <= err < 0.08
     # Deterministic χ² (drop tests only): the plain Δχ² = 1 half-width.
     exact = {float(u): Pt(5 + ((u - 0.3) / 0.02) ** 2) for u in us}
-    assert _trend_error(exact) == pytest.approx(0.02, rel=1e-6)  # type: ignore[arg-type]
+    assert points_trend_error(exact, lambda p: p.chi2) == pytest.approx(0.02, rel=1e-6)
     # No convex trend: no error claimed.
-    assert _trend_error({float(u): Pt(10 - u) for u in us}) is None  # type: ignore[arg-type]
+    assert points_trend_error({float(u): Pt(10 - u) for u in us}, lambda p: p.chi2) is None
 
 
 def test_definition_floors_widen_only_their_observables() -> None:
@@ -174,10 +174,10 @@ def test_definition_floors_widen_only_their_observables() -> None:
             "used": [True, True, True],
         }
     )
-    out = diagnose.chi2_table(SimpleNamespace(table=t), 0.02)  # type: ignore[arg-type]
+    out = diagnosis.chi2_table(SimpleNamespace(table=t), 0.02)  # type: ignore[arg-type]
     s = out["sigma_eff"].to_list()
     assert s[0] == pytest.approx(math.hypot(0.01, 0.1))
     assert s[1] == pytest.approx(math.hypot(4.0, 0.05 * 400.0))
     assert s[2] == pytest.approx(math.hypot(0.06, 0.02 * 6.0))
-    plain = diagnose.chi2_table(SimpleNamespace(table=t), 0.0, {})  # type: ignore[arg-type]
+    plain = diagnosis.chi2_table(SimpleNamespace(table=t), 0.0, {})  # type: ignore[arg-type]
     assert plain["z_eff"].to_list() == pytest.approx([5.0, 2.5, 5.0])

@@ -21,6 +21,8 @@ FLOATS = [
     "e_tangential_dashpot",
     "e_tangential_slider",
     "e_tangential",
+    "e_rolling",
+    "e_cohesion",
     "e_other",
 ]
 SCHEMA = {"kind": pl.String, "ball_i": pl.UInt32, "ball_j": pl.UInt32, **{c: pl.Float64 for c in FLOATS}}

@@ -15,7 +15,7 @@ import polars as pl
 import pytest
 
 import pmill_rs
-from pmill_rs import diagnose, discrepancy, measurements
+from pmill_rs import diagnosis, discrepancy, measurements
 from pmill_rs.errors import InvalidParameterError
 
 INDEPENDENT = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "independent"
@@ -117,7 +117,7 @@ def test_five_balls_at_250_rpm_are_multistable_and_scored_as_a_mixture() -> None
             "unit": ["W", "1/rev", "W"],
         }
     )
-    infos = diagnose.probe_multistable(pmill_rs.Model.paper(), meas, starts=6, revolutions=4, progress=False)
+    infos = diagnosis.probe_multistable(pmill_rs.Model.paper(), meas, starts=6, revolutions=4, progress=False)
     by = {k[0]: e for k, e in infos.items()}
     assert by[5].multistable, by[5].describe()
     assert not by[9].multistable, by[9].describe()

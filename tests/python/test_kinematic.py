@@ -12,7 +12,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import pmill_rs
-import pmill_rs.compare as C
+import pmill_rs.comparison as C
 from pmill_rs.errors import InvalidParameterError
 from pmill_rs.kinematic import CANNOT_PREDICT, Kinematic
 

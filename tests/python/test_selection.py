@@ -8,7 +8,7 @@ import polars as pl
 import pytest
 
 import pmill_rs
-from pmill_rs import diagnose, synthetic
+from pmill_rs import diagnosis, synthetic
 from pmill_rs.errors import InvalidParameterError
 
 FILLINGS = (7, 10, 13)
@@ -17,14 +17,14 @@ RUN = {"revolutions": 8, "warmup": 3, "top": 2, "grid": 5, "refine": 3, "progres
 
 def test_parameter_candidates() -> None:
     m = pmill_rs.Model.paper()
-    s = diagnose.parameter_spec(m, "speed_ratio")
+    s = diagnosis.parameter_spec(m, "speed_ratio")
     assert s.kind == "parameter" and s.path == "speed_ratio" and s.null == m.speed_ratio
     assert s.lower < -1.3 < s.upper and s.to_x(s.to_u(-1.3)) == pytest.approx(-1.3)
-    assert diagnose.set_params(m, {s.path: -1.3}).speed_ratio == -1.3
-    assert diagnose.spec_for(m, "mill_speed_factor").kind == "parameter"
-    assert diagnose.spec_for(m, "wall_damping").kind == "effect"
+    assert diagnosis.set_params(m, {s.path: -1.3}).speed_ratio == -1.3
+    assert diagnosis.spec_for(m, "mill_speed_factor").kind == "parameter"
+    assert diagnosis.spec_for(m, "wall_damping").kind == "effect"
     with pytest.raises(InvalidParameterError):
-        diagnose.parameter_spec(m, "colour")
+        diagnosis.parameter_spec(m, "colour")
     meas = pl.DataFrame({"observable": ["power_input"], "n_balls": [8], "value": [5.0], "sigma": [0.1], "unit": ["W"]})
     with pytest.raises(InvalidParameterError) as e:
         pmill_rs.diagnose(m, meas, max_effects=0, progress=False)
@@ -60,3 +60,58 @@ def test_null_data_make_nothing_missing_most_probable() -> None:
     assert pr is not None and pr["set"][0] == "nothing missing", pr
     assert pr["probability"].sum() == pytest.approx(1.0)
     assert len(d.path_steps) == 1
+
+
+def _fitted(value: float, gain: float, points: list[tuple[float, float]], parabola: bool = False) -> diagnosis.CandidateResult:
+    import numpy as np
+
+    spec = diagnosis.Spec("rolling_resistance", "mu_r", 0.0, 0.02, 0.0, 0.05, False)
+    return diagnosis.CandidateResult(
+        effect="rolling_resistance", path="rolling_resistance.mu_r", spec=spec, signature=np.zeros(1),
+        linear_value=value, linear_error=0.01, linear_delta_chi2=gain,
+        refined=True, value=value, error=0.007, score=100.0 - gain, base_score=100.0, chi2=100.0 - gain, n=40, parabola_error=parabola, fit_points=points,
+    )
+
+
+def test_a_dip_at_one_evaluation_earns_no_claim() -> None:
+    # A 13-condition run's false second claim: the best of scattered evaluations gained
+    # Δχ² 27 at rolling resistance 0.006, its neighbours (the null among them) nothing.
+    import math
+    from types import SimpleNamespace
+
+    dip = _fitted(0.006, 27.0, [(0.0, 100.0), (0.006, 73.0), (0.012, 101.0), (0.03, 99.0)])
+    assert dip.delta_bic == pytest.approx(27.0 - math.log(40))
+    assert dip.selection_gain == pytest.approx(0.0)  # the better neighbour is the null itself
+    assert dip.selection_delta_bic < 10.0
+    # A wide minimum: the better neighbour gains almost as much, and that counts.
+    wide = _fitted(0.02, 60.0, [(0.0, 100.0), (0.015, 45.0), (0.02, 40.0), (0.025, 48.0)])
+    assert wide.selection_gain == pytest.approx(55.0)
+    # A parabola's vertex is credited its whole gain.
+    assert _fitted(0.006, 27.0, [(0.0, 100.0), (0.006, 73.0), (0.012, 101.0)], parabola=True).selection_gain == pytest.approx(27.0)
+    # The probabilities credit what the selection credits: "nothing missing" wins against
+    # the dip with select=True, loses to it on the raw Δχ².
+    for c, select, top in ((dip, True, "nothing missing"), (dip, False, "rolling_resistance"), (wide, True, "rolling_resistance")):
+        rounds = [(SimpleNamespace(chi2=100.0), None, [c], [c])]
+        p = diagnosis._probabilities(rounds, [], None, 40, 10.0, select)
+        assert p["set"][0] == top, (c.value, select, p)
+        assert p["probability"].sum() == pytest.approx(1.0)
+
+
+def test_separating_drop_tests_tell_a_global_dashpot_from_a_wall_dashpot() -> None:
+    # The held-out pair the mill cannot decide: wall_damping 1.3e9 + a drag against a
+    # mis-set global dashpot 1.28e9. On the wall both dashpots are alike; ball on ball
+    # only the global one dissipates more.
+    m = pmill_rs.Model.paper()
+    empty = pl.DataFrame({"observable": [], "sigma": []}, schema={"observable": pl.Utf8, "sigma": pl.Float64})
+    t = diagnosis._separating_tests(m, empty, {"normal_damping": 1.28e9}, {"wall_damping.normal_damping": 1.3e9, "viscous_drag.coefficient": 0.15})
+    assert t.height == 12 and t["z"].is_sorted(descending=True)
+    top = t.row(0, named=True)
+    assert (top["observable"], top["surface"]) == ("restitution", "ball"), t
+    assert top["z"] > 3.0 and top["top"] < top["runner_up"]
+    wall = t.filter((pl.col("surface") == "wall") & (pl.col("observable") == "restitution"))
+    assert (wall["z"] < 1.0).all(), wall
+    # The table's own σ is used where it has that observable.
+    meas = pl.DataFrame({"observable": ["restitution"], "sigma": [0.05]})
+    t5 = diagnosis._separating_tests(m, meas, {"normal_damping": 1.28e9}, {"wall_damping.normal_damping": 1.3e9})
+    r = t5.filter((pl.col("surface") == "ball") & (pl.col("observable") == "restitution") & (pl.col("impact_speed") == 2.0)).row(0, named=True)
+    assert r["sigma"] == 0.05 and r["z"] == pytest.approx(abs(r["top"] - r["runner_up"]) / 0.05)
