@@ -58,6 +58,7 @@ import numpy as np
 import polars as pl
 
 from . import _core
+from ._runner import accepts_client
 from ._fitting import DIVERGED_PENALTY, Axis, trend_error
 from ._progress import StatusLine
 from . import measurements as _meas
@@ -553,6 +554,7 @@ class Calibration:
         return self.summary()
 
 
+@accepts_client
 def calibrate(
     model: Any,
     measurements: _meas.Source,

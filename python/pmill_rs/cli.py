@@ -156,49 +156,40 @@ def _template(a: argparse.Namespace) -> int:
     return 0
 
 
-def _compare(a: argparse.Namespace) -> int:
-    from .comparison import compare
-
+def _on_own_data(a: argparse.Namespace, run: Any, to_json: Any, **extra: Any) -> int:
+    """The shape of `pmill compare/diagnose/calibrate`: the mill and the table, the run
+    settings, ``run(model, table, **kw)``, the report with ``--out``, then ``to_json(result)``
+    with ``--json`` or the result's summary."""
     model, meas = _mill(a.mill), _table(a.file)
-    kw: dict[str, Any] = {"warmup": a.warmup, "workers": a.workers, "progress": a.progress}
+    kw: dict[str, Any] = {"warmup": a.warmup, "workers": a.workers, "progress": a.progress, **extra}
     if a.revolutions is not None:
         kw["revolutions"] = a.revolutions
-    c = compare(model, meas, **kw)
-    report = c.report(a.out) if a.out is not None else None
+    result = run(model, meas, **kw)
+    report = result.report(a.out) if a.out is not None else None
     if a.json:
-        out = {
-            "chi2": c.chi2,
-            "dof": c.dof,
-            "chi2_dof": c.chi2_dof,
-            "by_observable": _rows(c.scores),
-            "worst": _rows(c.worst(10)),
-            "unpredicted": c.unpredicted.height,
-            "report": str(report) if report else None,
-            "wall_time_s": c.wall_time_s,
-        }
+        out = {**to_json(result), "report": str(report) if report else None, "wall_time_s": result.wall_time_s}
         print(json.dumps(_json_safe(out), indent=2, allow_nan=False))
     else:
-        print(c.summary())
+        print(result.summary())
         if report:
             print(f"report: {report}")
     return 0
 
 
+def _compare(a: argparse.Namespace) -> int:
+    from .comparison import compare
+
+    def to_json(c: Any) -> dict[str, Any]:
+        return {"chi2": c.chi2, "dof": c.dof, "chi2_dof": c.chi2_dof, "by_observable": _rows(c.scores), "worst": _rows(c.worst(10)), "unpredicted": c.unpredicted.height}
+
+    return _on_own_data(a, compare, to_json)
+
+
 def _diagnose(a: argparse.Namespace) -> int:
     from .diagnosis import diagnose
 
-    model, meas = _mill(a.mill), _table(a.file)
-    kw: dict[str, Any] = {"warmup": a.warmup, "workers": a.workers, "progress": a.progress}
-    if a.revolutions is not None:
-        kw["revolutions"] = a.revolutions
-    if a.select:
-        kw.update(select=True, parameters=True)
-    if a.tracks is not None:
-        kw["tracks"] = _read_tracks(a.tracks)
-    d = diagnose(model, meas, **kw)
-    report = d.report(a.out) if a.out is not None else None
-    if a.json:
-        out = {
+    def to_json(d: Any) -> dict[str, Any]:
+        return {
             "verdict": d.verdict,
             "fits": d.fits,
             "claimed": [{"effect": c.effect, "path": c.path, "value": c.value, "error": c.error, "kind": c.kind} for c in d.claimed],
@@ -207,28 +198,19 @@ def _diagnose(a: argparse.Namespace) -> int:
             "separating": _rows(d.separating) if d.separating is not None else None,
             "baseline_chi2_dof": d.baseline_chi2_dof,
             "model_variants": d.evaluations,
-            "report": str(report) if report else None,
-            "wall_time_s": d.wall_time_s,
         }
-        print(json.dumps(_json_safe(out), indent=2, allow_nan=False))
-    else:
-        print(d.summary())
-        if report:
-            print(f"report: {report}")
-    return 0
+
+    extra: dict[str, Any] = {"select": True, "parameters": True} if a.select else {}
+    if a.tracks is not None:
+        extra["tracks"] = _read_tracks(a.tracks)
+    return _on_own_data(a, diagnose, to_json, **extra)
 
 
 def _calibrate(a: argparse.Namespace) -> int:
     from .calibration import calibrate
 
-    model, meas = _mill(a.mill), _table(a.file)
-    kw: dict[str, Any] = {"warmup": a.warmup, "workers": a.workers, "progress": a.progress}
-    if a.revolutions is not None:
-        kw["revolutions"] = a.revolutions
-    c = calibrate(model, meas, a.param, **kw)
-    report = c.report(a.out) if a.out is not None else None
-    if a.json:
-        out = {
+    def to_json(c: Any) -> dict[str, Any]:
+        return {
             "params": c.params,
             "errors": c.errors,
             "chi2_before": c.initial.chi2,
@@ -238,15 +220,9 @@ def _calibrate(a: argparse.Namespace) -> int:
             "evaluations": c.n_evaluations,
             "message": c.message,
             "model": c.model.to_dict(),
-            "report": str(report) if report else None,
-            "wall_time_s": c.wall_time_s,
         }
-        print(json.dumps(_json_safe(out), indent=2, allow_nan=False))
-    else:
-        print(c.summary())
-        if report:
-            print(f"report: {report}")
-    return 0
+
+    return _on_own_data(a, lambda m, t, **kw: calibrate(m, t, a.param, **kw), to_json)
 
 
 def _read_tracks(path: Path) -> Any:

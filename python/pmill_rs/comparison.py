@@ -76,7 +76,7 @@ import numpy as np
 import polars as pl
 
 from . import _core
-from ._runner import advance, run_pool
+from ._runner import accepts_client, advance, run_pool
 from . import measurements as _meas
 from .errors import InvalidParameterError, invalid
 from .measurements import CONDITIONS, DROP_CONDITIONS, MILL_CONDITIONS, OBSERVABLES
@@ -308,7 +308,8 @@ def _run_many(jobs: list[Any], revolutions: float | Sequence[float], warmup: flo
         total = int(sum((revs[i] + warmup) * m.revolution_period / m.dt for _, (i, m) in order))
         per_rev = sum(m.revolution_period / m.dt for _, (_, m) in order) / len(order)
         tasks = {key: (lambda sh, m=m, r=revs[i]: _run_mill(m, r, warmup, sh.counter, sh.lock, sh.stop)) for key, (i, m) in order}
-        done = run_pool(tasks, workers=workers, total_steps=total, steps_per_rev=per_rev * len(order), progress=progress)
+        weights = {key: (revs[i] + warmup) * m.revolution_period / m.dt for key, (i, m) in order}
+        done = run_pool(tasks, workers=workers, total_steps=total, steps_per_rev=per_rev * len(order), progress=progress, weights=weights)
         with _CACHE_LOCK:
             for key, run in done.items():
                 _CACHE[key] = run
@@ -1014,6 +1015,7 @@ def _check_predictions(p: Any, meas: pl.DataFrame, name: str) -> pl.DataFrame:
     return p
 
 
+@accepts_client
 def compare(
     model: Any,
     measurements: _meas.Source,

@@ -101,6 +101,7 @@ import numpy as np
 import polars as pl
 
 from . import _core
+from ._runner import accepts_client
 from . import discrepancy as _disc
 from . import effects as _effects
 from . import measurements as _meas
@@ -1205,6 +1206,7 @@ def _separating_tests(model: Any, meas: pl.DataFrame, a: dict[str, float], b: di
     return pl.DataFrame(recs).sort("z", descending=True)
 
 
+@accepts_client
 def diagnose(
     model: Any,
     measurements: _meas.Source,
