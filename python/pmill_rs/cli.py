@@ -104,6 +104,16 @@ def _parser() -> argparse.ArgumentParser:
     cb = own_data("calibrate", "fit model parameters to a measurement table")
     cb.add_argument("--param", action="append", required=True, metavar="PATH", help="a parameter to fit: a Model field (e.g. normal_damping) or effect.param (repeatable)")
 
+    an = sub.add_parser("animate", help="an animation (GIF or MP4) of the charge in the vial frame, impacts marked")
+    an.add_argument("--out", type=Path, default=Path("charge.gif"), help="output file, .gif or .mp4 (default ./charge.gif)")
+    an.add_argument("--mill", type=Path, default=None, metavar="MILL.toml", help="the mill described in TOML (default: the paper's P5)")
+    an.add_argument("--balls", type=int, default=None, help="number of balls (default: the mill's, 8 for the P5)")
+    an.add_argument("--rpm", type=float, default=None, help="arm speed in rev/min")
+    an.add_argument("--seconds", type=float, default=0.3, help="mill time filmed, s (default 0.3)")
+    an.add_argument("--warmup", type=float, default=3, help="vial revolutions before filming (default 3)")
+    an.add_argument("--fps", type=float, default=25, help="frames per second of the animation (default 25)")
+    an.add_argument("--slow", type=float, default=10, help="slow motion factor (default 10)")
+
     t = sub.add_parser("tracks", help="camera tracks: the body force missing from the paper's model (weak-form regression) and the mill's motion")
     t.add_argument("file", type=Path, help="tracks as .parquet or .csv: time (s), ball, x, y (m, vial frame), optional spin (rad/s), n_balls, rpm")
     t.add_argument("--balls", type=int, default=None, help="balls in the vial when the file has no n_balls column (default: the balls in the file)")
@@ -223,6 +233,20 @@ def _calibrate(a: argparse.Namespace) -> int:
         }
 
     return _on_own_data(a, lambda m, t, **kw: calibrate(m, t, a.param, **kw), to_json)
+
+
+def _animate(a: argparse.Namespace) -> int:
+    from .animate import animate
+
+    overrides: dict[str, Any] = {}
+    if a.balls is not None:
+        overrides["n_balls"] = a.balls
+    if a.rpm is not None:
+        overrides["rpm"] = a.rpm
+    model = _mill(a.mill).replace(**overrides)
+    path = animate(model, a.out, seconds=a.seconds, warmup=a.warmup, fps=a.fps, slow_motion=a.slow)
+    print(f"animation written to {path}")
+    return 0
 
 
 def _read_tracks(path: Path) -> Any:
@@ -425,6 +449,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _demo(a)
         if a.command == "tracks":
             return _tracks(a)
+        if a.command == "animate":
+            return _animate(a)
         if a.command == "template":
             return _template(a)
         if a.command == "compare":

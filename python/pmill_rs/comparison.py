@@ -953,7 +953,8 @@ class Comparison:
         figures (``figures/vs_<condition>.png``, ``figures/residuals.png``, and with
         ``history`` — a :func:`history` table or a list of (label, Comparison) — the score
         history table and ``figures/error_history.png``), plus ``comparison.csv`` and
-        ``scores.csv``, in ``directory``. Returns the path of ``report.md``."""
+        ``scores.csv``, in ``directory``, and ``report.html``: the same page with the figures
+        embedded, to open in a browser or send alone. Returns the path of ``report.md``."""
         from .plot import write_report
 
         return write_report(self, Path(directory), history=history, title=title, worst=worst)

@@ -766,7 +766,7 @@ class Diagnosis:
         ``figures/error_history.png``, ``ranking.csv`` and ``history.csv`` in
         ``directory``, plus the recalibrated comparison's own report under
         ``recalibrated/``. Returns the path of ``diagnosis.md``."""
-        from .plot import error_history, markdown_table
+        from .plot import error_history, markdown_table, write_html
 
         d = Path(directory)
         (d / "figures").mkdir(parents=True, exist_ok=True)
@@ -846,6 +846,7 @@ class Diagnosis:
             lines += [f"The recalibrated model's comparison: [recalibrated/report.md](recalibrated/report.md).", ""]
         p = d / "diagnosis.md"
         p.write_text("\n".join(lines), encoding="utf-8")
+        write_html(p)
         return p
 
 

@@ -254,6 +254,79 @@ def write_report(comp: Comparison, directory: Path, *, history: Any = None, titl
         md += ["![error history](figures/error_history.png)", ""]
     path = directory / "report.md"
     path.write_text("\n".join(md), encoding="utf-8")
+    write_html(path)
     return path
+
+
+def _inline(text: str) -> str:
+    import html
+    import re
+
+    t = html.escape(text, quote=False)
+    t = re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", t)
+    t = re.sub(r"`([^`]+)`", r"<code>\1</code>", t)
+    return re.sub(r"\[([^\]]+)\]\(([^)]+)\)", r'<a href="\2">\1</a>', t)
+
+
+def markdown_html(md: str, base: Path, title: str = "pmill_rs report") -> str:
+    """One self-contained HTML page from a report's Markdown (the subset the reports use:
+    headings, paragraphs, lists, pipe tables, **bold**, `code`, links and images), every
+    image embedded as base64 PNG, so that the page can be mailed or archived alone."""
+    import base64
+    import html
+    import re
+
+    out = ["<!doctype html>", '<html><head><meta charset="utf-8">', f"<title>{html.escape(title)}</title>",
+           "<style>body{font-family:sans-serif;max-width:70em;margin:2em auto;line-height:1.4}"
+           "table{border-collapse:collapse;font-size:90%}td,th{border:1px solid #bbb;padding:2px 6px}"
+           "img{max-width:100%}code{background:#f3f3f3}</style></head><body>"]
+    lines = md.splitlines()
+    i = 0
+    while i < len(lines):
+        ln = lines[i]
+        img = re.fullmatch(r"!\[([^\]]*)\]\(([^)]+)\)", ln.strip())
+        if img:
+            f = base / img.group(2)
+            if f.is_file():
+                data = base64.b64encode(f.read_bytes()).decode("ascii")
+                out.append(f'<p><img alt="{html.escape(img.group(1))}" src="data:image/png;base64,{data}"></p>')
+            else:
+                out.append(f"<p>[missing figure {html.escape(img.group(2))}]</p>")
+        elif ln.startswith("#"):
+            level = len(ln) - len(ln.lstrip("#"))
+            out.append(f"<h{level}>{_inline(ln[level:].strip())}</h{level}>")
+        elif ln.startswith("|"):
+            rows = []
+            while i < len(lines) and lines[i].startswith("|"):
+                cells = [c.strip() for c in lines[i].strip().strip("|").split("|")]
+                if not all(re.fullmatch(r":?-{3,}:?", c) for c in cells):
+                    rows.append(cells)
+                i += 1
+            i -= 1
+            head, *body = rows or [[]]
+            out.append("<table><tr>" + "".join(f"<th>{_inline(c)}</th>" for c in head) + "</tr>")
+            out += ["<tr>" + "".join(f"<td>{_inline(c)}</td>" for c in r) + "</tr>" for r in body]
+            out.append("</table>")
+        elif ln.startswith("- "):
+            out.append("<ul>")
+            while i < len(lines) and lines[i].startswith("- "):
+                out.append(f"<li>{_inline(lines[i][2:])}</li>")
+                i += 1
+            i -= 1
+            out.append("</ul>")
+        elif ln.strip():
+            out.append(f"<p>{_inline(ln)}</p>")
+        i += 1
+    out.append("</body></html>")
+    return "\n".join(out)
+
+
+def write_html(markdown_path: Path) -> Path:
+    """Beside a report's ``NAME.md``, ``NAME.html``: the same page with its figures inside."""
+    text = markdown_path.read_text(encoding="utf-8")
+    first = next((ln.lstrip("# ").strip() for ln in text.splitlines() if ln.startswith("#")), "pmill_rs report")
+    out = markdown_path.with_suffix(".html")
+    out.write_text(markdown_html(text, markdown_path.parent, first), encoding="utf-8")
+    return out
 
 

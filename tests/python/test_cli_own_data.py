@@ -95,3 +95,22 @@ def test_bad_input_exits_2_naming_the_problem(tmp_path: Path, args: tuple[str, .
     assert needle in p.stderr and p.stderr.count("\n") == 1, p.stderr
     if "BADMILL" in args:
         assert "line 2" in p.stderr
+
+
+def test_animate_writes_a_gif_with_one_frame_per_sample(tmp_path: Path) -> None:
+    from PIL import Image
+
+    from pmill_rs import animate
+
+    m = pmill_rs.Model.paper(8, 0.5)
+    tr, ev, frame_dt = animate.frames(m, seconds=0.04, warmup=2, fps=10, slow_motion=10)
+    assert frame_dt == pytest.approx(0.01, rel=1e-9)
+    assert tr["frame"].n_unique() == 4 and tr.height == 4 * 8
+    assert ev.height > 0 and ev["frame"].min() >= 0 and ev["frame"].max() <= 3  # the charge collides
+    out = tmp_path / "c.gif"
+    p = _cli("animate", "--out", str(out), "--seconds", "0.04", "--warmup", "2", "--fps", "10", "--slow", "10")
+    assert p.returncode == 0, p.stderr
+    with Image.open(out) as im:
+        assert im.format == "GIF" and im.n_frames == 4
+    bad = _cli("animate", "--out", str(tmp_path / "c.avi"))
+    assert bad.returncode == 2 and ".gif or .mp4" in bad.stderr

@@ -294,4 +294,10 @@ def test_plots_and_report(tmp_path: Path, model: pmill_rs.Model, preds: pl.DataF
         assert (tmp_path / "rep" / f).stat().st_size > 0, f
     back = pl.read_csv(tmp_path / "rep" / "comparison.csv")
     assert back.height == meas.height
+    # One HTML page with every figure inside it: no file reference left, each PNG embedded.
+    page = (tmp_path / "rep" / "report.html").read_text()
+    n_figures = text.count("](figures/")
+    assert page.count('src="data:image/png;base64,') == n_figures >= 4
+    assert "missing figure" not in page and 'src="figures/' not in page
+    assert "<table>" in page and "<h2>Scores</h2>" in page
     assert "χ²/dof" in comp.summary()
