@@ -1,8 +1,18 @@
-"""Stepping simulations in chunks on a pool of worker threads (study, comparison).
+"""Stepping simulations in chunks on a pool of worker threads (study, comparison), on a
+Dask cluster, and keeping finished conditions on disk.
 
 The engine releases the GIL while it steps; chunks of 20 000 steps (20 ms of mill time)
 keep a shared progress counter moving and let a stop request (Ctrl-C in the main thread,
 or a failure in another worker) end the worker within a fraction of a second.
+
+Resumable work: inside :func:`using_cache` (``cache_dir=`` of sweeps, comparisons,
+calibrations and diagnoses; ``pmill reproduce`` and the commands with ``--out`` use
+``OUT/cache``) every finished job is written at once to its own file, named by a hash of
+what determines it (the model's every field, effects and expressions, the run settings,
+the package version), and a job whose file exists is read instead of run. An interrupted
+or crashed study rerun with the same directory skips what was done and ends with the same
+numbers as an uninterrupted one. The files are pickles, written atomically: read them only
+from a directory you wrote.
 """
 
 from __future__ import annotations
@@ -10,9 +20,13 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import functools
+import hashlib
 import inspect
+import os
+import pickle
 import threading
 import time
+from pathlib import Path
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Callable, Hashable, Iterator, TypeVar
@@ -84,23 +98,90 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 
 def accepts_client(fn: F) -> F:
-    """Give ``fn`` a keyword ``client=None``: a ``dask.distributed.Client`` that its pools
-    send their runs to (one condition per task), or None for local threads."""
+    """Give ``fn`` the keywords ``client=None`` (a ``dask.distributed.Client`` that its
+    pools send their runs to, one condition per task; None: local threads) and
+    ``cache_dir=None`` (a directory that keeps every finished condition, :func:`using_cache`)."""
 
     @functools.wraps(fn)
-    def wrapper(*args: Any, client: Any = None, **kwargs: Any) -> Any:
-        if client is None:  # inside another call's client, keep it
-            return fn(*args, **kwargs)
-        with using_client(client):
+    def wrapper(*args: Any, client: Any = None, cache_dir: Any = None, **kwargs: Any) -> Any:
+        # None keeps what an enclosing call set (a diagnosis's comparisons, say).
+        with contextlib.ExitStack() as stack:
+            if client is not None:
+                stack.enter_context(using_client(client))
+            if cache_dir is not None:
+                stack.enter_context(using_cache(cache_dir))
             return fn(*args, **kwargs)
 
     sig = inspect.signature(fn)
     params = list(sig.parameters.values())
     at = next((i for i, p in enumerate(params) if p.kind is inspect.Parameter.VAR_KEYWORD), len(params))
-    params.insert(at, inspect.Parameter("client", inspect.Parameter.KEYWORD_ONLY, default=None, annotation="Any"))
+    for name in ("cache_dir", "client"):
+        params.insert(at, inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=None, annotation="Any"))
     wrapper.__signature__ = sig.replace(parameters=params)  # type: ignore[attr-defined]
-    wrapper.__doc__ = (fn.__doc__ or "") + "\n\n    ``client``: a ``dask.distributed.Client`` to run the simulations on, one condition per task\n    (``pip install 'pmill_rs[dask]'``); the numbers are those of a local run, bit for bit."
+    wrapper.__doc__ = (fn.__doc__ or "") + (
+        "\n\n    ``client``: a ``dask.distributed.Client`` to run the simulations on, one condition per task"
+        "\n    (``pip install 'pmill_rs[dask]'``); the numbers are those of a local run, bit for bit."
+        "\n    ``cache_dir``: keep every finished condition there and reuse it on a rerun (resumable"
+        "\n    after Ctrl-C or a crash; see :mod:`pmill_rs._runner`)."
+    )
     return wrapper  # type: ignore[return-value]
+
+
+#: The directory finished jobs are kept in (None: not kept).
+_CACHE_DIR: contextvars.ContextVar[Path | None] = contextvars.ContextVar("pmill_rs_cache_dir", default=None)
+
+
+@contextlib.contextmanager
+def using_cache(directory: str | os.PathLike[str] | None) -> Iterator[None]:
+    """Within the block, :func:`run_pool` keeps every finished job in ``directory`` and
+    reads those already there instead of running them (None: nothing kept)."""
+    if directory is None:
+        yield
+        return
+    d = Path(directory)
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        from .errors import invalid
+
+        raise invalid("cache_dir", str(d), f"cannot be created: {e.strerror or e}") from None
+    token = _CACHE_DIR.set(d)
+    try:
+        yield
+    finally:
+        _CACHE_DIR.reset(token)
+
+
+def cache_name(kind: str, model: Any, **settings: Any) -> str:
+    """The text a cached job is named by: its kind, every field of ``model`` (effects and
+    expressions included, floats to the bit), the settings and the package version."""
+    import json
+
+    from . import __version__
+
+    return json.dumps({"kind": kind, "model": model.to_dict(), "settings": settings, "version": __version__}, sort_keys=True, default=repr)
+
+
+def _cache_file(directory: Path, name: str) -> Path:
+    return directory / (hashlib.sha256(name.encode()).hexdigest()[:32] + ".pkl")
+
+
+def _read_cached(f: Path) -> Any:
+    try:
+        with open(f, "rb") as fh:
+            return pickle.load(fh)
+    except Exception:
+        return _MISSING  # unreadable (a crash mid-write cannot leave one, but a user can): rerun
+
+
+def _write_cached(f: Path, result: Any) -> None:
+    tmp = f.with_suffix(f".{os.getpid()}.{threading.get_ident()}.tmp")
+    with open(tmp, "wb") as fh:
+        pickle.dump(result, fh, protocol=pickle.HIGHEST_PROTOCOL)
+    os.replace(tmp, f)
+
+
+_MISSING = object()
 
 
 def _on_worker(job: Callable[[Shared], R]) -> R:
@@ -108,7 +189,7 @@ def _on_worker(job: Callable[[Shared], R]) -> R:
     return job(Shared())
 
 
-def _run_on_client(client: Any, jobs: dict[K, Callable[[Shared], R]], bar: Progress, weights: dict[K, float], poll: float) -> dict[K, R]:
+def _run_on_client(client: Any, jobs: dict[K, Callable[[Shared], R]], bar: Progress, weights: dict[K, float], poll: float, on_done: Callable[[K, R], None]) -> dict[K, R]:
     futures = {key: client.submit(_on_worker, job, pure=False) for key, job in jobs.items()}
     done: dict[K, R] = {}
     steps = 0.0
@@ -117,6 +198,7 @@ def _run_on_client(client: Any, jobs: dict[K, Callable[[Shared], R]], bar: Progr
         while pending:
             for key in [k for k, f in pending.items() if f.done()]:
                 done[key] = pending.pop(key).result()
+                on_done(key, done[key])
                 steps += weights[key]
             bar.update(int(steps))
             if pending:
@@ -130,7 +212,7 @@ def _run_on_client(client: Any, jobs: dict[K, Callable[[Shared], R]], bar: Progr
     return done
 
 
-def run_pool(jobs: dict[K, Callable[[Shared], R]], *, workers: int, total_steps: int, steps_per_rev: float, progress: bool | None, poll: float = 0.02, weights: dict[K, float] | None = None) -> dict[K, R]:
+def run_pool(jobs: dict[K, Callable[[Shared], R]], *, workers: int, total_steps: int, steps_per_rev: float, progress: bool | None, poll: float = 0.02, weights: dict[K, float] | None = None, names: dict[K, str] | None = None) -> dict[K, R]:
     """Run every job on ``workers`` threads, in the order given (put the longest first, so
     the workers finish together), with one progress bar over ``total_steps``. A job steps
     its simulations with :func:`advance` on the :class:`Shared` it is given. Ctrl-C or a
@@ -141,14 +223,37 @@ def run_pool(jobs: dict[K, Callable[[Shared], R]], *, workers: int, total_steps:
     Inside :func:`using_client`, the jobs go to the Dask cluster instead, one task each
     (``workers`` is then the cluster's business); the bar moves as tasks finish, by their
     ``weights`` (steps; default equal shares). The engine is deterministic, so the results
-    are the same bit for bit as on local threads."""
+    are the same bit for bit as on local threads.
+
+    Inside :func:`using_cache`, a job with a name (``names``, see :func:`cache_name`) whose
+    file exists is read instead of run, and every other named job is written as soon as it
+    finishes."""
+    w = dict(weights or {k: total_steps / max(len(jobs), 1) for k in jobs})
+    cache = _CACHE_DIR.get()
+    done: dict[K, R] = {}
+    files: dict[K, Path] = {}
+    if cache is not None and names:
+        files = {k: _cache_file(cache, names[k]) for k in jobs if k in names}
+        for k, f in files.items():
+            if f.exists():
+                r = _read_cached(f)
+                if r is not _MISSING:
+                    done[k] = r
+        jobs = {k: j for k, j in jobs.items() if k not in done}
+        total_steps = max(int(total_steps - sum(w.get(k, 0.0) for k in done)), 1)
+
+    def on_done(key: K, result: R) -> None:
+        if key in files:
+            _write_cached(files[key], result)
+
+    if not jobs:
+        return done
     client = _CLIENT.get()
     if client is not None:
-        w = weights or {k: total_steps / max(len(jobs), 1) for k in jobs}
-        return _run_on_client(client, jobs, Progress(progress, total_steps, steps_per_rev), w, poll)
+        done.update(_run_on_client(client, jobs, Progress(progress, total_steps, steps_per_rev), {k: w[k] for k in jobs}, poll, on_done))
+        return done
     shared = Shared()
     bar = Progress(progress, total_steps, steps_per_rev)
-    done: dict[K, R] = {}
     with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
         futures = {key: pool.submit(job, shared) for key, job in jobs.items()}
         try:
@@ -158,6 +263,7 @@ def run_pool(jobs: dict[K, Callable[[Shared], R]], *, workers: int, total_steps:
                     fut = futures[key]
                     if fut.done():
                         done[key] = fut.result()
+                        on_done(key, done[key])
                         pending.discard(key)
                 bar.update(shared.counter[0])
                 if pending:

@@ -594,7 +594,7 @@ def calibrate(
     from scipy.optimize import minimize, minimize_scalar
 
     t0 = time.perf_counter()
-    meas = _meas.load(measurements)
+    meas = _meas.load(measurements, model)
     if isinstance(params, str):
         params = [params]
     params = [_check_path(model, p) for p in params]

@@ -68,6 +68,7 @@ def _parser() -> argparse.ArgumentParser:
     q.add_argument("--warmup", type=float, default=5, help="warm-up revolutions (default 5)")
     q.add_argument("--balls", type=int, nargs="+", default=None, help="ball counts to run (default 3..16)")
     q.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
+    q.add_argument("--fresh", action="store_true", help="rerun every condition (default: reuse those finished in OUT/cache by an interrupted run)")
     qp = q.add_mutually_exclusive_group()
     qp.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show the progress bar")
     qp.add_argument("--no-progress", dest="progress", action="store_false", help="never show the progress bar")
@@ -174,6 +175,8 @@ def _on_own_data(a: argparse.Namespace, run: Any, to_json: Any, **extra: Any) ->
     kw: dict[str, Any] = {"warmup": a.warmup, "workers": a.workers, "progress": a.progress, **extra}
     if a.revolutions is not None:
         kw["revolutions"] = a.revolutions
+    if a.out is not None:
+        kw["cache_dir"] = a.out / "cache"  # rerun after an interrupt: finished conditions are reused
     result = run(model, meas, **kw)
     report = result.report(a.out) if a.out is not None else None
     if a.json:
@@ -389,7 +392,7 @@ def _reproduce(a: argparse.Namespace) -> int:
     if a.balls is not None:
         kwargs["n_balls"] = tuple(a.balls)
     t0 = time.perf_counter()
-    path = reproduce(a.out, quick=a.quick, revolutions=a.revolutions, warmup=a.warmup, workers=a.workers, progress=a.progress, **kwargs)
+    path = reproduce(a.out, quick=a.quick, revolutions=a.revolutions, warmup=a.warmup, workers=a.workers, progress=a.progress, resume=not a.fresh, **kwargs)
     print(f"claims report: {path} ({time.perf_counter() - t0:.0f} s)")
     for line in path.read_text(encoding="utf-8").splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]

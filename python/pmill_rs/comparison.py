@@ -76,7 +76,7 @@ import numpy as np
 import polars as pl
 
 from . import _core
-from ._runner import accepts_client, advance, run_pool
+from ._runner import accepts_client, advance, cache_name, run_pool
 from . import measurements as _meas
 from .errors import InvalidParameterError, invalid
 from .measurements import CONDITIONS, DROP_CONDITIONS, MILL_CONDITIONS, OBSERVABLES
@@ -309,7 +309,8 @@ def _run_many(jobs: list[Any], revolutions: float | Sequence[float], warmup: flo
         per_rev = sum(m.revolution_period / m.dt for _, (_, m) in order) / len(order)
         tasks = {key: (lambda sh, m=m, r=revs[i]: _run_mill(m, r, warmup, sh.counter, sh.lock, sh.stop)) for key, (i, m) in order}
         weights = {key: (revs[i] + warmup) * m.revolution_period / m.dt for key, (i, m) in order}
-        done = run_pool(tasks, workers=workers, total_steps=total, steps_per_rev=per_rev * len(order), progress=progress, weights=weights)
+        names = {key: cache_name("mill_run", m, revolutions=revs[i], warmup=float(warmup)) for key, (i, m) in order}
+        done = run_pool(tasks, workers=workers, total_steps=total, steps_per_rev=per_rev * len(order), progress=progress, weights=weights, names=names)
         with _CACHE_LOCK:
             for key, run in done.items():
                 _CACHE[key] = run
@@ -1055,7 +1056,7 @@ def compare(
         raise invalid("rate_constant", rate_constant, "must be None (fitted) or finite and >= 0 (kg/J)")
     if isinstance(n_fitted, bool) or not isinstance(n_fitted, int) or n_fitted < 0:
         raise invalid("n_fitted", n_fitted, "must be an integer >= 0")
-    meas = _meas.load(measurements)
+    meas = _meas.load(measurements, model)
     t0 = time.perf_counter()
     if predictions is None:
         raw, default_name = _predictions_of(model, meas, revolutions, warmup, workers, progress, ensemble)

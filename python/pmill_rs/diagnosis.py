@@ -1093,7 +1093,7 @@ def _joint_fit(model: Any, selected: list[CandidateResult], *, say: Any, evaluat
     return _JointFit([sp.path for sp in specs], values, errors, cov, corr, sc_best if accepted else scores[0], accepted, evals, note)
 
 
-def _probabilities(rounds: list[Any], selected: list[CandidateResult], joint: _JointFit | None, n: int, threshold: float, select: bool = False) -> pl.DataFrame:
+def _probabilities(rounds: list[Any], selected: list[CandidateResult], joint: _JointFit | None, n: int, threshold: float, select: bool = False, path: list[CandidateResult] | None = None) -> pl.DataFrame:
     """Posterior probabilities of every candidate set the selection considered, as BIC
     weights: P(set) ∝ π(set) exp(−BIC/2), BIC = S + k ln n (S the discrepancy score, or χ²
     with fixed floors; a screened-only candidate by S − its linear Δχ², a first-order
@@ -1105,7 +1105,12 @@ def _probabilities(rounds: list[Any], selected: list[CandidateResult], joint: _J
     candidates the best of them gains more (the single-effect benchmark matrix set the
     threshold at 10 on held-out data: no false claim on null data). A set reached twice
     (sequential and joint) keeps its lower BIC. With ``select`` a refined set is credited
-    its :attr:`CandidateResult.selection_gain`, as the selection is."""
+    its :attr:`CandidateResult.selection_gain`, as the selection is.
+
+    Round r scores its candidates against its own baseline, the model with the first r
+    choices of ``path`` (default ``selected``; the whole selection path when the claim was
+    cut short), with the discrepancy refitted to it; that baseline enters as the set of
+    those r choices, so that a set and its extensions are weighed on the same terms."""
     ln_n = math.log(max(n, 1))
     best: dict[frozenset[str], tuple[float, int, str]] = {}
 
@@ -1117,10 +1122,10 @@ def _probabilities(rounds: list[Any], selected: list[CandidateResult], joint: _J
         if key not in best or bic < best[key][0]:
             best[key] = (bic, len(members), source)
 
+    path = selected if path is None else path
     for r, (base_r, _comp, results_r, _chosen) in enumerate(rounds):
-        prefix = [c.effect for c in selected[:r]]
-        if r == 0:
-            put([], base_r.chi2, "fit")
+        prefix = [c.effect for c in path[:r]]
+        put(prefix, base_r.chi2, "fit")
         for c in results_r:
             if c.refined:
                 fitted = c.score if math.isfinite(c.score) else c.chi2
@@ -1327,7 +1332,7 @@ def diagnose(
         from .tracks import with_tracks
 
         measurements = with_tracks(measurements, tracks, model)
-    meas = _meas.load(measurements)
+    meas = _meas.load(measurements, model)
     cands = list(_effects.catalog()) if candidates is None else list(candidates)
     specs: list[Spec] = []
     have = set((model.effects or {}).keys())
@@ -1669,8 +1674,8 @@ def diagnose(
     # The claim is the most probable set: the forward path and the prior of
     # :func:`_probabilities` agree by construction, but a joint refit can make a shorter
     # prefix of the path the more probable set, and then the later choices are not claimed.
-    probabilities = _probabilities(rounds, selected, joint, n, threshold, select)
     path_selected, path_joint = list(selected), joint
+    probabilities = _probabilities(rounds, selected, joint, n, threshold, select, path_selected)
     if select and selected:
         fitted_sets = probabilities.filter(pl.col("source") != "screened")
         top_set: set[str] = set(fitted_sets["members"][0].to_list()) if fitted_sets.height else set()
@@ -1681,7 +1686,7 @@ def diagnose(
             selected = selected[:k_top]
             if joint is not None and len(joint.paths) != len(selected):
                 joint = None
-            probabilities = _probabilities(rounds, selected, joint, n, threshold, select)
+            probabilities = _probabilities(rounds, selected, joint, n, threshold, select, path_selected)
 
     # 4. verdict.
     ref = sorted(chosen, key=lambda c: -c.delta_bic)

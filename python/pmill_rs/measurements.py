@@ -93,6 +93,7 @@ from .errors import InvalidParameterError
 __all__ = [
     "Observable",
     "template",
+    "check_against",
     "OBSERVABLES",
     "CONDITIONS",
     "DROP_CONDITIONS",
@@ -366,8 +367,9 @@ def _read(source: Source) -> tuple[pl.DataFrame, str, int | None]:
     raise err
 
 
-def load(source: Source) -> pl.DataFrame:
-    """Read and validate a measurement table (CSV or Parquet path, or a DataFrame).
+def load(source: Source, model: Any = None) -> pl.DataFrame:
+    """Read and validate a measurement table (CSV or Parquet path, or a DataFrame); with
+    ``model``, also check its conditions against that model (:func:`check_against`).
 
     Returns a new DataFrame with the columns :data:`COLUMNS` (``row`` is the row's position
     in the source, 0-based, unless the source has its own integer ``row`` column), followed
@@ -382,7 +384,27 @@ def load(source: Source) -> pl.DataFrame:
     ``err.value`` and ``err.expected`` describe the first one. No row is ever dropped.
     """
     df, where, line_offset = _read(source)
-    return _validate(df, where, line_offset)
+    out = _validate(df, where, line_offset)
+    if model is not None:
+        check_against(out, model, where=where, line_offset=line_offset)
+    return out
+
+
+def check_against(meas: pl.DataFrame, model: Any, *, where: str = "measurements", line_offset: int | None = None) -> None:
+    """Check the conditions of a loaded table against the model it will be compared with,
+    before anything runs: every mill row's ``n_balls`` must fit the model's vial (at most
+    ``Model.max_balls`` balls of the model's radius, 19 for the paper's P5). Raises
+    ``InvalidParameterError`` naming each row, the column, the value and the range."""
+    if not (hasattr(model, "replace") and hasattr(model, "max_balls")):
+        return  # not an engine model (e.g. the kinematic baseline): no vial to fill
+    probs = _Problems(where, line_offset)
+    mill = [o for o, ob in OBSERVABLES.items() if ob.kind == "mill"]
+    rows = meas.filter(pl.col("observable").is_in(mill) & pl.col("n_balls").is_not_null())
+    if rows.height:
+        most = int(model.replace(n_balls=1).max_balls)
+        for r in rows.filter(pl.col("n_balls") > most).iter_rows(named=True):
+            probs.add(int(r["row"]), r["observable"], "n_balls", int(r["n_balls"]), f"the model's vial (R_v = {model.vial_radius:g} m) holds 1 to {most} balls of radius {model.ball_radius:g} m")
+    probs.raise_if_any()
 
 
 def validate(df: pl.DataFrame) -> pl.DataFrame:

@@ -35,8 +35,13 @@ def reproduce(
     model: Any = None,
     workers: int = 2,
     progress: bool | None = None,
+    resume: bool = True,
 ) -> Path:
     """Run the study and write the report; returns the path of ``claims.md``.
+
+    Each finished condition is kept in ``OUT/cache`` at once (``resume``, the default): a
+    rerun after Ctrl-C or a crash skips what was done and writes the same numbers as an
+    uninterrupted run. ``resume=False`` reruns everything (and keeps nothing).
 
     ``quick`` counts 50 revolutions instead of 500. ``lab_check`` lists the ball counts
     (e = 0.5) rerun in the lab frame to cross-check the rotating frame (by default fillings
@@ -48,14 +53,15 @@ def reproduce(
     revs = revolutions if revolutions is not None else (QUICK_REVOLUTIONS if quick else FULL_REVOLUTIONS)
     base = model if model is not None else _core.Model.paper()
     t0 = time.perf_counter()
-    main = sweep(base, n_balls=n_balls, restitution=restitution, revolutions=revs, warmup=warmup, workers=workers, progress=progress)
+    cache = out / "cache" if resume else None
+    main = sweep(base, n_balls=n_balls, restitution=restitution, revolutions=revs, warmup=warmup, workers=workers, progress=progress, cache_dir=cache)
     t_main = time.perf_counter() - t0
     lab = None
     lab_ns = [n for n in lab_check if n in n_balls]
     if lab_ns and 0.5 in restitution:
-        lab = sweep(base, n_balls=lab_ns, restitution=(0.5,), revolutions=revs, warmup=warmup, frames=("lab",), workers=workers, progress=progress)
+        lab = sweep(base, n_balls=lab_ns, restitution=(0.5,), revolutions=revs, warmup=warmup, frames=("lab",), workers=workers, progress=progress, cache_dir=cache)
     traj_ns = [n for n in trajectory_balls if n <= base.max_balls]
-    strobe = sweep(base, n_balls=traj_ns, restitution=(0.5,), revolutions=1, warmup=max(warmup, 5), workers=workers, progress=progress, trajectory_every=50)
+    strobe = sweep(base, n_balls=traj_ns, restitution=(0.5,), revolutions=1, warmup=max(warmup, 5), workers=workers, progress=progress, trajectory_every=50, cache_dir=cache)
     wall = time.perf_counter() - t0
 
     table = main.table if lab is None else pl.concat([main.table, lab.table], how="diagonal_relaxed")

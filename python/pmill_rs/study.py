@@ -29,7 +29,7 @@ import numpy as np
 import polars as pl
 
 from . import _core
-from ._runner import accepts_client, advance, run_pool
+from ._runner import accepts_client, advance, cache_name, run_pool
 from .errors import invalid
 
 #: The paper's normal dashpot coefficient Ĉn (N s m^-3) by coefficient of restitution.
@@ -243,7 +243,8 @@ def sweep(
     total = int(sum((revolutions + warmup) * per_rev for _ in conditions))
     t0 = time.perf_counter()
     jobs = {(n, e, f): (lambda sh, m=m: _run_condition(m, revolutions, warmup, sh.counter, sh.lock, trajectory_every, sh.stop)) for n, e, f, m in conditions}
-    results = run_pool(jobs, workers=workers, total_steps=total, steps_per_rev=per_rev * max(len(conditions), 1), progress=progress, poll=0.05)
+    names = {(n, e, f): cache_name("condition", m, revolutions=float(revolutions), warmup=float(warmup), trajectory_every=int(trajectory_every)) for n, e, f, m in conditions}
+    results = run_pool(jobs, workers=workers, total_steps=total, steps_per_rev=per_rev * max(len(conditions), 1), progress=progress, poll=0.05, names=names)
     for key, res in results.items():
         res.row["restitution"] = key[1]
     keys = sorted(results, key=lambda k: (k[2], -k[1], k[0]))

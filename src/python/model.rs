@@ -247,7 +247,8 @@ model_class! {
         ball_density: f64 ["kg/m^3"] get |m| m.balls.density, set |m, n, v| m.balls.density = float_arg(n, v)?;
         /// Planetary arm radius L (m): mill axis to vial axis. Paper: 0.122.
         arm_radius: f64 ["m"] get |m| m.mill.arm_radius, set |m, n, v| m.mill.arm_radius = float_arg(n, v)?;
-        /// Arm angular velocity Ω (rad/s). Paper: 31.416 (300 rpm).
+        /// Arm angular velocity Ω (rad/s). Paper: 31.416 (300 rpm). Negative: the mill turns
+        /// the other way (vial too, k unchanged): the motion is the mirror image, y → −y.
         arm_speed: f64 ["rad/s"] get |m| m.mill.arm_speed, set |m, n, v| m.mill.arm_speed = float_arg(n, v)?;
         /// Speed ratio k: the vial turns at k·Ω absolute. Paper: -1.25.
         speed_ratio: f64 ["-"] get |m| m.mill.speed_ratio, set |m, n, v| m.mill.speed_ratio = float_arg(n, v)?;

@@ -204,3 +204,20 @@ def test_own_row_ids() -> None:
 def test_empty_table() -> None:
     t = measurements.empty()
     assert t.height == 0 and t.columns == list(measurements.COLUMNS)
+
+
+def test_conditions_are_checked_against_the_model_at_load(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    # A row at 40 balls in the P5's 19-ball vial fails at load, naming row, column and range.
+    import pmill_rs
+
+    t = pl.DataFrame({"observable": ["power_total", "power_total", "restitution"], "n_balls": [8, 40, None], "impact_speed": [None, None, 2.0], "value": [5.0, 9.0, 0.5], "sigma": [0.1, 0.1, 0.01], "unit": ["W", "W", "-"]})
+    loaded = measurements.load(t)  # without a model: nothing to check against
+    assert loaded.height == 3
+    with pytest.raises(InvalidParameterError) as e:
+        measurements.load(t, pmill_rs.Model.paper())
+    assert e.value.field == "n_balls" and e.value.row == 1 and "1 to 19 balls" in str(e.value)  # type: ignore[attr-defined]
+    # Smaller balls fit more: the same table is fine for a mill of 3 mm balls.
+    measurements.load(t, pmill_rs.Model.paper(1, 0.5, ball_radius=3e-3))
+    # compare refuses it before running anything.
+    with pytest.raises(InvalidParameterError, match="1 to 19 balls"):
+        pmill_rs.compare(pmill_rs.Model.paper(), t, progress=False)

@@ -115,3 +115,22 @@ def test_separating_drop_tests_tell_a_global_dashpot_from_a_wall_dashpot() -> No
     t5 = diagnosis._separating_tests(m, meas, {"normal_damping": 1.28e9}, {"wall_damping.normal_damping": 1.3e9})
     r = t5.filter((pl.col("surface") == "ball") & (pl.col("observable") == "restitution") & (pl.col("impact_speed") == 2.0)).row(0, named=True)
     assert r["sigma"] == 0.05 and r["z"] == pytest.approx(abs(r["top"] - r["runner_up"]) / 0.05)
+
+
+def test_a_chosen_set_is_weighed_against_its_extensions_on_the_rounds_own_terms() -> None:
+    # Round 2 refits the discrepancy to the model with A and scores A lower (60) than the
+    # round-1 fit did (75). Its candidates gain nothing over that baseline: "A" must come
+    # out most probable, not "A + B" at the round's lower scale.
+    from types import SimpleNamespace
+
+    a = _fitted(0.02, 25.0, [(0.0, 100.0), (0.015, 78.0), (0.02, 75.0), (0.025, 79.0)], parabola=True)
+    a.effect = "rolling_resistance"
+    b = _fitted(0.006, 0.5, [(0.0, 60.0), (0.006, 59.5), (0.012, 61.0)], parabola=True)
+    b.effect, b.base_score, b.score, b.chi2 = "adhesion", 60.0, 59.5, 59.5
+    rounds = [(SimpleNamespace(chi2=100.0), None, [a], [a]), (SimpleNamespace(chi2=60.0), None, [b], [b])]
+    p = diagnosis._probabilities(rounds, [a], None, 40, 10.0, True)
+    assert p["set"][0] == "rolling_resistance", p
+    assert p.filter(p["set"] == "rolling_resistance")["score"][0] == 60.0
+    # Cut short to nothing, the path still names round 2's prefix.
+    p0 = diagnosis._probabilities(rounds, [], None, 40, 10.0, True, [a])
+    assert "rolling_resistance + adhesion" in p0["set"].to_list() or "adhesion + rolling_resistance" in p0["set"].to_list()

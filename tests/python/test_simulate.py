@@ -234,3 +234,31 @@ def test_pickle_and_deepcopy_go_through_the_checkpoint(model: pmill_rs.Model) ->
         _same_state(sim, clone)
         clone.run(1000)
     assert sim.step == 12_345
+
+
+def test_reverse_rotation_mirrors_the_forward_run() -> None:
+    # A negative arm speed turns arm and vial the other way. One ball: the exact mirror
+    # image (y → −y, spin → −spin) bit for bit, the same summary.
+    import numpy as np
+
+    f = pmill_rs.Model.paper(1, 0.5)
+    r = f.replace(rpm=-300.0)
+    assert r.rpm == -300.0 and r.revolution_period == f.revolution_period
+    a, b = pmill_rs.Simulation(f), pmill_rs.Simulation(r)
+    n = a.steps_for_revolutions(2)
+    a.run(n)
+    b.run(n)
+    sa, sb = a.state(), b.state()
+    pa, pb = np.asarray(sa["positions"]), np.asarray(sb["positions"])
+    assert np.array_equal(pa[:, 0], pb[:, 0]) and np.array_equal(pa[:, 1], -pb[:, 1])
+    assert np.array_equal(np.asarray(sa["spin"]), -np.asarray(sb["spin"]))
+    assert a.summary() == b.summary()
+    # Eight balls: the runs part (the balls are numbered in another order in the mirror,
+    # so sums run in another order and the chaos amplifies it), but the mill is the same
+    # mill: every summary observable within 3 standard errors.
+    f8, r8 = pmill_rs.Model.paper(8, 0.5), pmill_rs.Model.paper(8, 0.5, rpm=-300.0)
+    s8 = [pmill_rs.simulate(m, revolutions=60, warmup=5, progress=False).summary for m in (f8, r8)]
+    for k in ("power_total", "power_input", "impacts_per_rev", "slip_factor"):
+        x, y = getattr(s8[0], k), getattr(s8[1], k)
+        se = math.hypot(getattr(s8[0], k + "_stderr"), getattr(s8[1], k + "_stderr"))
+        assert abs(x - y) <= 3 * se, (k, x, y, se)
