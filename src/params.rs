@@ -289,6 +289,10 @@ pub const PAPER_TANGENTIAL_DAMPING: f64 = 460.0;
 /// Paper's friction coefficient μ (pin-on-disk, powder coated).
 pub const PAPER_FRICTION: f64 = 0.65;
 
+/// Largest vial-to-ball radius ratio R_v / R a model may have: the hexagonal lattice of
+/// ball sites ([`hex_sites`]) is enumerated to count N_b,max, about 0.9 (R_v/R)² sites.
+pub const MAX_VIAL_TO_BALL_RATIO: f64 = 1000.0;
+
 /// Minimum number of time steps a contact must span (see [`Model::max_time_step`]).
 pub const MIN_STEPS_PER_CONTACT: u32 = 10;
 
@@ -505,6 +509,17 @@ impl Model {
                 "ball_radius",
                 self.balls.radius,
                 &format!("must be smaller than vial_radius = {} m", mill.vial_radius),
+            ));
+        }
+        // The vial's lattice of sites is enumerated (N_b,max): bound its size before that.
+        if self.balls.radius * MAX_VIAL_TO_BALL_RATIO < mill.vial_radius {
+            return Err(invalid(
+                "ball_radius",
+                self.balls.radius,
+                &format!(
+                    "must be at least vial_radius / {MAX_VIAL_TO_BALL_RATIO} = {:e} m (a vial of about 900 000 balls at most)",
+                    mill.vial_radius / MAX_VIAL_TO_BALL_RATIO
+                ),
             ));
         }
         let n_max = self.max_balls();

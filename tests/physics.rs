@@ -364,6 +364,9 @@ fn bad_inputs_are_named() {
     let cases: Vec<(&str, Change)> = vec![
         ("ball_radius", Box::new(|m| m.balls.radius = -1.0)),
         ("ball_radius", Box::new(|m| m.balls.radius = 0.05)),
+        // A speck of a ball would make a lattice of 10^20 sites: refused before counting them.
+        ("ball_radius", Box::new(|m| m.balls.radius = 1e-12)),
+        ("ball_radius", Box::new(|m| m.balls.radius = 5e-324)),
         ("ball_density", Box::new(|m| m.balls.density = f64::NAN)),
         ("arm_radius", Box::new(|m| m.mill.arm_radius = 0.0)),
         ("arm_speed", Box::new(|m| m.mill.arm_speed = f64::INFINITY)),

@@ -355,14 +355,17 @@ def stream(
     revolutions: float = 505,
     warmup: float = 5,
     *,
-    batch_size: int = 65536,
+    batch_size: int = 8192,
     progress: bool | None = None,
     chunk_steps: int | None = None,
 ) -> EventStream:
     """Simulate like :func:`simulate` and yield the collision events in Arrow record
     batches of exactly ``batch_size`` rows (the last one may be shorter; a run without
-    events yields one empty batch with the schema). Memory stays bounded: events are
-    drained after each chunk of steps. Warm-up events are not recorded.
+    events yields one empty batch with the schema). Memory stays bounded whatever the run's
+    length: events are drained after each chunk of steps, and the events held at once are
+    one batch and one chunk's worth (about 150 bytes each; 8 balls: 80 MB peak for 50 as
+    for 2000 revolutions, ``tests/python/test_memory.py``). Warm-up events are not
+    recorded.
 
     Arguments are checked when ``stream`` is called, not at the first ``next``. If the run
     diverges, the events that finished before the diverged step are yielded, then
