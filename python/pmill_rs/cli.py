@@ -121,6 +121,7 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--rpm", type=float, default=None, help="arm speed in rev/min when the file has no rpm column (default 300)")
     t.add_argument("--json", action="store_true", help="print the terms, inclusion probabilities and speeds as JSON")
     t.add_argument("--mill", type=Path, default=None, metavar="MILL.toml", help="the mill described in TOML (default: the paper's P5)")
+    t.add_argument("--out", type=Path, default=None, metavar="DIR", help="write tracks.md, tracks.html and terms.csv to DIR")
     return p
 
 
@@ -437,6 +438,15 @@ def _tracks(a: argparse.Namespace) -> int:
     else:
         print(fit.summary())
         print(kin.summary())
+    if a.out is not None:
+        from .plot import write_html
+
+        a.out.mkdir(parents=True, exist_ok=True)
+        fit.table.write_csv(a.out / "terms.csv")
+        md = a.out / "tracks.md"
+        md.write_text("# Camera tracks: the force the model lacks, and the mill's motion\n\n## Regression\n\n```\n" + fit.summary() + "\n```\n\n## Kinematics\n\n```\n" + kin.summary() + "\n```\n", encoding="utf-8")
+        write_html(md)
+        print(f"report: {md}", file=sys.stderr if a.json else sys.stdout)
     return 0
 
 

@@ -393,8 +393,10 @@ def load(source: Source, model: Any = None) -> pl.DataFrame:
 def check_against(meas: pl.DataFrame, model: Any, *, where: str = "measurements", line_offset: int | None = None) -> None:
     """Check the conditions of a loaded table against the model it will be compared with,
     before anything runs: every mill row's ``n_balls`` must fit the model's vial (at most
-    ``Model.max_balls`` balls of the model's radius, 19 for the paper's P5). Raises
-    ``InvalidParameterError`` naming each row, the column, the value and the range."""
+    ``Model.max_balls`` balls of the model's radius, 19 for the paper's P5), and the model
+    at the row's ``rpm`` must be a valid model (its time step short enough for the harder
+    impacts of a faster mill). Raises ``InvalidParameterError`` naming each row, the
+    column, the value and the range."""
     if not (hasattr(model, "replace") and hasattr(model, "max_balls")):
         return  # not an engine model (e.g. the kinematic baseline): no vial to fill
     probs = _Problems(where, line_offset)
@@ -402,8 +404,22 @@ def check_against(meas: pl.DataFrame, model: Any, *, where: str = "measurements"
     rows = meas.filter(pl.col("observable").is_in(mill) & pl.col("n_balls").is_not_null())
     if rows.height:
         most = int(model.replace(n_balls=1).max_balls)
-        for r in rows.filter(pl.col("n_balls") > most).iter_rows(named=True):
-            probs.add(int(r["row"]), r["observable"], "n_balls", int(r["n_balls"]), f"the model's vial (R_v = {model.vial_radius:g} m) holds 1 to {most} balls of radius {model.ball_radius:g} m")
+        verdicts: dict[float, str | None] = {}
+        for r in rows.iter_rows(named=True):
+            if int(r["n_balls"]) > most:
+                probs.add(int(r["row"]), r["observable"], "n_balls", int(r["n_balls"]), f"the model's vial (R_v = {model.vial_radius:g} m) holds 1 to {most} balls of radius {model.ball_radius:g} m")
+                continue
+            rpm = r.get("rpm")
+            if rpm is None:
+                continue
+            if rpm not in verdicts:
+                try:
+                    model.replace(n_balls=1, rpm=float(rpm))
+                    verdicts[rpm] = None
+                except InvalidParameterError as e:
+                    verdicts[rpm] = f"the model cannot run at this speed: {getattr(e, 'expected', None) or e}"
+            if verdicts[rpm] is not None:
+                probs.add(int(r["row"]), r["observable"], "rpm", rpm, verdicts[rpm])
     probs.raise_if_any()
 
 

@@ -270,7 +270,7 @@ def _inline(text: str) -> str:
 
 def markdown_html(md: str, base: Path, title: str = "pmill_rs report") -> str:
     """One self-contained HTML page from a report's Markdown (the subset the reports use:
-    headings, paragraphs, lists, pipe tables, **bold**, `code`, links and images), every
+    headings, paragraphs, lists, pipe tables, fenced code, **bold**, `code`, links and images), every
     image embedded as base64 PNG, so that the page can be mailed or archived alone."""
     import base64
     import html
@@ -285,7 +285,14 @@ def markdown_html(md: str, base: Path, title: str = "pmill_rs report") -> str:
     while i < len(lines):
         ln = lines[i]
         img = re.fullmatch(r"!\[([^\]]*)\]\(([^)]+)\)", ln.strip())
-        if img:
+        if ln.startswith("```"):
+            block = []
+            i += 1
+            while i < len(lines) and not lines[i].startswith("```"):
+                block.append(lines[i])
+                i += 1
+            out.append("<pre>" + html.escape("\n".join(block)) + "</pre>")
+        elif img:
             f = base / img.group(2)
             if f.is_file():
                 data = base64.b64encode(f.read_bytes()).decode("ascii")

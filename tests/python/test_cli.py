@@ -103,7 +103,10 @@ def test_tracks_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert set(out["terms"]) == {"u"}
     assert out["terms"]["u"]["coefficient"] == pytest.approx(-5.0, rel=0.1)
     assert out["speed_ratio"][0] == pytest.approx(-1.25, rel=0.005)
-    assert main(["tracks", str(f)]) == 0
+    assert main(["tracks", str(f), "--out", str(tmp_path / "rep")]) == 0
     assert "weak track regression" in capsys.readouterr().out
+    page = (tmp_path / "rep" / "tracks.html").read_text()
+    assert "<pre>" in page and "weak track regression" in page
+    assert "u" in pl.read_csv(tmp_path / "rep" / "terms.csv")["term"].to_list()
     assert main(["tracks", str(tmp_path / "missing.parquet")]) == 2
     assert "does not exist" in capsys.readouterr().err

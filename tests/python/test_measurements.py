@@ -221,3 +221,8 @@ def test_conditions_are_checked_against_the_model_at_load(tmp_path) -> None:  # 
     # compare refuses it before running anything.
     with pytest.raises(InvalidParameterError, match="1 to 19 balls"):
         pmill_rs.compare(pmill_rs.Model.paper(), t, progress=False)
+    # A speed the model's time step cannot follow is named at load too.
+    fast = pl.DataFrame({"observable": ["power_total"], "n_balls": [8], "rpm": [20000.0], "value": [5.0], "sigma": [0.1], "unit": ["W"]})
+    with pytest.raises(InvalidParameterError) as e:
+        measurements.load(fast, pmill_rs.Model.paper())
+    assert e.value.field == "rpm" and "cannot run at this speed" in str(e.value)  # type: ignore[attr-defined]
