@@ -9,10 +9,10 @@ Resumable work: inside :func:`using_cache` (``cache_dir=`` of sweeps, comparison
 calibrations and diagnoses; ``pmill reproduce`` and the commands with ``--out`` use
 ``OUT/cache``) every finished job is written at once to its own file, named by a hash of
 what determines it (the model's every field, effects and expressions, the run settings,
-the package version), and a job whose file exists is read instead of run. An interrupted
+the package version), and a job whose entry exists is read instead of run. An interrupted
 or crashed study rerun with the same directory skips what was done and ends with the same
-numbers as an uninterrupted one. The files are pickles, written atomically: read them only
-from a directory you wrote.
+numbers as an uninterrupted one. An entry is a directory of Parquet files (the tables and
+arrays) and a ``meta.json`` (the scalars), renamed into place whole.
 """
 
 from __future__ import annotations
@@ -23,7 +23,6 @@ import functools
 import hashlib
 import inspect
 import os
-import pickle
 import threading
 import time
 from pathlib import Path
@@ -163,22 +162,96 @@ def cache_name(kind: str, model: Any, **settings: Any) -> str:
 
 
 def _cache_file(directory: Path, name: str) -> Path:
-    return directory / (hashlib.sha256(name.encode()).hexdigest()[:32] + ".pkl")
+    return directory / hashlib.sha256(name.encode()).hexdigest()[:32]
 
 
-def _read_cached(f: Path) -> Any:
+# A cached result is a directory: ``meta.json`` (the result's type, its scalars, tuples and
+# dicts, floats written with the shortest digits that read back to the same bits) and one
+# Parquet file per table or array (a polars DataFrame as it is; a numpy array as one
+# column ``v`` of its flattened values, its shape and dtype in meta.json).
+def _encode(x: Any, path: str, files: dict[str, Any]) -> Any:
+    import dataclasses
+
+    import numpy as np
+    import polars as pl
+
+    if isinstance(x, pl.DataFrame):
+        files[path] = x
+        return {"__table__": path}
+    if isinstance(x, np.ndarray):
+        files[path] = pl.DataFrame({"v": x.ravel()})
+        return {"__array__": path, "shape": list(x.shape), "dtype": str(x.dtype)}
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return {"__dataclass__": f"{type(x).__module__}.{type(x).__qualname__}", "fields": {f.name: _encode(getattr(x, f.name), f"{path}.{f.name}", files) for f in dataclasses.fields(x)}}
+    if isinstance(x, dict):
+        if not all(isinstance(k, str) for k in x):
+            raise TypeError("cache: dict keys must be strings")
+        return {"__dict__": {k: _encode(v, f"{path}.{k}", files) for k, v in x.items()}}
+    if isinstance(x, tuple):
+        return {"__tuple__": [_encode(v, f"{path}.{i}", files) for i, v in enumerate(x)]}
+    if isinstance(x, list):
+        return [_encode(v, f"{path}.{i}", files) for i, v in enumerate(x)]
+    if isinstance(x, (bool, int, float, str)) or x is None:
+        return x
+    if hasattr(x, "item"):  # a numpy scalar
+        return x.item()
+    raise TypeError(f"cache: cannot store {type(x).__name__}")
+
+
+def _decode(x: Any, d: Path) -> Any:
+    import importlib
+
+    import numpy as np
+    import polars as pl
+
+    if isinstance(x, list):
+        return [_decode(v, d) for v in x]
+    if not isinstance(x, dict):
+        return x
+    if "__table__" in x:
+        return pl.read_parquet(d / f"{x['__table__']}.parquet")
+    if "__array__" in x:
+        v = pl.read_parquet(d / f"{x['__array__']}.parquet")["v"].to_numpy()
+        return np.asarray(v, dtype=np.dtype(x["dtype"])).reshape(x["shape"])
+    if "__dataclass__" in x:
+        module, _, name = x["__dataclass__"].rpartition(".")
+        if not module.startswith("pmill_rs."):
+            raise TypeError("cache: not a pmill_rs result")
+        cls = getattr(importlib.import_module(module), name)
+        return cls(**{k: _decode(v, d) for k, v in x["fields"].items()})
+    if "__dict__" in x:
+        return {k: _decode(v, d) for k, v in x["__dict__"].items()}
+    if "__tuple__" in x:
+        return tuple(_decode(v, d) for v in x["__tuple__"])
+    raise TypeError("cache: unknown entry")
+
+
+def _read_cached(d: Path) -> Any:
+    import json
+
     try:
-        with open(f, "rb") as fh:
-            return pickle.load(fh)
+        meta = json.loads((d / "meta.json").read_text(encoding="utf-8"))
+        return _decode(meta["result"], d)
     except Exception:
-        return _MISSING  # unreadable (a crash mid-write cannot leave one, but a user can): rerun
+        return _MISSING  # unreadable (a crash cannot leave one: entries appear whole): rerun
 
 
-def _write_cached(f: Path, result: Any) -> None:
-    tmp = f.with_suffix(f".{os.getpid()}.{threading.get_ident()}.tmp")
-    with open(tmp, "wb") as fh:
-        pickle.dump(result, fh, protocol=pickle.HIGHEST_PROTOCOL)
-    os.replace(tmp, f)
+def _write_cached(d: Path, result: Any) -> None:
+    import json
+    import shutil
+
+    files: dict[str, Any] = {}
+    meta = {"format": 1, "result": _encode(result, "r", files)}
+    tmp = d.with_name(f"{d.name}.{os.getpid()}.{threading.get_ident()}.tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    for name, table in files.items():
+        table.write_parquet(tmp / f"{name}.parquet")
+    (tmp / "meta.json").write_text(json.dumps(meta), encoding="utf-8")
+    try:
+        os.replace(tmp, d)  # the entry appears whole, or not at all
+    except OSError:
+        shutil.rmtree(tmp, ignore_errors=True)  # another worker wrote it first
 
 
 _MISSING = object()
@@ -235,7 +308,7 @@ def run_pool(jobs: dict[K, Callable[[Shared], R]], *, workers: int, total_steps:
     if cache is not None and names:
         files = {k: _cache_file(cache, names[k]) for k in jobs if k in names}
         for k, f in files.items():
-            if f.exists():
+            if (f / "meta.json").exists():
                 r = _read_cached(f)
                 if r is not _MISSING:
                     done[k] = r

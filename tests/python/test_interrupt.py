@@ -43,10 +43,10 @@ def test_reproduce_interrupted_half_way_resumes_to_the_same_numbers(tmp_path) ->
     p = subprocess.Popen([*cmd, "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.perf_counter() + 120
-        while time.perf_counter() < deadline and len(list((out / "cache").glob("*.pkl"))) < 4 and p.poll() is None:
+        while time.perf_counter() < deadline and len(list((out / "cache").glob("*/meta.json"))) < 4 and p.poll() is None:
             time.sleep(0.05)
         assert p.poll() is None, "the study ended before the signal"
-        kept = len(list((out / "cache").glob("*.pkl")))
+        kept = len(list((out / "cache").glob("*/meta.json")))
         t0 = time.perf_counter()
         p.send_signal(signal.SIGINT)
         _, err = p.communicate(timeout=5.0)
