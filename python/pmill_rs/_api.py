@@ -363,7 +363,7 @@ def stream(
     batches of exactly ``batch_size`` rows (the last one may be shorter; a run without
     events yields one empty batch with the schema). Memory stays bounded whatever the run's
     length: events are drained after each chunk of steps, and the events held at once are
-    one batch and one chunk's worth (about 150 bytes each; 8 balls: 80 MB peak for 50 as
+    one batch and one chunk's worth (about 150 bytes each; 8 balls: 87 MB peak for 50 as
     for 2000 revolutions, ``tests/python/test_memory.py``). Warm-up events are not
     recorded.
 

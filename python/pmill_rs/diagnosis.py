@@ -1109,8 +1109,10 @@ def _probabilities(rounds: list[Any], selected: list[CandidateResult], joint: _J
 
     Round r scores its candidates against its own baseline, the model with the first r
     choices of ``path`` (default ``selected``; the whole selection path when the claim was
-    cut short), with the discrepancy refitted to it; that baseline enters as the set of
-    those r choices, so that a set and its extensions are weighed on the same terms."""
+    cut short), with the discrepancy refitted to it, so its scores sit on a scale of their
+    own. A set of round r therefore enters as the score its prefix had when it was chosen
+    less the gain measured within round r: every set is the round-0 baseline less a chain
+    of within-round gains."""
     ln_n = math.log(max(n, 1))
     best: dict[frozenset[str], tuple[float, int, str]] = {}
 
@@ -1125,16 +1127,22 @@ def _probabilities(rounds: list[Any], selected: list[CandidateResult], joint: _J
     path = selected if path is None else path
     for r, (base_r, _comp, results_r, _chosen) in enumerate(rounds):
         prefix = [c.effect for c in path[:r]]
-        put(prefix, base_r.chi2, "fit")
+        if r == 0:
+            put([], base_r.chi2, "fit")
+        # Round r re-fits the discrepancy to its own baseline (the prefix), so its scores sit
+        # on a scale of their own: each of its sets enters as the prefix's score when it was
+        # chosen less the gain measured within the round.
+        anchor = best.get(frozenset(prefix))
+        offset = (anchor[0] - len(prefix) * ln_n) - base_r.chi2 if anchor is not None and r > 0 else 0.0
         for c in results_r:
             if c.refined:
                 fitted = c.score if math.isfinite(c.score) else c.chi2
-                # The gain not credited to a fit its error cannot tell from the null.
-                put(prefix + [c.effect], fitted + (c.delta_chi2 - c.selection_gain if select else 0.0), "fit")
+                # The gain not credited to a dip at one evaluation (selection_gain).
+                put(prefix + [c.effect], offset + fitted + (c.delta_chi2 - c.selection_gain if select else 0.0), "fit")
             else:
                 gain = c.linear_delta_score if math.isfinite(c.linear_delta_score) else c.linear_delta_chi2
                 if math.isfinite(gain):
-                    put(prefix + [c.effect], base_r.chi2 - max(gain, 0.0), "screened")
+                    put(prefix + [c.effect], offset + base_r.chi2 - max(gain, 0.0), "screened")
     if joint is not None and joint.accepted:
         put([c.effect for c in selected], joint.score.chi2, "joint")
     items = sorted(best.items(), key=lambda kv: kv[1][0])

@@ -1,5 +1,5 @@
 """Bounded memory: a stream's peak memory does not grow with the run's length (only
-``keep_events=True`` keeps events, about 170 MB per million). Each run is measured in a
+``keep_events=True`` keeps events, about 150 MB per million). Each run is measured in a
 process of its own (peak RSS, ``ru_maxrss``).
 
 The 2000-revolution case is marked slow (≈ 1 min on 2 cores)::
@@ -15,25 +15,37 @@ import sys
 import pytest
 
 SCRIPT = """
-import resource, sys
+import os, resource, sys
 import pmill_rs
+def resident():  # bytes resident now
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 revs, keep = float(sys.argv[1]), sys.argv[2] == "keep"
 m = pmill_rs.Model.paper(8, 0.5, dt="auto")
+pmill_rs.simulate(m, revolutions=1, warmup=0, progress=False, keep_events=True)  # imports and first allocations
+before = resident()
 n = 0
 if keep:
-    n = pmill_rs.simulate(m, revolutions=revs, warmup=1, progress=False, keep_events=True).events.height
+    run = pmill_rs.simulate(m, revolutions=revs, warmup=1, progress=False, keep_events=True)
+    n = run.events.height
 else:
     for batch in pmill_rs.stream(m, revs, 1, progress=False):
         n += batch.num_rows
-print(n, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
+print(n, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024, resident() - before)
 """
 
 
-def _peak(revolutions: float, keep: bool = False) -> tuple[int, int]:
+def _run(revolutions: float, keep: bool = False) -> tuple[int, int, int]:
+    """(events, peak RSS, resident growth over the run) in bytes, in a fresh process."""
     p = subprocess.run([sys.executable, "-c", SCRIPT, str(revolutions), "keep" if keep else "stream"], capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr
-    events, rss = p.stdout.split()
-    return int(events), int(rss)
+    events, peak, grown = p.stdout.split()
+    return int(events), int(peak), int(grown)
+
+
+def _peak(revolutions: float, keep: bool = False) -> tuple[int, int]:
+    n, peak, _ = _run(revolutions, keep)
+    return n, peak
 
 
 def _check(long_revs: float) -> None:
@@ -53,7 +65,7 @@ def test_a_2000_revolution_stream_peaks_as_a_50_revolution_one() -> None:
 
 
 def test_kept_events_cost_their_size() -> None:
-    n0, base = _peak(50, keep=True)
-    n1, kept = _peak(400, keep=True)
-    per_event = (kept - base) / (n1 - n0)
-    assert 50 <= per_event <= 400, per_event  # bytes per kept event (README: ~170 MB per million)
+    # Resident memory held by the kept events (the peak may sit at the imports instead).
+    n, _, grown = _run(400, keep=True)
+    per_event = grown / n
+    assert 50 <= per_event <= 400, per_event  # bytes per kept event (README: ~150 MB per million)

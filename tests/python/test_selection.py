@@ -119,8 +119,8 @@ def test_separating_drop_tests_tell_a_global_dashpot_from_a_wall_dashpot() -> No
 
 def test_a_chosen_set_is_weighed_against_its_extensions_on_the_rounds_own_terms() -> None:
     # Round 2 refits the discrepancy to the model with A and scores A lower (60) than the
-    # round-1 fit did (75). Its candidates gain nothing over that baseline: "A" must come
-    # out most probable, not "A + B" at the round's lower scale.
+    # round-1 fit did (75). B gains 0.5 over that baseline: "A" must come out most probable,
+    # not "A + B" at the round's lower scale.
     from types import SimpleNamespace
 
     a = _fitted(0.02, 25.0, [(0.0, 100.0), (0.015, 78.0), (0.02, 75.0), (0.025, 79.0)], parabola=True)
@@ -130,7 +130,9 @@ def test_a_chosen_set_is_weighed_against_its_extensions_on_the_rounds_own_terms(
     rounds = [(SimpleNamespace(chi2=100.0), None, [a], [a]), (SimpleNamespace(chi2=60.0), None, [b], [b])]
     p = diagnosis._probabilities(rounds, [a], None, 40, 10.0, True)
     assert p["set"][0] == "rolling_resistance", p
-    assert p.filter(p["set"] == "rolling_resistance")["score"][0] == 60.0
+    # Both on round 1's scale: A as fitted (75), A + B as A less B's gain within round 2.
+    assert p.filter(p["set"] == "rolling_resistance")["score"][0] == pytest.approx(75.0)
+    assert p.filter(p["set"] == "rolling_resistance + adhesion")["score"][0] == pytest.approx(74.5)
     # Cut short to nothing, the path still names round 2's prefix.
     p0 = diagnosis._probabilities(rounds, [], None, 40, 10.0, True, [a])
     assert "rolling_resistance + adhesion" in p0["set"].to_list() or "adhesion + rolling_resistance" in p0["set"].to_list()
