@@ -239,6 +239,8 @@ def selection(a) -> None:
             cases.append((" + ".join(f"{e}={v:g}" for e, (_, v) in pair.items()) + f" s{seed}", hidden, seed, truth))
         cases.append((f"speed_ratio=-1.30 s{seed}", lambda m: m.replace(speed_ratio=-1.30), seed, {"speed_ratio": -1.30}))
         cases.append((f"none s{seed}", None, seed, {}))
+    if a.cases:
+        cases = [c for c in cases if any(c[0].startswith(k) for k in a.cases)]
     rows = []
     t_all = time.perf_counter()
     hidden_by = {name: (hidden, seed) for name, hidden, seed, _ in cases}
