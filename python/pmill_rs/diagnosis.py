@@ -226,7 +226,7 @@ def spec_for(model: Any, effect: Any) -> Spec:
 #: remove to be claimed although some discrepancy scale it leaves is still implausible.
 EXPLAINED = 0.75
 DECISIVE = 0.9
-"""Below this probability of the most probable set the verdict says what would decide."""
+"""Below this probability of the most probable set the verdict calls it not decisive."""
 
 #: Observables whose value depends on a definition an implementation must choose, not only
 #: on the physics: (relative, absolute) model-discrepancy floors that replace ``floor`` for
@@ -475,10 +475,11 @@ class Diagnosis:
     path_steps: list[tuple[str, Comparison, float]] = field(default_factory=list, repr=False)
     """(label, comparison, score S) of baseline → + A → + A + B → joint refit."""
     separating: pl.DataFrame | None = field(default=None, repr=False)
-    """When the most probable set is not decisive (P < :data:`DECISIVE`, ``select=True``):
-    the drop tests that would tell it from the runner-up (:func:`_separating_tests`:
-    ``observable``, ``surface``, ``impact_speed``, ``top``, ``runner_up``, ``sigma``, ``z``),
-    most separating first; None otherwise."""
+    """With ``select=True``, the drop tests that would tell the most probable set from the
+    runner-up (:func:`_separating_tests`: ``observable``, ``surface``, ``impact_speed``,
+    ``top``, ``runner_up``, ``sigma``, ``z``), most separating first: what to measure to
+    decide when P < :data:`DECISIVE`, or to check a claim that is; None without a fitted
+    runner-up."""
     probabilities: pl.DataFrame | None = field(default=None, repr=False)
     """One row per candidate set considered ("nothing missing" included): ``set``,
     ``members``, ``k``, ``score``, ``bic``, ``delta_bic`` (against nothing missing),
@@ -833,9 +834,9 @@ class Diagnosis:
             ]
         if self.separating is not None:
             lines += [
-                "## What would decide",
+                "## What would tell the runner-up apart",
                 "",
-                "The most probable set is not decisive. Drop tests predicted by it (`top`) and by the runner-up, and how many standard uncertainties of such a measurement apart they are (`z`):",
+                "Drop tests predicted by the most probable set (`top`) and by the runner-up, and how many standard uncertainties of such a measurement apart they are (`z`): what to measure to decide between them, or to check the claim.",
                 "",
                 markdown_table(self.separating, None),
                 "",
@@ -1783,19 +1784,22 @@ def diagnose(
         top2 = probabilities.head(2).rows(named=True)
         ratio = top2[0]["probability"] / max(top2[1]["probability"], 1e-300)
         verdict += f"; most probable: {top2[0]['set']} (P = {top2[0]['probability']:.2f}), runner-up {top2[1]['set']} (P = {top2[1]['probability']:.2g}, {ratio:.3g}× less probable)"
-        # Not decisive: say which cheap measurement would decide between the two.
+        # Which cheap measurement would tell the two apart: to decide when the answer is not
+        # decisive, and to check it when it is (a probability is only as good as the
+        # candidates and the data: a held-out pair was claimed wrongly at P 0.93).
         fitted_values = _set_values(rounds, path_selected, path_joint)
         ka, kb = frozenset(top2[0]["members"]), frozenset(top2[1]["members"])
-        if select and top2[0]["probability"] < DECISIVE and ka in fitted_values and kb in fitted_values:
+        if select and ka in fitted_values and kb in fitted_values:
             separating = _separating_tests(model, meas, fitted_values[ka], fitted_values[kb])
             t = separating.row(0, named=True)
+            decisive = top2[0]["probability"] >= DECISIVE
             if t["z"] >= 3.0:
                 unit, scale = ("µs", 1e6) if t["observable"] == "contact_duration" else ("", 1.0)
                 verdict += (
-                    f"; not decisive: a drop test would decide, {t['observable']} on the {t['surface']} at {t['impact_speed']:g} m/s "
-                    f"predicted {t['top'] * scale:.3g}{unit} by the first and {t['runner_up'] * scale:.3g}{unit} by the second ({t['z']:.0f} σ apart; Diagnosis.separating)"
+                    f"; {'to check it against the runner-up' if decisive else 'not decisive: to decide'}, a drop test: {t['observable']} on the {t['surface']} at {t['impact_speed']:g} m/s "
+                    f"is predicted {t['top'] * scale:.3g}{unit} by the first and {t['runner_up'] * scale:.3g}{unit} by the second ({t['z']:.0f} σ apart; Diagnosis.separating)"
                 )
-            else:
+            elif not decisive:
                 verdict += "; not decisive, and no drop test separates the two by 3 σ: more mill conditions (other fillings or speeds) would"
     if infos and any(e.multistable for e in infos.values()):
         verdict += "; multistable: " + "; ".join(e.describe() for e in infos.values() if e.multistable)
