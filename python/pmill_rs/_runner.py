@@ -96,7 +96,7 @@ def using_client(client: Any) -> Iterator[None]:
 F = TypeVar("F", bound=Callable[..., Any])
 
 
-def accepts_client(fn: F) -> F:
+def accepts_run_options(fn: F) -> F:
     """Give ``fn`` the keywords ``client=None`` (a ``dask.distributed.Client`` that its
     pools send their runs to, one condition per task; None: local threads) and
     ``cache_dir=None`` (a directory that keeps every finished condition, :func:`using_cache`)."""
@@ -233,7 +233,7 @@ def _read_cached(d: Path) -> Any:
         meta = json.loads((d / "meta.json").read_text(encoding="utf-8"))
         return _decode(meta["result"], d)
     except Exception:
-        return _MISSING  # unreadable (a crash cannot leave one: entries appear whole): rerun
+        return _MISSING  # absent, or unreadable (a crash cannot leave one: entries appear whole): run it
 
 
 def _write_cached(d: Path, result: Any) -> None:
@@ -262,25 +262,25 @@ def _on_worker(job: Callable[[Shared], R]) -> R:
     return job(Shared())
 
 
-def _run_on_client(client: Any, jobs: dict[K, Callable[[Shared], R]], bar: Progress, weights: dict[K, float], poll: float, on_done: Callable[[K, R], None]) -> dict[K, R]:
-    futures = {key: client.submit(_on_worker, job, pure=False) for key, job in jobs.items()}
+def _collect(futures: dict[K, Any], on_done: Callable[[K, R], None], bar: Progress, steps: Callable[[], float], abort: Callable[[], None], poll: float) -> dict[K, R]:
+    """Poll ``futures`` (concurrent or Dask: both have ``done`` and ``result``) until all
+    are done, handing each result to ``on_done`` as it arrives and moving ``bar`` to
+    ``steps()``; on Ctrl-C or a job's exception, ``abort()`` and re-raise."""
     done: dict[K, R] = {}
-    steps = 0.0
     try:
         pending = dict(futures)
         while pending:
             for key in [k for k, f in pending.items() if f.done()]:
                 done[key] = pending.pop(key).result()
                 on_done(key, done[key])
-                steps += weights[key]
-            bar.update(int(steps))
+            bar.update(int(steps()))
             if pending:
                 time.sleep(poll)
     except BaseException:
-        client.cancel(list(futures.values()))
+        abort()
         raise
     finally:
-        bar.update(int(steps), force=True)
+        bar.update(int(steps()), force=True)
         bar.close()
     return done
 
@@ -308,10 +308,9 @@ def run_pool(jobs: dict[K, Callable[[Shared], R]], *, workers: int, total_steps:
     if cache is not None and names:
         files = {k: _cache_file(cache, names[k]) for k in jobs if k in names}
         for k, f in files.items():
-            if (f / "meta.json").exists():
-                r = _read_cached(f)
-                if r is not _MISSING:
-                    done[k] = r
+            r = _read_cached(f)
+            if r is not _MISSING:
+                done[k] = r
         jobs = {k: j for k, j in jobs.items() if k not in done}
         total_steps = max(int(total_steps - sum(w.get(k, 0.0) for k in done)), 1)
 
@@ -322,31 +321,26 @@ def run_pool(jobs: dict[K, Callable[[Shared], R]], *, workers: int, total_steps:
     if not jobs:
         return done
     client = _CLIENT.get()
+    bar = Progress(progress, total_steps, steps_per_rev)
     if client is not None:
-        done.update(_run_on_client(client, jobs, Progress(progress, total_steps, steps_per_rev), {k: w[k] for k in jobs}, poll, on_done))
+        futures = {key: client.submit(_on_worker, job, pure=False) for key, job in jobs.items()}
+        # The bar moves by the weights of the tasks finished (no counter crosses processes).
+        finished = [0.0]
+
+        def on_task(key: K, result: R) -> None:
+            finished[0] += w[key]
+            on_done(key, result)
+
+        done.update(_collect(futures, on_task, bar, lambda: finished[0], lambda: client.cancel(list(futures.values())), poll))
         return done
     shared = Shared()
-    bar = Progress(progress, total_steps, steps_per_rev)
+
+    def abort() -> None:
+        shared.stop.set()
+        for fut in local.values():
+            fut.cancel()
+
     with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-        futures = {key: pool.submit(job, shared) for key, job in jobs.items()}
-        try:
-            pending = set(futures)
-            while pending:
-                for key in list(pending):
-                    fut = futures[key]
-                    if fut.done():
-                        done[key] = fut.result()
-                        on_done(key, done[key])
-                        pending.discard(key)
-                bar.update(shared.counter[0])
-                if pending:
-                    time.sleep(poll)
-        except BaseException:
-            shared.stop.set()
-            for fut in futures.values():
-                fut.cancel()
-            raise
-        finally:
-            bar.update(shared.counter[0], force=True)
-            bar.close()
+        local = {key: pool.submit(job, shared) for key, job in jobs.items()}
+        done.update(_collect(local, on_done, bar, lambda: shared.counter[0], abort, poll))
     return done

@@ -5,8 +5,7 @@ comparison's χ² (:func:`pmill_rs.comparison.compare`).
 >>> cal = pmill_rs.calibrate(model, "mill.csv", params=["friction"], bounds={"friction": (0.2, 1.0)})  # doctest: +SKIP
 >>> cal.model, cal.params, cal.errors, cal.history                   # doctest: +SKIP
 
-This module is also callable: ``pmill_rs.calibrate(model, measurements, ...)`` is
-:func:`calibrate`.
+``pmill_rs.calibrate`` is :func:`calibrate`; this module holds it with its results and tools.
 
 Parameters are addressed by path: a model field (``"normal_stiffness"`` K̂n in N m^-3,
 ``"normal_damping"`` Ĉn in N s m^-3, ``"friction"`` μ, ``"tangential_stiffness"`` K_t in
@@ -58,7 +57,7 @@ import numpy as np
 import polars as pl
 
 from . import _core
-from ._runner import accepts_client
+from ._runner import accepts_run_options
 from ._fitting import DIVERGED_PENALTY, Axis, trend_error
 from ._progress import StatusLine
 from . import measurements as _meas
@@ -554,7 +553,7 @@ class Calibration:
         return self.summary()
 
 
-@accepts_client
+@accepts_run_options
 def calibrate(
     model: Any,
     measurements: _meas.Source,

@@ -5,8 +5,7 @@ scores, where the model fails, plots and a report.
 >>> comp = pmill_rs.compare(pmill_rs.Model.paper(), "mill.csv")     # doctest: +SKIP
 >>> comp.scores; comp.worst(5); comp.report("out/")                 # doctest: +SKIP
 
-This module is also callable: ``pmill_rs.compare(model, measurements, ...)`` is
-:func:`compare`.
+``pmill_rs.compare`` is :func:`compare`; this module holds it with its results and tools.
 
 Predictions (:func:`predict`, :class:`DEM`)
     Every distinct mill condition (``n_balls``, ``rpm``, ``restitution_preset``) of the
@@ -76,7 +75,7 @@ import numpy as np
 import polars as pl
 
 from . import _core
-from ._runner import accepts_client, advance, cache_name, run_pool
+from ._runner import accepts_run_options, advance, cache_name, run_pool
 from . import measurements as _meas
 from .errors import InvalidParameterError, invalid
 from .measurements import CONDITIONS, DROP_CONDITIONS, MILL_CONDITIONS, OBSERVABLES
@@ -1017,7 +1016,7 @@ def _check_predictions(p: Any, meas: pl.DataFrame, name: str) -> pl.DataFrame:
     return p
 
 
-@accepts_client
+@accepts_run_options
 def compare(
     model: Any,
     measurements: _meas.Source,

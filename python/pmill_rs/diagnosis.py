@@ -5,8 +5,7 @@ explains the misfit between the model and the measurements — or that none does
 >>> d = pmill_rs.diagnose(pmill_rs.Model.paper(), "mill.csv")        # doctest: +SKIP
 >>> print(d); d.ranking; d.report("out/")                            # doctest: +SKIP
 
-This module is also callable: ``pmill_rs.diagnose(model, measurements, ...)`` is
-:func:`diagnose`.
+``pmill_rs.diagnose`` is :func:`diagnose`; this module holds it with its results and tools.
 
 How it works
     0. *Probes*: every mill condition is run briefly from several starts
@@ -101,7 +100,7 @@ import numpy as np
 import polars as pl
 
 from . import _core
-from ._runner import accepts_client
+from ._runner import accepts_run_options
 from . import discrepancy as _disc
 from . import effects as _effects
 from . import measurements as _meas
@@ -1221,7 +1220,7 @@ def _separating_tests(model: Any, meas: pl.DataFrame, a: dict[str, float], b: di
     return pl.DataFrame(recs).sort("z", descending=True)
 
 
-@accepts_client
+@accepts_run_options
 def diagnose(
     model: Any,
     measurements: _meas.Source,

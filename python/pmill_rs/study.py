@@ -29,7 +29,7 @@ import numpy as np
 import polars as pl
 
 from . import _core
-from ._runner import accepts_client, advance, cache_name, run_pool
+from ._runner import accepts_run_options, advance, cache_name, run_pool
 from .errors import invalid
 
 #: The paper's normal dashpot coefficient Ĉn (N s m^-3) by coefficient of restitution.
@@ -195,7 +195,7 @@ def _run_condition(
     return ConditionResult(row=row, maps=sim.maps(), histograms=sim.histograms(), departures=deps, trajectory=traj)
 
 
-@accepts_client
+@accepts_run_options
 def sweep(
     model: Any = None,
     n_balls: Iterable[int] = range(3, 17),
