@@ -82,7 +82,9 @@ pub fn departures_in_tracks(model: &crate::params::Model, tracks: &Tracks) -> cr
             ));
         }
     }
-    if let Some(k) = (1..frames).find(|&k| !(tracks.times[k] > tracks.times[k - 1])) {
+    // Not `<=`: a NaN time must be refused too.
+    let increases = |k: usize| tracks.times[k].partial_cmp(&tracks.times[k - 1]) == Some(std::cmp::Ordering::Greater);
+    if let Some(k) = (1..frames).find(|&k| !increases(k)) {
         return Err(invalid(
             "times",
             tracks.times[k],

@@ -2,7 +2,7 @@
 //! bools and strings with an error that names the field, the value and what it must be.
 
 use super::errors::invalid;
-use super::model::unit_of;
+use super::fields::unit_of;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyString};
 

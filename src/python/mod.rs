@@ -8,6 +8,8 @@ mod catalog;
 mod droptest;
 mod effects;
 mod errors;
+#[macro_use]
+mod fields;
 mod model;
 mod simulation;
 mod tracks;
