@@ -29,7 +29,7 @@ use crate::laws::{ContactKinematics, ContactLaw, ContactResponse, ContactState, 
 use crate::observe::{BallView, Observers, StepFlows, Summary};
 use crate::params::{hex_sites, Frame, Model};
 use crate::physics::Physics;
-use nalgebra::Vector2;
+use nalgebra::{Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 
 /// Kinematic state of the balls (structure of arrays), in the integration frame.
@@ -954,6 +954,21 @@ impl FreeFlight {
     /// time `t` (s).
     pub fn acceleration(&mut self, pos: Vector2<f64>, vel: Vector2<f64>, spin: f64, t: f64) -> (Vector2<f64>, f64) {
         self.acceleration_of(false, pos, vel, spin, t)
+    }
+
+    /// The frame terms of the vial frame at time `t` as the affine map they are in the
+    /// state of a free ball, a = a₀ + J_r r + J_v v (m/s², s⁻², s⁻¹): centrifugal and Euler
+    /// terms in r, Coriolis in v. Read off [`WallKinematics::pseudo_acceleration`] itself
+    /// at the origin and the unit vectors, so that an estimator which integrates the
+    /// frame terms by parts against track positions uses the engine's, not a copy.
+    pub fn frame_map(&self, t: f64) -> (Vector2<f64>, Matrix2<f64>, Matrix2<f64>) {
+        let w = WallKinematics::at(&self.physics, t);
+        let z = Vector2::zeros();
+        let a0 = w.pseudo_acceleration(z, z);
+        let (ex, ey) = (Vector2::x(), Vector2::y());
+        let jr = Matrix2::from_columns(&[w.pseudo_acceleration(ex, z) - a0, w.pseudo_acceleration(ey, z) - a0]);
+        let jv = Matrix2::from_columns(&[w.pseudo_acceleration(z, ex) - a0, w.pseudo_acceleration(z, ey) - a0]);
+        (a0, jr, jv)
     }
 
     /// As [`FreeFlight::acceleration`]; with `body_only`, the body effects' part alone.

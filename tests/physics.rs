@@ -465,6 +465,40 @@ fn auto_time_step_meets_its_own_tolerances() {
     ));
 }
 
+/// The frame map a₀ + J_r r + J_v v is the frame terms themselves, at any state: during
+/// the spin-up (Euler term) and at speed, with a `mill_speed_factor` effect (Ω scaled), and
+/// its entries are the textbook ones (Ω² on the diagonal of J_r, ±2Ω off that of J_v).
+#[test]
+fn frame_map_is_the_frame_terms() {
+    use pmill_rs::sim::FreeFlight;
+    let mut m = Model::paper(1, 0.5).unwrap();
+    m.mill.spin_up_time = 0.5;
+    let m = m.with_effect("mill_speed_factor", &[("factor", 0.9)]).unwrap();
+    let flight = FreeFlight::new(&m).unwrap();
+    let w = 0.9 * m.mill.arm_speed;
+    for t in [0.2, 3.0] {
+        let (a0, jr, jv) = flight.frame_map(t);
+        let mut probe = FreeFlight::new(&m).unwrap();
+        for k in 0..20 {
+            let f = k as f64;
+            let p = Vector2::new(0.02 * (1.3 * f).sin(), 0.02 * (0.7 * f).cos());
+            let v = Vector2::new(1.5 * (2.1 * f).cos(), -1.1 * (0.4 * f).sin());
+            let (a, _) = probe.acceleration(p, v, 0.0, t);
+            let mapped = a0 + jr * p + jv * v;
+            assert!((a - mapped).norm() <= 1e-12 * a.norm(), "t = {t}: {a:?} vs {mapped:?}");
+        }
+        if t > 0.5 {
+            let l = m.mill.arm_radius;
+            assert!((jr[(0, 0)] - w * w).abs() < 1e-9 * w * w && jr[(0, 1)] == 0.0);
+            assert!((jv[(0, 1)] - 2.0 * w).abs() < 1e-12 * w && (jv[(1, 0)] + 2.0 * w).abs() < 1e-12 * w);
+            assert!((a0.x - w * w * l).abs() < 1e-12 * w * w * l && a0.y == 0.0);
+        } else {
+            // Euler term −Ω̇ ẑ × s: J_r gains an antisymmetric part.
+            assert!(jr[(1, 0)] != 0.0 && (jr[(1, 0)] + jr[(0, 1)]).abs() < 1e-9 * jr[(1, 0)].abs());
+        }
+    }
+}
+
 /// The free-flight acceleration the analyses subtract is the frame's: centrifugal Ω² s and
 /// Coriolis −2Ω ẑ × v with s measured from the mill axis, plus a body effect's force / m,
 /// whatever the integration frame; the step's own acceleration of a free ball is the same.

@@ -19,6 +19,7 @@ __all__ = [
     "batch_estimate",
     "departures_in_tracks",
     "free_flight_acceleration",
+    "frame_map",
     "running_speeds",
     "_panic_for_tests",
 ]
@@ -225,6 +226,11 @@ def free_flight_acceleration(
     """The model's acceleration (m/s²) of free balls in the vial frame (pseudo-forces and
     body effects, from the engine): ``(ax, ay)`` for equal-length float arrays; with
     ``body_only`` the body effects' part alone."""
+
+def frame_map(model: Model) -> tuple[list[float], list[list[float]], list[list[float]]]:
+    """The vial frame's terms once the mill runs at speed, as the affine map they are in a
+    free ball's state: ``(a0, jr, jv)`` with a = a0 + jr·r + jv·v (m/s², s⁻², s⁻¹;
+    matrices as rows), from the engine's own frame terms."""
 
 def running_speeds(model: Model) -> tuple[float, float]:
     """(arm speed Ω, wall speed in the arm frame (k − 1) Ω) (rad/s) the resolved model runs at."""

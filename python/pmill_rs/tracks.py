@@ -34,11 +34,13 @@ Why the weak form
         ⟨a⟩_φ − ⟨a_model⟩_φ = Σ_k ξ_k ⟨θ_k⟩_φ
 
     The model's pseudo-forces in the arm frame, Ω² (r + L e_x) − 2 Ω ẑ × v (Ω the arm
-    speed, L the arm radius), are linear in the state and enter exactly through the
-    identities above; the model's own body effects (``viscous_drag``, ``floor_friction``,
-    expression effects) and the library terms θ_k are evaluated on states smoothed by a
-    local quadratic fit over ``smooth`` samples (first derivative only) and integrated
-    against φ, which averages their noise further.
+    speed, L the arm radius), are affine in the state, a₀ + J_r r + J_v v, and enter
+    exactly through the identities above; the map (a₀, J_r, J_v) is read from the
+    engine's own frame terms (``_core.frame_map``), never re-derived here. The model's own
+    body effects (``viscous_drag``, ``floor_friction``, expression effects) and the
+    library terms θ_k are evaluated on states smoothed by a local quadratic fit over
+    ``smooth`` samples (first derivative only) and integrated against φ, which averages
+    their noise further.
 
 Free flights
     A sample is free when the smoothed centre is clear of the wall and of every other ball
@@ -206,9 +208,40 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
 
 
-def _centrifugal_rms(x: np.ndarray, y: np.ndarray, omega: float, L: float) -> float:
-    """RMS per component of the centrifugal acceleration Ω² (r + L e_x) (m/s²), as the rows are."""
-    return float(np.sqrt(0.5 * np.mean((omega * omega * (x + L)) ** 2 + (omega * omega * y) ** 2)))
+@dataclass(frozen=True)
+class _FrameMap:
+    """The model's frame terms at speed, a = a0 + jr r + jv v (:func:`_frame_map`)."""
+
+    a0: np.ndarray
+    jr: np.ndarray
+    jv: np.ndarray
+    omega: float
+    """The arm speed Ω (rad/s) the map is for: the position part (a0, jr: centrifugal)
+    scales as Ω², the velocity part (jv: Coriolis) as Ω."""
+
+
+def _frame_map(model: Any) -> _FrameMap:
+    from . import _core
+
+    a0, jr, jv = _core.frame_map(model)
+    return _FrameMap(np.asarray(a0), np.asarray(jr), np.asarray(jv), float(_core.running_speeds(model)[0]))
+
+
+def _centrifugal_rms(x: np.ndarray, y: np.ndarray, frame: _FrameMap) -> float:
+    """RMS per component of the model's centrifugal acceleration a0 + J_r r (m/s²) at the
+    samples, as the rows are."""
+    cx = frame.a0[0] + frame.jr[0, 0] * x + frame.jr[0, 1] * y
+    cy = frame.a0[1] + frame.jr[1, 0] * x + frame.jr[1, 1] * y
+    return float(np.sqrt(0.5 * np.mean(cx**2 + cy**2)))
+
+
+def _noise_amplification(phi: np.ndarray, d1: np.ndarray, d2: np.ndarray, frame: _FrameMap) -> float:
+    """Variance of a window's row per unit variance of white position noise, mean of x
+    and y: the row is Σ_i (φ̈_i I − φ_i J_r + φ'_i J_v) r_i / ∫φ (integration by parts of
+    a − J_r r − J_v v), so its variance is σ² Σ_i |that matrix|² / (∫φ)² per row."""
+    eye = np.eye(2)
+    m = d2[:, None, None] * eye - phi[:, None, None] * frame.jr + d1[:, None, None] * frame.jv
+    return float(0.5 * np.sum(m * m)) / float(phi.sum()) ** 2
 
 
 def _sg(window: int, h: float) -> tuple[np.ndarray, np.ndarray]:
@@ -267,22 +300,23 @@ class _Rows:
     weight: np.ndarray
     """Relative inverse noise variance of each row (its window's noise amplification)."""
     pseudo: np.ndarray
-    """Per row (⟨a⟩ − ⟨model body effects⟩, P, Q): the model's pseudo-forces are
-    Ω² P + 2 Ω Q (P = ⟨x + L⟩ or ⟨y⟩, Q = ⟨v_y⟩ or −⟨v_x⟩, both from positions alone), so
-    ``lhs`` = first − Ω² P − 2 Ω Q; :func:`arm_speed` fits Ω itself."""
+    """Per row (⟨a⟩ − ⟨model body effects⟩, C, K): the model's pseudo-forces at its arm
+    speed Ω₀ split into the position part C = ⟨a₀ + J_r r⟩ (centrifugal, ∝ Ω²) and the
+    velocity part K = ⟨J_v v⟩ (Coriolis, ∝ Ω), both from positions alone, so ``lhs`` =
+    first − C − K; :func:`arm_speed` fits the ratio s = Ω / Ω₀ in first − s² C − s K."""
+    arm_speeds: tuple[float, ...]
+    """Ω₀ (rad/s) of each condition's model, in the order of the conditions."""
     model_scale: float
     names: list[str]
     n_windows: int
     n_flights: int
 
 
-def _model_parts(model: Any) -> tuple[float, float, float]:
-    """(Ω, L, ω_rel): the arm speed the model runs at, its arm radius, the wall's speed in
-    the arm frame (k − 1) Ω."""
+def _wall_speed(model: Any) -> float:
+    """ω_rel: the wall's speed in the arm frame, (k − 1) Ω, at the speed the model runs at (rad/s)."""
     from . import _core
 
-    omega, w_rel = _core.running_speeds(model)
-    return float(omega), float(model.arm_radius), float(w_rel)
+    return float(_core.running_speeds(model)[1])
 
 
 def _extra_acceleration(model: Any, x: np.ndarray, y: np.ndarray, vx: np.ndarray, vy: np.ndarray, t: np.ndarray, spin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -325,6 +359,7 @@ def weak_rows(
     flights: list[np.ndarray] = []
     weights: list[np.ndarray] = []
     pseudo: list[np.ndarray] = []
+    arm_speeds: list[float] = []
     scales: list[float] = []
     flight_id = 0
     n_windows = 0
@@ -347,23 +382,24 @@ def weak_rows(
         ys, vy = _smooth(Y, smooth, h)
         spin = _smooth(cols["spin"], smooth, h)[0] if has_spin else np.zeros_like(X)
         R, Rv = float(m.ball_radius), float(m.vial_radius)
-        omega, L, w_rel = _model_parts(m)
+        w_rel = _wall_speed(m)
+        frame = _frame_map(m)
+        arm_speeds.append(frame.omega)
         free = _free(xs, ys, vx, vy, R, Rv, margin, h)  # clearance of the smoothed centres
         tt = np.broadcast_to(times[:, None], X.shape)
         ex, ey = _extra_acceleration(m, xs, ys, vx, vy, tt, spin)
         ux, uy = vx + w_rel * ys, vy - w_rel * xs
         state = {"x": xs, "y": ys, "ux": ux, "uy": uy, "spin": spin}
         fields = [lib[k][2](state) for k in names]
-        # Per window length: the test function and the noise amplification of its rows
-        # (position noise σ gives a row variance σ² (|φ̈|² + Ω⁴|φ|² + 4Ω²|φ'|²)/(∫φ)²).
+        # Per window length: the test function and the noise amplification of its rows.
         kernels = []
         for win in windows:
             nw = int(round(win / h)) + 1
             phi, d1, d2 = _test_function(nw, h)
             norm = float(phi.sum())
-            amp2 = (float(d2 @ d2) + omega**4 * float(phi @ phi) + 4.0 * omega * omega * float(d1 @ d1)) / norm**2
+            amp2 = _noise_amplification(phi, d1, d2, frame)
             kernels.append((nw, max(1, int(round(stride * (nw - 1)))), phi, d1, d2, norm, 1.0 / amp2))
-        scales.append(_centrifugal_rms(xs, ys, omega, L))
+        scales.append(_centrifugal_rms(xs, ys, frame))
         for b in range(balls.size):
             for start, stop in _runs(free[:, b]):
                 used = False
@@ -373,16 +409,20 @@ def weak_rows(
                         continue
                     ix = starts[:, None] + np.arange(nw)[None, :]  # (windows, nw)
                     xw, yw = X[ix, b], Y[ix, b]
-                    # ⟨a⟩ − ⟨pseudo⟩ exactly (integration by parts), − ⟨model body effects⟩.
+                    # ⟨a⟩ − ⟨pseudo⟩ exactly (integration by parts: ⟨r⟩ = r·φ/∫φ,
+                    # ⟨v⟩ = −r·φ'/∫φ), − ⟨model body effects⟩.
                     a0x = (xw @ d2 - ex[ix, b] @ phi) / norm
                     a0y = (yw @ d2 - ey[ix, b] @ phi) / norm
-                    px, qx = (xw @ phi) / norm + L, -(yw @ d1) / norm
-                    py, qy = (yw @ phi) / norm, (xw @ d1) / norm
-                    lx = a0x - omega * omega * px - 2.0 * omega * qx
-                    ly = a0y - omega * omega * py - 2.0 * omega * qy
+                    rx, ry = (xw @ phi) / norm, (yw @ phi) / norm
+                    ux, uy = -(xw @ d1) / norm, -(yw @ d1) / norm
+                    cx = frame.a0[0] + frame.jr[0, 0] * rx + frame.jr[0, 1] * ry
+                    cy = frame.a0[1] + frame.jr[1, 0] * rx + frame.jr[1, 1] * ry
+                    kx = frame.jv[0, 0] * ux + frame.jv[0, 1] * uy
+                    ky = frame.jv[1, 0] * ux + frame.jv[1, 1] * uy
+                    lx, ly = a0x - cx - kx, a0y - cy - ky
                     ps = np.empty((2 * starts.size, 3))
-                    ps[0::2] = np.column_stack([a0x, px, qx])
-                    ps[1::2] = np.column_stack([a0y, py, qy])
+                    ps[0::2] = np.column_stack([a0x, cx, kx])
+                    ps[1::2] = np.column_stack([a0y, cy, ky])
                     pseudo.append(ps)
                     th = np.empty((2 * starts.size, len(names)))
                     for k, (fx, fy) in enumerate(fields):
@@ -406,6 +446,7 @@ def weak_rows(
         flight=np.concatenate(flights),
         weight=wts / wts.max(),
         pseudo=np.vstack(pseudo),
+        arm_speeds=tuple(arm_speeds),
         model_scale=float(np.mean(scales)),
         names=names,
         n_windows=n_windows,
@@ -653,7 +694,7 @@ def pointwise_baseline(tracks: pl.DataFrame, model: Any, *, margin: float = 2e-4
         ay[1:-1] = (Y[2:] - 2 * Y[1:-1] + Y[:-2]) / h**2
         vx = np.gradient(X, h, axis=0)
         vy = np.gradient(Y, h, axis=0)
-        omega, L, w_rel = _model_parts(m)
+        w_rel = _wall_speed(m)
         from .trajectory import model_acceleration
 
         tt = np.broadcast_to(times[:, None], X.shape)
@@ -663,7 +704,7 @@ def pointwise_baseline(tracks: pl.DataFrame, model: Any, *, margin: float = 2e-4
         free[0] = free[-1] = False
         state = {"x": X, "y": Y, "ux": vx + w_rel * Y, "uy": vy - w_rel * X, "spin": cols.get("spin", np.zeros_like(X))}
         fields = [lib[k][2](state) for k in names]
-        scales.append(_centrifugal_rms(X, Y, omega, L))
+        scales.append(_centrifugal_rms(X, Y, _frame_map(m)))
         for b in range(balls.size):
             for start, stop in _runs(free[:, b]):
                 sl = slice(start, stop)
@@ -682,7 +723,7 @@ def pointwise_baseline(tracks: pl.DataFrame, model: Any, *, margin: float = 2e-4
     if not lhs_parts:
         raise invalid("tracks", "no free sample", "no ball flies free")
     lhs = np.concatenate(lhs_parts)
-    rows = _Rows(lhs=lhs, theta=np.vstack(theta_parts), flight=np.concatenate(flights), weight=np.ones(lhs.size), pseudo=np.zeros((lhs.size, 3)), model_scale=float(np.mean(scales)), names=names, n_windows=int(lhs.size // 2), n_flights=fid)
+    rows = _Rows(lhs=lhs, theta=np.vstack(theta_parts), flight=np.concatenate(flights), weight=np.ones(lhs.size), pseudo=np.zeros((lhs.size, 3)), arm_speeds=(), model_scale=float(np.mean(scales)), names=names, n_windows=int(lhs.size // 2), n_flights=fid)
     return _fit(rows, t_min, floor, bags, seed, {"method": "pointwise", "margin": margin, "t_min": t_min, "floor": floor, "bags": bags, "seed": seed})
 
 
@@ -693,28 +734,31 @@ def pointwise_baseline(tracks: pl.DataFrame, model: Any, *, margin: float = 2e-4
 def arm_speed(tracks: pl.DataFrame, model: Any, **rows_kw: Any) -> tuple[float, float]:
     """The arm's angular speed Ω (rad/s) the tracks actually had, with its cluster-robust
     standard error, from the free flights alone: in the arm frame a free ball's
-    acceleration is Ω² (r + L e_x) − 2 Ω ẑ × v, whose weak form (module docstring) is
-    ⟨a⟩ = Ω² P + 2 Ω Q with P and Q integrals of the positions; Ω minimises the weighted
-    squared misfit (a cubic's real root). ``model`` gives the geometry (L, R, R_v) and its
+    acceleration is the frame terms, a centrifugal part ∝ Ω² and a Coriolis part ∝ Ω,
+    whose weak form (module docstring) at the model's Ω₀ is ⟨a⟩ = C + K with C and K
+    integrals of the positions; at Ω = s Ω₀ it is s² C + s K, and s minimises the
+    weighted squared misfit (a cubic's real root). ``model`` gives the geometry (L, R, R_v) and its
     own body effects, which are subtracted first; a body force missing from it biases Ω."""
     rows = weak_rows(tracks, model, library={}, **rows_kw)
-    a0, P, Q = rows.pseudo.T
+    if len(set(rows.arm_speeds)) > 1:
+        raise invalid("tracks", f"arm speeds {sorted(set(rows.arm_speeds))} rad/s", "must be of one mill speed for arm_speed: pass one speed's tracks at a time (filter on rpm)")
+    a0, C, K = rows.pseudo.T
     w = rows.weight
-    # d/dΩ Σ w (a0 − Ω² P − 2 Ω Q)² = 0: a cubic in Ω.
-    c3 = 2.0 * np.sum(w * P * P)
-    c2 = 3.0 * 2.0 * np.sum(w * P * Q)
-    c1 = np.sum(w * (4.0 * Q * Q - 2.0 * a0 * P))
-    c0 = -2.0 * np.sum(w * a0 * Q)
+    # d/ds Σ w (a0 − s² C − s K)² = 0: a cubic in s.
+    c3 = 2.0 * np.sum(w * C * C)
+    c2 = 3.0 * np.sum(w * C * K)
+    c1 = np.sum(w * (K * K - 2.0 * a0 * C))
+    c0 = -np.sum(w * a0 * K)
     roots = np.roots([c3, c2, c1, c0])
     real = roots[np.abs(roots.imag) < 1e-9 * np.abs(roots).max()].real
-    omega0 = _model_parts(model)[0]
-    om = float(real[np.argmin(np.abs(real - omega0))]) if real.size else omega0
-    # Linearised at the optimum: residual ≈ J δΩ, J = 2 Ω P + 2 Q.
+    s = float(real[np.argmin(np.abs(real - 1.0))]) if real.size else 1.0
+    # Linearised at the optimum: residual ≈ J δs, J = 2 s C + K.
     sw = np.sqrt(w)
-    res = (a0 - om * om * P - 2.0 * om * Q) * sw
-    jac = ((2.0 * om * P + 2.0 * Q) * sw)[:, None]
+    res = (a0 - s * s * C - s * K) * sw
+    jac = ((2.0 * s * C + K) * sw)[:, None]
     _, se, _ = _cluster_fit(jac, res, rows.flight)
-    return om, float(se[0])
+    omega0 = rows.arm_speeds[0]
+    return s * omega0, float(se[0]) * abs(omega0)
 
 
 @dataclass(eq=False)

@@ -32,6 +32,7 @@ fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(catalog::batch_estimate, m)?)?;
     m.add_function(wrap_pyfunction!(tracks::departures_in_tracks, m)?)?;
     m.add_function(wrap_pyfunction!(tracks::free_flight_acceleration, m)?)?;
+    m.add_function(wrap_pyfunction!(tracks::frame_map, m)?)?;
     m.add_function(wrap_pyfunction!(tracks::running_speeds, m)?)?;
     m.add_function(wrap_pyfunction!(_panic_for_tests, m)?)?;
     Ok(())

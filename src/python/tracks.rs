@@ -1,7 +1,7 @@
 //! Track analysis from the engine: `departures_in_tracks`, the departure counter over
 //! sampled tracks ([`crate::observe::departures_in_tracks`]), and
-//! `free_flight_acceleration`, the model's acceleration of a free ball
-//! ([`crate::sim::FreeFlight`]).
+//! `free_flight_acceleration`, the model's acceleration of a free ball, and `frame_map`,
+//! its frame terms as an affine map ([`crate::sim::FreeFlight`]).
 
 use super::arrow::departures_batch;
 use super::errors::{guard, invalid, to_pyerr, PmillError};
@@ -114,6 +114,23 @@ pub fn free_flight_acceleration<'py>(
                 .unzip()
         });
         Ok((PyArray1::from_vec(py, ax), PyArray1::from_vec(py, ay)))
+    })
+}
+
+/// A 2 × 2 matrix as rows.
+type Rows2 = [[f64; 2]; 2];
+
+/// The vial frame's terms once the mill runs at speed, as the affine map they are in a
+/// free ball's state ([`crate::sim::FreeFlight::frame_map`]): `(a0, jr, jv)` with
+/// a = a0 + jr·r + jv·v (m/s², s⁻², s⁻¹; matrices as rows), from the resolved model (a
+/// `mill_speed_factor` effect included).
+#[pyfunction]
+pub fn frame_map(model: &Bound<'_, PyModel>) -> PyResult<([f64; 2], Rows2, Rows2)> {
+    guard(|| {
+        let flight = FreeFlight::new(&model.get().inner).map_err(to_pyerr)?;
+        let (a0, jr, jv) = flight.frame_map(f64::INFINITY);
+        let rows = |j: nalgebra::Matrix2<f64>| [[j[(0, 0)], j[(0, 1)]], [j[(1, 0)], j[(1, 1)]]];
+        Ok(([a0.x, a0.y], rows(jr), rows(jv)))
     })
 }
 

@@ -133,6 +133,39 @@ def test_speed_ratio_read_from_the_tracks(model, ratio) -> None:
     assert kin.slip_speed is not None and kin.slip_speed.height > 1000
 
 
+def test_the_weak_form_reads_the_engines_frame_terms() -> None:
+    # The estimator integrates the frame map by parts; the map must be the engine's own
+    # free-flight acceleration (here with the mill at 0.9 of its speed), at any state.
+    m = pmill_rs.Model.paper().with_effect("mill_speed_factor", factor=0.9)
+    a0, jr, jv = (np.asarray(a) for a in _core.frame_map(m))
+    rng = np.random.default_rng(3)
+    r, v = rng.normal(0, 0.02, (50, 2)), rng.normal(0, 1.5, (50, 2))
+    ax, ay = pmill_rs.trajectory.model_acceleration(m, r[:, 0], r[:, 1], v[:, 0], v[:, 1], np.full(50, 10.0))
+    mapped = a0 + r @ jr.T + v @ jv.T
+    assert np.abs(mapped - np.column_stack([ax, ay])).max() < 1e-9 * np.abs(mapped).max()
+    w = 0.9 * m.arm_speed
+    assert jr[0][0] == pytest.approx(w * w) and jv[0][1] == pytest.approx(2 * w)
+
+
+def test_arm_speed_of_a_mill_running_slow(model) -> None:
+    # Tracks of a mill at 0.95 of its nominal speed, read against the nominal model: the
+    # centrifugal part scales as Ω², the Coriolis part as Ω, and the fit finds 0.95 Ω₀.
+    tr = three_fillings(lambda m: m.with_effect("mill_speed_factor", factor=0.95), seed=9)
+    om, dom = tracks.arm_speed(tr, model)
+    assert om == pytest.approx(0.95 * model.arm_speed, rel=0.002)
+    assert dom < 0.002 * om and abs(om - 0.95 * model.arm_speed) < 4 * dom + 1e-3 * om
+
+
+def test_arm_speed_refuses_tracks_of_several_speeds(model) -> None:
+    parts = []
+    for rpm in (250.0, 300.0):
+        m = pmill_rs.Model.paper(rpm=rpm)
+        t = synthetic.trajectory(m, revolutions=0.05 / m.revolution_period, warmup=1, seed=1)
+        parts.append(t.with_columns(pl.lit(rpm).alias("rpm")))
+    with pytest.raises(pmill_rs.PmillError, match="one mill speed"):
+        tracks.arm_speed(pl.concat(parts), model)
+
+
 def test_a_charge_sliding_on_the_wall_does_not_show_the_wall_speed(model) -> None:
     # With a wall μ of 0.3 the charges of 8 and 11 balls slide on the wall: nothing is
     # carried without slip, and the densest wall-contact estimate is some slipping ball's
