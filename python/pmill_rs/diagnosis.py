@@ -53,7 +53,10 @@ Several effects and mis-set parameters (``select=True``, ``parameters=True``)
        chosen are refitted jointly: a quadratic surrogate of the score over all their
        parameters from a small design round the sequential values, its vertex evaluated,
        the covariance 2 H⁻¹ (uncertainties and correlations). :attr:`Diagnosis.path` is
-       the score falling step by step. Mis-set parameters (:data:`PARAMETERS`: speed
+       the score falling step by step. When round 0 is a near tie (the runner-up within
+       :data:`ALTERNATIVE_GAP` × ``threshold`` of the leader) the selection is followed
+       from the runner-up too (:attr:`Diagnosis.alternative`); the path that holds the
+       most probable set is the selection. Mis-set parameters (:data:`PARAMETERS`: speed
        ratio, ball–ball μ, normal dashpot, ball density; the mill speed through the
        ``mill_speed_factor`` effect) compete beside the effects, and the verdict says
        "mis-set parameter: … calibrate it" or "missing effect: … add it".
@@ -63,10 +66,10 @@ Several effects and mis-set parameters (``select=True``, ``parameters=True``)
        candidate is simulated from the same starts (common random numbers), so that the
        differences between them are the physics, not the chaos.
     7. *Probabilities* (:attr:`Diagnosis.probabilities`): every candidate set the selection
-       considered, "nothing missing" included, with its BIC weight under a prior that
-       charges each member the claim threshold (:func:`_probabilities`). The claimed set is
-       the most probable one; the verdict names the runner-up and how much less probable
-       it is.
+       considered on either path, "nothing missing" included, with its BIC weight under a
+       prior that charges each member the claim threshold (:func:`_probabilities`). The
+       claimed set is the most probable one; the verdict names the runner-up and how much
+       less probable it is.
 
 Uncertainties and model discrepancy (``discrepancy="fixed"``, the earlier rule)
     Every χ² here uses σ_eff² = σ_measurement² + σ_prediction² + (``floor`` × prediction)²:
@@ -225,6 +228,12 @@ def spec_for(model: Any, effect: Any) -> Spec:
 #: remove to be claimed although some discrepancy scale it leaves is still implausible.
 EXPLAINED = 0.75
 DECISIVE = 0.9
+#: Round 0 is a near tie when its runner-up gains within this many claim thresholds of its
+#: leader (ΔBIC): the selection is then followed from the runner-up too. At 1, a runner-up
+#: e^(−threshold/2) as probable as the leader (0.7 % at 10) still gets its path: a held-out
+#: pair (wall_damping + viscous_drag) was claimed as a global dashpot at P 0.93 because
+#: the wall dashpot lost round 0 and its extension was never fitted.
+ALTERNATIVE_GAP = 1.0
 """Below this probability of the most probable set the verdict calls it not decisive."""
 
 #: Observables whose value depends on a definition an implementation must choose, not only
@@ -467,6 +476,11 @@ class Diagnosis:
     """The misfit is more than the discrepancy and no candidate explains it."""
     selected: list[CandidateResult] = field(default_factory=list, repr=False)
     """The forward selection's choices, in order (their one-parameter fits)."""
+    alternative: list[CandidateResult] = field(default_factory=list, repr=False)
+    """With ``select=True``, the choices of the path not taken: when round 0 was a near
+    tie (the runner-up within :data:`ALTERNATIVE_GAP` × ``threshold`` of the leader), the
+    selection was followed from the runner-up too, and its sets entered the
+    probabilities; empty otherwise."""
     rounds: list[list[CandidateResult]] = field(default_factory=list, repr=False)
     """Every round's candidates (round 0 is :attr:`candidates`)."""
     joint: _JointFit | None = field(default=None, repr=False)
@@ -654,6 +668,8 @@ class Diagnosis:
                 lines.append(f"  {i + 1}. {c.effect:<19} screened only: {c.path} ≈ {c.linear_value:.3g} ± {c.linear_error:.2g}, linear Δχ² = {c.linear_delta_chi2:.1f}")
         if len(self.path_steps) > 1:
             lines.append("  selection path: " + " → ".join(f"{lbl} (S {sc:.1f}, plain χ²/dof {comp.chi2_dof:.3g})" for lbl, comp, sc in self.path_steps))
+        if self.alternative:
+            lines.append("  also followed (round 0 a near tie): " + " → ".join(f"+ {c.effect} ({c.path} = {c.value:.4g})" for c in self.alternative))
         if self.joint is not None:
             j = self.joint
             corr = ", ".join(f"ρ({j.paths[a]}, {j.paths[b]}) = {j.correlation[a, b]:+.2f}" for a in range(len(j.paths)) for b in range(a + 1, len(j.paths)))
@@ -822,6 +838,13 @@ class Diagnosis:
         lines += ["## Error history", "", markdown_table(h.filter(pl.col("observable") == "overall"), None), "", "![error history](figures/error_history.png)", ""]
         if len(self.path_steps) > 1:
             lines += ["## Selection path", "", "Forward selection: each step adds the candidate that most improves the score S (lower is better) of the model before it.", "", markdown_table(self.path, None), ""]
+        if self.alternative:
+            lines += [
+                "Round 0 was a near tie, so the selection was also followed from its runner-up; its sets are among the probabilities: "
+                + " → ".join(f"+ {c.effect} ({c.path} = {c.value:.4g})" for c in self.alternative)
+                + ".",
+                "",
+            ]
         if self.probabilities is not None and self.probabilities.height:
             lines += [
                 "## Probabilities of the candidate sets",
@@ -1093,7 +1116,7 @@ def _joint_fit(model: Any, selected: list[CandidateResult], *, say: Any, evaluat
     return _JointFit([sp.path for sp in specs], values, errors, cov, corr, sc_best if accepted else scores[0], accepted, evals, note)
 
 
-def _probabilities(rounds: list[Any], selected: list[CandidateResult], joint: _JointFit | None, n: int, threshold: float, select: bool = False, path: list[CandidateResult] | None = None) -> pl.DataFrame:
+def _probabilities(rounds: list[Any], selected: list[CandidateResult], joint: _JointFit | None, n: int, threshold: float, select: bool = False, path: list[CandidateResult] | None = None, extra: Sequence[tuple[list[Any], list[CandidateResult]]] = ()) -> pl.DataFrame:
     """Posterior probabilities of every candidate set the selection considered, as BIC
     weights: P(set) ∝ π(set) exp(−BIC/2), BIC = S + k ln n (S the discrepancy score, or χ²
     with fixed floors; a screened-only candidate by S − its linear Δχ², a first-order
@@ -1112,7 +1135,8 @@ def _probabilities(rounds: list[Any], selected: list[CandidateResult], joint: _J
     cut short), with the discrepancy refitted to it, so its scores sit on a scale of their
     own. A set of round r therefore enters as the score its prefix had when it was chosen
     less the gain measured within round r: every set is the round-0 baseline less a chain
-    of within-round gains."""
+    of within-round gains. ``extra``: further (rounds, path) pairs, the alternative path
+    of a near tie in round 0 (it shares round 0), whose sets enter the same way."""
     ln_n = math.log(max(n, 1))
     best: dict[frozenset[str], tuple[float, int, str]] = {}
 
@@ -1124,25 +1148,29 @@ def _probabilities(rounds: list[Any], selected: list[CandidateResult], joint: _J
         if key not in best or bic < best[key][0]:
             best[key] = (bic, len(members), source)
 
-    path = selected if path is None else path
-    for r, (base_r, _comp, results_r, _chosen) in enumerate(rounds):
-        prefix = [c.effect for c in path[:r]]
-        if r == 0:
-            put([], base_r.chi2, "fit")
-        # Round r re-fits the discrepancy to its own baseline (the prefix), so its scores sit
-        # on a scale of their own: each of its sets enters as the prefix's score when it was
-        # chosen less the gain measured within the round.
-        anchor = best.get(frozenset(prefix))
-        offset = (anchor[0] - len(prefix) * ln_n) - base_r.chi2 if anchor is not None and r > 0 else 0.0
-        for c in results_r:
-            if c.refined:
-                fitted = c.score if math.isfinite(c.score) else c.chi2
-                # The gain not credited to a dip at one evaluation (selection_gain).
-                put(prefix + [c.effect], offset + fitted + (c.delta_chi2 - c.selection_gain if select else 0.0), "fit")
-            else:
-                gain = c.linear_delta_score if math.isfinite(c.linear_delta_score) else c.linear_delta_chi2
-                if math.isfinite(gain):
-                    put(prefix + [c.effect], offset + base_r.chi2 - max(gain, 0.0), "screened")
+    def walk(rounds: list[Any], path: list[CandidateResult]) -> None:
+        for r, (base_r, _comp, results_r, _chosen) in enumerate(rounds):
+            prefix = [c.effect for c in path[:r]]
+            if r == 0:
+                put([], base_r.chi2, "fit")
+            # Round r re-fits the discrepancy to its own baseline (the prefix), so its scores
+            # sit on a scale of their own: each of its sets enters as the prefix's score when
+            # it was chosen less the gain measured within the round.
+            anchor = best.get(frozenset(prefix))
+            offset = (anchor[0] - len(prefix) * ln_n) - base_r.chi2 if anchor is not None and r > 0 else 0.0
+            for c in results_r:
+                if c.refined:
+                    fitted = c.score if math.isfinite(c.score) else c.chi2
+                    # The gain not credited to a dip at one evaluation (selection_gain).
+                    put(prefix + [c.effect], offset + fitted + (c.delta_chi2 - c.selection_gain if select else 0.0), "fit")
+                else:
+                    gain = c.linear_delta_score if math.isfinite(c.linear_delta_score) else c.linear_delta_chi2
+                    if math.isfinite(gain):
+                        put(prefix + [c.effect], offset + base_r.chi2 - max(gain, 0.0), "screened")
+
+    walk(rounds, selected if path is None else path)
+    for rounds_x, path_x in extra:
+        walk(rounds_x, path_x)
     if joint is not None and joint.accepted:
         put([c.effect for c in selected], joint.score.chi2, "joint")
     items = sorted(best.items(), key=lambda kv: kv[1][0])
@@ -1181,17 +1209,18 @@ SEPARATING_DROPS: tuple[tuple[str, float], ...] = tuple((surf, v) for surf in ("
 DROP_SIGMA: dict[str, float] = {"restitution": 0.01, "contact_duration": 1e-6}
 
 
-def _set_values(rounds: list[Any], path_selected: list[CandidateResult], joint: _JointFit | None) -> dict[frozenset[str], dict[str, float]]:
+def _set_values(rounds: list[Any], path_selected: list[CandidateResult], joint: _JointFit | None, extra: Sequence[tuple[list[Any], list[CandidateResult]]] = ()) -> dict[frozenset[str], dict[str, float]]:
     """The fitted parameter values of every fitted candidate set (as in :func:`_probabilities`):
     the chosen prefix at its sequential values plus the round's candidate; the joint refit's
-    values for the whole selected set."""
+    values for the whole selected set; ``extra`` as there."""
     out: dict[frozenset[str], dict[str, float]] = {frozenset(): {}}
-    for r, (_base, _comp, results_r, _chosen) in enumerate(rounds):
-        prefix = {c.path: c.value for c in path_selected[:r]}
-        names = [c.effect for c in path_selected[:r]]
-        for c in results_r:
-            if c.refined and math.isfinite(c.value):
-                out.setdefault(frozenset(names + [c.effect]), {**prefix, c.path: c.value})
+    for rounds_x, path_x in [(rounds, path_selected), *extra]:
+        for r, (_base, _comp, results_r, _chosen) in enumerate(rounds_x):
+            prefix = {c.path: c.value for c in path_x[:r]}
+            names = [c.effect for c in path_x[:r]]
+            for c in results_r:
+                if c.refined and math.isfinite(c.value):
+                    out.setdefault(frozenset(names + [c.effect]), {**prefix, c.path: c.value})
     if joint is not None and joint.accepted:
         out[frozenset(c.effect for c in path_selected[: len(joint.paths)])] = dict(joint.values)
     return out
@@ -1625,49 +1654,87 @@ def diagnose(
         # then points to a further, smaller effect, which the next round looks for.
         return c.n_lost == 0 and (leaves_plausible(c) or explained(c, base_r) >= EXPLAINED)
 
-    rounds: list[tuple[_Score, Comparison, list[CandidateResult], list[CandidateResult]]] = []
+    Round = tuple[_Score, Comparison, list[CandidateResult], list[CandidateResult]]
+
+    def forward(rounds: list[Round], selected: list[CandidateResult], current: Any, remaining: list[Spec], scored_rows: np.ndarray | None, first: int) -> np.ndarray | None:
+        """The forward selection from round ``first`` on, ``selected`` chosen so far (set in
+        ``current``): appends to ``rounds`` and ``selected``; returns the scored rows."""
+        for step in range(first, max_effects if select else 1):
+            label = "baseline" if step == 0 else "with " + " + ".join(c.effect for c in selected)
+            round_specs = []
+            for sp in remaining:
+                sp = _respec(current, sp)
+                try:
+                    _spec_model(current, sp, sp.probe)
+                except InvalidParameterError as e:
+                    # A candidate that cannot join what was chosen (wall_damping sets the volume
+                    # law's dashpot, which a chosen Hertz law does not have): not a candidate now.
+                    say(f"{label}: {sp.effect} cannot be combined with the model so far ({e.expected or e})")
+                    continue
+                round_specs.append(sp)
+            if not round_specs:
+                if step == 0:
+                    raise invalid("candidates", [sp.effect for sp in remaining], "none of them can be added to this model")
+                break
+            base_r, comp_r, scored_rows, results_r, chosen_r = one_round(current, round_specs, label, scored_rows, None if step == 0 else threshold / 2, method, selected[-1].comparison if selected else None)
+            rounds.append((base_r, comp_r, results_r, chosen_r))
+            ref_r = sorted(chosen_r, key=lambda c: -(c.selection_delta_bic if select else c.delta_bic))
+            # With the selection on, a round's best only has to beat the model before it: with
+            # two effects in the data neither alone leaves a plausible discrepancy, and whether
+            # the chosen set as a whole explains the data is judged after the last round.
+            ok = bool(ref_r) and (claimable(ref_r[0], base_r) if not select else (ref_r[0].refined and ref_r[0].selection_delta_bic >= threshold and ref_r[0].n_lost == 0))
+            if not ok:
+                if select and ref_r and ref_r[0].refined and ref_r[0].delta_bic >= threshold:
+                    c = ref_r[0]
+                    say(f"{label}: {c.effect} not selected: its best evaluation, {c.path} = {c.value:.4g}, gains ΔBIC {c.delta_bic:.1f} but its better neighbour only {c.selection_delta_bic:.1f} (a dip of the chaotic score, not a minimum)")
+                break
+            selected.append(ref_r[0])
+            say(f"selected {ref_r[0].effect}: {ref_r[0].path} = {ref_r[0].value:.4g} (ΔBIC {ref_r[0].delta_bic:.1f})")
+            current = set_params(current, {ref_r[0].path: ref_r[0].value})
+            remaining = [sp for sp in remaining if sp.effect != ref_r[0].effect]
+            if not remaining:
+                break
+        return scored_rows
+
+    rounds: list[Round] = []
     selected: list[CandidateResult] = []
-    current = model
-    remaining = list(specs)
-    scored_rows: np.ndarray | None = None
-    for step in range(max_effects if select else 1):
-        label = "baseline" if step == 0 else "with " + " + ".join(c.effect for c in selected)
-        round_specs = []
-        for sp in remaining:
-            sp = _respec(current, sp)
-            try:
-                _spec_model(current, sp, sp.probe)
-            except InvalidParameterError as e:
-                # A candidate that cannot join what was chosen (wall_damping sets the volume
-                # law's dashpot, which a chosen Hertz law does not have): not a candidate now.
-                say(f"{label}: {sp.effect} cannot be combined with the model so far ({e.expected or e})")
-                continue
-            round_specs.append(sp)
-        if not round_specs:
-            if step == 0:
-                raise invalid("candidates", [sp.effect for sp in remaining], "none of them can be added to this model")
-            break
-        base_r, comp_r, scored_rows, results_r, chosen_r = one_round(current, round_specs, label, scored_rows, None if step == 0 else threshold / 2, method, selected[-1].comparison if selected else None)
-        rounds.append((base_r, comp_r, results_r, chosen_r))
-        ref_r = sorted(chosen_r, key=lambda c: -(c.selection_delta_bic if select else c.delta_bic))
-        # With the selection on, a round's best only has to beat the model before it: with
-        # two effects in the data neither alone leaves a plausible discrepancy, and whether
-        # the chosen set as a whole explains the data is judged after the last round.
-        ok = bool(ref_r) and (claimable(ref_r[0], base_r) if not select else (ref_r[0].refined and ref_r[0].selection_delta_bic >= threshold and ref_r[0].n_lost == 0))
-        if not ok:
-            if select and ref_r and ref_r[0].refined and ref_r[0].delta_bic >= threshold:
-                c = ref_r[0]
-                say(f"{label}: {c.effect} not selected: its best evaluation, {c.path} = {c.value:.4g}, gains ΔBIC {c.delta_bic:.1f} but its better neighbour only {c.selection_delta_bic:.1f} (a dip of the chaotic score, not a minimum)")
-            break
-        selected.append(ref_r[0])
-        say(f"selected {ref_r[0].effect}: {ref_r[0].path} = {ref_r[0].value:.4g} (ΔBIC {ref_r[0].delta_bic:.1f})")
-        current = set_params(current, {ref_r[0].path: ref_r[0].value})
-        remaining = [sp for sp in remaining if sp.effect != ref_r[0].effect]
-        if not remaining:
-            break
+    scored_rows = forward(rounds, selected, model, list(specs), None, 0)
+
+    # A second path when round 0 is a near tie: two candidates that explain the same rows
+    # (a global dashpot against a wall dashpot) can gain within a few units of each other,
+    # and the one that loses round 0 by chance may be the one whose extension explains the
+    # rest. Its path is followed too, so that its sets enter the probabilities; otherwise
+    # the claim's probability would count only the sets of the path that won by chance.
+    alt_rounds: list[Round] = []
+    alt_selected: list[CandidateResult] = []
+    if select and selected and max_effects > 1 and len(specs) > 1:
+        ranked = sorted((c for c in rounds[0][3] if c.refined and c.n_lost == 0), key=lambda c: -c.selection_delta_bic)
+        if len(ranked) > 1 and ranked[0].effect == selected[0].effect:
+            lead, second = ranked[0], ranked[1]
+            gap = lead.selection_delta_bic - second.selection_delta_bic
+            if second.selection_delta_bic >= threshold and gap < ALTERNATIVE_GAP * threshold:
+                say(f"alternative path: {second.effect} gains ΔBIC {second.selection_delta_bic:.1f}, within {gap:.1f} of {lead.effect}: the selection follows it too")
+                alt_rounds.append(rounds[0])
+                alt_selected.append(second)
+                say(f"selected {second.effect} (alternative path): {second.path} = {second.value:.4g} (ΔBIC {second.delta_bic:.1f})")
+                forward(alt_rounds, alt_selected, set_params(model, {second.path: second.value}), [sp for sp in specs if sp.effect != second.effect], scored_rows, 1)
     base, base_comp, results, chosen = rounds[0]
     scored = scored_rows if scored_rows is not None else base_comp.used["row"].to_numpy()
     n = int(scored.size)
+    if alt_selected:
+        # The selection is the path that holds the most probable fitted set.
+        pre = _probabilities(rounds, selected, None, n, threshold, select, selected, [(alt_rounds, alt_selected)])
+        fitted_pre = pre.filter(pl.col("source") != "screened")
+        top_pre: set[str] = set(fitted_pre["members"][0].to_list()) if fitted_pre.height else set()
+
+        def leads(names: list[str]) -> bool:
+            return bool(top_pre) and top_pre == set(names[: len(top_pre)])
+
+        if leads([c.effect for c in alt_selected]) and not leads([c.effect for c in selected]):
+            say(f"the alternative path holds the most probable set ({' + '.join(c.effect for c in alt_selected[: len(top_pre)])}): it is the selection")
+            rounds, alt_rounds = alt_rounds, rounds
+            selected, alt_selected = alt_selected, selected
+    other = [(alt_rounds, list(alt_selected))] if alt_selected else []
 
     # Joint refit of the chosen set: a quadratic surrogate of the score over all their
     # parameters at once, from a small design round the sequential values (centre, ± along
@@ -1683,7 +1750,7 @@ def diagnose(
     # :func:`_probabilities` agree by construction, but a joint refit can make a shorter
     # prefix of the path the more probable set, and then the later choices are not claimed.
     path_selected, path_joint = list(selected), joint
-    probabilities = _probabilities(rounds, selected, joint, n, threshold, select, path_selected)
+    probabilities = _probabilities(rounds, selected, joint, n, threshold, select, path_selected, other)
     if select and selected:
         fitted_sets = probabilities.filter(pl.col("source") != "screened")
         top_set: set[str] = set(fitted_sets["members"][0].to_list()) if fitted_sets.height else set()
@@ -1694,7 +1761,7 @@ def diagnose(
             selected = selected[:k_top]
             if joint is not None and len(joint.paths) != len(selected):
                 joint = None
-            probabilities = _probabilities(rounds, selected, joint, n, threshold, select, path_selected)
+            probabilities = _probabilities(rounds, selected, joint, n, threshold, select, path_selected, other)
 
     # 4. verdict.
     ref = sorted(chosen, key=lambda c: -c.delta_bic)
@@ -1786,7 +1853,7 @@ def diagnose(
         # Which cheap measurement would tell the two apart: to decide when the answer is not
         # decisive, and to check it when it is (a probability is only as good as the
         # candidates and the data: a held-out pair was claimed wrongly at P 0.93).
-        fitted_values = _set_values(rounds, path_selected, path_joint)
+        fitted_values = _set_values(rounds, path_selected, path_joint, other)
         ka, kb = frozenset(top2[0]["members"]), frozenset(top2[1]["members"])
         if select and ka in fitted_values and kb in fitted_values:
             separating = _separating_tests(model, meas, fitted_values[ka], fitted_values[kb])
@@ -1841,6 +1908,7 @@ def diagnose(
         fits=fits,
         claimed=[Claim(c.effect, c.path, values[c.path], errors[c.path], c.spec.kind) for c in selected],
         selected=selected,
+        alternative=[c for _, path_x in other for c in path_x],
         rounds=[r[2] for r in rounds],
         joint=joint,
         path_steps=path_rows,

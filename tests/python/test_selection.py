@@ -136,3 +136,32 @@ def test_a_chosen_set_is_weighed_against_its_extensions_on_the_rounds_own_terms(
     # Cut short to nothing, the path still names round 2's prefix.
     p0 = diagnosis._probabilities(rounds, [], None, 40, 10.0, True, [a])
     assert "rolling_resistance + adhesion" in p0["set"].to_list() or "adhesion + rolling_resistance" in p0["set"].to_list()
+
+
+def test_the_path_not_taken_after_a_near_tie_enters_the_probabilities() -> None:
+    # Round 0: a global dashpot A gains 32, a wall dashpot B 27 (a near tie). On A's path
+    # nothing more gains; on B's path a drag C gains 25 more. Without B's path A is the
+    # most probable set at P > 0.9 (the held-out claim at 0.93); with it, B + C is.
+    from types import SimpleNamespace
+
+    def cand(effect: str, base: float, gain: float):
+        c = _fitted(0.02, gain, [(0.0, base), (0.015, base - gain + 1), (0.02, base - gain), (0.025, base - gain + 1)], parabola=True)
+        c.effect, c.base_score, c.score, c.chi2 = effect, base, base - gain, base - gain
+        return c
+
+    a, b = cand("normal_damping", 100.0, 32.0), cand("wall_damping", 100.0, 27.0)
+    r0 = (SimpleNamespace(chi2=100.0), None, [a, b], [a, b])
+    main = [r0, (SimpleNamespace(chi2=68.0), None, [cand("viscous_drag", 68.0, 1.0)], [])]
+    alt = [r0, (SimpleNamespace(chi2=71.0), None, [cand("viscous_drag", 71.0, 25.0)], [])]
+    alone = diagnosis._probabilities(main, [a], None, 40, 10.0, True)
+    assert alone["set"][0] == "normal_damping" and alone["probability"][0] > 0.9, alone
+    both = diagnosis._probabilities(main, [a], None, 40, 10.0, True, None, [(alt, [b])])
+    top = both.row(0, named=True)
+    assert set(top["members"]) == {"wall_damping", "viscous_drag"}, both
+    # On round 0's scale: B's 73 less the drag's 25 within B's round.
+    assert top["score"] == pytest.approx(48.0)
+    assert both["probability"].sum() == pytest.approx(1.0)
+    assert both.filter(pl.col("set") == "normal_damping")["probability"][0] < 0.1
+    # The fitted values of the path not taken are there for the separating drop tests.
+    values = diagnosis._set_values(main, [a], None, [(alt, [b])])
+    assert frozenset({"wall_damping", "viscous_drag"}) in values
