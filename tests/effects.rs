@@ -7,7 +7,7 @@
 //! The measured numbers are printed (`cargo test --release --test effects -- --nocapture`).
 
 use nalgebra::Vector2;
-use pmill_rs::catalog::catalog;
+use pmill_rs::catalog::{book_of, catalog, Book};
 use pmill_rs::droptest::{drop_test, DropTest, Surface};
 use pmill_rs::effects::FLOOR_SLIP_REGULARISATION;
 use pmill_rs::laws::{
@@ -966,12 +966,13 @@ fn energy_audit_closes_with_each_effect_on() {
         let m = base.with_effect(e.name, &[]).unwrap();
         let (res, wall, rolling, l) = audit(m, revs);
         eprintln!("audit, {}: residual {res:.3e} J of wall work {wall:.4} J ({:.2e}, {:.1}× the run without effects); booked: rolling {:.3e} J, cohesion {:.3e} J, body {:.3e} J, other {:.3e} J; rolling springs hold {rolling:.2e} J at the end", e.name, res / wall, (res / wall).abs() / (r0 / w0).abs(), l.dissipated_rolling, l.dissipated_cohesion, l.dissipated_body, l.dissipated_other);
-        // Each part books into its own category and nowhere else.
-        let own = match e.name {
-            "rolling_resistance" => Some("rolling"),
-            "adhesion" => Some("cohesion"),
-            "viscous_drag" | "floor_friction" => Some("body"),
-            _ => None,
+        // Each part books into the category it declares (`Effect::book`) and nowhere else.
+        let declared = book_of(e.name).expect("a catalog effect");
+        let own = match declared {
+            Book::Rolling => Some("rolling"),
+            Book::Cohesion => Some("cohesion"),
+            Book::Body | Book::Workless => Some("body"),
+            Book::Laws => None,
         };
         for (book, v) in [
             ("rolling", l.dissipated_rolling),
@@ -979,10 +980,16 @@ fn energy_audit_closes_with_each_effect_on() {
             ("body", l.dissipated_body),
             ("other", l.dissipated_other),
         ] {
-            if own == Some(book) {
-                assert!(v > 1e-4 * wall, "{}: books {v} J as {book}", e.name);
-            } else {
+            if own != Some(book) {
                 assert_eq!(v, 0.0, "{}: books {v} J as {book}, not its own", e.name);
+            } else if declared == Book::Workless {
+                assert!(
+                    v.abs() < 1e-12 * wall,
+                    "{}: a force that does no work books {v} J as {book}",
+                    e.name
+                );
+            } else {
+                assert!(v > 1e-4 * wall, "{}: books {v} J as {book}", e.name);
             }
         }
         assert!(wall > 0.1, "{}: the wall must do work on the charge: {wall}", e.name);

@@ -27,4 +27,8 @@ impl Effect for Adhesion {
     fn search(&self, _model: &Model) -> Search {
         Search::effect("strength", Some(0.0), 1.5e7, 0.0, 8e7, false)
     }
+
+    fn book(&self) -> super::Book {
+        super::Book::Cohesion
+    }
 }

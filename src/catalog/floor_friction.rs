@@ -31,4 +31,8 @@ impl Effect for FloorFriction {
     fn search(&self, _model: &Model) -> Search {
         Search::effect("friction", Some(0.0), 0.6, 0.0, 2.0, false)
     }
+
+    fn book(&self) -> super::Book {
+        super::Book::Body
+    }
 }

@@ -34,4 +34,8 @@ impl Effect for Hertz {
     fn search(&self, _model: &Model) -> Search {
         Search::effect("modulus", None, 3.36e10, 8e9, 1.5e11, true)
     }
+
+    fn book(&self) -> super::Book {
+        super::Book::Laws
+    }
 }

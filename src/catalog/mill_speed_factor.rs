@@ -28,4 +28,8 @@ impl Effect for MillSpeedFactor {
             ..Search::effect("factor", Some(1.0), 0.93, 0.7, 1.15, false)
         }
     }
+
+    fn book(&self) -> super::Book {
+        super::Book::Laws
+    }
 }

@@ -72,6 +72,28 @@ pub trait Effect: Sync {
     /// How a diagnosis searches this effect on `model`: the fitted parameter, the value at
     /// which the effect does nothing, the screening probe and the search range.
     fn search(&self, model: &Model) -> Search;
+
+    /// Where the energy it takes from the charge is booked (the energy audit of
+    /// `tests/effects.rs` holds every effect to it).
+    fn book(&self) -> Book;
+}
+
+/// Where an effect's dissipation goes in the run's energy ledger.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Book {
+    /// It changes the normal or tangential law or the kinematics: their own books (normal
+    /// and tangential dissipation, the wall's work); no book of its own.
+    Laws,
+    /// A rolling torque: `dissipated_rolling` (the rolling spring's energy at the parting
+    /// included).
+    Rolling,
+    /// A cohesive force: `dissipated_cohesion`.
+    Cohesion,
+    /// A body force working against the motion relative to the medium: `dissipated_body`.
+    Body,
+    /// A body force at right angles to the motion relative to the medium (a lift): it does
+    /// no work, and books nothing beyond rounding.
+    Workless,
 }
 
 /// How a diagnosis searches one effect (SI units).
@@ -136,6 +158,11 @@ register! {
 /// The catalog: every effect with its parameters.
 pub fn catalog() -> Vec<EffectInfo> {
     REGISTRY.iter().map(|e| e.info()).collect()
+}
+
+/// Where effect `name` books its dissipation (`None`: not in the catalog).
+pub fn book_of(name: &str) -> Option<Book> {
+    REGISTRY.iter().find(|e| e.info().name == name).map(|e| e.book())
 }
 
 fn effect(name: &str) -> Result<&'static dyn Effect> {

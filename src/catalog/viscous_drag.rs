@@ -27,4 +27,8 @@ impl Effect for ViscousDrag {
     fn search(&self, _model: &Model) -> Search {
         Search::effect("coefficient", Some(0.0), 0.05, 0.0, 0.3, false)
     }
+
+    fn book(&self) -> super::Book {
+        super::Book::Body
+    }
 }

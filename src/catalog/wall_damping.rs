@@ -37,4 +37,8 @@ impl Effect for WallDamping {
         let (_, c) = super::base_friction_and_damping(model);
         Search::effect("normal_damping", Some(c), 2.0 * c, c / 5.0, c * 10.0, true)
     }
+
+    fn book(&self) -> super::Book {
+        super::Book::Laws
+    }
 }

@@ -37,4 +37,8 @@ impl Effect for WallFriction {
         let (mu, _) = super::base_friction_and_damping(model);
         Search::effect("friction", Some(mu), 0.6 * mu, 0.05, 1.5, true)
     }
+
+    fn book(&self) -> super::Book {
+        super::Book::Laws
+    }
 }
