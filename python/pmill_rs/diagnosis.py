@@ -1209,6 +1209,12 @@ SEPARATING_DROPS: tuple[tuple[str, float], ...] = tuple((surf, v) for surf in ("
 DROP_SIGMA: dict[str, float] = {"restitution": 0.01, "contact_duration": 1e-6}
 
 
+def _top_fitted_set(probabilities: pl.DataFrame) -> set[str]:
+    """The members of the most probable set that was fitted (not only screened)."""
+    fitted = probabilities.filter(pl.col("source") != "screened")
+    return set(fitted["members"][0].to_list()) if fitted.height else set()
+
+
 def _set_values(rounds: list[Any], path_selected: list[CandidateResult], joint: _JointFit | None, extra: Sequence[tuple[list[Any], list[CandidateResult]]] = ()) -> dict[frozenset[str], dict[str, float]]:
     """The fitted parameter values of every fitted candidate set (as in :func:`_probabilities`):
     the chosen prefix at its sequential values plus the round's candidate; the joint refit's
@@ -1724,8 +1730,7 @@ def diagnose(
     if alt_selected:
         # The selection is the path that holds the most probable fitted set.
         pre = _probabilities(rounds, selected, None, n, threshold, select, selected, [(alt_rounds, alt_selected)])
-        fitted_pre = pre.filter(pl.col("source") != "screened")
-        top_pre: set[str] = set(fitted_pre["members"][0].to_list()) if fitted_pre.height else set()
+        top_pre = _top_fitted_set(pre)
 
         def leads(names: list[str]) -> bool:
             return bool(top_pre) and top_pre == set(names[: len(top_pre)])
@@ -1752,8 +1757,7 @@ def diagnose(
     path_selected, path_joint = list(selected), joint
     probabilities = _probabilities(rounds, selected, joint, n, threshold, select, path_selected, other)
     if select and selected:
-        fitted_sets = probabilities.filter(pl.col("source") != "screened")
-        top_set: set[str] = set(fitted_sets["members"][0].to_list()) if fitted_sets.height else set()
+        top_set = _top_fitted_set(probabilities)
         names = [c.effect for c in selected]
         k_top = len(top_set)
         if top_set != set(names) and top_set == set(names[:k_top]):

@@ -218,20 +218,32 @@ class _FrameMap:
     omega: float
     """The arm speed Ω (rad/s) the map is for: the position part (a0, jr: centrifugal)
     scales as Ω², the velocity part (jv: Coriolis) as Ω."""
+    wall_speed: float
+    """ω_rel: the wall's speed in the arm frame, (k − 1) Ω (rad/s)."""
+
+    def centrifugal(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The position part a0 + J_r r (m/s²)."""
+        return self.a0[0] + self.jr[0, 0] * x + self.jr[0, 1] * y, self.a0[1] + self.jr[1, 0] * x + self.jr[1, 1] * y
+
+    def coriolis(self, vx: np.ndarray, vy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The velocity part J_v v (m/s²)."""
+        return self.jv[0, 0] * vx + self.jv[0, 1] * vy, self.jv[1, 0] * vx + self.jv[1, 1] * vy
 
 
 def _frame_map(model: Any) -> _FrameMap:
+    """The frame terms of ``model`` at the speed it runs at (a ``mill_speed_factor`` effect
+    included), from the engine."""
     from . import _core
 
     a0, jr, jv = _core.frame_map(model)
-    return _FrameMap(np.asarray(a0), np.asarray(jr), np.asarray(jv), float(_core.running_speeds(model)[0]))
+    omega, w_rel = _core.running_speeds(model)
+    return _FrameMap(np.asarray(a0), np.asarray(jr), np.asarray(jv), float(omega), float(w_rel))
 
 
 def _centrifugal_rms(x: np.ndarray, y: np.ndarray, frame: _FrameMap) -> float:
     """RMS per component of the model's centrifugal acceleration a0 + J_r r (m/s²) at the
     samples, as the rows are."""
-    cx = frame.a0[0] + frame.jr[0, 0] * x + frame.jr[0, 1] * y
-    cy = frame.a0[1] + frame.jr[1, 0] * x + frame.jr[1, 1] * y
+    cx, cy = frame.centrifugal(x, y)
     return float(np.sqrt(0.5 * np.mean(cx**2 + cy**2)))
 
 
@@ -312,13 +324,6 @@ class _Rows:
     n_flights: int
 
 
-def _wall_speed(model: Any) -> float:
-    """ω_rel: the wall's speed in the arm frame, (k − 1) Ω, at the speed the model runs at (rad/s)."""
-    from . import _core
-
-    return float(_core.running_speeds(model)[1])
-
-
 def _extra_acceleration(model: Any, x: np.ndarray, y: np.ndarray, vx: np.ndarray, vy: np.ndarray, t: np.ndarray, spin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The model's body-effect acceleration (beyond the pseudo-forces) of a free ball."""
     from .trajectory import model_acceleration
@@ -382,8 +387,8 @@ def weak_rows(
         ys, vy = _smooth(Y, smooth, h)
         spin = _smooth(cols["spin"], smooth, h)[0] if has_spin else np.zeros_like(X)
         R, Rv = float(m.ball_radius), float(m.vial_radius)
-        w_rel = _wall_speed(m)
         frame = _frame_map(m)
+        w_rel = frame.wall_speed
         arm_speeds.append(frame.omega)
         free = _free(xs, ys, vx, vy, R, Rv, margin, h)  # clearance of the smoothed centres
         tt = np.broadcast_to(times[:, None], X.shape)
@@ -415,10 +420,8 @@ def weak_rows(
                     a0y = (yw @ d2 - ey[ix, b] @ phi) / norm
                     rx, ry = (xw @ phi) / norm, (yw @ phi) / norm
                     ux, uy = -(xw @ d1) / norm, -(yw @ d1) / norm
-                    cx = frame.a0[0] + frame.jr[0, 0] * rx + frame.jr[0, 1] * ry
-                    cy = frame.a0[1] + frame.jr[1, 0] * rx + frame.jr[1, 1] * ry
-                    kx = frame.jv[0, 0] * ux + frame.jv[0, 1] * uy
-                    ky = frame.jv[1, 0] * ux + frame.jv[1, 1] * uy
+                    cx, cy = frame.centrifugal(rx, ry)
+                    kx, ky = frame.coriolis(ux, uy)
                     lx, ly = a0x - cx - kx, a0y - cy - ky
                     ps = np.empty((2 * starts.size, 3))
                     ps[0::2] = np.column_stack([a0x, cx, kx])
@@ -694,7 +697,8 @@ def pointwise_baseline(tracks: pl.DataFrame, model: Any, *, margin: float = 2e-4
         ay[1:-1] = (Y[2:] - 2 * Y[1:-1] + Y[:-2]) / h**2
         vx = np.gradient(X, h, axis=0)
         vy = np.gradient(Y, h, axis=0)
-        w_rel = _wall_speed(m)
+        frame = _frame_map(m)
+        w_rel = frame.wall_speed
         from .trajectory import model_acceleration
 
         tt = np.broadcast_to(times[:, None], X.shape)
@@ -704,7 +708,7 @@ def pointwise_baseline(tracks: pl.DataFrame, model: Any, *, margin: float = 2e-4
         free[0] = free[-1] = False
         state = {"x": X, "y": Y, "ux": vx + w_rel * Y, "uy": vy - w_rel * X, "spin": cols.get("spin", np.zeros_like(X))}
         fields = [lib[k][2](state) for k in names]
-        scales.append(_centrifugal_rms(X, Y, _frame_map(m)))
+        scales.append(_centrifugal_rms(X, Y, frame))
         for b in range(balls.size):
             for start, stop in _runs(free[:, b]):
                 sl = slice(start, stop)
