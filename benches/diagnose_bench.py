@@ -208,7 +208,7 @@ PAIRS = [
     {"hertz": ("modulus", 6e10), "wall_friction": ("friction", 0.35)},
     {"wall_damping": ("normal_damping", 1.3e9), "viscous_drag": ("coefficient", 0.15)},
 ]
-SELECTION_SEEDS = (505, 606, 707, 808)  # 808 fixed on 2026-12-18 before any run of it
+SELECTION_SEEDS = (505, 606, 707, 808, 909)  # 808 and 909 fixed on 2026-12-18, each before any run of it
 
 
 def _tracks(hidden, seed):

@@ -236,7 +236,8 @@ impl StepBooks {
 /// the step's books take the dissipation. Always inlined: called out of line (as the
 /// extension's build chose), its response came back through memory and the callers' wider
 /// reloads of it stalled on store forwarding. The law itself stays `#[inline]`: inlining it
-/// too spills the contact loops' registers and runs 1.8× slower.
+/// too spills the contact loops' registers (1.8× slower when first tried, 1.2–1.3× on the
+/// diagnosis' fillings now), so its response is read back through [`reload`].
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn respond_contact(
@@ -250,7 +251,7 @@ fn respond_contact(
     dt: f64,
     books: &mut StepBooks,
 ) -> ContactResponse {
-    let mut resp = law.respond(kin, &mut rec.state, dt);
+    let mut resp = reload(&law.respond(kin, &mut rec.state, dt));
     if !exprs.is_empty() {
         contact_expressions(exprs, kin, &mut resp, wall, t, dt);
     }
@@ -258,6 +259,33 @@ fn respond_contact(
     rec.accumulate(kin.overlap, &resp);
     books.book_response(&resp);
     resp
+}
+
+/// The law's response read back one field at a time. `ContactLaw::respond` is called out
+/// of line and writes its response to memory field by field; the episode's and the books'
+/// sums read pairs of adjacent fields with one 16-byte load each, which cannot be forwarded
+/// from two 8-byte stores and waits for them to reach the cache (a quarter of
+/// `ball_contacts`' time at 16 balls). Volatile reads are single 8-byte loads, forwarded
+/// at once; the values are the same bits.
+#[inline(always)]
+fn reload(r: &ContactResponse) -> ContactResponse {
+    use std::ptr::read_volatile as load;
+    // SAFETY: each pointer comes from a reference to an initialised, aligned field of `r`.
+    unsafe {
+        ContactResponse {
+            f_n: load(&r.f_n),
+            f_n_contact: load(&r.f_n_contact),
+            f_t: load(&r.f_t),
+            torque_i: load(&r.torque_i),
+            torque_j: load(&r.torque_j),
+            e_normal: load(&r.e_normal),
+            e_tangential_dashpot: load(&r.e_tangential_dashpot),
+            e_tangential_slider: load(&r.e_tangential_slider),
+            e_rolling: load(&r.e_rolling),
+            e_cohesion: load(&r.e_cohesion),
+            e_other: load(&r.e_other),
+        }
+    }
 }
 
 impl Simulation {
