@@ -257,7 +257,9 @@ def selection(a) -> None:
         print(f"{name:<52} {d.wall_time_s:5.0f} s  claimed {claims}  exact {exact}  P(top) {p_top:.2f} ({'right' if top_right else 'wrong'})  P(nothing) {p_null:.2g}", flush=True)
         if d.separating is not None:
             t = d.separating.row(0, named=True)
-            print(f"{'':<52} runner-up {d.probabilities['set'][1]}: would be told apart by {t['observable']} on the {t['surface']} at {t['impact_speed']:g} m/s, {t['top']:.4g} vs {t['runner_up']:.4g} ({t['z']:.1f} σ)", flush=True)
+            test = f"{t['observable']} on the {t['surface']} at {t['impact_speed']:g} m/s, {t['top']:.4g} vs {t['runner_up']:.4g} ({t['z']:.1f} σ)"
+            told = f"would be told apart by {test}" if t["z"] >= 3.0 else f"no drop test tells them apart (the most separating: {test}); they differ in the mill only"
+            print(f"{'':<52} runner-up {d.probabilities['set'][1]}: {told}", flush=True)
         if a.progress:
             print(d.summary(), flush=True)
     wall = time.perf_counter() - t_all

@@ -79,6 +79,8 @@ def test_a_dip_at_one_evaluation_earns_no_claim() -> None:
     import math
     from types import SimpleNamespace
 
+    from pmill_rs.calibration import get_param
+
     dip = _fitted(0.006, 27.0, [(0.0, 100.0), (0.006, 73.0), (0.012, 101.0), (0.03, 99.0)])
     assert dip.delta_bic == pytest.approx(27.0 - math.log(40))
     assert dip.selection_gain == pytest.approx(0.0)  # the better neighbour is the null itself
@@ -123,6 +125,8 @@ def test_a_chosen_set_is_weighed_against_its_extensions_on_the_rounds_own_terms(
     # not "A + B" at the round's lower scale.
     from types import SimpleNamespace
 
+    from pmill_rs.calibration import get_param
+
     a = _fitted(0.02, 25.0, [(0.0, 100.0), (0.015, 78.0), (0.02, 75.0), (0.025, 79.0)], parabola=True)
     a.effect = "rolling_resistance"
     b = _fitted(0.006, 0.5, [(0.0, 60.0), (0.006, 59.5), (0.012, 61.0)], parabola=True)
@@ -143,6 +147,8 @@ def test_the_path_not_taken_after_a_near_tie_enters_the_probabilities() -> None:
     # nothing more gains; on B's path a drag C gains 25 more. Without B's path A is the
     # most probable set at P > 0.9 (the held-out claim at 0.93); with it, B + C is.
     from types import SimpleNamespace
+
+    from pmill_rs.calibration import get_param
 
     def cand(effect: str, base: float, gain: float):
         c = _fitted(0.02, gain, [(0.0, base), (0.015, base - gain + 1), (0.02, base - gain), (0.025, base - gain + 1)], parabola=True)
@@ -165,3 +171,69 @@ def test_the_path_not_taken_after_a_near_tie_enters_the_probabilities() -> None:
     # The fitted values of the path not taken are there for the separating drop tests.
     values = diagnosis._set_values(main, [a], None, [(alt, [b])])
     assert frozenset({"wall_damping", "viscous_drag"}) in values
+
+
+def _joint_case(curvature: tuple[float, float], jitter: float, *, sequential_factor: float = 1.0, vertex_penalty: float = 0.0) -> tuple[diagnosis._JointFit, list[diagnosis.CandidateResult]]:
+    """:func:`diagnosis._joint_fit` on a score that is a known quadratic in the unit search
+    axes of two parameters, S = 50 + ½ Σ c_i (u_i − u*_i)², plus a fixed jitter pattern of
+    amplitude ``jitter`` (no simulation: the evaluation reads the parameters back). The
+    sequential fits' errors are the quadratic's times ``sequential_factor``; the surrogate's
+    vertex (the tenth evaluation) scores ``vertex_penalty`` worse."""
+    import math
+    from types import SimpleNamespace
+
+    from pmill_rs.calibration import get_param
+
+    import numpy as np
+
+    m = pmill_rs.Model.paper()
+    specs = [diagnosis.parameter_spec(m, "ball_density"), diagnosis.parameter_spec(m, "friction")]
+    u_star = np.array([0.5, 0.5])
+    sel = []
+    for sp, c in zip(specs, curvature):
+        x = sp.to_x(0.5)
+        err_u = sequential_factor * math.sqrt(2.0 / c)  # Δχ² = 1 half-width of ½ c u²
+        sel.append(diagnosis.CandidateResult(effect=sp.effect, path=sp.path, spec=sp, signature=np.zeros(1), linear_value=x, linear_error=math.nan, linear_delta_chi2=0.0, value=x, error=err_u * sp.dx_du(0.5)))
+    pattern = iter([0.0, 1.0, -1.0, -1.0, 1.0, 0.5, -0.5, 1.0, -1.0, 0.3])
+    calls = iter(range(100))
+
+    def evaluate(models):
+        out = []
+        for mm in models:
+            u = np.array([sp.to_u(get_param(mm, sp.path)) for sp in specs])
+            s = 50.0 + 0.5 * float(np.sum(np.array(curvature) * (u - u_star) ** 2)) + jitter * next(pattern, 0.0)
+            s += vertex_penalty if next(calls) == 9 else 0.0
+            out.append(SimpleNamespace(chi2=s, fit=None, comp=None))
+        return out
+
+    return diagnosis._joint_fit(m, sel, say=lambda *_: None, evaluate=evaluate), sel
+
+
+def test_joint_errors_come_from_a_resolved_curvature() -> None:
+    # Curvatures 2e4 and 5e3 per unit u² with no jitter: the joint errors are the quadratic's
+    # own, sqrt(2 / c) in u, mapped to the parameters.
+    j, sel = _joint_case((2e4, 5e3), 0.0)
+    assert j.accepted and "resolve" not in j.note, j.note
+    for c in sel:
+        assert j.errors[c.path] == pytest.approx(c.error, rel=0.05), (c.path, j.errors, c.error)
+
+
+def test_joint_errors_fall_back_when_the_jitter_hides_a_curvature() -> None:
+    # One curvature (40 per u²) gives Δχ² ≈ 0.2–0.4 over the design, far below a jitter of 3:
+    # 2 H⁻¹ would be noise, so the sequential errors are kept and the note says why.
+    j, sel = _joint_case((2e4, 40.0), 3.0)
+    assert "does not resolve the curvature" in j.note, j.note
+    for c in sel:
+        assert j.errors[c.path] == pytest.approx(c.error, rel=1e-9)
+
+
+def test_a_resolved_curvature_gives_the_errors_when_the_vertex_is_refused() -> None:
+    # The one-parameter fits took their best evaluations and came with errors 5× too wide
+    # (as a held-out Hertz + wall-friction pair did); the joint design resolves the
+    # curvature, its vertex scores worse and is refused: the sequential values stand with
+    # the quadratic's errors round them.
+    j, sel = _joint_case((2e4, 5e3), 0.0, sequential_factor=5.0, vertex_penalty=100.0)
+    assert not j.accepted and j.curvature_resolved, j.note
+    for c in sel:
+        assert j.values[c.path] == c.value
+        assert j.errors[c.path] == pytest.approx(c.error / 5.0, rel=0.05), (c.path, j.errors, c.error)
