@@ -1104,9 +1104,8 @@ def _joint_fit(model: Any, selected: list[CandidateResult], *, say: Any, evaluat
     # Whether the design resolves the curvature above the score's jitter: the standard error
     # of each eigenvalue of H from the surrogate's residual scatter (its coefficients'
     # covariance σ² (XᵀX)⁻¹, propagated to vᵀHv). A direction whose curvature is within
-    # two errors of zero leaves 2 H⁻¹ to the noise: a held-out Hertz + wall-friction pair had
-    # both joint errors larger than the values themselves (±150 %, ±200 %) although both
-    # values were within 2 % of the truth.
+    # two errors of zero would make 2 H⁻¹ a statement about the jitter, not the data; a
+    # resolved one gives the claim its errors even when the vertex is refused (diagnose).
     resid = y - X @ coef
     dof = len(y) - X.shape[1]
     s2 = float(resid @ resid) / dof if dof > 0 else math.nan
@@ -1142,9 +1141,10 @@ def _joint_fit(model: Any, selected: list[CandidateResult], *, say: Any, evaluat
     else:
         note = "the score is not convex over the design: sequential errors kept"
         cov_u = sequential_cov
-    # Errors in the parameters at the values reported: the accepted vertex, else the
-    # sequential values (the design's centre, where sequential errors were also made).
-    J = np.diag([sp.dx_du(float(u)) for sp, u in zip(specs, u_best if accepted else u0)])
+    # Errors in the parameters: sequential ones where they were made; the quadratic's at the
+    # values reported (the accepted vertex, else the sequential values, the design's centre).
+    at = u_best if accepted and cov_u is not sequential_cov else u0
+    J = np.diag([sp.dx_du(float(u)) for sp, u in zip(specs, at)])
     cov = J @ cov_u @ J
     sd = np.sqrt(np.abs(np.diag(cov)))
     corr = cov / np.outer(sd, sd) if np.all(sd > 0) else np.full((k, k), math.nan)
