@@ -116,6 +116,24 @@ def test_ranking_signatures_and_report(tmp_path) -> None:
     assert "wall_damping" in str(d)
 
 
+
+def test_report_says_when_no_drop_test_separates_the_runner_up(tmp_path) -> None:
+    # Two sets that differ only in a body force (a drag against a floor friction) predict
+    # the same drop tests: the report's section says that none separates them, rather than
+    # offering a 0 σ difference as the measurement to make.
+    import dataclasses
+
+    m = pmill_rs.Model.paper()
+    empty = pl.DataFrame({"observable": [], "sigma": []}, schema={"observable": pl.Utf8, "sigma": pl.Float64})
+    same = diagnosis._separating_tests(m, empty, {"viscous_drag.coefficient": 0.15}, {"floor_friction.friction": 0.2})
+    assert float(same["z"].max()) < 1e-6
+    d = dataclasses.replace(_diagnosis("wall_damping"), separating=same)
+    text = d.report(tmp_path / "same").read_text()
+    assert "None of them separates the two by 3 σ" in text
+    apart = diagnosis._separating_tests(m, empty, {"normal_damping": 1.28e9}, {"wall_damping.normal_damping": 1.3e9})
+    text = dataclasses.replace(d, separating=apart).report(tmp_path / "apart").read_text()
+    assert "What would tell the runner-up apart" in text and "None of them separates" not in text
+
 def test_bad_arguments() -> None:
     meas = synthetic.measurement_set(n_balls=(), impact_speeds=(2.0,), surfaces=("wall",))
     with pytest.raises(pmill_rs.InvalidParameterError):
