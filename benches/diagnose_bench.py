@@ -258,7 +258,7 @@ def selection(a) -> None:
         if d.separating is not None:
             t = d.separating.row(0, named=True)
             test = f"{t['observable']} on the {t['surface']} at {t['impact_speed']:g} m/s, {t['top']:.4g} vs {t['runner_up']:.4g} ({t['z']:.1f} σ)"
-            told = f"would be told apart by {test}" if t["z"] >= 3.0 else f"no drop test tells them apart (the most separating: {test}); they differ in the mill only"
+            told = f"would be told apart by {test}" if t["z"] >= pmill_rs.diagnosis.SEPARATES_Z else f"no drop test tells them apart (the most separating: {test}); they differ in the mill only"
             print(f"{'':<52} runner-up {d.probabilities['set'][1]}: {told}", flush=True)
         if a.progress:
             print(d.summary(), flush=True)

@@ -862,9 +862,9 @@ class Diagnosis:
                 "",
             ]
             z_max = float(self.separating["z"].max()) if self.separating.height else 0.0
-            if z_max < 3.0:
+            if z_max < SEPARATES_Z:
                 lines += [
-                    f"None of them separates the two by 3 σ (at most {z_max:.1f} σ): the sets differ in the mill observables only, and more mill conditions (other fillings or speeds) would tell them apart.",
+                    f"None of them separates the two by {SEPARATES_Z:g} σ (at most {z_max:.1f} σ): the sets differ in the mill observables only, and more mill conditions (other fillings or speeds) would tell them apart.",
                     "",
                 ]
             lines += [markdown_table(self.separating, None), ""]
@@ -1081,16 +1081,15 @@ def _joint_fit(model: Any, selected: list[CandidateResult], *, say: Any, evaluat
     y = np.array([sc.chi2 for sc in scores])
     # Quadratic surrogate in the offsets d = u − u0: S ≈ c + g·d + ½ dᵀ H d.
     D = np.array([u - u0 for u in pts])
-    cols = [np.ones(len(pts))] + [D[:, i] for i in range(k)] + [D[:, i] * D[:, j] * (0.5 if i == j else 1.0) for i in range(k) for j in range(i, k)]
+    # The Hessian's entries (i ≤ j) follow the gradient in the coefficients, in this order.
+    pairs = [(i, j) for i in range(k) for j in range(i, k)]
+    cols = [np.ones(len(pts))] + [D[:, i] for i in range(k)] + [D[:, i] * D[:, j] * (0.5 if i == j else 1.0) for i, j in pairs]
     X = np.column_stack(cols)
     coef, *_ = np.linalg.lstsq(X, y, rcond=None)
     g = coef[1 : 1 + k]
     H = np.zeros((k, k))
-    idx = 1 + k
-    for i in range(k):
-        for j in range(i, k):
-            H[i, j] = H[j, i] = coef[idx]
-            idx += 1
+    for m, (i, j) in enumerate(pairs):
+        H[i, j] = H[j, i] = coef[1 + k + m]
     ib = int(np.argmin(y))
     note = ""
     accepted = False
@@ -1113,16 +1112,16 @@ def _joint_fit(model: Any, selected: list[CandidateResult], *, say: Any, evaluat
     if pd and math.isfinite(s2):
         cov_coef = s2 * np.linalg.pinv(X.T @ X)
         for lam, v in zip(ev, vecs.T):
+            # ∂(vᵀHv)/∂coef: v_i² for a diagonal entry, 2 v_i v_j for an off-diagonal one.
             grad = np.zeros(len(coef))
-            idx = 1 + k
-            for i in range(k):
-                for j in range(i, k):
-                    grad[idx] = v[i] * v[i] if i == j else 2.0 * v[i] * v[j]
-                    idx += 1
+            for m, (i, j) in enumerate(pairs):
+                grad[1 + k + m] = v[i] * v[j] * (1.0 if i == j else 2.0)
             se = math.sqrt(max(float(grad @ cov_coef @ grad), 0.0))
             if lam <= 2.0 * se:
                 unresolved.append((float(lam), se))
+    resolved = pd and not unresolved
     sequential_cov = np.diag([(c.error / max(sp.dx_du(u), 1e-300)) ** 2 if math.isfinite(c.error) else math.nan for sp, c, u in zip(specs, selected, u0)])
+    cov_u = 2.0 * np.linalg.inv(H) if resolved else sequential_cov
     if pd:
         d_star = np.clip(-np.linalg.solve(H, g), -2 * h, 2 * h)
         u_star = np.clip(u0 + d_star, 0.0, 1.0)
@@ -1134,16 +1133,12 @@ def _joint_fit(model: Any, selected: list[CandidateResult], *, say: Any, evaluat
             note = "the surrogate's vertex was worse than the design's best point"
         if unresolved:
             lam, se = min(unresolved)
-            cov_u = sequential_cov
             note = "; ".join(x for x in (note, f"the design does not resolve the curvature above the score's jitter (an eigenvalue {lam:.3g} ± {se:.2g}): sequential errors kept") if x)
-        else:
-            cov_u = 2.0 * np.linalg.inv(H)
     else:
         note = "the score is not convex over the design: sequential errors kept"
-        cov_u = sequential_cov
     # Errors in the parameters: sequential ones where they were made; the quadratic's at the
     # values reported (the accepted vertex, else the sequential values, the design's centre).
-    at = u_best if accepted and cov_u is not sequential_cov else u0
+    at = u_best if accepted and resolved else u0
     J = np.diag([sp.dx_du(float(u)) for sp, u in zip(specs, at)])
     cov = J @ cov_u @ J
     sd = np.sqrt(np.abs(np.diag(cov)))
@@ -1152,7 +1147,7 @@ def _joint_fit(model: Any, selected: list[CandidateResult], *, say: Any, evaluat
     if not accepted:
         values = {c.path: c.value for c in selected}
     errors = {sp.path: float(e) for sp, e in zip(specs, sd)}
-    return _JointFit([sp.path for sp in specs], values, errors, cov, corr, sc_best if accepted else scores[0], accepted, evals, note, cov_u is not sequential_cov)
+    return _JointFit([sp.path for sp in specs], values, errors, cov, corr, sc_best if accepted else scores[0], accepted, evals, note, resolved)
 
 
 def _probabilities(rounds: list[Any], selected: list[CandidateResult], joint: _JointFit | None, n: int, threshold: float, select: bool = False, path: list[CandidateResult] | None = None, extra: Sequence[tuple[list[Any], list[CandidateResult]]] = ()) -> pl.DataFrame:
@@ -1246,6 +1241,9 @@ def _probabilities(rounds: list[Any], selected: list[CandidateResult], joint: _J
 SEPARATING_DROPS: tuple[tuple[str, float], ...] = tuple((surf, v) for surf in ("wall", "ball") for v in (0.5, 2.0, 4.0))
 #: Standard uncertainty assumed for a drop test the table lacks (the independent data's).
 DROP_SIGMA: dict[str, float] = {"restitution": 0.01, "contact_duration": 1e-6}
+#: A drop test separates two candidate sets when their predictions differ by this many
+#: standard uncertainties of the measurement.
+SEPARATES_Z = 3.0
 
 
 def _top_fitted_set(probabilities: pl.DataFrame) -> set[str]:
@@ -1909,14 +1907,14 @@ def diagnose(
             separating = _separating_tests(model, meas, fitted_values[ka], fitted_values[kb])
             t = separating.row(0, named=True)
             decisive = top2[0]["probability"] >= DECISIVE
-            if t["z"] >= 3.0:
+            if t["z"] >= SEPARATES_Z:
                 unit, scale = ("µs", 1e6) if t["observable"] == "contact_duration" else ("", 1.0)
                 verdict += (
                     f"; {'to check it against the runner-up' if decisive else 'not decisive: to decide'}, a drop test: {t['observable']} on the {t['surface']} at {t['impact_speed']:g} m/s "
                     f"is predicted {t['top'] * scale:.3g}{unit} by the first and {t['runner_up'] * scale:.3g}{unit} by the second ({t['z']:.0f} σ apart; Diagnosis.separating)"
                 )
             elif not decisive:
-                verdict += "; not decisive, and no drop test separates the two by 3 σ: more mill conditions (other fillings or speeds) would"
+                verdict += f"; not decisive, and no drop test separates the two by {SEPARATES_Z:g} σ: more mill conditions (other fillings or speeds) would"
     if infos and any(e.multistable for e in infos.values()):
         verdict += "; multistable: " + "; ".join(e.describe() for e in infos.values() if e.multistable)
 
