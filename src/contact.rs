@@ -102,18 +102,23 @@ pub struct ContactRecord {
 }
 
 impl ContactRecord {
-    /// Fold one step's response into the episode.
-    #[inline]
-    pub fn accumulate(&mut self, overlap: f64, resp: &ContactResponse) {
+    /// Fold one step's response into the episode. With `two_part` (the response of a
+    /// two-part law, [`crate::laws::ContactLaw::is_two_part`], without contact expressions)
+    /// the rolling, cohesion and other energies are zero and are not added: the sums start
+    /// at +0 and adding +0 leaves them as they are, so the skip changes no bit.
+    #[inline(always)]
+    pub fn accumulate(&mut self, overlap: f64, resp: &ContactResponse, two_part: bool) {
         let ev = &mut self.event;
         ev.max_overlap = ev.max_overlap.max(overlap);
         ev.peak_normal_force = ev.peak_normal_force.max(resp.f_n_contact);
         ev.e_normal += resp.e_normal;
         ev.e_tangential_dashpot += resp.e_tangential_dashpot;
         ev.e_tangential_slider += resp.e_tangential_slider;
-        ev.e_rolling += resp.e_rolling;
-        ev.e_cohesion += resp.e_cohesion;
-        ev.e_other += resp.e_other;
+        if !two_part {
+            ev.e_rolling += resp.e_rolling;
+            ev.e_cohesion += resp.e_cohesion;
+            ev.e_other += resp.e_other;
+        }
         self.overlap = overlap;
     }
 }

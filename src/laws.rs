@@ -519,6 +519,40 @@ impl ContactLaw {
         }
     }
 
+    /// Whether the law has only a normal and a tangential part, as the paper's: no rolling
+    /// resistance and no cohesion, so its torques and its rolling and cohesion energies are
+    /// zero.
+    pub fn is_two_part(&self) -> bool {
+        self.rolling == RollingModel::None && self.cohesion == CohesionModel::None
+    }
+
+    /// [`ContactLaw::respond`] for a two-part law ([`ContactLaw::is_two_part`]): the same
+    /// arithmetic on the same parts, always inlined. The step's contact loops call it for
+    /// such laws: the general `respond` is too large to inline there without spilling their
+    /// registers, and out of line its response comes back through memory. The zero fields
+    /// are the ones the loops skip. `two_part_response_is_respond_bit_for_bit` holds the two
+    /// equal.
+    #[inline(always)]
+    pub fn respond_two_part(&self, k: &ContactKinematics, state: &mut ContactState, dt: f64) -> ContactResponse {
+        debug_assert!(self.is_two_part(), "respond_two_part on a law with rolling or cohesion");
+        let (f_law, p_dashpot) = self.normal.force(k);
+        let f_contact = f_law.max(0.0);
+        let (f_t, e_td, e_ts) = self.tangential.force(k, f_contact, state, dt);
+        ContactResponse {
+            f_n: f_law,
+            f_n_contact: f_contact,
+            f_t,
+            torque_i: 0.0,
+            torque_j: 0.0,
+            e_normal: p_dashpot * dt,
+            e_tangential_dashpot: e_td,
+            e_tangential_slider: e_ts,
+            e_rolling: 0.0,
+            e_cohesion: 0.0,
+            e_other: 0.0,
+        }
+    }
+
     /// Energy stored in the contact's springs (J).
     #[inline]
     pub fn stored_energy(&self, delta: f64, r: f64, shape: OverlapShape, state: &ContactState) -> f64 {
@@ -532,6 +566,101 @@ mod tests {
     use super::*;
 
     const R: f64 = 0.00635;
+
+    #[test]
+    fn two_part_response_is_respond_bit_for_bit() {
+        // Every field and the history, bit for bit, over random kinematics and both the
+        // sticking and the sliding branch, for each two-part law the catalog can make.
+        let laws = [
+            ContactLaw::paper(3250e10, 700e6, 17.3e6, 460.0, 0.65),
+            ContactLaw {
+                normal: NormalModel::Hertz {
+                    modulus: 6e10,
+                    restitution: 0.5,
+                },
+                ..ContactLaw::paper(3250e10, 700e6, 17.3e6, 460.0, 0.4)
+            },
+            ContactLaw {
+                tangential: TangentialModel::Frictionless,
+                ..ContactLaw::paper(3250e10, 0.0, 17.3e6, 460.0, 0.65)
+            },
+        ];
+        let mut seed = 0x9e3779b97f4a7c15u64;
+        let mut uniform = move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for law in laws {
+            assert!(law.is_two_part());
+            let (mut slid, mut stuck) = (0, 0);
+            for _ in 0..2000 {
+                let shape = if uniform() < 0.5 {
+                    OverlapShape::Cap
+                } else {
+                    OverlapShape::Lens
+                };
+                let k = ContactKinematics {
+                    overlap: 60e-6 * uniform(),
+                    v_n: 4.0 * uniform() - 2.0,
+                    v_t: 4.0 * uniform() - 2.0,
+                    rolling_rate: 200.0 * uniform() - 100.0,
+                    radius: R,
+                    shape,
+                    eff_mass: 8.366e-3,
+                    relax: (-17.3e6f64 * 1e-6 / 460.0).exp(),
+                };
+                let state = ContactState {
+                    xi: 4e-6 * uniform() - 2e-6,
+                    sliding: uniform() < 0.5,
+                    ..Default::default()
+                };
+                let (mut a, mut b) = (state, state);
+                let ra = law.respond(&k, &mut a, 1e-6);
+                let rb = law.respond_two_part(&k, &mut b, 1e-6);
+                let bits = |r: &ContactResponse| {
+                    [
+                        r.f_n,
+                        r.f_n_contact,
+                        r.f_t,
+                        r.torque_i,
+                        r.torque_j,
+                        r.e_normal,
+                        r.e_tangential_dashpot,
+                        r.e_tangential_slider,
+                        r.e_rolling,
+                        r.e_cohesion,
+                        r.e_other,
+                    ]
+                    .map(f64::to_bits)
+                };
+                assert_eq!(bits(&ra), bits(&rb), "{law:?} at {k:?}");
+                assert_eq!(a, b, "{law:?} at {k:?}");
+                if a.sliding {
+                    slid += 1
+                } else {
+                    stuck += 1
+                }
+            }
+            assert!(
+                slid > 100 && stuck > 100,
+                "{law:?}: both branches ({slid} slid, {stuck} stuck)"
+            );
+        }
+        // A law with rolling or cohesion is not two-part.
+        let paper = ContactLaw::paper(3250e10, 700e6, 17.3e6, 460.0, 0.65);
+        for law in [
+            ContactLaw {
+                rolling: RollingModel::Epsd2 { coefficient: 0.02 },
+                ..paper
+            },
+            ContactLaw {
+                cohesion: CohesionModel::Adhesion { strength: 2e7 },
+                ..paper
+            },
+        ] {
+            assert!(!law.is_two_part());
+        }
+    }
 
     #[test]
     fn cap_and_lens_formulas() {

@@ -212,15 +212,19 @@ struct StepBooks {
 }
 
 impl StepBooks {
-    #[inline]
-    fn book_response(&mut self, resp: &ContactResponse) {
+    /// With `two_part`, the response's rolling, cohesion and other energies are zero and
+    /// are not added (as in [`ContactRecord::accumulate`]).
+    #[inline(always)]
+    fn book_response(&mut self, resp: &ContactResponse, two_part: bool) {
         let l = &mut self.dissipated;
         l.dissipated_normal += resp.e_normal;
         l.dissipated_tangential_dashpot += resp.e_tangential_dashpot;
         l.dissipated_tangential_slider += resp.e_tangential_slider;
-        l.dissipated_rolling += resp.e_rolling;
-        l.dissipated_cohesion += resp.e_cohesion;
-        l.dissipated_other += resp.e_other;
+        if !two_part {
+            l.dissipated_rolling += resp.e_rolling;
+            l.dissipated_cohesion += resp.e_cohesion;
+            l.dissipated_other += resp.e_other;
+        }
     }
 
     #[inline]
@@ -235,12 +239,17 @@ impl StepBooks {
 /// (and any contact expressions) updates the contact's history, the episode accumulates, and
 /// the step's books take the dissipation. Always inlined: called out of line (as the
 /// extension's build chose), its response came back through memory and the callers' wider
-/// reloads of it stalled on store forwarding. The law itself stays `#[inline]`: inlining it
-/// too spills the contact loops' registers (1.8× slower when first tried, 1.2–1.3× on the
-/// diagnosis' fillings now), so its response is read back through [`reload`].
+/// reloads of it stalled on store forwarding.
+///
+/// `TWO_PART` (the law is [`ContactLaw::is_two_part`] and there are no contact
+/// expressions, as in the paper's model and most of the catalog's variants) inlines the law
+/// as well, through [`ContactLaw::respond_two_part`], and skips the zero torques and
+/// energies. The general law stays out of line: inlined, it spills the contact loops'
+/// registers (1.8× slower when first tried, 1.2–1.3× on the diagnosis' fillings since), so
+/// its response is read back through [`reload`].
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn respond_contact(
+fn respond_contact<const TWO_PART: bool>(
     law: &ContactLaw,
     exprs: &mut [crate::expr::Compiled],
     rec: &mut ContactRecord,
@@ -251,13 +260,20 @@ fn respond_contact(
     dt: f64,
     books: &mut StepBooks,
 ) -> ContactResponse {
+    if TWO_PART {
+        let resp = law.respond_two_part(kin, &mut rec.state, dt);
+        rec.last_step = step;
+        rec.accumulate(kin.overlap, &resp, true);
+        books.book_response(&resp, true);
+        return resp;
+    }
     let mut resp = reload(&law.respond(kin, &mut rec.state, dt));
     if !exprs.is_empty() {
         contact_expressions(exprs, kin, &mut resp, wall, t, dt);
     }
     rec.last_step = step;
-    rec.accumulate(kin.overlap, &resp);
-    books.book_response(&resp);
+    rec.accumulate(kin.overlap, &resp, false);
+    books.book_response(&resp, false);
     resp
 }
 
@@ -498,8 +514,7 @@ impl Simulation {
         let w = WallKinematics::at(&self.physics, self.time);
         let mut books = StepBooks::default();
         self.drift_and_predict(false);
-        self.wall_contacts(&w, &mut books);
-        self.ball_contacts(&w, &mut books);
+        self.detect_and_respond(&w, &mut books);
         self.body_forces_and_kick(&w, false, &mut books);
         self.contacts = saved;
         match books.diverged {
@@ -531,8 +546,7 @@ impl Simulation {
         let w = WallKinematics::at(&self.physics, self.time);
         let mut books = StepBooks::default();
         // 3. contacts.
-        self.wall_contacts(&w, &mut books);
-        self.ball_contacts(&w, &mut books);
+        self.detect_and_respond(&w, &mut books);
         // 4.–5. body forces and kick.
         self.body_forces_and_kick(&w, true, &mut books);
         // 6. books, ceased contacts, observers and the guard.
@@ -585,8 +599,24 @@ impl Simulation {
         }
     }
 
+    /// Stage 3: the contacts, each kind with its law inlined when it is two-part (see
+    /// [`respond_contact`]).
+    fn detect_and_respond(&mut self, w: &WallKinematics, books: &mut StepBooks) {
+        let plain = self.scratch.exprs.contact.is_empty();
+        if plain && self.physics.ball_wall.is_two_part() {
+            self.wall_contacts::<true>(w, books);
+        } else {
+            self.wall_contacts::<false>(w, books);
+        }
+        if plain && self.physics.ball_ball.is_two_part() {
+            self.ball_contacts::<true>(w, books);
+        } else {
+            self.ball_contacts::<false>(w, books);
+        }
+    }
+
     /// Stage 3a: ball-wall contacts, an exact test against the inside of the circle.
-    fn wall_contacts(&mut self, w: &WallKinematics, books: &mut StepBooks) {
+    fn wall_contacts<const TWO_PART: bool>(&mut self, w: &WallKinematics, books: &mut StepBooks) {
         let d = self.scratch.derived;
         let (dt, t, step) = (self.physics.dt, self.time, self.step);
         let law = self.physics.ball_wall;
@@ -603,7 +633,13 @@ impl Simulation {
             ..
         } = &mut self.scratch;
         let map = &mut self.contacts;
-        for (i, &x) in self.balls.pos.iter().enumerate() {
+        // Every per-ball array cut to the same length: the loop's indices then need no
+        // bounds checks.
+        let n = self.balls.pos.len();
+        let (pos, vpred, wpred) = (&self.balls.pos[..n], &vpred[..n], &wpred[..n]);
+        let (force, torque) = (&mut force[..n], &mut torque[..n]);
+        let (contacts, touches_wall) = (&mut contacts[..n], &mut touches_wall[..n]);
+        for (i, &x) in pos.iter().enumerate() {
             let Some((overlap, nrm)) = crate::geometry::ball_wall(x - w.centre, reach) else {
                 continue;
             };
@@ -629,26 +665,31 @@ impl Simulation {
             let (rec, _new) = map.touch(i as u32, WALL, || {
                 new_record(i as u32, WALL, t, w.vial_point(w.centre + nrm * d.vial_radius), &kin)
             });
-            let resp = respond_contact(&law, &mut exprs.contact, rec, &kin, 1.0, step, t, dt, books);
+            let resp = respond_contact::<TWO_PART>(&law, &mut exprs.contact, rec, &kin, 1.0, step, t, dt, books);
             let f = -nrm * resp.f_n + tng * resp.f_t;
             force[i] += f;
-            torque[i] += lever * resp.f_t + resp.torque_i;
             contacts[i] += 1;
             touches_wall[i] = true;
             // The wall's power: its surface velocity times the force, and its spin times the
-            // rolling-resistance torque it exerts.
-            books.work_wall += (f.dot(&v_wall) + resp.torque_i * w.wall_spin) * dt;
+            // rolling-resistance torque it exerts (none from a two-part law: skipping the
+            // zero terms changes no bit, as the sums they would join are never −0).
+            if TWO_PART {
+                torque[i] += lever * resp.f_t;
+                books.work_wall += f.dot(&v_wall) * dt;
+            } else {
+                torque[i] += lever * resp.f_t + resp.torque_i;
+                books.work_wall += (f.dot(&v_wall) + resp.torque_i * w.wall_spin) * dt;
+            }
         }
     }
 
     /// Stage 3b: ball-ball contacts among the neighbour list's pairs (closed-form narrow
     /// phase, held equal to parry's in `geometry`).
-    fn ball_contacts(&mut self, w: &WallKinematics, books: &mut StepBooks) {
+    fn ball_contacts<const TWO_PART: bool>(&mut self, w: &WallKinematics, books: &mut StepBooks) {
         let d = self.scratch.derived;
         let (dt, t, step) = (self.physics.dt, self.time, self.step);
         let law = self.physics.ball_ball;
         let r = d.radius;
-        let pos = &self.balls.pos[..];
         let Scratch {
             exprs,
             vpred,
@@ -660,8 +701,14 @@ impl Simulation {
             ..
         } = &mut self.scratch;
         let map = &mut self.contacts;
+        // Every per-ball array cut to the same length, so that one test of a pair's indices
+        // stands for the bounds checks of all its reads and writes.
+        let n = self.balls.pos.len();
+        let (pos, vpred, wpred) = (&self.balls.pos[..n], &vpred[..n], &wpred[..n]);
+        let (force, torque, contacts) = (&mut force[..n], &mut torque[..n], &mut contacts[..n]);
         for &(i, j) in &verlet.pairs {
             let (i, j) = (i as usize, j as usize);
+            assert!(i < n && j < n, "neighbour list pair ({i}, {j}) for {n} balls");
             let Some((overlap, nrm)) = crate::geometry::ball_ball(pos[j] - pos[i], r) else {
                 continue;
             };
@@ -686,12 +733,17 @@ impl Simulation {
             let (rec, _new) = map.touch(i as u32, j as u32, || {
                 new_record(i as u32, j as u32, t, w.vial_point(pos[i] + nrm * lever), &kin)
             });
-            let resp = respond_contact(&law, &mut exprs.contact, rec, &kin, 0.0, step, t, dt, books);
+            let resp = respond_contact::<TWO_PART>(&law, &mut exprs.contact, rec, &kin, 0.0, step, t, dt, books);
             let f = -nrm * resp.f_n + tng * resp.f_t;
             force[i] += f;
             force[j] -= f;
-            torque[i] += lever * resp.f_t + resp.torque_i;
-            torque[j] += lever * resp.f_t + resp.torque_j;
+            if TWO_PART {
+                torque[i] += lever * resp.f_t;
+                torque[j] += lever * resp.f_t;
+            } else {
+                torque[i] += lever * resp.f_t + resp.torque_i;
+                torque[j] += lever * resp.f_t + resp.torque_j;
+            }
             contacts[i] += 1;
             contacts[j] += 1;
         }
@@ -832,14 +884,25 @@ impl Simulation {
         let (t, step, dt) = (self.time, self.step, self.physics.dt);
         let sample = self.trajectory_every > 0 && step.is_multiple_of(self.trajectory_every);
         let b = &self.balls;
-        for i in 0..b.pos.len() {
-            let (x, v) = (b.pos[i], b.vel[i]);
-            if !(x.x.is_finite() && x.y.is_finite() && v.x.is_finite() && v.y.is_finite() && b.spin[i].is_finite()) {
+        let n = b.pos.len();
+        let (pos, vel, spin) = (&b.pos[..n], &b.vel[..n], &b.spin[..n]);
+        let (contacts, touches_wall) = (&self.scratch.contacts[..n], &self.scratch.touches_wall[..n]);
+        for i in 0..n {
+            let (x, v) = (pos[i], vel[i]);
+            // One test for the five numbers: their sum is finite when each is (a finite sum
+            // overflows only beyond 1e307, itself a divergence).
+            if !(x.x + x.y + v.x + v.y + spin[i]).is_finite() {
+                let finite = x.x.is_finite() && x.y.is_finite() && v.x.is_finite() && v.y.is_finite();
+                let reason = if finite && spin[i].is_finite() {
+                    "position, velocity or spin beyond 1e307".into()
+                } else {
+                    "non-finite position, velocity or spin".into()
+                };
                 return Err(PmillError::Diverged {
                     step,
                     time: t,
                     ball: i,
-                    reason: "non-finite position, velocity or spin".into(),
+                    reason,
                 });
             }
             let (pv, vv) = w.to_vial_frame(x, v);
@@ -851,14 +914,14 @@ impl Simulation {
                     y: pv.y,
                     vx: vv.x,
                     vy: vv.y,
-                    spin: w.vial_spin(b.spin[i]),
+                    spin: w.vial_spin(spin[i]),
                 });
             }
             let view = BallView {
                 pos: pv,
                 vel: vv,
-                contacts: self.scratch.contacts[i],
-                touches_wall: self.scratch.touches_wall[i],
+                contacts: contacts[i],
+                touches_wall: touches_wall[i],
             };
             self.observers.on_ball(i, t, dt, &view);
         }

@@ -358,6 +358,26 @@ fn divergence_names_step_and_ball() {
 }
 
 #[test]
+fn non_finite_state_stops_at_the_step_naming_the_ball() {
+    // A free ball's spin made NaN or infinite touches no force, so only the state guard can
+    // see it: the next step must fail naming that step and ball.
+    for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+        let mut sim = Simulation::new(Model::paper(8, 0.5).unwrap()).unwrap();
+        sim.run_steps(10).unwrap();
+        let (pos, vel, mut spin) = (sim.balls.pos.clone(), sim.balls.vel.clone(), sim.balls.spin.clone());
+        spin[5] = bad;
+        sim.set_state(&pos, &vel, &spin).unwrap();
+        match sim.step().unwrap_err() {
+            PmillError::Diverged { step, ball, reason, .. } => {
+                assert_eq!((step, ball), (11, 5), "{bad}: {reason}");
+                assert!(reason.contains("non-finite"), "{bad}: {reason}");
+            }
+            other => panic!("{bad}: expected Diverged, got {other:?}"),
+        }
+    }
+}
+
+#[test]
 fn bad_inputs_are_named() {
     let base = Model::paper(8, 0.5).unwrap();
     type Change = Box<dyn Fn(&mut Model)>;
