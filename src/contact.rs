@@ -109,8 +109,15 @@ impl ContactRecord {
     #[inline(always)]
     pub fn accumulate(&mut self, overlap: f64, resp: &ContactResponse, two_part: bool) {
         let ev = &mut self.event;
-        ev.max_overlap = ev.max_overlap.max(overlap);
-        ev.peak_normal_force = ev.peak_normal_force.max(resp.f_n_contact);
+        // Plain comparisons, not `f64::max`: its NaN handling costs five instructions per
+        // call in the step's contact loops, and a NaN here comes from a NaN state, which the
+        // step's guard stops the run on.
+        if overlap > ev.max_overlap {
+            ev.max_overlap = overlap;
+        }
+        if resp.f_n_contact > ev.peak_normal_force {
+            ev.peak_normal_force = resp.f_n_contact;
+        }
         ev.e_normal += resp.e_normal;
         ev.e_tangential_dashpot += resp.e_tangential_dashpot;
         ev.e_tangential_slider += resp.e_tangential_slider;

@@ -209,6 +209,9 @@ struct StepBooks {
     work_body: f64,
     dissipated: EnergyLedger,
     diverged: Option<(usize, String)>,
+    /// Contacts seen this step: each touches its own record, so when this equals the
+    /// map's size no contact ceased and the sweep has nothing to do.
+    touched: usize,
 }
 
 impl StepBooks {
@@ -265,6 +268,7 @@ fn respond_contact<const TWO_PART: bool>(
         rec.last_step = step;
         rec.accumulate(kin.overlap, &resp, true);
         books.book_response(&resp, true);
+        books.touched += 1;
         return resp;
     }
     let mut resp = reload(&law.respond(kin, &mut rec.state, dt));
@@ -274,6 +278,7 @@ fn respond_contact<const TWO_PART: bool>(
     rec.last_step = step;
     rec.accumulate(kin.overlap, &resp, false);
     books.book_response(&resp, false);
+    books.touched += 1;
     resp
 }
 
@@ -559,7 +564,9 @@ impl Simulation {
                 reason,
             });
         }
-        self.cease_contacts();
+        if books.touched != self.contacts.len() {
+            self.cease_contacts();
+        }
         self.observe_balls(&w)
     }
 
@@ -841,7 +848,8 @@ impl Simulation {
         self.observers.on_step_end(self.time, &flows);
     }
 
-    /// Stage 6b: contacts not seen this step cease and become events.
+    /// Stage 6b: contacts not seen this step cease and become events. The step skips it
+    /// when every contact in the map was seen (most steps: a contact lasts ~60 steps).
     fn cease_contacts(&mut self) {
         let t = self.time;
         let observers = &mut self.observers;
