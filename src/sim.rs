@@ -263,21 +263,18 @@ fn respond_contact<const TWO_PART: bool>(
     dt: f64,
     books: &mut StepBooks,
 ) -> ContactResponse {
-    if TWO_PART {
-        let resp = law.respond_two_part(kin, &mut rec.state, dt);
-        rec.last_step = step;
-        rec.accumulate(kin.overlap, &resp, true);
-        books.book_response(&resp, true);
-        books.touched += 1;
-        return resp;
-    }
-    let mut resp = reload(&law.respond(kin, &mut rec.state, dt));
-    if !exprs.is_empty() {
-        contact_expressions(exprs, kin, &mut resp, wall, t, dt);
-    }
+    let resp = if TWO_PART {
+        law.respond_two_part(kin, &mut rec.state, dt)
+    } else {
+        let mut resp = reload(&law.respond(kin, &mut rec.state, dt));
+        if !exprs.is_empty() {
+            contact_expressions(exprs, kin, &mut resp, wall, t, dt);
+        }
+        resp
+    };
     rec.last_step = step;
-    rec.accumulate(kin.overlap, &resp, false);
-    books.book_response(&resp, false);
+    rec.accumulate(kin.overlap, &resp, TWO_PART);
+    books.book_response(&resp, TWO_PART);
     books.touched += 1;
     resp
 }
