@@ -20,7 +20,11 @@ fn main() {
         println!("  tried dt = {dt:.3e} s: restitution error {e:.2e}, audit {a:.2e}");
     }
     println!(
-        "{n} balls: dt = {:.3e} s (limit {:.3e} s), restitution error {:.2e}, audit {:.2e}",
-        c.dt, c.max_time_step, c.restitution_error, c.audit_error
+        "{n} balls: dt = {:.3e} s (limit {:.3e} s), restitution error {:.2e}, audit {:.2e}; limited by the {}",
+        c.dt,
+        c.max_time_step,
+        c.restitution_error,
+        c.audit_error,
+        c.limited_by.name()
     );
 }

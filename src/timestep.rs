@@ -15,6 +15,18 @@
 //!
 //! The candidates run down from the stability limit [`Model::max_time_step`] (ten steps in
 //! the shortest contact) by factors of [`SHRINK`]; the first that passes both is chosen.
+//!
+//! What limits the step depends on the filling. With a few balls, mostly in flight, the
+//! audit closes to 1e-5 even at the stability limit and the restitution decides. In a bed
+//! (8–16 balls of the paper's model) the audit decides, and not because the booking is
+//! first-order: the velocity-Verlet step treats the tangential dashpot C_t explicitly, and a
+//! ball held by several sticking contacts sees their dashpots add. One contact's C_t dt /
+//! m_t is 0.19 at 1e-6 s for the paper's ball-ball pair (m_t the mass a tangential force
+//! moves: m / 3.5 per ball with its spin), so a ball with four or five contacts is near the
+//! explicit bound at 1.5e-6 s. At 16 balls the audit residual jumps from 4e-4 of the wall's
+//! work at 1e-6 s to 2e-2 at 1.5e-6 s and 5e-2 at 2e-6 s; with C_t quartered it is 2e-3 at
+//! 2e-6 s (`tests/physics.rs`, `tangential_dashpot_limits_the_step_in_a_bed`). A larger step
+//! there needs an implicit tangential dashpot, a change of the model's numerics.
 
 use crate::droptest::{drop_test, Surface};
 use crate::error::{PmillError, Result};
@@ -50,6 +62,31 @@ pub struct TimeStepChoice {
     /// Every candidate tried: (dt, restitution error, audit error or NaN when the drop
     /// tests already failed).
     pub tried: Vec<(f64, f64, f64)>,
+    /// What kept the step from being larger: [`LimitedBy::StabilityLimit`] when the first
+    /// candidate passed, else the test the larger candidate just before the chosen one failed.
+    pub limited_by: LimitedBy,
+}
+
+/// What kept an accuracy-controlled step from being larger (see the module documentation).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LimitedBy {
+    /// The first candidate, the stability limit itself, passed both tests.
+    StabilityLimit,
+    /// The next larger candidate failed the drop-test restitution tolerance.
+    Restitution,
+    /// The next larger candidate passed the drop tests but not the energy audit.
+    EnergyAudit,
+}
+
+impl LimitedBy {
+    /// Name used in reports ("stability limit", "restitution", "energy audit").
+    pub fn name(self) -> &'static str {
+        match self {
+            LimitedBy::StabilityLimit => "stability limit",
+            LimitedBy::Restitution => "restitution",
+            LimitedBy::EnergyAudit => "energy audit",
+        }
+    }
 }
 
 /// Residual of the energy audit, input − ΔKE − dissipated − Δstored, as a fraction of the
@@ -114,12 +151,18 @@ pub fn auto_time_step(model: &Model, restitution_tolerance: f64, audit_tolerance
         let audit = audit_error(&m, 1.0, AUDIT_REVOLUTIONS)?;
         tried.push((dt, err, audit));
         if audit <= audit_tolerance {
+            let limited_by = match tried.iter().rev().nth(1) {
+                None => LimitedBy::StabilityLimit,
+                Some((_, _, a)) if a.is_nan() => LimitedBy::Restitution,
+                Some(_) => LimitedBy::EnergyAudit,
+            };
             return Ok(TimeStepChoice {
                 dt,
                 max_time_step: limit,
                 restitution_error: err,
                 audit_error: audit,
                 tried,
+                limited_by,
             });
         }
         dt *= SHRINK;

@@ -436,7 +436,9 @@ fn trajectory_samples_match_state() {
 
 #[test]
 fn auto_time_step_meets_its_own_tolerances() {
-    use pmill_rs::timestep::{audit_error, auto_time_step, AUDIT_TOLERANCE, DROP_SPEEDS, RESTITUTION_TOLERANCE};
+    use pmill_rs::timestep::{
+        audit_error, auto_time_step, LimitedBy, AUDIT_TOLERANCE, DROP_SPEEDS, RESTITUTION_TOLERANCE,
+    };
     let model = Model::paper(8, 0.5).unwrap();
     let c = auto_time_step(&model, RESTITUTION_TOLERANCE, AUDIT_TOLERANCE).unwrap();
     assert!(c.dt <= c.max_time_step && c.dt > 0.1 * c.max_time_step, "{c:?}");
@@ -464,10 +466,20 @@ fn auto_time_step_meets_its_own_tolerances() {
     let audit = audit_error(&at, 1.0, 1.0).unwrap();
     assert!(audit <= AUDIT_TOLERANCE, "audit {audit:.2e} at dt = {:.3e}", c.dt);
     // The candidate before the chosen one failed a tolerance: the choice is the largest.
+    // `limited_by` names the test it failed (the paper's 8 balls: the audit).
     if c.tried.len() > 1 {
         let (_, e, a) = c.tried[c.tried.len() - 2];
         assert!(e > RESTITUTION_TOLERANCE || a > AUDIT_TOLERANCE, "{:?}", c.tried);
+        let named = if e > RESTITUTION_TOLERANCE {
+            LimitedBy::Restitution
+        } else {
+            LimitedBy::EnergyAudit
+        };
+        assert_eq!(c.limited_by, named, "{:?}", c.tried);
+    } else {
+        assert_eq!(c.limited_by, LimitedBy::StabilityLimit);
     }
+    assert_eq!(c.limited_by, LimitedBy::EnergyAudit, "{c:?}");
     // A tighter audit asks for a smaller step; the model's own dt plays no part.
     let tight = auto_time_step(&model, RESTITUTION_TOLERANCE, AUDIT_TOLERANCE / 4.0).unwrap();
     assert!(tight.dt < c.dt, "{} vs {}", tight.dt, c.dt);
@@ -483,6 +495,35 @@ fn auto_time_step_meets_its_own_tolerances() {
         auto_time_step(&model, 0.0, AUDIT_TOLERANCE),
         Err(PmillError::InvalidParameter { ref field, .. }) if field == "restitution_tolerance"
     ));
+}
+
+/// What limits `dt="auto"` in a bed (`timestep` module docs): the explicit tangential
+/// dashpot of many sticking contacts, not a first-order energy booking. At 16 balls and
+/// 2e-6 s the paper's model leaves an audit residual far beyond the 1e-3 tolerance; the same
+/// run with C_t quartered (contacts otherwise alike) closes it to a few 1e-3, while at 1e-6 s
+/// the paper's C_t is within the tolerance. If the dashpot is ever made implicit, the first
+/// assertion fails and the docs' explanation is stale.
+#[test]
+fn tangential_dashpot_limits_the_step_in_a_bed() {
+    use pmill_rs::laws::TangentialModel;
+    use pmill_rs::timestep::audit_error;
+    let audit = |dt: f64, c_t_scale: f64| {
+        let mut m = Model::paper(16, 0.5).unwrap();
+        m.dt = dt;
+        for law in [&mut m.ball_ball, &mut m.ball_wall] {
+            if let TangentialModel::KelvinCoulomb { damping, .. } = &mut law.tangential {
+                *damping *= c_t_scale;
+            }
+        }
+        audit_error(&m, 1.0, 1.0).unwrap()
+    };
+    let (paper, quartered, fine) = (audit(2e-6, 1.0), audit(2e-6, 0.25), audit(1e-6, 1.0));
+    assert!(paper > 1e-2, "paper's C_t at 2e-6 s: audit {paper:.2e}");
+    assert!(
+        quartered < 5e-3 && quartered < paper / 5.0,
+        "C_t / 4 at 2e-6 s: audit {quartered:.2e} (paper's {paper:.2e})"
+    );
+    assert!(fine < 1e-3, "paper's C_t at 1e-6 s: audit {fine:.2e}");
 }
 
 /// The frame map a₀ + J_r r + J_v v is the frame terms themselves, at any state: during

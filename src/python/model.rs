@@ -284,7 +284,10 @@ model_class! {
     /// revolution of its mill closes within `audit_tolerance` of the wall's work. Returns
     /// a dict: `dt` (s), `max_time_step` (s), `restitution_error`, `audit_error` and
     /// `tried` (a list of (dt, restitution error, audit error) per candidate; the audit is
-    /// NaN where the drop tests already failed). The model's own `dt` is ignored. An
+    /// NaN where the drop tests already failed) and `limited_by` ("stability limit",
+    /// "restitution" or "energy audit": what the next larger candidate failed; at 8–16 balls
+    /// of the paper's model the audit, through the explicit tangential dashpot of a bed of
+    /// sticking contacts). The model's own `dt` is ignored. An
     /// effect added later keeps the step chosen here: choose it once the model is complete.
     #[pyo3(signature = (restitution_tolerance = 0.003, audit_tolerance = 1e-3))]
     fn auto_time_step<'py>(
@@ -302,6 +305,7 @@ model_class! {
         d.set_item("restitution_error", c.restitution_error)?;
         d.set_item("audit_error", c.audit_error)?;
         d.set_item("tried", c.tried)?;
+        d.set_item("limited_by", c.limited_by.name())?;
         Ok(d)
     }
 
