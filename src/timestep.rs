@@ -17,16 +17,20 @@
 //! the shortest contact) by factors of [`SHRINK`]; the first that passes both is chosen.
 //!
 //! What limits the step depends on the filling. With a few balls, mostly in flight, the
-//! audit closes to 1e-5 even at the stability limit and the restitution decides. In a bed
-//! (8–16 balls of the paper's model) the audit decides, and not because the booking is
-//! first-order: the velocity-Verlet step treats the tangential dashpot C_t explicitly, and a
-//! ball held by several sticking contacts sees their dashpots add. One contact's C_t dt /
-//! m_t is 0.19 at 1e-6 s for the paper's ball-ball pair (m_t the mass a tangential force
-//! moves: m / 3.5 per ball with its spin), so a ball with four or five contacts is near the
-//! explicit bound at 1.5e-6 s. At 16 balls the audit residual jumps from 4e-4 of the wall's
-//! work at 1e-6 s to 2e-2 at 1.5e-6 s and 5e-2 at 2e-6 s; with C_t quartered it is 2e-3 at
-//! 2e-6 s (`tests/physics.rs`, `tangential_dashpot_limits_the_step_in_a_bed`). A larger step
-//! there needs an implicit tangential dashpot, a change of the model's numerics.
+//! audit closes to 1e-5 even at the stability limit and the restitution would allow it: the
+//! limit itself is chosen. In a bed (8–16 balls of the paper's model) the audit decides, for
+//! two reasons that add. Its residual grows somewhat faster than dt² (at 8 balls 2.9e-4 of
+//! the wall's work at 1e-6 s, 9.6e-4 at 1.5e-6 s). And the velocity-Verlet step treats the
+//! tangential dashpot C_t explicitly: a ball held by several sticking contacts sees their
+//! dashpots add. One contact's C_t dt / m_t is 0.19 at 1e-6 s for the paper's ball-ball
+//! pair (m_t the mass a tangential force moves: m / 3.5 per ball with its spin), so a ball
+//! with four or five contacts nears the explicit bound at 1.5e-6 s. At 16 balls that
+//! dominates: the residual jumps from 4e-4 at 1e-6 s to 2e-2 at 1.5e-6 s and 5e-2 at 2e-6
+//! s, and with C_t quartered it is 2e-3 at 2e-6 s (`tests/physics.rs`,
+//! `tangential_dashpot_limits_the_step_in_a_bed`); at 8 balls quartering C_t changes
+//! nothing at 1.5e-6 s and halves the residual at 2e-6 s (3.9e-3 → 1.7e-3). A step of 2e-6
+//! s in a bed would need both an implicit tangential dashpot and a smaller integration
+//! error: changes of the model's numerics.
 
 use crate::droptest::{drop_test, Surface};
 use crate::error::{PmillError, Result};

@@ -497,9 +497,9 @@ fn auto_time_step_meets_its_own_tolerances() {
     ));
 }
 
-/// What limits `dt="auto"` in a bed (`timestep` module docs): the explicit tangential
-/// dashpot of many sticking contacts, not a first-order energy booking. At 16 balls and
-/// 2e-6 s the paper's model leaves an audit residual far beyond the 1e-3 tolerance; the same
+/// What limits `dt="auto"` in a full bed (`timestep` module docs): at 16 balls, the
+/// explicit tangential dashpot of many sticking contacts, not the energy booking. At 2e-6 s
+/// the paper's model leaves an audit residual far beyond the 1e-3 tolerance; the same
 /// run with C_t quartered (contacts otherwise alike) closes it to a few 1e-3, while at 1e-6 s
 /// the paper's C_t is within the tolerance. If the dashpot is ever made implicit, the first
 /// assertion fails and the docs' explanation is stale.

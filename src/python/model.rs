@@ -286,8 +286,9 @@ model_class! {
     /// `tried` (a list of (dt, restitution error, audit error) per candidate; the audit is
     /// NaN where the drop tests already failed) and `limited_by` ("stability limit",
     /// "restitution" or "energy audit": what the next larger candidate failed; at 8–16 balls
-    /// of the paper's model the audit, through the explicit tangential dashpot of a bed of
-    /// sticking contacts). The model's own `dt` is ignored. An
+    /// of the paper's model the audit, whose residual grows faster than dt² in a bed and,
+    /// at 16 balls, jumps with the explicit tangential dashpot of many sticking contacts).
+    /// The model's own `dt` is ignored. An
     /// effect added later keeps the step chosen here: choose it once the model is complete.
     #[pyo3(signature = (restitution_tolerance = 0.003, audit_tolerance = 1e-3))]
     fn auto_time_step<'py>(
