@@ -136,8 +136,8 @@ def test_auto_time_step() -> None:
     rep = m.auto_time_step()
     assert auto.dt == rep["dt"] and 1e-6 <= auto.dt <= m.max_time_step
     assert rep["restitution_error"] <= 0.003 and rep["audit_error"] <= 1e-3
-    # What stopped a larger step: in the default bed the audit (the explicit tangential
-    # dashpot, see the timestep module); three balls in flight pass at the stability limit.
+    # What stopped a larger step: in the default bed of 8 balls the energy audit (why: the
+    # timestep module); three balls, mostly in flight, pass at the stability limit.
     assert rep["limited_by"] == "energy audit"
     few = m.replace(n_balls=3).auto_time_step()
     assert few["limited_by"] == "stability limit" and few["dt"] == m.max_time_step and len(few["tried"]) == 1
