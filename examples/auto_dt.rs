@@ -25,6 +25,6 @@ fn main() {
         c.max_time_step,
         c.restitution_error,
         c.audit_error,
-        c.limited_by.name()
+        c.limited_by().name()
     );
 }

@@ -66,9 +66,19 @@ pub struct TimeStepChoice {
     /// Every candidate tried: (dt, restitution error, audit error or NaN when the drop
     /// tests already failed).
     pub tried: Vec<(f64, f64, f64)>,
+}
+
+impl TimeStepChoice {
     /// What kept the step from being larger: [`LimitedBy::StabilityLimit`] when the first
-    /// candidate passed, else the test the larger candidate just before the chosen one failed.
-    pub limited_by: LimitedBy,
+    /// candidate passed, else the test the larger candidate just before the chosen one
+    /// failed (its audit is NaN when it already failed the drop tests).
+    pub fn limited_by(&self) -> LimitedBy {
+        match self.tried.iter().rev().nth(1) {
+            None => LimitedBy::StabilityLimit,
+            Some((_, _, a)) if a.is_nan() => LimitedBy::Restitution,
+            Some(_) => LimitedBy::EnergyAudit,
+        }
+    }
 }
 
 /// What kept an accuracy-controlled step from being larger (see the module documentation).
@@ -155,18 +165,12 @@ pub fn auto_time_step(model: &Model, restitution_tolerance: f64, audit_tolerance
         let audit = audit_error(&m, 1.0, AUDIT_REVOLUTIONS)?;
         tried.push((dt, err, audit));
         if audit <= audit_tolerance {
-            let limited_by = match tried.iter().rev().nth(1) {
-                None => LimitedBy::StabilityLimit,
-                Some((_, _, a)) if a.is_nan() => LimitedBy::Restitution,
-                Some(_) => LimitedBy::EnergyAudit,
-            };
             return Ok(TimeStepChoice {
                 dt,
                 max_time_step: limit,
                 restitution_error: err,
                 audit_error: audit,
                 tried,
-                limited_by,
             });
         }
         dt *= SHRINK;

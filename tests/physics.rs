@@ -475,11 +475,11 @@ fn auto_time_step_meets_its_own_tolerances() {
         } else {
             LimitedBy::EnergyAudit
         };
-        assert_eq!(c.limited_by, named, "{:?}", c.tried);
+        assert_eq!(c.limited_by(), named, "{:?}", c.tried);
     } else {
-        assert_eq!(c.limited_by, LimitedBy::StabilityLimit);
+        assert_eq!(c.limited_by(), LimitedBy::StabilityLimit);
     }
-    assert_eq!(c.limited_by, LimitedBy::EnergyAudit, "{c:?}");
+    assert_eq!(c.limited_by(), LimitedBy::EnergyAudit, "{c:?}");
     // A tighter audit asks for a smaller step; the model's own dt plays no part.
     let tight = auto_time_step(&model, RESTITUTION_TOLERANCE, AUDIT_TOLERANCE / 4.0).unwrap();
     assert!(tight.dt < c.dt, "{} vs {}", tight.dt, c.dt);

@@ -305,8 +305,8 @@ model_class! {
         d.set_item("max_time_step", c.max_time_step)?;
         d.set_item("restitution_error", c.restitution_error)?;
         d.set_item("audit_error", c.audit_error)?;
+        d.set_item("limited_by", c.limited_by().name())?;
         d.set_item("tried", c.tried)?;
-        d.set_item("limited_by", c.limited_by.name())?;
         Ok(d)
     }
 
