@@ -19,10 +19,17 @@ from typing import Any, Callable
 
 import numpy as np
 
+from . import _exact
+
 __all__ = ["Axis", "trend_error", "points_trend_error", "quadratic", "surrogate_refine", "resolved", "MIN_REGION", "DIVERGED_PENALTY"]
 
 #: A score at or above this is a failed evaluation (a diverged run), not a number to fit.
 DIVERGED_PENALTY = 1e12
+
+# A row the model stops predicting during a search (a charge that stops tumbling has no
+# departure angle) counts in the objective as a miss at this χ² (5 σ), so that losing rows
+# never lowers the objective.
+MISS_PENALTY = 25.0
 
 Score = Callable[[Any], float]
 
@@ -85,11 +92,11 @@ def trend_error(u: np.ndarray, chi2: np.ndarray) -> float | None:
         sel = chi <= m + delta
         us, cs = uu[sel], chi[sel]
         if us.size >= 5 and us.min() < uu[j] < us.max():
-            (a, b, c0), cov = np.polyfit(us, cs, 2, cov=True)
+            (a, b, c0), cov = _exact.polyfit(us, cs, 2, cov=True)
             if a > 0:
                 g = np.array([b / (2 * a * a), -1.0 / (2 * a), 0.0])
-                err = math.sqrt(1.0 / a + max(float(g @ cov @ g), 0.0))
-                scatter = float(np.sqrt(np.mean((cs - np.polyval((a, b, c0), us)) ** 2)))
+                err = math.sqrt(1.0 / a + max(_exact.quad_form(g, cov), 0.0))
+                scatter = math.sqrt(_exact.sum_sq(cs - _exact.polyval((a, b, c0), us)) / cs.size)
                 last = err
                 if a * (0.5 * (us.max() - us.min())) ** 2 >= 10.0 * scatter:
                     return err
@@ -129,12 +136,12 @@ def quadratic(points: dict[float, Any], score: Score = _plain) -> tuple[np.ndarr
     if ok.sum() < 4:
         return None
     X = np.column_stack([uu[ok] ** 2, uu[ok], np.ones(int(ok.sum()))])
-    coef, *_ = np.linalg.lstsq(X, ss[ok], rcond=None)
-    res = ss[ok] - X @ coef
+    coef = _exact.lstsq(X, ss[ok])
+    res = ss[ok] - _exact.matvec(X, coef)
     dof = int(ok.sum()) - 3
-    sigma = math.sqrt(float(res @ res) / dof) if dof > 0 else math.nan
+    sigma = math.sqrt(_exact.sum_sq(res) / dof) if dof > 0 else math.nan
     try:
-        cov = np.linalg.inv(X.T @ X) * (sigma**2 if math.isfinite(sigma) else 0.0)
+        cov = _exact.inv(_exact.matmul(X.T, X)) * (sigma**2 if math.isfinite(sigma) else 0.0)
     except np.linalg.LinAlgError:
         return None
     return coef, cov, sigma
@@ -206,7 +213,7 @@ def surrogate_refine(points: dict[float, Any], evaluate: Any, u_c: float, h: flo
                     fit2 = parabola(region(c, w)) or fit
                     a, b, sigma, cov = fit2
                     g = np.array([b / (2 * a * a), -1.0 / (2 * a), 0.0])
-                    err = math.sqrt(1.0 / a + max(float(g @ cov @ g), 0.0))
+                    err = math.sqrt(1.0 / a + max(_exact.quad_form(g, cov), 0.0))
                     return u_v, err, sigma, ""
                 if 0.5 * w < MIN_REGION:
                     break

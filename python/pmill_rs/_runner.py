@@ -285,6 +285,11 @@ def _collect(futures: dict[K, Any], on_done: Callable[[K, R], None], bar: Progre
     return done
 
 
+def _in_order(done: dict[K, R], order: list[K]) -> dict[K, R]:
+    # Completion order depends on thread timing and load; the jobs' order does not.
+    return {k: done[k] for k in order}
+
+
 def run_pool(jobs: dict[K, Callable[[Shared], R]], *, workers: int, total_steps: int, steps_per_rev: float, progress: bool | None, poll: float = 0.02, weights: dict[K, float] | None = None, names: dict[K, str] | None = None) -> dict[K, R]:
     """Run every job on ``workers`` threads, in the order given (put the longest first, so
     the workers finish together), with one progress bar over ``total_steps``. A job steps
@@ -300,7 +305,12 @@ def run_pool(jobs: dict[K, Callable[[Shared], R]], *, workers: int, total_steps:
 
     Inside :func:`using_cache`, a job with a name (``names``, see :func:`cache_name`) whose
     file exists is read instead of run, and every other named job is written as soon as it
-    finishes."""
+    finishes.
+
+    The results come back in the order of ``jobs``, whatever order the jobs finished in
+    (or were read from the cache), so that a caller that reduces over them does so in a
+    fixed order."""
+    order = list(jobs)
     w = dict(weights or {k: total_steps / max(len(jobs), 1) for k in jobs})
     cache = _CACHE_DIR.get()
     done: dict[K, R] = {}
@@ -319,7 +329,7 @@ def run_pool(jobs: dict[K, Callable[[Shared], R]], *, workers: int, total_steps:
             _write_cached(files[key], result)
 
     if not jobs:
-        return done
+        return _in_order(done, order)
     client = _CLIENT.get()
     bar = Progress(progress, total_steps, steps_per_rev)
     if client is not None:
@@ -332,7 +342,7 @@ def run_pool(jobs: dict[K, Callable[[Shared], R]], *, workers: int, total_steps:
             on_done(key, result)
 
         done.update(_collect(futures, on_task, bar, lambda: finished[0], lambda: client.cancel(list(futures.values())), poll))
-        return done
+        return _in_order(done, order)
     shared = Shared()
 
     def abort() -> None:
@@ -343,4 +353,4 @@ def run_pool(jobs: dict[K, Callable[[Shared], R]], *, workers: int, total_steps:
     with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
         local = {key: pool.submit(job, shared) for key, job in jobs.items()}
         done.update(_collect(local, on_done, bar, lambda: shared.counter[0], abort, poll))
-    return done
+    return _in_order(done, order)

@@ -56,15 +56,16 @@ from typing import Any, Sequence
 import numpy as np
 import polars as pl
 
-from . import _core
+from . import _core, _exact
 from ._runner import accepts_run_options
-from ._fitting import DIVERGED_PENALTY, Axis, trend_error
+from ._fitting import DIVERGED_PENALTY, MISS_PENALTY, Axis, trend_error
 from ._progress import StatusLine
 from . import measurements as _meas
 from .comparison import Comparison, Predictor, compare, predict_many
 from .comparison import history as _history
 from .errors import InvalidParameterError, SimulationDiverged, invalid
 from .measurements import OBSERVABLES
+from .params import DEFAULT_BOUNDS, check_path as _check_path, default_bounds, get_param, is_field as _is_field, set_params
 
 __all__ = [
     "calibrate",
@@ -77,133 +78,6 @@ __all__ = [
     "default_bounds",
     "DEFAULT_BOUNDS",
 ]
-
-#: Default search bounds of model fields (SI units).
-DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
-    "normal_stiffness": (1e11, 1e16),  # N m^-3
-    "normal_damping": (1e6, 1e11),  # N s m^-3
-    "tangential_stiffness": (1e4, 1e9),  # N/m
-    "tangential_damping": (1.0, 1e5),  # N s/m
-    "friction": (0.0, 2.0),  # -
-    "rpm": (30.0, 1000.0),  # rev/min
-    "speed_ratio": (-4.0, -0.25),  # -
-}
-
-# A row the model stops predicting during a search (a charge that stops tumbling has no
-# departure angle) counts in the objective as a miss at this χ² (5 σ), so that losing rows
-# never lowers the objective.
-MISS_PENALTY = 25.0
-
-_INTEGER_FIELDS = {"n_balls", "map_bins", "histogram_bins"}
-
-
-# ---------------------------------------------------------------------------------------
-# Parameter paths
-# ---------------------------------------------------------------------------------------
-
-
-def _is_field(path: str) -> bool:
-    return "." not in path
-
-
-def _fields(model: Any) -> dict[str, str]:
-    return dict(type(model).field_units()) if hasattr(type(model), "field_units") else {}
-
-
-def _check_path(model: Any, path: Any) -> str:
-    if not isinstance(path, str) or not path:
-        raise invalid("params", path, "parameter paths are strings: a model field or 'effect_name.param'")
-    if _is_field(path):
-        if isinstance(model, _core.Model):
-            fields = _fields(model)
-            if path not in fields:
-                raise invalid("params", path, f"must be a model field ({', '.join(f for f in fields if f not in _INTEGER_FIELDS and f != 'frame')}) or 'effect_name.param'")
-            if path in _INTEGER_FIELDS or path == "frame":
-                raise invalid("params", path, "is not a continuous parameter and cannot be calibrated")
-        return path
-    if not hasattr(model, "with_params"):
-        raise invalid("params", path, "effect parameters need Model.with_effect / Model.with_params, which this build of pmill_rs lacks")
-    name, _, param = path.partition(".")
-    if not name or not param or "." in param:
-        raise invalid("params", path, "effect parameters are written 'effect_name.param'")
-    return path
-
-
-def _catalog_entry(name: str) -> Any:
-    try:
-        from . import effects  # type: ignore[attr-defined]
-    except ImportError:
-        return None
-    for e in effects.catalog():
-        if getattr(e, "name", None) == name:
-            return e
-    return None
-
-
-def _ensure_effect(model: Any, path: str) -> Any:
-    name = path.partition(".")[0]
-    current = getattr(model, "effects", None) or {}
-    if name not in current and hasattr(model, "with_effect"):
-        return model.with_effect(name)
-    return model
-
-
-def get_param(model: Any, path: str) -> float:
-    """Value of parameter ``path`` of ``model`` (a field, or ``effect.param``: the effect's
-    value if the model has it, else its catalog default)."""
-    path = _check_path(model, path)
-    if _is_field(path):
-        if hasattr(model, "get") and not isinstance(model, _core.Model):
-            return float(model.get(path))
-        v = getattr(model, path, None)
-        if v is None and hasattr(model, "to_dict"):
-            v = model.to_dict().get(path)
-        if v is None:
-            raise invalid("params", path, "not a field of this model")
-        return float(v)
-    return float(_ensure_effect(model, path).get(path))
-
-
-def set_params(model: Any, values: dict[str, float]) -> Any:
-    """A copy of ``model`` with the parameters ``values`` (path -> value, SI) set; effects
-    named in the paths are added (with their catalog defaults) if missing."""
-    if not values:
-        return model
-    if not isinstance(model, _core.Model):
-        if not hasattr(model, "with_params"):
-            raise invalid("model", type(model).__name__, "must be a pmill_rs.Model or have a with_params(dict) method")
-        return model.with_params({p: float(v) for p, v in values.items()})
-    plain = {p: float(v) for p, v in values.items() if _is_field(_check_path(model, p))}
-    eff = {p: float(v) for p, v in values.items() if not _is_field(p)}
-    m = model.replace(**plain) if plain else model
-    if eff:
-        for p in eff:
-            m = _ensure_effect(m, p)
-        m = m.with_params(eff)  # type: ignore[attr-defined]
-    return m
-
-
-def default_bounds(model: Any, path: str) -> tuple[float, float]:
-    """Search bounds of ``path``: :data:`DEFAULT_BOUNDS` for model fields, the catalog's
-    (lower, upper) for effect parameters."""
-    if _is_field(path):
-        if path in DEFAULT_BOUNDS:
-            return DEFAULT_BOUNDS[path]
-        raise invalid("bounds", path, "no default bounds for this field: give bounds={path: (lower, upper)}")
-    name, _, param = path.partition(".")
-    entry = _catalog_entry(name)
-    if entry is None:
-        raise invalid("bounds", path, f"no effect {name!r} in pmill_rs.effects.catalog(): give bounds={{path: (lower, upper)}}")
-    params = getattr(entry, "params", {})
-    if param not in params:
-        raise invalid("params", path, f"effect {name!r} has the parameters {', '.join(params)}")
-    q = params[param]
-    # An EffectParam (``.lower``, ``.upper``) or a (default, unit, lower, upper) tuple.
-    if hasattr(q, "lower"):
-        return float(q.lower), float(q.upper)
-    _, _, lo, hi = q
-    return float(lo), float(hi)
-
 
 # ---------------------------------------------------------------------------------------
 # Scaled coordinates
@@ -450,14 +324,14 @@ def _covariance(sens: Sensitivity, comp: Comparison) -> tuple[np.ndarray, str | 
         is_r = (u["observable"] == "reaction_fraction").to_numpy()
         if is_r.any():
             pred = u["prediction"].to_numpy()
-            e = np.where(pred > 0, -np.log(np.clip(pred, 1e-300, None)) / k, 0.0) if k > 0 else np.zeros(u.height)
+            e = np.where(pred > 0, -_exact.log(np.clip(pred, 1e-300, None)) / k, 0.0) if k > 0 else np.zeros(u.height)
             col[is_r] = (e * pred)[is_r] / sig[is_r]  # ∂f/∂k = -E f; residual = f_meas - f
         jac = np.column_stack([jac, col])
     good = np.all(np.isfinite(jac), axis=1)
     jac = jac[good]
-    jtj = jac.T @ jac
+    jtj = _exact.matmul(jac.T, jac)
     try:
-        cov = np.linalg.inv(jtj)
+        cov = _exact.inv(jtj)
     except np.linalg.LinAlgError:
         n = len(sens.params)
         return np.full((n, n), np.nan), "the χ² is flat in some direction (singular curvature): a parameter is not constrained by these measurements"
@@ -486,7 +360,7 @@ def _quadratic_vertex(obj: _Objective, axis: _Axis, lo: float, hi: float) -> tup
         return None
     uu = np.array([p[0] for p in pts])
     ff = np.array([p[1] for p in pts])
-    a, b, _ = np.polyfit(uu, ff, 2)
+    a, b, _ = _exact.polyfit(uu, ff, 2)
     if not a > 0:
         return None
     u0 = float(np.clip(-b / (2 * a), lo, hi))

@@ -203,16 +203,7 @@ def _diagnose(a: argparse.Namespace) -> int:
     from .diagnosis import diagnose
 
     def to_json(d: Any) -> dict[str, Any]:
-        return {
-            "verdict": d.verdict,
-            "fits": d.fits,
-            "claimed": [{"effect": c.effect, "path": c.path, "value": c.value, "error": c.error, "kind": c.kind} for c in d.claimed],
-            "ranking": _rows(d.ranking),
-            "probabilities": _rows(d.probabilities.drop("members")) if d.probabilities is not None else None,
-            "separating": _rows(d.separating) if d.separating is not None else None,
-            "baseline_chi2_dof": d.baseline_chi2_dof,
-            "model_variants": d.evaluations,
-        }
+        return d.to_dict()
 
     extra: dict[str, Any] = {"select": True, "parameters": True} if a.select else {}
     if a.tracks is not None:

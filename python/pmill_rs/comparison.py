@@ -74,7 +74,7 @@ from typing import Any, Iterable, Protocol, Sequence, runtime_checkable
 import numpy as np
 import polars as pl
 
-from . import _core
+from . import _core, _exact
 from ._runner import accepts_run_options, advance, cache_name, run_pool
 from . import measurements as _meas
 from .errors import InvalidParameterError, invalid
@@ -205,10 +205,10 @@ class MillRun:
 
 def _circular_mean(a: np.ndarray) -> tuple[float, float, float]:
     """(mean direction, mean resultant length R̄, ρ₂ = mean cos 2(θ - θ̄))."""
-    c, s = float(np.mean(np.cos(a))), float(np.mean(np.sin(a)))
+    c, s = _exact.mean(_exact.cos(a)), _exact.mean(_exact.sin(a))
     mu = math.atan2(s, c)
     rbar = math.hypot(c, s)
-    rho2 = float(np.mean(np.cos(2.0 * (a - mu))))
+    rho2 = _exact.mean(_exact.cos(2.0 * (a - mu)))
     return mu, rbar, rho2
 
 
@@ -230,7 +230,8 @@ def departure_angle(run: MillRun) -> tuple[float, float, str | None]:
     revs = np.unique(run.departure_revolution)
     if revs.size >= 4:
         means = np.array([_circular_mean(a[run.departure_revolution == r])[0] for r in revs])
-        d = np.angle(np.exp(1j * (means - mu)))
+        # Each revolution's offset from the mean direction, wrapped to (-π, π].
+        d = np.array([math.atan2(math.sin(x), math.cos(x)) for x in (means - mu).tolist()])
         se = max(se, float(np.std(d, ddof=1) / math.sqrt(revs.size)))
     return elevation, math.degrees(se), None
 
@@ -548,8 +549,8 @@ def regimes_of(slip: np.ndarray, power: np.ndarray, impacts: np.ndarray, se: np.
     x = x - x.mean(axis=0)
     if not np.all(np.isfinite(x)):
         return [0] * k
-    u, sv, vt = np.linalg.svd(x, full_matrices=False)
-    proj = x @ vt[0]
+    u, sv, vt = _exact.svd(x)
+    proj = _exact.matvec(x, vt[0])
     order = np.argsort(proj)
     gaps = np.diff(proj[order])
     j = int(np.argmax(gaps))
@@ -695,7 +696,7 @@ class DEM:
 
     def with_params(self, values: dict[str, float]) -> DEM:
         """The same runs of the model with parameters set (see :func:`pmill_rs.calibration.set_params`)."""
-        from .calibration import set_params
+        from .params import set_params
 
         return DEM(set_params(self.model, values), self.revolutions, self.warmup, workers=self.workers, progress=self.progress, name=self.name, ensemble=self.ensemble)
 
@@ -709,9 +710,9 @@ class DEM:
 
 
 def _kinetic_chi2(k: float, f: np.ndarray, sig: np.ndarray, e: np.ndarray, se: np.ndarray) -> float:
-    p = np.exp(-k * e)
+    p = _exact.exp(-k * e)
     var = sig**2 + (k * p * se) ** 2
-    return float(np.sum((f - p) ** 2 / var))
+    return _exact.fsum(((f - p) ** 2 / var).tolist())
 
 
 def fit_rate_constant(f: np.ndarray, sigma: np.ndarray, energy: np.ndarray, energy_sigma: np.ndarray) -> tuple[float, float]:
@@ -807,7 +808,7 @@ class Comparison:
             z = u["z"].to_numpy()
             n = int(u.height)
             dof = n - self._n_params(name)
-            chi2 = float(np.sum(z * z))
+            chi2 = _exact.sum_sq(z)
             if name is not None:
                 res, val = u["residual"].to_numpy(), u["value"].to_numpy()
                 # Normalised by the RMS of the measured values; by the RMS of their σ
@@ -844,7 +845,7 @@ class Comparison:
     @property
     def chi2(self) -> float:
         """Overall χ² = Σ z² over the scored rows."""
-        return float(np.sum(self.used["z"].to_numpy() ** 2))
+        return _exact.sum_sq(self.used["z"].to_numpy())
 
     @property
     def dof(self) -> int:
@@ -924,7 +925,7 @@ class Comparison:
         observable that uses them (the axes :meth:`plot_vs` can draw)."""
         axes = []
         for c in CONDITIONS:
-            for name in set(self.table["observable"].to_list()):
+            for name in sorted(set(self.table["observable"].to_list())):
                 o = OBSERVABLES[name]
                 if c not in o.conditions:
                     continue
@@ -1084,7 +1085,7 @@ def compare(
             fitted["rate_constant"] = (k, sk)
         else:
             k = float(rate_constant)
-        kp = np.exp(-k * e)
+        kp = _exact.exp(-k * e)
         upd = pl.DataFrame({"row": rsub["row"], "_p": kp, "_ps": k * kp * se}, schema={"row": pl.Int64, "_p": pl.Float64, "_ps": pl.Float64})
         t = (
             t.join(upd, on="row", how="left", maintain_order="left")

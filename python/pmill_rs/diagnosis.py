@@ -102,14 +102,15 @@ from typing import Any, Sequence
 import numpy as np
 import polars as pl
 
-from . import _core
+from . import _core, _exact
 from ._runner import accepts_run_options
 from . import discrepancy as _disc
 from . import effects as _effects
 from . import measurements as _meas
 from ._progress import Log
 from ._fitting import Axis, points_trend_error, quadratic, resolved, surrogate_refine
-from .calibration import MISS_PENALTY, set_params
+from ._fitting import MISS_PENALTY
+from .params import set_params
 from .comparison import Comparison, EnsembleInfo, _mill_variants, _run_many, compare, ensemble_info, history, predict_many
 from .errors import InvalidParameterError, invalid
 from .measurements import OBSERVABLES
@@ -641,6 +642,26 @@ class Diagnosis:
             entries.append((f"+ {best.effect} (recalibrated)", best.comparison))
         return history(entries)
 
+    def to_dict(self) -> dict[str, Any]:
+        """The result as plain data (what ``pmill diagnose --json`` prints, less the wall
+        time): the verdict, the claims, the ranking, the probabilities, the separating drop
+        tests, the baseline's χ²/dof and the number of model variants simulated. The same
+        data and settings give the same dict on every machine, bit for bit."""
+
+        def rows(df: pl.DataFrame | None) -> list[dict[str, Any]] | None:
+            return None if df is None else [dict(r) for r in df.iter_rows(named=True)]
+
+        return {
+            "verdict": self.verdict,
+            "fits": self.fits,
+            "claimed": [{"effect": c.effect, "path": c.path, "value": c.value, "error": c.error, "kind": c.kind} for c in self.claimed],
+            "ranking": rows(self.ranking),
+            "probabilities": rows(self.probabilities.drop("members")) if self.probabilities is not None else None,
+            "separating": rows(self.separating),
+            "baseline_chi2_dof": self.baseline_chi2_dof,
+            "model_variants": self.evaluations,
+        }
+
     def summary(self) -> str:
         """The verdict and ranking as text."""
         if self.discrepancy is not None:
@@ -937,8 +958,8 @@ def _linear_fit(sig: np.ndarray, r: np.ndarray, sigma: np.ndarray, spec: Spec, c
     to ≥ 0), and Δχ² = 2 a Σwsr − a² Σws² is what that offset removes — an unphysical
     negative friction gains nothing it could not have."""
     w = 1.0 / sigma**2
-    ss = float(np.sum(w * sig**2))
-    sr = float(np.sum(w * sig * r))
+    ss = _exact.fsum((w * sig**2).tolist())
+    sr = _exact.fsum((w * sig * r).tolist())
     if not ss > 0:
         return math.nan, math.nan, 0.0
     a = sr / ss
@@ -1085,7 +1106,7 @@ def _joint_fit(model: Any, selected: list[CandidateResult], *, say: Any, evaluat
     pairs = [(i, j) for i in range(k) for j in range(i, k)]
     cols = [np.ones(len(pts))] + [D[:, i] for i in range(k)] + [D[:, i] * D[:, j] * (0.5 if i == j else 1.0) for i, j in pairs]
     X = np.column_stack(cols)
-    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+    coef = _exact.lstsq(X, y)
     g = coef[1 : 1 + k]
     H = np.zeros((k, k))
     for m, (i, j) in enumerate(pairs):
@@ -1096,7 +1117,7 @@ def _joint_fit(model: Any, selected: list[CandidateResult], *, say: Any, evaluat
     u_best, sc_best = pts[ib], scores[ib]
     evals = len(pts)
     try:
-        ev, vecs = np.linalg.eigh(H)
+        ev, vecs = _exact.eigh(H)
         pd = bool(np.all(ev > 0))
     except np.linalg.LinAlgError:
         ev, vecs, pd = np.full(k, math.nan), np.eye(k), False
@@ -1105,25 +1126,25 @@ def _joint_fit(model: Any, selected: list[CandidateResult], *, say: Any, evaluat
     # covariance σ² (XᵀX)⁻¹, propagated to vᵀHv). A direction whose curvature is within
     # two errors of zero would make 2 H⁻¹ a statement about the jitter, not the data; a
     # resolved one gives the claim its errors even when the vertex is refused (diagnose).
-    resid = y - X @ coef
+    resid = y - _exact.matvec(X, coef)
     dof = len(y) - X.shape[1]
-    s2 = float(resid @ resid) / dof if dof > 0 else math.nan
+    s2 = _exact.sum_sq(resid) / dof if dof > 0 else math.nan
     unresolved: list[tuple[float, float]] = []
     if pd and math.isfinite(s2):
-        cov_coef = s2 * np.linalg.pinv(X.T @ X)
+        cov_coef = s2 * _exact.pinv(_exact.matmul(X.T, X))
         for lam, v in zip(ev, vecs.T):
             # ∂(vᵀHv)/∂coef: v_i² for a diagonal entry, 2 v_i v_j for an off-diagonal one.
             grad = np.zeros(len(coef))
             for m, (i, j) in enumerate(pairs):
                 grad[1 + k + m] = v[i] * v[j] * (1.0 if i == j else 2.0)
-            se = math.sqrt(max(float(grad @ cov_coef @ grad), 0.0))
+            se = math.sqrt(max(_exact.quad_form(grad, cov_coef), 0.0))
             if lam <= 2.0 * se:
                 unresolved.append((float(lam), se))
     resolved = pd and not unresolved
     sequential_cov = np.diag([(c.error / max(sp.dx_du(u), 1e-300)) ** 2 if math.isfinite(c.error) else math.nan for sp, c, u in zip(specs, selected, u0)])
-    cov_u = 2.0 * np.linalg.inv(H) if resolved else sequential_cov
+    cov_u = 2.0 * _exact.inv(H) if resolved else sequential_cov
     if pd:
-        d_star = np.clip(-np.linalg.solve(H, g), -2 * h, 2 * h)
+        d_star = np.clip(-_exact.solve(H, g), -2 * h, 2 * h)
         u_star = np.clip(u0 + d_star, 0.0, 1.0)
         sc_star = evaluate([model_at(u_star)])[0]
         evals += 1
@@ -1140,7 +1161,7 @@ def _joint_fit(model: Any, selected: list[CandidateResult], *, say: Any, evaluat
     # values reported (the accepted vertex, else the sequential values, the design's centre).
     at = u_best if accepted and resolved else u0
     J = np.diag([sp.dx_du(float(u)) for sp, u in zip(specs, at)])
-    cov = J @ cov_u @ J
+    cov = _exact.matmul(_exact.matmul(J, cov_u), J)
     sd = np.sqrt(np.abs(np.diag(cov)))
     corr = cov / np.outer(sd, sd) if np.all(sd > 0) else np.full((k, k), math.nan)
     values = {sp.path: sp.to_x(float(u)) for sp, u in zip(specs, u_best)}
@@ -1212,8 +1233,8 @@ def _probabilities(rounds: list[Any], selected: list[CandidateResult], joint: _J
     bics = np.array([v[0] for _, v in items])
     log_prior = np.array([-0.5 * threshold * v[1] for _, v in items])
     lw = -0.5 * bics + log_prior
-    w = np.exp(lw - lw.max())
-    w = w / w.sum()
+    w = _exact.exp(lw - lw.max())
+    w = w / _exact.fsum(w.tolist())
     order_idx = np.argsort(-w, kind="stable")
     items = [items[i] for i in order_idx]
     bics, w = bics[order_idx], w[order_idx]
@@ -1603,7 +1624,7 @@ def diagnose(
                     sub = [(u, sc.chi2) for u, sc in pts[c.effect].items() if lo - 1e-12 <= u <= hi + 1e-12]
                     v = None
                     if len(sub) >= 3:
-                        a2, b2, _ = np.polyfit([p[0] for p in sub], [p[1] for p in sub], 2)
+                        a2, b2, _ = _exact.polyfit([p[0] for p in sub], [p[1] for p in sub], 2)
                         if a2 > 0:
                             v = (float(np.clip(-b2 / (2 * a2), lo, hi)), 1.0 / math.sqrt(a2))
                     vertex[c.effect] = v

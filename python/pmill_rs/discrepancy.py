@@ -42,7 +42,8 @@ from typing import Any
 import numpy as np
 import polars as pl
 
-from .calibration import MISS_PENALTY
+from . import _exact
+from ._fitting import MISS_PENALTY
 from .errors import invalid
 from .measurements import OBSERVABLES, RULED
 
@@ -136,7 +137,7 @@ class Fit:
 def _grid(t0: float, width: float) -> np.ndarray:
     # ln τ from ln τ0 − 4w to ln τ0 + 4.5w: the prior makes anything beyond negligible
     # unless the data demand it, and then the top of the grid says "implausible" anyway.
-    return t0 * np.exp(np.linspace(-4.0 * width, 4.5 * width, 69))
+    return t0 * _exact.exp(np.linspace(-4.0 * width, 4.5 * width, 69))
 
 
 def fit(comp_table: pl.DataFrame, scored: list[int], *, width: float = 1.0, prior: dict[str, tuple[str, float]] | None = None, fixed: dict[str, tuple[float, float]] | None = None, floor: float = 0.02) -> Fit:
@@ -177,23 +178,26 @@ def fit(comp_table: pl.DataFrame, scored: list[int], *, width: float = 1.0, prio
         kind, t0 = prior_for(o, stated, pr)
         priors[o] = (kind, t0)
         s = np.abs(p[sel]) if kind == "relative" else np.ones(int(sel.sum()))
-        chi2_prior += float(np.sum(r2[sel] / (base_v[sel] + (t0 * s) ** 2)))
+        # Every sum below is exactly rounded and every logarithm libm's (pmill_rs._exact):
+        # a last-digit difference here once changed a verdict between two CPUs.
+        chi2_prior += _exact.fsum((r2[sel] / (base_v[sel] + (t0 * s) ** 2)).tolist())
         if fixed is not None:
             rel, ab = fixed.get(o, (floor, 0.0))
             v = base_v[sel] + (rel * np.abs(p[sel])) ** 2 + ab**2
             tau[o] = math.nan
-            sc = float(np.sum(r2[sel] / v))
+            sc = _exact.fsum((r2[sel] / v).tolist())
             score += sc
             chi2 += sc
         else:
             g = _grid(t0, width)
+            lt = _exact.log(g)
             v = base_v[sel][None, :] + (g[:, None] * s[None, :]) ** 2
-            terms = np.sum(r2[sel][None, :] / v + np.log(v / sm[sel][None, :] ** 2), axis=1) + ((np.log(g) - math.log(t0)) / width) ** 2
+            per_row = r2[sel][None, :] / v + _exact.log(v / sm[sel][None, :] ** 2)
+            terms = np.array([_exact.fsum(row) + ((lt[k] - math.log(t0)) / width) ** 2 for k, row in enumerate(per_row.tolist())])
             j = int(np.argmin(terms))
             # A parabola through the grid's three best points refines ln τ (smooth terms).
-            lt = np.log(g)
             if 0 < j < g.size - 1:
-                a, b, _ = np.polyfit(lt[j - 1 : j + 2], terms[j - 1 : j + 2], 2)
+                a, b, _ = _exact.parabola3(lt[j - 1 : j + 2], terms[j - 1 : j + 2])
                 if a > 0:
                     lt_star = float(np.clip(-b / (2 * a), lt[j - 1], lt[j + 1]))
                     gj = math.exp(lt_star)
@@ -203,8 +207,8 @@ def fit(comp_table: pl.DataFrame, scored: list[int], *, width: float = 1.0, prio
                 gj = float(g[j])
             v = base_v[sel] + (gj * s) ** 2
             tau[o] = gj
-            score += float(np.sum(r2[sel] / v + np.log(v / sm[sel] ** 2)) + ((math.log(gj) - math.log(t0)) / width) ** 2)
-            chi2 += float(np.sum(r2[sel] / v))
+            score += _exact.fsum((r2[sel] / v + _exact.log(v / sm[sel] ** 2)).tolist()) + ((math.log(gj) - math.log(t0)) / width) ** 2
+            chi2 += _exact.fsum((r2[sel] / v).tolist())
         sig_eff[np.flatnonzero(sel)] = np.sqrt(v)
     # Rows outside the scored set keep a σ_eff with their observable's scale.
     for i in np.flatnonzero(~inset & used):

@@ -184,7 +184,7 @@ class Kinematic:
         def gap(t: float) -> float:
             centre = L * np.array([math.cos(omega * t), math.sin(omega * t)])
             d = x0 + v0 * t - centre
-            return float(d @ d - rho * rho)
+            return float(d[0] * d[0] + d[1] * d[1]) - rho * rho
 
         # A3: the first return to the wall. The ball leaves tangentially (gap ≈ 0 to third
         # order), so scan from a small fraction of a revolution for the sign change.
@@ -206,7 +206,8 @@ class Kinematic:
         vc = omega * zcross(centre)
         v_wall = vc + k * omega * zcross(xf - centre)
         wrel = v0 - v_wall
-        vn, vt = float(wrel @ nrm), float(wrel @ tng)
+        vn = float(wrel[0] * nrm[0] + wrel[1] * nrm[1])
+        vt = float(wrel[0] * tng[0] + wrel[1] * tng[1])
         mass = m.ball_mass
         en = self.hindrance * 0.5 * mass * vn * vn
         et = self.hindrance * 0.5 * mass * vt * vt
