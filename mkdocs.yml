@@ -45,6 +45,17 @@ plugins:
 
 nav:
   - Home: index.md
+  - Commands: commands.md
+  - Using the Python API: guide.md
+  - The model: model.md
+  - Reproducing the paper: reproduction.md
+  - Measurements: measurements.md
+  - The effect catalog: effects.md
+  - The diagnosis: diagnosis.md
+  - Camera tracks: tracks.md
+  - Performance: performance.md
+  - Code layout: layout.md
+  - Contributing: contributing.md
   - API reference:
       - Overview and pmill_rs: api/index.md
       - pmill_rs.effects: api/effects.md
