@@ -3,6 +3,12 @@ site_description: PMILL, the distinct-element model of grinding balls in a plane
 docs_dir: docs
 site_dir: site
 strict: true
+# Every broken link, unknown anchor or page outside the nav fails the strict build.
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
 exclude_docs: |
   griffe_rest.py
 
