@@ -22,6 +22,7 @@ markdown_extensions:
   - admonition
   - attr_list
   - tables
+  - sane_lists
   - toc:
       permalink: true
   - pymdownx.highlight

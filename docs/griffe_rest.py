@@ -11,7 +11,8 @@ docstring's text to Markdown when griffe loads it (statically, nothing is import
 - a run of ``>>>`` lines with their output becomes a fenced ``pycon`` block, without
   its ``# doctest:`` flags;
 - a reST simple table (``===`` rules) stays preformatted, in a fenced block;
-- a short term line with its body indented under it becomes a bold term and its body;
+- a term line (short, or heading a list) with its body indented under it becomes a bold
+  term and its body;
 - a list that follows a paragraph line gets the blank line Markdown needs.
 
 The source files are not changed. mkdocs.yml loads it with
@@ -102,7 +103,7 @@ def to_markdown(text: str) -> str:
         nxt = lines[i + 1] if i + 1 < len(lines) else ""
         if (
             stripped
-            and len(stripped) <= 60
+            and (len(stripped) <= 60 or _BULLET.match(nxt))
             and not _BULLET.match(line)
             and not stripped.endswith((",", ";", "."))
             and nxt.strip()
@@ -120,7 +121,7 @@ def to_markdown(text: str) -> str:
             while body and not body[-1].strip():
                 body.pop()
             cut = min(_indent(b) for b in body if b.strip()) - base
-            lines[i + 1 : k] = [b[cut:] if b.strip() else "" for b in body]
+            lines[i + 1 : k] = [b[cut:] if b.strip() else "" for b in body] + [""]
             i += 1
             continue
         # A doctest: ``>>>`` lines and their output, up to a blank line.
