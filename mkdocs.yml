@@ -49,6 +49,7 @@ plugins:
             show_symbol_type_heading: true
             show_symbol_type_toc: true
             merge_init_into_class: true
+            show_attribute_values: false
 
 nav:
   - Home: index.md

@@ -11,8 +11,8 @@ docstring's text to Markdown when griffe loads it (statically, nothing is import
 - a run of ``>>>`` lines with their output becomes a fenced ``pycon`` block, without
   its ``# doctest:`` flags;
 - a reST simple table (``===`` rules) stays preformatted, in a fenced block;
-- a term line (short, or heading a list) with its body indented under it becomes a bold
-  term and its body;
+- a line with the rest of its block indented under it (a hanging indent, or a term and
+  its definition) is dedented, the term (short, or heading a list) in bold;
 - a list that follows a paragraph line gets the blank line Markdown needs.
 
 The source files are not changed. mkdocs.yml loads it with
@@ -99,20 +99,25 @@ def to_markdown(text: str) -> str:
             out.append("")
             i = k
             continue
-        # A definition (a short term line, its body indented under it): a bold term.
+        # A hanging paragraph: a line with the rest of its block indented under it. The
+        # block is dedented (Markdown would take it for code); a term line (short, or
+        # heading a list) becomes a bold term of its own.
         nxt = lines[i + 1] if i + 1 < len(lines) else ""
         if (
             stripped
-            and (len(stripped) <= 60 or _BULLET.match(nxt))
             and not _BULLET.match(line)
-            and not stripped.endswith((",", ";", "."))
+            and not stripped.startswith(">>>")
             and nxt.strip()
             and _indent(nxt) > _indent(line)
             and (not out or not out[-1].strip())
         ):
             base = _indent(line)
-            out.append(" " * base + "**" + _ROLE.sub(_role, stripped) + "**")
-            out.append("")
+            term = (len(stripped) <= 60 or _BULLET.match(nxt)) and not stripped.endswith((",", ";", "."))
+            if term:
+                out.append(" " * base + "**" + _ROLE.sub(_role, stripped) + "**")
+                out.append("")
+            else:
+                out.append(_ROLE.sub(_role, line))
             k = i + 1
             body = []
             while k < len(lines) and (not lines[k].strip() or _indent(lines[k]) > base):
@@ -120,8 +125,8 @@ def to_markdown(text: str) -> str:
                 k += 1
             while body and not body[-1].strip():
                 body.pop()
-            cut = min(_indent(b) for b in body if b.strip()) - base
-            lines[i + 1 : k] = [b[cut:] if b.strip() else "" for b in body] + [""]
+            cut = _indent(body[0]) - base
+            lines[i + 1 : k] = [b[min(cut, _indent(b)) :] if b.strip() else "" for b in body] + [""]
             i += 1
             continue
         # A doctest: ``>>>`` lines and their output, up to a blank line.
