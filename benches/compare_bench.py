@@ -28,18 +28,36 @@ N_BALLS = [3, 5, 6, 7, 8, 9, 10, 11, 12, 14, 15, 16]
 
 
 def measurement_set() -> pl.DataFrame:
-    obs = [("slip_factor", "-"), ("power_normal", "W"), ("power_tangential", "W"), ("power_total", "W"), ("power_input", "W"), ("impacts_per_rev", "1/rev"), ("departure_angle", "deg")]
+    obs = [
+        ("slip_factor", "-"),
+        ("power_normal", "W"),
+        ("power_tangential", "W"),
+        ("power_total", "W"),
+        ("power_input", "W"),
+        ("impacts_per_rev", "1/rev"),
+        ("departure_angle", "deg"),
+    ]
     rows = []
     for n in N_BALLS:
         for o, u in obs:
             rows.append({"observable": o, "n_balls": n, "unit": u})
         for b in (0, 5, 20):
             rows.append({"observable": "impact_histogram", "n_balls": n, "energy_bin_mj": b, "unit": "1/rev"})
-        rows.append({"observable": "reaction_fraction", "n_balls": n, "time_s": 3 * 3600.0, "powder_mass_kg": 0.003, "unit": "-"})
+        rows.append(
+            {
+                "observable": "reaction_fraction",
+                "n_balls": n,
+                "time_s": 3 * 3600.0,
+                "powder_mass_kg": 0.003,
+                "unit": "-",
+            }
+        )
     for v in (0.5, 1.0, 2.0, 4.0):
         for o, u in (("restitution", "-"), ("contact_duration", "s"), ("peak_force", "N")):
             rows.append({"observable": o, "impact_speed": v, "unit": u})
-    tmpl = pl.DataFrame(rows, infer_schema_length=None).with_columns(pl.lit(1.0).alias("value"), pl.lit(1.0).alias("sigma"))
+    tmpl = pl.DataFrame(rows, infer_schema_length=None).with_columns(
+        pl.lit(1.0).alias("value"), pl.lit(1.0).alias("sigma")
+    )
     # Plausible values: the kinematic baseline where it predicts, the DEM's drop test elsewhere.
     k = Kinematic().predict(tmpl)
     vals = []
@@ -52,7 +70,9 @@ def measurement_set() -> pl.DataFrame:
         else:
             v = r["prediction"]
         vals.append(v)
-    return tmpl.with_columns(pl.Series("value", vals)).with_columns((pl.col("value").abs() * 0.05 + 1e-3).alias("sigma"))
+    return tmpl.with_columns(pl.Series("value", vals)).with_columns(
+        (pl.col("value").abs() * 0.05 + 1e-3).alias("sigma")
+    )
 
 
 def main() -> None:
@@ -65,15 +85,23 @@ def main() -> None:
     meas = measurement_set()
     model = pmill_rs.Model.paper()
     C.clear_cache()
-    print(f"{len(N_BALLS)} mill conditions × {args.revolutions:g} revolutions (+{args.warmup:g} warm-up), {meas.height} measurement rows, {args.workers} workers, {os.cpu_count()} CPUs")
+    print(
+        f"{len(N_BALLS)} mill conditions × {args.revolutions:g} revolutions (+{args.warmup:g} warm-up), {meas.height} measurement rows, {args.workers} workers, {os.cpu_count()} CPUs"
+    )
     t0 = time.perf_counter()
-    comp = C.compare(model, meas, revolutions=args.revolutions, warmup=args.warmup, workers=args.workers, progress=None)
+    comp = C.compare(
+        model, meas, revolutions=args.revolutions, warmup=args.warmup, workers=args.workers, progress=None
+    )
     wall = time.perf_counter() - t0
     runs = [v for k, v in C._CACHE.items()]
     sim = sum(r.wall_time_s for r in runs)
-    print(f"comparison wall time: {wall:.1f} s (predictions {comp.wall_time_s:.1f} s; sum of per-condition simulation times {sim:.1f} s)")
+    print(
+        f"comparison wall time: {wall:.1f} s (predictions {comp.wall_time_s:.1f} s; sum of per-condition simulation times {sim:.1f} s)"
+    )
     for k, r in sorted(C._CACHE.items(), key=lambda kv: kv[0][0].n_balls):
-        print(f"  N_b = {k[0].n_balls:2d}: {r.wall_time_s:5.1f} s, {r.revolutions} revolutions, f_s = {r.summary['slip_factor']:.3f}")
+        print(
+            f"  N_b = {k[0].n_balls:2d}: {r.wall_time_s:5.1f} s, {r.revolutions} revolutions, f_s = {r.summary['slip_factor']:.3f}"
+        )
     print(comp.summary())
     base = C.compare(Kinematic(), meas)
     if args.report:

@@ -84,13 +84,19 @@ SEEDS = (101, 202, 303, 404)
 
 
 def _independent(name: str):
-    import polars as pl
     from pathlib import Path
+
+    import polars as pl
 
     path = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "independent" / f"{name}.csv"
     t = pl.read_csv(path, infer_schema=False)
     # The README of that folder states the rule: radial, one radius, no re-arm.
-    return t.with_columns(pl.when(pl.col("observable") == "slip_factor").then(pl.lit("radial")).otherwise(None).alias("counting_rule")), path
+    return t.with_columns(
+        pl.when(pl.col("observable") == "slip_factor")
+        .then(pl.lit("radial"))
+        .otherwise(None)
+        .alias("counting_rule")
+    ), path
 
 
 def matrix(a) -> None:
@@ -118,7 +124,18 @@ def _synthetic_cases(cases, template, a):
     for name, hidden, seed, truth in cases:
         if a.cases and not any(name.startswith(k) for k in a.cases):
             continue
-        yield name, synthetic.measurements(hidden=hidden, template=template, revolutions=a.truth_revolutions, noise=0.03, seed=seed, progress=False), truth
+        yield (
+            name,
+            synthetic.measurements(
+                hidden=hidden,
+                template=template,
+                revolutions=a.truth_revolutions,
+                noise=0.03,
+                seed=seed,
+                progress=False,
+            ),
+            truth,
+        )
 
 
 def pl_null_rule():
@@ -130,7 +147,9 @@ def pl_null_rule():
 def _judge(name, meas, truth, a):
     import math
 
-    d = pmill_rs.diagnose(pmill_rs.Model.paper(), meas, revolutions=a.revolutions, warmup=5, progress=a.progress)
+    d = pmill_rs.diagnose(
+        pmill_rs.Model.paper(), meas, revolutions=a.revolutions, warmup=5, progress=a.progress
+    )
     claim = d.claimed[0] if d.claimed else None
     first = d.ordered()[0].effect if d.candidates else None
     r = {"case": name, "truth": truth, "fits": d.fits, "claim": claim, "first": first, "time": d.wall_time_s}
@@ -198,7 +217,9 @@ def _reliability(rows) -> None:
     are the truth."""
     for lo, hi in ((0.0, 0.5), (0.5, 0.9), (0.9, 1.01)):
         sel = [r for r in rows if lo <= r["p_top"] < hi]
-        print(f"| most probable set with P in [{lo:.1f}, {min(hi, 1.0):.1f}]: the truth | {sum(r['top_right'] for r in sel)}/{len(sel)} |")
+        print(
+            f"| most probable set with P in [{lo:.1f}, {min(hi, 1.0):.1f}]: the truth | {sum(r['top_right'] for r in sel)}/{len(sel)} |"
+        )
 
 
 #: Two hidden effects at once (effect -> (parameter, value)).
@@ -220,7 +241,15 @@ def _tracks(hidden, seed):
     parts = []
     for n in (6, 10):
         m = pmill_rs.Model.paper(n_balls=n, rpm=250.0)
-        t = synthetic.trajectory(m, hidden, revolutions=0.2 / m.revolution_period, warmup=3, position_noise=20e-6, seed=seed * 100 + n, spin=True)
+        t = synthetic.trajectory(
+            m,
+            hidden,
+            revolutions=0.2 / m.revolution_period,
+            warmup=3,
+            position_noise=20e-6,
+            seed=seed * 100 + n,
+            spin=True,
+        )
         parts.append(t.with_columns(pl.lit(n).alias("n_balls"), pl.lit(float(m.rpm)).alias("rpm")))
     return pl.concat(parts)
 
@@ -236,8 +265,17 @@ def selection(a) -> None:
         for pair in PAIRS:
             hidden = {e: {p: v} for e, (p, v) in pair.items()}
             truth = {e: v for e, (_, v) in pair.items()}
-            cases.append((" + ".join(f"{e}={v:g}" for e, (_, v) in pair.items()) + f" s{seed}", hidden, seed, truth))
-        cases.append((f"speed_ratio=-1.30 s{seed}", lambda m: m.replace(speed_ratio=-1.30), seed, {"speed_ratio": -1.30}))
+            cases.append(
+                (" + ".join(f"{e}={v:g}" for e, (_, v) in pair.items()) + f" s{seed}", hidden, seed, truth)
+            )
+        cases.append(
+            (
+                f"speed_ratio=-1.30 s{seed}",
+                lambda m: m.replace(speed_ratio=-1.30),
+                seed,
+                {"speed_ratio": -1.30},
+            )
+        )
         cases.append((f"none s{seed}", None, seed, {}))
     if a.cases:
         cases = [c for c in cases if any(c[0].startswith(k) for k in a.cases)]
@@ -246,19 +284,53 @@ def selection(a) -> None:
     hidden_by = {name: (hidden, seed) for name, hidden, seed, _ in cases}
     for name, meas, truth in _synthetic_cases(cases, template, a):
         tr = None if a.no_tracks else _tracks(*hidden_by[name])
-        d = pmill_rs.diagnose(pmill_rs.Model.paper(), meas, revolutions=a.revolutions, warmup=5, progress=a.progress, select=True, parameters=True, tracks=tr, refinement=a.refinement)
+        d = pmill_rs.diagnose(
+            pmill_rs.Model.paper(),
+            meas,
+            revolutions=a.revolutions,
+            warmup=5,
+            progress=a.progress,
+            select=True,
+            parameters=True,
+            tracks=tr,
+            refinement=a.refinement,
+        )
         got = {c.effect: c for c in d.claimed}
         exact = set(got) == set(truth)
         errs = [abs(got[e].value / v - 1) for e, v in truth.items() if e in got]
         p_top, top_right = _top_set(d, set(truth))
-        p_null = float(d.probabilities.filter(pl.col("set") == "nothing missing")["probability"].sum()) if d.probabilities is not None else math.nan
-        rows.append({"case": name, "exact": exact, "errs": errs, "p_top": p_top, "top_right": top_right, "p_null": p_null, "null": not truth, "time": d.wall_time_s})
-        claims = ", ".join(f"{c.effect}={c.value:.4g}±{c.error:.2g} ({c.kind})" for c in d.claimed) or "nothing"
-        print(f"{name:<52} {d.wall_time_s:5.0f} s  claimed {claims}  exact {exact}  P(top) {p_top:.2f} ({'right' if top_right else 'wrong'})  P(nothing) {p_null:.2g}", flush=True)
+        p_null = (
+            float(d.probabilities.filter(pl.col("set") == "nothing missing")["probability"].sum())
+            if d.probabilities is not None
+            else math.nan
+        )
+        rows.append(
+            {
+                "case": name,
+                "exact": exact,
+                "errs": errs,
+                "p_top": p_top,
+                "top_right": top_right,
+                "p_null": p_null,
+                "null": not truth,
+                "time": d.wall_time_s,
+            }
+        )
+        claims = (
+            ", ".join(f"{c.effect}={c.value:.4g}±{c.error:.2g} ({c.kind})" for c in d.claimed) or "nothing"
+        )
+        print(
+            f"{name:<52} {d.wall_time_s:5.0f} s  claimed {claims}  exact {exact}  P(top) {p_top:.2f} ({'right' if top_right else 'wrong'})  P(nothing) {p_null:.2g}",
+            flush=True,
+        )
         if d.separating is not None:
             t = d.separating.row(0, named=True)
             test = f"{t['observable']} on the {t['surface']} at {t['impact_speed']:g} m/s, {t['top']:.4g} vs {t['runner_up']:.4g} ({t['z']:.1f} σ)"
-            told = f"would be told apart by {test}" if t["z"] >= pmill_rs.diagnosis.SEPARATES_Z else f"no drop test tells them apart (the most separating: {test}); they differ in the mill only"
+            told = (
+                f"would be told apart by {test}"
+                if t["z"] >= pmill_rs.diagnosis.SEPARATES_Z
+                else f"no drop test tells them apart (the most separating: {test}); they differ in the mill only"
+            )
             print(f"{'':<52} runner-up {d.probabilities['set'][1]}: {told}", flush=True)
         if a.progress:
             print(d.summary(), flush=True)
@@ -269,9 +341,13 @@ def selection(a) -> None:
     print()
     print("| measure | result |")
     print("|---|---|")
-    print(f"| exact set recovered (hidden effects or parameter) | {sum(r['exact'] for r in eff)}/{len(eff)} |")
+    print(
+        f"| exact set recovered (hidden effects or parameter) | {sum(r['exact'] for r in eff)}/{len(eff)} |"
+    )
     if errs:
-        print(f"| parameter error of the right claims, median / max | {sorted(errs)[len(errs) // 2]:.1%} / {max(errs):.1%} |")
+        print(
+            f"| parameter error of the right claims, median / max | {sorted(errs)[len(errs) // 2]:.1%} / {max(errs):.1%} |"
+        )
     print(f"| null: nothing claimed | {sum(r['exact'] for r in nul)}/{len(nul)} |")
     if nul:
         print(f"| null: P(nothing missing), min | {min(r['p_null'] for r in nul):.2f} |")
@@ -285,13 +361,27 @@ def main() -> None:
     ap.add_argument("--sweep", action="store_true")
     ap.add_argument("--matrix", action="store_true")
     ap.add_argument("--selection", action="store_true")
-    ap.add_argument("--refinement", default="auto", choices=("auto", "grid", "surrogate"), help="diagnose(refinement=...): A/B of the fits' cost")
-    ap.add_argument("--select", action="store_true", help="the speed run with the forward selection and the mis-set parameters")
+    ap.add_argument(
+        "--refinement",
+        default="auto",
+        choices=("auto", "grid", "surrogate"),
+        help="diagnose(refinement=...): A/B of the fits' cost",
+    )
+    ap.add_argument(
+        "--select",
+        action="store_true",
+        help="the speed run with the forward selection and the mis-set parameters",
+    )
     ap.add_argument("--cases", nargs="+", default=None)
     ap.add_argument("--revolutions", type=float, default=20)
     ap.add_argument("--truth-revolutions", type=float, default=40)
     ap.add_argument("--seeds", type=int, default=2)
-    ap.add_argument("--seed-offset", type=int, default=0, help="skip this many of the fixed seeds (e.g. 1: the selection's 606 only)")
+    ap.add_argument(
+        "--seed-offset",
+        type=int,
+        default=0,
+        help="skip this many of the fixed seeds (e.g. 1: the selection's 606 only)",
+    )
     ap.add_argument("--no-independent", action="store_true")
     ap.add_argument("--no-tracks", action="store_true", help="--selection without the camera tracks")
     ap.add_argument("--progress", action="store_true")
@@ -305,9 +395,20 @@ def main() -> None:
     cases = a.cases or (list(CASES) if a.sweep else ["mill_speed_factor"])
     for case in cases:
         t0 = time.perf_counter()
-        meas = synthetic.measurements(hidden=hidden_of(case), n_balls=FILLINGS, revolutions=60, noise=0.03, seed=7, progress=False)
+        meas = synthetic.measurements(
+            hidden=hidden_of(case), n_balls=FILLINGS, revolutions=60, noise=0.03, seed=7, progress=False
+        )
         t1 = time.perf_counter()
-        d = pmill_rs.diagnose(pmill_rs.Model.paper(), meas, revolutions=a.revolutions, warmup=5, progress=True, select=a.select, parameters=a.select, refinement=a.refinement)
+        d = pmill_rs.diagnose(
+            pmill_rs.Model.paper(),
+            meas,
+            revolutions=a.revolutions,
+            warmup=5,
+            progress=True,
+            select=a.select,
+            parameters=a.select,
+            refinement=a.refinement,
+        )
         spec = CASES[case]
         line = f"{case:<19} synth {t1 - t0:5.0f} s  diagnose {d.wall_time_s:5.0f} s  baseline χ²/dof {d.baseline_chi2_dof:6.3g} (plain {d.baseline.chi2_dof:.3g})"
         if isinstance(spec, tuple):
@@ -315,7 +416,11 @@ def main() -> None:
             line += f"  rank {d.rank_of(case)}  {c.path} = {c.value:.4g} (truth {spec[1]:.4g}, {c.value / spec[1] - 1:+.1%})  χ²/dof after {c.chi2_dof:.3g}"
         print(line)
         print("   verdict:", d.verdict, flush=True)
-        print(f"   {d.evaluations} model variants simulated ({d.mill_runs} mill runs); phases: " + ", ".join(f"{k} {v:.0f} s" for k, v in d.timings.items()), flush=True)
+        print(
+            f"   {d.evaluations} model variants simulated ({d.mill_runs} mill runs); phases: "
+            + ", ".join(f"{k} {v:.0f} s" for k, v in d.timings.items()),
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

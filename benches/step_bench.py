@@ -36,14 +36,19 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=0.2, help="simulated seconds timed per case")
     ap.add_argument("--many", action="store_true", help="also 16-1000 small balls")
     a = ap.parse_args()
-    print("| balls | dt (s) | M steps/s | simulated s per wall s | auto dt (s) | M steps/s | simulated s per wall s | ratio |")
+    print(
+        "| balls | dt (s) | M steps/s | simulated s per wall s | auto dt (s) | M steps/s | simulated s per wall s | ratio |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for n in (3, 8, 12, 16):
         m = pmill_rs.Model.paper(n_balls=n)
         rate, sim_rate = timed(m, a.seconds)
         auto = m.replace(dt="auto")
         rate_a, sim_rate_a = timed(auto, a.seconds)
-        print(f"| {n} | {m.dt:.0e} | {rate / 1e6:.2f} | {sim_rate:.2f} | {auto.dt:.3g} | {rate_a / 1e6:.2f} | {sim_rate_a:.2f} | {sim_rate_a / sim_rate:.2f} |", flush=True)
+        print(
+            f"| {n} | {m.dt:.0e} | {rate / 1e6:.2f} | {sim_rate:.2f} | {auto.dt:.3g} | {rate_a / 1e6:.2f} | {sim_rate_a:.2f} | {sim_rate_a / sim_rate:.2f} |",
+            flush=True,
+        )
     if not a.many:
         return
     print()
@@ -57,7 +62,10 @@ def main() -> None:
         m = pmill_rs.Model.paper(n_balls=1, vial_radius=vial, ball_radius=r, dt=1e-8).replace(n_balls=n)
         m = m.replace(dt=min(1e-6, 0.5 * m.max_time_step))
         rate, _ = timed(m, a.seconds / 4)
-        print(f"| {vial:.4g} | {r:.2g} | {n} | {m.filling_fraction:.2f} | {m.dt:.2g} | {1e9 / (rate * n):.0f} |", flush=True)
+        print(
+            f"| {vial:.4g} | {r:.2g} | {n} | {m.filling_fraction:.2f} | {m.dt:.2g} | {1e9 / (rate * n):.0f} |",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -44,7 +44,15 @@ def three_fillings(hidden, noise: float, seed: int) -> pl.DataFrame:
     parts = []
     for n in FILLINGS:
         mm = m.replace(n_balls=n)
-        t = synthetic.trajectory(mm, hidden, revolutions=0.2 / mm.revolution_period, warmup=3, position_noise=noise, seed=seed * 100 + n, spin=True)
+        t = synthetic.trajectory(
+            mm,
+            hidden,
+            revolutions=0.2 / mm.revolution_period,
+            warmup=3,
+            position_noise=noise,
+            seed=seed * 100 + n,
+            spin=True,
+        )
         parts.append(t.with_columns(pl.lit(n).alias("n_balls")))
     return pl.concat(parts)
 
@@ -64,7 +72,11 @@ def main() -> None:
                 for c in strengths:
                     cases.append((form, term, (fx, fy), c))
             for form, term, expr, c in cases:
-                hidden = None if expr is None else (lambda m, e=expr, c=c: m.with_expression("hidden", fx=e[0], fy=e[1], c=c))
+                hidden = (
+                    None
+                    if expr is None
+                    else (lambda m, e=expr, c=c: m.with_expression("hidden", fx=e[0], fy=e[1], c=c))
+                )
                 tr = three_fillings(hidden, noise, seed)
                 t0 = time.perf_counter()
                 fit = tracks.regress(tr, model)
@@ -79,8 +91,22 @@ def main() -> None:
                 if term:
                     r = tracks.weak_rows(tr, model)
                     k = r.names.index(term)
-                    share = abs(truth) * np.sqrt((r.weight * r.theta[:, k] ** 2).sum() / r.weight.sum()) / r.model_scale
-                rows.append({"form": form, "c": c, "exact": exact, "err": err, "pw_exact": pw_exact, "time": wall, "rows": tr.height})
+                    share = (
+                        abs(truth)
+                        * np.sqrt((r.weight * r.theta[:, k] ** 2).sum() / r.weight.sum())
+                        / r.model_scale
+                    )
+                rows.append(
+                    {
+                        "form": form,
+                        "c": c,
+                        "exact": exact,
+                        "err": err,
+                        "pw_exact": pw_exact,
+                        "time": wall,
+                        "rows": tr.height,
+                    }
+                )
                 print(
                     f"{form:<15} c={c:<7g} s{seed}  {'' if np.isnan(share) else f'{share:5.1%} of centrifugal'}  weak: {sorted(fit.terms) or 'nothing'}"
                     + (f" ξ={got:.4g} (truth {truth:.4g}, {err:+.1%})" if term and term in fit.terms else "")
@@ -92,19 +118,29 @@ def main() -> None:
         errs = sorted(r["err"] for r in eff if r["exact"])
         print("\n| measure | weak form | pointwise |")
         print("|---|---|---|")
-        print(f"| exactly the right term ({len(eff)} cases) | {sum(r['exact'] for r in eff)}/{len(eff)} | {sum(r['pw_exact'] for r in eff)}/{len(eff)} |")
+        print(
+            f"| exactly the right term ({len(eff)} cases) | {sum(r['exact'] for r in eff)}/{len(eff)} | {sum(r['pw_exact'] for r in eff)}/{len(eff)} |"
+        )
         if errs:
             print(f"| coefficient error, median / max | {errs[len(errs) // 2]:.1%} / {errs[-1]:.1%} | |")
-        print(f"| null data: nothing selected | {sum(r['exact'] for r in nul)}/{len(nul)} | {sum(r['pw_exact'] for r in nul)}/{len(nul)} |")
-        print(f"| regression wall time ({rows[0]['rows']} rows), median / max | {sorted(r['time'] for r in rows)[len(rows) // 2]:.1f} / {max(r['time'] for r in rows):.1f} s | |")
+        print(
+            f"| null data: nothing selected | {sum(r['exact'] for r in nul)}/{len(nul)} | {sum(r['pw_exact'] for r in nul)}/{len(nul)} |"
+        )
+        print(
+            f"| regression wall time ({rows[0]['rows']} rows), median / max | {sorted(r['time'] for r in rows)[len(rows) // 2]:.1f} / {max(r['time'] for r in rows):.1f} s | |"
+        )
         for form in FORMS:
             sel = [r for r in eff if r["form"] == form]
-            print(f"| {form}: right term | {sum(r['exact'] for r in sel)}/{len(sel)} | {sum(r['pw_exact'] for r in sel)}/{len(sel)} |")
+            print(
+                f"| {form}: right term | {sum(r['exact'] for r in sel)}/{len(sel)} | {sum(r['pw_exact'] for r in sel)}/{len(sel)} |"
+            )
     d0 = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "independent" / "D0_traj.parquet"
     if d0.exists():
         t = pl.read_parquet(d0)
         fit = tracks.regress(t, model)
-        print(f"\nD0 tracks ({t.height} rows): selected {sorted(fit.terms) or 'nothing'}; largest inclusion {fit.table['inclusion'].max():.2f} ({fit.table.sort('inclusion', descending=True)['term'][0]})")
+        print(
+            f"\nD0 tracks ({t.height} rows): selected {sorted(fit.terms) or 'nothing'}; largest inclusion {fit.table['inclusion'].max():.2f} ({fit.table.sort('inclusion', descending=True)['term'][0]})"
+        )
 
 
 if __name__ == "__main__":

@@ -56,7 +56,9 @@ class StatusLine:
 class Progress(StatusLine):
     """Draws ``[####......]  12.3/510.0 rev  3.1e+06 steps/s  ETA 0:01:23`` on one line."""
 
-    def __init__(self, enabled: bool | None, total_steps: int, steps_per_rev: float, stream: TextIO | None = None) -> None:
+    def __init__(
+        self, enabled: bool | None, total_steps: int, steps_per_rev: float, stream: TextIO | None = None
+    ) -> None:
         super().__init__(enabled, stream)
         self.total = max(total_steps, 1)
         self.per_rev = steps_per_rev
@@ -79,7 +81,9 @@ class Progress(StatusLine):
             eta = f"ETA {eta_s // 3600}:{eta_s // 60 % 60:02d}:{eta_s % 60:02d}"
         else:
             eta = "done" if steps >= self.total else "ETA ?"
-        self.draw(f"pmill [{bar}] {steps / self.per_rev:7.1f}/{self.total / self.per_rev:.1f} rev  {rate:8.2e} steps/s  {eta}")
+        self.draw(
+            f"pmill [{bar}] {steps / self.per_rev:7.1f}/{self.total / self.per_rev:.1f} rev  {rate:8.2e} steps/s  {eta}"
+        )
 
 
 class Log:

@@ -43,5 +43,9 @@ def model(value: object) -> Model:
     if value is None:
         return Model.paper()
     if not isinstance(value, Model):
-        raise invalid("model", value, f"must be a pmill_rs.Model (or None for Model.paper()), not {type(value).__name__}")
+        raise invalid(
+            "model",
+            value,
+            f"must be a pmill_rs.Model (or None for Model.paper()), not {type(value).__name__}",
+        )
     return value

@@ -26,7 +26,14 @@ __all__ = ["animate", "frames"]
 FADE_FRAMES = 6
 
 
-def frames(model: Model | None = None, *, seconds: float = 0.3, warmup: float = 3.0, fps: float = 25.0, slow_motion: float = 10.0) -> tuple[pl.DataFrame, pl.DataFrame, float]:
+def frames(
+    model: Model | None = None,
+    *,
+    seconds: float = 0.3,
+    warmup: float = 3.0,
+    fps: float = 25.0,
+    slow_motion: float = 10.0,
+) -> tuple[pl.DataFrame, pl.DataFrame, float]:
     """Simulate ``warmup`` vial revolutions, then ``seconds`` of mill time sampled for an
     animation at ``fps`` frames per second played ``slow_motion`` times slower than real
     time. Returns (ball positions: ``frame``, ``time``, ``ball``, ``x``, ``y``; collision
@@ -44,7 +51,9 @@ def frames(model: Model | None = None, *, seconds: float = 0.3, warmup: float = 
     every = max(1, int(round(dt_frame / m.dt)))
     n_frames = max(1, int(round(seconds / (every * m.dt))))
     if n_frames > 5000:
-        raise invalid("seconds", seconds, f"makes {n_frames} frames; at most 5000 (lower fps, seconds or slow_motion)")
+        raise invalid(
+            "seconds", seconds, f"makes {n_frames} frames; at most 5000 (lower fps, seconds or slow_motion)"
+        )
     sim.run((-sim.step) % every)  # samples fall on steps that are multiples of `every`
     sim.set_record_events(True)
     sim.set_trajectory_sampling(every)
@@ -53,12 +62,26 @@ def frames(model: Model | None = None, *, seconds: float = 0.3, warmup: float = 
     tr = pl.DataFrame(sim.drain_trajectory())
     ev = pl.DataFrame(sim.drain_events())
     frame_dt = every * m.dt
-    tr = tr.with_columns(((pl.col("time") - t0) / frame_dt).round().cast(pl.Int64).alias("frame") - 1).filter(pl.col("frame") >= 0)
-    ev = ev.with_columns(((pl.col("start_time") - t0) / frame_dt).floor().cast(pl.Int64).alias("frame")).filter(pl.col("frame") >= 0)
+    tr = tr.with_columns(((pl.col("time") - t0) / frame_dt).round().cast(pl.Int64).alias("frame") - 1).filter(
+        pl.col("frame") >= 0
+    )
+    ev = ev.with_columns(
+        ((pl.col("start_time") - t0) / frame_dt).floor().cast(pl.Int64).alias("frame")
+    ).filter(pl.col("frame") >= 0)
     return tr.select("frame", "time", "ball", "x", "y"), ev, frame_dt
 
 
-def animate(model: Model | None = None, path: str | Path = "charge.gif", *, seconds: float = 0.3, warmup: float = 3.0, fps: float = 25.0, slow_motion: float = 10.0, min_energy: float = 1e-4, progress: bool | None = None) -> Path:
+def animate(
+    model: Model | None = None,
+    path: str | Path = "charge.gif",
+    *,
+    seconds: float = 0.3,
+    warmup: float = 3.0,
+    fps: float = 25.0,
+    slow_motion: float = 10.0,
+    min_energy: float = 1e-4,
+    progress: bool | None = None,
+) -> Path:
     """Write an animation of ``model``'s charge (default: the paper's P5, 8 balls) to
     ``path`` (``.gif`` or ``.mp4``): see :func:`frames` for the timing; impacts with a
     normal dissipated energy ≥ ``min_energy`` (J) are marked. Returns the path."""
@@ -114,7 +137,9 @@ def animate(model: Model | None = None, path: str | Path = "charge.gif", *, seco
         marks.set_offsets(ev_xy[on] if on.any() else np.zeros((0, 2)))
         marks.set_sizes(20 + 180 * np.sqrt(ev_e[on] / e_scale))
         marks.set_facecolor(colors)
-        title.set_text(f"{m.n_balls} balls, {m.rpm:.0f} rpm, k = {m.speed_ratio:g}: t = {1e3 * (k + 1) * frame_dt:6.1f} ms (×{slow_motion:g} slower)")
+        title.set_text(
+            f"{m.n_balls} balls, {m.rpm:.0f} rpm, k = {m.speed_ratio:g}: t = {1e3 * (k + 1) * frame_dt:6.1f} ms (×{slow_motion:g} slower)"
+        )
         status.show(f"pmill animate: frame {k + 1}/{n_frames}")
         return [*balls, marks, title]
 

@@ -37,91 +37,227 @@ EXIT_INTERRUPTED = 130
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="pmill", description="PMILL: DEM of grinding balls in a planetary ball mill (SI units).")
+    p = argparse.ArgumentParser(
+        prog="pmill", description="PMILL: DEM of grinding balls in a planetary ball mill (SI units)."
+    )
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     r = sub.add_parser("run", help="simulate the paper's P5 preset and print the summary")
-    r.add_argument("--balls", type=int, default=8, help="number of balls (default 8; at most 19 in the paper's vial)")
-    r.add_argument("--restitution", type=float, default=0.5, help="paper's damping preset: 0.5 or 0.3 (default 0.5)")
+    r.add_argument(
+        "--balls", type=int, default=8, help="number of balls (default 8; at most 19 in the paper's vial)"
+    )
+    r.add_argument(
+        "--restitution", type=float, default=0.5, help="paper's damping preset: 0.5 or 0.3 (default 0.5)"
+    )
     r.add_argument("--revolutions", type=float, default=505, help="recorded vial revolutions (default 505)")
     r.add_argument("--warmup", type=float, default=5, help="warm-up revolutions, not recorded (default 5)")
     r.add_argument("--rpm", type=float, default=None, help="arm speed in rev/min (default 300)")
     r.add_argument("--dt", type=float, default=None, help="time step in s (default 1e-6)")
     r.add_argument("--frame", default=None, help="integration frame: rotating (default) or lab")
-    r.add_argument("--events", type=Path, default=None, metavar="FILE", help="write the collision events to FILE.parquet or FILE.csv")
+    r.add_argument(
+        "--events",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="write the collision events to FILE.parquet or FILE.csv",
+    )
     r.add_argument("--json", action="store_true", help="print the summary as JSON")
     prog = r.add_mutually_exclusive_group()
-    prog.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show the progress bar")
-    prog.add_argument("--no-progress", dest="progress", action="store_false", help="never show the progress bar")
+    prog.add_argument(
+        "--progress", dest="progress", action="store_true", default=None, help="always show the progress bar"
+    )
+    prog.add_argument(
+        "--no-progress", dest="progress", action="store_false", help="never show the progress bar"
+    )
 
     d = sub.add_parser("drop-test", help="the paper's calibration experiment: one normal impact")
     d.add_argument("--speed", type=float, default=2.0, help="impact speed in m/s (default 2)")
-    d.add_argument("--surface", default="wall", help="wall (flat plate, default) or ball (identical free ball)")
-    d.add_argument("--restitution", type=float, default=0.5, help="paper's damping preset: 0.5 or 0.3 (default 0.5)")
+    d.add_argument(
+        "--surface", default="wall", help="wall (flat plate, default) or ball (identical free ball)"
+    )
+    d.add_argument(
+        "--restitution", type=float, default=0.5, help="paper's damping preset: 0.5 or 0.3 (default 0.5)"
+    )
     d.add_argument("--dt", type=float, default=None, help="time step in s (default 1e-6)")
     d.add_argument("--json", action="store_true", help="print the result as JSON")
 
     q = sub.add_parser("reproduce", help="rerun the paper's study (Figs 2-6) and write a claims report")
-    q.add_argument("--quick", action="store_true", help=f"count {QUICK_REVOLUTIONS} revolutions per condition instead of {FULL_REVOLUTIONS}")
-    q.add_argument("--out", type=Path, default=Path("pmill-reproduce"), help="output directory (default ./pmill-reproduce)")
-    q.add_argument("--revolutions", type=float, default=None, help="counted revolutions per condition (overrides --quick)")
+    q.add_argument(
+        "--quick",
+        action="store_true",
+        help=f"count {QUICK_REVOLUTIONS} revolutions per condition instead of {FULL_REVOLUTIONS}",
+    )
+    q.add_argument(
+        "--out",
+        type=Path,
+        default=Path("pmill-reproduce"),
+        help="output directory (default ./pmill-reproduce)",
+    )
+    q.add_argument(
+        "--revolutions",
+        type=float,
+        default=None,
+        help="counted revolutions per condition (overrides --quick)",
+    )
     q.add_argument("--warmup", type=float, default=5, help="warm-up revolutions (default 5)")
     q.add_argument("--balls", type=int, nargs="+", default=None, help="ball counts to run (default 3..16)")
     q.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
-    q.add_argument("--fresh", action="store_true", help="rerun every condition (default: reuse those finished in OUT/cache by an interrupted run)")
+    q.add_argument(
+        "--fresh",
+        action="store_true",
+        help="rerun every condition (default: reuse those finished in OUT/cache by an interrupted run)",
+    )
     qp = q.add_mutually_exclusive_group()
-    qp.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show the progress bar")
-    qp.add_argument("--no-progress", dest="progress", action="store_false", help="never show the progress bar")
+    qp.add_argument(
+        "--progress", dest="progress", action="store_true", default=None, help="always show the progress bar"
+    )
+    qp.add_argument(
+        "--no-progress", dest="progress", action="store_false", help="never show the progress bar"
+    )
 
-    m = sub.add_parser("demo", help="the whole loop on bundled measurements with a hidden effect: compare, diagnose, add, recalibrate, report")
-    m.add_argument("--out", type=Path, default=Path("pmill-demo"), help="output directory (default ./pmill-demo)")
-    m.add_argument("--revolutions", type=float, default=None, help="recorded revolutions per condition (default 15)")
+    m = sub.add_parser(
+        "demo",
+        help="the whole loop on bundled measurements with a hidden effect: compare, diagnose, add, recalibrate, report",
+    )
+    m.add_argument(
+        "--out", type=Path, default=Path("pmill-demo"), help="output directory (default ./pmill-demo)"
+    )
+    m.add_argument(
+        "--revolutions", type=float, default=None, help="recorded revolutions per condition (default 15)"
+    )
     m.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
     mp = m.add_mutually_exclusive_group()
-    mp.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show progress messages")
-    mp.add_argument("--no-progress", dest="progress", action="store_false", help="never show progress messages")
+    mp.add_argument(
+        "--progress", dest="progress", action="store_true", default=None, help="always show progress messages"
+    )
+    mp.add_argument(
+        "--no-progress", dest="progress", action="store_false", help="never show progress messages"
+    )
 
-    tp = sub.add_parser("template", help="write a measurement table template (every observable, its conditions and units, one example row each)")
-    tp.add_argument("--out", type=Path, default=None, metavar="FILE", help="write to FILE.csv instead of stdout")
+    tp = sub.add_parser(
+        "template",
+        help="write a measurement table template (every observable, its conditions and units, one example row each)",
+    )
+    tp.add_argument(
+        "--out", type=Path, default=None, metavar="FILE", help="write to FILE.csv instead of stdout"
+    )
 
     def own_data(name: str, help: str) -> argparse.ArgumentParser:
         c = sub.add_parser(name, help=help)
-        c.add_argument("file", type=Path, help="measurements: a .csv (see `pmill template`) or .parquet table")
-        c.add_argument("--mill", type=Path, default=None, metavar="MILL.toml", help="the mill described in TOML (default: the paper's P5; see pmill_rs.millfile)")
-        c.add_argument("--out", type=Path, default=None, metavar="DIR", help="write a report with figures to DIR")
+        c.add_argument(
+            "file", type=Path, help="measurements: a .csv (see `pmill template`) or .parquet table"
+        )
+        c.add_argument(
+            "--mill",
+            type=Path,
+            default=None,
+            metavar="MILL.toml",
+            help="the mill described in TOML (default: the paper's P5; see pmill_rs.millfile)",
+        )
+        c.add_argument(
+            "--out", type=Path, default=None, metavar="DIR", help="write a report with figures to DIR"
+        )
         c.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
         c.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
-        c.add_argument("--revolutions", type=float, default=None, help="recorded vial revolutions per condition")
+        c.add_argument(
+            "--revolutions", type=float, default=None, help="recorded vial revolutions per condition"
+        )
         c.add_argument("--warmup", type=float, default=5, help="warm-up revolutions (default 5)")
         g = c.add_mutually_exclusive_group()
-        g.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show progress")
+        g.add_argument(
+            "--progress", dest="progress", action="store_true", default=None, help="always show progress"
+        )
         g.add_argument("--no-progress", dest="progress", action="store_false", help="never show progress")
         return c
 
     own_data("compare", "compare the model with a measurement table: χ² per observable and condition")
-    dg = own_data("diagnose", "name what the model lacks: a missing effect of the catalog or a mis-set parameter")
-    dg.add_argument("--select", action="store_true", help="forward selection: several effects and mis-set parameters, with probabilities")
-    dg.add_argument("--tracks", type=Path, default=None, metavar="FILE", help="camera tracks (.parquet/.csv) to add their kinematics")
+    dg = own_data(
+        "diagnose", "name what the model lacks: a missing effect of the catalog or a mis-set parameter"
+    )
+    dg.add_argument(
+        "--select",
+        action="store_true",
+        help="forward selection: several effects and mis-set parameters, with probabilities",
+    )
+    dg.add_argument(
+        "--tracks",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="camera tracks (.parquet/.csv) to add their kinematics",
+    )
     cb = own_data("calibrate", "fit model parameters to a measurement table")
-    cb.add_argument("--param", action="append", required=True, metavar="PATH", help="a parameter to fit: a Model field (e.g. normal_damping) or effect.param (repeatable)")
+    cb.add_argument(
+        "--param",
+        action="append",
+        required=True,
+        metavar="PATH",
+        help="a parameter to fit: a Model field (e.g. normal_damping) or effect.param (repeatable)",
+    )
 
-    an = sub.add_parser("animate", help="an animation (GIF or MP4) of the charge in the vial frame, impacts marked")
-    an.add_argument("--out", type=Path, default=Path("charge.gif"), help="output file, .gif or .mp4 (default ./charge.gif)")
-    an.add_argument("--mill", type=Path, default=None, metavar="MILL.toml", help="the mill described in TOML (default: the paper's P5)")
-    an.add_argument("--balls", type=int, default=None, help="number of balls (default: the mill's, 8 for the P5)")
+    an = sub.add_parser(
+        "animate", help="an animation (GIF or MP4) of the charge in the vial frame, impacts marked"
+    )
+    an.add_argument(
+        "--out",
+        type=Path,
+        default=Path("charge.gif"),
+        help="output file, .gif or .mp4 (default ./charge.gif)",
+    )
+    an.add_argument(
+        "--mill",
+        type=Path,
+        default=None,
+        metavar="MILL.toml",
+        help="the mill described in TOML (default: the paper's P5)",
+    )
+    an.add_argument(
+        "--balls", type=int, default=None, help="number of balls (default: the mill's, 8 for the P5)"
+    )
     an.add_argument("--rpm", type=float, default=None, help="arm speed in rev/min")
     an.add_argument("--seconds", type=float, default=0.3, help="mill time filmed, s (default 0.3)")
     an.add_argument("--warmup", type=float, default=3, help="vial revolutions before filming (default 3)")
     an.add_argument("--fps", type=float, default=25, help="frames per second of the animation (default 25)")
     an.add_argument("--slow", type=float, default=10, help="slow motion factor (default 10)")
 
-    t = sub.add_parser("tracks", help="camera tracks: the body force missing from the paper's model (weak-form regression) and the mill's motion")
-    t.add_argument("file", type=Path, help="tracks as .parquet or .csv: time (s), ball, x, y (m, vial frame), optional spin (rad/s), n_balls, rpm")
-    t.add_argument("--balls", type=int, default=None, help="balls in the vial when the file has no n_balls column (default: the balls in the file)")
-    t.add_argument("--rpm", type=float, default=None, help="arm speed in rev/min when the file has no rpm column (default 300)")
-    t.add_argument("--json", action="store_true", help="print the terms, inclusion probabilities and speeds as JSON")
-    t.add_argument("--mill", type=Path, default=None, metavar="MILL.toml", help="the mill described in TOML (default: the paper's P5)")
-    t.add_argument("--out", type=Path, default=None, metavar="DIR", help="write tracks.md, tracks.html and terms.csv to DIR")
+    t = sub.add_parser(
+        "tracks",
+        help="camera tracks: the body force missing from the paper's model (weak-form regression) and the mill's motion",
+    )
+    t.add_argument(
+        "file",
+        type=Path,
+        help="tracks as .parquet or .csv: time (s), ball, x, y (m, vial frame), optional spin (rad/s), n_balls, rpm",
+    )
+    t.add_argument(
+        "--balls",
+        type=int,
+        default=None,
+        help="balls in the vial when the file has no n_balls column (default: the balls in the file)",
+    )
+    t.add_argument(
+        "--rpm",
+        type=float,
+        default=None,
+        help="arm speed in rev/min when the file has no rpm column (default 300)",
+    )
+    t.add_argument(
+        "--json", action="store_true", help="print the terms, inclusion probabilities and speeds as JSON"
+    )
+    t.add_argument(
+        "--mill",
+        type=Path,
+        default=None,
+        metavar="MILL.toml",
+        help="the mill described in TOML (default: the paper's P5)",
+    )
+    t.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="write tracks.md, tracks.html and terms.csv to DIR",
+    )
     return p
 
 
@@ -181,7 +317,11 @@ def _on_own_data(a: argparse.Namespace, run: Any, to_json: Any, **extra: Any) ->
     result = run(model, meas, **kw)
     report = result.report(a.out) if a.out is not None else None
     if a.json:
-        out = {**to_json(result), "report": str(report) if report else None, "wall_time_s": result.wall_time_s}
+        out = {
+            **to_json(result),
+            "report": str(report) if report else None,
+            "wall_time_s": result.wall_time_s,
+        }
         print(json.dumps(_json_safe(out), indent=2, allow_nan=False))
     else:
         print(result.summary())
@@ -194,7 +334,14 @@ def _compare(a: argparse.Namespace) -> int:
     from .comparison import compare
 
     def to_json(c: Any) -> dict[str, Any]:
-        return {"chi2": c.chi2, "dof": c.dof, "chi2_dof": c.chi2_dof, "by_observable": _rows(c.scores), "worst": _rows(c.worst(10)), "unpredicted": c.unpredicted.height}
+        return {
+            "chi2": c.chi2,
+            "dof": c.dof,
+            "chi2_dof": c.chi2_dof,
+            "by_observable": _rows(c.scores),
+            "worst": _rows(c.worst(10)),
+            "unpredicted": c.unpredicted.height,
+        }
 
     return _on_own_data(a, compare, to_json)
 
@@ -384,7 +531,16 @@ def _reproduce(a: argparse.Namespace) -> int:
     if a.balls is not None:
         kwargs["n_balls"] = tuple(a.balls)
     t0 = time.perf_counter()
-    path = reproduce(a.out, quick=a.quick, revolutions=a.revolutions, warmup=a.warmup, workers=a.workers, progress=a.progress, resume=not a.fresh, **kwargs)
+    path = reproduce(
+        a.out,
+        quick=a.quick,
+        revolutions=a.revolutions,
+        warmup=a.warmup,
+        workers=a.workers,
+        progress=a.progress,
+        resume=not a.fresh,
+        **kwargs,
+    )
     print(f"claims report: {path} ({time.perf_counter() - t0:.0f} s)")
     for line in path.read_text(encoding="utf-8").splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
@@ -404,7 +560,13 @@ def _tracks(a: argparse.Namespace) -> int:
     from . import tracks as _tracks_mod
 
     tr = _read_tracks(a.file)
-    n = a.balls if a.balls is not None else (None if "n_balls" in tr.columns else int(tr["ball"].n_unique()) if "ball" in tr.columns else None)
+    n = (
+        a.balls
+        if a.balls is not None
+        else (
+            None if "n_balls" in tr.columns else int(tr["ball"].n_unique()) if "ball" in tr.columns else None
+        )
+    )
     overrides: dict[str, Any] = {}
     if a.rpm is not None:
         overrides["rpm"] = a.rpm
@@ -435,7 +597,14 @@ def _tracks(a: argparse.Namespace) -> int:
         a.out.mkdir(parents=True, exist_ok=True)
         fit.table.write_csv(a.out / "terms.csv")
         md = a.out / "tracks.md"
-        md.write_text("# Camera tracks: the force the model lacks, and the mill's motion\n\n## Regression\n\n```\n" + fit.summary() + "\n```\n\n## Kinematics\n\n```\n" + kin.summary() + "\n```\n", encoding="utf-8")
+        md.write_text(
+            "# Camera tracks: the force the model lacks, and the mill's motion\n\n## Regression\n\n```\n"
+            + fit.summary()
+            + "\n```\n\n## Kinematics\n\n```\n"
+            + kin.summary()
+            + "\n```\n",
+            encoding="utf-8",
+        )
         write_html(md)
         print(f"report: {md}", file=sys.stderr if a.json else sys.stdout)
     return 0

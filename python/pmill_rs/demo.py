@@ -67,7 +67,15 @@ class DemoResult:
     wall_time_s: float
 
 
-def run(out: str | Path = "pmill-demo", *, revolutions: float = DEMO_REVOLUTIONS, warmup: float = DEMO_WARMUP, workers: int = 2, progress: bool | None = None, echo: Callable[[str], Any] = print) -> DemoResult:
+def run(
+    out: str | Path = "pmill-demo",
+    *,
+    revolutions: float = DEMO_REVOLUTIONS,
+    warmup: float = DEMO_WARMUP,
+    workers: int = 2,
+    progress: bool | None = None,
+    echo: Callable[[str], Any] = print,
+) -> DemoResult:
     """Run the demo, write its report under ``out`` and print a short summary with
     ``echo``. Returns the comparisons, the diagnosis and the report's path."""
     t0 = time.perf_counter()
@@ -75,12 +83,24 @@ def run(out: str | Path = "pmill-demo", *, revolutions: float = DEMO_REVOLUTIONS
     meas = load()
     model = _core.Model.paper()
     n_mill = meas.filter(pl.col("n_balls").is_not_null())["n_balls"].n_unique()
-    echo(f"pmill demo: {meas.height} bundled measurements (drop tests and {n_mill} mill fillings) of a mill whose physics is not the paper's")
+    echo(
+        f"pmill demo: {meas.height} bundled measurements (drop tests and {n_mill} mill fillings) of a mill whose physics is not the paper's"
+    )
     echo(f"1. compare the paper's model ({revolutions:g} revolutions per condition)")
-    base = compare(model, meas, revolutions=revolutions, warmup=warmup, workers=workers, progress=progress, name="paper's model")
+    base = compare(
+        model,
+        meas,
+        revolutions=revolutions,
+        warmup=warmup,
+        workers=workers,
+        progress=progress,
+        name="paper's model",
+    )
     echo(f"   χ²/dof = {base.chi2_dof:.3g}: the model fails. Worst rows:")
     for r in base.worst(5).iter_rows(named=True):
-        echo(f"     {r['observable']:<17} {r['conditions']:<30} measured {r['value']:.4g} ± {r['sigma']:.2g}, predicted {r['prediction']:.4g}  (z = {r['z']:+.1f})")
+        echo(
+            f"     {r['observable']:<17} {r['conditions']:<30} measured {r['value']:.4g} ± {r['sigma']:.2g}, predicted {r['prediction']:.4g}  (z = {r['z']:+.1f})"
+        )
     echo("2. diagnose: which effect of the catalog is missing?")
     d = diagnose(model, meas, revolutions=revolutions, warmup=warmup, workers=workers, progress=progress)
     for line in d.summary().splitlines()[2:]:
@@ -92,7 +112,9 @@ def run(out: str | Path = "pmill-demo", *, revolutions: float = DEMO_REVOLUTIONS
         echo(f"     {r['version']:<40} χ²/dof = {r['chi2_dof']:.3g}   NRMSE = {r['nrmse']:.3g}")
     base.report(out / "baseline", title="The paper's model against the bundled measurements")
     rep = d.report(out)
-    truth = ", ".join(f"{e}: {', '.join(f'{k} = {v:g}' for k, v in p.items())}" for e, p in DEMO_TRUTH.items())
+    truth = ", ".join(
+        f"{e}: {', '.join(f'{k} = {v:g}' for k, v in p.items())}" for e, p in DEMO_TRUTH.items()
+    )
     echo(f"   (the hidden truth: {truth})")
     wall = time.perf_counter() - t0
     echo(f"4. report: {rep} (and {out / 'baseline' / 'report.md'}); {wall:.0f} s")

@@ -134,10 +134,14 @@ class Kinematic:
         if self.model is None:
             object.__setattr__(self, "model", _core.Model.paper())
         if not isinstance(self.model, _core.Model):
-            raise invalid("model", type(self.model).__name__, "must be a pmill_rs.Model (its geometry is used)")
+            raise invalid(
+                "model", type(self.model).__name__, "must be a pmill_rs.Model (its geometry is used)"
+            )
         h = self.hindrance
         if isinstance(h, bool) or not isinstance(h, (int, float)) or not (math.isfinite(h) and 0 < h <= 1):
-            raise invalid("hindrance", h, "must be in (0, 1] (Burgio's hindrance factor φ_b; 1 = no hindrance)")
+            raise invalid(
+                "hindrance", h, "must be in (0, 1] (Burgio's hindrance factor φ_b; 1 = no hindrance)"
+            )
 
     # ------------------------------------------------------------------ parameters
 
@@ -168,7 +172,11 @@ class Kinematic:
         # A2: detachment where the wall's normal force vanishes.
         c = -k * k * rho / L
         if c <= -1.0:
-            raise invalid("geometry", c, "k² ρ / L >= 1: the wall holds the ball all the way round, no ball ever departs")
+            raise invalid(
+                "geometry",
+                c,
+                "k² ρ / L >= 1: the wall holds the ball all the way round, no ball ever departs",
+            )
         # The wall carries the ball from the bottom (θ = 0) in the sense of ω_rel.
         theta_d = math.copysign(math.acos(c), w_rel)
         rd = np.array([rho * math.cos(theta_d), rho * math.sin(theta_d)])
@@ -194,7 +202,9 @@ class Kinematic:
         g = np.array([gap(t) for t in ts])
         idx = np.nonzero((g[:-1] < 0) & (g[1:] >= 0))[0]
         if idx.size == 0:
-            raise invalid("geometry", (L, rho, k), "the departing ball never returns to the wall within two revolutions")
+            raise invalid(
+                "geometry", (L, rho, k), "the departing ball never returns to the wall within two revolutions"
+            )
         from scipy.optimize import brentq
 
         i = int(idx[0])
@@ -265,7 +275,15 @@ class Kinematic:
                 continue
             n, rpm = int(r["n_balls"]), float(r["rpm"])
             if n > self.model.max_balls:
-                out.append((None, None, None, None, f"{n} balls do not fit in the vial (N_b,max = {self.model.max_balls})"))
+                out.append(
+                    (
+                        None,
+                        None,
+                        None,
+                        None,
+                        f"{n} balls do not fit in the vial (N_b,max = {self.model.max_balls})",
+                    )
+                )
                 continue
             key = (n, rpm)
             if key not in cache:
@@ -280,7 +298,15 @@ class Kinematic:
                 out.append((None, None, e, 0.0, None))
             elif obs in ("arm_speed", "wall_speed"):
                 omega = rpm * 2.0 * math.pi / 60.0
-                out.append((omega if obs == "arm_speed" else (self.model.speed_ratio - 1.0) * omega, 0.0, None, None, None))
+                out.append(
+                    (
+                        omega if obs == "arm_speed" else (self.model.speed_ratio - 1.0) * omega,
+                        0.0,
+                        None,
+                        None,
+                        None,
+                    )
+                )
             else:
                 out.append((p[obs], 0.0, None, None, None))
         cols = list(PREDICTION_COLUMNS)

@@ -53,11 +53,36 @@ __all__ = ["loads", "load", "dumps", "dump", "from_source", "preset", "SECTIONS"
 
 #: Section → {key in the file: Model field}.
 SECTIONS: dict[str, dict[str, str]] = {
-    "mill": {"arm_radius": "arm_radius", "arm_speed": "arm_speed", "rpm": "rpm", "speed_ratio": "speed_ratio", "vial_radius": "vial_radius", "spin_up_time": "spin_up_time"},
+    "mill": {
+        "arm_radius": "arm_radius",
+        "arm_speed": "arm_speed",
+        "rpm": "rpm",
+        "speed_ratio": "speed_ratio",
+        "vial_radius": "vial_radius",
+        "spin_up_time": "spin_up_time",
+    },
     "balls": {"count": "n_balls", "radius": "ball_radius", "density": "ball_density"},
-    "contact": {k: k for k in ("normal_stiffness", "normal_damping", "tangential_stiffness", "tangential_damping", "friction")},
+    "contact": {
+        k: k
+        for k in (
+            "normal_stiffness",
+            "normal_damping",
+            "tangential_stiffness",
+            "tangential_damping",
+            "friction",
+        )
+    },
     "run": {"dt": "dt", "frame": "frame", "start": "start"},
-    "counting": {k: k for k in ("departure_rule", "departure_depth", "departure_min_flight", "departure_rearm_time", "departure_rearm_angle")},
+    "counting": {
+        k: k
+        for k in (
+            "departure_rule",
+            "departure_depth",
+            "departure_min_flight",
+            "departure_rearm_time",
+            "departure_rearm_angle",
+        )
+    },
     "recording": {k: k for k in ("map_bins", "histogram_bin", "histogram_bins", "max_overlap_fraction")},
 }
 _TABLES = ("effects", "expressions")
@@ -102,21 +127,35 @@ def loads(text: str, *, source: str = "<string>") -> Model:
     for section, body in doc.items():
         if section in _TABLES:
             if not isinstance(body, dict) or not all(isinstance(v, dict) for v in body.values()):
-                raise invalid(section, body, f"must be tables [{section}.NAME]{_where(text, source, section, None)}")
+                raise invalid(
+                    section, body, f"must be tables [{section}.NAME]{_where(text, source, section, None)}"
+                )
             continue
         keys = SECTIONS.get(section)
         if keys is None:
-            raise invalid("mill file", f"[{section}]", f"is not a section; valid: {', '.join(['[' + s + ']' for s in SECTIONS] + ['[effects.NAME]', '[expressions.NAME]'])}{_where(text, source, section, None)}")
+            raise invalid(
+                "mill file",
+                f"[{section}]",
+                f"is not a section; valid: {', '.join(['[' + s + ']' for s in SECTIONS] + ['[effects.NAME]', '[expressions.NAME]'])}{_where(text, source, section, None)}",
+            )
         if not isinstance(body, dict):
             raise invalid(section, body, f"must be a table [{section}]{_where(text, source, section, None)}")
         for key, value in body.items():
             field = keys.get(key)
             if field is None:
-                raise invalid(f"{section}.{key}", value, f"is not a key of [{section}]; valid: {', '.join(keys)}{_where(text, source, section, key)}")
+                raise invalid(
+                    f"{section}.{key}",
+                    value,
+                    f"is not a key of [{section}]; valid: {', '.join(keys)}{_where(text, source, section, key)}",
+                )
             fields[field] = value
             where[field] = (section, key)
     if "rpm" in fields and "arm_speed" in fields:
-        raise invalid("mill.rpm", fields["rpm"], f"give either mill.arm_speed (rad/s) or mill.rpm (rev/min), not both{_where(text, source, 'mill', 'rpm')}")
+        raise invalid(
+            "mill.rpm",
+            fields["rpm"],
+            f"give either mill.arm_speed (rad/s) or mill.rpm (rev/min), not both{_where(text, source, 'mill', 'rpm')}",
+        )
     effects = {name: dict(params) for name, params in doc.get("effects", {}).items()}
     expressions = {name: dict(spec) for name, spec in doc.get("expressions", {}).items()}
     try:
@@ -134,17 +173,29 @@ def loads(text: str, *, source: str = "<string>") -> Model:
         if culprit not in where:
             raise invalid("mill file", source, f"{getattr(e, 'expected', None) or e}") from None
         section, key = where[culprit]
-        raise invalid(f"{section}.{key}", fields[culprit], f"{getattr(err, 'expected', None) or err}{_where(text, source, section, key)}") from None
+        raise invalid(
+            f"{section}.{key}",
+            fields[culprit],
+            f"{getattr(err, 'expected', None) or err}{_where(text, source, section, key)}",
+        ) from None
     for name, params in effects.items():
         try:
             m = m.with_effect(name, **params)
         except (InvalidParameterError, TypeError) as e:
-            raise invalid(f"effects.{name}", params, f"{getattr(e, 'expected', None) or e}{_where(text, source, 'effects.' + name, None)}") from None
+            raise invalid(
+                f"effects.{name}",
+                params,
+                f"{getattr(e, 'expected', None) or e}{_where(text, source, 'effects.' + name, None)}",
+            ) from None
     if expressions:
         try:
             m = m.replace(expressions=expressions)
         except InvalidParameterError as e:
-            raise invalid("expressions", getattr(e, "value", expressions), f"{getattr(e, 'expected', None) or e}{_where(text, source, 'expressions.' + next(iter(expressions)), None)}") from None
+            raise invalid(
+                "expressions",
+                getattr(e, "value", expressions),
+                f"{getattr(e, 'expected', None) or e}{_where(text, source, 'expressions.' + next(iter(expressions)), None)}",
+            ) from None
     return m
 
 
@@ -202,7 +253,9 @@ def dumps(model: Model) -> str:
         out.append(f"[expressions.{_key(name)}]")
         out += [f"{_key(k)} = {_value(v)}" for k, v in spec.items() if k != "params"]
         params = spec.get("params") or {}
-        out.append("params = {" + ", ".join(f"{_key(k)} = {_value(float(v))}" for k, v in params.items()) + "}")
+        out.append(
+            "params = {" + ", ".join(f"{_key(k)} = {_value(float(v))}" for k, v in params.items()) + "}"
+        )
         out.append("")
     return "\n".join(out)
 

@@ -15,7 +15,7 @@ from typing import Any, Sequence
 import polars as pl
 
 from . import _core, figures
-from .study import REACTION_OPTIMUM_NV, claims, frame_agreement, peak_location, sweep, _series
+from .study import REACTION_OPTIMUM_NV, _series, claims, frame_agreement, peak_location, sweep
 
 #: Counted revolutions of the two modes (the paper: 500 after 5 of warm-up).
 FULL_REVOLUTIONS = 500
@@ -54,14 +54,43 @@ def reproduce(
     base = model if model is not None else _core.Model.paper()
     t0 = time.perf_counter()
     cache = out / "cache" if resume else None
-    main = sweep(base, n_balls=n_balls, restitution=restitution, revolutions=revs, warmup=warmup, workers=workers, progress=progress, cache_dir=cache)
+    main = sweep(
+        base,
+        n_balls=n_balls,
+        restitution=restitution,
+        revolutions=revs,
+        warmup=warmup,
+        workers=workers,
+        progress=progress,
+        cache_dir=cache,
+    )
     t_main = time.perf_counter() - t0
     lab = None
     lab_ns = [n for n in lab_check if n in n_balls]
     if lab_ns and 0.5 in restitution:
-        lab = sweep(base, n_balls=lab_ns, restitution=(0.5,), revolutions=revs, warmup=warmup, frames=("lab",), workers=workers, progress=progress, cache_dir=cache)
+        lab = sweep(
+            base,
+            n_balls=lab_ns,
+            restitution=(0.5,),
+            revolutions=revs,
+            warmup=warmup,
+            frames=("lab",),
+            workers=workers,
+            progress=progress,
+            cache_dir=cache,
+        )
     traj_ns = [n for n in trajectory_balls if n <= base.max_balls]
-    strobe = sweep(base, n_balls=traj_ns, restitution=(0.5,), revolutions=1, warmup=max(warmup, 5), workers=workers, progress=progress, trajectory_every=50, cache_dir=cache)
+    strobe = sweep(
+        base,
+        n_balls=traj_ns,
+        restitution=(0.5,),
+        revolutions=1,
+        warmup=max(warmup, 5),
+        workers=workers,
+        progress=progress,
+        trajectory_every=50,
+        cache_dir=cache,
+    )
     wall = time.perf_counter() - t0
 
     table = main.table if lab is None else pl.concat([main.table, lab.table], how="diagonal_relaxed")
@@ -75,14 +104,19 @@ def reproduce(
         figures.fig2_slip(main.table, out / "fig2_slip.png"),
         figures.fig3_impact_maps(main, out / "fig3_impact_maps.png"),
         figures.fig4_energy(main.table, out / "fig4_energy.png"),
-        *figures.fig5_energy_maps(main, out / "fig5_normal_energy_maps.png", out / "fig5_tangential_energy_maps.png"),
+        *figures.fig5_energy_maps(
+            main, out / "fig5_normal_energy_maps.png", out / "fig5_tangential_energy_maps.png"
+        ),
         figures.fig6_histograms(main, out / "fig6_histograms.png"),
         figures.trajectories(strobe, out / "trajectories.png", fillings=traj_ns),
     ]
     checked = claims(main.table)
     paper_booking = claims(main.table, booking="events")
     path = out / "claims.md"
-    path.write_text(_claims_markdown(main, checked, paper_booking, frames_tab, revs, warmup, wall, t_main, figs, quick), encoding="utf-8")
+    path.write_text(
+        _claims_markdown(main, checked, paper_booking, frames_tab, revs, warmup, wall, t_main, figs, quick),
+        encoding="utf-8",
+    )
     return path
 
 
@@ -99,12 +133,22 @@ def _findings(t: pl.DataFrame, checked: list) -> list[str]:
         return f"{scale * r[key]:.0f} ± {scale * r[key + '_stderr']:.0f} {unit} at n_v = {r['filling_fraction']:.2f}"
 
     if verdicts.get("C2", "reproduced") != "reproduced":
-        rolling = t.filter((pl.col("n_balls") >= 5) & (pl.col("slip_factor") >= 0.9)).sort(["restitution", "n_balls"])
+        rolling = t.filter((pl.col("n_balls") >= 5) & (pl.col("slip_factor") >= 0.9)).sort(
+            ["restitution", "n_balls"]
+        )
         items = []
         for r in rolling.iter_rows(named=True):
-            other = t.filter((pl.col("n_balls") == r["n_balls"]) & (pl.col("restitution") != r["restitution"]))
-            alt = f"; at e = {other['restitution'][0]} the same filling has f_s = {other['slip_factor'][0]:.2f}" if other.height else ""
-            items.append(f"N = {r['n_balls']} (e = {r['restitution']}): f_s = {r['slip_factor']:.3f}, normal energy {1e3 * r['energy_normal']:.0f} mJ/rev{alt}")
+            other = t.filter(
+                (pl.col("n_balls") == r["n_balls"]) & (pl.col("restitution") != r["restitution"])
+            )
+            alt = (
+                f"; at e = {other['restitution'][0]} the same filling has f_s = {other['slip_factor'][0]:.2f}"
+                if other.height
+                else ""
+            )
+            items.append(
+                f"N = {r['n_balls']} (e = {r['restitution']}): f_s = {r['slip_factor']:.3f}, normal energy {1e3 * r['energy_normal']:.0f} mJ/rev{alt}"
+            )
         out.append(
             "- **C2** — the fillings that do not tumble: "
             + "; ".join(items)
@@ -154,7 +198,10 @@ def _findings(t: pl.DataFrame, checked: list) -> list[str]:
         low = tumbling.row(0, named=True)
         out.append(
             "- **C9** — the largest normal impacts (99th percentile of normal energy per impact) by filling: "
-            + ", ".join(f"{1e3 * r['normal_energy_p99']:.1f} mJ at n_v = {r['filling_fraction']:.2f}" for r in top.iter_rows(named=True))
+            + ", ".join(
+                f"{1e3 * r['normal_energy_p99']:.1f} mJ at n_v = {r['filling_fraction']:.2f}"
+                for r in top.iter_rows(named=True)
+            )
             + f"; at the lowest tumbling filling (n_v = {low['filling_fraction']:.2f}) {1e3 * low['normal_energy_p99']:.1f} mJ. "
             "The trend (fewer, harder impacts at low filling; many soft ones at high filling) holds; the very top of the "
             "distribution is set by a few cataracting balls and is flat over the middle fillings."
@@ -169,7 +216,18 @@ def _fmt(x: float, digits: int = 4) -> str:
     return "nan" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}g}"
 
 
-def _claims_markdown(main: Any, checked: list, paper_booking: list, frames_tab: pl.DataFrame, revs: float, warmup: float, wall: float, t_main: float, figs: list, quick: bool) -> str:
+def _claims_markdown(
+    main: Any,
+    checked: list,
+    paper_booking: list,
+    frames_tab: pl.DataFrame,
+    revs: float,
+    warmup: float,
+    wall: float,
+    t_main: float,
+    figs: list,
+    quick: bool,
+) -> str:
     t = main.table
     first = t.row(0, named=True)
     lines = [
@@ -249,13 +307,19 @@ def _claims_markdown(main: Any, checked: list, paper_booking: list, frames_tab: 
             "The same conditions integrated in the inertial (lab) frame — vial centre moving on its circle, wall "
             "turning at kΩ, no pseudo-forces, outputs mapped back into the vial frame. z = difference / combined "
             f"standard error; largest |z| = {worst:.2f} "
-            + ("(agreement within simulation uncertainty)." if worst <= 3 else "(a disagreement beyond 3σ: investigate)."),
+            + (
+                "(agreement within simulation uncertainty)."
+                if worst <= 3
+                else "(a disagreement beyond 3σ: investigate)."
+            ),
             "",
             "| N | figure | rotating | lab | z |",
             "|---|---|---|---|---|",
         ]
         for r in frames_tab.iter_rows(named=True):
-            lines.append(f"| {r['n_balls']} | {r['figure']} | {_fmt(r['rotating'])} | {_fmt(r['lab'])} | {r['z']:+.2f} |")
+            lines.append(
+                f"| {r['n_balls']} | {r['figure']} | {_fmt(r['rotating'])} | {_fmt(r['lab'])} | {r['z']:+.2f} |"
+            )
     lines += ["", "## Figures", ""]
     for f in figs:
         lines.append(f"![{Path(f).stem}]({Path(f).name})")

@@ -69,10 +69,14 @@ class Sweep:
     def condition(self, n_balls: int, restitution: float = 0.5, frame: str = "rotating") -> dict[str, Any]:
         """The table row of one condition, as a dict."""
         rows = self.table.filter(
-            (pl.col("n_balls") == n_balls) & (pl.col("restitution") == restitution) & (pl.col("frame") == frame)
+            (pl.col("n_balls") == n_balls)
+            & (pl.col("restitution") == restitution)
+            & (pl.col("frame") == frame)
         )
         if rows.height == 0:
-            raise KeyError(f"no condition n_balls={n_balls}, restitution={restitution}, frame={frame!r} in this sweep")
+            raise KeyError(
+                f"no condition n_balls={n_balls}, restitution={restitution}, frame={frame!r} in this sweep"
+            )
         return rows.row(0, named=True)
 
 
@@ -118,7 +122,9 @@ def _run_condition(
     sim.set_record_events(True)
     if trajectory_every > 0:
         sim.set_trajectory_sampling(trajectory_every)
-    advance(sim, sim.steps_for_revolutions(revolutions), counter=counter, lock=lock, stop=stop, after_chunk=drain)
+    advance(
+        sim, sim.steps_for_revolutions(revolutions), counter=counter, lock=lock, stop=stop, after_chunk=drain
+    )
     events = pl.concat(parts) if parts else pl.DataFrame(sim.drain_events())
     s = sim.summary()
     deps = pl.DataFrame(sim.departures())
@@ -126,7 +132,9 @@ def _run_condition(
     e_t = events["e_tangential"].to_numpy()
     e_tot = e_n + e_t + (events["e_rolling"] + events["e_cohesion"] + events["e_other"]).to_numpy()
     wall = events.filter(pl.col("kind") == "ball-wall")
-    toe = _elevation_deg(np.arctan2(wall["impact_y"].to_numpy(), wall["impact_x"].to_numpy()), wall["e_normal"].to_numpy())
+    toe = _elevation_deg(
+        np.arctan2(wall["impact_y"].to_numpy(), wall["impact_x"].to_numpy()), wall["e_normal"].to_numpy()
+    )
     shoulder = _elevation_deg(deps["angle"].to_numpy(), None)
 
     # The paper's bookkeeping: PMILL wrote each contact's energy to file when the contact
@@ -174,7 +182,11 @@ def _run_condition(
     ):
         row[key] = s[key]
         row[f"{key}_stderr"] = s[f"{key}_stderr"]
-    for key, values in (("energy_normal_events", e_n), ("energy_tangential_events", e_t), ("energy_total_events", e_tot)):
+    for key, values in (
+        ("energy_normal_events", e_n),
+        ("energy_tangential_events", e_t),
+        ("energy_total_events", e_tot),
+    ):
         row[key], row[f"{key}_stderr"] = per_rev(values)
     row["departures"] = s["departures"]
     row["impacts"] = int(events.height)
@@ -192,7 +204,9 @@ def _run_condition(
     traj = None
     if trajectory_every > 0:
         traj = pl.DataFrame(sim.drain_trajectory())
-    return ConditionResult(row=row, maps=sim.maps(), histograms=sim.histograms(), departures=deps, trajectory=traj)
+    return ConditionResult(
+        row=row, maps=sim.maps(), histograms=sim.histograms(), departures=deps, trajectory=traj
+    )
 
 
 @accepts_run_options
@@ -236,15 +250,41 @@ def sweep(
     for frame in frames:
         for e in es:
             for n in ns:
-                conditions.append((n, e, frame, base.replace(n_balls=n, normal_damping=PAPER_DAMPING[e], frame=frame)))
+                conditions.append(
+                    (n, e, frame, base.replace(n_balls=n, normal_damping=PAPER_DAMPING[e], frame=frame))
+                )
     # Longest runs first, so the two workers finish together.
     conditions.sort(key=lambda c: -c[0])
     per_rev = base.revolution_period / base.dt
     total = int(sum((revolutions + warmup) * per_rev for _ in conditions))
     t0 = time.perf_counter()
-    jobs = {(n, e, f): (lambda sh, m=m: _run_condition(m, revolutions, warmup, sh.counter, sh.lock, trajectory_every, sh.stop)) for n, e, f, m in conditions}
-    names = {(n, e, f): cache_name("condition", m, revolutions=float(revolutions), warmup=float(warmup), trajectory_every=int(trajectory_every)) for n, e, f, m in conditions}
-    results = run_pool(jobs, workers=workers, total_steps=total, steps_per_rev=per_rev * max(len(conditions), 1), progress=progress, poll=0.05, names=names)
+    jobs = {
+        (n, e, f): (
+            lambda sh, m=m: _run_condition(
+                m, revolutions, warmup, sh.counter, sh.lock, trajectory_every, sh.stop
+            )
+        )
+        for n, e, f, m in conditions
+    }
+    names = {
+        (n, e, f): cache_name(
+            "condition",
+            m,
+            revolutions=float(revolutions),
+            warmup=float(warmup),
+            trajectory_every=int(trajectory_every),
+        )
+        for n, e, f, m in conditions
+    }
+    results = run_pool(
+        jobs,
+        workers=workers,
+        total_steps=total,
+        steps_per_rev=per_rev * max(len(conditions), 1),
+        progress=progress,
+        poll=0.05,
+        names=names,
+    )
     for key, res in results.items():
         res.row["restitution"] = key[1]
     keys = sorted(results, key=lambda k: (k[2], -k[1], k[0]))
@@ -281,14 +321,18 @@ class Claim:
     rule: str
 
 
-def _series(table: pl.DataFrame, restitution: float, column: str, frame: str = "rotating") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _series(
+    table: pl.DataFrame, restitution: float, column: str, frame: str = "rotating"
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     t = table.filter((pl.col("restitution") == restitution) & (pl.col("frame") == frame)).sort("n_balls")
     err_col = f"{column}_stderr"
     err = t[err_col].to_numpy() if err_col in t.columns else np.zeros(t.height)
     return t["filling_fraction"].to_numpy(), t[column].to_numpy(), np.nan_to_num(err, nan=0.0)
 
 
-def peak_location(nv: np.ndarray, y: np.ndarray, err: np.ndarray, draws: int = 2000, seed: int = 1) -> tuple[float, float]:
+def peak_location(
+    nv: np.ndarray, y: np.ndarray, err: np.ndarray, draws: int = 2000, seed: int = 1
+) -> tuple[float, float]:
     """Filling of the maximum of ``y`` and its uncertainty: the standard deviation of the
     argmax over resamples of ``y`` within its standard errors (a parametric bootstrap)."""
     if nv.size == 0:
@@ -312,12 +356,28 @@ def _spearman(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.corrcoef(ra, rb)[0, 1])
 
 
-def _peak_claim(cid: str, statement: str, table: pl.DataFrame, column: str, paper_nv: float, label: str) -> Claim:
+def _peak_claim(
+    cid: str, statement: str, table: pl.DataFrame, column: str, paper_nv: float, label: str
+) -> Claim:
     if column not in table.columns:
-        return Claim(cid, statement, f"{label} peaks at n_v = {paper_nv:.2f}", f"no column {column}", NOT_TESTED, "needs the column")
+        return Claim(
+            cid,
+            statement,
+            f"{label} peaks at n_v = {paper_nv:.2f}",
+            f"no column {column}",
+            NOT_TESTED,
+            "needs the column",
+        )
     nv, y, err = _series(table, 0.5, column)
     if nv.size < 3:
-        return Claim(cid, statement, f"{label} peaks at n_v = {paper_nv:.2f}", "fewer than 3 fillings", NOT_TESTED, "needs ≥ 3 fillings at e = 0.5")
+        return Claim(
+            cid,
+            statement,
+            f"{label} peaks at n_v = {paper_nv:.2f}",
+            "fewer than 3 fillings",
+            NOT_TESTED,
+            "needs ≥ 3 fillings at e = 0.5",
+        )
     at, sd = peak_location(nv, y, err)
     step = 1.0 / 19.0
     tol = max(1.5 * step, 2.0 * sd)
@@ -344,7 +404,11 @@ def claims(table: pl.DataFrame, booking: str = "step") -> list[Claim]:
         raise invalid("booking", booking, "must be 'step' or 'events'")
     if booking == "events":
         table = table.with_columns(
-            [pl.col(f"energy_{k}_events{sfx}").alias(f"energy_{k}{sfx}") for k in ("normal", "tangential", "total") for sfx in ("", "_stderr")]
+            [
+                pl.col(f"energy_{k}_events{sfx}").alias(f"energy_{k}{sfx}")
+                for k in ("normal", "tangential", "total")
+                for sfx in ("", "_stderr")
+            ]
         )
     out: list[Claim] = []
     t5 = table.filter((pl.col("restitution") == 0.5) & (pl.col("frame") == "rotating")).sort("n_balls")
@@ -358,7 +422,16 @@ def claims(table: pl.DataFrame, booking: str = "step") -> list[Claim]:
         found = ", ".join(f"f_s({n}) = {fs[n]:.3f}" for n in low)
     else:
         verdict, found = NOT_TESTED, "3 and 4 balls not run"
-    out.append(Claim("C1", "3 and 4 balls roll at the bottom of the charge, no tumbling", "f_s ≈ 1 at n_v = 0.16, 0.21", found, verdict, "reproduced if f_s ≥ 0.95 for both; partly if for one"))
+    out.append(
+        Claim(
+            "C1",
+            "3 and 4 balls roll at the bottom of the charge, no tumbling",
+            "f_s ≈ 1 at n_v = 0.16, 0.21",
+            found,
+            verdict,
+            "reproduced if f_s ≥ 0.95 for both; partly if for one",
+        )
+    )
 
     # C2: continuous tumbling above n_v = 0.21.
     high = [n for n in fs if n >= 5]
@@ -369,7 +442,16 @@ def claims(table: pl.DataFrame, booking: str = "step") -> list[Claim]:
         found = f"{len(tumbling)} of {len(high)} fillings with n_v > 0.21 tumble (f_s < 0.9); f_s range {min(fs[n] for n in high):.3f}–{max(fs[n] for n in high):.3f}"
     else:
         verdict, found = NOT_TESTED, "no filling above 4 balls"
-    out.append(Claim("C2", "n_v > 0.21: continuous tumbling", "tumbling at every filling above 4 balls", found, verdict, "reproduced if every N ≥ 5 has f_s < 0.9; partly if ≥ 75 %"))
+    out.append(
+        Claim(
+            "C2",
+            "n_v > 0.21: continuous tumbling",
+            "tumbling at every filling above 4 balls",
+            found,
+            verdict,
+            "reproduced if every N ≥ 5 has f_s < 0.9; partly if ≥ 75 %",
+        )
+    )
 
     # C3: f_s linear in n_v over the tumbling range.
     tt = _tumbling(table)
@@ -378,21 +460,52 @@ def claims(table: pl.DataFrame, booking: str = "step") -> list[Claim]:
         y = tt["slip_factor"].to_numpy()
         slope, icpt = np.polyfit(x, y, 1)
         r2 = 1.0 - np.sum((y - (slope * x + icpt)) ** 2) / max(np.sum((y - y.mean()) ** 2), 1e-300)
-        verdict = REPRODUCED if slope < 0 and r2 >= 0.9 else PARTLY if slope < 0 and r2 >= 0.6 else NOT_REPRODUCED
+        verdict = (
+            REPRODUCED if slope < 0 and r2 >= 0.9 else PARTLY if slope < 0 and r2 >= 0.6 else NOT_REPRODUCED
+        )
         found = f"f_s = {icpt:.2f} {slope:+.2f}·n_v over n_v {x.min():.2f}–{x.max():.2f}, R² = {r2:.3f}"
     else:
         verdict, found = NOT_TESTED, "fewer than 3 tumbling fillings"
-    out.append(Claim("C3", "f_s falls linearly with n_v over the tumbling range", "linear decrease", found, verdict, "linear fit over fillings with f_s < 0.9: reproduced if slope < 0 and R² ≥ 0.9; partly if R² ≥ 0.6"))
+    out.append(
+        Claim(
+            "C3",
+            "f_s falls linearly with n_v over the tumbling range",
+            "linear decrease",
+            found,
+            verdict,
+            "linear fit over fillings with f_s < 0.9: reproduced if slope < 0 and R² ≥ 0.9; partly if R² ≥ 0.6",
+        )
+    )
 
-    out.append(_peak_claim("C4", "normal energy rises with n_v to a maximum", table, "energy_normal", 0.63, "normal energy"))
-    c5 = _peak_claim("C5", "tangential energy peaks, then tapers off", table, "energy_tangential", 0.37, "tangential energy")
+    out.append(
+        _peak_claim(
+            "C4", "normal energy rises with n_v to a maximum", table, "energy_normal", 0.63, "normal energy"
+        )
+    )
+    c5 = _peak_claim(
+        "C5",
+        "tangential energy peaks, then tapers off",
+        table,
+        "energy_tangential",
+        0.37,
+        "tangential energy",
+    )
     nv, y, _ = _series(table, 0.5, "energy_tangential")
     if nv.size >= 3 and c5.verdict == REPRODUCED and not (y[-1] < 0.8 * y.max()):
         c5.verdict = PARTLY
         c5.found += "; no taper at the highest filling"
     c5.rule += "; and the last filling is < 80 % of the peak (taper), else at most partly"
     out.append(c5)
-    out.append(_peak_claim("C6", "total energy is greatest at an intermediate filling", table, "energy_total", 0.58, "total energy"))
+    out.append(
+        _peak_claim(
+            "C6",
+            "total energy is greatest at an intermediate filling",
+            table,
+            "energy_total",
+            0.58,
+            "total energy",
+        )
+    )
 
     # C7: tangential dominates up to ~0.5, normal above.
     nv, en, _ = _series(table, 0.5, "energy_normal")
@@ -417,7 +530,16 @@ def claims(table: pl.DataFrame, booking: str = "step") -> list[Claim]:
             found = f"crossover at n_v = {cross:.2f}; tangential > normal at {below:.0%} of tumbling fillings below 0.5, normal > tangential at {above:.0%} above 0.55"
     else:
         verdict, found = NOT_TESTED, "fewer than 3 fillings"
-    out.append(Claim("C7", "tangential energy dominates up to n_v ≈ 0.5, normal energy above", "crossover at n_v ≈ 0.5", found, verdict, "interpolated crossover of (tangential − normal) over tumbling fillings: reproduced within ±0.08 of 0.5, partly within ±0.16"))
+    out.append(
+        Claim(
+            "C7",
+            "tangential energy dominates up to n_v ≈ 0.5, normal energy above",
+            "crossover at n_v ≈ 0.5",
+            found,
+            verdict,
+            "interpolated crossover of (tangential − normal) over tumbling fillings: reproduced within ±0.08 of 0.5, partly within ±0.16",
+        )
+    )
 
     # C8: higher damping (e = 0.3): lower slip, more normal, less tangential, total peak left.
     t3 = table.filter((pl.col("restitution") == 0.3) & (pl.col("frame") == "rotating")).sort("n_balls")
@@ -431,15 +553,28 @@ def claims(table: pl.DataFrame, booking: str = "step") -> list[Claim]:
         parts = [d_slip < 0, d_norm > 0, d_tan < 0]
         found = f"over N = {common}: mean Δf_s = {d_slip:+.3f}, Δnormal = {d_norm:+.4f} J/rev, Δtangential = {d_tan:+.4f} J/rev"
         if len(common) >= 3:
-            p5, _ = peak_location(*_series(table.filter(pl.col("n_balls").is_in(common)), 0.5, "energy_total"))
-            p3, _ = peak_location(*_series(table.filter(pl.col("n_balls").is_in(common)), 0.3, "energy_total"))
+            p5, _ = peak_location(
+                *_series(table.filter(pl.col("n_balls").is_in(common)), 0.5, "energy_total")
+            )
+            p3, _ = peak_location(
+                *_series(table.filter(pl.col("n_balls").is_in(common)), 0.3, "energy_total")
+            )
             parts.append(p3 <= p5)
             found += f"; total peak n_v {p5:.2f} → {p3:.2f} ({'left' if p3 < p5 else 'unmoved at this resolution' if p3 == p5 else 'right'})"
         score = sum(parts)
         verdict = REPRODUCED if score == len(parts) else PARTLY if score >= len(parts) / 2 else NOT_REPRODUCED
     else:
         verdict, found = NOT_TESTED, "no e = 0.3 runs"
-    out.append(Claim("C8", "e = 0.3: lower slip, more normal and less tangential energy, total peak shifts left", "all four shifts", found, verdict, "each sub-claim as a sign of the mean difference over common fillings, and the total peak not to the right: reproduced if all hold, partly if at least half"))
+    out.append(
+        Claim(
+            "C8",
+            "e = 0.3: lower slip, more normal and less tangential energy, total peak shifts left",
+            "all four shifts",
+            found,
+            verdict,
+            "each sub-claim as a sign of the mean difference over common fillings, and the total peak not to the right: reproduced if all hold, partly if at least half",
+        )
+    )
 
     # C9: few high-energy impacts at low filling → many low-energy ones at high filling.
     tt = _tumbling(table)
@@ -456,7 +591,16 @@ def claims(table: pl.DataFrame, booking: str = "step") -> list[Claim]:
         verdict = REPRODUCED if score == 3 else PARTLY if score >= 2 else NOT_REPRODUCED
     else:
         verdict, found = NOT_TESTED, "fewer than 3 tumbling fillings"
-    out.append(Claim("C9", "impacts shift from few high-energy to many low-energy ones as n_v grows; the highest normal-energy impacts at the lowest tumbling filling", "trend and location", found, verdict, "three sub-claims (ρ_mean ≤ −0.5, ρ_count ≥ 0.5, top impacts within 1.5/19 of the lowest tumbling filling): reproduced if all, partly if two"))
+    out.append(
+        Claim(
+            "C9",
+            "impacts shift from few high-energy to many low-energy ones as n_v grows; the highest normal-energy impacts at the lowest tumbling filling",
+            "trend and location",
+            found,
+            verdict,
+            "three sub-claims (ρ_mean ≤ −0.5, ρ_count ≥ 0.5, top impacts within 1.5/19 of the lowest tumbling filling): reproduced if all, partly if two",
+        )
+    )
 
     # C10: shoulder and toe move up the wall as f_s decreases.
     if tt.height >= 3:
@@ -468,11 +612,23 @@ def claims(table: pl.DataFrame, booking: str = "step") -> list[Claim]:
         verdict = REPRODUCED if all(parts) else PARTLY if any(parts) else NOT_REPRODUCED
     else:
         verdict, found = NOT_TESTED, "fewer than 3 tumbling fillings"
-    out.append(Claim("C10", "the shoulder and toe of the charge move up the wall as f_s decreases", "both rise", found, verdict, "Spearman ρ between f_s and each angle over tumbling fillings: reproduced if both ≤ −0.5, partly if one"))
+    out.append(
+        Claim(
+            "C10",
+            "the shoulder and toe of the charge move up the wall as f_s decreases",
+            "both rise",
+            found,
+            verdict,
+            "Spearman ρ between f_s and each angle over tumbling fillings: reproduced if both ≤ −0.5, partly if one",
+        )
+    )
     return out
 
 
-def frame_agreement(table: pl.DataFrame, columns: Sequence[str] = ("slip_factor", "power_total", "power_input", "impacts_per_rev")) -> pl.DataFrame:
+def frame_agreement(
+    table: pl.DataFrame,
+    columns: Sequence[str] = ("slip_factor", "power_total", "power_input", "impacts_per_rev"),
+) -> pl.DataFrame:
     """Rotating-frame vs lab-frame runs of the same conditions: the difference of each
     figure and its z-score (difference / combined standard error)."""
     rot = table.filter(pl.col("frame") == "rotating")
@@ -486,5 +642,16 @@ def frame_agreement(table: pl.DataFrame, columns: Sequence[str] = ("slip_factor"
         for c in columns:
             se = math.hypot(q[f"{c}_stderr"] or 0.0, r[f"{c}_stderr"] or 0.0)
             diff = r[c] - q[c]
-            rows.append({"n_balls": r["n_balls"], "restitution": r["restitution"], "figure": c, "rotating": q[c], "lab": r[c], "difference": diff, "combined_stderr": se, "z": diff / se if se > 0 else (0.0 if diff == 0 else float("inf"))})
+            rows.append(
+                {
+                    "n_balls": r["n_balls"],
+                    "restitution": r["restitution"],
+                    "figure": c,
+                    "rotating": q[c],
+                    "lab": r[c],
+                    "difference": diff,
+                    "combined_stderr": se,
+                    "z": diff / se if se > 0 else (0.0 if diff == 0 else float("inf")),
+                }
+            )
     return pl.DataFrame(rows)

@@ -49,11 +49,22 @@ __all__ = [
 Hidden = Union[None, Mapping[str, Mapping[str, float]], Callable[[Any], Any]]
 
 #: Mill observables of the default measurement set.
-MILL_OBSERVABLES: tuple[str, ...] = ("slip_factor", "power_total", "power_normal", "power_tangential", "impacts_per_rev")
+MILL_OBSERVABLES: tuple[str, ...] = (
+    "slip_factor",
+    "power_total",
+    "power_normal",
+    "power_tangential",
+    "impacts_per_rev",
+)
 #: Drop-test observables of the default measurement set.
 DROP_OBSERVABLES: tuple[str, ...] = ("restitution", "contact_duration", "peak_force")
 #: Smallest σ of a row, by observable (absolute, canonical unit).
-ABSOLUTE_SIGMA: dict[str, float] = {"slip_factor": 0.01, "departure_angle": 1.0, "impact_histogram": 0.05, "reaction_fraction": 0.005}
+ABSOLUTE_SIGMA: dict[str, float] = {
+    "slip_factor": 0.01,
+    "departure_angle": 1.0,
+    "impact_histogram": 0.05,
+    "reaction_fraction": 0.005,
+}
 
 _UNITS = {name: o.unit for name, o in _meas.OBSERVABLES.items()}
 
@@ -66,7 +77,9 @@ def truth(model: Any = None, hidden: Hidden = None) -> Any:
     if callable(hidden):
         return hidden(m)
     if not isinstance(hidden, Mapping):
-        raise invalid("hidden", hidden, "must be None, a dict {effect: {param: value}} or a callable Model -> Model")
+        raise invalid(
+            "hidden", hidden, "must be None, a dict {effect: {param: value}} or a callable Model -> Model"
+        )
     for name, params in hidden.items():
         m = m.with_effect(str(name), **{k: float(v) for k, v in dict(params or {}).items()})
     return m
@@ -88,11 +101,29 @@ def measurement_set(
     for n in n_balls:
         for r in rpm:
             for o in mill_observables:
-                rows.append({"observable": o, "n_balls": int(n), "rpm": float(r), "value": 1.0, "sigma": 1.0, "unit": _UNITS[o]})
+                rows.append(
+                    {
+                        "observable": o,
+                        "n_balls": int(n),
+                        "rpm": float(r),
+                        "value": 1.0,
+                        "sigma": 1.0,
+                        "unit": _UNITS[o],
+                    }
+                )
     for v in impact_speeds:
         for s in surfaces:
             for o in drop_observables:
-                rows.append({"observable": o, "impact_speed": float(v), "surface": s, "value": 1.0, "sigma": 1.0, "unit": _UNITS[o]})
+                rows.append(
+                    {
+                        "observable": o,
+                        "impact_speed": float(v),
+                        "surface": s,
+                        "value": 1.0,
+                        "sigma": 1.0,
+                        "unit": _UNITS[o],
+                    }
+                )
     if not rows:
         raise invalid("measurement_set", "empty", "give at least one condition and observable")
     return _meas.load(pl.DataFrame(rows))
@@ -126,7 +157,14 @@ def measurements(
     if not (isinstance(noise, (int, float)) and math.isfinite(noise) and noise >= 0):
         raise invalid("noise", noise, "must be a finite relative error >= 0 (e.g. 0.03 for 3 %)")
     if template is None:
-        table = measurement_set(n_balls=n_balls, mill_observables=mill_observables, impact_speeds=impact_speeds, surfaces=surfaces, drop_observables=drop_observables, rpm=rpm)
+        table = measurement_set(
+            n_balls=n_balls,
+            mill_observables=mill_observables,
+            impact_speeds=impact_speeds,
+            surfaces=surfaces,
+            drop_observables=drop_observables,
+            rpm=rpm,
+        )
     else:
         table = _meas.load(template)
     m = truth(model, hidden)
@@ -137,7 +175,9 @@ def measurements(
     for r in p.iter_rows(named=True):
         obs = r["observable"]
         if obs == "reaction_fraction":
-            raise invalid("template", obs, "reaction_fraction needs a rate constant: synthetic data do not make it")
+            raise invalid(
+                "template", obs, "reaction_fraction needs a rate constant: synthetic data do not make it"
+            )
         y, sy = r["prediction"], r["prediction_sigma"]
         if y is None or not math.isfinite(y):
             continue
@@ -152,7 +192,9 @@ def measurements(
         rec = {c: r[c] for c in keep}
         rec.update({"value": value, "sigma": sigma})
         out.append(rec)
-    df = pl.DataFrame(out, schema={c: table.schema[c] for c in keep} | {"value": pl.Float64, "sigma": pl.Float64})
+    df = pl.DataFrame(
+        out, schema={c: table.schema[c] for c in keep} | {"value": pl.Float64, "sigma": pl.Float64}
+    )
     return _meas.load(df.select([c for c in _meas.COLUMNS if c != "row"]))
 
 

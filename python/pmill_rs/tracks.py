@@ -107,11 +107,23 @@ LIBRARY: dict[str, tuple[bool, tuple[str, str], Field]] = {
     "z×r": (False, ("-y", "x"), lambda s: (-s["y"], s["x"])),
     "saddle": (False, ("y", "x"), lambda s: (s["y"], s["x"])),
     "saddle'": (False, ("x", "-y"), lambda s: (s["x"], -s["y"])),
-    "|r|²r": (False, ("(x^2+y^2)*x", "(x^2+y^2)*y"), lambda s: ((s["x"] ** 2 + s["y"] ** 2) * s["x"], (s["x"] ** 2 + s["y"] ** 2) * s["y"])),
+    "|r|²r": (
+        False,
+        ("(x^2+y^2)*x", "(x^2+y^2)*y"),
+        lambda s: ((s["x"] ** 2 + s["y"] ** 2) * s["x"], (s["x"] ** 2 + s["y"] ** 2) * s["y"]),
+    ),
     "u": (False, ("ux", "uy"), lambda s: (s["ux"], s["uy"])),
     "z×u": (False, ("-uy", "ux"), lambda s: (-s["uy"], s["ux"])),
-    "|u|u": (False, ("sqrt(ux^2+uy^2)*ux", "sqrt(ux^2+uy^2)*uy"), lambda s: (_mag(s["ux"], s["uy"]) * s["ux"], _mag(s["ux"], s["uy"]) * s["uy"])),
-    "|u|z×u": (False, ("-sqrt(ux^2+uy^2)*uy", "sqrt(ux^2+uy^2)*ux"), lambda s: (-_mag(s["ux"], s["uy"]) * s["uy"], _mag(s["ux"], s["uy"]) * s["ux"])),
+    "|u|u": (
+        False,
+        ("sqrt(ux^2+uy^2)*ux", "sqrt(ux^2+uy^2)*uy"),
+        lambda s: (_mag(s["ux"], s["uy"]) * s["ux"], _mag(s["ux"], s["uy"]) * s["uy"]),
+    ),
+    "|u|z×u": (
+        False,
+        ("-sqrt(ux^2+uy^2)*uy", "sqrt(ux^2+uy^2)*ux"),
+        lambda s: (-_mag(s["ux"], s["uy"]) * s["uy"], _mag(s["ux"], s["uy"]) * s["ux"]),
+    ),
     "spin*z×u": (True, ("-spin*uy", "spin*ux"), lambda s: (-s["spin"] * s["uy"], s["spin"] * s["ux"])),
     "spin*u": (True, ("spin*ux", "spin*uy"), lambda s: (s["spin"] * s["ux"], s["spin"] * s["uy"])),
 }
@@ -125,7 +137,9 @@ PSEUDO_TERMS = frozenset({"e_x", "r", "z×u"})
 
 def _check_tracks(tracks: Any) -> pl.DataFrame:
     if not isinstance(tracks, pl.DataFrame):
-        raise invalid("tracks", type(tracks).__name__, "must be a polars DataFrame with columns time, ball, x, y")
+        raise invalid(
+            "tracks", type(tracks).__name__, "must be a polars DataFrame with columns time, ball, x, y"
+        )
     for c in ("time", "ball", "x", "y"):
         if c not in tracks.columns:
             raise invalid("tracks", c, f"the column `{c}` is missing (has: {', '.join(tracks.columns)})")
@@ -135,7 +149,11 @@ def _check_tracks(tracks: Any) -> pl.DataFrame:
         v = tracks[c].cast(pl.Float64, strict=False)
         bad = int(v.is_null().sum()) + int((~v.fill_null(0.0).is_finite()).sum())
         if bad:
-            raise invalid(f"tracks.{c}", f"{bad} missing, NaN or infinite values", "must be finite numbers in every row (drop the frames a tracker lost)")
+            raise invalid(
+                f"tracks.{c}",
+                f"{bad} missing, NaN or infinite values",
+                "must be finite numbers in every row (drop the frames a tracker lost)",
+            )
     return tracks
 
 
@@ -155,31 +173,55 @@ def _grid(part: pl.DataFrame, what: str) -> tuple[np.ndarray, np.ndarray, dict[s
     dup = part.select("time", "ball").is_duplicated()
     if dup.any():
         r = part.filter(dup).row(0, named=True)
-        raise invalid(f"tracks{what}", f"duplicate (time, ball) = ({r['time']}, {r['ball']})", "must hold one position per ball per frame")
+        raise invalid(
+            f"tracks{what}",
+            f"duplicate (time, ball) = ({r['time']}, {r['ball']})",
+            "must hold one position per ball per frame",
+        )
     for b, g in part.group_by("ball", maintain_order=True):
         t = g["time"].to_numpy()
         if t.size > 1 and not np.all(np.diff(t) > 0):
             k = int(np.argmin(np.diff(t) > 0))
-            raise invalid(f"tracks{what}", f"ball {b[0]}: time {t[k + 1]} after {t[k]}", "times must increase within each ball's track (sort by ball, time)")
+            raise invalid(
+                f"tracks{what}",
+                f"ball {b[0]}: time {t[k + 1]} after {t[k]}",
+                "times must increase within each ball's track (sort by ball, time)",
+            )
     part = part.sort("time", "ball")
     times = np.unique(part["time"].to_numpy().astype(float))
     balls = np.unique(part["ball"].to_numpy())
     nt, nb = times.size, balls.size
     if part.height != nt * nb:
-        raise invalid(f"tracks{what}", part.height, f"every ball needs a position at every frame ({nt} frames × {nb} balls = {nt * nb} rows)")
+        raise invalid(
+            f"tracks{what}",
+            part.height,
+            f"every ball needs a position at every frame ({nt} frames × {nb} balls = {nt * nb} rows)",
+        )
     if nt < 3:
         raise invalid(f"tracks{what}", nt, "needs at least 3 frames")
     dts = np.diff(times)
     h = float(np.median(dts))
     if not np.allclose(dts, h, rtol=1e-3, atol=1e-9 * h):
         raise invalid(f"tracks{what}", "time", "frames must be evenly spaced in time")
-    cols: dict[str, np.ndarray] = {c: part[c].cast(pl.Float64).to_numpy().reshape(nt, nb) for c in ("x", "y", "spin") if c in part.columns}
+    cols: dict[str, np.ndarray] = {
+        c: part[c].cast(pl.Float64).to_numpy().reshape(nt, nb)
+        for c in ("x", "y", "spin")
+        if c in part.columns
+    }
     return times, balls, cols, h
 
 
 def _windows(window: Any) -> tuple[float, ...]:
-    ws = (window,) if isinstance(window, (int, float)) and not isinstance(window, bool) else tuple(window) if isinstance(window, (tuple, list)) else None
-    if not ws or any(isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w <= 0 for w in ws):
+    ws = (
+        (window,)
+        if isinstance(window, (int, float)) and not isinstance(window, bool)
+        else tuple(window)
+        if isinstance(window, (tuple, list))
+        else None
+    )
+    if not ws or any(
+        isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w <= 0 for w in ws
+    ):
         raise invalid("window", window, "must be a duration > 0 (s) or a non-empty tuple of them")
     return tuple(sorted(float(w) for w in ws))
 
@@ -194,7 +236,9 @@ def _gaps(x: np.ndarray, y: np.ndarray, R: float, Rv: float) -> tuple[np.ndarray
     return wall_gap, d
 
 
-def _free(x: np.ndarray, y: np.ndarray, vx: np.ndarray, vy: np.ndarray, R: float, Rv: float, margin: float, h: float) -> np.ndarray:
+def _free(
+    x: np.ndarray, y: np.ndarray, vx: np.ndarray, vy: np.ndarray, R: float, Rv: float, margin: float, h: float
+) -> np.ndarray:
     """(time × ball) whether a centre is clear of the wall and of every other ball by
     ``margin`` plus twice the distance it travels in one frame (no contact can hide
     between two frames)."""
@@ -223,7 +267,9 @@ class _FrameMap:
 
     def centrifugal(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The position part a0 + J_r r (m/s²)."""
-        return self.a0[0] + self.jr[0, 0] * x + self.jr[0, 1] * y, self.a0[1] + self.jr[1, 0] * x + self.jr[1, 1] * y
+        return self.a0[0] + self.jr[0, 0] * x + self.jr[0, 1] * y, self.a0[1] + self.jr[1, 0] * x + self.jr[
+            1, 1
+        ] * y
 
     def coriolis(self, vx: np.ndarray, vy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The velocity part J_v v (m/s²)."""
@@ -297,7 +343,10 @@ def _test_function(n: int, h: float, p: int | None = None) -> tuple[np.ndarray, 
     # ∫ φ̈ τᵏ dt = 0, 0, 2∫φ for k = 0, 1, 2, and Σ φ' τᵏ h equals 0, −∫φ for k = 0, 1.
     tau = (np.arange(n) - (n - 1) / 2) * h
     norm = phi.sum()
-    for w, a, target in ((d2, np.column_stack([np.ones(n), tau, tau * tau]), np.array([0.0, 0.0, 2.0 * norm])), (d1, np.column_stack([np.ones(n), tau]), np.array([0.0, -norm]))):
+    for w, a, target in (
+        (d2, np.column_stack([np.ones(n), tau, tau * tau]), np.array([0.0, 0.0, 2.0 * norm])),
+        (d1, np.column_stack([np.ones(n), tau]), np.array([0.0, -norm])),
+    ):
         w -= a @ np.linalg.solve(a.T @ a, a.T @ w - target)
     return phi, d1, d2
 
@@ -324,7 +373,9 @@ class _Rows:
     n_flights: int
 
 
-def _extra_acceleration(model: Any, x: np.ndarray, y: np.ndarray, vx: np.ndarray, vy: np.ndarray, t: np.ndarray, spin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _extra_acceleration(
+    model: Any, x: np.ndarray, y: np.ndarray, vx: np.ndarray, vy: np.ndarray, t: np.ndarray, spin: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """The model's body-effect acceleration (beyond the pseudo-forces) of a free ball."""
     from .trajectory import model_acceleration
 
@@ -351,7 +402,12 @@ def weak_rows(
     windows = _windows(window)
     for name, v in (("margin", margin), ("stride", stride)):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-            raise invalid(name, v, "must be a finite number > 0" + (" (m)" if name == "margin" else " (a fraction of the window)"))
+            raise invalid(
+                name,
+                v,
+                "must be a finite number > 0"
+                + (" (m)" if name == "margin" else " (a fraction of the window)"),
+            )
     if isinstance(smooth, bool) or not isinstance(smooth, int) or smooth < 3 or smooth % 2 == 0:
         raise invalid("smooth", smooth, "must be an odd integer >= 3 (samples per local fit)")
     lib = dict(LIBRARY if library is None else library)
@@ -381,7 +437,11 @@ def weak_rows(
                 f"is too low a frame rate for windows of {shortest:g} s: a window needs >= {MIN_WINDOW_SAMPLES} frames ({(MIN_WINDOW_SAMPLES - 1) / shortest:.4g} Hz), or pass longer windows",
             )
         if times.size < max(n_short, smooth):
-            raise invalid(f"tracks{what}", times.size, f"needs at least {max(n_short, smooth)} frames for windows of {shortest:g} s")
+            raise invalid(
+                f"tracks{what}",
+                times.size,
+                f"needs at least {max(n_short, smooth)} frames for windows of {shortest:g} s",
+            )
         X, Y = cols["x"], cols["y"]
         xs, vx = _smooth(X, smooth, h)
         ys, vy = _smooth(Y, smooth, h)
@@ -441,7 +501,11 @@ def weak_rows(
                     used = True
                 flight_id += int(used)
     if not lhs_parts:
-        raise invalid("tracks", "no free-flight window", f"no ball flies free for a whole window of {min(windows):g} s: record longer, at a higher frame rate, or pass a shorter window")
+        raise invalid(
+            "tracks",
+            "no free-flight window",
+            f"no ball flies free for a whole window of {min(windows):g} s: record longer, at a higher frame rate, or pass a shorter window",
+        )
     wts = np.concatenate(weights)
     return _Rows(
         lhs=np.concatenate(lhs_parts),
@@ -457,7 +521,9 @@ def weak_rows(
     )
 
 
-def _cluster_fit(theta: np.ndarray, lhs: np.ndarray, groups: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _cluster_fit(
+    theta: np.ndarray, lhs: np.ndarray, groups: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Least squares with cluster-robust (sandwich) standard errors over ``groups``:
     (coefficients, standard errors, residual)."""
     # Columns scaled to unit RMS first: the fields differ by ten orders of magnitude
@@ -468,7 +534,9 @@ def _cluster_fit(theta: np.ndarray, lhs: np.ndarray, groups: np.ndarray) -> tupl
     return coef / col, se / col, res
 
 
-def _cluster_fit_scaled(theta: np.ndarray, lhs: np.ndarray, groups: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _cluster_fit_scaled(
+    theta: np.ndarray, lhs: np.ndarray, groups: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     coef, *_ = np.linalg.lstsq(theta, lhs, rcond=None)
     res = lhs - theta @ coef
     bread = np.linalg.pinv(theta.T @ theta)
@@ -486,7 +554,15 @@ def _cluster_fit_scaled(theta: np.ndarray, lhs: np.ndarray, groups: np.ndarray) 
     return coef, np.sqrt(np.clip(np.diag(cov), 0.0, None)), res
 
 
-def _select(theta: np.ndarray, lhs: np.ndarray, groups: np.ndarray, t_min: float, floor_abs: float, rms: np.ndarray, max_iter: int = 30) -> np.ndarray:
+def _select(
+    theta: np.ndarray,
+    lhs: np.ndarray,
+    groups: np.ndarray,
+    t_min: float,
+    floor_abs: float,
+    rms: np.ndarray,
+    max_iter: int = 30,
+) -> np.ndarray:
     """Sequential thresholding on t-ratio and contribution (|ξ| × ``rms``, the RMS of the
     term's field): the kept mask. Each pass drops the weakest failing term only (terms are
     correlated; one drop can rescue another)."""
@@ -554,7 +630,11 @@ class TrackRegression:
         ``{"fx": "mass*(...)", "fy": "mass*(...)"}`` ("0" for none)."""
         out = {}
         for j, key in enumerate(("fx", "fy")):
-            parts = [f"({c:.6g})*({LIBRARY[t][1][j]})" for t, (c, _) in self.terms.items() if LIBRARY[t][1][j] != "0"]
+            parts = [
+                f"({c:.6g})*({LIBRARY[t][1][j]})"
+                for t, (c, _) in self.terms.items()
+                if LIBRARY[t][1][j] != "0"
+            ]
             out[key] = "mass*(" + " + ".join(parts) + ")" if parts else "0"
         return out
 
@@ -575,9 +655,14 @@ class TrackRegression:
             lines.append("  no term selected (every inclusion probability < 0.5)")
         for t, (c, e) in self.terms.items():
             lines.append(f"  {t:<10} ξ = {c:+.5g} ± {e:.2g}   (inclusion {self.inclusion(t):.2f})")
-        others = self.table.filter(~pl.col("selected") & (pl.col("inclusion") > 0)).sort("inclusion", descending=True)
+        others = self.table.filter(~pl.col("selected") & (pl.col("inclusion") > 0)).sort(
+            "inclusion", descending=True
+        )
         if others.height:
-            lines.append("  not selected: " + ", ".join(f"{r['term']} ({r['inclusion']:.2f})" for r in others.iter_rows(named=True)))
+            lines.append(
+                "  not selected: "
+                + ", ".join(f"{r['term']} ({r['inclusion']:.2f})" for r in others.iter_rows(named=True))
+            )
         if self.terms:
             ex = self.expression()
             lines.append(f"  as an expression effect: fx = {ex['fx']}, fy = {ex['fy']}")
@@ -611,26 +696,50 @@ def regress(
     fraction of the model's centrifugal acceleration; ``bags``: bootstrap resamples of the
     flights for the inclusion probabilities (``seed`` fixes them)."""
     _check_selection(t_min, floor, bags)
-    rows = weak_rows(tracks, model, window=window, stride=stride, smooth=smooth, margin=margin, library=library)
-    settings = {"method": "weak", "window": _windows(window), "stride": stride, "smooth": smooth, "margin": margin, "t_min": t_min, "floor": floor, "bags": bags, "seed": seed}
+    rows = weak_rows(
+        tracks, model, window=window, stride=stride, smooth=smooth, margin=margin, library=library
+    )
+    settings = {
+        "method": "weak",
+        "window": _windows(window),
+        "stride": stride,
+        "smooth": smooth,
+        "margin": margin,
+        "t_min": t_min,
+        "floor": floor,
+        "bags": bags,
+        "seed": seed,
+    }
     return _fit(rows, t_min, floor, bags, seed, settings)
 
 
 def _check_selection(t_min: Any, floor: Any, bags: Any) -> None:
     for name, v, strict in (("t_min", t_min, True), ("floor", floor, False)):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0 or (strict and v == 0):
+        if (
+            isinstance(v, bool)
+            or not isinstance(v, (int, float))
+            or not math.isfinite(v)
+            or v < 0
+            or (strict and v == 0)
+        ):
             raise invalid(name, v, "must be a finite number " + ("> 0" if strict else ">= 0"))
     if isinstance(bags, bool) or not isinstance(bags, int) or bags < 1:
         raise invalid("bags", bags, "must be an integer >= 1")
 
 
-def _fit(rows: _Rows, t_min: float, floor: float, bags: int, seed: int, settings: dict[str, Any]) -> TrackRegression:
+def _fit(
+    rows: _Rows, t_min: float, floor: float, bags: int, seed: int, settings: dict[str, Any]
+) -> TrackRegression:
     """Bagged selection and the refit of the selected terms (module docstring)."""
     sw = np.sqrt(rows.weight)
     theta, lhs, groups = rows.theta * sw[:, None], rows.lhs * sw, rows.flight
     p = theta.shape[1]
     if rows.n_flights < 2 or lhs.size < 3 * p:
-        raise invalid("tracks", f"{rows.n_windows} windows in {rows.n_flights} flights", f"too few for {p} library terms: record longer or at a higher frame rate")
+        raise invalid(
+            "tracks",
+            f"{rows.n_windows} windows in {rows.n_flights} flights",
+            f"too few for {p} library terms: record longer or at a higher frame rate",
+        )
     wsum = float(rows.weight.sum())
     field_rms = np.sqrt((rows.weight[:, None] * rows.theta**2).sum(axis=0) / wsum)
     floor_abs = floor * rows.model_scale
@@ -661,7 +770,13 @@ def _fit(rows: _Rows, t_min: float, floor: float, bags: int, seed: int, settings
             "error": [float(err[k]) if selected[k] else None for k in range(p)],
             "selected": selected,
         },
-        schema={"term": pl.Utf8, "inclusion": pl.Float64, "coefficient": pl.Float64, "error": pl.Float64, "selected": pl.Boolean},
+        schema={
+            "term": pl.Utf8,
+            "inclusion": pl.Float64,
+            "coefficient": pl.Float64,
+            "error": pl.Float64,
+            "selected": pl.Boolean,
+        },
     )
     return TrackRegression(
         terms={names[k]: (float(coef[k]), float(err[k])) for k in np.flatnonzero(selected)},
@@ -675,7 +790,16 @@ def _fit(rows: _Rows, t_min: float, floor: float, bags: int, seed: int, settings
     )
 
 
-def pointwise_baseline(tracks: pl.DataFrame, model: Any, *, margin: float = 2e-4, t_min: float = 4.0, floor: float = 2e-3, bags: int = 40, seed: int = 0) -> TrackRegression:
+def pointwise_baseline(
+    tracks: pl.DataFrame,
+    model: Any,
+    *,
+    margin: float = 2e-4,
+    t_min: float = 4.0,
+    floor: float = 2e-3,
+    bags: int = 40,
+    seed: int = 0,
+) -> TrackRegression:
     """The same library and bagged selection on pointwise accelerations: second
     differences of the positions, (x₊ − 2x + x₋)/h², at every free sample — the baseline
     the weak form is measured against."""
@@ -706,7 +830,13 @@ def pointwise_baseline(tracks: pl.DataFrame, model: Any, *, margin: float = 2e-4
         R, Rv = float(m.ball_radius), float(m.vial_radius)
         free = _free(X, Y, vx, vy, R, Rv, margin, h)
         free[0] = free[-1] = False
-        state = {"x": X, "y": Y, "ux": vx + w_rel * Y, "uy": vy - w_rel * X, "spin": cols.get("spin", np.zeros_like(X))}
+        state = {
+            "x": X,
+            "y": Y,
+            "ux": vx + w_rel * Y,
+            "uy": vy - w_rel * X,
+            "spin": cols.get("spin", np.zeros_like(X)),
+        }
         fields = [lib[k][2](state) for k in names]
         scales.append(_centrifugal_rms(X, Y, frame))
         for b in range(balls.size):
@@ -727,8 +857,26 @@ def pointwise_baseline(tracks: pl.DataFrame, model: Any, *, margin: float = 2e-4
     if not lhs_parts:
         raise invalid("tracks", "no free sample", "no ball flies free")
     lhs = np.concatenate(lhs_parts)
-    rows = _Rows(lhs=lhs, theta=np.vstack(theta_parts), flight=np.concatenate(flights), weight=np.ones(lhs.size), pseudo=np.zeros((lhs.size, 3)), arm_speeds=(), model_scale=float(np.mean(scales)), names=names, n_windows=int(lhs.size // 2), n_flights=fid)
-    return _fit(rows, t_min, floor, bags, seed, {"method": "pointwise", "margin": margin, "t_min": t_min, "floor": floor, "bags": bags, "seed": seed})
+    rows = _Rows(
+        lhs=lhs,
+        theta=np.vstack(theta_parts),
+        flight=np.concatenate(flights),
+        weight=np.ones(lhs.size),
+        pseudo=np.zeros((lhs.size, 3)),
+        arm_speeds=(),
+        model_scale=float(np.mean(scales)),
+        names=names,
+        n_windows=int(lhs.size // 2),
+        n_flights=fid,
+    )
+    return _fit(
+        rows,
+        t_min,
+        floor,
+        bags,
+        seed,
+        {"method": "pointwise", "margin": margin, "t_min": t_min, "floor": floor, "bags": bags, "seed": seed},
+    )
 
 
 # ---------------------------------------------------------------------------------------
@@ -745,7 +893,11 @@ def arm_speed(tracks: pl.DataFrame, model: Any, **rows_kw: Any) -> tuple[float, 
     own body effects, which are subtracted first; a body force missing from it biases Ω."""
     rows = weak_rows(tracks, model, library={}, **rows_kw)
     if len(set(rows.arm_speeds)) > 1:
-        raise invalid("tracks", f"arm speeds {sorted(set(rows.arm_speeds))} rad/s", "must be of one mill speed for arm_speed: pass one speed's tracks at a time (filter on rpm)")
+        raise invalid(
+            "tracks",
+            f"arm speeds {sorted(set(rows.arm_speeds))} rad/s",
+            "must be of one mill speed for arm_speed: pass one speed's tracks at a time (filter on rpm)",
+        )
     a0, C, K = rows.pseudo.T
     w = rows.weight
     # d/ds Σ w (a0 − s² C − s K)² = 0: a cubic in s.
@@ -799,20 +951,36 @@ class TrackKinematics:
 
     def summary(self) -> str:
         om, dom = self.arm_speed
-        lines = [f"track kinematics over {self.revolutions:.3g} vial revolutions:", f"  arm speed Ω = {om:.5g} ± {dom:.2g} rad/s ({om * 30 / math.pi:.5g} rpm)"]
+        lines = [
+            f"track kinematics over {self.revolutions:.3g} vial revolutions:",
+            f"  arm speed Ω = {om:.5g} ± {dom:.2g} rad/s ({om * 30 / math.pi:.5g} rpm)",
+        ]
         if self.wall_speed is not None and self.speed_ratio is not None:
-            lines.append(f"  wall speed in the arm frame ω_rel = {self.wall_speed[0]:.5g} ± {self.wall_speed[1]:.2g} rad/s → speed ratio k = {self.speed_ratio[0]:.4f} ± {self.speed_ratio[1]:.2g} (the model has {self.model_speed_ratio:.4f})")
+            lines.append(
+                f"  wall speed in the arm frame ω_rel = {self.wall_speed[0]:.5g} ± {self.wall_speed[1]:.2g} rad/s → speed ratio k = {self.speed_ratio[0]:.4f} ± {self.speed_ratio[1]:.2g} (the model has {self.model_speed_ratio:.4f})"
+            )
         elif self.not_sticking:
-            lines.append("  speed ratio: no ball is carried without slip in these tracks (the charge slides on the wall), so they do not show the wall's speed")
+            lines.append(
+                "  speed ratio: no ball is carried without slip in these tracks (the charge slides on the wall), so they do not show the wall's speed"
+            )
         else:
-            lines.append("  speed ratio: needs a spin column (marked balls); from positions alone a rolling ball's lag behind the wall cannot be told from the wall's speed")
+            lines.append(
+                "  speed ratio: needs a spin column (marked balls); from positions alone a rolling ball's lag behind the wall cannot be told from the wall's speed"
+            )
         if self.not_sticking and self.wall_speed is not None:
-            lines.append("  left out of the wall speed (no ball carried without slip): " + ", ".join(", ".join(f"{k} {v:g}" for k, v in c.items()) for c in self.not_sticking))
+            lines.append(
+                "  left out of the wall speed (no ball carried without slip): "
+                + ", ".join(", ".join(f"{k} {v:g}" for k, v in c.items()) for c in self.not_sticking)
+            )
         if self.slip_speed is not None and self.slip_speed.height:
             sl = self.slip_speed["slip"].to_numpy()
-            lines.append(f"  wall slip speed: median |slip| {np.median(np.abs(sl)):.3g} m/s, {np.mean(np.abs(sl) < 0.01):.0%} of wall-contact samples sticking (< 1 cm/s)")
+            lines.append(
+                f"  wall slip speed: median |slip| {np.median(np.abs(sl)):.3g} m/s, {np.mean(np.abs(sl) < 0.01):.0%} of wall-contact samples sticking (< 1 cm/s)"
+            )
         fs, dfs = self.slip_factor
-        lines.append(f"  {self.departures.height} departures, {self.impacts.height} wall impacts; slip factor {fs:.3g} ± {dfs:.2g}; departure elevation {self.departure_elevation[0]:.3g} ± {self.departure_elevation[1]:.2g} deg")
+        lines.append(
+            f"  {self.departures.height} departures, {self.impacts.height} wall impacts; slip factor {fs:.3g} ± {dfs:.2g}; departure elevation {self.departure_elevation[0]:.3g} ± {self.departure_elevation[1]:.2g} deg"
+        )
         return "\n".join(lines)
 
     def __str__(self) -> str:
@@ -896,7 +1064,12 @@ def departures(
     tracks = _check_tracks(tracks)
     if rule is not None and rule not in _meas.COUNTING_RULES:
         raise invalid("rule", rule, f"must be None (the model's) or one of {', '.join(_meas.COUNTING_RULES)}")
-    if isinstance(contact_tolerance, bool) or not isinstance(contact_tolerance, (int, float)) or not math.isfinite(contact_tolerance) or contact_tolerance < 0:
+    if (
+        isinstance(contact_tolerance, bool)
+        or not isinstance(contact_tolerance, (int, float))
+        or not math.isfinite(contact_tolerance)
+        or contact_tolerance < 0
+    ):
         raise invalid("contact_tolerance", contact_tolerance, "must be a finite number >= 0 (m)")
     dep_parts: list[pl.DataFrame] = []
     imp_rows: list[dict[str, Any]] = []
@@ -925,16 +1098,53 @@ def departures(
         )
         dep = pl.DataFrame(batch)
         if dep.height:
-            dep = dep.with_columns(pl.col("ball").cast(pl.Int64).map_elements(lambda i: int(balls[i]), return_dtype=pl.Int64).alias("ball"), pl.lit(ci, dtype=pl.Int64).alias("condition"))
-        dep_parts.append(dep.select("condition", "ball", "time", "x", "y", "angle") if dep.height else pl.DataFrame(schema={"condition": pl.Int64, "ball": pl.Int64, "time": pl.Float64, "x": pl.Float64, "y": pl.Float64, "angle": pl.Float64}))
+            dep = dep.with_columns(
+                pl.col("ball")
+                .cast(pl.Int64)
+                .map_elements(lambda i: int(balls[i]), return_dtype=pl.Int64)
+                .alias("ball"),
+                pl.lit(ci, dtype=pl.Int64).alias("condition"),
+            )
+        dep_parts.append(
+            dep.select("condition", "ball", "time", "x", "y", "angle")
+            if dep.height
+            else pl.DataFrame(
+                schema={
+                    "condition": pl.Int64,
+                    "ball": pl.Int64,
+                    "time": pl.Float64,
+                    "x": pl.Float64,
+                    "y": pl.Float64,
+                    "angle": pl.Float64,
+                }
+            )
+        )
         # The impact ending each flight: the first wall contact after its departure.
         for row in dep.iter_rows(named=True) if dep.height else []:
             b = int(np.flatnonzero(balls == row["ball"])[0])
-            after = np.flatnonzero(wall[:, b] & (times > row["time"]))  # the departure's time is its last wall contact
+            after = np.flatnonzero(
+                wall[:, b] & (times > row["time"])
+            )  # the departure's time is its last wall contact
             if after.size:
                 k = int(after[0])
-                imp_rows.append({"condition": ci, "ball": int(row["ball"]), "time": float(times[k]), "x": float(xs[k, b]), "y": float(ys[k, b]), "angle": math.atan2(ys[k, b], xs[k, b])})
-    schema = {"condition": pl.Int64, "ball": pl.Int64, "time": pl.Float64, "x": pl.Float64, "y": pl.Float64, "angle": pl.Float64}
+                imp_rows.append(
+                    {
+                        "condition": ci,
+                        "ball": int(row["ball"]),
+                        "time": float(times[k]),
+                        "x": float(xs[k, b]),
+                        "y": float(ys[k, b]),
+                        "angle": math.atan2(ys[k, b], xs[k, b]),
+                    }
+                )
+    schema = {
+        "condition": pl.Int64,
+        "ball": pl.Int64,
+        "time": pl.Float64,
+        "x": pl.Float64,
+        "y": pl.Float64,
+        "angle": pl.Float64,
+    }
     deps = pl.concat([p.cast(schema) for p in dep_parts]) if dep_parts else pl.DataFrame(schema=schema)  # type: ignore[arg-type]
     return deps, pl.DataFrame(imp_rows, schema=schema)
 
@@ -1015,7 +1225,11 @@ def kinematics(
         est = (theta_dot * rho + cols["spin"] * (R - 0.5 * delta)) / (Rv + 0.5 * delta)
         e_c = est[at]
         ti, bi = np.nonzero(at)
-        slip_rows.append(pl.DataFrame({"condition": np.full(ti.size, ci), "time": times[ti], "ball": balls[bi], "_est": e_c}))
+        slip_rows.append(
+            pl.DataFrame(
+                {"condition": np.full(ti.size, ci), "time": times[ti], "ball": balls[bi], "_est": e_c}
+            )
+        )
         if _sticks(e_c, 0.005 * abs((k_model - 1.0) * om)):
             est_all.append(e_c)
             stick_revs += span / period
@@ -1039,7 +1253,11 @@ def kinematics(
         k = 1.0 + w_hat / om
         dk = math.hypot(dw / om, w_hat * dom / om**2)
         speed_ratio = (float(k), float(dk))
-        slip_df = pl.concat(slip_rows).with_columns(((pl.col("_est") - w_hat) * float(model.vial_radius)).alias("slip")).drop("_est")
+        slip_df = (
+            pl.concat(slip_rows)
+            .with_columns(((pl.col("_est") - w_hat) * float(model.vial_radius)).alias("slip"))
+            .drop("_est")
+        )
     rev_arr = np.concatenate(rev_of) if rev_of else np.zeros(0)
     n_dep = deps.height
     fs = 1.0 - n_dep / n_ball_revs if n_ball_revs > 0 else math.nan
@@ -1084,10 +1302,38 @@ def observables(tracks: pl.DataFrame, model: Any, **kinematics_kw: Any) -> pl.Da
         kin = kinematics(part, m, **kinematics_kw)
         n = int(cond.get("n_balls", m.n_balls))
         rpm = float(cond.get("rpm", m.rpm))
-        rows.append({"observable": "arm_speed", "n_balls": n, "rpm": rpm, "value": kin.arm_speed[0], "sigma": kin.arm_speed[1], "unit": "rad/s"})
+        rows.append(
+            {
+                "observable": "arm_speed",
+                "n_balls": n,
+                "rpm": rpm,
+                "value": kin.arm_speed[0],
+                "sigma": kin.arm_speed[1],
+                "unit": "rad/s",
+            }
+        )
         if kin.wall_speed is not None:
-            rows.append({"observable": "wall_speed", "n_balls": n, "rpm": rpm, "value": kin.wall_speed[0], "sigma": kin.wall_speed[1], "unit": "rad/s"})
-    return pl.DataFrame(rows, schema={"observable": pl.Utf8, "n_balls": pl.Int64, "rpm": pl.Float64, "value": pl.Float64, "sigma": pl.Float64, "unit": pl.Utf8})
+            rows.append(
+                {
+                    "observable": "wall_speed",
+                    "n_balls": n,
+                    "rpm": rpm,
+                    "value": kin.wall_speed[0],
+                    "sigma": kin.wall_speed[1],
+                    "unit": "rad/s",
+                }
+            )
+    return pl.DataFrame(
+        rows,
+        schema={
+            "observable": pl.Utf8,
+            "n_balls": pl.Int64,
+            "rpm": pl.Float64,
+            "value": pl.Float64,
+            "sigma": pl.Float64,
+            "unit": pl.Utf8,
+        },
+    )
 
 
 def with_tracks(measurements: Any, tracks: pl.DataFrame | None, model: Any) -> Any:
@@ -1099,4 +1345,12 @@ def with_tracks(measurements: Any, tracks: pl.DataFrame | None, model: Any) -> A
 
     base = _meas.load(measurements).drop("row")
     extra = observables(tracks, model)
-    return pl.concat([base, extra.with_columns([pl.lit(None, dtype=base.schema[c]).alias(c) for c in base.columns if c not in extra.columns]).select(base.columns)], how="vertical_relaxed")
+    return pl.concat(
+        [
+            base,
+            extra.with_columns(
+                [pl.lit(None, dtype=base.schema[c]).alias(c) for c in base.columns if c not in extra.columns]
+            ).select(base.columns),
+        ],
+        how="vertical_relaxed",
+    )

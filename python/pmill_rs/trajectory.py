@@ -100,15 +100,21 @@ def _sg_filters(window: int, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return p[0], p[1], 2.0 * p[2]
 
 
-def free_flight_accelerations(trajectory: pl.DataFrame, model: Any, *, window: int = 7, margin: float = 2e-4) -> pl.DataFrame:
+def free_flight_accelerations(
+    trajectory: pl.DataFrame, model: Any, *, window: int = 7, margin: float = 2e-4
+) -> pl.DataFrame:
     """Positions, velocities and accelerations of the balls in free flight: one row per
     kept window centre with ``time``, ``ball``, ``x``, ``y`` (m), ``vx``, ``vy`` (m/s),
     ``ax``, ``ay`` (m/s², measured). See the module docstring for the contact test."""
     if not isinstance(trajectory, pl.DataFrame):
-        raise invalid("trajectory", type(trajectory).__name__, "must be a polars DataFrame with time, ball, x, y")
+        raise invalid(
+            "trajectory", type(trajectory).__name__, "must be a polars DataFrame with time, ball, x, y"
+        )
     for c in ("time", "ball", "x", "y"):
         if c not in trajectory.columns:
-            raise invalid("trajectory", c, f"the column `{c}` is missing (has: {', '.join(trajectory.columns)})")
+            raise invalid(
+                "trajectory", c, f"the column `{c}` is missing (has: {', '.join(trajectory.columns)})"
+            )
     if isinstance(window, bool) or not isinstance(window, int) or window < 3 or window % 2 == 0:
         raise invalid("window", window, "must be an odd integer >= 3 (samples per local fit)")
     t = trajectory.select("time", "ball", "x", "y").sort("time", "ball")
@@ -116,7 +122,9 @@ def free_flight_accelerations(trajectory: pl.DataFrame, model: Any, *, window: i
     balls = np.unique(t["ball"].to_numpy())
     nt, nb = times.size, balls.size
     if t.height != nt * nb:
-        raise invalid("trajectory", t.height, f"every ball needs a position at every time ({nt} times × {nb} balls)")
+        raise invalid(
+            "trajectory", t.height, f"every ball needs a position at every time ({nt} times × {nb} balls)"
+        )
     if nt < window:
         raise invalid("trajectory", nt, f"needs at least window = {window} samples per ball")
     dts = np.diff(times)
@@ -173,14 +181,29 @@ def running_arm_speed(model: Any) -> float:
     return float(_core.running_speeds(model)[0])
 
 
-def model_acceleration(model: Any, x: np.ndarray, y: np.ndarray, vx: np.ndarray, vy: np.ndarray, t: np.ndarray | None = None, spin: np.ndarray | None = None, *, body_only: bool = False) -> tuple[np.ndarray, np.ndarray]:
+def model_acceleration(
+    model: Any,
+    x: np.ndarray,
+    y: np.ndarray,
+    vx: np.ndarray,
+    vy: np.ndarray,
+    t: np.ndarray | None = None,
+    spin: np.ndarray | None = None,
+    *,
+    body_only: bool = False,
+) -> tuple[np.ndarray, np.ndarray]:
     """The model's acceleration (m/s²) of a free ball at (x, y) with velocity (vx, vy),
     ``spin`` (rad/s; default 0) and time ``t`` (s; default 0) in the vial frame: the
     pseudo-forces and the model's body effects and body expressions, computed by the
     engine's own code (``_core.free_flight_acceleration``; module docstring). With
     ``body_only``, the body effects' part alone."""
     zero = np.zeros(())
-    arrays = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (x, y, vx, vy, zero if spin is None else spin, zero if t is None else t)))
+    arrays = np.broadcast_arrays(
+        *(
+            np.asarray(a, dtype=float)
+            for a in (x, y, vx, vy, zero if spin is None else spin, zero if t is None else t)
+        )
+    )
     shape = arrays[0].shape
     flat = [np.ascontiguousarray(a.ravel()) for a in arrays]
     ax, ay = _core.free_flight_acceleration(model, *flat, body_only)
@@ -210,7 +233,10 @@ class Regression:
         ``{"fx": "mass*(...)", "fy": "mass*(...)"}`` ("0" for a component without terms)."""
         out = {}
         for comp, key in (("ax", "fx"), ("ay", "fy")):
-            parts = [f"({c:.6g})*{LIBRARY[t][0]}" if t != "1" else f"({c:.6g})" for t, (c, _) in self.terms[comp].items()]
+            parts = [
+                f"({c:.6g})*{LIBRARY[t][0]}" if t != "1" else f"({c:.6g})"
+                for t, (c, _) in self.terms[comp].items()
+            ]
             out[key] = "mass*(" + " + ".join(parts) + ")" if parts else "0"
         return out
 
@@ -225,9 +251,13 @@ class Regression:
         return any(self.terms[c] for c in self.terms)
 
     def summary(self) -> str:
-        lines = [f"trajectory regression: {self.n_samples} free-flight samples ({self.n_outliers} outliers cut), STLSQ threshold {self.threshold:g}"]
+        lines = [
+            f"trajectory regression: {self.n_samples} free-flight samples ({self.n_outliers} outliers cut), STLSQ threshold {self.threshold:g}"
+        ]
         for comp in ("ax", "ay"):
-            lines.append(f"  residual {comp}: RMS {self.residual_rms[comp]:.3g} m/s² → {self.remaining_rms[comp]:.3g} m/s² after the terms found")
+            lines.append(
+                f"  residual {comp}: RMS {self.residual_rms[comp]:.3g} m/s² → {self.remaining_rms[comp]:.3g} m/s² after the terms found"
+            )
             if not self.terms[comp]:
                 lines.append("    no term")
             for t, (c, e) in self.terms[comp].items():
@@ -240,7 +270,9 @@ class Regression:
         return self.summary()
 
 
-def _stlsq(theta: np.ndarray, target: np.ndarray, threshold: float, floor: float = 0.0, max_iter: int = 20) -> tuple[np.ndarray, np.ndarray]:
+def _stlsq(
+    theta: np.ndarray, target: np.ndarray, threshold: float, floor: float = 0.0, max_iter: int = 20
+) -> tuple[np.ndarray, np.ndarray]:
     """Sequentially thresholded least squares: a term stays while its contribution's RMS
     is at least ``threshold`` × max(RMS of the target, ``floor``). Returns (coefficients,
     kept mask)."""
@@ -268,7 +300,15 @@ def _stlsq(theta: np.ndarray, target: np.ndarray, threshold: float, floor: float
     return coef / scale, keep
 
 
-def regress(trajectory: pl.DataFrame, model: Any, *, library: dict[str, tuple[str, Callable[..., np.ndarray]]] | None = None, threshold: float = 0.1, window: int = 7, margin: float = 2e-4) -> Regression:
+def regress(
+    trajectory: pl.DataFrame,
+    model: Any,
+    *,
+    library: dict[str, tuple[str, Callable[..., np.ndarray]]] | None = None,
+    threshold: float = 0.1,
+    window: int = 7,
+    margin: float = 2e-4,
+) -> Regression:
     """Residual accelerations of the balls in free flight (measured − ``model``'s) regressed
     on ``library`` (default :data:`LIBRARY`) by STLSQ with ``threshold`` (a term is kept
     if its contribution's RMS is at least that fraction of the residual's RMS). See the
@@ -276,7 +316,11 @@ def regress(trajectory: pl.DataFrame, model: Any, *, library: dict[str, tuple[st
     lib = LIBRARY if library is None else library
     ff = free_flight_accelerations(trajectory, model, window=window, margin=margin)
     if ff.height < 3 * len(lib):
-        raise invalid("trajectory", ff.height, f"too few free-flight samples for {len(lib)} library terms: record longer or at a higher rate")
+        raise invalid(
+            "trajectory",
+            ff.height,
+            f"too few free-flight samples for {len(lib)} library terms: record longer or at a higher rate",
+        )
     x, y, vx, vy = (ff[c].to_numpy() for c in ("x", "y", "vx", "vy"))
     mx, my = model_acceleration(model, x, y, vx, vy, ff["time"].to_numpy())
     rx, ry = ff["ax"].to_numpy() - mx, ff["ay"].to_numpy() - my
@@ -312,5 +356,18 @@ def regress(trajectory: pl.DataFrame, model: Any, *, library: dict[str, tuple[st
             for name, c, e in zip([n for n, kk in zip(names, k) if kk], coef[k], errs):
                 out[name] = (float(c), float(e))
         terms[comp] = out
-    samples = ff.filter(pl.Series(keep)).with_columns(pl.Series("model_ax", mx[keep]), pl.Series("model_ay", my[keep]), pl.Series("rx", rx[keep]), pl.Series("ry", ry[keep]))
-    return Regression(terms=terms, samples=samples, n_samples=int(keep.sum()), n_outliers=int((~keep).sum()), residual_rms=before, remaining_rms=remaining, threshold=float(threshold))
+    samples = ff.filter(pl.Series(keep)).with_columns(
+        pl.Series("model_ax", mx[keep]),
+        pl.Series("model_ay", my[keep]),
+        pl.Series("rx", rx[keep]),
+        pl.Series("ry", ry[keep]),
+    )
+    return Regression(
+        terms=terms,
+        samples=samples,
+        n_samples=int(keep.sum()),
+        n_outliers=int((~keep).sum()),
+        residual_rms=before,
+        remaining_rms=remaining,
+        threshold=float(threshold),
+    )
