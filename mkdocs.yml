@@ -70,6 +70,8 @@ nav:
       - pmill_rs.measurements: api/measurements.md
       - pmill_rs.comparison: api/comparison.md
       - pmill_rs.calibration: api/calibration.md
+      - pmill_rs.params: api/params.md
+      - pmill_rs.options: api/options.md
       - pmill_rs.diagnosis: api/diagnosis.md
       - pmill_rs.discrepancy: api/discrepancy.md
       - pmill_rs.study: api/study.md
