@@ -389,7 +389,8 @@ def _peak_claim(
         f"{label} peaks at n_v = {paper_nv:.2f}",
         f"peaks at n_v = {at:.2f} ± {sd:.2f} (max {y.max():.4g} J/rev)",
         verdict,
-        "reproduced if |peak − paper| ≤ max(1.5/19, 2σ); partly if ≤ 3.5/19 + 2σ (σ: bootstrap of the argmax)",
+        "reproduced if |peak − paper| ≤ max(1.5/19, 2σ); partly if ≤ 3.5/19 + 2σ (σ: bootstrap of the "
+        "argmax)",
     )
 
 
@@ -410,10 +411,20 @@ def claims(table: pl.DataFrame, booking: str = "step") -> list[Claim]:
                 for sfx in ("", "_stderr")
             ]
         )
-    out: list[Claim] = []
     t5 = table.filter((pl.col("restitution") == 0.5) & (pl.col("frame") == "rotating")).sort("n_balls")
     fs = dict(zip(t5["n_balls"].to_list(), t5["slip_factor"].to_list()))
+    return [
+        *_rolling_claims(table, fs),
+        *_energy_claims(table),
+        _damping_claim(table, t5),
+        *_impact_claims(table),
+    ]
 
+
+def _rolling_claims(table: pl.DataFrame, fs: dict[int, float]) -> list[Claim]:
+    """C1–C3: rolling at low filling, tumbling above, the slip factor's fall with the filling
+    (``fs``: the slip factor per ball count at e = 0.5, rotating frame)."""
+    out: list[Claim] = []
     # C1: rolling without tumbling at 3 and 4 balls.
     low = [n for n in (3, 4) if n in fs]
     if low:
@@ -439,7 +450,10 @@ def claims(table: pl.DataFrame, booking: str = "step") -> list[Claim]:
         tumbling = [n for n in high if fs[n] < 0.9]
         frac = len(tumbling) / len(high)
         verdict = REPRODUCED if frac == 1.0 else PARTLY if frac >= 0.75 else NOT_REPRODUCED
-        found = f"{len(tumbling)} of {len(high)} fillings with n_v > 0.21 tumble (f_s < 0.9); f_s range {min(fs[n] for n in high):.3f}–{max(fs[n] for n in high):.3f}"
+        found = (
+            f"{len(tumbling)} of {len(high)} fillings with n_v > 0.21 tumble (f_s < 0.9); f_s range "
+            f"{min(fs[n] for n in high):.3f}–{max(fs[n] for n in high):.3f}"
+        )
     else:
         verdict, found = NOT_TESTED, "no filling above 4 balls"
     out.append(
@@ -473,10 +487,18 @@ def claims(table: pl.DataFrame, booking: str = "step") -> list[Claim]:
             "linear decrease",
             found,
             verdict,
-            "linear fit over fillings with f_s < 0.9: reproduced if slope < 0 and R² ≥ 0.9; partly if R² ≥ 0.6",
+            "linear fit over fillings with f_s < 0.9: reproduced if slope < 0 and R² ≥ 0.9; partly if R² ≥ "
+            "0.6",
         )
     )
 
+    return out
+
+
+def _energy_claims(table: pl.DataFrame) -> list[Claim]:
+    """C4–C7: the peaks of the normal, tangential and total energies per revolution and the
+    crossover of tangential and normal energy."""
+    out: list[Claim] = []
     out.append(
         _peak_claim(
             "C4", "normal energy rises with n_v to a maximum", table, "energy_normal", 0.63, "normal energy"
@@ -527,7 +549,10 @@ def claims(table: pl.DataFrame, booking: str = "step") -> list[Claim]:
         else:
             off = abs(cross - 0.5)
             verdict = REPRODUCED if off <= 0.08 else PARTLY if off <= 0.16 else NOT_REPRODUCED
-            found = f"crossover at n_v = {cross:.2f}; tangential > normal at {below:.0%} of tumbling fillings below 0.5, normal > tangential at {above:.0%} above 0.55"
+            found = (
+                f"crossover at n_v = {cross:.2f}; tangential > normal at {below:.0%} of tumbling fillings "
+                f"below 0.5, normal > tangential at {above:.0%} above 0.55"
+            )
     else:
         verdict, found = NOT_TESTED, "fewer than 3 fillings"
     out.append(
@@ -537,10 +562,17 @@ def claims(table: pl.DataFrame, booking: str = "step") -> list[Claim]:
             "crossover at n_v ≈ 0.5",
             found,
             verdict,
-            "interpolated crossover of (tangential − normal) over tumbling fillings: reproduced within ±0.08 of 0.5, partly within ±0.16",
+            "interpolated crossover of (tangential − normal) over tumbling fillings: reproduced within "
+            "±0.08 of 0.5, partly within ±0.16",
         )
     )
 
+    return out
+
+
+def _damping_claim(table: pl.DataFrame, t5: pl.DataFrame) -> Claim:
+    """C8: what a higher damping (e = 0.3 against ``t5``, the e = 0.5 rotating-frame runs)
+    does to slip, energies and the total energy's peak."""
     # C8: higher damping (e = 0.3): lower slip, more normal, less tangential, total peak left.
     t3 = table.filter((pl.col("restitution") == 0.3) & (pl.col("frame") == "rotating")).sort("n_balls")
     common = sorted(set(t3["n_balls"].to_list()) & set(t5["n_balls"].to_list()))
@@ -551,7 +583,10 @@ def claims(table: pl.DataFrame, booking: str = "step") -> list[Claim]:
         d_norm = float(np.mean(b["energy_normal"].to_numpy() - a["energy_normal"].to_numpy()))
         d_tan = float(np.mean(b["energy_tangential"].to_numpy() - a["energy_tangential"].to_numpy()))
         parts = [d_slip < 0, d_norm > 0, d_tan < 0]
-        found = f"over N = {common}: mean Δf_s = {d_slip:+.3f}, Δnormal = {d_norm:+.4f} J/rev, Δtangential = {d_tan:+.4f} J/rev"
+        found = (
+            f"over N = {common}: mean Δf_s = {d_slip:+.3f}, Δnormal = {d_norm:+.4f} J/rev, Δtangential = "
+            f"{d_tan:+.4f} J/rev"
+        )
         if len(common) >= 3:
             p5, _ = peak_location(
                 *_series(table.filter(pl.col("n_balls").is_in(common)), 0.5, "energy_total")
@@ -560,22 +595,29 @@ def claims(table: pl.DataFrame, booking: str = "step") -> list[Claim]:
                 *_series(table.filter(pl.col("n_balls").is_in(common)), 0.3, "energy_total")
             )
             parts.append(p3 <= p5)
-            found += f"; total peak n_v {p5:.2f} → {p3:.2f} ({'left' if p3 < p5 else 'unmoved at this resolution' if p3 == p5 else 'right'})"
+            found += (
+                f"; total peak n_v {p5:.2f} → {p3:.2f} "
+                f"({'left' if p3 < p5 else 'unmoved at this resolution' if p3 == p5 else 'right'})"
+            )
         score = sum(parts)
         verdict = REPRODUCED if score == len(parts) else PARTLY if score >= len(parts) / 2 else NOT_REPRODUCED
     else:
         verdict, found = NOT_TESTED, "no e = 0.3 runs"
-    out.append(
-        Claim(
-            "C8",
-            "e = 0.3: lower slip, more normal and less tangential energy, total peak shifts left",
-            "all four shifts",
-            found,
-            verdict,
-            "each sub-claim as a sign of the mean difference over common fillings, and the total peak not to the right: reproduced if all hold, partly if at least half",
-        )
+    return Claim(
+        "C8",
+        "e = 0.3: lower slip, more normal and less tangential energy, total peak shifts left",
+        "all four shifts",
+        found,
+        verdict,
+        "each sub-claim as a sign of the mean difference over common fillings, and the total peak not to "
+        "the right: reproduced if all hold, partly if at least half",
     )
 
+
+def _impact_claims(table: pl.DataFrame) -> list[Claim]:
+    """C9–C10: impact energies and counts along the filling; shoulder and toe against the
+    slip factor, over the tumbling fillings."""
+    out: list[Claim] = []
     # C9: few high-energy impacts at low filling → many low-energy ones at high filling.
     tt = _tumbling(table)
     if tt.height >= 3:
@@ -586,7 +628,11 @@ def claims(table: pl.DataFrame, booking: str = "step") -> list[Claim]:
         top_at = float(x[int(np.argmax(top))])
         lowest = float(x.min())
         parts = [rho_mean <= -0.5, rho_count >= 0.5, top_at <= lowest + 1.5 / 19]
-        found = f"Spearman ρ(n_v, mean normal energy per impact) = {rho_mean:+.2f}, ρ(n_v, impacts/rev) = {rho_count:+.2f}; highest 99th-percentile normal impact energy at n_v = {top_at:.2f} (lowest tumbling filling {lowest:.2f})"
+        found = (
+            f"Spearman ρ(n_v, mean normal energy per impact) = {rho_mean:+.2f}, ρ(n_v, impacts/rev) = "
+            f"{rho_count:+.2f}; highest 99th-percentile normal impact energy at n_v = {top_at:.2f} (lowest "
+            f"tumbling filling {lowest:.2f})"
+        )
         score = sum(parts)
         verdict = REPRODUCED if score == 3 else PARTLY if score >= 2 else NOT_REPRODUCED
     else:
@@ -594,11 +640,13 @@ def claims(table: pl.DataFrame, booking: str = "step") -> list[Claim]:
     out.append(
         Claim(
             "C9",
-            "impacts shift from few high-energy to many low-energy ones as n_v grows; the highest normal-energy impacts at the lowest tumbling filling",
+            "impacts shift from few high-energy to many low-energy ones as n_v grows; the highest "
+            "normal-energy impacts at the lowest tumbling filling",
             "trend and location",
             found,
             verdict,
-            "three sub-claims (ρ_mean ≤ −0.5, ρ_count ≥ 0.5, top impacts within 1.5/19 of the lowest tumbling filling): reproduced if all, partly if two",
+            "three sub-claims (ρ_mean ≤ −0.5, ρ_count ≥ 0.5, top impacts within 1.5/19 of the lowest "
+            "tumbling filling): reproduced if all, partly if two",
         )
     )
 
@@ -608,7 +656,11 @@ def claims(table: pl.DataFrame, booking: str = "step") -> list[Claim]:
         rho_sh = _spearman(f, tt["shoulder_angle"].to_numpy())
         rho_toe = _spearman(f, tt["toe_angle"].to_numpy())
         parts = [rho_sh <= -0.5, rho_toe <= -0.5]
-        found = f"Spearman ρ(f_s, shoulder angle) = {rho_sh:+.2f}, ρ(f_s, toe angle) = {rho_toe:+.2f}; shoulder {tt['shoulder_angle'].min():.0f}°–{tt['shoulder_angle'].max():.0f}°, toe {tt['toe_angle'].min():.0f}°–{tt['toe_angle'].max():.0f}° up the wall"
+        found = (
+            f"Spearman ρ(f_s, shoulder angle) = {rho_sh:+.2f}, ρ(f_s, toe angle) = {rho_toe:+.2f}; shoulder "
+            f"{tt['shoulder_angle'].min():.0f}°–{tt['shoulder_angle'].max():.0f}°, toe "
+            f"{tt['toe_angle'].min():.0f}°–{tt['toe_angle'].max():.0f}° up the wall"
+        )
         verdict = REPRODUCED if all(parts) else PARTLY if any(parts) else NOT_REPRODUCED
     else:
         verdict, found = NOT_TESTED, "fewer than 3 tumbling fillings"
@@ -619,7 +671,8 @@ def claims(table: pl.DataFrame, booking: str = "step") -> list[Claim]:
             "both rise",
             found,
             verdict,
-            "Spearman ρ between f_s and each angle over tumbling fillings: reproduced if both ≤ −0.5, partly if one",
+            "Spearman ρ between f_s and each angle over tumbling fillings: reproduced if both ≤ −0.5, "
+            "partly if one",
         )
     )
     return out
