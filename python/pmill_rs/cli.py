@@ -26,10 +26,23 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
+import polars as pl
+
 from ._api import drop_test, simulate, stream
 from ._core import Model, PmillError, SimulationDiverged
+from .animate import animate
+from .calibration import calibrate
+from .comparison import compare
+from .demo import DEMO_REVOLUTIONS
+from .demo import run as run_demo
+from .diagnosis import diagnose
 from .errors import invalid
-from .reproduce import FULL_REVOLUTIONS, QUICK_REVOLUTIONS
+from .measurements import load as load_measurements
+from .measurements import template
+from .millfile import load as load_mill
+from .plot import write_html
+from .reproduce import FULL_REVOLUTIONS, QUICK_REVOLUTIONS, reproduce
+from .tracks import kinematics, regress
 
 EXIT_ERROR = 2
 EXIT_FAILED_RUN = 3
@@ -42,6 +55,44 @@ def _parser() -> argparse.ArgumentParser:
     )
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
+    _add_run(sub)
+    _add_drop_test(sub)
+    _add_reproduce(sub)
+    _add_demo(sub)
+    _add_template(sub)
+    _add_own_data_commands(sub)
+    _add_animate(sub)
+    _add_tracks(sub)
+    return p
+
+
+def _own_data(sub: Any, name: str, help: str) -> argparse.ArgumentParser:
+    """A command on the user's measurements: the file, ``--mill``, ``--out``, ``--json`` and the
+    run options."""
+    c = sub.add_parser(name, help=help)
+    c.add_argument("file", type=Path, help="measurements: a .csv (see `pmill template`) or .parquet table")
+    c.add_argument(
+        "--mill",
+        type=Path,
+        default=None,
+        metavar="MILL.toml",
+        help="the mill described in TOML (default: the paper's P5; see pmill_rs.millfile)",
+    )
+    c.add_argument("--out", type=Path, default=None, metavar="DIR", help="write a report with figures to DIR")
+    c.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+    c.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
+    c.add_argument("--revolutions", type=float, default=None, help="recorded vial revolutions per condition")
+    c.add_argument("--warmup", type=float, default=5, help="warm-up revolutions (default 5)")
+    g = c.add_mutually_exclusive_group()
+    g.add_argument(
+        "--progress", dest="progress", action="store_true", default=None, help="always show progress"
+    )
+    g.add_argument("--no-progress", dest="progress", action="store_false", help="never show progress")
+    return c
+
+
+def _add_run(sub: Any) -> None:
+    """``pmill run``: the paper's P5 preset."""
     r = sub.add_parser("run", help="simulate the paper's P5 preset and print the summary")
     r.add_argument(
         "--balls", type=int, default=8, help="number of balls (default 8; at most 19 in the paper's vial)"
@@ -70,6 +121,9 @@ def _parser() -> argparse.ArgumentParser:
         "--no-progress", dest="progress", action="store_false", help="never show the progress bar"
     )
 
+
+def _add_drop_test(sub: Any) -> None:
+    """``pmill drop-test``: one normal impact."""
     d = sub.add_parser("drop-test", help="the paper's calibration experiment: one normal impact")
     d.add_argument("--speed", type=float, default=2.0, help="impact speed in m/s (default 2)")
     d.add_argument(
@@ -81,6 +135,9 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--dt", type=float, default=None, help="time step in s (default 1e-6)")
     d.add_argument("--json", action="store_true", help="print the result as JSON")
 
+
+def _add_reproduce(sub: Any) -> None:
+    """``pmill reproduce``: the paper's study."""
     q = sub.add_parser("reproduce", help="rerun the paper's study (Figs 2-6) and write a claims report")
     q.add_argument(
         "--quick",
@@ -115,9 +172,15 @@ def _parser() -> argparse.ArgumentParser:
         "--no-progress", dest="progress", action="store_false", help="never show the progress bar"
     )
 
+
+def _add_demo(sub: Any) -> None:
+    """``pmill demo``: the whole loop on bundled data."""
     m = sub.add_parser(
         "demo",
-        help="the whole loop on bundled measurements with a hidden effect: compare, diagnose, add, recalibrate, report",
+        help=(
+            "the whole loop on bundled measurements with a hidden effect: compare, diagnose, add, "
+            "recalibrate, report"
+        ),
     )
     m.add_argument(
         "--out", type=Path, default=Path("pmill-demo"), help="output directory (default ./pmill-demo)"
@@ -134,45 +197,26 @@ def _parser() -> argparse.ArgumentParser:
         "--no-progress", dest="progress", action="store_false", help="never show progress messages"
     )
 
+
+def _add_template(sub: Any) -> None:
+    """``pmill template``: a measurement table to fill in."""
     tp = sub.add_parser(
         "template",
-        help="write a measurement table template (every observable, its conditions and units, one example row each)",
+        help=(
+            "write a measurement table template (every observable, its conditions and units, one example row "
+            "each)"
+        ),
     )
     tp.add_argument(
         "--out", type=Path, default=None, metavar="FILE", help="write to FILE.csv instead of stdout"
     )
 
-    def own_data(name: str, help: str) -> argparse.ArgumentParser:
-        c = sub.add_parser(name, help=help)
-        c.add_argument(
-            "file", type=Path, help="measurements: a .csv (see `pmill template`) or .parquet table"
-        )
-        c.add_argument(
-            "--mill",
-            type=Path,
-            default=None,
-            metavar="MILL.toml",
-            help="the mill described in TOML (default: the paper's P5; see pmill_rs.millfile)",
-        )
-        c.add_argument(
-            "--out", type=Path, default=None, metavar="DIR", help="write a report with figures to DIR"
-        )
-        c.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
-        c.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
-        c.add_argument(
-            "--revolutions", type=float, default=None, help="recorded vial revolutions per condition"
-        )
-        c.add_argument("--warmup", type=float, default=5, help="warm-up revolutions (default 5)")
-        g = c.add_mutually_exclusive_group()
-        g.add_argument(
-            "--progress", dest="progress", action="store_true", default=None, help="always show progress"
-        )
-        g.add_argument("--no-progress", dest="progress", action="store_false", help="never show progress")
-        return c
 
-    own_data("compare", "compare the model with a measurement table: χ² per observable and condition")
-    dg = own_data(
-        "diagnose", "name what the model lacks: a missing effect of the catalog or a mis-set parameter"
+def _add_own_data_commands(sub: Any) -> None:
+    """``pmill compare``, ``diagnose`` and ``calibrate``: the user's measurements."""
+    _own_data(sub, "compare", "compare the model with a measurement table: χ² per observable and condition")
+    dg = _own_data(
+        sub, "diagnose", "name what the model lacks: a missing effect of the catalog or a mis-set parameter"
     )
     dg.add_argument(
         "--select",
@@ -186,7 +230,7 @@ def _parser() -> argparse.ArgumentParser:
         metavar="FILE",
         help="camera tracks (.parquet/.csv) to add their kinematics",
     )
-    cb = own_data("calibrate", "fit model parameters to a measurement table")
+    cb = _own_data(sub, "calibrate", "fit model parameters to a measurement table")
     cb.add_argument(
         "--param",
         action="append",
@@ -195,6 +239,9 @@ def _parser() -> argparse.ArgumentParser:
         help="a parameter to fit: a Model field (e.g. normal_damping) or effect.param (repeatable)",
     )
 
+
+def _add_animate(sub: Any) -> None:
+    """``pmill animate``: the charge filmed in the vial frame."""
     an = sub.add_parser(
         "animate", help="an animation (GIF or MP4) of the charge in the vial frame, impacts marked"
     )
@@ -220,14 +267,23 @@ def _parser() -> argparse.ArgumentParser:
     an.add_argument("--fps", type=float, default=25, help="frames per second of the animation (default 25)")
     an.add_argument("--slow", type=float, default=10, help="slow motion factor (default 10)")
 
+
+def _add_tracks(sub: Any) -> None:
+    """``pmill tracks``: camera tracks."""
     t = sub.add_parser(
         "tracks",
-        help="camera tracks: the body force missing from the paper's model (weak-form regression) and the mill's motion",
+        help=(
+            "camera tracks: the body force missing from the paper's model (weak-form regression) and the "
+            "mill's motion"
+        ),
     )
     t.add_argument(
         "file",
         type=Path,
-        help="tracks as .parquet or .csv: time (s), ball, x, y (m, vial frame), optional spin (rad/s), n_balls, rpm",
+        help=(
+            "tracks as .parquet or .csv: time (s), ball, x, y (m, vial frame), optional spin (rad/s), "
+            "n_balls, rpm"
+        ),
     )
     t.add_argument(
         "--balls",
@@ -258,7 +314,6 @@ def _parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="write tracks.md, tracks.html and terms.csv to DIR",
     )
-    return p
 
 
 def _json_safe(x: Any) -> Any:
@@ -275,17 +330,13 @@ def _mill(path: Path | None) -> Model:
     """The user's mill (``--mill``), or the paper's P5."""
     if path is None:
         return Model.paper()
-    from .millfile import load
-
-    return load(path)
+    return load_mill(path)
 
 
 def _table(path: Path) -> Any:
-    from .measurements import load
-
     if not path.exists():
         raise invalid("file", str(path), "does not exist")
-    return load(path)
+    return load_measurements(path)
 
 
 def _rows(df: Any) -> list[dict[str, Any]]:
@@ -293,8 +344,6 @@ def _rows(df: Any) -> list[dict[str, Any]]:
 
 
 def _template(a: argparse.Namespace) -> int:
-    from .measurements import template
-
     text = template()
     if a.out is None:
         sys.stdout.write(text)
@@ -331,8 +380,6 @@ def _on_own_data(a: argparse.Namespace, run: Any, to_json: Any, **extra: Any) ->
 
 
 def _compare(a: argparse.Namespace) -> int:
-    from .comparison import compare
-
     def to_json(c: Any) -> dict[str, Any]:
         return {
             "chi2": c.chi2,
@@ -347,8 +394,6 @@ def _compare(a: argparse.Namespace) -> int:
 
 
 def _diagnose(a: argparse.Namespace) -> int:
-    from .diagnosis import diagnose
-
     def to_json(d: Any) -> dict[str, Any]:
         return d.to_dict()
 
@@ -359,8 +404,6 @@ def _diagnose(a: argparse.Namespace) -> int:
 
 
 def _calibrate(a: argparse.Namespace) -> int:
-    from .calibration import calibrate
-
     def to_json(c: Any) -> dict[str, Any]:
         return {
             "params": c.params,
@@ -378,8 +421,6 @@ def _calibrate(a: argparse.Namespace) -> int:
 
 
 def _animate(a: argparse.Namespace) -> int:
-    from .animate import animate
-
     overrides: dict[str, Any] = {}
     if a.balls is not None:
         overrides["n_balls"] = a.balls
@@ -392,8 +433,6 @@ def _animate(a: argparse.Namespace) -> int:
 
 
 def _read_tracks(path: Path) -> Any:
-    import polars as pl
-
     suffix = path.suffix.lower()
     if suffix not in (".parquet", ".csv"):
         raise invalid("tracks", str(path), "must end in .parquet or .csv")
@@ -416,8 +455,6 @@ class _EventWriter:
         self._csv: Any = None
 
     def write(self, batch: Any) -> None:
-        import polars as pl
-
         self.rows += batch.num_rows
         if self.kind == ".csv":
             if self._csv is None:
@@ -443,8 +480,6 @@ class _EventWriter:
         if self._pq is not None:
             self._pq.close()
         if self._frames:
-            import polars as pl
-
             pl.concat(self._frames).write_parquet(self.path)
 
 
@@ -525,8 +560,6 @@ def _drop(a: argparse.Namespace) -> int:
 
 
 def _reproduce(a: argparse.Namespace) -> int:
-    from .reproduce import reproduce
-
     kwargs: dict[str, Any] = {}
     if a.balls is not None:
         kwargs["n_balls"] = tuple(a.balls)
@@ -550,15 +583,11 @@ def _reproduce(a: argparse.Namespace) -> int:
 
 
 def _demo(a: argparse.Namespace) -> int:
-    from .demo import DEMO_REVOLUTIONS, run
-
-    run(a.out, revolutions=a.revolutions or DEMO_REVOLUTIONS, workers=a.workers, progress=a.progress)
+    run_demo(a.out, revolutions=a.revolutions or DEMO_REVOLUTIONS, workers=a.workers, progress=a.progress)
     return 0
 
 
 def _tracks(a: argparse.Namespace) -> int:
-    from . import tracks as _tracks_mod
-
     tr = _read_tracks(a.file)
     n = (
         a.balls
@@ -572,10 +601,10 @@ def _tracks(a: argparse.Namespace) -> int:
         overrides["rpm"] = a.rpm
     base = _mill(a.mill)
     model = base.replace(**({"n_balls": n} if n is not None else {}), **overrides)
-    fit = _tracks_mod.regress(tr, model)
+    fit = regress(tr, model)
     # The free flights give the arm speed only against a model with every body force in
     # it: a missing drag leans on the Coriolis term. Hence the model with the law found.
-    kin = _tracks_mod.kinematics(tr, fit.add_to(model))
+    kin = kinematics(tr, fit.add_to(model))
     if a.json:
         out = {
             "terms": {k: {"coefficient": c, "error": e} for k, (c, e) in fit.terms.items()},
@@ -592,8 +621,6 @@ def _tracks(a: argparse.Namespace) -> int:
         print(fit.summary())
         print(kin.summary())
     if a.out is not None:
-        from .plot import write_html
-
         a.out.mkdir(parents=True, exist_ok=True)
         fit.table.write_csv(a.out / "terms.csv")
         md = a.out / "tracks.md"
