@@ -24,7 +24,7 @@ from typing import Any, Callable
 
 import polars as pl
 
-from . import _core
+from . import _core, synthetic
 from . import measurements as _meas
 from .comparison import Comparison, compare
 from .diagnosis import Diagnosis, diagnose
@@ -52,8 +52,6 @@ def load() -> pl.DataFrame:
 
 def make_data(path: str | Path | None = None, progress: bool | None = None) -> Path:
     """Rebuild the bundled file from :data:`DEMO_TRUTH` (a few minutes)."""
-    from . import synthetic
-
     meas = synthetic.measurements(hidden=DEMO_TRUTH, progress=progress, **DEMO_DATA)  # type: ignore[arg-type]
     return _meas.write(meas, path or data_path())
 

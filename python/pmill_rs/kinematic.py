@@ -66,6 +66,7 @@ from typing import Any
 
 import numpy as np
 import polars as pl
+from scipy.optimize import brentq
 
 from . import _core
 from . import measurements as _meas
@@ -205,8 +206,6 @@ class Kinematic:
             raise invalid(
                 "geometry", (L, rho, k), "the departing ball never returns to the wall within two revolutions"
             )
-        from scipy.optimize import brentq
-
         i = int(idx[0])
         tf = float(brentq(gap, ts[i], ts[i + 1], xtol=1e-15, rtol=1e-13))
         centre = L * np.array([math.cos(omega * tf), math.sin(omega * tf)])

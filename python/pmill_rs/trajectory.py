@@ -56,6 +56,7 @@ from typing import Any, Callable
 
 import numpy as np
 import polars as pl
+from numpy.lib.stride_tricks import sliding_window_view
 
 from . import _core
 from .errors import invalid
@@ -136,8 +137,6 @@ def free_flight_accelerations(
     R = model.ball_radius
     Rv = model.vial_radius
     fp, fv, fa = _sg_filters(window, h)
-    from numpy.lib.stride_tricks import sliding_window_view
-
     wx = sliding_window_view(X, window, axis=0)  # (nt - w + 1, nb, w)
     wy = sliding_window_view(Y, window, axis=0)
     px, py = wx @ fp, wy @ fp
