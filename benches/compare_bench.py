@@ -86,7 +86,8 @@ def main() -> None:
     model = pmill_rs.Model.paper()
     C.clear_cache()
     print(
-        f"{len(N_BALLS)} mill conditions × {args.revolutions:g} revolutions (+{args.warmup:g} warm-up), {meas.height} measurement rows, {args.workers} workers, {os.cpu_count()} CPUs"
+        f"{len(N_BALLS)} mill conditions × {args.revolutions:g} revolutions (+{args.warmup:g} warm-up), "
+        f"{meas.height} measurement rows, {args.workers} workers, {os.cpu_count()} CPUs"
     )
     t0 = time.perf_counter()
     comp = C.compare(
@@ -96,11 +97,13 @@ def main() -> None:
     runs = [v for k, v in C._CACHE.items()]
     sim = sum(r.wall_time_s for r in runs)
     print(
-        f"comparison wall time: {wall:.1f} s (predictions {comp.wall_time_s:.1f} s; sum of per-condition simulation times {sim:.1f} s)"
+        f"comparison wall time: {wall:.1f} s (predictions {comp.wall_time_s:.1f} s; sum of per-condition "
+        f"simulation times {sim:.1f} s)"
     )
     for k, r in sorted(C._CACHE.items(), key=lambda kv: kv[0][0].n_balls):
         print(
-            f"  N_b = {k[0].n_balls:2d}: {r.wall_time_s:5.1f} s, {r.revolutions} revolutions, f_s = {r.summary['slip_factor']:.3f}"
+            f"  N_b = {k[0].n_balls:2d}: {r.wall_time_s:5.1f} s, {r.revolutions} revolutions, f_s = "
+            f"{r.summary['slip_factor']:.3f}"
         )
     print(comp.summary())
     base = C.compare(Kinematic(), meas)

@@ -1,7 +1,9 @@
 """Full-strength diagnosis benchmark (the default test run uses small configurations).
 
-    python benches/diagnose_bench.py                 # speed: one diagnosis, whole catalog, 13 mill conditions
-    python benches/diagnose_bench.py --select        # the same with the forward selection and the mis-set parameters
+    python benches/diagnose_bench.py                 # speed: one diagnosis, whole catalog,
+                                                     # 13 mill conditions
+    python benches/diagnose_bench.py --select        # the same with the forward selection and
+                                                     # the mis-set parameters
     python benches/diagnose_bench.py --sweep         # + every hidden-effect case, null and out-of-catalog
     python benches/diagnose_bench.py --sweep --cases wall_damping hertz
     python benches/diagnose_bench.py --matrix        # how often it is right (see below)
@@ -22,9 +24,9 @@ wall time per diagnosis.
 parameters=True``) on own-model data with two hidden catalog effects (``PAIRS``), the speed
 ratio at −1.30 instead of −1.25, and the null case, ``--seeds`` seeds each (fixed: 505,
 606, ...), same conditions as the matrix, with camera tracks of the truth beside the table
-as the independent set has them (``_tracks``; ``--no-tracks``: without). Prints the exact-set recovery rate, parameter
-errors, P("nothing missing") on null data, a reliability table of the most probable set's
-probability, and the wall time.
+as the independent set has them (``_tracks``; ``--no-tracks``: without). Prints the
+exact-set recovery rate, parameter errors, P("nothing missing") on null data, a reliability
+table of the most probable set's probability, and the wall time.
 
 Each case: synthetic measurements (drop tests at 0.5-4 m/s on wall and ball, five mill
 observables at 13 fillings, 3 % noise, 60 revolutions of the truth) and a diagnosis at
@@ -218,7 +220,8 @@ def _reliability(rows) -> None:
     for lo, hi in ((0.0, 0.5), (0.5, 0.9), (0.9, 1.01)):
         sel = [r for r in rows if lo <= r["p_top"] < hi]
         print(
-            f"| most probable set with P in [{lo:.1f}, {min(hi, 1.0):.1f}]: the truth | {sum(r['top_right'] for r in sel)}/{len(sel)} |"
+            f"| most probable set with P in [{lo:.1f}, {min(hi, 1.0):.1f}]: the truth | "
+            f"{sum(r['top_right'] for r in sel)}/{len(sel)} |"
         )
 
 
@@ -320,16 +323,21 @@ def selection(a) -> None:
             ", ".join(f"{c.effect}={c.value:.4g}±{c.error:.2g} ({c.kind})" for c in d.claimed) or "nothing"
         )
         print(
-            f"{name:<52} {d.wall_time_s:5.0f} s  claimed {claims}  exact {exact}  P(top) {p_top:.2f} ({'right' if top_right else 'wrong'})  P(nothing) {p_null:.2g}",
+            f"{name:<52} {d.wall_time_s:5.0f} s  claimed {claims}  exact {exact}  P(top) {p_top:.2f} "
+            f"({'right' if top_right else 'wrong'})  P(nothing) {p_null:.2g}",
             flush=True,
         )
         if d.separating is not None:
             t = d.separating.row(0, named=True)
-            test = f"{t['observable']} on the {t['surface']} at {t['impact_speed']:g} m/s, {t['top']:.4g} vs {t['runner_up']:.4g} ({t['z']:.1f} σ)"
+            test = (
+                f"{t['observable']} on the {t['surface']} at {t['impact_speed']:g} m/s, {t['top']:.4g} vs "
+                f"{t['runner_up']:.4g} ({t['z']:.1f} σ)"
+            )
             told = (
                 f"would be told apart by {test}"
                 if t["z"] >= pmill_rs.diagnosis.SEPARATES_Z
-                else f"no drop test tells them apart (the most separating: {test}); they differ in the mill only"
+                else f"no drop test tells them apart (the most separating: {test}); they differ in the "
+                "mill only"
             )
             print(f"{'':<52} runner-up {d.probabilities['set'][1]}: {told}", flush=True)
         if a.progress:
@@ -346,7 +354,8 @@ def selection(a) -> None:
     )
     if errs:
         print(
-            f"| parameter error of the right claims, median / max | {sorted(errs)[len(errs) // 2]:.1%} / {max(errs):.1%} |"
+            f"| parameter error of the right claims, median / max | {sorted(errs)[len(errs) // 2]:.1%} / "
+            f"{max(errs):.1%} |"
         )
     print(f"| null: nothing claimed | {sum(r['exact'] for r in nul)}/{len(nul)} |")
     if nul:
@@ -410,10 +419,16 @@ def main() -> None:
             refinement=a.refinement,
         )
         spec = CASES[case]
-        line = f"{case:<19} synth {t1 - t0:5.0f} s  diagnose {d.wall_time_s:5.0f} s  baseline χ²/dof {d.baseline_chi2_dof:6.3g} (plain {d.baseline.chi2_dof:.3g})"
+        line = (
+            f"{case:<19} synth {t1 - t0:5.0f} s  diagnose {d.wall_time_s:5.0f} s  baseline χ²/dof "
+            f"{d.baseline_chi2_dof:6.3g} (plain {d.baseline.chi2_dof:.3g})"
+        )
         if isinstance(spec, tuple):
             c = d.candidate(case)
-            line += f"  rank {d.rank_of(case)}  {c.path} = {c.value:.4g} (truth {spec[1]:.4g}, {c.value / spec[1] - 1:+.1%})  χ²/dof after {c.chi2_dof:.3g}"
+            line += (
+                f"  rank {d.rank_of(case)}  {c.path} = {c.value:.4g} (truth {spec[1]:.4g}, "
+                f"{c.value / spec[1] - 1:+.1%})  χ²/dof after {c.chi2_dof:.3g}"
+            )
         print(line)
         print("   verdict:", d.verdict, flush=True)
         print(

@@ -41,5 +41,7 @@ assert r.returncode == 0, r.stderr
 a, b = pl.read_csv("/tmp/rq_int/sweep.csv"), pl.read_csv("/tmp/rq_clean/sweep.csv")
 same = [x for x in a.columns if "wall" not in x]
 print(
-    f"clean {t_clean:.1f} s; interrupted after {t_int:.1f} s with {kept} of 28 conditions kept, exit {p.returncode} {t_stop:.2f} s after SIGINT; resumed run {t_resume:.1f} s; sweep.csv equal (but wall time): {a.select(same).equals(b.select(same))}; rows {a.height}"
+    f"clean {t_clean:.1f} s; interrupted after {t_int:.1f} s with {kept} of 28 conditions kept, exit "
+    f"{p.returncode} {t_stop:.2f} s after SIGINT; resumed run {t_resume:.1f} s; sweep.csv equal (but wall "
+    f"time): {a.select(same).equals(b.select(same))}; rows {a.height}"
 )

@@ -37,7 +37,8 @@ def main() -> None:
     ap.add_argument("--many", action="store_true", help="also 16-1000 small balls")
     a = ap.parse_args()
     print(
-        "| balls | dt (s) | M steps/s | simulated s per wall s | auto dt (s) | M steps/s | simulated s per wall s | ratio |"
+        "| balls | dt (s) | M steps/s | simulated s per wall s | auto dt (s) | M steps/s | simulated s per "
+        "wall s | ratio |"
     )
     print("|---|---|---|---|---|---|---|---|")
     for n in (3, 8, 12, 16):
@@ -46,7 +47,8 @@ def main() -> None:
         auto = m.replace(dt="auto")
         rate_a, sim_rate_a = timed(auto, a.seconds)
         print(
-            f"| {n} | {m.dt:.0e} | {rate / 1e6:.2f} | {sim_rate:.2f} | {auto.dt:.3g} | {rate_a / 1e6:.2f} | {sim_rate_a:.2f} | {sim_rate_a / sim_rate:.2f} |",
+            f"| {n} | {m.dt:.0e} | {rate / 1e6:.2f} | {sim_rate:.2f} | {auto.dt:.3g} | {rate_a / 1e6:.2f} | "
+            f"{sim_rate_a:.2f} | {sim_rate_a / sim_rate:.2f} |",
             flush=True,
         )
     if not a.many:
@@ -63,7 +65,8 @@ def main() -> None:
         m = m.replace(dt=min(1e-6, 0.5 * m.max_time_step))
         rate, _ = timed(m, a.seconds / 4)
         print(
-            f"| {vial:.4g} | {r:.2g} | {n} | {m.filling_fraction:.2f} | {m.dt:.2g} | {1e9 / (rate * n):.0f} |",
+            f"| {vial:.4g} | {r:.2g} | {n} | {m.filling_fraction:.2f} | {m.dt:.2g} | {1e9 / (rate * n):.0f} "
+            "|",
             flush=True,
         )
 

@@ -108,7 +108,9 @@ def main() -> None:
                     }
                 )
                 print(
-                    f"{form:<15} c={c:<7g} s{seed}  {'' if np.isnan(share) else f'{share:5.1%} of centrifugal'}  weak: {sorted(fit.terms) or 'nothing'}"
+                    f"{form:<15} c={c:<7g} s{seed}  "
+                    f"{'' if np.isnan(share) else f'{share:5.1%} of centrifugal'}  weak: "
+                    f"{sorted(fit.terms) or 'nothing'}"
                     + (f" ξ={got:.4g} (truth {truth:.4g}, {err:+.1%})" if term and term in fit.terms else "")
                     + f"  pointwise: {sorted(pw.terms) or 'nothing'}  {wall:.1f} s",
                     flush=True,
@@ -119,27 +121,33 @@ def main() -> None:
         print("\n| measure | weak form | pointwise |")
         print("|---|---|---|")
         print(
-            f"| exactly the right term ({len(eff)} cases) | {sum(r['exact'] for r in eff)}/{len(eff)} | {sum(r['pw_exact'] for r in eff)}/{len(eff)} |"
+            f"| exactly the right term ({len(eff)} cases) | {sum(r['exact'] for r in eff)}/{len(eff)} | "
+            f"{sum(r['pw_exact'] for r in eff)}/{len(eff)} |"
         )
         if errs:
             print(f"| coefficient error, median / max | {errs[len(errs) // 2]:.1%} / {errs[-1]:.1%} | |")
         print(
-            f"| null data: nothing selected | {sum(r['exact'] for r in nul)}/{len(nul)} | {sum(r['pw_exact'] for r in nul)}/{len(nul)} |"
+            f"| null data: nothing selected | {sum(r['exact'] for r in nul)}/{len(nul)} | "
+            f"{sum(r['pw_exact'] for r in nul)}/{len(nul)} |"
         )
         print(
-            f"| regression wall time ({rows[0]['rows']} rows), median / max | {sorted(r['time'] for r in rows)[len(rows) // 2]:.1f} / {max(r['time'] for r in rows):.1f} s | |"
+            f"| regression wall time ({rows[0]['rows']} rows), median / max | "
+            f"{sorted(r['time'] for r in rows)[len(rows) // 2]:.1f} / {max(r['time'] for r in rows):.1f} s "
+            "| |"
         )
         for form in FORMS:
             sel = [r for r in eff if r["form"] == form]
             print(
-                f"| {form}: right term | {sum(r['exact'] for r in sel)}/{len(sel)} | {sum(r['pw_exact'] for r in sel)}/{len(sel)} |"
+                f"| {form}: right term | {sum(r['exact'] for r in sel)}/{len(sel)} | "
+                f"{sum(r['pw_exact'] for r in sel)}/{len(sel)} |"
             )
     d0 = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "independent" / "D0_traj.parquet"
     if d0.exists():
         t = pl.read_parquet(d0)
         fit = tracks.regress(t, model)
         print(
-            f"\nD0 tracks ({t.height} rows): selected {sorted(fit.terms) or 'nothing'}; largest inclusion {fit.table['inclusion'].max():.2f} ({fit.table.sort('inclusion', descending=True)['term'][0]})"
+            f"\nD0 tracks ({t.height} rows): selected {sorted(fit.terms) or 'nothing'}; largest inclusion "
+            f"{fit.table['inclusion'].max():.2f} ({fit.table.sort('inclusion', descending=True)['term'][0]})"
         )
 
 

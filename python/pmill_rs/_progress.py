@@ -82,7 +82,8 @@ class Progress(StatusLine):
         else:
             eta = "done" if steps >= self.total else "ETA ?"
         self.draw(
-            f"pmill [{bar}] {steps / self.per_rev:7.1f}/{self.total / self.per_rev:.1f} rev  {rate:8.2e} steps/s  {eta}"
+            f"pmill [{bar}] {steps / self.per_rev:7.1f}/{self.total / self.per_rev:.1f} rev  {rate:8.2e} "
+            f"steps/s  {eta}"
         )
 
 

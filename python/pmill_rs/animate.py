@@ -138,7 +138,8 @@ def animate(
         marks.set_sizes(20 + 180 * np.sqrt(ev_e[on] / e_scale))
         marks.set_facecolor(colors)
         title.set_text(
-            f"{m.n_balls} balls, {m.rpm:.0f} rpm, k = {m.speed_ratio:g}: t = {1e3 * (k + 1) * frame_dt:6.1f} ms (×{slow_motion:g} slower)"
+            f"{m.n_balls} balls, {m.rpm:.0f} rpm, k = {m.speed_ratio:g}: t = "
+            f"{1e3 * (k + 1) * frame_dt:6.1f} ms (×{slow_motion:g} slower)"
         )
         status.show(f"pmill animate: frame {k + 1}/{n_frames}")
         return [*balls, marks, title]

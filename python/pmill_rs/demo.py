@@ -82,7 +82,8 @@ def run(
     model = _core.Model.paper()
     n_mill = meas.filter(pl.col("n_balls").is_not_null())["n_balls"].n_unique()
     echo(
-        f"pmill demo: {meas.height} bundled measurements (drop tests and {n_mill} mill fillings) of a mill whose physics is not the paper's"
+        f"pmill demo: {meas.height} bundled measurements (drop tests and {n_mill} mill fillings) of a mill "
+        "whose physics is not the paper's"
     )
     echo(f"1. compare the paper's model ({revolutions:g} revolutions per condition)")
     base = compare(
@@ -97,7 +98,8 @@ def run(
     echo(f"   χ²/dof = {base.chi2_dof:.3g}: the model fails. Worst rows:")
     for r in base.worst(5).iter_rows(named=True):
         echo(
-            f"     {r['observable']:<17} {r['conditions']:<30} measured {r['value']:.4g} ± {r['sigma']:.2g}, predicted {r['prediction']:.4g}  (z = {r['z']:+.1f})"
+            f"     {r['observable']:<17} {r['conditions']:<30} measured {r['value']:.4g} ± "
+            f"{r['sigma']:.2g}, predicted {r['prediction']:.4g}  (z = {r['z']:+.1f})"
         )
     echo("2. diagnose: which effect of the catalog is missing?")
     d = diagnose(model, meas, revolutions=revolutions, warmup=warmup, workers=workers, progress=progress)

@@ -136,7 +136,9 @@ def loads(text: str, *, source: str = "<string>") -> Model:
             raise invalid(
                 "mill file",
                 f"[{section}]",
-                f"is not a section; valid: {', '.join(['[' + s + ']' for s in SECTIONS] + ['[effects.NAME]', '[expressions.NAME]'])}{_where(text, source, section, None)}",
+                "is not a section; valid: "
+                f"{', '.join(['[' + s + ']' for s in SECTIONS] + ['[effects.NAME]', '[expressions.NAME]'])}"
+                f"{_where(text, source, section, None)}",
             )
         if not isinstance(body, dict):
             raise invalid(section, body, f"must be a table [{section}]{_where(text, source, section, None)}")
@@ -146,7 +148,8 @@ def loads(text: str, *, source: str = "<string>") -> Model:
                 raise invalid(
                     f"{section}.{key}",
                     value,
-                    f"is not a key of [{section}]; valid: {', '.join(keys)}{_where(text, source, section, key)}",
+                    f"is not a key of [{section}]; valid: "
+                    f"{', '.join(keys)}{_where(text, source, section, key)}",
                 )
             fields[field] = value
             where[field] = (section, key)
@@ -154,7 +157,8 @@ def loads(text: str, *, source: str = "<string>") -> Model:
         raise invalid(
             "mill.rpm",
             fields["rpm"],
-            f"give either mill.arm_speed (rad/s) or mill.rpm (rev/min), not both{_where(text, source, 'mill', 'rpm')}",
+            "give either mill.arm_speed (rad/s) or mill.rpm (rev/min), not "
+            f"both{_where(text, source, 'mill', 'rpm')}",
         )
     effects = {name: dict(params) for name, params in doc.get("effects", {}).items()}
     expressions = {name: dict(spec) for name, spec in doc.get("expressions", {}).items()}
@@ -194,7 +198,8 @@ def loads(text: str, *, source: str = "<string>") -> Model:
             raise invalid(
                 "expressions",
                 getattr(e, "value", expressions),
-                f"{getattr(e, 'expected', None) or e}{_where(text, source, 'expressions.' + next(iter(expressions)), None)}",
+                f"{getattr(e, 'expected', None) or e}"
+                f"{_where(text, source, 'expressions.' + next(iter(expressions)), None)}",
             ) from None
     return m
 

@@ -130,7 +130,10 @@ def _findings(t: pl.DataFrame, checked: list) -> list[str]:
     tumbling = e05.filter(pl.col("slip_factor") < 0.9)
 
     def row_text(r: dict, key: str, scale: float = 1e3, unit: str = "mJ/rev") -> str:
-        return f"{scale * r[key]:.0f} ± {scale * r[key + '_stderr']:.0f} {unit} at n_v = {r['filling_fraction']:.2f}"
+        return (
+            f"{scale * r[key]:.0f} ± {scale * r[key + '_stderr']:.0f} {unit} "
+            f"at n_v = {r['filling_fraction']:.2f}"
+        )
 
     if verdicts.get("C2", "reproduced") != "reproduced":
         rolling = t.filter((pl.col("n_balls") >= 5) & (pl.col("slip_factor") >= 0.9)).sort(
@@ -147,17 +150,18 @@ def _findings(t: pl.DataFrame, checked: list) -> list[str]:
                 else ""
             )
             items.append(
-                f"N = {r['n_balls']} (e = {r['restitution']}): f_s = {r['slip_factor']:.3f}, normal energy {1e3 * r['energy_normal']:.0f} mJ/rev{alt}"
+                f"N = {r['n_balls']} (e = {r['restitution']}): f_s = {r['slip_factor']:.3f}, normal energy "
+                f"{1e3 * r['energy_normal']:.0f} mJ/rev{alt}"
             )
         out.append(
             "- **C2** — the fillings that do not tumble: "
             + "; ".join(items)
-            + ". Near the bottom of the tumbling range the charge is bistable: it can lock into rolling (every ball "
-            "kept on the wall or on its neighbours, almost no normal impacts) and stay there for hundreds of "
-            "revolutions, or tumble; which state a run ends in depends on the start and on the damping, not on the "
-            "frame (a lab-frame run of such a filling need not agree with a rotating-frame run either). The paper's "
-            "runs started from its own placement; this is the one claim where the outcome is a matter of state, not "
-            "of a biased model figure."
+            + ". Near the bottom of the tumbling range the charge is bistable: it can lock into rolling "
+            "(every ball kept on the wall or on its neighbours, almost no normal impacts) and stay there "
+            "for hundreds of revolutions, or tumble; which state a run ends in depends on the start and "
+            "on the damping, not on the frame (a lab-frame run of such a filling need not agree with a "
+            "rotating-frame run either). The paper's runs started from its own placement; this is the "
+            "one claim where the outcome is a matter of state, not of a biased model figure."
         )
     if verdicts.get("C4", "reproduced") != "reproduced" and tumbling.height:
         top = tumbling.sort("energy_normal", descending=True)
@@ -167,12 +171,16 @@ def _findings(t: pl.DataFrame, checked: list) -> list[str]:
         ptxt = ""
         if paper.height:
             pr = paper.row(0, named=True)
-            ptxt = f"; at the paper's n_v = 0.63 it is {1e3 * pr['energy_normal']:.0f} ± {1e3 * pr['energy_normal_stderr']:.0f} mJ/rev"
+            ptxt = (
+                f"; at the paper's n_v = 0.63 it is {1e3 * pr['energy_normal']:.0f} ± "
+                f"{1e3 * pr['energy_normal_stderr']:.0f} mJ/rev"
+            )
         out.append(
-            f"- **C4** — the normal energy's maximum is {row_text(best, 'energy_normal')}, but it is flat within 5 % "
-            f"over n_v = {flat['filling_fraction'].min():.2f}–{flat['filling_fraction'].max():.2f}{ptxt}: the location of "
-            "the maximum of a plateau moves with the simulation noise. The rise to the plateau and the fall beyond it "
-            "(where the charge packs the vial) are as in the paper."
+            f"- **C4** — the normal energy's maximum is {row_text(best, 'energy_normal')}, but it is flat "
+            "within 5 % over n_v = "
+            f"{flat['filling_fraction'].min():.2f}–{flat['filling_fraction'].max():.2f}{ptxt}: the "
+            "location of the maximum of a plateau moves with the simulation noise. The rise to the "
+            "plateau and the fall beyond it (where the charge packs the vial) are as in the paper."
         )
     if verdicts.get("C5", "reproduced") != "reproduced" and tumbling.height:
         tb = tumbling.sort("energy_tangential", descending=True).row(0, named=True)
@@ -180,17 +188,21 @@ def _findings(t: pl.DataFrame, checked: list) -> list[str]:
         ev = e05.sort("energy_tangential_events", descending=True).row(0, named=True)
         out.append(
             f"- **C5** — over the fillings that tumble (f_s < 0.9) the tangential energy peaks at "
-            f"{row_text(tb, 'energy_tangential')} (the paper: 0.37); the overall maximum, {row_text(overall, 'energy_tangential')}, "
-            f"is a rolling charge (f_s = {overall['slip_factor']:.2f}, normal energy {1e3 * overall['energy_normal']:.1f} mJ/rev) whose "
+            f"{row_text(tb, 'energy_tangential')} (the paper: 0.37); the overall maximum, "
+            f"{row_text(overall, 'energy_tangential')}, "
+            f"is a rolling charge (f_s = {overall['slip_factor']:.2f}, normal energy "
+            f"{1e3 * overall['energy_normal']:.1f} mJ/rev) whose "
             "balls slide on the wall without pause: a rolling charge dissipates by sliding, not by impacts. "
             + (
-                f"With the paper's bookkeeping (energy written when a contact ends) the maximum moves to n_v = {ev['filling_fraction']:.2f}: "
-                "PMILL never booked the permanent contacts of a rolling charge, which is why its Fig 4 shows little energy there."
+                "With the paper's bookkeeping (energy written when a contact ends) the maximum moves to "
+                f"n_v = {ev['filling_fraction']:.2f}: PMILL never booked the permanent contacts of a "
+                "rolling charge, which is why its Fig 4 shows little energy there."
                 if ev["slip_factor"] < 0.9
-                else f"The paper's bookkeeping (energy written when a contact ends) leaves the maximum at n_v = {ev['filling_fraction']:.2f} "
-                "in this run — the rolling balls' contacts with each other end often enough to be booked — so bookkeeping "
-                "alone does not explain the paper's low tangential energy at 4 balls; how much a rolling charge slides "
-                "depends on the tangential law at near-permanent contacts, which the paper does not detail."
+                else "The paper's bookkeeping (energy written when a contact ends) leaves the maximum at "
+                f"n_v = {ev['filling_fraction']:.2f} in this run — the rolling balls' contacts with each "
+                "other end often enough to be booked — so bookkeeping alone does not explain the paper's "
+                "low tangential energy at 4 balls; how much a rolling charge slides depends on the "
+                "tangential law at near-permanent contacts, which the paper does not detail."
             )
         )
     if verdicts.get("C9", "reproduced") != "reproduced" and tumbling.height:
@@ -202,9 +214,10 @@ def _findings(t: pl.DataFrame, checked: list) -> list[str]:
                 f"{1e3 * r['normal_energy_p99']:.1f} mJ at n_v = {r['filling_fraction']:.2f}"
                 for r in top.iter_rows(named=True)
             )
-            + f"; at the lowest tumbling filling (n_v = {low['filling_fraction']:.2f}) {1e3 * low['normal_energy_p99']:.1f} mJ. "
-            "The trend (fewer, harder impacts at low filling; many soft ones at high filling) holds; the very top of the "
-            "distribution is set by a few cataracting balls and is flat over the middle fillings."
+            + f"; at the lowest tumbling filling (n_v = {low['filling_fraction']:.2f}) "
+            f"{1e3 * low['normal_energy_p99']:.1f} mJ. The trend (fewer, harder impacts at low filling; "
+            "many soft ones at high filling) holds; the very top of the distribution is set by a few "
+            "cataracting balls and is flat over the middle fillings."
         )
     for c in checked:
         if c.verdict != "reproduced" and c.id not in ("C2", "C4", "C5", "C9"):
@@ -233,18 +246,20 @@ def _claims_markdown(
     lines = [
         "# PMILL reproduction: claims C1–C10",
         "",
-        f"Mode: {'quick' if quick else 'full'} — {revs:g} counted vial revolutions after {warmup:g} of warm-up per condition, "
-        f"{t.height} conditions, time step dt = {first['dt']:.1e} s, {first['rpm']:.0f} rpm, rotating frame. "
-        f"Wall time {wall:.0f} s (main sweep {t_main:.0f} s).",
+        f"Mode: {'quick' if quick else 'full'} — {revs:g} counted vial revolutions after {warmup:g} of "
+        f"warm-up per condition, {t.height} conditions, time step dt = {first['dt']:.1e} s, "
+        f"{first['rpm']:.0f} rpm, rotating frame. Wall time {wall:.0f} s (main sweep {t_main:.0f} s).",
         "",
-        "Uncertainties (±) are standard errors from batch means over revolutions; peak locations carry the "
-        "spread of the argmax under resampling within those errors. Energies are dissipation booked step by "
-        "step with the consistent tangential split (dashpot while sticking, slider = −F_t·v_t·dt − Δ(½K_tξ²) "
-        "while sliding; MODEL.md), not the naive μF_n|v_t| booking. A departure is a contact-free flight whose "
-        "displacement from its departure point reaches one ball radius; after a counted departure a ball must "
-        f"be carried {math.degrees(first.get('departure_rearm_angle', math.pi / 2)):.0f}° round the vial in contact, "
-        "with the wall's motion, before its next flight counts (rebounds at the toe and hops down the face are not "
-        "new departures). Verdicts are decided by the rules in `pmill_rs.study.claims`, quoted per claim.",
+        "Uncertainties (±) are standard errors from batch means over revolutions; peak locations carry "
+        "the spread of the argmax under resampling within those errors. Energies are dissipation booked "
+        "step by step with the consistent tangential split (dashpot while sticking, slider = −F_t·v_t·dt "
+        "− Δ(½K_tξ²) while sliding; MODEL.md), not the naive μF_n|v_t| booking. A departure is a "
+        "contact-free flight whose displacement from its departure point reaches one ball radius; after "
+        "a counted departure a ball must be carried "
+        f"{math.degrees(first.get('departure_rearm_angle', math.pi / 2)):.0f}° round the vial in contact, "
+        "with the wall's motion, before its next flight counts (rebounds at the toe and hops down the "
+        "face are not new departures). Verdicts are decided by the rules in `pmill_rs.study.claims`, "
+        "quoted per claim.",
         "",
         "| claim | statement | paper | this run | verdict |",
         "|---|---|---|---|---|",
@@ -283,20 +298,27 @@ def _claims_markdown(
         + (
             "The two agree within the model's resolution."
             if abs(at - REACTION_OPTIMUM_NV) <= max(1.5 / 19, 2 * sd)
-            else f"They differ by {abs(at - REACTION_OPTIMUM_NV):.2f} in n_v — as in the paper, where the model's total peaks at 0.58: "
-            "the energy dissipated in the 2D model is not by itself the reaction's rate law (see `pmill_rs.compare` and `pmill_rs.diagnose` for testing effects the model lacks)."
+            else f"They differ by {abs(at - REACTION_OPTIMUM_NV):.2f} in n_v — as in the paper, where the "
+            "model's total peaks at 0.58: "
+            "the energy dissipated in the 2D model is not by itself the reaction's rate law (see "
+            "`pmill_rs.compare` and `pmill_rs.diagnose` for testing effects the model lacks)."
         ),
         "",
         "## Table",
         "",
-        "| N | n_v | e | f_s | normal (mJ/rev) | tangential (mJ/rev) | total (mJ/rev) | P_total (W) | impacts/rev | shoulder (°) | toe (°) |",
+        "| N | n_v | e | f_s | normal (mJ/rev) | tangential (mJ/rev) | total (mJ/rev) | P_total (W) | "
+        "impacts/rev | shoulder (°) | toe (°) |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in t.sort(["restitution", "n_balls"], descending=[True, False]).iter_rows(named=True):
         lines.append(
-            f"| {r['n_balls']} | {r['filling_fraction']:.2f} | {r['restitution']} | {r['slip_factor']:.3f} ± {_fmt(r['slip_factor_stderr'], 2)} "
-            f"| {1e3 * r['energy_normal']:.1f} ± {_fmt(1e3 * r['energy_normal_stderr'], 2)} | {1e3 * r['energy_tangential']:.1f} ± {_fmt(1e3 * r['energy_tangential_stderr'], 2)} "
-            f"| {1e3 * r['energy_total']:.1f} ± {_fmt(1e3 * r['energy_total_stderr'], 2)} | {r['power_total']:.2f} | {r['impacts_per_rev']:.0f} | {_fmt(r['shoulder_angle'], 3)} | {_fmt(r['toe_angle'], 3)} |"
+            f"| {r['n_balls']} | {r['filling_fraction']:.2f} | {r['restitution']} | {r['slip_factor']:.3f} "
+            f"± {_fmt(r['slip_factor_stderr'], 2)} "
+            f"| {1e3 * r['energy_normal']:.1f} ± {_fmt(1e3 * r['energy_normal_stderr'], 2)} | "
+            f"{1e3 * r['energy_tangential']:.1f} ± {_fmt(1e3 * r['energy_tangential_stderr'], 2)} "
+            f"| {1e3 * r['energy_total']:.1f} ± {_fmt(1e3 * r['energy_total_stderr'], 2)} | "
+            f"{r['power_total']:.2f} | {r['impacts_per_rev']:.0f} | {_fmt(r['shoulder_angle'], 3)} | "
+            f"{_fmt(r['toe_angle'], 3)} |"
         )
     if frames_tab.height:
         worst = float(frames_tab["z"].abs().max())
@@ -304,9 +326,9 @@ def _claims_markdown(
             "",
             "## Rotating frame vs lab frame",
             "",
-            "The same conditions integrated in the inertial (lab) frame — vial centre moving on its circle, wall "
-            "turning at kΩ, no pseudo-forces, outputs mapped back into the vial frame. z = difference / combined "
-            f"standard error; largest |z| = {worst:.2f} "
+            "The same conditions integrated in the inertial (lab) frame — vial centre moving on its circle, "
+            "wall turning at kΩ, no pseudo-forces, outputs mapped back into the vial frame. z = difference / "
+            f"combined standard error; largest |z| = {worst:.2f} "
             + (
                 "(agreement within simulation uncertainty)."
                 if worst <= 3
@@ -318,7 +340,8 @@ def _claims_markdown(
         ]
         for r in frames_tab.iter_rows(named=True):
             lines.append(
-                f"| {r['n_balls']} | {r['figure']} | {_fmt(r['rotating'])} | {_fmt(r['lab'])} | {r['z']:+.2f} |"
+                f"| {r['n_balls']} | {r['figure']} | {_fmt(r['rotating'])} | {_fmt(r['lab'])} | "
+                f"{r['z']:+.2f} |"
             )
     lines += ["", "## Figures", ""]
     for f in figs:

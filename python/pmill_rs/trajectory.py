@@ -42,9 +42,9 @@ Sparse regression
     thresholded least squares (STLSQ, as SINDy): fit all terms, drop those whose
     contribution (|coefficient| × the term's RMS over the samples) is below ``threshold``
     × the RMS of the residual (but at least 0.1 % of the RMS of the model's own
-    acceleration, below which a residual is discretisation), refit, repeat. The kept terms, with coefficients (m/s² per
-    unit of the term) and standard errors, are the form of the missing body force per
-    unit mass: :meth:`Regression.add_to` adds it to a model as an expression effect
+    acceleration, below which a residual is discretisation), refit, repeat. The kept terms,
+    with coefficients (m/s² per unit of the term) and standard errors, are the form of the
+    missing body force per unit mass: :meth:`Regression.add_to` adds it to a model as an expression effect
     (``fx = mass*(...)``, ``fy = mass*(...)``) to watch the error fall.
 """
 
@@ -251,11 +251,13 @@ class Regression:
 
     def summary(self) -> str:
         lines = [
-            f"trajectory regression: {self.n_samples} free-flight samples ({self.n_outliers} outliers cut), STLSQ threshold {self.threshold:g}"
+            f"trajectory regression: {self.n_samples} free-flight samples ({self.n_outliers} outliers cut), "
+            f"STLSQ threshold {self.threshold:g}"
         ]
         for comp in ("ax", "ay"):
             lines.append(
-                f"  residual {comp}: RMS {self.residual_rms[comp]:.3g} m/s² → {self.remaining_rms[comp]:.3g} m/s² after the terms found"
+                f"  residual {comp}: RMS {self.residual_rms[comp]:.3g} m/s² → "
+                f"{self.remaining_rms[comp]:.3g} m/s² after the terms found"
             )
             if not self.terms[comp]:
                 lines.append("    no term")
