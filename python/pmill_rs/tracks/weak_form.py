@@ -173,6 +173,24 @@ def _extra_acceleration(
     return model_acceleration(model, x, y, vx, vy, t, spin, body_only=True)
 
 
+@dataclass(frozen=True)
+class _Kernel:
+    """The test function of one window length, sampled: φ, φ', φ'' times the quadrature
+    weight h (:func:`_test_function`)."""
+
+    samples: int
+    """Frames per window."""
+    step: int
+    """Frames between the starts of successive windows (``stride`` × the window)."""
+    phi: np.ndarray
+    d1: np.ndarray
+    d2: np.ndarray
+    norm: float
+    """∫ φ dt (s)."""
+    weight: float
+    """Inverse noise amplification of the window's rows (:func:`_noise_amplification`)."""
+
+
 @dataclass
 class _RowParts:
     """The weak-form rows as they are gathered, window length by window length, flight by
@@ -304,60 +322,43 @@ def _condition_rows(
         phi, d1, d2 = _test_function(nw, h)
         norm = float(phi.sum())
         amp2 = _noise_amplification(phi, d1, d2, frame)
-        kernels.append((nw, max(1, int(round(stride * (nw - 1)))), phi, d1, d2, norm, 1.0 / amp2))
+        kernels.append(_Kernel(nw, max(1, int(round(stride * (nw - 1)))), phi, d1, d2, norm, 1.0 / amp2))
     parts.scales.append(_centrifugal_rms(xs, ys, frame))
     for b in range(balls.size):
         for start, stop in _runs(free[:, b]):
             used = False
-            for nw, step_w, phi, d1, d2, norm, wt in kernels:
-                starts = np.arange(start, stop - nw + 1, step_w)
+            for kernel in kernels:
+                starts = np.arange(start, stop - kernel.samples + 1, kernel.step)
                 if starts.size == 0:
                     continue
-                ix = starts[:, None] + np.arange(nw)[None, :]  # (windows, nw)
-                _window_rows(
-                    parts,
-                    X[ix, b],
-                    Y[ix, b],
-                    ex[ix, b],
-                    ey[ix, b],
-                    fields,
-                    ix,
-                    b,
-                    frame,
-                    phi,
-                    d1,
-                    d2,
-                    norm,
-                    wt,
-                )
+                ix = starts[:, None] + np.arange(kernel.samples)[None, :]  # (windows, samples)
+                _window_rows(parts, kernel, frame, ix, b, X, Y, ex, ey, fields)
                 used = True
             parts.flight_id += int(used)
 
 
 def _window_rows(
     parts: _RowParts,
-    xw: np.ndarray,
-    yw: np.ndarray,
-    exw: np.ndarray,
-    eyw: np.ndarray,
-    fields: list[tuple[np.ndarray, np.ndarray]],
+    kernel: _Kernel,
+    frame: _FrameMap,
     ix: np.ndarray,
     b: int,
-    frame: _FrameMap,
-    phi: np.ndarray,
-    d1: np.ndarray,
-    d2: np.ndarray,
-    norm: float,
-    wt: float,
+    X: np.ndarray,
+    Y: np.ndarray,
+    ex: np.ndarray,
+    ey: np.ndarray,
+    fields: list[tuple[np.ndarray, np.ndarray]],
 ) -> None:
-    """Two rows (x, y) per window of one flight of ball ``b`` at the samples ``ix``
-    (windows × samples), into ``parts``: positions ``xw``, ``yw`` (m) and the model's body
-    effects ``exw``, ``eyw`` (m/s²) there."""
+    """Two rows (x, y) per window of one flight of ball ``b`` over the frames ``ix``
+    (windows × samples), into ``parts``, from the (time × ball) positions ``X``, ``Y`` (m),
+    the model's body effects ``ex``, ``ey`` (m/s²) and the library's ``fields``."""
+    phi, d1, d2, norm = kernel.phi, kernel.d1, kernel.d2, kernel.norm
+    xw, yw = X[ix, b], Y[ix, b]
     n = ix.shape[0]
     # ⟨a⟩ − ⟨pseudo⟩ exactly (integration by parts: ⟨r⟩ = r·φ/∫φ,
     # ⟨v⟩ = −r·φ'/∫φ), − ⟨model body effects⟩.
-    a0x = (xw @ d2 - exw @ phi) / norm
-    a0y = (yw @ d2 - eyw @ phi) / norm
+    a0x = (xw @ d2 - ex[ix, b] @ phi) / norm
+    a0y = (yw @ d2 - ey[ix, b] @ phi) / norm
     rx, ry = (xw @ phi) / norm, (yw @ phi) / norm
     ux, uy = -(xw @ d1) / norm, -(yw @ d1) / norm
     cx, cy = frame.centrifugal(rx, ry)
@@ -376,5 +377,5 @@ def _window_rows(
     parts.lhs.append(lhs)
     parts.theta.append(th)
     parts.flights.append(np.full(2 * n, parts.flight_id))
-    parts.weights.append(np.full(2 * n, wt))
+    parts.weights.append(np.full(2 * n, kernel.weight))
     parts.n_windows += n
