@@ -21,7 +21,16 @@ import numpy as np
 
 from . import _exact
 
-__all__ = ["Axis", "trend_error", "points_trend_error", "quadratic", "surrogate_refine", "resolved", "MIN_REGION", "DIVERGED_PENALTY"]
+__all__ = [
+    "Axis",
+    "trend_error",
+    "points_trend_error",
+    "quadratic",
+    "surrogate_refine",
+    "resolved",
+    "MIN_REGION",
+    "DIVERGED_PENALTY",
+]
 
 #: A score at or above this is a failed evaluation (a diverged run), not a number to fit.
 DIVERGED_PENALTY = 1e12
@@ -151,7 +160,9 @@ def quadratic(points: dict[float, Any], score: Score = _plain) -> tuple[np.ndarr
 MIN_REGION = 0.015
 
 
-def surrogate_refine(points: dict[float, Any], evaluate: Any, u_c: float, h: float, rounds: int = 5, score: Score = _plain) -> tuple[float, float | None, float, str]:
+def surrogate_refine(
+    points: dict[float, Any], evaluate: Any, u_c: float, h: float, rounds: int = 5, score: Score = _plain
+) -> tuple[float, float | None, float, str]:
     """A one-parameter fit from few evaluations, by a trust region round the screening's
     linear estimate ``u_c`` on the unit search axis: four points at ± h and ± h/3, then a
     least-squares parabola through the evaluations within ± 1.5 h of the centre.
@@ -167,7 +178,8 @@ def surrogate_refine(points: dict[float, Any], evaluate: Any, u_c: float, h: flo
 
     Each move costs two or three evaluations; after ``rounds`` moves, or once the region
     would shrink below ± :data:`MIN_REGION` (the score's jitter, not its trend, decides
-    below that), the best evaluation is taken. ``points`` (u -> score) may already hold evaluations (the baseline at the null
+    below that), the best evaluation is taken. ``points`` (u -> score) may already hold
+    evaluations (the baseline at the null
     value); ``evaluate(us)`` adds evaluations to it. Returns (u of the fit, its error in u or
     None, σ_S of the last parabola, a note). The error is √(1/a + var(u₀)) as in
     :func:`trend_error`: the Δχ² = 1 half-width plus the vertex's own
@@ -190,7 +202,9 @@ def surrogate_refine(points: dict[float, Any], evaluate: Any, u_c: float, h: flo
             return None
         (a, b, _c0), cov, sigma = q
         ss = [score(sc) for sc in local.values()]
-        if not (a > 0 and math.isfinite(sigma) and sigma <= max(3.0, 0.05 * min(ss), 0.15 * (max(ss) - min(ss)))):
+        if not (
+            a > 0 and math.isfinite(sigma) and sigma <= max(3.0, 0.05 * min(ss), 0.15 * (max(ss) - min(ss)))
+        ):
             return None
         return a, b, sigma, cov
 

@@ -83,7 +83,9 @@ UNSTATED_RULE_PRIOR: dict[str, tuple[str, float]] = {
 }
 
 
-def prior_for(observable: str, rule_stated: bool, prior: dict[str, tuple[str, float]] | None = None) -> tuple[str, float]:
+def prior_for(
+    observable: str, rule_stated: bool, prior: dict[str, tuple[str, float]] | None = None
+) -> tuple[str, float]:
     """The (kind, τ0) prior of ``observable``'s discrepancy."""
     p = DISCREPANCY_PRIOR if prior is None else prior
     if not rule_stated and observable in UNSTATED_RULE_PRIOR and observable in RULED:
@@ -98,13 +100,27 @@ def check_prior(prior: Any) -> dict[str, tuple[str, float]]:
     if prior is None:
         return out
     if not isinstance(prior, dict):
-        raise invalid("discrepancy_prior", prior, "must be a dict {observable: ('relative' | 'absolute', scale > 0)}")
+        raise invalid(
+            "discrepancy_prior", prior, "must be a dict {observable: ('relative' | 'absolute', scale > 0)}"
+        )
     for k, v in prior.items():
         if k not in OBSERVABLES:
-            raise invalid("discrepancy_prior", k, f"must name an observable ({', '.join(sorted(OBSERVABLES))})")
-        ok = isinstance(v, (tuple, list)) and len(v) == 2 and v[0] in ("relative", "absolute") and isinstance(v[1], (int, float)) and not isinstance(v[1], bool) and math.isfinite(v[1]) and v[1] > 0
+            raise invalid(
+                "discrepancy_prior", k, f"must name an observable ({', '.join(sorted(OBSERVABLES))})"
+            )
+        ok = (
+            isinstance(v, (tuple, list))
+            and len(v) == 2
+            and v[0] in ("relative", "absolute")
+            and isinstance(v[1], (int, float))
+            and not isinstance(v[1], bool)
+            and math.isfinite(v[1])
+            and v[1] > 0
+        )
         if not ok:
-            raise invalid(f"discrepancy_prior[{k!r}]", v, "must be ('relative' | 'absolute', a finite scale > 0)")
+            raise invalid(
+                f"discrepancy_prior[{k!r}]", v, "must be ('relative' | 'absolute', a finite scale > 0)"
+            )
         out[k] = (str(v[0]), float(v[1]))
     return out
 
@@ -129,9 +145,16 @@ class Fit:
     """Σ r²/v with every scale at its prior centre τ0 (plus 25 per unpredicted row): a
     yardstick common to all models, for how much of a misfit a candidate removes."""
 
+    def scales(self) -> dict[str, tuple[float, float]]:
+        """Each observable's fitted scale beside its prior centre: name -> (τ, τ0)."""
+        return {o: (t, self.prior[o][1]) for o, t in self.tau.items()}
+
     def implausible(self, plausible: float) -> dict[str, tuple[float, float]]:
-        """Observables whose fitted scale exceeds ``plausible`` × τ0: name -> (τ, bound)."""
-        return {o: (t, plausible * self.prior[o][1]) for o, t in self.tau.items() if t > plausible * self.prior[o][1]}
+        """Observables whose fitted scale exceeds ``plausible`` × τ0: name -> (τ, bound).
+        The plausibility test is the verdict's (:func:`pmill_rs.diagnosis.verdict.implausible`,
+        which reads :meth:`scales`); this is the same test on one fit, for callers below the
+        diagnosis, which this module may not import."""
+        return {o: (t, plausible * t0) for o, (t, t0) in self.scales().items() if t > plausible * t0}
 
 
 def _grid(t0: float, width: float) -> np.ndarray:
@@ -140,7 +163,15 @@ def _grid(t0: float, width: float) -> np.ndarray:
     return t0 * _exact.exp(np.linspace(-4.0 * width, 4.5 * width, 69))
 
 
-def fit(comp_table: pl.DataFrame, scored: list[int], *, width: float = 1.0, prior: dict[str, tuple[str, float]] | None = None, fixed: dict[str, tuple[float, float]] | None = None, floor: float = 0.02) -> Fit:
+def fit(
+    comp_table: pl.DataFrame,
+    scored: list[int],
+    *,
+    width: float = 1.0,
+    prior: dict[str, tuple[str, float]] | None = None,
+    fixed: dict[str, tuple[float, float]] | None = None,
+    floor: float = 0.02,
+) -> Fit:
     """Fit the discrepancy scales to a comparison's table (columns ``row``, ``observable``,
     ``value``, ``sigma``, ``prediction``, ``prediction_sigma``, ``used``, and
     ``counting_rule`` if present) over the ``scored`` rows. Each observable's scale is the
@@ -193,7 +224,12 @@ def fit(comp_table: pl.DataFrame, scored: list[int], *, width: float = 1.0, prio
             lt = _exact.log(g)
             v = base_v[sel][None, :] + (g[:, None] * s[None, :]) ** 2
             per_row = r2[sel][None, :] / v + _exact.log(v / sm[sel][None, :] ** 2)
-            terms = np.array([_exact.fsum(row) + ((lt[k] - math.log(t0)) / width) ** 2 for k, row in enumerate(per_row.tolist())])
+            terms = np.array(
+                [
+                    _exact.fsum(row) + ((lt[k] - math.log(t0)) / width) ** 2
+                    for k, row in enumerate(per_row.tolist())
+                ]
+            )
             j = int(np.argmin(terms))
             # A parabola through the grid's three best points refines ln τ (smooth terms).
             if 0 < j < g.size - 1:
@@ -207,7 +243,10 @@ def fit(comp_table: pl.DataFrame, scored: list[int], *, width: float = 1.0, prio
                 gj = float(g[j])
             v = base_v[sel] + (gj * s) ** 2
             tau[o] = gj
-            score += _exact.fsum((r2[sel] / v + _exact.log(v / sm[sel] ** 2)).tolist()) + ((math.log(gj) - math.log(t0)) / width) ** 2
+            score += (
+                _exact.fsum((r2[sel] / v + _exact.log(v / sm[sel] ** 2)).tolist())
+                + ((math.log(gj) - math.log(t0)) / width) ** 2
+            )
             chi2 += _exact.fsum((r2[sel] / v).tolist())
         sig_eff[np.flatnonzero(sel)] = np.sqrt(v)
     # Rows outside the scored set keep a σ_eff with their observable's scale.
@@ -218,6 +257,18 @@ def fit(comp_table: pl.DataFrame, scored: list[int], *, width: float = 1.0, prio
             s1 = abs(p[i]) if kind == "relative" else 1.0
             sig_eff[i] = math.sqrt(base_v[i] + (tau[o] * s1) ** 2)
     table = t.with_columns(pl.Series("sigma_eff", sig_eff)).with_columns(
-        pl.when(pl.col("used") & pl.col("sigma_eff").is_not_nan()).then((pl.col("value") - pl.col("prediction")) / pl.col("sigma_eff")).otherwise(None).alias("z_eff")
+        pl.when(pl.col("used") & pl.col("sigma_eff").is_not_nan())
+        .then((pl.col("value") - pl.col("prediction")) / pl.col("sigma_eff"))
+        .otherwise(None)
+        .alias("z_eff")
     )
-    return Fit(score=score, chi2=chi2, n=len(want), lost=lost, tau=tau, prior=priors, table=table, chi2_at_prior=chi2_prior)
+    return Fit(
+        score=score,
+        chi2=chi2,
+        n=len(want),
+        lost=lost,
+        tau=tau,
+        prior=priors,
+        table=table,
+        chi2_at_prior=chi2_prior,
+    )

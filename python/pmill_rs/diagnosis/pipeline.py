@@ -1,0 +1,287 @@
+""":func:`diagnose`: the stages of :mod:`pmill_rs.diagnosis` in order — probes, rounds of
+screening and refinement along the forward selection (and its alternative path), the
+joint refit, the probabilities, the verdict, the separating drop tests."""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Sequence
+
+import polars as pl
+
+from .. import _core
+from .. import measurements as _meas
+from .._progress import Log
+from ..comparison import Comparison
+from ..errors import invalid
+from ..options import RunOptions, takes_run_options
+from ..tracks import with_tracks
+from . import verdict as _verdict
+from .candidates import Spec, _spec_model, candidate_specs
+from .context import _Context, probe_step
+from .joint import _joint_fit, claim_values
+from .probabilities import _probabilities, _separating_tests, _set_values, _top_fitted_set
+from .result import CandidateResult, Claim, Diagnosis, _JointFit
+from .scoring import _Score
+from .selection import Path, alternative, choose_path, forward
+from .settings import SETTING_FIELDS, DiagnoseSettings
+
+__all__ = ["diagnose"]
+
+_DEFAULTS = DiagnoseSettings()
+
+
+def _settings(settings: DiagnoseSettings | None, keywords: dict[str, Any]) -> DiagnoseSettings:
+    """The settings from ``diagnose``'s keywords; with ``settings``, the keywords that
+    differ from their defaults override its fields."""
+    if settings is None:
+        return DiagnoseSettings(**keywords)
+    if not isinstance(settings, DiagnoseSettings):
+        raise invalid(
+            "settings", type(settings).__name__, "must be a pmill_rs.diagnosis.DiagnoseSettings (or None)"
+        )
+    given = {}
+    for name, value in keywords.items():
+        default = getattr(_DEFAULTS, name) if name != "floors" else None
+        if not (value is default or (type(value) is type(default) and value == default)):
+            given[name] = value
+    return settings.replace(**given) if given else settings
+
+
+@takes_run_options(revolutions=20, warmup=5, workers=2)
+def diagnose(
+    model: Any,
+    measurements: _meas.Source,
+    candidates: Sequence[Any] | None = None,
+    *,
+    top: int = 3,
+    grid: int = 6,
+    refine: int = 4,
+    floor: float = 0.02,
+    floors: dict[str, tuple[float, float]] | None = None,
+    threshold: float = _verdict.THRESHOLD,
+    acceptable: float = _verdict.ACCEPTABLE,
+    rate_constant: float | None = None,
+    discrepancy: str = "estimated",
+    discrepancy_prior: dict[str, tuple[str, float]] | None = None,
+    width: float = 1.0,
+    plausible: float = _verdict.PLAUSIBLE,
+    ensemble: Any = "auto",
+    ensemble_size: int = 6,
+    probe_starts: int = 6,
+    probe_revolutions: float = 4,
+    select: bool = False,
+    max_effects: int = 3,
+    parameters: Sequence[str] | bool = False,
+    tracks: pl.DataFrame | None = None,
+    refinement: str = "auto",
+    settings: DiagnoseSettings | None = None,
+    run: RunOptions,
+) -> Diagnosis:
+    """Which effect of ``candidates`` (default: the whole catalog,
+    :func:`pmill_rs.effects.catalog`; names, :class:`~pmill_rs.effects.EffectInfo` or
+    :class:`Spec`) is missing from ``model`` to explain ``measurements`` (a path or
+    DataFrame)? How it works: :mod:`pmill_rs.diagnosis`; when it claims:
+    :mod:`pmill_rs.diagnosis.verdict`. Every other keyword is a field of
+    :class:`~pmill_rs.diagnosis.settings.DiagnoseSettings` (its docstring says what each
+    does); ``settings``: a DiagnoseSettings, whose fields the keywords that differ from
+    their defaults override. ``tracks``: camera tracks beside the table: the speeds they
+    show join it as rows (:func:`pmill_rs.tracks.observables`), which pin a mis-set speed
+    ratio or mill speed. The simulations (``revolutions``, ``warmup``, ``workers``,
+    ``progress``, ``client``, ``cache_dir``; all of a phase share one pool of ``workers``
+    threads) are :class:`~pmill_rs.options.RunOptions`."""
+    keywords = {name: value for name, value in locals().items() if name in SETTING_FIELDS}
+    t0 = time.perf_counter()
+    if not isinstance(model, _core.Model):
+        raise invalid(
+            "model", type(model).__name__, "must be a pmill_rs.Model (the diagnosis adds effects to it)"
+        )
+    s = _settings(settings, keywords)
+    if tracks is not None:
+        # The tracks' rows are merged by the caller of the comparisons: here.
+        measurements = with_tracks(measurements, tracks, model)
+    meas = _meas.load(measurements, model)
+    specs = candidate_specs(model, candidates, s.parameters)
+    ctx = _Context(model, meas, s, run, Log(run.progress, "diagnose"), s.disc, t0)
+    probe_step(ctx)
+
+    return _pipeline(ctx, specs)
+
+
+def _pipeline(ctx: _Context, specs: list[Spec]) -> Diagnosis:
+    """Steps 1–7 on the probed context: the rounds, the joint refit, the probabilities, the
+    verdict and the separating drop tests, as a :class:`Diagnosis`."""
+    s, model = ctx.settings, ctx.model
+    # 1–3. Forward selection. Each round screens the remaining candidates on top of the
+    # model so far (one probe simulation per condition each, with the baseline in the same
+    # pool), refines the best few with full one-parameter fits, and adds the best while it
+    # beats the model so far by ΔBIC ≥ threshold (and is claimable); the chosen set is then
+    # refitted jointly.
+    main = Path()
+    scored_rows = forward(ctx, main, model, list(specs), None, 0)
+    alt = alternative(ctx, main, specs, scored_rows)
+    base, base_comp, results, chosen = main.rounds[0]
+    scored = scored_rows if scored_rows is not None else base_comp.used["row"].to_numpy()
+    n = int(scored.size)
+    main, alt = choose_path(ctx, main, alt, n)
+    other = [(alt.rounds, list(alt.selected))] if alt.selected else []
+    path_joint = _joint_step(ctx, main.selected, scored)
+    selected, joint, probabilities = _most_probable(ctx, main, other, path_joint, n)
+
+    # 4. verdict.
+    ranked = sorted(chosen, key=lambda c: -c.delta_bic)
+    values, errors = claim_values(selected, joint)
+    accepted = joint is not None and joint.accepted
+    final_fit = (
+        joint.score.fit
+        if joint is not None and accepted
+        else (selected[-1].discrepancy if selected else base.fit)
+    )
+    rule = s.rule
+    v = _verdict.verdict(
+        selected,
+        ranked,
+        base,
+        n,
+        rule,
+        select=s.select,
+        joint=joint,
+        values=values,
+        errors=errors,
+        final_fit=final_fit,
+    )
+    selected = v.selected
+    text, separating = v.text, None
+    if probabilities.height > 1:
+        top2 = probabilities.head(2).rows(named=True)
+        text += _verdict.probability_clause(top2)
+        # Which cheap measurement would tell the two apart: to decide when the answer is not
+        # decisive, and to check it when it is (a probability is only as good as the
+        # candidates and the data: a held-out pair was claimed wrongly at P 0.93).
+        fitted_values = _set_values(main.rounds, main.selected, path_joint, other)
+        ka, kb = frozenset(top2[0]["members"]), frozenset(top2[1]["members"])
+        if s.select and ka in fitted_values and kb in fitted_values:
+            separating = _separating_tests(model, ctx.meas, fitted_values[ka], fitted_values[kb])
+            text += _verdict.separating_clause(separating, top2[0]["probability"])
+    if ctx.infos:
+        text += _verdict.multistable_clause(ctx.infos.values())
+
+    shown = (selected[0] if selected else None) or (ranked[0] if ranked else None)
+    screened = _screened(ctx, shown)
+    ctx.say("verdict: " + text)
+    return Diagnosis(
+        model=model,
+        measurements=ctx.meas,
+        baseline=base_comp,
+        baseline_table=base.table,
+        baseline_chi2=base.plain_chi2,
+        n=n,
+        candidates=results,
+        floor=float(s.floor),
+        floors=dict(s.floors or {}),
+        threshold=float(s.threshold),
+        acceptable=float(s.acceptable),
+        best=selected[0] if selected else None,
+        verdict=text,
+        screened_comparison=screened,
+        wall_time_s=time.perf_counter() - ctx.t0,
+        timings=ctx.timings,
+        evaluations=ctx.variants,
+        mill_runs=ctx.runs,
+        fits=v.fits,
+        claimed=[Claim(c.effect, c.path, values[c.path], errors[c.path], c.spec.kind) for c in selected],
+        selected=selected,
+        alternative=[c for _, path_x in other for c in path_x],
+        rounds=[r[2] for r in main.rounds],
+        joint=joint,
+        path_steps=_path_steps(base, base_comp, main.rounds, selected, joint),
+        separating=separating,
+        probabilities=probabilities,
+        discrepancy=base.fit,
+        ensembles=ctx.infos,
+        ensemble=ctx.ens,
+        plausible=float(s.plausible),
+        outside_catalog=v.outside_catalog,
+        settings=s,
+        run=ctx.run,
+    )
+
+
+def _most_probable(
+    ctx: _Context,
+    main: Path,
+    other: list[tuple[list[Any], list[CandidateResult]]],
+    joint: _JointFit | None,
+    n: int,
+) -> tuple[list[CandidateResult], _JointFit | None, pl.DataFrame]:
+    """(the selection cut to the most probable set, its joint refit, the probabilities).
+    The claim is the most probable set: the forward path and the prior of
+    :func:`_probabilities` agree by construction, but a joint refit can make a shorter
+    prefix of the path the more probable set, and then the later choices are not claimed."""
+    s = ctx.settings
+    rounds, selected = main.rounds, main.selected
+    path_selected = list(selected)
+    probabilities = _probabilities(rounds, selected, joint, n, s.threshold, s.select, path_selected, other)
+    if s.select and selected:
+        names = [c.effect for c in selected]
+        k_top = _verdict.most_probable_prefix(_top_fitted_set(probabilities), names)
+        if k_top is not None:
+            ctx.say(
+                f"most probable set: {' + '.join(names[:k_top]) or 'nothing missing'};"
+                f" not claimed: {', '.join(names[k_top:])}"
+            )
+            selected = selected[:k_top]
+            if joint is not None and len(joint.paths) != len(selected):
+                joint = None
+            probabilities = _probabilities(
+                rounds, selected, joint, n, s.threshold, s.select, path_selected, other
+            )
+    return selected, joint, probabilities
+
+
+def _joint_step(ctx: _Context, selected: list[CandidateResult], scored: Any) -> _JointFit | None:
+    """Joint refit of the chosen set (two or more): a quadratic surrogate of the score over
+    all their parameters at once, from a small design round the sequential values (centre,
+    ± along each axis, ± along each pair's diagonals), its vertex evaluated once more; the
+    covariance is 2 H⁻¹ of the surrogate's Hessian (the score is −2 ln of the posterior)."""
+    if len(selected) < 2:
+        return None
+    t2 = time.perf_counter()
+
+    def evaluate(ms: list[Any]) -> list[_Score]:
+        return [ctx.score(c, scored) for c in ctx.comparisons(ms, n_fitted=len(selected))]
+
+    joint = _joint_fit(ctx.model, selected, say=ctx.say, evaluate=evaluate)
+    ctx.timings["joint"] = time.perf_counter() - t2
+    return joint
+
+
+def _path_steps(
+    base: _Score,
+    base_comp: Comparison,
+    rounds: list[Any],
+    selected: list[CandidateResult],
+    joint: _JointFit | None,
+) -> list[tuple[str, Comparison, float]]:
+    """(label, comparison, score S) of baseline → + A → + A + B → joint refit."""
+    path_rows: list[tuple[str, Comparison, float]] = [("baseline", base_comp, base.chi2)]
+    for k, c in enumerate(selected):
+        assert c.comparison is not None
+        sc_k = rounds[k + 1][0] if k + 1 < len(rounds) else None
+        lbl = "+ " + " + ".join(x.effect for x in selected[: k + 1])
+        path_rows.append((lbl, sc_k.comp, sc_k.chi2) if sc_k is not None else (lbl, c.comparison, c.score))
+    if joint is not None and joint.accepted:
+        label = "joint refit of " + " + ".join(x.effect for x in selected)
+        path_rows.append((label, joint.score.comp, joint.score.chi2))
+    return path_rows
+
+
+def _screened(ctx: _Context, shown: CandidateResult | None) -> Comparison | None:
+    """The claimed (or best) candidate at its screened (linear) value, on the model as
+    given: the middle step of the error history."""
+    if shown is None:
+        return None
+    x = shown.linear_value if math.isfinite(shown.linear_value) else shown.spec.probe
+    x = min(max(x, shown.spec.lower), shown.spec.upper)
+    return ctx.comparisons([_spec_model(ctx.model, shown.spec, x)])[0]

@@ -1,0 +1,187 @@
+"""Steps 1–5 as rounds: each round screens the remaining candidates on top of the model so
+far, refines the best few, and the forward selection adds the best while it beats the
+model before it (:func:`pmill_rs.diagnosis.verdict.selectable`); a near tie in round 0 is
+followed from its runner-up too (the alternative path), and the path that holds the most
+probable set is the selection."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..comparison import Comparison
+from ..errors import InvalidParameterError, invalid
+from ..params import set_params
+from . import verdict as _verdict
+from .candidates import Spec, _respec, _spec_model
+from .context import _Context
+from .probabilities import _probabilities, _top_fitted_set
+from .refinement import refine
+from .result import CandidateResult
+from .scoring import _Score
+from .screening import screen
+
+__all__: list[str] = []
+
+#: One round: (its baseline's score, its baseline's comparison, every candidate screened,
+#: the candidates refined).
+Round = tuple[_Score, Comparison, list[CandidateResult], list[CandidateResult]]
+
+
+@dataclass
+class Path:
+    """One path of the forward selection: its rounds and its choices, in order."""
+
+    rounds: list[Round] = field(default_factory=list)
+    selected: list[CandidateResult] = field(default_factory=list)
+
+
+def one_round(
+    ctx: _Context,
+    current: Any,
+    round_specs: list[Spec],
+    label: str,
+    scored: np.ndarray | None,
+    min_lead: float | None,
+    current_comp: Comparison | None = None,
+) -> tuple[_Score, Comparison, np.ndarray, list[CandidateResult], list[CandidateResult]]:
+    """Screen ``round_specs`` on top of ``current`` and refine the best few: (the round's
+    baseline score and comparison, the scored rows, every candidate, those refined).
+    ``min_lead``: in a later round, the screened Δχ² below which none is refined."""
+    say, top, threshold = ctx.say, ctx.settings.top, ctx.settings.threshold
+    base, base_comp, scored, results = screen(ctx, current, round_specs, label, scored, current_comp)
+    order = sorted(results, key=lambda c: -c.linear_delta_chi2)
+    say("screening: " + ", ".join(f"{c.effect} {c.linear_delta_chi2:.0f}" for c in order))
+    # 3. refinement of the best few: a grid for all of them in one pool, then the brackets.
+    # Candidates whose screened Δχ² is below a tenth of the leader's (and below the claim
+    # threshold) cannot win after a full fit unless the linearisation fails badly: only
+    # the leader is refined then, which keeps the cost down.
+    lead = max(order[0].linear_delta_chi2, 0.0)
+    # Below a quarter of the threshold a runner-up is not refined either: on data the model
+    # fits, every screened Δχ² is of the order of the jitter and refining all of them would
+    # only spend simulations.
+    floor = max(min(0.1 * lead, threshold), threshold / 4)
+    chosen = [c for c in order[: min(top, len(order))] if c is order[0] or c.linear_delta_chi2 >= floor]
+    if min_lead is not None and lead < min_lead:
+        # A later round of the selection: nothing screened comes near the threshold.
+        say(f"{label}: no candidate screens above Δχ² {min_lead:g}: none refined")
+        return base, base_comp, scored, results, []
+    refine(ctx, current, chosen, base, scored)
+    return base, base_comp, scored, results, chosen
+
+
+def _round_specs(ctx: _Context, current: Any, remaining: list[Spec], label: str) -> list[Spec]:
+    """The remaining candidates respecified for the model so far, less those that cannot
+    join it."""
+    out = []
+    for sp in remaining:
+        sp = _respec(current, sp)
+        try:
+            _spec_model(current, sp, sp.probe)
+        except InvalidParameterError as e:
+            # A candidate that cannot join what was chosen (wall_damping sets the volume
+            # law's dashpot, which a chosen Hertz law does not have): not a candidate now.
+            ctx.say(f"{label}: {sp.effect} cannot be combined with the model so far ({e.expected or e})")
+            continue
+        out.append(sp)
+    return out
+
+
+def forward(
+    ctx: _Context, path: Path, current: Any, remaining: list[Spec], scored_rows: np.ndarray | None, first: int
+) -> np.ndarray | None:
+    """The forward selection from round ``first`` on, ``path.selected`` chosen so far (set
+    in ``current``): appends to ``path``; returns the scored rows."""
+    s = ctx.settings
+    select, rule, threshold = s.select, s.rule, s.threshold
+    rounds, selected = path.rounds, path.selected
+    for step in range(first, s.max_effects if select else 1):
+        label = "baseline" if step == 0 else "with " + " + ".join(c.effect for c in selected)
+        round_specs = _round_specs(ctx, current, remaining, label)
+        if not round_specs:
+            if step == 0:
+                raise invalid(
+                    "candidates", [sp.effect for sp in remaining], "none of them can be added to this model"
+                )
+            break
+        min_lead = None if step == 0 else threshold / 2
+        current_comp = selected[-1].comparison if selected else None
+        base_r, comp_r, scored_rows, results_r, chosen_r = one_round(
+            ctx, current, round_specs, label, scored_rows, min_lead, current_comp
+        )
+        rounds.append((base_r, comp_r, results_r, chosen_r))
+        ref_r = sorted(chosen_r, key=lambda c: -(c.selection_delta_bic if select else c.delta_bic))
+        if not _verdict.selectable(ref_r[0] if ref_r else None, base_r, rule, select):
+            if select and ref_r and ref_r[0].refined and ref_r[0].delta_bic >= threshold:
+                c = ref_r[0]
+                ctx.say(
+                    f"{label}: {c.effect} not selected: its best evaluation, {c.path} = {c.value:.4g}, gains"
+                    f" ΔBIC {c.delta_bic:.1f} but its better neighbour only {c.selection_delta_bic:.1f}"
+                    " (a dip of the chaotic score, not a minimum)"
+                )
+            break
+        best = ref_r[0]
+        selected.append(best)
+        ctx.say(f"selected {best.effect}: {best.path} = {best.value:.4g} (ΔBIC {best.delta_bic:.1f})")
+        current = set_params(current, {best.path: best.value})
+        remaining = [sp for sp in remaining if sp.effect != best.effect]
+        if not remaining:
+            break
+    return scored_rows
+
+
+def alternative(ctx: _Context, main: Path, specs: list[Spec], scored_rows: np.ndarray | None) -> Path:
+    """A second path when round 0 is a near tie (:func:`~pmill_rs.diagnosis.verdict.near_tie`):
+    two candidates that explain the same rows (a global dashpot against a wall dashpot) can
+    gain within a few units of each other, and the one that loses round 0 by chance may be
+    the one whose extension explains the rest. Its path is followed too, so that its sets
+    enter the probabilities; otherwise the claim's probability would count only the sets of
+    the path that won by chance. Empty when there is no near tie."""
+    s = ctx.settings
+    alt = Path()
+    if not (s.select and main.selected and s.max_effects > 1 and len(specs) > 1):
+        return alt
+    ranked = sorted(
+        (c for c in main.rounds[0][3] if c.refined and c.n_lost == 0), key=lambda c: -c.selection_delta_bic
+    )
+    if not (len(ranked) > 1 and ranked[0].effect == main.selected[0].effect):
+        return alt
+    lead, second = ranked[0], ranked[1]
+    if not _verdict.near_tie(lead, second, s.rule):
+        return alt
+    gap = lead.selection_delta_bic - second.selection_delta_bic
+    ctx.say(
+        f"alternative path: {second.effect} gains ΔBIC {second.selection_delta_bic:.1f}, within {gap:.1f}"
+        f" of {lead.effect}: the selection follows it too"
+    )
+    alt.rounds.append(main.rounds[0])
+    alt.selected.append(second)
+    ctx.say(
+        f"selected {second.effect} (alternative path): {second.path} = {second.value:.4g}"
+        f" (ΔBIC {second.delta_bic:.1f})"
+    )
+    current = set_params(ctx.model, {second.path: second.value})
+    forward(ctx, alt, current, [sp for sp in specs if sp.effect != second.effect], scored_rows, 1)
+    return alt
+
+
+def choose_path(ctx: _Context, main: Path, alt: Path, n: int) -> tuple[Path, Path]:
+    """(the selection, the other path): the path that holds the most probable fitted set."""
+    if not alt.selected:
+        return main, alt
+    threshold, select = ctx.settings.threshold, ctx.settings.select
+    pre = _probabilities(
+        main.rounds, main.selected, None, n, threshold, select, main.selected, [(alt.rounds, alt.selected)]
+    )
+    top_pre = _top_fitted_set(pre)
+
+    def leads(names: list[str]) -> bool:
+        return bool(top_pre) and top_pre == set(names[: len(top_pre)])
+
+    if leads([c.effect for c in alt.selected]) and not leads([c.effect for c in main.selected]):
+        held = " + ".join(c.effect for c in alt.selected[: len(top_pre)])
+        ctx.say(f"the alternative path holds the most probable set ({held}): it is the selection")
+        return alt, main
+    return main, alt

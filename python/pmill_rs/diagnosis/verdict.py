@@ -1,0 +1,364 @@
+"""When does the diagnosis claim? The verdict rule, in one place.
+
+The rule (``discrepancy="estimated"``, the default; ΔBIC = S_before − S_fit − k ln n):
+
+1. A candidate is *claimable* when it is refined, gains ΔBIC ≥ ``threshold`` (default 10)
+   over the model before it, predicts every scored row, and leaves a plausible discrepancy
+   (every scale ≤ ``plausible`` × its prior centre τ0, default 5) or removes at least
+   :data:`EXPLAINED` of the baseline's excess misfit. With ``select=True`` a round's best
+   only needs ΔBIC ≥ ``threshold`` on its :attr:`~CandidateResult.selection_gain`; the
+   chosen set as a whole must then meet the same plausible-or-:data:`EXPLAINED` test.
+2. Nothing claimed: the model *fits* when the baseline's own scales are plausible, and the
+   misfit lies *outside the catalog* when they are not.
+
+With ``discrepancy="fixed"`` the plausibility test is χ²/dof ≤ ``acceptable`` (default 2).
+The claim is the most probable set of the probabilities (:func:`most_probable_prefix`);
+below :data:`DECISIVE` it is called not decisive. Every constant that decides a claim is
+here; :func:`verdict` is the rule as a pure function of the scores.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Iterable
+
+import polars as pl
+
+from .. import measurements as _meas
+
+if TYPE_CHECKING:  # types only: the rule reads the records, it builds none of them
+    from ..comparison import EnsembleInfo
+    from ..discrepancy import Fit
+    from .result import CandidateResult, _JointFit
+    from .scoring import _Score
+
+__all__ = [
+    "THRESHOLD",
+    "ACCEPTABLE",
+    "PLAUSIBLE",
+    "EXPLAINED",
+    "DECISIVE",
+    "ALTERNATIVE_GAP",
+    "SEPARATES_Z",
+    "NOT_DECISIVELY_BETTER",
+    "Rule",
+    "Verdict",
+    "implausible",
+    "claimable",
+    "verdict",
+]
+
+#: ΔBIC a claim needs by default: "very strong evidence" (Kass & Raftery); the held-out
+#: single-effect benchmark matrix made no false claim on null data at 10.
+THRESHOLD = 10.0
+#: The largest χ²/dof a claim may leave with fixed floors (``discrepancy="fixed"``).
+ACCEPTABLE = 2.0
+#: A discrepancy scale beyond this multiple of its prior centre τ0 is more than
+#: implementations of one model differ by (the log-normal prior's upper 5 % point at w = 1).
+PLAUSIBLE = 5.0
+#: Share of the baseline's excess misfit (at the prior-centre discrepancy) a candidate must
+#: remove to be claimed although some discrepancy scale it leaves is still implausible.
+EXPLAINED = 0.75
+#: Below this probability of the most probable set the verdict calls it not decisive.
+DECISIVE = 0.9
+#: Round 0 is a near tie when its runner-up gains within this many claim thresholds of its
+#: leader (ΔBIC): the selection is then followed from the runner-up too. At 1, a runner-up
+#: e^(−threshold/2) as probable as the leader (0.7 % at 10) still gets its path: a held-out
+#: pair (wall_damping + viscous_drag) was claimed as a global dashpot at P 0.93 because
+#: the wall dashpot lost round 0 and its extension was never fitted.
+ALTERNATIVE_GAP = 1.0
+#: A drop test separates two candidate sets when their predictions differ by this many
+#: standard uncertainties of the measurement.
+SEPARATES_Z = 3.0
+#: A single claim is "not decisively better" than a claimable runner-up within this ΔBIC
+#: (e^(−3) ≈ 5 % as probable).
+NOT_DECISIVELY_BETTER = 6.0
+
+
+@dataclass(frozen=True)
+class Rule:
+    """The settings that decide a claim (see the module docstring)."""
+
+    threshold: float = THRESHOLD
+    acceptable: float = ACCEPTABLE
+    plausible: float = PLAUSIBLE
+    estimated: bool = True
+    """The discrepancy is estimated (the score S); False: fixed floors (χ²)."""
+    prior: dict[str, tuple[str, float]] = field(default_factory=dict)
+    """The discrepancy prior the user gave, over the defaults (for the counting-rule hint)."""
+
+
+@dataclass
+class Verdict:
+    """The verdict: its text (before the probabilities' clauses), what is claimed."""
+
+    text: str
+    fits: bool
+    outside_catalog: bool
+    selected: list[CandidateResult]
+    """What is claimed (empty when nothing is)."""
+    partial: list[CandidateResult]
+    """A selected set refused as a whole (it leaves an implausible discrepancy)."""
+
+
+def implausible(fit: Fit, plausible: float) -> dict[str, tuple[float, float]]:
+    """Observables whose fitted discrepancy scale τ exceeds ``plausible`` × τ0: name -> (τ,
+    bound)."""
+    return {o: (t, plausible * t0) for o, (t, t0) in fit.scales().items() if t > plausible * t0}
+
+
+def share(before: Fit | None, after: Fit | None) -> float:
+    """The share of the excess misfit before (χ² at the prior-centre discrepancy, above its
+    dof) that is gone after: a yardstick common to both models."""
+    if before is None or after is None:
+        return math.nan
+    excess = before.chi2_at_prior - before.n
+    return (before.chi2_at_prior - after.chi2_at_prior) / excess if excess > 0 else math.nan
+
+
+def leaves_plausible(c: CandidateResult, rule: Rule) -> bool:
+    """The candidate's fit leaves every discrepancy scale plausible and predicts every row."""
+    return c.discrepancy is not None and not implausible(c.discrepancy, rule.plausible) and c.n_lost == 0
+
+
+def claimable(c: CandidateResult, base: _Score, rule: Rule) -> bool:
+    """Rule 1 for one candidate against the model before it (``base``)."""
+    if not c.refined or c.delta_bic < rule.threshold:
+        return False
+    if not rule.estimated:
+        return c.chi2_dof <= rule.acceptable
+    # Explains the data better than the discrepancy alone can, and either leaves a
+    # plausible discrepancy or removes nearly all (EXPLAINED) of the misfit — the rest
+    # then points to a further, smaller effect, which the next round looks for.
+    return c.n_lost == 0 and (leaves_plausible(c, rule) or share(base.fit, c.discrepancy) >= EXPLAINED)
+
+
+def selectable(best: CandidateResult | None, base: _Score, rule: Rule, select: bool) -> bool:
+    """Whether a round's best candidate joins the selection. With ``select`` it only has to
+    beat the model before it: with two effects in the data neither alone leaves a plausible
+    discrepancy, and whether the chosen set as a whole explains the data is judged after
+    the last round (:func:`verdict`)."""
+    if best is None:
+        return False
+    if not select:
+        return claimable(best, base, rule)
+    return bool(best.refined and best.selection_delta_bic >= rule.threshold and best.n_lost == 0)
+
+
+def near_tie(lead: CandidateResult, second: CandidateResult, rule: Rule) -> bool:
+    """Round 0's runner-up is claimable on its own and within :data:`ALTERNATIVE_GAP`
+    thresholds of the leader: its path is followed too."""
+    gap = lead.selection_delta_bic - second.selection_delta_bic
+    return second.selection_delta_bic >= rule.threshold and gap < ALTERNATIVE_GAP * rule.threshold
+
+
+def most_probable_prefix(top_set: set[str], names: list[str]) -> int | None:
+    """The claim is the most probable set: when that (``top_set``, the most probable fitted
+    set) is a shorter prefix of the selection ``names``, its length; else None."""
+    k_top = len(top_set)
+    if top_set != set(names) and top_set == set(names[:k_top]):
+        return k_top
+    return None
+
+
+def _describe(c: CandidateResult, v: float, e: float) -> str:
+    if c.spec.kind == "parameter":
+        was = c.spec.null if c.spec.null is not None else float("nan")
+        return f"mis-set parameter: {c.path} = {v:.4g} ± {e:.2g} (the model has {was:.4g}; calibrate it)"
+    return f"missing effect: {c.effect} with {c.path} = {v:.4g} ± {e:.2g}"
+
+
+def _scales_text(bad: dict[str, tuple[float, float]]) -> str:
+    return ", ".join(f"{o} (scale {t:.3g} > {b:.3g})" for o, (t, b) in bad.items())
+
+
+def _claim_text(
+    selected: list[CandidateResult],
+    ranked: list[CandidateResult],
+    base: _Score,
+    n: int,
+    rule: Rule,
+    joint: _JointFit | None,
+    values: dict[str, float],
+    errors: dict[str, float],
+    final_fit: Fit | None,
+) -> str:
+    text = "; ".join(_describe(c, values[c.path], errors[c.path]) for c in selected)
+    chi2_end = joint.score.plain_chi2 if joint is not None and joint.accepted else selected[-1].chi2
+    text += (
+        " (ΔBIC "
+        + ", ".join(f"{c.delta_bic:.1f}" for c in selected)
+        + " over the model before each; χ²/dof "
+        + f"{base.plain_chi2 / n:.3g} → {chi2_end / max(n - len(selected), 1):.3g})"
+    )
+    margin = NOT_DECISIVELY_BETTER
+    others = [
+        c for c in ranked[1:] if claimable(c, base, rule) and selected[0].delta_bic - c.delta_bic < margin
+    ]
+    if others and len(selected) == 1:
+        text += "; not decisively better than " + ", ".join(
+            f"{c.effect} (ΔBIC {c.delta_bic:.1f})" for c in others
+        )
+    left = implausible(final_fit, rule.plausible) if (rule.estimated and final_fit is not None) else {}
+    if left:
+        text += (
+            "; still beyond a plausible discrepancy: "
+            + _scales_text(left)
+            + ": a further effect, or one outside the catalog"
+        )
+    return text
+
+
+def _outside_text(
+    base: _Score,
+    best: CandidateResult | None,
+    partial: list[CandidateResult],
+    rule: Rule,
+    values: dict[str, float],
+    final_fit: Fit | None,
+    base_bad: dict[str, tuple[float, float]],
+) -> str:
+    assert base.fit is not None
+    what = _scales_text(base_bad)
+    hint = ""
+    stated = rule.prior
+    unstated = [
+        o for o in base_bad if o in _meas.RULED and base.fit.prior[o][1] > stated.get(o, ("", 0.0))[1]
+    ]
+    if unstated:
+        hint = (
+            "; the rows state no counting_rule: if the measurement counted departures by"
+            " another rule, say which (measurements.COUNTING_RULES)"
+        )
+    misses = f"outside the catalog: the model misses {what} by more than implementations differ"
+    if partial:
+        return (
+            f"{misses}; the best set found, "
+            + " + ".join(f"{c.effect} ({c.path} = {values.get(c.path, c.value):.3g})" for c in partial)
+            + ", still leaves "
+            + ", ".join(implausible(final_fit, rule.plausible) if final_fit is not None else {})
+            + " implausible: an effect outside the catalog (see pmill_rs.trajectory)"
+            + hint
+        )
+    if best is not None and best.delta_bic >= rule.threshold:
+        left = implausible(best.discrepancy, rule.plausible) if best.discrepancy is not None else {}
+        return (
+            f"{misses}; the best candidate, {best.effect} "
+            f"({best.path} = {best.value:.3g}), gains ΔBIC {best.delta_bic:.1f} but still leaves "
+            + (", ".join(left) or f"{best.n_lost} rows unpredicted")
+            + " implausible: an effect outside the catalog (see pmill_rs.trajectory), or several at once"
+            + hint
+        )
+    return (
+        f"{misses}, and no candidate improves it by ΔBIC ≥ {rule.threshold:g} (see pmill_rs.trajectory)"
+        + hint
+    )
+
+
+def _fixed_text(base: _Score, best: CandidateResult | None, n: int, rule: Rule) -> tuple[str, bool]:
+    """The verdict with fixed floors when nothing is claimed: (text, the model fits)."""
+    threshold, acceptable = rule.threshold, rule.acceptable
+    if base.chi2 / n <= acceptable and (best is None or best.delta_bic < threshold):
+        return (
+            f"the model fits (no missing effect): χ²/dof = {base.chi2 / n:.3g} and no candidate beats it"
+            f" by ΔBIC ≥ {threshold:g}"
+        ), True
+    if best is not None and best.delta_bic >= threshold:
+        return (
+            f"outside the catalog: no candidate explains the misfit: the best, {best.effect} "
+            f"({best.path} = {best.value:.3g}), improves χ² by {best.delta_chi2:.0f} "
+            f"but leaves χ²/dof = {best.chi2_dof:.3g} > {acceptable:g}: an effect outside the catalog "
+            "(see pmill_rs.trajectory), or several at once"
+        ), False
+    return (
+        f"outside the catalog: no candidate explains the misfit (χ²/dof = {base.chi2 / n:.3g}): none improves"
+        f" it by ΔBIC ≥ {threshold:g}; an effect outside the catalog (see pmill_rs.trajectory)?"
+    ), False
+
+
+def verdict(
+    selected: list[CandidateResult],
+    ranked: list[CandidateResult],
+    base: _Score,
+    n: int,
+    rule: Rule,
+    *,
+    select: bool = False,
+    joint: _JointFit | None = None,
+    values: dict[str, float] | None = None,
+    errors: dict[str, float] | None = None,
+    final_fit: Fit | None = None,
+) -> Verdict:
+    """The verdict from the scores: ``selected``, the selection (the most probable set);
+    ``ranked``, round 0's refined candidates best first (ΔBIC); ``base``, the baseline's
+    score over ``n`` rows; ``values`` and ``errors`` of the claims (default: the
+    candidates' own fits); ``final_fit``, the discrepancy the whole set leaves (default:
+    the last selected's, or the baseline's). Rules 1 and 2 of the module docstring."""
+    values = {c.path: c.value for c in selected} if values is None else values
+    errors = {c.path: c.error for c in selected} if errors is None else errors
+    if final_fit is None:
+        final_fit = selected[-1].discrepancy if selected else base.fit
+    best = ranked[0] if ranked else None
+    partial: list[CandidateResult] = []
+    if select and selected and rule.estimated and final_fit is not None and base.fit is not None:
+        # The chosen set must explain the data as a whole: a plausible discrepancy left, or
+        # nearly all (EXPLAINED) of the baseline's misfit removed; otherwise nothing is
+        # claimed and the verdict says how far the best set got.
+        if implausible(final_fit, rule.plausible) and not share(base.fit, final_fit) >= EXPLAINED:
+            partial, selected = selected, []
+    if selected:
+        text = _claim_text(selected, ranked, base, n, rule, joint, values, errors, final_fit)
+        return Verdict(text, False, False, selected, partial)
+    if not rule.estimated:
+        text, fits = _fixed_text(base, best, n, rule)
+        return Verdict(text, fits, not fits, selected, partial)
+    assert base.fit is not None
+    base_bad = implausible(base.fit, rule.plausible)
+    if not base_bad:
+        lead = (
+            f"; the best candidate, {best.effect}, gains ΔBIC {best.delta_bic:.1f} < {rule.threshold:g}"
+            if best is not None
+            else ""
+        )
+        text = f"the model fits (no missing effect): the misfit is within a plausible model discrepancy{lead}"
+        return Verdict(text, True, False, selected, partial)
+    text = _outside_text(base, best, partial, rule, values, final_fit, base_bad)
+    return Verdict(text, False, True, selected, partial)
+
+
+def probability_clause(top2: list[dict[str, Any]]) -> str:
+    """The most probable set and its runner-up (rows of the probabilities)."""
+    ratio = top2[0]["probability"] / max(top2[1]["probability"], 1e-300)
+    return (
+        f"; most probable: {top2[0]['set']} (P = {top2[0]['probability']:.2f}), runner-up {top2[1]['set']}"
+        f" (P = {top2[1]['probability']:.2g}, {ratio:.3g}× less probable)"
+    )
+
+
+def separating_clause(separating: pl.DataFrame, p_top: float) -> str:
+    """The drop test that would tell the most probable set from the runner-up: to check a
+    decisive claim (P ≥ :data:`DECISIVE`), to decide one that is not; "" when a decisive
+    claim has no separating test (beyond :data:`SEPARATES_Z` σ)."""
+    t = separating.row(0, named=True)
+    decisive = p_top >= DECISIVE
+    if t["z"] >= SEPARATES_Z:
+        unit, scale = ("µs", 1e6) if t["observable"] == "contact_duration" else ("", 1.0)
+        why = "to check it against the runner-up" if decisive else "not decisive: to decide"
+        return (
+            f"; {why}, a drop test: {t['observable']} on the {t['surface']} at {t['impact_speed']:g} m/s "
+            f"is predicted {t['top'] * scale:.3g}{unit} by the first and {t['runner_up'] * scale:.3g}{unit}"
+            f" by the second ({t['z']:.0f} σ apart; Diagnosis.separating)"
+        )
+    if not decisive:
+        return (
+            f"; not decisive, and no drop test separates the two by {SEPARATES_Z:g} σ: more mill conditions"
+            " (other fillings or speeds) would"
+        )
+    return ""
+
+
+def multistable_clause(infos: Iterable[EnsembleInfo]) -> str:
+    """The conditions whose starts split into regimes ("" when none does)."""
+    multi = [e for e in infos if e.multistable]
+    return "; multistable: " + "; ".join(e.describe() for e in multi) if multi else ""

@@ -1,0 +1,176 @@
+"""The verdict rule as a pure function (pmill_rs.diagnosis.verdict), on hand-made scores: no
+simulation. Each test states one clause of the rule: a claim needs ΔBIC ≥ threshold and a
+plausible discrepancy left (or EXPLAINED of the excess removed); nothing claimed, the model
+fits when the baseline's discrepancy is plausible and the misfit lies outside the catalog
+when it is not; a selected set that leaves an implausible discrepancy and explains less
+than EXPLAINED of the excess is refused as a whole."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import polars as pl
+import pytest
+
+from pmill_rs import diagnosis
+from pmill_rs.diagnosis import verdict as v
+from pmill_rs.diagnosis.scoring import _Score
+from pmill_rs.discrepancy import Fit
+
+N = 40
+PRIOR = {"power_input": ("relative", 0.02), "impacts_per_rev": ("relative", 0.02)}
+RULE = v.Rule(threshold=10.0, acceptable=2.0, plausible=5.0, estimated=True, prior=dict(PRIOR))
+
+
+def _fit(power: float, impacts: float = 0.02, chi2_at_prior: float = 40.0) -> Fit:
+    """A discrepancy fit with the two observables' scales (relative, prior centre 2 %)."""
+    tau = {"power_input": power, "impacts_per_rev": impacts}
+    return Fit(1.0, float(N), N, 0, tau, dict(PRIOR), pl.DataFrame(), chi2_at_prior)
+
+
+def _base(fit: Fit, score: float = 200.0) -> _Score:
+    return _Score(None, pl.DataFrame(), score, N, 0, fit, 120.0)  # type: ignore[arg-type]
+
+
+def _candidate(effect: str, gain: float, fit: Fit, base_score: float = 200.0) -> diagnosis.CandidateResult:
+    spec = diagnosis.Spec(effect, "normal_damping", 0.0, 1e9, 1e8, 1e10, True)
+    return diagnosis.CandidateResult(
+        effect=effect,
+        path=spec.path,
+        spec=spec,
+        signature=np.zeros(N),
+        linear_value=1.6e9,
+        linear_error=1e8,
+        linear_delta_chi2=gain,
+        refined=True,
+        value=1.6e9,
+        error=1e8,
+        chi2=60.0,
+        dof=N - 1,
+        n=N,
+        score=base_score - gain,
+        base_score=base_score,
+        discrepancy=fit,
+        parabola_error=True,
+    )
+
+
+def _decide(ranked: list[diagnosis.CandidateResult], base: _Score, rule: v.Rule = RULE) -> v.Verdict:
+    """One round without the selection: the best is claimed when it is selectable."""
+    best = ranked[0] if ranked else None
+    selected = [best] if best is not None and v.selectable(best, base, rule, select=False) else []
+    return v.verdict(selected, ranked, base, N, rule)
+
+
+def test_claims_when_the_gain_beats_the_threshold_and_the_discrepancy_is_plausible() -> None:
+    base = _base(_fit(0.5))  # 25 × the prior centre: implausible without the effect
+    c = _candidate("wall_damping", 10.0 + math.log(N) + 5.0, _fit(0.03))
+    assert c.delta_bic == pytest.approx(15.0)
+    out = _decide([c], base)
+    assert out.selected == [c] and not out.fits and not out.outside_catalog
+    assert out.text.startswith(
+        "missing effect: wall_damping with wall_damping.normal_damping = 1.6e+09 ± 1e+08"
+    )
+    assert "(ΔBIC 15.0 over the model before each; χ²/dof 3 → 1.54)" in out.text
+    # Just below the threshold: no claim.
+    weak = _candidate("wall_damping", 10.0 + math.log(N) - 0.5, _fit(0.03))
+    assert not v.claimable(weak, base, RULE)
+    assert _decide([weak], base).selected == []
+
+
+def test_a_close_runner_up_is_named() -> None:
+    base = _base(_fit(0.5))
+    a = _candidate("wall_damping", 30.0, _fit(0.03))
+    b = _candidate("viscous_drag", 30.0 - v.NOT_DECISIVELY_BETTER + 1.0, _fit(0.03))
+    out = _decide([a, b], base)
+    assert "; not decisively better than viscous_drag (ΔBIC" in out.text
+    far = _candidate("viscous_drag", 30.0 - v.NOT_DECISIVELY_BETTER - 1.0, _fit(0.03))
+    assert "not decisively" not in _decide([a, far], base).text
+
+
+def test_the_model_fits_when_nothing_beats_the_threshold_and_the_baseline_is_plausible() -> None:
+    base = _base(_fit(0.04))  # 2 × the prior centre: plausible
+    c = _candidate("wall_damping", 8.0, _fit(0.03))
+    out = _decide([c], base)
+    assert out.fits and not out.outside_catalog and out.selected == []
+    gain = c.delta_bic
+    assert out.text == (
+        "the model fits (no missing effect): the misfit is within a plausible model discrepancy; "
+        f"the best candidate, wall_damping, gains ΔBIC {gain:.1f} < 10"
+    )
+    assert _decide([], base).text == (
+        "the model fits (no missing effect): the misfit is within a plausible model discrepancy"
+    )
+
+
+def test_outside_the_catalog_when_the_baseline_is_implausible_and_nothing_explains_it() -> None:
+    base = _base(_fit(0.5))
+    out = _decide([_candidate("wall_damping", 5.0, _fit(0.4))], base)
+    assert out.outside_catalog and not out.fits and out.selected == []
+    assert out.text == (
+        "outside the catalog: the model misses power_input (scale 0.5 > 0.1) by more than implementations"
+        " differ, and no candidate improves it by ΔBIC ≥ 10 (see pmill_rs.trajectory)"
+    )
+    # A candidate that gains enough but leaves the discrepancy implausible (and explains
+    # little of the excess) is not claimed either; the verdict names it.
+    strong = _candidate("wall_damping", 40.0, _fit(0.4, chi2_at_prior=39.0))
+    out = _decide([strong], base)
+    assert out.outside_catalog and out.selected == []
+    assert (
+        "; the best candidate, wall_damping (wall_damping.normal_damping = 1.6e+09), gains ΔBIC" in out.text
+    )
+    assert "but still leaves power_input implausible" in out.text
+
+
+def test_removing_most_of_the_excess_is_a_claim_even_with_a_scale_left_implausible() -> None:
+    base_fit = _fit(0.5, chi2_at_prior=400.0)  # excess 360 over the 40 rows
+    c = _candidate("wall_damping", 40.0, _fit(0.2, chi2_at_prior=40.0 + 0.2 * 360.0))  # 80 % explained
+    assert v.share(base_fit, c.discrepancy) == pytest.approx(0.8)
+    assert v.share(base_fit, c.discrepancy) >= v.EXPLAINED
+    out = _decide([c], _base(base_fit))
+    assert out.selected == [c]
+    assert out.text.endswith(
+        "; still beyond a plausible discrepancy: power_input (scale 0.2 > 0.1): a further effect, or one"
+        " outside the catalog"
+    )
+
+
+def test_a_selected_set_that_leaves_an_implausible_discrepancy_is_refused_as_a_whole() -> None:
+    base_fit = _fit(0.5, chi2_at_prior=400.0)
+    a = _candidate("wall_damping", 40.0, _fit(0.3, chi2_at_prior=300.0))
+    b = _candidate("wall_friction", 20.0, _fit(0.25, chi2_at_prior=250.0))
+    left = _fit(0.25, chi2_at_prior=250.0)  # 150 of the excess 360 removed: < EXPLAINED
+    assert v.share(base_fit, left) < v.EXPLAINED
+    out = v.verdict([a, b], [a], _base(base_fit), N, RULE, select=True, final_fit=left)
+    assert out.selected == [] and out.partial == [a, b] and out.outside_catalog
+    assert (
+        "; the best set found, wall_damping (wall_damping.normal_damping = 1.6e+09) + wall_friction"
+        in out.text
+    )
+    assert ", still leaves power_input implausible: an effect outside the catalog" in out.text
+    # The same set removing EXPLAINED of the excess is claimed.
+    most = _fit(0.25, chi2_at_prior=40.0 + 0.1 * 360.0)
+    kept = v.verdict([a, b], [a], _base(base_fit), N, RULE, select=True, final_fit=most)
+    assert kept.selected == [a, b] and kept.partial == []
+    assert kept.text.startswith("missing effect: wall_damping with ")
+
+
+def test_fixed_floors_claim_by_chi2_per_dof() -> None:
+    rule = v.Rule(threshold=10.0, acceptable=2.0, estimated=False)
+    base = _Score(None, pl.DataFrame(), 60.0, N, 0, None, 60.0)  # type: ignore[arg-type]
+    out = _decide([], base, rule)
+    assert (
+        out.fits
+        and out.text
+        == "the model fits (no missing effect): χ²/dof = 1.5 and no candidate beats it by ΔBIC ≥ 10"
+    )
+    bad = _Score(None, pl.DataFrame(), 400.0, N, 0, None, 400.0)  # type: ignore[arg-type]
+    out = _decide([], bad, rule)
+    assert out.outside_catalog and "(χ²/dof = 10): none improves it by ΔBIC ≥ 10" in out.text
+
+
+def test_implausible_is_the_fits_own_test() -> None:
+    f = _fit(0.5, impacts=0.09)
+    assert v.implausible(f, 5.0) == f.implausible(5.0) == {"power_input": (0.5, 5.0 * 0.02)}
+    assert not v.implausible(f, 30.0)
