@@ -91,7 +91,7 @@ The report (:meth:`Diagnosis.report`) writes the ranking table, each candidate's
 beside the residual pattern, what each fixes or worsens, and the error history (baseline →
 with the chosen effect at its screened value → recalibrated).
 
-Layout (each module a stage; every name below is importable from here)
+Layout (one module per stage; the public names are importable from here)
     :mod:`~pmill_rs.diagnosis.candidates` (:class:`Spec`, :data:`SEARCH`, :data:`PARAMETERS`),
     :mod:`~pmill_rs.diagnosis.scoring` (floors, χ² tables, the score),
     :mod:`~pmill_rs.diagnosis.settings` (:class:`DiagnoseSettings`: every setting, its default
@@ -107,33 +107,32 @@ Layout (each module a stage; every name below is importable from here)
 
 from __future__ import annotations
 
-from .._fitting import MISS_PENALTY
+# Beside the public names, the private helpers tests and benchmarks reach through this
+# package by their old names (explicit re-exports: ``_x as _x``).
 from ..params import set_params
-from .candidates import (
-    PARAMETER_EFFECTS,
-    PARAMETERS,
-    SEARCH,
-    Spec,
-    _respec,
-    _spec_model,
-    parameter_spec,
-    spec_for,
-)
-from .context import _comparisons, probe_multistable
-from .joint import _joint_fit
+from .candidates import PARAMETER_EFFECTS, PARAMETERS, SEARCH, Spec, parameter_spec, spec_for
+from .candidates import _respec as _respec
+from .candidates import _spec_model as _spec_model
+from .context import _comparisons as _comparisons
+from .context import probe_multistable
+from .joint import _joint_fit as _joint_fit
 from .pipeline import diagnose
-from .probabilities import (
-    DROP_SIGMA,
-    SEPARATING_DROPS,
-    _probabilities,
-    _separating_tests,
-    _set_values,
-    _top_fitted_set,
-)
-from .refinement import _surrogate_fit, _surrogate_round
-from .result import CandidateResult, Claim, Diagnosis, _JointFit
-from .scoring import DEFINITION_FLOORS, _chi2, _DiscSettings, _floor_exprs, _prior_sigma, _Score, chi2_table
-from .screening import _linear_fit
+from .probabilities import DROP_SIGMA, SEPARATING_DROPS
+from .probabilities import _probabilities as _probabilities
+from .probabilities import _separating_tests as _separating_tests
+from .probabilities import _set_values as _set_values
+from .probabilities import _top_fitted_set as _top_fitted_set
+from .refinement import _surrogate_fit as _surrogate_fit
+from .refinement import _surrogate_round as _surrogate_round
+from .result import CandidateResult, Claim, Diagnosis
+from .result import _JointFit as _JointFit
+from .scoring import DEFINITION_FLOORS, chi2_table
+from .scoring import _chi2 as _chi2
+from .scoring import _DiscSettings as _DiscSettings
+from .scoring import _floor_exprs as _floor_exprs
+from .scoring import _prior_sigma as _prior_sigma
+from .scoring import _Score as _Score
+from .screening import _linear_fit as _linear_fit
 from .settings import DiagnoseSettings
 from .verdict import ALTERNATIVE_GAP, DECISIVE, EXPLAINED, SEPARATES_Z
 
@@ -160,25 +159,3 @@ __all__ = [
     "SEPARATES_Z",
     "set_params",
 ]
-
-# The private helpers tests and benchmarks reach through this package, by their old names.
-_PRIVATE = (
-    MISS_PENALTY,
-    _respec,
-    _spec_model,
-    _comparisons,
-    _joint_fit,
-    _JointFit,
-    _probabilities,
-    _separating_tests,
-    _set_values,
-    _top_fitted_set,
-    _surrogate_fit,
-    _surrogate_round,
-    _chi2,
-    _DiscSettings,
-    _floor_exprs,
-    _prior_sigma,
-    _Score,
-    _linear_fit,
-)

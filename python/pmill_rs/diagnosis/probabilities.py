@@ -5,7 +5,7 @@ would tell the most probable set from its runner-up."""
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from typing import Any, Sequence, cast
 
 import numpy as np
 import polars as pl
@@ -182,7 +182,7 @@ def _separating_tests(
             if "observable" in meas.columns
             else pl.Series([], dtype=pl.Float64)
         )
-        sig[o] = float(rows.median()) if rows.len() else default
+        sig[o] = float(cast(float, rows.median())) if rows.len() else default
     recs = []
     for surface, v in SEPARATING_DROPS:
         da, db = drop_test(ma, v, surface), drop_test(mb, v, surface)

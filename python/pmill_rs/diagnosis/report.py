@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import polars as pl
@@ -357,7 +357,7 @@ def _selection_lines(d: Diagnosis) -> list[str]:
             " between them, or to check the claim.",
             "",
         ]
-        z_max = float(d.separating["z"].max()) if d.separating.height else 0.0
+        z_max = float(cast(float, d.separating["z"].max())) if d.separating.height else 0.0
         if z_max < SEPARATES_Z:
             lines += [
                 f"None of them separates the two by {SEPARATES_Z:g} σ (at most {z_max:.1f} σ): the sets"

@@ -1,20 +1,18 @@
-"""When does the diagnosis claim? The verdict rule, in one place.
+"""When does the diagnosis claim? The verdict rule, in one place (ΔBIC = S_before − S_fit − k ln n):
 
-The rule (``discrepancy="estimated"``, the default; ΔBIC = S_before − S_fit − k ln n):
+1. Claim the best refined candidate if ΔBIC ≥ ``threshold`` (10), it predicts every row, and
+   its discrepancy scales are all plausible (≤ ``plausible`` = 5 × τ0) or it removes ≥ EXPLAINED.
+2. With ``select``: a round's best joins on ΔBIC ≥ threshold alone; the set must then pass rule 1.
+3. Nothing claimed: the model *fits* if the baseline's scales are plausible, else *outside the catalog*.
+4. Fixed floors (``discrepancy="fixed"``): "plausible" is χ²/dof ≤ ``acceptable`` (2).
 
-1. A candidate is *claimable* when it is refined, gains ΔBIC ≥ ``threshold`` (default 10)
-   over the model before it, predicts every scored row, and leaves a plausible discrepancy
-   (every scale ≤ ``plausible`` × its prior centre τ0, default 5) or removes at least
-   :data:`EXPLAINED` of the baseline's excess misfit. With ``select=True`` a round's best
-   only needs ΔBIC ≥ ``threshold`` on its :attr:`~CandidateResult.selection_gain`; the
-   chosen set as a whole must then meet the same plausible-or-:data:`EXPLAINED` test.
-2. Nothing claimed: the model *fits* when the baseline's own scales are plausible, and the
-   misfit lies *outside the catalog* when they are not.
-
-With ``discrepancy="fixed"`` the plausibility test is χ²/dof ≤ ``acceptable`` (default 2).
-The claim is the most probable set of the probabilities (:func:`most_probable_prefix`);
-below :data:`DECISIVE` it is called not decisive. Every constant that decides a claim is
-here; :func:`verdict` is the rule as a pure function of the scores.
+:data:`EXPLAINED` is the share of the baseline's excess misfit (χ² at the prior-centre
+discrepancy, above its dof) removed. With ``select`` a round's gain is its
+:attr:`~pmill_rs.diagnosis.CandidateResult.selection_gain` (a dip at one evaluation earns
+nothing), the claim is the most probable set of the probabilities
+(:func:`most_probable_prefix`), and below P = :data:`DECISIVE` it is called not decisive.
+Every constant that decides a claim is here; :func:`verdict` is the rule as a pure function
+of the scores, :func:`claimable` and :func:`selectable` its per-candidate parts.
 """
 
 from __future__ import annotations
@@ -294,7 +292,7 @@ def verdict(
     ``ranked``, round 0's refined candidates best first (ΔBIC); ``base``, the baseline's
     score over ``n`` rows; ``values`` and ``errors`` of the claims (default: the
     candidates' own fits); ``final_fit``, the discrepancy the whole set leaves (default:
-    the last selected's, or the baseline's). Rules 1 and 2 of the module docstring."""
+    the last selected's, or the baseline's). Rules 1–4 of the module docstring."""
     values = {c.path: c.value for c in selected} if values is None else values
     errors = {c.path: c.error for c in selected} if errors is None else errors
     if final_fit is None:
