@@ -99,13 +99,12 @@ def diagnose(
         )
     s = _settings(settings, keywords)
     if tracks is not None:
-        # The tracks' rows are merged by the caller of the comparisons: here.
+        # The speeds the tracks show join the table as rows of their own (merged here, once).
         measurements = with_tracks(measurements, tracks, model)
     meas = _meas.load(measurements, model)
     specs = candidate_specs(model, candidates, s.parameters)
     ctx = _Context(model, meas, s, run, Log(run.progress, "diagnose"), s.disc, t0)
     probe_step(ctx)
-
     return _pipeline(ctx, specs)
 
 
