@@ -145,8 +145,8 @@ def selectable(best: CandidateResult | None, base: _Score, rule: Rule, select: b
 
 
 def near_tie(lead: CandidateResult, second: CandidateResult, rule: Rule) -> bool:
-    """Round 0's runner-up is claimable on its own and within :data:`ALTERNATIVE_GAP`
-    thresholds of the leader: its path is followed too."""
+    """Round 0's runner-up gains ΔBIC ≥ threshold itself and lies within
+    :data:`ALTERNATIVE_GAP` thresholds of the leader: its path is followed too."""
     gap = lead.selection_delta_bic - second.selection_delta_bic
     return second.selection_delta_bic >= rule.threshold and gap < ALTERNATIVE_GAP * rule.threshold
 
