@@ -174,3 +174,28 @@ def test_implausible_is_the_fits_own_test() -> None:
     f = _fit(0.5, impacts=0.09)
     assert v.implausible(f, 5.0) == f.implausible(5.0) == {"power_input": (0.5, 5.0 * 0.02)}
     assert not v.implausible(f, 30.0)
+
+
+def test_settings_are_validated_once_with_the_fields_names() -> None:
+    from pmill_rs.diagnosis import DiagnoseSettings
+    from pmill_rs.diagnosis.pipeline import _settings
+    from pmill_rs.errors import InvalidParameterError
+
+    for bad in ({"top": 0}, {"floor": -1.0}, {"max_effects": 0}, {"refinement": "fast"}, {"plausible": 1.0}):
+        with pytest.raises(InvalidParameterError) as e:
+            DiagnoseSettings(**bad)  # type: ignore[arg-type]
+        assert e.value.field == next(iter(bad))
+    with pytest.raises(InvalidParameterError) as e:
+        DiagnoseSettings(floors={"slip_factor": (0.0, -0.1)})
+    assert e.value.field == "floors['slip_factor']"
+    s = DiagnoseSettings(select=True)
+    assert (
+        s.floors == diagnosis.DEFINITION_FLOORS
+        and s.method == "surrogate"
+        and s.rule.threshold == v.THRESHOLD
+    )
+    # Keywords at their defaults keep the settings' fields; others override them.
+    defaults = dict(DiagnoseSettings().items())
+    defaults["floors"] = None
+    assert _settings(s, defaults) is s
+    assert _settings(s, {**defaults, "top": 5}) == s.replace(top=5)
