@@ -33,11 +33,11 @@ fn main() {
         sim.set_record_events(true);
         sim.run_steps(sim.steps_for_revolutions(5.0)).unwrap();
         let ev = sim.drain_events();
-        let neg_s = ev.iter().filter(|e| e.e_tangential_slider < -1e-12).count();
-        let neg_d = ev.iter().filter(|e| e.e_tangential_dashpot < -1e-12).count();
+        let neg_s = ev.iter().filter(|e| e.dissipation.tangential_slider < -1e-12).count();
+        let neg_d = ev.iter().filter(|e| e.dissipation.tangential_dashpot < -1e-12).count();
         let worst = ev
             .iter()
-            .map(|e| e.e_tangential_slider.min(e.e_tangential_dashpot))
+            .map(|e| e.dissipation.tangential_slider.min(e.dissipation.tangential_dashpot))
             .fold(0.0f64, f64::min);
         println!(
             "events {}: negative slider {neg_s}, negative dashpot {neg_d}, most negative {worst:.3e} J",

@@ -1,25 +1,32 @@
-//! Checkpoints: the whole [`Simulation`] (model, balls, contact map with its spring
-//! states, time, energy ledger, observers, undrained events) in postcard, behind a magic
-//! tag and a format version so that a file from another version is refused with a clear
-//! error rather than misread.
+//! Checkpoints: the format of a saved simulation. The simulation hands over its state as a
+//! serialisable value (`Simulation` with its per-step scratch skipped: model, balls,
+//! contact map with its spring states, time, energy ledger, observers, undrained events);
+//! this module owns how it is written: a magic tag, a format version (so that a file from
+//! another version is refused with a clear error rather than misread) and the postcard
+//! encoding. It knows nothing of the simulation, so the simulation depends on it and not
+//! the reverse.
 
 use crate::error::{PmillError, Result};
-use crate::sim::Simulation;
+use serde::de::DeserializeOwned;
+use serde::Serialize;
 
 const MAGIC: &[u8; 8] = b"PMILLCK\0";
 /// Checkpoint format version; bump when any saved structure changes.
 pub const FORMAT_VERSION: u32 = 3;
 
-pub(crate) fn save(sim: &Simulation) -> Result<Vec<u8>> {
+/// `state` behind the header (magic tag, [`FORMAT_VERSION`] little-endian) in postcard.
+pub fn encode<S: Serialize>(state: &S) -> Result<Vec<u8>> {
     let mut out = Vec::with_capacity(4096);
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-    let body = postcard::to_stdvec(sim).map_err(|e| PmillError::Checkpoint(format!("could not serialise: {e}")))?;
+    let body = postcard::to_stdvec(state).map_err(|e| PmillError::Checkpoint(format!("could not serialise: {e}")))?;
     out.extend_from_slice(&body);
     Ok(out)
 }
 
-pub(crate) fn load(bytes: &[u8]) -> Result<Simulation> {
+/// The state [`encode`] wrote; a bad header, another format version or a corrupt body is
+/// refused.
+pub fn decode<S: DeserializeOwned>(bytes: &[u8]) -> Result<S> {
     if bytes.len() < 12 || &bytes[..8] != MAGIC {
         return Err(PmillError::Checkpoint("not a pmill_rs checkpoint (bad header)".into()));
     }

@@ -8,6 +8,7 @@
 //! loop); the records themselves are a compact list in creation order, so iteration and
 //! checkpointing are deterministic.
 
+use crate::dissipation::Dissipation;
 use crate::laws::{ContactResponse, ContactState, OverlapShape};
 use serde::{Deserialize, Serialize};
 
@@ -36,7 +37,7 @@ impl ContactKind {
 
 /// One finished contact episode. All quantities SI; positions in the vial frame (origin at
 /// the vial centre, axes turning with the arm, +x pointing away from the mill axis).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CollisionEvent {
     /// Ball-ball or ball-wall.
     pub kind: ContactKind,
@@ -60,25 +61,40 @@ pub struct CollisionEvent {
     pub max_overlap: f64,
     /// Largest normal force F_n during the contact (N).
     pub peak_normal_force: f64,
-    /// Energy dissipated in the normal dashpot (J).
-    pub e_normal: f64,
-    /// Energy dissipated in the tangential dashpot (J).
-    pub e_tangential_dashpot: f64,
-    /// Energy dissipated in the Coulomb slider (J).
-    pub e_tangential_slider: f64,
-    /// Energy dissipated by the rolling-resistance part, its spring's energy at the parting
-    /// included (J).
-    pub e_rolling: f64,
-    /// Energy dissipated by the cohesion part (J).
-    pub e_cohesion: f64,
-    /// Energy dissipated by contact expressions (J).
-    pub e_other: f64,
+    /// Energy dissipated during the contact, by channel (J): normal dashpot, tangential
+    /// dashpot, Coulomb slider, rolling-resistance part (its spring's energy at the parting
+    /// included), cohesion part, contact expressions. Printed (`Debug`) and saved as the
+    /// six fields [`Dissipation::NAMES`] of the event.
+    pub dissipation: Dissipation,
+}
+
+/// Field by field as the derived `Debug` would print the event with its channels written
+/// out (`e_normal: …, …, e_other: …`): the golden runs hash this text.
+impl std::fmt::Debug for CollisionEvent {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let mut s = f.debug_struct("CollisionEvent");
+        s.field("kind", &self.kind)
+            .field("ball_i", &self.ball_i)
+            .field("ball_j", &self.ball_j)
+            .field("start_time", &self.start_time)
+            .field("duration", &self.duration)
+            .field("impact_x", &self.impact_x)
+            .field("impact_y", &self.impact_y)
+            .field("impact_normal_speed", &self.impact_normal_speed)
+            .field("impact_tangential_speed", &self.impact_tangential_speed)
+            .field("max_overlap", &self.max_overlap)
+            .field("peak_normal_force", &self.peak_normal_force);
+        for (name, value) in self.dissipation.iter() {
+            s.field(name, &value);
+        }
+        s.finish()
+    }
 }
 
 impl CollisionEvent {
     /// Tangential dissipation, dashpot plus slider (J).
     pub fn e_tangential(&self) -> f64 {
-        self.e_tangential_dashpot + self.e_tangential_slider
+        self.dissipation.tangential()
     }
 }
 
@@ -118,14 +134,7 @@ impl ContactRecord {
         if resp.f_n_contact > ev.peak_normal_force {
             ev.peak_normal_force = resp.f_n_contact;
         }
-        ev.e_normal += resp.e_normal;
-        ev.e_tangential_dashpot += resp.e_tangential_dashpot;
-        ev.e_tangential_slider += resp.e_tangential_slider;
-        if !two_part {
-            ev.e_rolling += resp.e_rolling;
-            ev.e_cohesion += resp.e_cohesion;
-            ev.e_other += resp.e_other;
-        }
+        ev.dissipation.add_response(&resp.dissipation, two_part);
         self.overlap = overlap;
     }
 }
@@ -244,12 +253,7 @@ mod tests {
                 impact_tangential_speed: 0.0,
                 max_overlap: 0.0,
                 peak_normal_force: 0.0,
-                e_normal: 0.0,
-                e_tangential_dashpot: 0.0,
-                e_tangential_slider: 0.0,
-                e_rolling: 0.0,
-                e_cohesion: 0.0,
-                e_other: 0.0,
+                dissipation: Dissipation::default(),
             },
         }
     }

@@ -119,7 +119,8 @@ pub fn drop_test(model: &Model, impact_speed: f64, surface: Surface) -> Result<D
         u = u_half + 0.5 * a * dt;
         peak = peak.max(resp.f_n_contact);
         max_overlap = max_overlap.max(delta);
-        dissipated += resp.e_normal + (resp.e_rolling + resp.e_cohesion + resp.e_other);
+        let d = &resp.dissipation;
+        dissipated += d.normal + (d.rolling + d.cohesion + d.other);
         times.push(t);
         forces.push(resp.f_n);
         overlaps.push(delta);

@@ -9,7 +9,7 @@
 //! Body variables (SI, integration-frame axes, positions relative to the vial centre):
 //! `x, y, r` (m), `vx, vy` (m/s), `ux, uy` (m/s, velocity relative to the vial's own
 //! material: floor and air), `spin` (rad/s), `mass` (kg), `radius` (m), `t` (s), `g0`
-//! (9.80665 m/s²). Contact variables: `overlap` (m), `vn` (m/s, approach speed), `vt` (m/s,
+//! ([`crate::physics::GRAVITY`], 9.80665 m/s²). Contact variables: `overlap` (m), `vn` (m/s, approach speed), `vt` (m/s,
 //! slip speed), `fn` (N, the law's normal force), `area` (m², contact area δa), `radius`
 //! (m), `mass` (kg, effective mass of the pair), `wall` (1 for ball-wall, 0 for ball-ball),
 //! `t` (s). User parameters (any other names) are given values in the spec.

@@ -12,6 +12,7 @@
 //! repulsion (force on ball i is `-f_n n + f_t t`); `f_t` is the tangential force on ball i
 //! along `t`. Torques on i and j from `f_t` are both `R f_t` about +z.
 
+use crate::dissipation::Dissipation;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -120,18 +121,10 @@ pub struct ContactResponse {
     pub torque_i: f64,
     /// Extra torque on ball j about +z (N m).
     pub torque_j: f64,
-    /// Energy dissipated this step in the normal dashpot (J).
-    pub e_normal: f64,
-    /// Energy dissipated this step in the tangential dashpot (J), while sticking.
-    pub e_tangential_dashpot: f64,
-    /// Energy dissipated this step in the Coulomb slider (J), while sliding.
-    pub e_tangential_slider: f64,
-    /// Energy dissipated this step by the rolling-resistance part (J).
-    pub e_rolling: f64,
-    /// Energy dissipated this step by the cohesion part (J).
-    pub e_cohesion: f64,
-    /// Energy dissipated this step by contact expressions (J; see `expr`).
-    pub e_other: f64,
+    /// Energy dissipated this step, by channel (J): normal dashpot, tangential dashpot
+    /// (while sticking), Coulomb slider (while sliding), rolling-resistance part, cohesion
+    /// part, contact expressions (see `expr`).
+    pub dissipation: Dissipation,
 }
 
 /// The normal part of a contact law.
@@ -510,12 +503,14 @@ impl ContactLaw {
             f_t,
             torque_i,
             torque_j,
-            e_normal: p_dashpot * dt,
-            e_tangential_dashpot: e_td,
-            e_tangential_slider: e_ts,
-            e_rolling,
-            e_cohesion,
-            e_other: 0.0,
+            dissipation: Dissipation {
+                normal: p_dashpot * dt,
+                tangential_dashpot: e_td,
+                tangential_slider: e_ts,
+                rolling: e_rolling,
+                cohesion: e_cohesion,
+                other: 0.0,
+            },
         }
     }
 
@@ -544,12 +539,14 @@ impl ContactLaw {
             f_t,
             torque_i: 0.0,
             torque_j: 0.0,
-            e_normal: p_dashpot * dt,
-            e_tangential_dashpot: e_td,
-            e_tangential_slider: e_ts,
-            e_rolling: 0.0,
-            e_cohesion: 0.0,
-            e_other: 0.0,
+            dissipation: Dissipation {
+                normal: p_dashpot * dt,
+                tangential_dashpot: e_td,
+                tangential_slider: e_ts,
+                rolling: 0.0,
+                cohesion: 0.0,
+                other: 0.0,
+            },
         }
     }
 
@@ -618,20 +615,11 @@ mod tests {
                 let ra = law.respond(&k, &mut a, 1e-6);
                 let rb = law.respond_two_part(&k, &mut b, 1e-6);
                 let bits = |r: &ContactResponse| {
-                    [
-                        r.f_n,
-                        r.f_n_contact,
-                        r.f_t,
-                        r.torque_i,
-                        r.torque_j,
-                        r.e_normal,
-                        r.e_tangential_dashpot,
-                        r.e_tangential_slider,
-                        r.e_rolling,
-                        r.e_cohesion,
-                        r.e_other,
-                    ]
-                    .map(f64::to_bits)
+                    [r.f_n, r.f_n_contact, r.f_t, r.torque_i, r.torque_j]
+                        .into_iter()
+                        .chain(r.dissipation.as_array())
+                        .map(f64::to_bits)
+                        .collect::<Vec<_>>()
                 };
                 assert_eq!(bits(&ra), bits(&rb), "{law:?} at {k:?}");
                 assert_eq!(a, b, "{law:?} at {k:?}");

@@ -12,10 +12,14 @@
 //! - [`catalog`]: the physical effects the paper leaves out, by name, with parameters;
 //! - [`expr`]: user-defined effects as expressions evaluated in the step;
 //! - [`contact`]: the persistent contact map and collision events;
+//! - [`dissipation`]: the six channels a contact's dissipation is booked in;
 //! - [`geometry`] and [`broad_phase`]: the narrow phase (closed-form, held equal to parry's)
 //!   and the neighbour list;
 //! - [`frame`]: the wall's kinematics, the pseudo-forces and the vial-frame mapping;
 //! - [`sim`]: the step pipeline ([`Simulation`]);
+//! - [`books`]: the energy ledger and one step's books;
+//! - [`starts`]: the start states (the lattice at rest and an ensemble's starts);
+//! - [`free_flight`]: the acceleration of a ball touching nothing ([`FreeFlight`]);
 //! - [`observe`]: departures, slip factor, energies, maps, histograms;
 //! - [`droptest`]: the paper's calibration experiment;
 //! - [`timestep`]: the accuracy-controlled time step (`dt = "auto"`);
@@ -30,28 +34,34 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod books;
 pub mod broad_phase;
 pub mod catalog;
 pub mod checkpoint;
 pub mod contact;
+pub mod dissipation;
 pub mod droptest;
 pub mod effects;
 pub mod error;
 pub mod expr;
 pub mod frame;
+pub mod free_flight;
 pub mod geometry;
 pub mod laws;
 pub mod observe;
 pub mod params;
 pub mod physics;
 pub mod sim;
+pub mod starts;
 pub mod timestep;
 
 #[cfg(feature = "python")]
 mod python;
 
 pub use contact::{CollisionEvent, ContactKind, WALL};
+pub use dissipation::Dissipation;
 pub use error::{PmillError, Result};
+pub use free_flight::FreeFlight;
 pub use params::Model;
-pub use physics::Physics;
+pub use physics::{Physics, GRAVITY};
 pub use sim::Simulation;

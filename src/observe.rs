@@ -422,7 +422,7 @@ impl ImpactMaps {
     fn add_event(&mut self, ev: &CollisionEvent) {
         let c = self.cell(ev.impact_x, ev.impact_y);
         self.count[c] += 1.0;
-        self.e_normal[c] += ev.e_normal;
+        self.e_normal[c] += ev.dissipation.normal;
         self.e_tangential[c] += ev.e_tangential();
     }
 }
@@ -454,7 +454,7 @@ impl EnergyHistograms {
     }
 
     fn add_event(&mut self, ev: &CollisionEvent) {
-        let b = self.bin(ev.e_normal);
+        let b = self.bin(ev.dissipation.normal);
         self.normal[b] += 1;
         let b = self.bin(ev.e_tangential());
         self.tangential[b] += 1;
@@ -678,6 +678,7 @@ pub fn summarize(revs: &[Tally], n_balls: usize, period: f64) -> Summary {
 mod tests {
     use super::*;
     use crate::contact::ContactKind;
+    use crate::dissipation::Dissipation;
 
     fn ev(x: f64, y: f64, en: f64, et: f64) -> CollisionEvent {
         CollisionEvent {
@@ -692,12 +693,11 @@ mod tests {
             impact_tangential_speed: 0.0,
             max_overlap: 1e-5,
             peak_normal_force: 10.0,
-            e_normal: en,
-            e_tangential_dashpot: et,
-            e_tangential_slider: 0.0,
-            e_rolling: 0.0,
-            e_cohesion: 0.0,
-            e_other: 0.0,
+            dissipation: Dissipation {
+                normal: en,
+                tangential_dashpot: et,
+                ..Dissipation::default()
+            },
         }
     }
 
@@ -896,7 +896,7 @@ mod tests {
             o.on_event(e);
         }
         assert_eq!(o.maps.count.iter().sum::<f64>(), 4.0);
-        let en: f64 = events.iter().map(|e| e.e_normal).sum();
+        let en: f64 = events.iter().map(|e| e.dissipation.normal).sum();
         assert!((o.maps.e_normal.iter().sum::<f64>() - en).abs() < 1e-15);
         assert_eq!(o.histograms.normal.iter().sum::<u64>(), 4);
         assert_eq!(o.histograms.normal[2], 1); // 2.5 mJ in [2, 3) mJ

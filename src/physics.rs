@@ -21,6 +21,9 @@ use crate::catalog;
 use crate::error::Result;
 use crate::params::{Frame, Model};
 
+/// Standard gravity g₀ (m/s², exact by definition): the `g` of body expressions.
+pub const GRAVITY: f64 = 9.80665;
+
 /// A validated description and the physics it resolves to. Serialised as the two models in
 /// turn (the checkpoint format stores both and checks them against each other on restore).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -15,22 +15,27 @@
 //! At dt = 1e-6 s it reproduces the drop-test restitution e = 0.506 at 2 m/s (MODEL.md),
 //! where symplectic Euler gives 0.496, and it holds e to 0.001 at dt = 2e-6 s.
 //!
-//! Energy ledger: the work the wall, the pseudo-forces and effects do on the balls is booked
-//! as power × dt at the force evaluation; dissipation is booked by the laws. The audit
+//! Energy ledger (`books`): the work the wall, the pseudo-forces and effects do on the balls
+//! is booked as power × dt at the force evaluation; dissipation is booked by the laws. The
+//! start states are in `starts`, the free-flight acceleration in `free_flight`. The audit
 //! `input = ΔKE + dissipated + Δstored` is then closed only up to the integrator's error,
 //! which shrinks with dt (see tests/physics.rs).
 
+use crate::books::StepBooks;
 use crate::broad_phase::{VerletList, VERLET_SKIN};
 use crate::contact::{CollisionEvent, ContactKind, ContactMap, ContactRecord, WALL};
+use crate::dissipation::Dissipation;
 use crate::effects::BodyContext;
 use crate::error::{PmillError, Result};
 use crate::frame::{perp, rotate, WallKinematics};
 use crate::laws::{ContactKinematics, ContactLaw, ContactResponse, ContactState, OverlapShape};
-use crate::observe::{BallView, Observers, StepFlows, Summary};
-use crate::params::{hex_sites, Frame, Model};
-use crate::physics::Physics;
-use nalgebra::{Matrix2, Vector2};
+use crate::observe::{BallView, Observers, Summary};
+use crate::params::{Frame, Model};
+use crate::physics::{Physics, GRAVITY};
+use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
+
+pub use crate::books::EnergyLedger;
 
 /// Kinematic state of the balls (structure of arrays), in the integration frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -68,64 +73,27 @@ pub struct TrajectorySample {
     pub spin: f64,
 }
 
-/// Cumulative energy flows since t = 0 (J).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct EnergyLedger {
-    /// Work done on the balls by the vial wall.
-    pub work_wall: f64,
-    /// Work done by the pseudo-forces (rotating frame).
-    pub work_pseudo: f64,
-    /// Work done by body-force effects.
-    pub work_body: f64,
-    /// Dissipated in normal dashpots.
-    pub dissipated_normal: f64,
-    /// Dissipated in tangential dashpots.
-    pub dissipated_tangential_dashpot: f64,
-    /// Dissipated in Coulomb sliders.
-    pub dissipated_tangential_slider: f64,
-    /// Dissipated by the rolling-resistance part of the contact laws (its springs' energy
-    /// at the parting included).
-    pub dissipated_rolling: f64,
-    /// Dissipated by the cohesion part of the contact laws.
-    pub dissipated_cohesion: f64,
-    /// Dissipated by body-force effects and body expressions: −(F·(v − v_vial) + τ ω) dt,
-    /// the slip against the vial's floor and medium.
-    pub dissipated_body: f64,
-    /// Dissipated by contact expressions.
-    pub dissipated_other: f64,
-}
-
-impl EnergyLedger {
-    /// Total work input (J).
-    pub fn work_input(&self) -> f64 {
-        self.work_wall + self.work_pseudo + self.work_body
-    }
-    /// Total dissipated (J).
-    pub fn dissipated(&self) -> f64 {
-        self.dissipated_normal
-            + self.dissipated_tangential_dashpot
-            + self.dissipated_tangential_slider
-            + self.dissipated_rolling
-            + self.dissipated_cohesion
-            + self.dissipated_body
-            + self.dissipated_other
-    }
-}
-
 /// Quantities derived from the model once (not saved: rebuilt from the model).
 #[derive(Debug, Clone, Copy, Default)]
-struct Derived {
-    mass: f64,
-    inertia: f64,
-    radius: f64,
-    vial_radius: f64,
-    max_overlap: f64,
-    relax_wall: f64,
-    relax_ball: f64,
+pub(crate) struct Derived {
+    /// Ball mass m (kg).
+    pub(crate) mass: f64,
+    /// Ball moment of inertia (kg m²).
+    pub(crate) inertia: f64,
+    /// Ball radius R (m).
+    pub(crate) radius: f64,
+    /// Vial radius R_v (m).
+    pub(crate) vial_radius: f64,
+    /// Largest overlap before the run is declared diverged (m).
+    pub(crate) max_overlap: f64,
+    /// exp(−K_t dt / C_t) of the ball-wall tangential law.
+    pub(crate) relax_wall: f64,
+    /// exp(−K_t dt / C_t) of the ball-ball tangential law.
+    pub(crate) relax_ball: f64,
 }
 
 impl Derived {
-    fn new(m: &Model) -> Self {
+    pub(crate) fn new(m: &Model) -> Self {
         Derived {
             mass: m.ball_mass(),
             inertia: m.balls.inertia(),
@@ -200,44 +168,6 @@ impl Scratch {
     }
 }
 
-/// What one step's force evaluation adds up: the work done on the balls, the energy the laws
-/// dissipated (booked into the ledger once per step) and the first divergence seen.
-#[derive(Debug, Default)]
-struct StepBooks {
-    work_wall: f64,
-    work_pseudo: f64,
-    work_body: f64,
-    dissipated: EnergyLedger,
-    diverged: Option<(usize, String)>,
-    /// Contacts seen this step: each touches its own record, so when this equals the
-    /// map's size no contact ceased and the sweep has nothing to do.
-    touched: usize,
-}
-
-impl StepBooks {
-    /// With `two_part`, the response's rolling, cohesion and other energies are zero and
-    /// are not added (as in [`ContactRecord::accumulate`]).
-    #[inline(always)]
-    fn book_response(&mut self, resp: &ContactResponse, two_part: bool) {
-        let l = &mut self.dissipated;
-        l.dissipated_normal += resp.e_normal;
-        l.dissipated_tangential_dashpot += resp.e_tangential_dashpot;
-        l.dissipated_tangential_slider += resp.e_tangential_slider;
-        if !two_part {
-            l.dissipated_rolling += resp.e_rolling;
-            l.dissipated_cohesion += resp.e_cohesion;
-            l.dissipated_other += resp.e_other;
-        }
-    }
-
-    #[inline]
-    fn overlap_guard(&mut self, ball: usize, overlap: f64, max_overlap: f64, reason: impl FnOnce() -> String) {
-        if overlap > max_overlap && self.diverged.is_none() {
-            self.diverged = Some((ball, reason()));
-        }
-    }
-}
-
 /// One contact's response at one step, the same routine for wall and ball contacts: the law
 /// (and any contact expressions) updates the contact's history, the episode accumulates, and
 /// the step's books take the dissipation. Always inlined: called out of line (as the
@@ -296,12 +226,14 @@ fn reload(r: &ContactResponse) -> ContactResponse {
             f_t: load(&r.f_t),
             torque_i: load(&r.torque_i),
             torque_j: load(&r.torque_j),
-            e_normal: load(&r.e_normal),
-            e_tangential_dashpot: load(&r.e_tangential_dashpot),
-            e_tangential_slider: load(&r.e_tangential_slider),
-            e_rolling: load(&r.e_rolling),
-            e_cohesion: load(&r.e_cohesion),
-            e_other: load(&r.e_other),
+            dissipation: Dissipation {
+                normal: load(&r.dissipation.normal),
+                tangential_dashpot: load(&r.dissipation.tangential_dashpot),
+                tangential_slider: load(&r.dissipation.tangential_slider),
+                rolling: load(&r.dissipation.rolling),
+                cohesion: load(&r.dissipation.cohesion),
+                other: load(&r.dissipation.other),
+            },
         }
     }
 }
@@ -313,14 +245,7 @@ impl Simulation {
         let physics = Physics::resolve(model)?;
         let model = physics.description();
         let n = model.balls.count;
-        let sites = hex_sites(model.balls.radius, model.mill.vial_radius, 1.001);
-        let sites = if sites.len() >= n {
-            sites
-        } else {
-            hex_sites(model.balls.radius, model.mill.vial_radius, 1.0)
-        };
-        let pos_vial: Vec<Vector2<f64>> = sites.iter().take(n).map(|p| Vector2::new(p[0], p[1])).collect();
-        let (pos_vial, vel_vial) = ensemble_start(pos_vial, model.start);
+        let (pos_vial, vel_vial) = crate::starts::vial_start(model);
         let mut sim = Simulation {
             observers: Observers::new(
                 n,
@@ -808,7 +733,7 @@ impl Simulation {
                 (t, dt),
                 (pos[i], vpred[i], wpred[i]),
                 (&mut force[i], &mut torque[i]),
-                (&mut books.work_body, &mut books.dissipated.dissipated_body),
+                (&mut books.work_body, &mut books.dissipated_body),
             );
             acc[i] = force[i] / d.mass;
             alpha[i] = torque[i] / d.inertia;
@@ -822,27 +747,8 @@ impl Simulation {
     /// Stage 6a: this step's work and dissipation into the ledger and the revolution in
     /// progress (which closes if the step crossed its end).
     fn close_books(&mut self, books: &StepBooks) {
-        let s = &books.dissipated;
-        let ledger = &mut self.ledger;
-        ledger.work_wall += books.work_wall;
-        ledger.work_pseudo += books.work_pseudo;
-        ledger.work_body += books.work_body;
-        ledger.dissipated_normal += s.dissipated_normal;
-        ledger.dissipated_tangential_dashpot += s.dissipated_tangential_dashpot;
-        ledger.dissipated_tangential_slider += s.dissipated_tangential_slider;
-        ledger.dissipated_rolling += s.dissipated_rolling;
-        ledger.dissipated_cohesion += s.dissipated_cohesion;
-        ledger.dissipated_body += s.dissipated_body;
-        ledger.dissipated_other += s.dissipated_other;
-        let flows = StepFlows {
-            work_wall: books.work_wall,
-            work_pseudo: books.work_pseudo,
-            work_body: books.work_body,
-            e_normal: s.dissipated_normal,
-            e_tangential: s.dissipated_tangential_dashpot + s.dissipated_tangential_slider,
-            e_other: s.dissipated_rolling + s.dissipated_cohesion + s.dissipated_body + s.dissipated_other,
-        };
-        self.observers.on_step_end(self.time, &flows);
+        self.ledger.book_step(books);
+        self.observers.on_step_end(self.time, &books.flows());
     }
 
     /// Stage 6b: contacts not seen this step cease and become events. The step skips it
@@ -867,8 +773,8 @@ impl Simulation {
             };
             let left = law.stored_energy(0.0, radius, rec.shape, &rec.state);
             let left_t = law.tangential.stored_energy(&rec.state);
-            ev.e_tangential_dashpot += left_t;
-            ev.e_rolling += left - left_t;
+            ev.dissipation.tangential_dashpot += left_t;
+            ev.dissipation.rolling += left - left_t;
             released_t += left_t;
             released_roll += left - left_t;
             observers.on_event(&ev);
@@ -937,12 +843,12 @@ impl Simulation {
     /// ledger, observers, undrained events) to bytes. Restoring and continuing reproduces an
     /// uninterrupted run bit for bit.
     pub fn checkpoint(&self) -> Result<Vec<u8>> {
-        crate::checkpoint::save(self)
+        crate::checkpoint::encode(self)
     }
 
     /// Restore a simulation saved by [`Simulation::checkpoint`].
     pub fn restore(bytes: &[u8]) -> Result<Self> {
-        let mut sim: Simulation = crate::checkpoint::load(bytes)?;
+        let mut sim: Simulation = crate::checkpoint::decode(bytes)?;
         if Physics::resolve(sim.physics.description().clone())? != sim.physics {
             return Err(PmillError::Checkpoint(
                 "the saved physics does not match the saved model's effects".into(),
@@ -961,7 +867,7 @@ impl Simulation {
 /// on the ball while the slip dissipates).
 #[inline]
 #[allow(clippy::too_many_arguments)]
-fn add_body_forces(
+pub(crate) fn add_body_forces(
     effects: &[crate::effects::BodyForce],
     exprs: &mut [crate::expr::Compiled],
     w: &WallKinematics,
@@ -1008,7 +914,7 @@ fn add_body_forces(
             d.mass,
             d.radius,
             t,
-            9.80665,
+            GRAVITY,
         ];
         for e in exprs.iter_mut() {
             let (fx, fy, tq) = e.body(&vars);
@@ -1018,83 +924,6 @@ fn add_body_forces(
             *work += f.dot(&v_vial) * dt;
             *lost += -(f.dot(&u) + tq * spin) * dt;
         }
-    }
-}
-
-/// The acceleration of a free ball — one touching neither the wall nor another ball — in
-/// the vial frame, from the same code the step runs: the rotating frame's pseudo-forces at
-/// the mill's speed at time t (spin-up and `mill_speed_factor` included) plus the model's
-/// body effects and body expressions. What a trajectory analysis subtracts from measured
-/// accelerations to see what the model lacks.
-#[derive(Debug, Clone)]
-pub struct FreeFlight {
-    physics: Physics,
-    derived: Derived,
-    exprs: crate::expr::CompiledExpressions,
-}
-
-impl FreeFlight {
-    /// For `model` (validated; its effects resolved; its integration frame is irrelevant:
-    /// the answer is in the vial frame).
-    pub fn new(model: &Model) -> Result<Self> {
-        let physics = Physics::resolve(model.clone())?.in_vial_frame();
-        Ok(FreeFlight {
-            derived: Derived::new(&physics),
-            exprs: crate::expr::CompiledExpressions::new(&physics.expressions)?,
-            physics,
-        })
-    }
-
-    /// Acceleration (m/s²) and angular acceleration (rad/s²) of a free ball at `pos` (m)
-    /// with velocity `vel` (m/s) and spin `spin` (rad/s) relative to the vial frame, at
-    /// time `t` (s).
-    pub fn acceleration(&mut self, pos: Vector2<f64>, vel: Vector2<f64>, spin: f64, t: f64) -> (Vector2<f64>, f64) {
-        self.acceleration_of(false, pos, vel, spin, t)
-    }
-
-    /// The frame terms of the vial frame at time `t` as the affine map they are in the
-    /// state of a free ball, a = a₀ + J_r r + J_v v (m/s², s⁻², s⁻¹): centrifugal and Euler
-    /// terms in r, Coriolis in v. Read off [`WallKinematics::pseudo_acceleration`] itself
-    /// at the origin and the unit vectors, so that an estimator which integrates the
-    /// frame terms by parts against track positions uses the engine's, not a copy.
-    pub fn frame_map(&self, t: f64) -> (Vector2<f64>, Matrix2<f64>, Matrix2<f64>) {
-        let w = WallKinematics::at(&self.physics, t);
-        let z = Vector2::zeros();
-        let a0 = w.pseudo_acceleration(z, z);
-        let (ex, ey) = (Vector2::x(), Vector2::y());
-        let jr = Matrix2::from_columns(&[w.pseudo_acceleration(ex, z) - a0, w.pseudo_acceleration(ey, z) - a0]);
-        let jv = Matrix2::from_columns(&[w.pseudo_acceleration(z, ex) - a0, w.pseudo_acceleration(z, ey) - a0]);
-        (a0, jr, jv)
-    }
-
-    /// As [`FreeFlight::acceleration`]; with `body_only`, the body effects' part alone.
-    pub fn acceleration_of(
-        &mut self,
-        body_only: bool,
-        pos: Vector2<f64>,
-        vel: Vector2<f64>,
-        spin: f64,
-        t: f64,
-    ) -> (Vector2<f64>, f64) {
-        let w = WallKinematics::at(&self.physics, t);
-        let d = self.derived;
-        let mut force = if body_only {
-            Vector2::zeros()
-        } else {
-            w.pseudo_acceleration(pos, vel) * d.mass
-        };
-        let mut torque = 0.0;
-        add_body_forces(
-            &self.physics.body_forces,
-            &mut self.exprs.body,
-            &w,
-            &d,
-            (t, 0.0),
-            (pos, vel, spin),
-            (&mut force, &mut torque),
-            (&mut 0.0, &mut 0.0),
-        );
-        (force / d.mass, torque / d.inertia)
     }
 }
 
@@ -1124,38 +953,12 @@ fn contact_expressions(
         let (f_n, f_t) = e.contact(&vars);
         resp.f_n += f_n;
         resp.f_t += f_t;
-        resp.e_other += (f_n * kin.v_n - f_t * kin.v_t) * dt;
+        resp.dissipation.other += (f_n * kin.v_n - f_t * kin.v_t) * dt;
     }
 }
 
-/// Speed given to each ball of an ensemble start k ≥ 1 (m/s): small beside the wall's
-/// ~1.5 m/s, enough to send a bistable charge down either branch.
-const START_SPEED: f64 = 0.05;
-
-/// Start `k` of an ensemble (see [`Model::start`]): 0 is the lattice at rest; k ≥ 1 turns
-/// it by k golden angles and gives each ball [`START_SPEED`] in a direction drawn from
-/// (k, ball) by splitmix64, so every start is reproducible.
-fn ensemble_start(pos: Vec<Vector2<f64>>, k: u32) -> (Vec<Vector2<f64>>, Vec<Vector2<f64>>) {
-    let n = pos.len();
-    if k == 0 {
-        return (pos, vec![Vector2::zeros(); n]);
-    }
-    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
-    let turn = golden * k as f64;
-    let pos = pos.into_iter().map(|p| rotate(p, turn)).collect();
-    let vel = (0..n)
-        .map(|i| {
-            let mut z = ((k as u64) << 32 | i as u64).wrapping_add(0x9E37_79B9_7F4A_7C15);
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            z ^= z >> 31;
-            let a = (z >> 11) as f64 / (1u64 << 53) as f64 * 2.0 * std::f64::consts::PI;
-            Vector2::new(a.cos(), a.sin()) * START_SPEED
-        })
-        .collect();
-    (pos, vel)
-}
-
+/// The record of a contact first seen at time `t`: a fresh history, and the episode's
+/// impact point (vial frame) and impact speeds from this step's kinematics.
 fn new_record(i: u32, j: u32, t: f64, point: Vector2<f64>, kin: &ContactKinematics) -> ContactRecord {
     ContactRecord {
         i,
@@ -1180,12 +983,7 @@ fn new_record(i: u32, j: u32, t: f64, point: Vector2<f64>, kin: &ContactKinemati
             impact_tangential_speed: kin.v_t,
             max_overlap: 0.0,
             peak_normal_force: 0.0,
-            e_normal: 0.0,
-            e_tangential_dashpot: 0.0,
-            e_tangential_slider: 0.0,
-            e_rolling: 0.0,
-            e_cohesion: 0.0,
-            e_other: 0.0,
+            dissipation: Dissipation::default(),
         },
     }
 }

@@ -289,7 +289,7 @@ fn rolling_resistance_stops_a_spinning_ball_under_a_fixed_load() {
                 alpha = resp.torque_i / inertia;
                 w = predicted + 0.5 * alpha * dt;
                 t += dt;
-                diss += resp.e_rolling;
+                diss += resp.dissipation.rolling;
                 match stop {
                     None if w * s <= 0.0 => stop = Some((t, angle)),
                     Some((_, a0)) => {

@@ -74,9 +74,9 @@ fn state_digest(model: Model, steps: u64) -> u64 {
                 e.impact_tangential_speed,
                 e.max_overlap,
                 e.peak_normal_force,
-                e.e_normal,
-                e.e_tangential_dashpot,
-                e.e_tangential_slider
+                e.dissipation.normal,
+                e.dissipation.tangential_dashpot,
+                e.dissipation.tangential_slider
             ));
         }
     }

@@ -531,7 +531,7 @@ fn tangential_dashpot_limits_the_step_in_a_bed() {
 /// its entries are the textbook ones (Ω² on the diagonal of J_r, ±2Ω off that of J_v).
 #[test]
 fn frame_map_is_the_frame_terms() {
-    use pmill_rs::sim::FreeFlight;
+    use pmill_rs::FreeFlight;
     let mut m = Model::paper(1, 0.5).unwrap();
     m.mill.spin_up_time = 0.5;
     let m = m.with_effect("mill_speed_factor", &[("factor", 0.9)]).unwrap();
@@ -565,7 +565,7 @@ fn frame_map_is_the_frame_terms() {
 /// whatever the integration frame; the step's own acceleration of a free ball is the same.
 #[test]
 fn free_flight_acceleration_is_the_frames_and_the_effects() {
-    use pmill_rs::sim::FreeFlight;
+    use pmill_rs::FreeFlight;
     let m = Model::paper(1, 0.5).unwrap();
     let w = m.mill.arm_speed;
     let (l, mass) = (m.mill.arm_radius, m.ball_mass());

@@ -15,6 +15,11 @@ impl Effect for FloorFriction {
             description: "Ball-floor friction under gravity: the vial axis is vertical, so gravity presses each ball on the vial floor, which turns with the vial. A Coulomb force −μ_f m g (v − v_floor)/|v − v_floor| in the plane (regularised below 1 mm/s of slip).",
             params: vec![
                 super::p("friction", "-", 0.1, 0.0, 2.0, "ball-floor friction coefficient μ_f"),
+                // g here is the real gravity: the vial axis is vertical, so the floor carries
+                // each ball's weight m g and the Coulomb force is μ_f m g. Its default stays
+                // 9.81 m/s², not the standard gravity `crate::physics::GRAVITY`
+                // (9.80665 m/s²): the golden runs (tests/golden.rs, the `effects` case) use
+                // this default, and changing it changes their digests.
                 super::p("gravity", "m/s^2", 9.81, 0.0, 100.0, "gravitational acceleration g along the vial axis"),
             ],
         }

@@ -1,13 +1,13 @@
 //! Track analysis from the engine: `departures_in_tracks`, the departure counter over
 //! sampled tracks ([`crate::observe::departures_in_tracks`]), and
 //! `free_flight_acceleration`, the model's acceleration of a free ball, and `frame_map`,
-//! its frame terms as an affine map ([`crate::sim::FreeFlight`]).
+//! its frame terms as an affine map ([`crate::free_flight::FreeFlight`]).
 
 use super::arrow::departures_batch;
 use super::errors::{guard, invalid, to_pyerr, PmillError};
 use super::model::PyModel;
+use crate::free_flight::FreeFlight;
 use crate::observe::{departures_in_tracks as core_departures, Tracks};
-use crate::sim::FreeFlight;
 use nalgebra::Vector2;
 use numpy::{PyArray1, PyReadonlyArray1};
 use pyo3::prelude::*;
@@ -63,7 +63,7 @@ pub fn departures_in_tracks(
 type Components<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
 
 /// The model's acceleration of free balls in the vial frame, from the engine's own frame
-/// terms and body effects ([`crate::sim::FreeFlight`]): `x`, `y` (m), `vx`, `vy` (m/s),
+/// terms and body effects ([`crate::free_flight::FreeFlight`]): `x`, `y` (m), `vx`, `vy` (m/s),
 /// `spin` (rad/s) and `t` (s), equal-length arrays. Returns `(ax, ay)` (m/s²); with
 /// `body_only`, the body effects' part alone (without the pseudo-forces).
 #[pyfunction]
@@ -121,7 +121,7 @@ pub fn free_flight_acceleration<'py>(
 type Rows2 = [[f64; 2]; 2];
 
 /// The vial frame's terms once the mill runs at speed, as the affine map they are in a
-/// free ball's state ([`crate::sim::FreeFlight::frame_map`]): `(a0, jr, jv)` with
+/// free ball's state ([`crate::free_flight::FreeFlight::frame_map`]): `(a0, jr, jv)` with
 /// a = a0 + jr·r + jv·v (m/s², s⁻², s⁻¹; matrices as rows), from the resolved model (a
 /// `mill_speed_factor` effect included).
 #[pyfunction]
