@@ -38,29 +38,12 @@ from ._core import (
     SimulationDiverged,
     __version__,
 )
+from ._core import event_columns as _event_columns
 
 #: Columns of the collision-event tables (``stream`` batches, ``Run.events``) and their
-#: units. ``ball_j`` is null for ball-wall events; positions are in the vial frame.
-EVENT_COLUMNS: dict[str, str] = {
-    "kind": "-",
-    "ball_i": "-",
-    "ball_j": "-",
-    "start_time": "s",
-    "duration": "s",
-    "impact_x": "m",
-    "impact_y": "m",
-    "impact_normal_speed": "m/s",
-    "impact_tangential_speed": "m/s",
-    "max_overlap": "m",
-    "peak_normal_force": "N",
-    "e_normal": "J",
-    "e_tangential_dashpot": "J",
-    "e_tangential_slider": "J",
-    "e_tangential": "J",
-    "e_rolling": "J",
-    "e_cohesion": "J",
-    "e_other": "J",
-}
+#: units, in the core's schema order. ``ball_j`` is null for ball-wall events; positions
+#: are in the vial frame.
+EVENT_COLUMNS: dict[str, str] = dict(_event_columns())
 
 __all__ = [
     "effects",

@@ -1,8 +1,11 @@
 //! Argument conversion for the binding: numbers and counts from Python objects, refusing
 //! bools and strings with an error that names the field, the value and what it must be.
+//!
+//! The bottom of the binding's value handling: it imports nothing from `fields`, `effects`
+//! or `model`, which build on it. An argument's unit, for the messages, comes with its name
+//! ([`Arg`]); the model's field table hands its fields' units down this way.
 
 use super::errors::invalid;
-use super::fields::unit_of;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyString};
 
@@ -23,26 +26,57 @@ pub(crate) fn repr(v: &Bound<'_, PyAny>) -> String {
         .unwrap_or_else(|_| "<unprintable>".into())
 }
 
-/// A real number for field `name`; bools and strings are refused (naming the field).
-pub fn float_arg(name: &str, v: &Bound<'_, PyAny>) -> PyResult<f64> {
+/// An argument's name and unit ("-" for dimensionless and unnamed units), for messages.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Arg<'a> {
+    /// The field or argument name.
+    pub(crate) name: &'a str,
+    /// Its unit.
+    pub(crate) unit: &'a str,
+}
+
+impl<'a> Arg<'a> {
+    pub(crate) fn new(name: &'a str, unit: &'a str) -> Self {
+        Arg { name, unit }
+    }
+}
+
+/// A bare name: an argument outside the model's field table, unit "-".
+impl<'a> From<&'a str> for Arg<'a> {
+    fn from(name: &'a str) -> Self {
+        Arg { name, unit: "-" }
+    }
+}
+
+impl<'a> From<&'a String> for Arg<'a> {
+    fn from(name: &'a String) -> Self {
+        Arg::from(name.as_str())
+    }
+}
+
+/// A real number for field `arg` (a name, or a name and unit); bools and strings are
+/// refused (naming the field and its unit).
+pub(crate) fn float_arg<'a>(arg: impl Into<Arg<'a>>, v: &Bound<'_, PyAny>) -> PyResult<f64> {
+    let Arg { name, unit } = arg.into();
     if is_bool(v) || v.is_instance_of::<PyString>() {
         return Err(invalid(
             name,
             repr(v),
-            &format!("must be a real number ({}), not {}", unit_of(name), type_name(v)),
+            &format!("must be a real number ({}), not {}", unit, type_name(v)),
         ));
     }
     v.extract::<f64>().map_err(|_| {
         invalid(
             name,
             repr(v),
-            &format!("must be a real number ({}), not {}", unit_of(name), type_name(v)),
+            &format!("must be a real number ({}), not {}", unit, type_name(v)),
         )
     })
 }
 
-/// A non-negative integer for field `name`.
-pub fn count_arg(name: &str, v: &Bound<'_, PyAny>) -> PyResult<usize> {
+/// A non-negative integer for field `arg`.
+pub(crate) fn count_arg<'a>(arg: impl Into<Arg<'a>>, v: &Bound<'_, PyAny>) -> PyResult<usize> {
+    let name = arg.into().name;
     if is_bool(v) {
         return Err(invalid(
             name,

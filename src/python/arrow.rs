@@ -5,6 +5,7 @@
 //! `pyarrow.record_batch(batch)` ingest them.
 
 use crate::contact::{CollisionEvent, WALL};
+use crate::dissipation::Dissipation;
 use crate::observe::Departure;
 use crate::sim::TrajectorySample;
 use arrow_array::builder::{BooleanBuilder, Float64Builder, StringBuilder, UInt32Builder};
@@ -20,52 +21,95 @@ fn field(name: &str, dt: DataType, nullable: bool, unit: &str, doc: &str) -> Fie
     Field::new(name, dt, nullable).with_metadata(md)
 }
 
-/// Event columns: (name, unit, description). `kind`, `ball_i`, `ball_j` come first.
-const EVENT_FLOATS: &[(&str, &str, &str)] = &[
-    ("start_time", "s", "time of the first step with overlap"),
-    ("duration", "s", "from the first step with overlap to the first without"),
-    ("impact_x", "m", "contact point x at the first step, vial frame"),
-    ("impact_y", "m", "contact point y at the first step, vial frame"),
-    ("impact_normal_speed", "m/s", "approach speed v_n at the first step"),
-    (
-        "impact_tangential_speed",
-        "m/s",
-        "tangential slip speed v_t at the first step",
-    ),
-    ("max_overlap", "m", "largest overlap during the contact"),
-    ("peak_normal_force", "N", "largest normal force during the contact"),
-    ("e_normal", "J", "energy dissipated in the normal dashpot"),
-    (
-        "e_tangential_dashpot",
-        "J",
-        "energy dissipated in the tangential dashpot",
-    ),
-    ("e_tangential_slider", "J", "energy dissipated in the Coulomb slider"),
-    ("e_tangential", "J", "tangential dissipation, dashpot + slider"),
-    ("e_rolling", "J", "energy dissipated by rolling resistance"),
-    ("e_cohesion", "J", "energy dissipated by cohesion (adhesion)"),
-    ("e_other", "J", "energy dissipated by contact expressions"),
-];
+/// Where an event column's values come from.
+#[derive(Clone, Copy)]
+enum Source {
+    /// A field of the episode.
+    Field(fn(&CollisionEvent) -> f64),
+    /// Dissipation channel k ([`Dissipation::NAMES`] order).
+    Channel(usize),
+}
 
-fn event_float(ev: &CollisionEvent, k: usize) -> f64 {
-    match k {
-        0 => ev.start_time,
-        1 => ev.duration,
-        2 => ev.impact_x,
-        3 => ev.impact_y,
-        4 => ev.impact_normal_speed,
-        5 => ev.impact_tangential_speed,
-        6 => ev.max_overlap,
-        7 => ev.peak_normal_force,
-        8 => ev.e_normal,
-        9 => ev.e_tangential_dashpot,
-        10 => ev.e_tangential_slider,
-        11 => ev.e_tangential(),
-        12 => ev.e_rolling,
-        13 => ev.e_cohesion,
-        14 => ev.e_other,
-        _ => unreachable!("event column index"),
-    }
+/// One float column of the event table.
+struct EventFloat {
+    name: &'static str,
+    unit: &'static str,
+    doc: &'static str,
+    source: Source,
+}
+
+/// The float columns after `kind`, `ball_i`, `ball_j`, in schema order: the episode's
+/// kinematics, then the dissipation channels as [`Dissipation`] lists them, with the
+/// tangential sum (dashpot + slider) right after its two parts.
+fn event_floats() -> &'static [EventFloat] {
+    static F: OnceLock<Vec<EventFloat>> = OnceLock::new();
+    F.get_or_init(|| {
+        let f = |name, unit, doc, get: fn(&CollisionEvent) -> f64| EventFloat {
+            name,
+            unit,
+            doc,
+            source: Source::Field(get),
+        };
+        let mut cols = vec![
+            f("start_time", "s", "time of the first step with overlap", |e| {
+                e.start_time
+            }),
+            f(
+                "duration",
+                "s",
+                "from the first step with overlap to the first without",
+                |e| e.duration,
+            ),
+            f("impact_x", "m", "contact point x at the first step, vial frame", |e| {
+                e.impact_x
+            }),
+            f("impact_y", "m", "contact point y at the first step, vial frame", |e| {
+                e.impact_y
+            }),
+            f(
+                "impact_normal_speed",
+                "m/s",
+                "approach speed v_n at the first step",
+                |e| e.impact_normal_speed,
+            ),
+            f(
+                "impact_tangential_speed",
+                "m/s",
+                "tangential slip speed v_t at the first step",
+                |e| e.impact_tangential_speed,
+            ),
+            f("max_overlap", "m", "largest overlap during the contact", |e| {
+                e.max_overlap
+            }),
+            f(
+                "peak_normal_force",
+                "N",
+                "largest normal force during the contact",
+                |e| e.peak_normal_force,
+            ),
+        ];
+        for (k, (name, doc)) in Dissipation::NAMES
+            .into_iter()
+            .zip(Dissipation::DESCRIPTIONS)
+            .enumerate()
+        {
+            cols.push(EventFloat {
+                name,
+                unit: Dissipation::UNIT,
+                doc,
+                source: Source::Channel(k),
+            });
+            if name == "e_tangential_slider" {
+                cols.push(f(
+                    "e_tangential",
+                    Dissipation::UNIT,
+                    "tangential dissipation, dashpot + slider",
+                    CollisionEvent::e_tangential,
+                ));
+            }
+        }
+        cols
+    })
 }
 
 /// The schema of event batches.
@@ -83,8 +127,8 @@ pub fn event_schema() -> SchemaRef {
             ),
             field("ball_j", DataType::UInt32, true, "-", "second ball; null for the wall"),
         ];
-        for (name, unit, doc) in EVENT_FLOATS {
-            fields.push(field(name, DataType::Float64, false, unit, doc));
+        for c in event_floats() {
+            fields.push(field(c.name, DataType::Float64, false, c.unit, c.doc));
         }
         let mut md = HashMap::new();
         md.insert("pmill_rs.table".to_string(), "collision_events".to_string());
@@ -92,6 +136,17 @@ pub fn event_schema() -> SchemaRef {
         Arc::new(Schema::new_with_metadata(fields, md))
     })
     .clone()
+}
+
+/// The collision-event table's columns and their units, `(name, unit)` in schema order,
+/// read off the schema itself (the package's `EVENT_COLUMNS` is built from this).
+#[pyo3::pyfunction]
+pub fn event_columns() -> Vec<(String, String)> {
+    event_schema()
+        .fields()
+        .iter()
+        .map(|f| (f.name().clone(), f.metadata().get("unit").cloned().unwrap_or_default()))
+        .collect()
 }
 
 /// Events as one record batch.
@@ -110,10 +165,13 @@ pub fn events_batch(events: &[CollisionEvent]) -> Result<RecordBatch, ArrowError
         }
     }
     let mut cols: Vec<ArrayRef> = vec![Arc::new(kind.finish()), Arc::new(bi.finish()), Arc::new(bj.finish())];
-    for k in 0..EVENT_FLOATS.len() {
+    for c in event_floats() {
         let mut b = Float64Builder::with_capacity(n);
-        for ev in events {
-            b.append_value(event_float(ev, k));
+        match c.source {
+            Source::Field(get) => events.iter().for_each(|ev| b.append_value(get(ev))),
+            Source::Channel(k) => events
+                .iter()
+                .for_each(|ev| b.append_value(ev.dissipation.as_array()[k])),
         }
         cols.push(Arc::new(b.finish()));
     }

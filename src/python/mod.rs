@@ -30,6 +30,7 @@ fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(catalog::effect_search, m)?)?;
     m.add_function(wrap_pyfunction!(catalog::paper_damping, m)?)?;
     m.add_function(wrap_pyfunction!(catalog::batch_estimate, m)?)?;
+    m.add_function(wrap_pyfunction!(arrow::event_columns, m)?)?;
     m.add_function(wrap_pyfunction!(tracks::departures_in_tracks, m)?)?;
     m.add_function(wrap_pyfunction!(tracks::free_flight_acceleration, m)?)?;
     m.add_function(wrap_pyfunction!(tracks::frame_map, m)?)?;

@@ -10,10 +10,12 @@
 //! and set used by keywords, `replace`, `to_dict`, `__repr__` and `__hash__`, and one
 //! documented getter per field; `tests/python/test_stubs.py` checks the stub against it.
 
-use super::args::{count_arg, float_arg, format_float, repr, Val};
-use super::effects::{effect_added, effects_dict, effects_repr, expression_spec, expressions_dict};
+use super::args::{count_arg, float_arg, format_float, repr, Arg, Val};
+use super::effects::{effect_added, effect_param_value, effects_dict, effects_repr, expression_spec, expressions_dict};
+use super::effects::{set_effect_param, set_effects, set_expressions};
 use super::errors::{guard, invalid, to_pyerr};
-use super::fields::{apply, get_path, name_arg, paper_base, validate, RPM};
+use super::fields::{name_arg, RPM};
+use crate::error::PmillError as CoreError;
 use crate::params::{DepartureRule, Frame, Model};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
@@ -106,7 +108,7 @@ model_class! {
         /// Ensemble start: 0 the lattice at rest (the paper); k ≥ 1 the lattice turned by k
         /// golden angles with 0.05 m/s per ball in directions drawn from k.
         start: usize ["-"] get |m| m.start as usize,
-            set |m, n, v| m.start = u32::try_from(count_arg(n, v)?).map_err(|_| invalid(n, repr(v), "must be a start index from 0 to 4294967295"))?;
+            set |m, n, v| m.start = u32::try_from(count_arg(n, v)?).map_err(|_| invalid(n.name, repr(v), "must be a start index from 0 to 4294967295"))?;
     }
     derived {
         /// Arm speed in revolutions per minute (derived from `arm_speed`).
@@ -359,4 +361,123 @@ model_class! {
         Ok((ctor, PyTuple::new(py, [d])?))
     }
     }
+}
+
+// ---------------------------------------------------------------------------------------
+// The keyword application every constructor and `replace` go through (`rpm` for
+// `arm_speed`, `dt="auto"`, `effect.param` paths), ending in the core's validation so that
+// errors name the field, the value and the valid range.
+// ---------------------------------------------------------------------------------------
+
+/// The settable names, for the unknown-name error.
+pub(crate) fn valid_names() -> String {
+    let mut names: Vec<&str> = FIELDS.iter().map(|(n, _)| *n).collect();
+    names.push(RPM);
+    names.join(", ")
+}
+
+/// Set `name` (a field, `rpm`, `expressions`, `effects` or `effect.param`) from a Python value.
+pub(crate) fn set(m: &mut Model, name: &str, v: &Bound<'_, PyAny>) -> PyResult<()> {
+    if set_field(m, name, v)? {
+        return Ok(());
+    }
+    match name {
+        RPM => m.mill.arm_speed = float_arg(Arg::new(name, "rev/min"), v)? * 2.0 * PI / 60.0,
+        "expressions" => set_expressions(m, name, v)?,
+        "effects" => set_effects(m, name, v)?,
+        _ => {
+            if let Some((e, p)) = name.split_once('.') {
+                return set_effect_param(m, e, p, v);
+            }
+            return Err(to_pyerr(CoreError::UnknownName {
+                what: "Model field".into(),
+                name: name.into(),
+                valid: valid_names(),
+            }));
+        }
+    }
+    Ok(())
+}
+
+/// The value at `path`: a field name or `effect.param`.
+pub(crate) fn get_path(m: &Model, path: &str) -> PyResult<f64> {
+    if let Some((e, p)) = path.split_once('.') {
+        return effect_param_value(m, e, p);
+    }
+    match get(m, path) {
+        Some(Val::F(x)) => Ok(x),
+        Some(Val::U(x)) => Ok(x as f64),
+        Some(Val::S(_)) => Err(invalid(
+            path,
+            "(a string field)",
+            "get() returns numbers; read the attribute instead",
+        )),
+        None => Err(to_pyerr(CoreError::UnknownName {
+            what: "Model field".into(),
+            name: path.into(),
+            valid: valid_names(),
+        })),
+    }
+}
+
+/// The core's validation, with the per-law prefix (`ball_ball.`, `ball_wall.`) dropped
+/// from field names: the flat Python fields set both laws.
+pub(crate) fn validate(m: &Model) -> PyResult<()> {
+    m.validate().map_err(|e| match e {
+        CoreError::InvalidParameter { field, value, expected } => {
+            let field = field
+                .strip_prefix("ball_ball.")
+                .or_else(|| field.strip_prefix("ball_wall."))
+                .map(str::to_string)
+                .unwrap_or(field);
+            to_pyerr(CoreError::InvalidParameter { field, value, expected })
+        }
+        other => to_pyerr(other),
+    })
+}
+
+/// `base` with the keyword overrides applied, validated.
+pub(crate) fn apply(base: &Model, overrides: Option<&Bound<'_, PyDict>>) -> PyResult<Model> {
+    let mut m = base.clone();
+    if let Some(kw) = overrides {
+        if kw.contains("rpm")? && kw.contains("arm_speed")? {
+            return Err(invalid(
+                "rpm",
+                "(given with arm_speed)",
+                "give either arm_speed (rad/s) or rpm (rev/min), not both",
+            ));
+        }
+        let mut auto_dt = false;
+        for (k, v) in kw.iter() {
+            let name: String = k.extract()?;
+            if name == "dt" {
+                if let Ok(s) = v.extract::<String>() {
+                    if s != "auto" {
+                        return Err(invalid("dt", repr(&v), "must be a time step in s or \"auto\""));
+                    }
+                    auto_dt = true;
+                    continue;
+                }
+            }
+            set(&mut m, &name, &v)?;
+        }
+        if auto_dt {
+            // Chosen for the model as it stands once every other field is set.
+            m.dt = crate::timestep::auto_time_step(
+                &m,
+                crate::timestep::RESTITUTION_TOLERANCE,
+                crate::timestep::AUDIT_TOLERANCE,
+            )
+            .map_err(to_pyerr)?
+            .dt;
+        }
+    }
+    validate(&m)?;
+    Ok(m)
+}
+
+pub(crate) fn paper_base(restitution: f64) -> PyResult<Model> {
+    // One ball always fits the paper's vial; the requested count is set (and checked) after
+    // the overrides, so that e.g. a smaller ball allows more balls.
+    Model::paper(1, restitution).map_err(to_pyerr)
 }
