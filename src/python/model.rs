@@ -9,6 +9,8 @@
 //! how it is read and how it is set. The table generates the field list, the generic get
 //! and set used by keywords, `replace`, `to_dict`, `__repr__` and `__hash__`, and one
 //! documented getter per field; `tests/python/test_stubs.py` checks the stub against it.
+//! The keyword application every constructor and `replace` go through is at the end, beside
+//! the table whose generated get and set it uses.
 
 use super::args::{count_arg, float_arg, format_float, repr, Arg, Val};
 use super::effects::{effect_added, effect_param_value, effects_dict, effects_repr, expression_spec, expressions_dict};
