@@ -17,6 +17,7 @@ __all__ = [
     "effect_search",
     "paper_damping",
     "batch_estimate",
+    "event_columns",
     "departures_in_tracks",
     "free_flight_acceleration",
     "frame_map",
