@@ -259,6 +259,37 @@ mod tests {
     }
 
     #[test]
+    fn event_saves_and_prints_as_its_fields_written_out() {
+        // The checkpoint format: postcard writes a struct as its fields in turn, so the
+        // event with its channels in one `Dissipation` must give the bytes of the fields
+        // written out one by one (as the event had them before), and `Debug` the same text.
+        let mut ev = rec(3, WALL, 7).event;
+        ev.kind = ContactKind::BallWall;
+        ev.dissipation = Dissipation::from_array([1e-3, 2e-4, -3e-5, 4e-6, 5e-7, 6e-8]);
+        let d = ev.dissipation;
+        let flat = (
+            (ev.kind, ev.ball_i, ev.ball_j, ev.start_time, ev.duration, ev.impact_x),
+            (ev.impact_y, ev.impact_normal_speed, ev.impact_tangential_speed),
+            (ev.max_overlap, ev.peak_normal_force),
+            (
+                d.normal,
+                d.tangential_dashpot,
+                d.tangential_slider,
+                d.rolling,
+                d.cohesion,
+                d.other,
+            ),
+        );
+        assert_eq!(postcard::to_stdvec(&ev).unwrap(), postcard::to_stdvec(&flat).unwrap());
+        let text = format!("{ev:?}");
+        assert!(text.starts_with("CollisionEvent { kind: BallWall, ball_i: 3, ball_j: 4294967295, start_time: 0.0,"));
+        assert!(text.ends_with(
+            "peak_normal_force: 0.0, e_normal: 0.001, e_tangential_dashpot: 0.0002, \
+             e_tangential_slider: -3e-5, e_rolling: 4e-6, e_cohesion: 5e-7, e_other: 6e-8 }"
+        ));
+    }
+
+    #[test]
     fn state_persists_and_resets_on_separation() {
         let mut map = ContactMap::new(4);
         let (r, new) = map.touch(0, 1, || rec(0, 1, 1));
