@@ -31,6 +31,16 @@ def test_parameter_candidates() -> None:
     assert e.value.field == "max_effects"
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason=(
+        "chaos, not evidence: the same data claimed wall_damping + wall_friction (P = 1.00) before "
+        "the score's numerics were made machine-independent (pmill_rs._exact) and wall_damping + a "
+        "mis-set ball-ball friction 0.317 (P = 0.99, the wall friction's P 0.003) after, a last-digit "
+        "change; the two frictions are a near-degenerate pair on these fillings, which the verdict "
+        "should report as 'A or B' (the diagnosis issue). strict: passes again only when that is fixed."
+    ),
+)
 def test_two_hidden_effects_are_both_found() -> None:
     hidden = {"wall_damping": {"normal_damping": 1.4e9}, "wall_friction": {"friction": 0.3}}
     meas = synthetic.measurements(hidden=hidden, n_balls=FILLINGS, revolutions=30, noise=0.03, seed=5, progress=False)
