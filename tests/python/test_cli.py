@@ -16,7 +16,9 @@ from pmill_rs.cli import main
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "pmill_rs", *args], capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "pmill_rs", *args], capture_output=True, text=True, timeout=120
+    )
 
 
 def test_run_json() -> None:
@@ -32,7 +34,9 @@ def test_run_json() -> None:
 def test_pmill_script_is_installed() -> None:
     # pip puts the console script beside this interpreter's own scripts, whatever PATH says.
     exe = shutil.which("pmill", path=sysconfig.get_path("scripts")) or shutil.which("pmill")
-    assert exe is not None, f"no pmill script in {sysconfig.get_path('scripts')} or on PATH: is the package installed?"
+    assert exe is not None, (
+        f"no pmill script in {sysconfig.get_path('scripts')} or on PATH: is the package installed?"
+    )
     p = subprocess.run([exe, "drop-test", "--json"], capture_output=True, text=True, timeout=60)
     assert p.returncode == 0, p.stderr
     assert json.loads(p.stdout)["restitution"] == pytest.approx(0.506, abs=0.003)
@@ -75,7 +79,10 @@ def test_balls_50_in_a_subprocess() -> None:
 @pytest.mark.parametrize("suffix", [".csv", ".parquet"])
 def test_events_file(tmp_path: Path, suffix: str, capsys: pytest.CaptureFixture[str]) -> None:
     path = tmp_path / f"events{suffix}"
-    assert main(["run", "--revolutions", "1", "--warmup", "0", "--balls", "4", "--events", str(path), "--json"]) == 0
+    assert (
+        main(["run", "--revolutions", "1", "--warmup", "0", "--balls", "4", "--events", str(path), "--json"])
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     df = pl.read_csv(path) if suffix == ".csv" else pl.read_parquet(path)
     assert df.height == out["events_written"] > 0
@@ -95,7 +102,15 @@ def test_tracks_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     from pmill_rs import Model, synthetic
 
     m = Model.paper(n_balls=8)
-    tr = synthetic.trajectory(m, lambda mm: mm.with_expression("drag", fx="-c*mass*ux", fy="-c*mass*uy", c=5.0), revolutions=0.2 / m.revolution_period, warmup=3, position_noise=20e-6, seed=3, spin=True)
+    tr = synthetic.trajectory(
+        m,
+        lambda mm: mm.with_expression("drag", fx="-c*mass*ux", fy="-c*mass*uy", c=5.0),
+        revolutions=0.2 / m.revolution_period,
+        warmup=3,
+        position_noise=20e-6,
+        seed=3,
+        spin=True,
+    )
     f = tmp_path / "tracks.parquet"
     tr.write_parquet(f)
     assert main(["tracks", str(f), "--json"]) == 0

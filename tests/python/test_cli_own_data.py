@@ -18,7 +18,9 @@ SHORT = ("--revolutions", "2", "--warmup", "1", "--no-progress")
 
 
 def _cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "pmill_rs", *args], capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "pmill_rs", *args], capture_output=True, text=True, timeout=timeout
+    )
 
 
 def test_template_reads_back_and_two_filled_rows_compare(tmp_path: Path) -> None:
@@ -45,7 +47,15 @@ def _drop_table(path: Path) -> Path:
     # Drop tests of a mill whose wall dashpot is 1.3e9 (a D1-like hidden effect), 1 % noise free.
     m = pmill_rs.Model.paper().with_effect("wall_damping", normal_damping=1.3e9)
     rows = [
-        {"row": k, "observable": "restitution", "impact_speed": v, "surface": "wall", "value": pmill_rs.drop_test(m, v).restitution, "sigma": 0.01, "unit": "-"}
+        {
+            "row": k,
+            "observable": "restitution",
+            "impact_speed": v,
+            "surface": "wall",
+            "value": pmill_rs.drop_test(m, v).restitution,
+            "sigma": 0.01,
+            "unit": "-",
+        }
         for k, v in enumerate((0.75, 1.5, 3.0), start=1)
     ]
     pl.DataFrame(rows).write_csv(path)
@@ -108,7 +118,9 @@ def test_animate_writes_a_gif_with_one_frame_per_sample(tmp_path: Path) -> None:
     assert tr["frame"].n_unique() == 4 and tr.height == 4 * 8
     assert ev.height > 0 and ev["frame"].min() >= 0 and ev["frame"].max() <= 3  # the charge collides
     out = tmp_path / "c.gif"
-    p = _cli("animate", "--out", str(out), "--seconds", "0.04", "--warmup", "2", "--fps", "10", "--slow", "10")
+    p = _cli(
+        "animate", "--out", str(out), "--seconds", "0.04", "--warmup", "2", "--fps", "10", "--slow", "10"
+    )
     assert p.returncode == 0, p.stderr
     with Image.open(out) as im:
         assert im.format == "GIF" and im.n_frames == 4

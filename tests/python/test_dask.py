@@ -12,17 +12,33 @@ from pmill_rs.errors import InvalidParameterError
 
 distributed = pytest.importorskip("distributed")
 
-pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning", "ignore::ResourceWarning", "ignore::UserWarning", "ignore::pytest.PytestUnraisableExceptionWarning")
+pytestmark = pytest.mark.filterwarnings(
+    "ignore::DeprecationWarning",
+    "ignore::ResourceWarning",
+    "ignore::UserWarning",
+    "ignore::pytest.PytestUnraisableExceptionWarning",
+)
 
 
 @pytest.fixture(scope="module")
 def client():  # type: ignore[no-untyped-def]
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, distributed.Client(cluster) as c:
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as c,
+    ):
         yield c
 
 
 def test_sweep_of_8_conditions_equals_local_threads(client) -> None:  # type: ignore[no-untyped-def]
-    kw = {"n_balls": (3, 4, 5, 6), "restitution": (0.5, 0.3), "revolutions": 2, "warmup": 1, "progress": False}
+    kw = {
+        "n_balls": (3, 4, 5, 6),
+        "restitution": (0.5, 0.3),
+        "revolutions": 2,
+        "warmup": 1,
+        "progress": False,
+    }
     on_cluster = study.sweep(client=client, **kw)
     local = study.sweep(workers=2, **kw)
     assert on_cluster.table.height == 8
@@ -35,7 +51,9 @@ def test_sweep_of_8_conditions_equals_local_threads(client) -> None:  # type: ig
 def test_comparison_on_the_cluster_equals_the_local_one(client) -> None:  # type: ignore[no-untyped-def]
     from pmill_rs import comparison
 
-    meas = pmill_rs.synthetic.measurements(n_balls=(4, 7), revolutions=3, warmup=1, noise=0.0, seed=3, progress=False)
+    meas = pmill_rs.synthetic.measurements(
+        n_balls=(4, 7), revolutions=3, warmup=1, noise=0.0, seed=3, progress=False
+    )
     comparison.clear_cache()
     a = pmill_rs.compare(pmill_rs.Model.paper(), meas, revolutions=3, warmup=1, progress=False, client=client)
     comparison.clear_cache()
@@ -45,4 +63,6 @@ def test_comparison_on_the_cluster_equals_the_local_one(client) -> None:  # type
 
 def test_a_client_that_is_not_one_is_refused() -> None:
     with pytest.raises(InvalidParameterError, match="client"):
-        study.sweep(n_balls=(3,), restitution=(0.5,), revolutions=1, warmup=0, progress=False, client="localhost:8786")
+        study.sweep(
+            n_balls=(3,), restitution=(0.5,), revolutions=1, warmup=0, progress=False, client="localhost:8786"
+        )

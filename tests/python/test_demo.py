@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import polars as pl
 
-import pmill_rs
 from pmill_rs import cli, demo
 
 

@@ -84,8 +84,13 @@ def test_matches_the_recorded_diagnosis(here: str) -> None:
 
 def test_same_json_with_another_hash_seed_and_worker_count(here: str) -> None:
     env = {**os.environ, "PYTHONHASHSEED": "12345"}
-    code = f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); import test_determinism as t; sys.stdout.write(t.fixed_diagnosis_json(workers=1))"
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900, check=True)
+    code = (
+        f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); "
+        "import test_determinism as t; sys.stdout.write(t.fixed_diagnosis_json(workers=1))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900, check=True
+    )
     assert out.stdout == here
 
 
@@ -120,7 +125,9 @@ def test_exact_linear_algebra_agrees_with_lapack() -> None:
     rng = np.random.default_rng(2)
     a = rng.normal(size=(19, 10))
     y = rng.normal(size=19)
-    np.testing.assert_allclose(_exact.lstsq(a, y), np.linalg.lstsq(a, y, rcond=None)[0], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(
+        _exact.lstsq(a, y), np.linalg.lstsq(a, y, rcond=None)[0], rtol=1e-9, atol=1e-12
+    )
     u, s, vt = _exact.svd(a)
     np.testing.assert_allclose(s, np.linalg.svd(a, compute_uv=False), rtol=1e-12)
     np.testing.assert_allclose(u @ np.diag(s) @ vt, a, atol=1e-12)
@@ -136,7 +143,9 @@ def test_exact_linear_algebra_agrees_with_lapack() -> None:
         _exact.inv(np.zeros((2, 2)))
     # Rank-deficient: the minimum-norm solution, as LAPACK's.
     r = np.column_stack([a[:, 0], a[:, 0], a[:, 1]])
-    np.testing.assert_allclose(_exact.lstsq(r, y), np.linalg.lstsq(r, y, rcond=None)[0], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(
+        _exact.lstsq(r, y), np.linalg.lstsq(r, y, rcond=None)[0], rtol=1e-9, atol=1e-12
+    )
 
 
 def test_exact_polyfit_agrees_with_numpy() -> None:

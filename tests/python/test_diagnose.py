@@ -8,7 +8,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
 import polars as pl
 import pytest
 
@@ -33,7 +32,9 @@ _cache: dict[str, diagnosis.Diagnosis] = {}
 
 
 def _data(hidden, seed: int, noise: float = 0.03) -> pl.DataFrame:
-    return synthetic.measurements(hidden=hidden, n_balls=FILLINGS, revolutions=30, noise=noise, seed=seed, progress=False)
+    return synthetic.measurements(
+        hidden=hidden, n_balls=FILLINGS, revolutions=30, noise=noise, seed=seed, progress=False
+    )
 
 
 def _diagnosis(key: str) -> diagnosis.Diagnosis:
@@ -85,14 +86,18 @@ def test_out_of_catalog_effect_is_not_explained_and_regression_finds_it() -> Non
     assert d.outside_catalog and "outside the catalog" in d.verdict
     assert d.unexplained["excess"] > 0
     # The trajectory regression recovers the term's form and coefficient.
-    traj = synthetic.trajectory(hidden=lambda m: m.with_expression("saddle", **SADDLE), n_balls=8, revolutions=2, warmup=1)
+    traj = synthetic.trajectory(
+        hidden=lambda m: m.with_expression("saddle", **SADDLE), n_balls=8, revolutions=2, warmup=1
+    )
     reg = pmill_rs.trajectory.regress(traj, pmill_rs.Model.paper(n_balls=8))
     assert set(reg.terms["ax"]) == {"y"} and set(reg.terms["ay"]) == {"x"}, reg.summary()
     assert reg.terms["ax"]["y"][0] == pytest.approx(-SADDLE["k"], rel=0.02)
     assert reg.terms["ay"]["x"][0] == pytest.approx(-SADDLE["k"], rel=0.02)
     # Adding it as an expression effect makes the error fall.
     fixed = reg.add_to(pmill_rs.Model.paper())
-    c = pmill_rs.compare(fixed, d.measurements, revolutions=RUN["revolutions"], warmup=RUN["warmup"], progress=False)
+    c = pmill_rs.compare(
+        fixed, d.measurements, revolutions=RUN["revolutions"], warmup=RUN["warmup"], progress=False
+    )
     assert c.chi2 < 0.3 * d.baseline.chi2
 
 
@@ -116,7 +121,6 @@ def test_ranking_signatures_and_report(tmp_path) -> None:
     assert "wall_damping" in str(d)
 
 
-
 def test_report_says_when_no_drop_test_separates_the_runner_up(tmp_path) -> None:
     # Two sets that differ only in a body force (a drag against a floor friction) predict
     # the same drop tests: the report's section says that none separates them, rather than
@@ -125,14 +129,19 @@ def test_report_says_when_no_drop_test_separates_the_runner_up(tmp_path) -> None
 
     m = pmill_rs.Model.paper()
     empty = pl.DataFrame({"observable": [], "sigma": []}, schema={"observable": pl.Utf8, "sigma": pl.Float64})
-    same = diagnosis._separating_tests(m, empty, {"viscous_drag.coefficient": 0.15}, {"floor_friction.friction": 0.2})
+    same = diagnosis._separating_tests(
+        m, empty, {"viscous_drag.coefficient": 0.15}, {"floor_friction.friction": 0.2}
+    )
     assert float(same["z"].max()) < 1e-6
     d = dataclasses.replace(_diagnosis("wall_damping"), separating=same)
     text = d.report(tmp_path / "same").read_text()
     assert "None of them separates the two by 3 σ" in text
-    apart = diagnosis._separating_tests(m, empty, {"normal_damping": 1.28e9}, {"wall_damping.normal_damping": 1.3e9})
+    apart = diagnosis._separating_tests(
+        m, empty, {"normal_damping": 1.28e9}, {"wall_damping.normal_damping": 1.3e9}
+    )
     text = dataclasses.replace(d, separating=apart).report(tmp_path / "apart").read_text()
     assert "What would tell the runner-up apart" in text and "None of them separates" not in text
+
 
 def test_bad_arguments() -> None:
     meas = synthetic.measurement_set(n_balls=(), impact_speeds=(2.0,), surfaces=("wall",))
@@ -149,7 +158,9 @@ def test_bad_arguments() -> None:
 
 
 def test_drop_only_diagnosis_is_fast_and_exact() -> None:
-    meas = synthetic.measurements(hidden={"wall_damping": {"normal_damping": 2e9}}, n_balls=(), noise=0.02, seed=3)
+    meas = synthetic.measurements(
+        hidden={"wall_damping": {"normal_damping": 2e9}}, n_balls=(), noise=0.02, seed=3
+    )
     d = pmill_rs.diagnose(pmill_rs.Model.paper(), meas, progress=False)
     assert d.best is not None and d.best.effect == "wall_damping"
     assert d.best.value == pytest.approx(2e9, rel=0.1)

@@ -41,7 +41,9 @@ def test_events_streamed_before_divergence_are_valid(model: pmill_rs.Model) -> N
     assert all(df.height <= 8 for df in got)
     assert (streamed["start_time"] + streamed["duration"] <= e.time + 1e-12).all()
     # The same events as a run without the tight guard, up to the divergence.
-    reference = pmill_rs.simulate(model, revolutions=e.time / model.revolution_period + 0.01, warmup=0, keep_events=True, progress=False)
+    reference = pmill_rs.simulate(
+        model, revolutions=e.time / model.revolution_period + 0.01, warmup=0, keep_events=True, progress=False
+    )
     assert reference.events is not None
     assert streamed.equals(reference.events.head(streamed.height))
     assert not math.isnan(streamed["e_normal"].sum())

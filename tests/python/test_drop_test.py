@@ -22,7 +22,9 @@ TABLE = [
 
 @pytest.mark.parametrize("surface", ["wall", "ball"])
 @pytest.mark.parametrize(("preset", "speed", "e", "duration_us", "overlap_um"), TABLE)
-def test_model_md_table(preset: float, speed: float, e: float, duration_us: float, overlap_um: float, surface: str) -> None:
+def test_model_md_table(
+    preset: float, speed: float, e: float, duration_us: float, overlap_um: float, surface: str
+) -> None:
     model = pmill_rs.Model.paper(restitution=preset)
     r = pmill_rs.drop_test(model, impact_speed=speed, surface=surface)
     assert r.restitution == pytest.approx(e, abs=0.003)

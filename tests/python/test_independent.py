@@ -19,13 +19,21 @@ from pmill_rs import diagnosis, discrepancy, measurements
 from pmill_rs.errors import InvalidParameterError
 
 INDEPENDENT = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "independent"
-needs_data = pytest.mark.skipif(not (INDEPENDENT / "D0.csv").exists(), reason="the independent development data (../shared/data/independent) is not beside this checkout")
+needs_data = pytest.mark.skipif(
+    not (INDEPENDENT / "D0.csv").exists(),
+    reason="the independent development data (../shared/data/independent) is not beside this checkout",
+)
 
 
 def _stated(name: str) -> pl.DataFrame:
     """An independent set with the counting rule its README states for the slip factor."""
     t = pl.read_csv(INDEPENDENT / f"{name}.csv", infer_schema=False)
-    return t.with_columns(pl.when(pl.col("observable") == "slip_factor").then(pl.lit("radial")).otherwise(None).alias("counting_rule"))
+    return t.with_columns(
+        pl.when(pl.col("observable") == "slip_factor")
+        .then(pl.lit("radial"))
+        .otherwise(None)
+        .alias("counting_rule")
+    )
 
 
 # ------------------------------------------------------------------ counting rules
@@ -50,7 +58,11 @@ def test_counting_rule_is_read_and_checked() -> None:
     # A rule on an observable that counts nothing by departures.
     with pytest.raises(InvalidParameterError) as e:
         measurements.load(t.with_columns(pl.Series("counting_rule", [None, None, "radial"])))
-    assert e.value.field == "counting_rule" and "power_input" in str(e.value) and "no counting rule" in str(e.value)
+    assert (
+        e.value.field == "counting_rule"
+        and "power_input" in str(e.value)
+        and "no counting rule" in str(e.value)
+    )
 
 
 def test_model_departure_rule_fields_and_errors() -> None:
@@ -74,7 +86,9 @@ def test_radial_rule_counts_more_departures_than_the_flight_rule() -> None:
     the implementation's choice; the independent code reports f_s about 0.3 lower)."""
     base = pmill_rs.Model.paper(n_balls=9).replace(rpm=250.0)
     flight = pmill_rs.simulate(base, revolutions=6, warmup=3, progress=False).summary
-    radial = pmill_rs.simulate(base.replace(**measurements.COUNTING_RULES["radial"]), revolutions=6, warmup=3, progress=False).summary
+    radial = pmill_rs.simulate(
+        base.replace(**measurements.COUNTING_RULES["radial"]), revolutions=6, warmup=3, progress=False
+    ).summary
     # The dynamics are the same run: only the observers differ.
     assert radial.power_input == flight.power_input and radial.impacts_per_rev == flight.impacts_per_rev
     assert radial.slip_factor < flight.slip_factor - 0.15
@@ -82,8 +96,14 @@ def test_radial_rule_counts_more_departures_than_the_flight_rule() -> None:
 
 @needs_data
 def test_stated_rule_brings_the_slip_factor_of_independent_data_in() -> None:
-    meas = _stated("D0").filter(pl.col("observable") == "slip_factor").filter(pl.col("n_balls").cast(pl.Int64) >= 7)
-    flight = pmill_rs.compare(pmill_rs.Model.paper(), meas.drop("counting_rule"), revolutions=10, progress=False)
+    meas = (
+        _stated("D0")
+        .filter(pl.col("observable") == "slip_factor")
+        .filter(pl.col("n_balls").cast(pl.Int64) >= 7)
+    )
+    flight = pmill_rs.compare(
+        pmill_rs.Model.paper(), meas.drop("counting_rule"), revolutions=10, progress=False
+    )
     radial = pmill_rs.compare(pmill_rs.Model.paper(), meas, revolutions=10, progress=False)
     assert flight.chi2_dof > 20
     assert np.max(np.abs(radial.table["residual"].to_numpy())) < 0.08, radial.table
@@ -101,7 +121,10 @@ def test_starts_differ_and_are_reproducible() -> None:
     assert s1a.checkpoint() == s1b.checkpoint()
     assert s0.kinetic_energy() != s1a.kinetic_energy()
     # Start 0 is the paper's lattice at rest.
-    assert pmill_rs.Simulation(m).kinetic_energy() == 0.0 and pmill_rs.Simulation(m.replace(start=3)).kinetic_energy() > 0.0
+    assert (
+        pmill_rs.Simulation(m).kinetic_energy() == 0.0
+        and pmill_rs.Simulation(m.replace(start=3)).kinetic_energy() > 0.0
+    )
 
 
 def test_five_balls_at_250_rpm_are_multistable_and_scored_as_a_mixture() -> None:
@@ -124,24 +147,33 @@ def test_five_balls_at_250_rpm_are_multistable_and_scored_as_a_mixture() -> None
     fr = [w for w, _, _ in by[5].regimes]
     assert abs(sum(fr) - 1) < 1e-12 and min(fr) > 0
     one = pmill_rs.compare(pmill_rs.Model.paper(), meas, revolutions=8, progress=False)
-    ens = pmill_rs.compare(pmill_rs.Model.paper(), meas, revolutions=8, progress=False, ensemble={(5, 250.0, 0.5): 6})
+    ens = pmill_rs.compare(
+        pmill_rs.Model.paper(), meas, revolutions=8, progress=False, ensemble={(5, 250.0, 0.5): 6}
+    )
     z1 = one.table.filter(pl.col("n_balls") == 5)["z"].abs().max()
     ze = ens.table.filter(pl.col("n_balls") == 5)["z"].abs().max()
     # From one (tumbling) start the rolling-part-of-the-time measurement is a many-σ miss;
     # from the ensemble it is one realisation of the mixture.
     assert z1 > 5 and ze < 3, (z1, ze)
     # N = 9 keeps its single-start prediction.
-    assert ens.table.filter(pl.col("n_balls") == 9)["prediction"].to_list() == one.table.filter(pl.col("n_balls") == 9)["prediction"].to_list()
+    assert (
+        ens.table.filter(pl.col("n_balls") == 9)["prediction"].to_list()
+        == one.table.filter(pl.col("n_balls") == 9)["prediction"].to_list()
+    )
 
 
 def test_ensemble_arguments_are_checked() -> None:
-    meas = pl.DataFrame({"observable": ["power_input"], "n_balls": [8], "value": [5.0], "sigma": [0.1], "unit": ["W"]})
+    meas = pl.DataFrame(
+        {"observable": ["power_input"], "n_balls": [8], "value": [5.0], "sigma": [0.1], "unit": ["W"]}
+    )
     for bad in (0, -2, True, "many"):
         with pytest.raises(InvalidParameterError) as e:
             pmill_rs.compare(pmill_rs.Model.paper(), meas, revolutions=2, ensemble=bad, progress=False)
         assert e.value.field == "ensemble"
     with pytest.raises(InvalidParameterError) as e:
-        pmill_rs.compare(pmill_rs.Model.paper(), meas, revolutions=2, ensemble={(8, 300.0, 0.5): 0}, progress=False)
+        pmill_rs.compare(
+            pmill_rs.Model.paper(), meas, revolutions=2, ensemble={(8, 300.0, 0.5): 0}, progress=False
+        )
     assert "ensemble" in e.value.field
     for bad in (0, "x"):
         with pytest.raises(InvalidParameterError):
@@ -184,21 +216,31 @@ def test_discrepancy_scale_is_estimated_from_the_scatter() -> None:
     t = _table(["power_input"] * p.size, y.tolist(), p.tolist(), (0.01 * p).tolist())
     f = discrepancy.fit(t, list(range(p.size)))
     assert 0.035 < f.tau["power_input"] < 0.07, f.tau
-    exact = discrepancy.fit(_table(["power_input"] * p.size, p.tolist(), p.tolist(), (0.01 * p).tolist()), list(range(p.size)))
+    exact = discrepancy.fit(
+        _table(["power_input"] * p.size, p.tolist(), p.tolist(), (0.01 * p).tolist()), list(range(p.size))
+    )
     assert exact.tau["power_input"] < discrepancy.DISCREPANCY_PRIOR["power_input"][1]
     assert exact.score < f.score
     assert not f.implausible(5.0) and f.implausible(1.5)
 
 
 def test_an_unstated_counting_rule_widens_the_slip_factor_prior() -> None:
-    assert discrepancy.prior_for("slip_factor", rule_stated=False)[1] > discrepancy.prior_for("slip_factor", rule_stated=True)[1]
-    assert discrepancy.prior_for("power_input", rule_stated=False) == discrepancy.prior_for("power_input", rule_stated=True)
+    assert (
+        discrepancy.prior_for("slip_factor", rule_stated=False)[1]
+        > discrepancy.prior_for("slip_factor", rule_stated=True)[1]
+    )
+    assert discrepancy.prior_for("power_input", rule_stated=False) == discrepancy.prior_for(
+        "power_input", rule_stated=True
+    )
 
 
 def test_a_patterned_misfit_is_not_absorbed_by_the_discrepancy() -> None:
     """An offset of 20 % (an effect) needs a discrepancy scale beyond the plausible."""
     p = np.linspace(2.0, 10.0, 12)
-    f = discrepancy.fit(_table(["power_input"] * p.size, (1.2 * p).tolist(), p.tolist(), (0.02 * p).tolist()), list(range(p.size)))
+    f = discrepancy.fit(
+        _table(["power_input"] * p.size, (1.2 * p).tolist(), p.tolist(), (0.02 * p).tolist()),
+        list(range(p.size)),
+    )
     assert "power_input" in f.implausible(5.0)
 
 

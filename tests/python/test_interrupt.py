@@ -13,7 +13,9 @@ import pytest
 @pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
 def test_sigint_raises_keyboard_interrupt() -> None:
     code = "import pmill_rs; pmill_rs.simulate(revolutions=1000, progress=False)"
-    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     try:
         time.sleep(2.0)
         assert p.poll() is None, "the run ended before the signal"
@@ -43,7 +45,11 @@ def test_reproduce_interrupted_half_way_resumes_to_the_same_numbers(tmp_path) ->
     p = subprocess.Popen([*cmd, "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.perf_counter() + 120
-        while time.perf_counter() < deadline and len(list((out / "cache").glob("*/meta.json"))) < 4 and p.poll() is None:
+        while (
+            time.perf_counter() < deadline
+            and len(list((out / "cache").glob("*/meta.json"))) < 4
+            and p.poll() is None
+        ):
             time.sleep(0.05)
         assert p.poll() is None, "the study ended before the signal"
         kept = len(list((out / "cache").glob("*/meta.json")))
@@ -60,7 +66,9 @@ def test_reproduce_interrupted_half_way_resumes_to_the_same_numbers(tmp_path) ->
     assert 4 <= kept < 8
     resumed = subprocess.run([*cmd, "--out", str(out)], capture_output=True, text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
-    clean = subprocess.run([*cmd, "--out", str(tmp_path / "clean"), "--fresh"], capture_output=True, text=True, timeout=300)
+    clean = subprocess.run(
+        [*cmd, "--out", str(tmp_path / "clean"), "--fresh"], capture_output=True, text=True, timeout=300
+    )
     assert clean.returncode == 0, clean.stderr
     a, b = (pl.read_csv(d / "sweep.csv") for d in (out, tmp_path / "clean"))
     same = [c for c in a.columns if "wall" not in c]

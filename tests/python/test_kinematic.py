@@ -107,17 +107,27 @@ def test_predict_and_compare() -> None:
         {"observable": "departure_angle", "n_balls": 12, "unit": "deg"},
         {"observable": "impact_histogram", "n_balls": 8, "energy_bin_mj": b, "unit": "1/rev"},
         {"observable": "impact_histogram", "n_balls": 8, "energy_bin_mj": b + 1, "unit": "1/rev"},
-        {"observable": "reaction_fraction", "n_balls": 8, "time_s": 10800.0, "powder_mass_kg": 0.003, "unit": "-"},
+        {
+            "observable": "reaction_fraction",
+            "n_balls": 8,
+            "time_s": 10800.0,
+            "powder_mass_kg": 0.003,
+            "unit": "-",
+        },
         {"observable": "restitution", "impact_speed": 2.0, "unit": "-"},
     ]
-    meas = pl.DataFrame(rows, infer_schema_length=None).with_columns(pl.lit(0.5).alias("value"), pl.lit(0.1).alias("sigma"))
+    meas = pl.DataFrame(rows, infer_schema_length=None).with_columns(
+        pl.lit(0.5).alias("value"), pl.lit(0.1).alias("sigma")
+    )
     p = k.predict(meas)
     assert p["prediction"][0] == pytest.approx(k.mill(8)["power_total"])
     assert p["prediction"][1] == pytest.approx(k.mill(8, 150.0)["power_total"])
     assert p["prediction"][2] == 0.0
     assert p["prediction"][3] == pytest.approx(109.178, abs=1e-3)
     assert p["prediction"][4] == 8.0 and p["prediction"][5] == 0.0
-    assert p["prediction"][6] is None and p["specific_energy"][6] == pytest.approx(k.mill(8)["power_total"] * 10800 / 0.003)
+    assert p["prediction"][6] is None and p["specific_energy"][6] == pytest.approx(
+        k.mill(8)["power_total"] * 10800 / 0.003
+    )
     assert p["prediction"][7] is None and p["note"][7] == CANNOT_PREDICT["restitution"]
     assert p["prediction_sigma"].drop_nulls().to_list() == [0.0] * 6
     comp = C.compare(k, meas)

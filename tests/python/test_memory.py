@@ -22,7 +22,8 @@ def resident():  # bytes resident now
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 revs, keep = float(sys.argv[1]), sys.argv[2] == "keep"
 m = pmill_rs.Model.paper(8, 0.5, dt="auto")
-pmill_rs.simulate(m, revolutions=1, warmup=0, progress=False, keep_events=True)  # imports and first allocations
+# Imports and first allocations before the baseline is read.
+pmill_rs.simulate(m, revolutions=1, warmup=0, progress=False, keep_events=True)
 before = resident()
 n = 0
 if keep:
@@ -37,7 +38,12 @@ print(n, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024, resident() -
 
 def _run(revolutions: float, keep: bool = False) -> tuple[int, int, int]:
     """(events, peak RSS, resident growth over the run) in bytes, in a fresh process."""
-    p = subprocess.run([sys.executable, "-c", SCRIPT, str(revolutions), "keep" if keep else "stream"], capture_output=True, text=True, timeout=600)
+    p = subprocess.run(
+        [sys.executable, "-c", SCRIPT, str(revolutions), "keep" if keep else "stream"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert p.returncode == 0, p.stderr
     events, peak, grown = p.stdout.split()
     return int(events), int(peak), int(grown)

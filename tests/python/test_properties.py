@@ -7,7 +7,8 @@ The CI runs a bounded budget (profile ``ci``, 60 examples per test); the documen
 command runs the thorough one (2 000 per test, more than 10 000 in all) and prints how
 many ran::
 
-    PMILL_HYPOTHESIS_PROFILE=thorough python -m pytest tests/python/test_properties.py -p no:cacheprovider --hypothesis-show-statistics
+    PMILL_HYPOTHESIS_PROFILE=thorough python -m pytest tests/python/test_properties.py \
+        -p no:cacheprovider --hypothesis-show-statistics
 """
 
 from __future__ import annotations
@@ -26,8 +27,12 @@ import pmill_rs  # noqa: E402
 from pmill_rs import measurements, millfile  # noqa: E402
 from pmill_rs.errors import CheckpointError, InvalidParameterError, PmillError  # noqa: E402
 
-settings.register_profile("ci", max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
-settings.register_profile("thorough", max_examples=2000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+settings.register_profile(
+    "ci", max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True
+)
+settings.register_profile(
+    "thorough", max_examples=2000, deadline=None, suppress_health_check=[HealthCheck.too_slow]
+)
 settings.load_profile(os.environ.get("PMILL_HYPOTHESIS_PROFILE", "ci"))
 
 FIELDS = [k for k in pmill_rs.Model.field_units() if k not in ("effects", "expressions")]
@@ -83,7 +88,10 @@ def test_effect_parameters(effect: str, data: st.DataObject) -> None:
         assert effect in m.effects
 
 
-@given(expr=st.text(alphabet="xyrvuspinmadt0123456789.+-*/^()e, _", max_size=30), kind=st.sampled_from(["body", "contact"]))
+@given(
+    expr=st.text(alphabet="xyrvuspinmadt0123456789.+-*/^()e, _", max_size=30),
+    kind=st.sampled_from(["body", "contact"]),
+)
 def test_expressions(expr: str, kind: str) -> None:
     m = pmill_rs.Model.paper(3, 0.5)
     terms = {"fx": expr} if kind == "body" else {"normal": expr}
@@ -99,16 +107,29 @@ def test_expressions(expr: str, kind: str) -> None:
 
 OBSERVABLES = sorted(measurements.OBSERVABLES)
 COLUMNS = ["row", "observable", *measurements.CONDITIONS, "value", "sigma", "unit"]
-cell = st.one_of(st.none(), st.floats(allow_nan=True, allow_infinity=True), st.integers(-5, 50), st.text(max_size=6), st.sampled_from(OBSERVABLES + ["W", "-", "1/rev", "s", "us", "deg", "wall", "ball", "flight"]))
+cell = st.one_of(
+    st.none(),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.integers(-5, 50),
+    st.text(max_size=6),
+    st.sampled_from(OBSERVABLES + ["W", "-", "1/rev", "s", "us", "deg", "wall", "ball", "flight"]),
+)
 
 
-@given(rows=st.lists(st.dictionaries(st.sampled_from(COLUMNS), cell, min_size=0, max_size=len(COLUMNS)), max_size=6))
+@given(
+    rows=st.lists(
+        st.dictionaries(st.sampled_from(COLUMNS), cell, min_size=0, max_size=len(COLUMNS)), max_size=6
+    )
+)
 @settings(suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 def test_measurement_tables(rows: list[dict[str, object]]) -> None:
     # Random columns, units, missing values, duplicates, empty tables: every column as text,
     # as a CSV file would give it.
     cols = sorted({k for r in rows for k in r})
-    df = pl.DataFrame({c: [None if r.get(c) is None else str(r.get(c)) for r in rows] for c in cols}, schema={c: pl.Utf8 for c in cols})
+    df = pl.DataFrame(
+        {c: [None if r.get(c) is None else str(r.get(c)) for r in rows] for c in cols},
+        schema={c: pl.Utf8 for c in cols},
+    )
     out = _ok_or_invalid(measurements.load, df, pmill_rs.Model.paper())
     if out is not None:
         assert out.height == df.height  # no row is ever dropped
@@ -157,10 +178,34 @@ def test_checkpoints(data: st.DataObject) -> None:
 
 
 section = st.sampled_from(list(millfile.SECTIONS) + ["effects.wall_damping", "effects.adhesion", "gearbox"])
-toml_value = st.one_of(st.floats(allow_nan=False).map(repr), st.integers(-3, 40).map(str), st.text(alphabet="abcxyz_", max_size=8).map(lambda s: f'"{s}"'), st.sampled_from(["true", "[1, 2]", "{a = 1}", "= =", "nan", "inf"]))
+toml_value = st.one_of(
+    st.floats(allow_nan=False).map(repr),
+    st.integers(-3, 40).map(str),
+    st.text(alphabet="abcxyz_", max_size=8).map(lambda s: f'"{s}"'),
+    st.sampled_from(["true", "[1, 2]", "{a = 1}", "= =", "nan", "inf"]),
+)
 
 
-@given(parts=st.lists(st.tuples(section, st.lists(st.tuples(st.sampled_from(sorted({k for v in millfile.SECTIONS.values() for k in v} | {"normal_damping", "strength", "colour"})), toml_value), max_size=4)), max_size=4))
+@given(
+    parts=st.lists(
+        st.tuples(
+            section,
+            st.lists(
+                st.tuples(
+                    st.sampled_from(
+                        sorted(
+                            {k for v in millfile.SECTIONS.values() for k in v}
+                            | {"normal_damping", "strength", "colour"}
+                        )
+                    ),
+                    toml_value,
+                ),
+                max_size=4,
+            ),
+        ),
+        max_size=4,
+    )
+)
 def test_mill_files(parts: list[tuple[str, list[tuple[str, str]]]]) -> None:
     text = "\n".join(f"[{s}]\n" + "\n".join(f"{k} = {v}" for k, v in kv) for s, kv in parts)
     m = _ok_or_invalid(millfile.loads, text, source="m.toml")

@@ -12,7 +12,16 @@ from pmill_rs import diagnosis, synthetic
 from pmill_rs.errors import InvalidParameterError
 
 FILLINGS = (7, 10, 13)
-RUN = {"revolutions": 8, "warmup": 3, "top": 2, "grid": 5, "refine": 3, "progress": False, "select": True, "parameters": True}
+RUN = {
+    "revolutions": 8,
+    "warmup": 3,
+    "top": 2,
+    "grid": 5,
+    "refine": 3,
+    "progress": False,
+    "select": True,
+    "parameters": True,
+}
 
 
 def test_parameter_candidates() -> None:
@@ -25,7 +34,9 @@ def test_parameter_candidates() -> None:
     assert diagnosis.spec_for(m, "wall_damping").kind == "effect"
     with pytest.raises(InvalidParameterError):
         diagnosis.parameter_spec(m, "colour")
-    meas = pl.DataFrame({"observable": ["power_input"], "n_balls": [8], "value": [5.0], "sigma": [0.1], "unit": ["W"]})
+    meas = pl.DataFrame(
+        {"observable": ["power_input"], "n_balls": [8], "value": [5.0], "sigma": [0.1], "unit": ["W"]}
+    )
     with pytest.raises(InvalidParameterError) as e:
         pmill_rs.diagnose(m, meas, max_effects=0, progress=False)
     assert e.value.field == "max_effects"
@@ -43,15 +54,22 @@ def test_parameter_candidates() -> None:
 )
 def test_two_hidden_effects_are_both_found() -> None:
     hidden = {"wall_damping": {"normal_damping": 1.4e9}, "wall_friction": {"friction": 0.3}}
-    meas = synthetic.measurements(hidden=hidden, n_balls=FILLINGS, revolutions=30, noise=0.03, seed=5, progress=False)
+    meas = synthetic.measurements(
+        hidden=hidden, n_balls=FILLINGS, revolutions=30, noise=0.03, seed=5, progress=False
+    )
     d = pmill_rs.diagnose(pmill_rs.Model.paper(), meas, **RUN)
     got = {c.effect: c for c in d.claimed}
     assert set(got) == {"wall_damping", "wall_friction"}, d.summary()
     assert all(c.kind == "effect" for c in d.claimed)
-    assert abs(got["wall_damping"].value / 1.4e9 - 1) < 0.25 and abs(got["wall_friction"].value / 0.3 - 1) < 0.25, d.summary()
+    assert (
+        abs(got["wall_damping"].value / 1.4e9 - 1) < 0.25 and abs(got["wall_friction"].value / 0.3 - 1) < 0.25
+    ), d.summary()
     # The path: the score falls at each step.
     p = d.path
-    assert p["version"].to_list()[:3] == ["baseline", "+ wall_damping", "+ wall_damping + wall_friction"] or p["version"][1] == "+ wall_friction", p
+    assert (
+        p["version"].to_list()[:3] == ["baseline", "+ wall_damping", "+ wall_damping + wall_friction"]
+        or p["version"][1] == "+ wall_friction"
+    ), p
     assert p["score"].to_list() == sorted(p["score"].to_list(), reverse=True)
     assert p["chi2_dof"][0] > 5 * p["chi2_dof"][-1]
     # The probabilities: one row per set, summing to one, the claimed set most probable.
@@ -63,7 +81,9 @@ def test_two_hidden_effects_are_both_found() -> None:
 
 
 def test_null_data_make_nothing_missing_most_probable() -> None:
-    meas = synthetic.measurements(hidden=None, n_balls=FILLINGS, revolutions=30, noise=0.03, seed=6, progress=False)
+    meas = synthetic.measurements(
+        hidden=None, n_balls=FILLINGS, revolutions=30, noise=0.03, seed=6, progress=False
+    )
     d = pmill_rs.diagnose(pmill_rs.Model.paper(), meas, **RUN)
     assert d.claimed == [] and d.fits, d.summary()
     pr = d.probabilities
@@ -72,14 +92,29 @@ def test_null_data_make_nothing_missing_most_probable() -> None:
     assert len(d.path_steps) == 1
 
 
-def _fitted(value: float, gain: float, points: list[tuple[float, float]], parabola: bool = False) -> diagnosis.CandidateResult:
+def _fitted(
+    value: float, gain: float, points: list[tuple[float, float]], parabola: bool = False
+) -> diagnosis.CandidateResult:
     import numpy as np
 
     spec = diagnosis.Spec("rolling_resistance", "mu_r", 0.0, 0.02, 0.0, 0.05, False)
     return diagnosis.CandidateResult(
-        effect="rolling_resistance", path="rolling_resistance.mu_r", spec=spec, signature=np.zeros(1),
-        linear_value=value, linear_error=0.01, linear_delta_chi2=gain,
-        refined=True, value=value, error=0.007, score=100.0 - gain, base_score=100.0, chi2=100.0 - gain, n=40, parabola_error=parabola, fit_points=points,
+        effect="rolling_resistance",
+        path="rolling_resistance.mu_r",
+        spec=spec,
+        signature=np.zeros(1),
+        linear_value=value,
+        linear_error=0.01,
+        linear_delta_chi2=gain,
+        refined=True,
+        value=value,
+        error=0.007,
+        score=100.0 - gain,
+        base_score=100.0,
+        chi2=100.0 - gain,
+        n=40,
+        parabola_error=parabola,
+        fit_points=points,
     )
 
 
@@ -89,8 +124,6 @@ def test_a_dip_at_one_evaluation_earns_no_claim() -> None:
     import math
     from types import SimpleNamespace
 
-    from pmill_rs.calibration import get_param
-
     dip = _fitted(0.006, 27.0, [(0.0, 100.0), (0.006, 73.0), (0.012, 101.0), (0.03, 99.0)])
     assert dip.delta_bic == pytest.approx(27.0 - math.log(40))
     assert dip.selection_gain == pytest.approx(0.0)  # the better neighbour is the null itself
@@ -99,10 +132,16 @@ def test_a_dip_at_one_evaluation_earns_no_claim() -> None:
     wide = _fitted(0.02, 60.0, [(0.0, 100.0), (0.015, 45.0), (0.02, 40.0), (0.025, 48.0)])
     assert wide.selection_gain == pytest.approx(55.0)
     # A parabola's vertex is credited its whole gain.
-    assert _fitted(0.006, 27.0, [(0.0, 100.0), (0.006, 73.0), (0.012, 101.0)], parabola=True).selection_gain == pytest.approx(27.0)
+    assert _fitted(
+        0.006, 27.0, [(0.0, 100.0), (0.006, 73.0), (0.012, 101.0)], parabola=True
+    ).selection_gain == pytest.approx(27.0)
     # The probabilities credit what the selection credits: "nothing missing" wins against
     # the dip with select=True, loses to it on the raw Δχ².
-    for c, select, top in ((dip, True, "nothing missing"), (dip, False, "rolling_resistance"), (wide, True, "rolling_resistance")):
+    for c, select, top in (
+        (dip, True, "nothing missing"),
+        (dip, False, "rolling_resistance"),
+        (wide, True, "rolling_resistance"),
+    ):
         rounds = [(SimpleNamespace(chi2=100.0), None, [c], [c])]
         p = diagnosis._probabilities(rounds, [], None, 40, 10.0, select)
         assert p["set"][0] == top, (c.value, select, p)
@@ -115,7 +154,12 @@ def test_separating_drop_tests_tell_a_global_dashpot_from_a_wall_dashpot() -> No
     # only the global one dissipates more.
     m = pmill_rs.Model.paper()
     empty = pl.DataFrame({"observable": [], "sigma": []}, schema={"observable": pl.Utf8, "sigma": pl.Float64})
-    t = diagnosis._separating_tests(m, empty, {"normal_damping": 1.28e9}, {"wall_damping.normal_damping": 1.3e9, "viscous_drag.coefficient": 0.15})
+    t = diagnosis._separating_tests(
+        m,
+        empty,
+        {"normal_damping": 1.28e9},
+        {"wall_damping.normal_damping": 1.3e9, "viscous_drag.coefficient": 0.15},
+    )
     assert t.height == 12 and t["z"].is_sorted(descending=True)
     top = t.row(0, named=True)
     assert (top["observable"], top["surface"]) == ("restitution", "ball"), t
@@ -124,8 +168,14 @@ def test_separating_drop_tests_tell_a_global_dashpot_from_a_wall_dashpot() -> No
     assert (wall["z"] < 1.0).all(), wall
     # The table's own σ is used where it has that observable.
     meas = pl.DataFrame({"observable": ["restitution"], "sigma": [0.05]})
-    t5 = diagnosis._separating_tests(m, meas, {"normal_damping": 1.28e9}, {"wall_damping.normal_damping": 1.3e9})
-    r = t5.filter((pl.col("surface") == "ball") & (pl.col("observable") == "restitution") & (pl.col("impact_speed") == 2.0)).row(0, named=True)
+    t5 = diagnosis._separating_tests(
+        m, meas, {"normal_damping": 1.28e9}, {"wall_damping.normal_damping": 1.3e9}
+    )
+    r = t5.filter(
+        (pl.col("surface") == "ball")
+        & (pl.col("observable") == "restitution")
+        & (pl.col("impact_speed") == 2.0)
+    ).row(0, named=True)
     assert r["sigma"] == 0.05 and r["z"] == pytest.approx(abs(r["top"] - r["runner_up"]) / 0.05)
 
 
@@ -134,8 +184,6 @@ def test_a_chosen_set_is_weighed_against_its_extensions_on_the_rounds_own_terms(
     # round-1 fit did (75). B gains 0.5 over that baseline: "A" must come out most probable,
     # not "A + B" at the round's lower scale.
     from types import SimpleNamespace
-
-    from pmill_rs.calibration import get_param
 
     a = _fitted(0.02, 25.0, [(0.0, 100.0), (0.015, 78.0), (0.02, 75.0), (0.025, 79.0)], parabola=True)
     a.effect = "rolling_resistance"
@@ -149,7 +197,10 @@ def test_a_chosen_set_is_weighed_against_its_extensions_on_the_rounds_own_terms(
     assert p.filter(p["set"] == "rolling_resistance + adhesion")["score"][0] == pytest.approx(74.5)
     # Cut short to nothing, the path still names round 2's prefix.
     p0 = diagnosis._probabilities(rounds, [], None, 40, 10.0, True, [a])
-    assert "rolling_resistance + adhesion" in p0["set"].to_list() or "adhesion + rolling_resistance" in p0["set"].to_list()
+    assert (
+        "rolling_resistance + adhesion" in p0["set"].to_list()
+        or "adhesion + rolling_resistance" in p0["set"].to_list()
+    )
 
 
 def test_the_path_not_taken_after_a_near_tie_enters_the_probabilities() -> None:
@@ -158,10 +209,13 @@ def test_the_path_not_taken_after_a_near_tie_enters_the_probabilities() -> None:
     # most probable set at P > 0.9 (the held-out claim at 0.93); with it, B + C is.
     from types import SimpleNamespace
 
-    from pmill_rs.calibration import get_param
-
     def cand(effect: str, base: float, gain: float):
-        c = _fitted(0.02, gain, [(0.0, base), (0.015, base - gain + 1), (0.02, base - gain), (0.025, base - gain + 1)], parabola=True)
+        c = _fitted(
+            0.02,
+            gain,
+            [(0.0, base), (0.015, base - gain + 1), (0.02, base - gain), (0.025, base - gain + 1)],
+            parabola=True,
+        )
         c.effect, c.base_score, c.score, c.chi2 = effect, base, base - gain, base - gain
         return c
 
@@ -183,7 +237,13 @@ def test_the_path_not_taken_after_a_near_tie_enters_the_probabilities() -> None:
     assert frozenset({"wall_damping", "viscous_drag"}) in values
 
 
-def _joint_case(curvature: tuple[float, float], jitter: float, *, sequential_factor: float = 1.0, vertex_penalty: float = 0.0) -> tuple[diagnosis._JointFit, list[diagnosis.CandidateResult]]:
+def _joint_case(
+    curvature: tuple[float, float],
+    jitter: float,
+    *,
+    sequential_factor: float = 1.0,
+    vertex_penalty: float = 0.0,
+) -> tuple[diagnosis._JointFit, list[diagnosis.CandidateResult]]:
     """:func:`diagnosis._joint_fit` on a score that is a known quadratic in the unit search
     axes of two parameters, S = 50 + ½ Σ c_i (u_i − u*_i)², plus a fixed jitter pattern of
     amplitude ``jitter`` (no simulation: the evaluation reads the parameters back). The
@@ -192,9 +252,9 @@ def _joint_case(curvature: tuple[float, float], jitter: float, *, sequential_fac
     import math
     from types import SimpleNamespace
 
-    from pmill_rs.calibration import get_param
-
     import numpy as np
+
+    from pmill_rs.calibration import get_param
 
     m = pmill_rs.Model.paper()
     specs = [diagnosis.parameter_spec(m, "ball_density"), diagnosis.parameter_spec(m, "friction")]
@@ -203,7 +263,19 @@ def _joint_case(curvature: tuple[float, float], jitter: float, *, sequential_fac
     for sp, c in zip(specs, curvature):
         x = sp.to_x(0.5)
         err_u = sequential_factor * math.sqrt(2.0 / c)  # Δχ² = 1 half-width of ½ c u²
-        sel.append(diagnosis.CandidateResult(effect=sp.effect, path=sp.path, spec=sp, signature=np.zeros(1), linear_value=x, linear_error=math.nan, linear_delta_chi2=0.0, value=x, error=err_u * sp.dx_du(0.5)))
+        sel.append(
+            diagnosis.CandidateResult(
+                effect=sp.effect,
+                path=sp.path,
+                spec=sp,
+                signature=np.zeros(1),
+                linear_value=x,
+                linear_error=math.nan,
+                linear_delta_chi2=0.0,
+                value=x,
+                error=err_u * sp.dx_du(0.5),
+            )
+        )
     pattern = iter([0.0, 1.0, -1.0, -1.0, 1.0, 0.5, -0.5, 1.0, -1.0, 0.3])
     calls = iter(range(100))
 
@@ -211,7 +283,11 @@ def _joint_case(curvature: tuple[float, float], jitter: float, *, sequential_fac
         out = []
         for mm in models:
             u = np.array([sp.to_u(get_param(mm, sp.path)) for sp in specs])
-            s = 50.0 + 0.5 * float(np.sum(np.array(curvature) * (u - u_star) ** 2)) + jitter * next(pattern, 0.0)
+            s = (
+                50.0
+                + 0.5 * float(np.sum(np.array(curvature) * (u - u_star) ** 2))
+                + jitter * next(pattern, 0.0)
+            )
             s += vertex_penalty if next(calls) == 9 else 0.0
             out.append(SimpleNamespace(chi2=s, fit=None, comp=None))
         return out

@@ -157,7 +157,8 @@ def test_checkpoint_round_trip_is_bit_exact(model: pmill_rs.Model) -> None:
 
     _same_state(whole, second)
     assert whole.summary() == second.summary() or all(
-        (math.isnan(x) and math.isnan(y)) or x == y for x, y in zip(whole.summary().values(), second.summary().values())
+        (math.isnan(x) and math.isnan(y)) or x == y
+        for x, y in zip(whole.summary().values(), second.summary().values())
     )
     assert whole.ledger() == second.ledger()
     for key in ("count", "e_normal", "e_tangential"):

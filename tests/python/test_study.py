@@ -24,14 +24,24 @@ def _synthetic(normal_peak: float = 0.63, tangential_peak: float = 0.37, slope: 
             et = 0.32 * np.exp(-(((nv - tangential_peak) / 0.25) ** 2)) - 0.01 * shift
             rows.append(
                 {
-                    "n_balls": n, "filling_fraction": nv, "restitution": e, "frame": "rotating",
-                    "slip_factor": fs, "slip_factor_stderr": 0.01,
-                    "energy_normal": en, "energy_normal_stderr": 0.003,
-                    "energy_tangential": et, "energy_tangential_stderr": 0.003,
-                    "energy_total": en + et, "energy_total_stderr": 0.004,
-                    "impacts_per_rev": 100.0 * n, "impacts_per_rev_stderr": 1.0,
-                    "normal_energy_mean": 1e-3 / nv, "normal_energy_p99": 1e-2 / n,
-                    "shoulder_angle": 80 + 100 * nv, "toe_angle": 60 * nv,
+                    "n_balls": n,
+                    "filling_fraction": nv,
+                    "restitution": e,
+                    "frame": "rotating",
+                    "slip_factor": fs,
+                    "slip_factor_stderr": 0.01,
+                    "energy_normal": en,
+                    "energy_normal_stderr": 0.003,
+                    "energy_tangential": et,
+                    "energy_tangential_stderr": 0.003,
+                    "energy_total": en + et,
+                    "energy_total_stderr": 0.004,
+                    "impacts_per_rev": 100.0 * n,
+                    "impacts_per_rev_stderr": 1.0,
+                    "normal_energy_mean": 1e-3 / nv,
+                    "normal_energy_p99": 1e-2 / n,
+                    "shoulder_angle": 80 + 100 * nv,
+                    "toe_angle": 60 * nv,
                 }
             )
     return pl.DataFrame(rows)
@@ -105,11 +115,41 @@ def test_lab_frame_agrees_with_rotating_frame_on_short_runs() -> None:
 def test_reproduce_quick_end_to_end(tmp_path) -> None:
     out = tmp_path / "repro"
     p = subprocess.run(
-        [sys.executable, "-m", "pmill_rs", "reproduce", "--quick", "--revolutions", "2", "--warmup", "1", "--balls", "3", "5", "8", "12", "--out", str(out), "--no-progress"],
-        capture_output=True, text=True, timeout=300,
+        [
+            sys.executable,
+            "-m",
+            "pmill_rs",
+            "reproduce",
+            "--quick",
+            "--revolutions",
+            "2",
+            "--warmup",
+            "1",
+            "--balls",
+            "3",
+            "5",
+            "8",
+            "12",
+            "--out",
+            str(out),
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert p.returncode == 0, p.stdout + p.stderr
-    for name in ("claims.md", "sweep.parquet", "sweep.csv", "fig2_slip.png", "fig3_impact_maps.png", "fig4_energy.png", "fig5_normal_energy_maps.png", "fig6_histograms.png", "trajectories.png"):
+    for name in (
+        "claims.md",
+        "sweep.parquet",
+        "sweep.csv",
+        "fig2_slip.png",
+        "fig3_impact_maps.png",
+        "fig4_energy.png",
+        "fig5_normal_energy_maps.png",
+        "fig6_histograms.png",
+        "trajectories.png",
+    ):
         assert (out / name).exists(), name
     text = (out / "claims.md").read_text()
     for cid in ("C1", "C4", "C10"):

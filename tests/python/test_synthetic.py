@@ -18,9 +18,21 @@ def test_measurement_set_rows_and_validation() -> None:
 def test_drop_data_carry_the_hidden_effect_and_noise() -> None:
     kw = {"n_balls": (), "impact_speeds": (0.5, 2.0), "surfaces": ("wall", "ball")}
     clean = synthetic.measurements(hidden={"wall_damping": {"normal_damping": 1.8e9}}, noise=0.0, **kw)
-    e_wall = clean.filter((pl.col("observable") == "restitution") & (pl.col("surface") == "wall") & (pl.col("impact_speed") == 2.0))["value"][0]
-    e_ball = clean.filter((pl.col("observable") == "restitution") & (pl.col("surface") == "ball") & (pl.col("impact_speed") == 2.0))["value"][0]
-    assert e_wall == pytest.approx(pmill_rs.drop_test(pmill_rs.Model.paper().with_effect("wall_damping", normal_damping=1.8e9)).restitution)
+    e_wall = clean.filter(
+        (pl.col("observable") == "restitution")
+        & (pl.col("surface") == "wall")
+        & (pl.col("impact_speed") == 2.0)
+    )["value"][0]
+    e_ball = clean.filter(
+        (pl.col("observable") == "restitution")
+        & (pl.col("surface") == "ball")
+        & (pl.col("impact_speed") == 2.0)
+    )["value"][0]
+    assert e_wall == pytest.approx(
+        pmill_rs.drop_test(
+            pmill_rs.Model.paper().with_effect("wall_damping", normal_damping=1.8e9)
+        ).restitution
+    )
     assert e_wall < 0.35 < e_ball  # the wall is damped, ball-ball impacts are not
     a = synthetic.measurements(hidden=None, noise=0.05, seed=1, **kw)
     b = synthetic.measurements(hidden=None, noise=0.05, seed=1, **kw)
@@ -34,8 +46,24 @@ def test_drop_data_carry_the_hidden_effect_and_noise() -> None:
 
 def test_callable_hidden_effect_and_mill_rows() -> None:
     hid = lambda m: m.with_effect("mill_speed_factor", factor=0.8)  # noqa: E731
-    m = synthetic.measurements(hidden=hid, n_balls=(8,), impact_speeds=(), mill_observables=("power_total",), noise=0.0, revolutions=4, warmup=1)
-    base = synthetic.measurements(hidden=None, n_balls=(8,), impact_speeds=(), mill_observables=("power_total",), noise=0.0, revolutions=4, warmup=1)
+    m = synthetic.measurements(
+        hidden=hid,
+        n_balls=(8,),
+        impact_speeds=(),
+        mill_observables=("power_total",),
+        noise=0.0,
+        revolutions=4,
+        warmup=1,
+    )
+    base = synthetic.measurements(
+        hidden=None,
+        n_balls=(8,),
+        impact_speeds=(),
+        mill_observables=("power_total",),
+        noise=0.0,
+        revolutions=4,
+        warmup=1,
+    )
     assert m["value"][0] < 0.7 * base["value"][0]  # powers scale about as s³
     assert m["sigma"][0] > 0
 

@@ -20,7 +20,15 @@ def three_fillings(hidden=None, noise=20e-6, seed=7, spin=True, **fields) -> pl.
     parts = []
     for n in (5, 8, 11):
         m = pmill_rs.Model.paper(n_balls=n).replace(**fields) if fields else pmill_rs.Model.paper(n_balls=n)
-        t = synthetic.trajectory(m, hidden, revolutions=0.2 / m.revolution_period, warmup=3, position_noise=noise, seed=seed * 100 + n, spin=spin)
+        t = synthetic.trajectory(
+            m,
+            hidden,
+            revolutions=0.2 / m.revolution_period,
+            warmup=3,
+            position_noise=noise,
+            seed=seed * 100 + n,
+            spin=spin,
+        )
         parts.append(t.with_columns(pl.lit(n).alias("n_balls")))
     return pl.concat(parts)
 
@@ -91,7 +99,9 @@ def test_finds_the_missing_force_through_20um_noise(model, fx, fy, c, term, sign
 
 
 def test_quadratic_drag_through_50um_noise(model) -> None:
-    tr = three_fillings(force("-c*mass*sqrt(ux^2+uy^2)*ux", "-c*mass*sqrt(ux^2+uy^2)*uy", 1.5), noise=50e-6, seed=9)
+    tr = three_fillings(
+        force("-c*mass*sqrt(ux^2+uy^2)*ux", "-c*mass*sqrt(ux^2+uy^2)*uy", 1.5), noise=50e-6, seed=9
+    )
     fit = tracks.regress(tr, model)
     assert set(fit.terms) == {"|u|u"}, fit.summary()
     assert fit.terms["|u|u"][0] == pytest.approx(-1.5, rel=0.25)
@@ -174,7 +184,9 @@ def test_a_charge_sliding_on_the_wall_does_not_show_the_wall_speed(model) -> Non
     tr = three_fillings({"wall_friction": {"friction": 0.3}}, seed=7)
     kin = tracks.kinematics(tr, model)
     assert {c["n_balls"] for c in kin.not_sticking} == {8, 11}, kin.summary()
-    assert kin.speed_ratio is not None and abs(kin.speed_ratio[0] + 1.25) < 2 * kin.speed_ratio[1], kin.summary()
+    assert kin.speed_ratio is not None and abs(kin.speed_ratio[0] + 1.25) < 2 * kin.speed_ratio[1], (
+        kin.summary()
+    )
     assert "left out of the wall speed" in kin.summary()
     only_sliding = tr.filter(pl.col("n_balls") != 5)
     kin = tracks.kinematics(only_sliding, model)
@@ -212,7 +224,15 @@ def test_bad_tracks_get_clear_errors(model, null_tracks) -> None:
     with pytest.raises(ValueError, match="duplicate"):
         tracks.regress(pl.concat([one, one.slice(0, 1)]), model)
     with pytest.raises(ValueError, match="NaN"):
-        tracks.regress(one.with_columns(pl.when(pl.col("time") == pl.col("time").max()).then(float("nan")).otherwise(pl.col("x")).alias("x")), model)
+        tracks.regress(
+            one.with_columns(
+                pl.when(pl.col("time") == pl.col("time").max())
+                .then(float("nan"))
+                .otherwise(pl.col("x"))
+                .alias("x")
+            ),
+            model,
+        )
     slow = one.filter((pl.col("time") * 1e4).round().cast(pl.Int64) % 10 == 0)  # 1 kHz
     with pytest.raises(ValueError, match="too low a frame rate"):
         tracks.regress(slow, model)
@@ -228,7 +248,9 @@ def test_track_speeds_join_the_comparison_and_pin_the_speed_ratio(model) -> None
     tr = three_fillings(None, seed=7, speed_ratio=-1.30)
     obs = tracks.observables(tr, model)
     assert set(obs["observable"]) == {"arm_speed", "wall_speed"} and obs.height == 6
-    meas = synthetic.measurements(hidden=None, n_balls=(5, 8), revolutions=6, noise=0.03, seed=3, progress=False)
+    meas = synthetic.measurements(
+        hidden=None, n_balls=(5, 8), revolutions=6, noise=0.03, seed=3, progress=False
+    )
     nominal = pmill_rs.compare(model, meas, tracks=tr, revolutions=4, warmup=2)
     speeds = nominal.table.filter(pl.col("observable") == "wall_speed")
     assert speeds.height == 3
@@ -253,7 +275,16 @@ def test_the_found_law_lowers_the_error_on_the_tables_too(model) -> None:
     drag = force("-c*mass*ux", "-c*mass*uy", 15.0)
     fit = tracks.regress(three_fillings(drag, seed=9), model)
     assert set(fit.terms) == {"u"}, fit.summary()
-    meas = synthetic.measurements(hidden=drag, n_balls=(5, 8, 11), mill_observables=("power_total", "power_input", "impacts_per_rev"), drop_observables=(), revolutions=8, noise=0.01, seed=4, progress=False)
+    meas = synthetic.measurements(
+        hidden=drag,
+        n_balls=(5, 8, 11),
+        mill_observables=("power_total", "power_input", "impacts_per_rev"),
+        drop_observables=(),
+        revolutions=8,
+        noise=0.01,
+        seed=4,
+        progress=False,
+    )
     before = pmill_rs.compare(model, meas, revolutions=6, warmup=2)
     after = pmill_rs.compare(fit.add_to(model), meas, revolutions=6, warmup=2)
     assert after.chi2 < 0.5 * before.chi2, (before.chi2, after.chi2)

@@ -26,7 +26,9 @@ def test_no_hidden_force_no_term(model8) -> None:
 
 
 def test_recovers_a_drag_like_term_with_noisy_positions(model8) -> None:
-    hid = lambda m: m.with_expression("quad_drag", fx="-c*sqrt(vx^2+vy^2)*vx", fy="-c*sqrt(vx^2+vy^2)*vy", c=0.02)  # noqa: E731
+    def hid(m):
+        return m.with_expression("quad_drag", fx="-c*sqrt(vx^2+vy^2)*vx", fy="-c*sqrt(vx^2+vy^2)*vy", c=0.02)
+
     tr = synthetic.trajectory(model8, hid, revolutions=2, warmup=1, position_noise=1e-6, seed=4)
     reg = trajectory.regress(tr, model8, window=15)
     assert set(reg.terms["ax"]) == {"|v|*vx"} and set(reg.terms["ay"]) == {"|v|*vy"}, reg.summary()
