@@ -22,12 +22,23 @@ All quantities are SI: m, kg, s, N, J, W, rad (rad/s for angular speeds).
 
 from __future__ import annotations
 
-from . import effects
-from . import calibration, comparison, diagnosis, kinematic, measurements, plot, study
-from . import synthetic, tracks, trajectory
-from .calibration import calibrate
-from .comparison import compare
-from .diagnosis import diagnose
+from . import (
+    analysis,
+    calibration,
+    comparison,
+    diagnosis,
+    effects,
+    kinematic,
+    measurements,
+    observables,
+    options,
+    plot,
+    predictions,
+    study,
+    synthetic,
+    tracks,
+    trajectory,
+)
 from ._api import DropTestResult, EventStream, Run, Summary, drop_test, simulate, stream
 from ._core import (
     CheckpointError,
@@ -38,6 +49,9 @@ from ._core import (
     SimulationDiverged,
     __version__,
 )
+from .analysis import compare
+from .calibration import calibrate
+from .diagnosis import diagnose
 
 #: Columns of the collision-event tables (``stream`` batches, ``Run.events``) and their
 #: units. ``ball_j`` is null for ball-wall events; positions are in the vial frame.
@@ -65,6 +79,10 @@ EVENT_COLUMNS: dict[str, str] = {
 __all__ = [
     "effects",
     "measurements",
+    "observables",
+    "options",
+    "predictions",
+    "analysis",
     "compare",
     "comparison",
     "calibrate",

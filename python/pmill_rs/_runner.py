@@ -19,18 +19,27 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import dataclasses
 import functools
 import hashlib
+import importlib
 import inspect
+import json
 import os
+import shutil
 import threading
 import time
-from pathlib import Path
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Callable, Hashable, Iterator, TypeVar
 
+import numpy as np
+import polars as pl
+
+from ._core import __version__
 from ._progress import Progress
+from .errors import invalid
 
 K = TypeVar("K", bound=Hashable)
 R = TypeVar("R")
@@ -83,9 +92,9 @@ def using_client(client: Any) -> Iterator[None]:
     """Within the block, every :func:`run_pool` sends its jobs to ``client`` (a
     ``dask.distributed.Client``; None keeps local threads)."""
     if client is not None and not all(hasattr(client, a) for a in ("submit", "gather", "cancel")):
-        from .errors import invalid
-
-        raise invalid("client", type(client).__name__, "must be a dask.distributed.Client (or None for local threads)")
+        raise invalid(
+            "client", type(client).__name__, "must be a dask.distributed.Client (or None for local threads)"
+        )
     token = _CLIENT.set(client)
     try:
         yield
@@ -115,7 +124,9 @@ def accepts_run_options(fn: F) -> F:
     params = list(sig.parameters.values())
     at = next((i for i, p in enumerate(params) if p.kind is inspect.Parameter.VAR_KEYWORD), len(params))
     for name in ("cache_dir", "client"):
-        params.insert(at, inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=None, annotation="Any"))
+        params.insert(
+            at, inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=None, annotation="Any")
+        )
     wrapper.__signature__ = sig.replace(parameters=params)  # type: ignore[attr-defined]
     wrapper.__doc__ = (fn.__doc__ or "") + (
         "\n\n    ``client``: a ``dask.distributed.Client`` to run the simulations on, one condition per task"
@@ -141,8 +152,6 @@ def using_cache(directory: str | os.PathLike[str] | None) -> Iterator[None]:
     try:
         d.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        from .errors import invalid
-
         raise invalid("cache_dir", str(d), f"cannot be created: {e.strerror or e}") from None
     token = _CACHE_DIR.set(d)
     try:
@@ -154,11 +163,11 @@ def using_cache(directory: str | os.PathLike[str] | None) -> Iterator[None]:
 def cache_name(kind: str, model: Any, **settings: Any) -> str:
     """The text a cached job is named by: its kind, every field of ``model`` (effects and
     expressions included, floats to the bit), the settings and the package version."""
-    import json
-
-    from . import __version__
-
-    return json.dumps({"kind": kind, "model": model.to_dict(), "settings": settings, "version": __version__}, sort_keys=True, default=repr)
+    return json.dumps(
+        {"kind": kind, "model": model.to_dict(), "settings": settings, "version": __version__},
+        sort_keys=True,
+        default=repr,
+    )
 
 
 def _cache_file(directory: Path, name: str) -> Path:
@@ -170,11 +179,6 @@ def _cache_file(directory: Path, name: str) -> Path:
 # Parquet file per table or array (a polars DataFrame as it is; a numpy array as one
 # column ``v`` of its flattened values, its shape and dtype in meta.json).
 def _encode(x: Any, path: str, files: dict[str, Any]) -> Any:
-    import dataclasses
-
-    import numpy as np
-    import polars as pl
-
     if isinstance(x, pl.DataFrame):
         files[path] = x
         return {"__table__": path}
@@ -182,7 +186,12 @@ def _encode(x: Any, path: str, files: dict[str, Any]) -> Any:
         files[path] = pl.DataFrame({"v": x.ravel()})
         return {"__array__": path, "shape": list(x.shape), "dtype": str(x.dtype)}
     if dataclasses.is_dataclass(x) and not isinstance(x, type):
-        return {"__dataclass__": f"{type(x).__module__}.{type(x).__qualname__}", "fields": {f.name: _encode(getattr(x, f.name), f"{path}.{f.name}", files) for f in dataclasses.fields(x)}}
+        return {
+            "__dataclass__": f"{type(x).__module__}.{type(x).__qualname__}",
+            "fields": {
+                f.name: _encode(getattr(x, f.name), f"{path}.{f.name}", files) for f in dataclasses.fields(x)
+            },
+        }
     if isinstance(x, dict):
         if not all(isinstance(k, str) for k in x):
             raise TypeError("cache: dict keys must be strings")
@@ -199,11 +208,6 @@ def _encode(x: Any, path: str, files: dict[str, Any]) -> Any:
 
 
 def _decode(x: Any, d: Path) -> Any:
-    import importlib
-
-    import numpy as np
-    import polars as pl
-
     if isinstance(x, list):
         return [_decode(v, d) for v in x]
     if not isinstance(x, dict):
@@ -227,8 +231,6 @@ def _decode(x: Any, d: Path) -> Any:
 
 
 def _read_cached(d: Path) -> Any:
-    import json
-
     try:
         meta = json.loads((d / "meta.json").read_text(encoding="utf-8"))
         return _decode(meta["result"], d)
@@ -237,9 +239,6 @@ def _read_cached(d: Path) -> Any:
 
 
 def _write_cached(d: Path, result: Any) -> None:
-    import json
-    import shutil
-
     files: dict[str, Any] = {}
     meta = {"format": 1, "result": _encode(result, "r", files)}
     tmp = d.with_name(f"{d.name}.{os.getpid()}.{threading.get_ident()}.tmp")
@@ -262,7 +261,14 @@ def _on_worker(job: Callable[[Shared], R]) -> R:
     return job(Shared())
 
 
-def _collect(futures: dict[K, Any], on_done: Callable[[K, R], None], bar: Progress, steps: Callable[[], float], abort: Callable[[], None], poll: float) -> dict[K, R]:
+def _collect(
+    futures: dict[K, Any],
+    on_done: Callable[[K, R], None],
+    bar: Progress,
+    steps: Callable[[], float],
+    abort: Callable[[], None],
+    poll: float,
+) -> dict[K, R]:
     """Poll ``futures`` (concurrent or Dask: both have ``done`` and ``result``) until all
     are done, handing each result to ``on_done`` as it arrives and moving ``bar`` to
     ``steps()``; on Ctrl-C or a job's exception, ``abort()`` and re-raise."""
@@ -290,7 +296,17 @@ def _in_order(done: dict[K, R], order: list[K]) -> dict[K, R]:
     return {k: done[k] for k in order}
 
 
-def run_pool(jobs: dict[K, Callable[[Shared], R]], *, workers: int, total_steps: int, steps_per_rev: float, progress: bool | None, poll: float = 0.02, weights: dict[K, float] | None = None, names: dict[K, str] | None = None) -> dict[K, R]:
+def run_pool(
+    jobs: dict[K, Callable[[Shared], R]],
+    *,
+    workers: int,
+    total_steps: int,
+    steps_per_rev: float,
+    progress: bool | None,
+    poll: float = 0.02,
+    weights: dict[K, float] | None = None,
+    names: dict[K, str] | None = None,
+) -> dict[K, R]:
     """Run every job on ``workers`` threads, in the order given (put the longest first, so
     the workers finish together), with one progress bar over ``total_steps``. A job steps
     its simulations with :func:`advance` on the :class:`Shared` it is given. Ctrl-C or a
@@ -341,7 +357,16 @@ def run_pool(jobs: dict[K, Callable[[Shared], R]], *, workers: int, total_steps:
             finished[0] += w[key]
             on_done(key, result)
 
-        done.update(_collect(futures, on_task, bar, lambda: finished[0], lambda: client.cancel(list(futures.values())), poll))
+        done.update(
+            _collect(
+                futures,
+                on_task,
+                bar,
+                lambda: finished[0],
+                lambda: client.cancel(list(futures.values())),
+                poll,
+            )
+        )
         return _in_order(done, order)
     shared = Shared()
 

@@ -2,7 +2,8 @@
 comparison's χ² (:func:`pmill_rs.comparison.compare`).
 
 >>> import pmill_rs.calibration                                        # doctest: +SKIP
->>> cal = pmill_rs.calibrate(model, "mill.csv", params=["friction"], bounds={"friction": (0.2, 1.0)})  # doctest: +SKIP
+>>> cal = pmill_rs.calibrate(model, "mill.csv", params=["friction"],
+...                          bounds={"friction": (0.2, 1.0)})  # doctest: +SKIP
 >>> cal.model, cal.params, cal.errors, cal.history                   # doctest: +SKIP
 
 ``pmill_rs.calibrate`` is :func:`calibrate`; this module holds it with its results and tools.
@@ -55,17 +56,20 @@ from typing import Any, Sequence
 
 import numpy as np
 import polars as pl
+from scipy.optimize import minimize, minimize_scalar
 
 from . import _core, _exact
-from ._runner import accepts_run_options
+from . import measurements as _meas
 from ._fitting import DIVERGED_PENALTY, MISS_PENALTY, Axis, trend_error
 from ._progress import StatusLine
-from . import measurements as _meas
-from .comparison import Comparison, Predictor, compare, predict_many
+from .comparison import Comparison, compare
 from .comparison import history as _history
 from .errors import InvalidParameterError, SimulationDiverged, invalid
-from .measurements import OBSERVABLES
-from .params import DEFAULT_BOUNDS, check_path as _check_path, default_bounds, get_param, is_field as _is_field, set_params
+from .options import RunOptions, takes_run_options
+from .params import DEFAULT_BOUNDS, default_bounds, get_param, set_params
+from .params import check_path as _check_path
+from .predictions import predict_many
+from .sensitivity import Sensitivity, _covariance, _has_mill, sensitivity
 
 __all__ = [
     "calibrate",
@@ -91,7 +95,12 @@ class _Axis(Axis):
     path: str = ""
 
 
-def _axes(model: Any, params: Sequence[str], bounds: dict[str, tuple[float, float]] | None, scale: dict[str, str] | None) -> list[_Axis]:
+def _axes(
+    model: Any,
+    params: Sequence[str],
+    bounds: dict[str, tuple[float, float]] | None,
+    scale: dict[str, str] | None,
+) -> list[_Axis]:
     out = []
     bounds = dict(bounds or {})
     scale = dict(scale or {})
@@ -101,7 +110,13 @@ def _axes(model: Any, params: Sequence[str], bounds: dict[str, tuple[float, floa
     for p in params:
         b = bounds.get(p)
         lo, hi = default_bounds(model, p) if b is None else b
-        if not (isinstance(lo, (int, float)) and isinstance(hi, (int, float)) and math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+        if not (
+            isinstance(lo, (int, float))
+            and isinstance(hi, (int, float))
+            and math.isfinite(lo)
+            and math.isfinite(hi)
+            and lo < hi
+        ):
             raise invalid("bounds", (p, b), "bounds are (lower, upper), finite, lower < upper")
         s = scale.get(p, "auto")
         if s not in ("auto", "log", "linear"):
@@ -118,30 +133,30 @@ def _axes(model: Any, params: Sequence[str], bounds: dict[str, tuple[float, floa
 # ---------------------------------------------------------------------------------------
 
 
-def _has_mill(meas: pl.DataFrame) -> bool:
-    return any(OBSERVABLES[o].kind == "mill" for o in meas["observable"].unique().to_list())
-
-
 class _Objective:
     """χ² of the comparison at parameter values, with memo and history."""
 
-    def __init__(self, model: Any, meas: pl.DataFrame, axes: list[_Axis], kw: dict[str, Any], progress: bool | None) -> None:
+    def __init__(
+        self, model: Any, meas: pl.DataFrame, axes: list[_Axis], run: RunOptions, rate_constant: float | None
+    ) -> None:
         self.model = model
         self.meas = meas
         self.axes = axes
-        self.kw = kw
+        # The evaluations' own runs draw no bars: the printer reports them.
+        self.run = run.replace(progress=False)
+        self.rate_constant = rate_constant
         self.memo: dict[tuple[float, ...], tuple[float, Comparison | None]] = {}
         self.rows: list[dict[str, Any]] = []
         self.best: tuple[float, tuple[float, ...], Comparison | None] = (math.inf, (), None)
         self.phase = "start"
-        self.printer = _Printer(progress)
+        self.printer = _Printer(run.progress)
 
     def values(self, x: Sequence[float]) -> dict[str, float]:
         return {a.path: float(v) for a, v in zip(self.axes, x)}
 
     def comparison(self, x: Sequence[float]) -> Comparison:
         m = set_params(self.model, self.values(x))
-        return compare(m, self.meas, progress=False, n_fitted=len(self.axes), **self.kw)
+        return compare(m, self.meas, run=self.run, n_fitted=len(self.axes), rate_constant=self.rate_constant)
 
     def __call__(self, x: Sequence[float]) -> float:
         key = tuple(float(v) for v in x)
@@ -169,7 +184,16 @@ class _Objective:
         self.memo[key] = (f, comp)
         row: dict[str, Any] = {"evaluation": len(self.rows), "phase": self.phase}
         row.update(self.values(key))
-        row.update({"objective": f, "chi2": chi2, "dof": dof, "chi2_dof": chi2 / dof if dof > 0 else math.nan, "n_scored": n_used, "note": note})
+        row.update(
+            {
+                "objective": f,
+                "chi2": chi2,
+                "dof": dof,
+                "chi2_dof": chi2 / dof if dof > 0 else math.nan,
+                "n_scored": n_used,
+                "note": note,
+            }
+        )
         self.rows.append(row)
         if f < self.best[0]:
             self.best = (f, key, comp)
@@ -187,7 +211,7 @@ class _Objective:
         if len(todo) > 1 and isinstance(self.model, _core.Model):
             try:
                 models = [set_params(self.model, self.values(k)) for k in todo]
-                predict_many(models, self.meas, self.kw["revolutions"], self.kw["warmup"], workers=self.kw["workers"], progress=False)
+                predict_many(models, self.meas, run=self.run)
             except (SimulationDiverged, InvalidParameterError):
                 pass  # evaluated one by one below, where each failure is booked
         return [self(k) for k in keys]
@@ -195,7 +219,16 @@ class _Objective:
     def history(self) -> pl.DataFrame:
         schema: dict[str, Any] = {"evaluation": pl.Int64, "phase": pl.Utf8}
         schema.update({a.path: pl.Float64 for a in self.axes})
-        schema.update({"objective": pl.Float64, "chi2": pl.Float64, "dof": pl.Int64, "chi2_dof": pl.Float64, "n_scored": pl.Int64, "note": pl.Utf8})
+        schema.update(
+            {
+                "objective": pl.Float64,
+                "chi2": pl.Float64,
+                "dof": pl.Int64,
+                "chi2_dof": pl.Float64,
+                "n_scored": pl.Int64,
+                "note": pl.Utf8,
+            }
+        )
         return pl.DataFrame(self.rows, schema=schema)
 
 
@@ -203,143 +236,6 @@ class _Printer(StatusLine):
     def report(self, n: int, f: float, best: float, values: dict[str, float]) -> None:
         ps = "  ".join(f"{k}={v:.4g}" for k, v in values.items())
         self.show(f"calibrate: evaluation {n:4d}  χ² {f:10.4g}  best {best:10.4g}  {ps}")
-
-
-# ---------------------------------------------------------------------------------------
-# Sensitivity (the Jacobian of the predictions)
-# ---------------------------------------------------------------------------------------
-
-
-@dataclass(eq=False)
-class Sensitivity:
-    """How the predictions move with each parameter at ``values``: ``matrix[i, j]`` =
-    ∂prediction_i / ∂θ_j (row unit per parameter unit) over the scored rows ``rows`` of
-    ``comparison``, by central (or one-sided at a bound) differences with steps ``steps``."""
-
-    params: list[str]
-    values: dict[str, float]
-    steps: dict[str, float]
-    rows: np.ndarray
-    matrix: np.ndarray
-    comparison: Comparison = field(repr=False)
-
-    @property
-    def table(self) -> pl.DataFrame:
-        """Long form: ``row``, ``observable``, the conditions, ``param``, ``derivative``,
-        ``prediction``, ``combined_sigma`` and ``shift_z`` = derivative × step / combined σ
-        (how many σ one step moves the row: the parameter's signature)."""
-        u = self.comparison.used
-        frames = []
-        for j, p in enumerate(self.params):
-            frames.append(
-                u.select(["row", "observable", *_meas.CONDITIONS, "prediction", "combined_sigma"]).with_columns(
-                    pl.lit(p).alias("param"),
-                    pl.Series("derivative", self.matrix[:, j]),
-                    pl.Series("shift_z", self.matrix[:, j] * self.steps[p] / u["combined_sigma"].to_numpy()),
-                )
-            )
-        return pl.concat(frames)
-
-
-def _predictions_for(models: list[Any], meas: pl.DataFrame, kw: dict[str, Any]) -> list[pl.DataFrame]:
-    dem = [i for i, m in enumerate(models) if isinstance(m, _core.Model)]
-    out: list[pl.DataFrame | None] = [None] * len(models)
-    if dem:
-        ps = predict_many([models[i] for i in dem], meas, kw.get("revolutions", 50), kw.get("warmup", 5), workers=kw.get("workers", 2), progress=False)
-        for i, p in zip(dem, ps):
-            out[i] = p
-    for i, m in enumerate(models):
-        if out[i] is None:
-            if not isinstance(m, Predictor):
-                raise invalid("model", type(m).__name__, "must be a pmill_rs.Model or a Predictor")
-            out[i] = m.predict(meas)
-    return out  # type: ignore[return-value]
-
-
-def _default_step(meas: pl.DataFrame) -> float:
-    return 0.05 if _has_mill(meas) else 1e-4
-
-
-def sensitivity(
-    model: Any,
-    measurements: _meas.Source,
-    params: Sequence[str],
-    *,
-    step: float | None = None,
-    bounds: dict[str, tuple[float, float]] | None = None,
-    revolutions: float = 50,
-    warmup: float = 5,
-    workers: int = 2,
-    rate_constant: float | None = None,
-) -> Sensitivity:
-    """∂prediction/∂θ of every scored row at ``model``'s parameter values, by central
-    differences with relative step ``step`` (default: 1e-4 for drop tests only, 0.05 with
-    mill observables, where a smaller step measures the chaos) — the linearised signature
-    of each parameter. All perturbed models are simulated in one pool of ``workers``
-    threads. ``reaction_fraction`` rows use the kinetic rate constant fitted at the centre
-    (or ``rate_constant``), fixed, so that the derivative is the model's own."""
-    meas = _meas.load(measurements)
-    params = [_check_path(model, p) for p in params]
-    kw: dict[str, Any] = {"revolutions": revolutions, "warmup": warmup, "workers": workers}
-    center = compare(model, meas, progress=False, rate_constant=rate_constant, **kw)
-    k = rate_constant if rate_constant is not None else center.fitted.get("rate_constant", (None, None))[0]
-    rel = _default_step(meas) if step is None else float(step)
-    values = {p: get_param(model, p) for p in params}
-    lim = {p: (bounds or {}).get(p) for p in params}
-    models: list[Any] = []
-    hs: dict[str, tuple[float, float]] = {}
-    for p in params:
-        x = values[p]
-        h = rel * abs(x) if x != 0 else rel * (lim[p][1] - lim[p][0] if lim[p] else 1.0)  # type: ignore[index]
-        lo, hi = x - h, x + h
-        if lim[p] is not None:
-            lo, hi = max(lo, lim[p][0]), min(hi, lim[p][1])  # type: ignore[index]
-        hs[p] = (lo, hi)
-        models += [set_params(model, {p: lo}), set_params(model, {p: hi})]
-    preds = _predictions_for(models, meas, kw)
-    rows = center.used["row"].to_numpy()
-    mat = np.zeros((rows.size, len(params)))
-    for j, p in enumerate(params):
-        cm = compare(models[2 * j], meas, predictions=preds[2 * j], rate_constant=k)
-        cp = compare(models[2 * j + 1], meas, predictions=preds[2 * j + 1], rate_constant=k)
-        ym = dict(zip(cm.table["row"].to_list(), cm.table["prediction"].to_list()))
-        yp = dict(zip(cp.table["row"].to_list(), cp.table["prediction"].to_list()))
-        lo, hi = hs[p]
-        for i, r in enumerate(rows.tolist()):
-            a, b = ym.get(r), yp.get(r)
-            mat[i, j] = (b - a) / (hi - lo) if a is not None and b is not None and hi > lo else math.nan
-    steps = {p: (hs[p][1] - hs[p][0]) / 2.0 for p in params}
-    return Sensitivity(params=list(params), values=values, steps=steps, rows=rows, matrix=mat, comparison=center)
-
-
-def _covariance(sens: Sensitivity, comp: Comparison) -> tuple[np.ndarray, str | None]:
-    """(JᵀJ)⁻¹ over the model parameters, with the kinetic rate constant as an extra column
-    when it was fitted; the model-parameter block is returned."""
-    u = comp.used
-    sig = u["combined_sigma"].to_numpy()
-    jac = -sens.matrix / sig[:, None]
-    if "rate_constant" in comp.fitted:
-        k = comp.fitted["rate_constant"][0]
-        col = np.zeros(u.height)
-        is_r = (u["observable"] == "reaction_fraction").to_numpy()
-        if is_r.any():
-            pred = u["prediction"].to_numpy()
-            e = np.where(pred > 0, -_exact.log(np.clip(pred, 1e-300, None)) / k, 0.0) if k > 0 else np.zeros(u.height)
-            col[is_r] = (e * pred)[is_r] / sig[is_r]  # ∂f/∂k = -E f; residual = f_meas - f
-        jac = np.column_stack([jac, col])
-    good = np.all(np.isfinite(jac), axis=1)
-    jac = jac[good]
-    jtj = _exact.matmul(jac.T, jac)
-    try:
-        cov = _exact.inv(jtj)
-    except np.linalg.LinAlgError:
-        n = len(sens.params)
-        return np.full((n, n), np.nan), "the χ² is flat in some direction (singular curvature): a parameter is not constrained by these measurements"
-    n = len(sens.params)
-    note = None
-    if np.any(np.diag(cov)[:n] < 0):
-        note = "curvature not positive: uncertainties unreliable"
-    return cov[:n, :n], note
 
 
 # ---------------------------------------------------------------------------------------
@@ -403,19 +299,38 @@ class Calibration:
     def report(self, directory: str | Path, *, history: Any = None, title: str | None = None) -> Path:
         """The calibrated comparison's report (see ``Comparison.report``) with the fitted
         parameters and, unless ``history`` is given, the before/after score history."""
-        p = self.comparison.report(directory, history=history if history is not None else self.score_history(), title=title or f"Calibrated {self.comparison.model_name}")
+        p = self.comparison.report(
+            directory,
+            history=history if history is not None else self.score_history(),
+            title=title or f"Calibrated {self.comparison.model_name}",
+        )
         text = p.read_text(encoding="utf-8")
-        lines = ["", "## Calibrated parameters", "", "| parameter | value | error | error (scaled) | bounds |", "|---|---|---|---|---|"]
+        lines = [
+            "",
+            "## Calibrated parameters",
+            "",
+            "| parameter | value | error | error (scaled) | bounds |",
+            "|---|---|---|---|---|",
+        ]
         for k, v in self.params.items():
-            lines.append(f"| {k} | {v:.5g} | {self.errors[k]:.3g} | {self.errors_scaled[k]:.3g} | {self.bounds[k][0]:.3g} – {self.bounds[k][1]:.3g} |")
-        lines += ["", f"{self.method}, {self.n_evaluations} evaluations, {self.wall_time_s:.1f} s. {self.message}", ""]
+            lo, hi = self.bounds[k]
+            err, scaled = self.errors[k], self.errors_scaled[k]
+            lines.append(f"| {k} | {v:.5g} | {err:.3g} | {scaled:.3g} | {lo:.3g} – {hi:.3g} |")
+        lines += [
+            "",
+            f"{self.method}, {self.n_evaluations} evaluations, {self.wall_time_s:.1f} s. {self.message}",
+            "",
+        ]
         head, sep, tail = text.partition("\n## Scores")
         p.write_text(head + "\n".join(lines) + sep + tail, encoding="utf-8")
         return p
 
     def summary(self) -> str:
         """The fit as text."""
-        lines = [f"calibration ({self.method}, {self.n_evaluations} evaluations, {self.wall_time_s:.1f} s): χ²/dof {self.initial.chi2_dof:.4g} → {self.comparison.chi2_dof:.4g}"]
+        lines = [
+            f"calibration ({self.method}, {self.n_evaluations} evaluations, {self.wall_time_s:.1f} s): "
+            f"χ²/dof {self.initial.chi2_dof:.4g} → {self.comparison.chi2_dof:.4g}"
+        ]
         for k, v in self.params.items():
             b = " (at a bound)" if k in self.at_bound else ""
             lines.append(f"  {k} = {v:.6g} ± {self.errors[k]:.3g}{b}")
@@ -427,7 +342,236 @@ class Calibration:
         return self.summary()
 
 
-@accepts_run_options
+_METHODS = ("auto", "grid", "nelder-mead", "powell")
+
+
+@dataclass
+class _Search:
+    """What a search stage leaves for the result: the method's name, its message, the
+    vertex chosen by the local quadratic (None: the best evaluation) and the error from the
+    χ² trend by parameter (None: from the curvature, :func:`_covariance`)."""
+
+    method: str
+    message: str = ""
+    chosen: tuple[float, ...] | None = None
+    curvature_error: dict[str, float] | None = None
+
+
+def _checked_params(model: Any, params: Sequence[str] | str, method: str) -> list[str]:
+    if isinstance(params, str):
+        params = [params]
+    params = [_check_path(model, p) for p in params]
+    if not params:
+        raise invalid("params", params, "name at least one parameter to fit")
+    if len(set(params)) != len(params):
+        raise invalid("params", params, "each parameter once")
+    if method not in _METHODS:
+        raise invalid("method", method, f"must be one of {', '.join(_METHODS)}")
+    if method == "grid" and len(params) > 2:
+        raise invalid("method", method, "a grid search takes 1 or 2 parameters (use nelder-mead or powell)")
+    return params
+
+
+def _start(model: Any, axes: list[_Axis], x0: dict[str, float] | None, params: list[str]) -> list[float]:
+    """The search's start in scaled coordinates: ``x0``, else the model's own values,
+    clipped into the bounds (the middle of the range where the model has none)."""
+    start: list[float] = []
+    for a in axes:
+        v = (x0 or {}).get(a.path)
+        if v is None:
+            try:
+                v = get_param(model, a.path)
+            except (InvalidParameterError, KeyError, AttributeError):
+                v = a.to_x(0.5)
+        u = a.to_u(v) if (not a.log or v > 0) else 0.5
+        start.append(min(max(u, 0.0), 1.0))
+    for k in x0 or {}:
+        if k not in params:
+            raise invalid("x0", k, f"names a parameter not in params ({', '.join(params)})")
+    return start
+
+
+def _search_one(
+    obj: _Objective, start: list[float], grid: int | None, noisy: bool, xatol: float, max_evals: int
+) -> _Search:
+    """One parameter: a coarse grid over the bounds with the start point, then, between the
+    best point's neighbours, the local quadratic (``noisy``: a DEM with mill observables)
+    or a bounded Brent line search."""
+    found = _Search("grid + bounded Brent")
+    obj.phase = "grid"
+    # The grid and the start point; the refinement brackets the best of them between its
+    # neighbours.
+    us = sorted(set(np.linspace(0.0, 1.0, grid or 9).tolist()) | {start[0]})
+    fs = obj.many_u([[u] for u in us])
+    j = int(np.argmin(fs))
+    lo, hi = us[max(j - 1, 0)], us[min(j + 1, len(us) - 1)]
+    obj.phase = "refine"
+    if not noisy:
+        res = minimize_scalar(
+            lambda u: obj.of_u([u]),
+            bounds=(lo, hi),
+            method="bounded",
+            options={"xatol": xatol, "maxiter": max_evals},
+        )
+        found.message = str(res.message) if hasattr(res, "message") else ""
+        return found
+    # χ² of a chaotic simulation is a smooth trend plus noise: sample the bracket evenly and
+    # take the vertex of a least-squares parabola, rather than chase noise dips with an
+    # exact line search. Far from its minimum χ² is not a parabola (it saturates, or the
+    # charge changes regime): a vertex clearly worse than the best evaluation sends the
+    # search back to bracket the best evaluation between its neighbours.
+    found.method = "grid + local quadratic"
+    ax = obj.axes[0]
+    for _round in range(3):
+        obj.phase = "refine"
+        obj.many_u([[u] for u in np.linspace(lo, hi, 9)[1:-1]])
+        vertex = _quadratic_vertex(obj, ax, lo, hi)
+        best_now = obj.best[0]
+        if vertex is not None:
+            obj.phase = "vertex"
+            if obj.of_u([vertex[0]]) <= best_now + max(4.0, 0.1 * best_now):
+                found.chosen = (ax.to_x(vertex[0]),)
+                break
+        uu = sorted(_evaluated(obj, ax))
+        jb = uu.index(ax.to_u(obj.best[1][0]))
+        lo, hi = uu[max(jb - 1, 0)], uu[min(jb + 1, len(uu) - 1)]
+    u_fit = ax.to_u(found.chosen[0]) if found.chosen is not None else ax.to_u(obj.best[1][0])
+    ev = _evaluated(obj, ax)
+    sigma_u = trend_error(np.array(list(ev)), np.array(list(ev.values())))
+    if sigma_u is None and vertex is not None:
+        sigma_u = vertex[1]
+    if sigma_u is not None:
+        found.curvature_error = {ax.path: sigma_u * ax.dx_du(u_fit)}
+    if found.chosen is not None:
+        found.message = (
+            "minimum of a parabola fitted to χ² round the best evaluations; error from the χ² trend (Δχ² = 1)"
+        )
+    else:
+        found.message = "χ² not parabolic round its minimum: the best evaluation is taken"
+    return found
+
+
+def _search_many(
+    obj: _Objective,
+    start: list[float],
+    method: str,
+    grid: int | None,
+    mill: bool,
+    xatol: float,
+    max_evals: int,
+) -> _Search:
+    """Several parameters (or ``method`` other than a one-parameter grid): bounded
+    Nelder–Mead or Powell from ``start`` (``"grid"``: from the best point of a coarse grid
+    over two parameters)."""
+    axes = obj.axes
+    if method == "grid":
+        used = "grid + bounded Nelder–Mead"
+        obj.phase = "grid"
+        g = np.linspace(0.0, 1.0, grid or 5)
+        pts = [(a, b) for a in g for b in g]
+        fs = obj.many_u([list(p) for p in pts])
+        start = list(pts[int(np.argmin(fs))])
+        method_ = "Nelder-Mead"
+    else:
+        method_ = "Powell" if method == "powell" else "Nelder-Mead"
+        used = "bounded Powell" if method == "powell" else "bounded Nelder–Mead"
+    obj.phase = "search"
+    x_start = np.array(start)
+    opts: dict[str, Any] = {"maxfev": max_evals, "xtol" if method_ == "Powell" else "xatol": xatol}
+    if method_ == "Nelder-Mead":
+        # An initial simplex of 0.1 of the scaled range, pointing into the box.
+        simplex = [x_start]
+        for i in range(len(axes)):
+            p = x_start.copy()
+            p[i] = p[i] + 0.1 if p[i] + 0.1 <= 1.0 else p[i] - 0.1
+            simplex.append(p)
+        fatol = 1e-8 if not mill else 1e-3
+        opts.update({"initial_simplex": np.array(simplex), "fatol": fatol, "adaptive": len(axes) > 2})
+    else:
+        opts.update({"ftol": 1e-10 if not mill else 1e-4})
+    res = minimize(obj.of_u, x_start, method=method_, bounds=[(0.0, 1.0)] * len(axes), options=opts)
+    return _Search(used, str(res.message))
+
+
+def _result(
+    obj: _Objective,
+    found: _Search,
+    initial: Comparison,
+    uncertainty: bool,
+    step: float | None,
+    run: RunOptions,
+    t0: float,
+) -> Calibration:
+    """The calibrated model at the best evaluation (or the chosen vertex), its comparison
+    and the parameters' errors (from the χ² trend, or the curvature by :func:`sensitivity`)."""
+    model, meas, axes, rate_constant = obj.model, obj.meas, obj.axes, obj.rate_constant
+    names = [a.path for a in axes]
+    message = found.message
+    best_f, best_x, best_comp = obj.best
+    if best_comp is None or not math.isfinite(best_f) or best_f >= DIVERGED_PENALTY:
+        raise invalid(
+            "params",
+            dict(zip(names, best_x)),
+            "no evaluation gave a finite χ² (the simulation diverged everywhere tried)",
+        )
+    if found.chosen is not None:
+        at_vertex = obj.memo[found.chosen][1]
+        if at_vertex is not None:
+            best_x, best_comp = found.chosen, at_vertex
+    values = obj.values(best_x)
+    fitted = set_params(model, values)
+    final = compare(
+        fitted,
+        meas,
+        progress=False,
+        n_fitted=len(names),
+        predictions=best_comp.predictions,
+        name=best_comp.model_name,
+        rate_constant=rate_constant,
+    )
+    cov = np.full((len(names), len(names)), np.nan)
+    if found.curvature_error is not None:
+        cov = np.diag([found.curvature_error[p] ** 2 for p in names])
+    elif uncertainty:
+        obj.phase = "uncertainty"
+        bounds = {a.path: (a.lower, a.upper) for a in axes}
+        sens = sensitivity(
+            fitted, meas, names, step=step, bounds=bounds, run=run, rate_constant=rate_constant
+        )
+        cov, note = _covariance(sens, final)
+        if note:
+            message = (message + "; " if message else "") + note
+    errs = {
+        p: float(math.sqrt(cov[i, i])) if np.isfinite(cov[i, i]) and cov[i, i] >= 0 else math.nan
+        for i, p in enumerate(names)
+    }
+    factor = math.sqrt(final.chi2_dof) if final.dof > 0 and final.chi2_dof > 1 else 1.0
+    at_bound = [
+        a.path for a in axes if min(abs(a.to_u(values[a.path])), abs(1.0 - a.to_u(values[a.path]))) < 1e-3
+    ]
+    if at_bound:
+        message = (
+            message + "; " if message else ""
+        ) + f"at a bound: {', '.join(at_bound)} (widen the bounds)"
+    return Calibration(
+        model=fitted,
+        params=values,
+        errors=errs,
+        errors_scaled={p: e * factor for p, e in errs.items()},
+        covariance=cov,
+        initial=initial,
+        comparison=final,
+        history=obj.history(),
+        bounds={a.path: (a.lower, a.upper) for a in axes},
+        method=found.method,
+        n_evaluations=len(obj.rows),
+        at_bound=at_bound,
+        message=message,
+        wall_time_s=time.perf_counter() - t0,
+    )
+
+
+@takes_run_options(revolutions=50, warmup=5, workers=2)
 def calibrate(
     model: Any,
     measurements: _meas.Source,
@@ -442,11 +586,8 @@ def calibrate(
     xatol: float | None = None,
     step: float | None = None,
     uncertainty: bool = True,
-    revolutions: float = 50,
-    warmup: float = 5,
-    workers: int = 2,
+    run: RunOptions,
     rate_constant: float | None = None,
-    progress: bool | None = None,
 ) -> Calibration:
     """Fit ``params`` of ``model`` to ``measurements`` by minimising the χ² of
     :func:`pmill_rs.comparison.compare` and return a :class:`Calibration`.
@@ -464,169 +605,26 @@ def calibrate(
     ``rate_constant``: as :func:`pmill_rs.comparison.compare`. ``progress`` prints the
     evaluations on stderr (default: when it is a terminal).
     """
-    from scipy.optimize import minimize, minimize_scalar
-
     t0 = time.perf_counter()
     meas = _meas.load(measurements, model)
-    if isinstance(params, str):
-        params = [params]
-    params = [_check_path(model, p) for p in params]
-    if not params:
-        raise invalid("params", params, "name at least one parameter to fit")
-    if len(set(params)) != len(params):
-        raise invalid("params", params, "each parameter once")
-    methods = ("auto", "grid", "nelder-mead", "powell")
-    if method not in methods:
-        raise invalid("method", method, f"must be one of {', '.join(methods)}")
-    if method == "grid" and len(params) > 2:
-        raise invalid("method", method, "a grid search takes 1 or 2 parameters (use nelder-mead or powell)")
+    params = _checked_params(model, params, method)
     axes = _axes(model, params, bounds, scale)
-    kw: dict[str, Any] = {"revolutions": revolutions, "warmup": warmup, "workers": workers, "rate_constant": rate_constant}
     mill = _has_mill(meas)
     xatol = (2e-3 if mill else 1e-6) if xatol is None else float(xatol)
     max_evals = max_evaluations or 200 * len(params)
-    initial = compare(model, meas, progress=False, **kw)
-    obj = _Objective(model, meas, axes, kw, progress)
-    start: list[float] = []
-    for a in axes:
-        v = (x0 or {}).get(a.path)
-        if v is None:
-            try:
-                v = get_param(model, a.path)
-            except (InvalidParameterError, KeyError, AttributeError):
-                v = a.to_x(0.5)
-        u = a.to_u(v) if (not a.log or v > 0) else 0.5
-        start.append(min(max(u, 0.0), 1.0))
-    for k in (x0 or {}):
-        if k not in params:
-            raise invalid("x0", k, f"names a parameter not in params ({', '.join(params)})")
-
-    used = method
-    message = ""
-    # A DEM with mill observables: the objective is noisy across parameter values.
-    noisy = mill and isinstance(model, _core.Model)
-    chosen: tuple[float, ...] | None = None
-    curvature_error: dict[str, float] | None = None
+    initial = compare(model, meas, run=run.replace(progress=False), rate_constant=rate_constant)
+    obj = _Objective(model, meas, axes, run, rate_constant)
+    start = _start(model, axes, x0, params)
     try:
         if len(axes) == 1 and method in ("auto", "grid"):
-            used = "grid + bounded Brent"
-            n = grid or 9
-            obj.phase = "grid"
-            # The grid and the start point; the refinement brackets the best of them
-            # between its neighbours.
-            us = sorted(set(np.linspace(0.0, 1.0, n).tolist()) | {start[0]})
-            fs = obj.many_u([[u] for u in us])
-            j = int(np.argmin(fs))
-            lo, hi = us[max(j - 1, 0)], us[min(j + 1, len(us) - 1)]
-            obj.phase = "refine"
-            if noisy:
-                # χ² of a chaotic simulation is a smooth trend plus noise: sample the
-                # bracket evenly and take the vertex of a least-squares parabola, rather
-                # than chase noise dips with an exact line search.
-                # Far from its minimum χ² is not a parabola (it saturates, or the charge
-                # changes regime): a vertex clearly worse than the best evaluation sends
-                # the search back to bracket the best evaluation between its neighbours.
-                used = "grid + local quadratic"
-                ax = axes[0]
-                for _round in range(3):
-                    obj.phase = "refine"
-                    obj.many_u([[u] for u in np.linspace(lo, hi, 9)[1:-1]])
-                    vertex = _quadratic_vertex(obj, ax, lo, hi)
-                    best_now = obj.best[0]
-                    if vertex is not None:
-                        obj.phase = "vertex"
-                        if obj.of_u([vertex[0]]) <= best_now + max(4.0, 0.1 * best_now):
-                            chosen = (ax.to_x(vertex[0]),)
-                            break
-                    uu = sorted(_evaluated(obj, ax))
-                    jb = uu.index(ax.to_u(obj.best[1][0]))
-                    lo, hi = uu[max(jb - 1, 0)], uu[min(jb + 1, len(uu) - 1)]
-                u_fit = ax.to_u(chosen[0]) if chosen is not None else ax.to_u(obj.best[1][0])
-                ev = _evaluated(obj, ax)
-                sigma_u = trend_error(np.array(list(ev)), np.array(list(ev.values())))
-                if sigma_u is None and vertex is not None:
-                    sigma_u = vertex[1]
-                if sigma_u is not None:
-                    curvature_error = {ax.path: sigma_u * ax.dx_du(u_fit)}
-                if chosen is not None:
-                    message = "minimum of a parabola fitted to χ² round the best evaluations; error from the χ² trend (Δχ² = 1)"
-                else:
-                    message = "χ² not parabolic round its minimum: the best evaluation is taken"
-            else:
-                res = minimize_scalar(lambda u: obj.of_u([u]), bounds=(lo, hi), method="bounded", options={"xatol": xatol, "maxiter": max_evals})
-                message = str(res.message) if hasattr(res, "message") else ""
+            # A DEM with mill observables: the objective is noisy across parameter values.
+            noisy = mill and isinstance(model, _core.Model)
+            found = _search_one(obj, start, grid, noisy, xatol, max_evals)
         else:
-            if method == "grid":
-                used = "grid + bounded Nelder–Mead"
-                n = grid or 5
-                obj.phase = "grid"
-                g = np.linspace(0.0, 1.0, n)
-                pts = [(a, b) for a in g for b in g]
-                fs = obj.many_u([list(p) for p in pts])
-                start = list(pts[int(np.argmin(fs))])
-                method_ = "Nelder-Mead"
-            else:
-                method_ = "Powell" if method == "powell" else "Nelder-Mead"
-                used = "bounded Powell" if method == "powell" else "bounded Nelder–Mead"
-            obj.phase = "search"
-            x_start = np.array(start)
-            opts: dict[str, Any] = {"maxfev": max_evals, "xtol" if method_ == "Powell" else "xatol": xatol}
-            if method_ == "Nelder-Mead":
-                # An initial simplex of 0.1 of the scaled range, pointing into the box.
-                simplex = [x_start]
-                for i in range(len(axes)):
-                    p = x_start.copy()
-                    p[i] = p[i] + 0.1 if p[i] + 0.1 <= 1.0 else p[i] - 0.1
-                    simplex.append(p)
-                opts.update({"initial_simplex": np.array(simplex), "fatol": 1e-8 if not mill else 1e-3, "adaptive": len(axes) > 2})
-            else:
-                opts.update({"ftol": 1e-10 if not mill else 1e-4})
-            res = minimize(obj.of_u, x_start, method=method_, bounds=[(0.0, 1.0)] * len(axes), options=opts)
-            message = str(res.message)
+            found = _search_many(obj, start, method, grid, mill, xatol, max_evals)
     finally:
         obj.printer.close()
-
-    best_f, best_x, best_comp = obj.best
-    if best_comp is None or not math.isfinite(best_f) or best_f >= DIVERGED_PENALTY:
-        raise invalid("params", dict(zip(params, best_x)), "no evaluation gave a finite χ² (the simulation diverged everywhere tried)")
-    if chosen is not None:
-        at_vertex = obj.memo[chosen][1]
-        if at_vertex is not None:
-            best_x, best_comp = chosen, at_vertex
-    values = obj.values(best_x)
-    fitted = set_params(model, values)
-    final = compare(fitted, meas, progress=False, n_fitted=len(params), predictions=best_comp.predictions, name=best_comp.model_name, rate_constant=rate_constant)
-    names = list(params)
-    cov = np.full((len(names), len(names)), np.nan)
-    if curvature_error is not None:
-        cov = np.diag([curvature_error[p] ** 2 for p in names])
-    elif uncertainty:
-        obj.phase = "uncertainty"
-        sens = sensitivity(fitted, meas, names, step=step, bounds={a.path: (a.lower, a.upper) for a in axes}, revolutions=revolutions, warmup=warmup, workers=workers, rate_constant=rate_constant)
-        cov, note = _covariance(sens, final)
-        if note:
-            message = (message + "; " if message else "") + note
-    errs = {p: float(math.sqrt(cov[i, i])) if np.isfinite(cov[i, i]) and cov[i, i] >= 0 else math.nan for i, p in enumerate(names)}
-    factor = math.sqrt(final.chi2_dof) if final.dof > 0 and final.chi2_dof > 1 else 1.0
-    at_bound = [a.path for a in axes if min(abs(a.to_u(values[a.path])), abs(1.0 - a.to_u(values[a.path]))) < 1e-3]
-    if at_bound:
-        message = (message + "; " if message else "") + f"at a bound: {', '.join(at_bound)} (widen the bounds)"
-    return Calibration(
-        model=fitted,
-        params=values,
-        errors=errs,
-        errors_scaled={p: e * factor for p, e in errs.items()},
-        covariance=cov,
-        initial=initial,
-        comparison=final,
-        history=obj.history(),
-        bounds={a.path: (a.lower, a.upper) for a in axes},
-        method=used,
-        n_evaluations=len(obj.rows),
-        at_bound=at_bound,
-        message=message,
-        wall_time_s=time.perf_counter() - t0,
-    )
+    return _result(obj, found, initial, uncertainty, step, run, t0)
 
 
 def fit_normal_coefficients(
@@ -659,4 +657,12 @@ def fit_normal_coefficients(
             "unit": ["-", "s"],
         }
     )
-    return calibrate(m, meas, ["normal_stiffness", "normal_damping"], bounds=bounds, x0=x0, method="nelder-mead", max_evaluations=2000)
+    return calibrate(
+        m,
+        meas,
+        ["normal_stiffness", "normal_damping"],
+        bounds=bounds,
+        x0=x0,
+        method="nelder-mead",
+        max_evaluations=2000,
+    )

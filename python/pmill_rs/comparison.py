@@ -5,7 +5,15 @@ scores, where the model fails, plots and a report.
 >>> comp = pmill_rs.compare(pmill_rs.Model.paper(), "mill.csv")     # doctest: +SKIP
 >>> comp.scores; comp.worst(5); comp.report("out/")                 # doctest: +SKIP
 
-``pmill_rs.compare`` is :func:`compare`; this module holds it with its results and tools.
+``pmill_rs.compare`` is :func:`compare` (with camera tracks, ``tracks=``, merged into the
+table first); this module holds it with its results and tools. The layers below it:
+
+- :mod:`pmill_rs.observables`: the run record, the departure angle, ensemble regimes;
+- :mod:`pmill_rs.predictions`: running the mills (:func:`predict`, :class:`DEM`) and the
+  kinetic law (:func:`fit_rate_constant`);
+- :mod:`pmill_rs.plot`: the figures and the report (:meth:`Comparison.report`).
+
+Their names stay importable from here.
 
 Predictions (:func:`predict`, :class:`DEM`)
     Every distinct mill condition (``n_balls``, ``rpm``, ``restitution_preset``) of the
@@ -64,21 +72,58 @@ Models
 from __future__ import annotations
 
 import math
-import threading
 import time
-from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Protocol, Sequence, runtime_checkable
+from typing import Any, Iterable, Sequence
 
 import numpy as np
 import polars as pl
+from scipy.stats import chi2 as chi2_dist
 
 from . import _core, _exact
-from ._runner import accepts_run_options, advance, cache_name, run_pool
 from . import measurements as _meas
-from .errors import InvalidParameterError, invalid
-from .measurements import CONDITIONS, DROP_CONDITIONS, MILL_CONDITIONS, OBSERVABLES
+from . import plot as _plot
+from .errors import invalid
+from .measurements import CONDITIONS, OBSERVABLES
+from .observables import (  # noqa: F401  (re-exported: their home was this module)
+    KINEMATIC_OBSERVABLES,
+    EnsembleInfo,
+    MillRun,
+    _circular_mean,
+    departure_angle,
+    ensemble_info,
+    regimes_of,
+)
+from .options import RunOptions, takes_run_options
+from .predictions import (  # noqa: F401  (re-exported: their home was this module)
+    _CACHE,
+    _CACHE_LOCK,
+    _CACHE_SIZE,
+    DEM,
+    ENSEMBLE_FRACTION,
+    PAPER_DAMPING_RATIO,
+    PREDICTION_COLUMNS,
+    Ensemble,
+    MillKey,
+    Predictor,
+    _cache_key,
+    _check_ensemble,
+    _combine,
+    _drop_key,
+    _mill_key,
+    _mill_variants,
+    _row_keys,
+    _run_many,
+    _run_mill,
+    _run_mills,
+    clear_cache,
+    fit_rate_constant,
+    member_revolutions,
+    mill_model,
+    predict,
+    predict_many,
+)
 
 __all__ = [
     "compare",
@@ -97,656 +142,20 @@ __all__ = [
     "member_revolutions",
 ]
 
-#: Ĉn(e = 0.3) / Ĉn(e = 0.5) in the paper: 1800e6 / 700e6 N s m^-3.
-PAPER_DAMPING_RATIO = _core.paper_damping(0.3) / _core.paper_damping(0.5)
-
-#: Columns a predictor adds to the measurement table (see the module docstring).
-PREDICTION_COLUMNS: dict[str, Any] = {
-    "prediction": pl.Float64,
-    "prediction_sigma": pl.Float64,
-    "specific_energy": pl.Float64,
-    "specific_energy_sigma": pl.Float64,
-    "note": pl.Utf8,
-}
-
-# Summary fields that are observables as such.
-_SUMMARY_OBSERVABLES = ("slip_factor", "power_normal", "power_tangential", "power_total", "power_input", "impacts_per_rev")
-#: Observables of the mill's motion (camera tracks): the model states them exactly.
-KINEMATIC_OBSERVABLES = ("arm_speed", "wall_speed")
-
-
-def _kinematic_prediction(r: dict[str, Any], model: Any) -> tuple[float, float, None, None, None]:
-    """The arm speed Ω (times the model's ``mill_speed_factor``) or the wall's speed in the
-    arm frame, (k − 1) Ω, of the condition's model: no simulation noise."""
-    omega, w_rel = _core.running_speeds(model)
-    value = omega if r["observable"] == "arm_speed" else w_rel
-    return value, 0.0, None, None, None
-
-
-@runtime_checkable
-class Predictor(Protocol):
-    """Anything :func:`compare` accepts besides a :class:`pmill_rs.Model`."""
-
-    def predict(self, measurements: pl.DataFrame) -> pl.DataFrame:
-        """Predictions for the validated table (see the module docstring)."""
-        ...
-
-
-# ---------------------------------------------------------------------------------------
-# Conditions → models
-# ---------------------------------------------------------------------------------------
-
-
-def mill_model(
-    model: Any, n_balls: int, rpm: float = 300.0, restitution_preset: float = 0.5, counting_rule: str | None = None, histogram_bins: int | None = None, start: int | None = None
-) -> Any:
-    """The model of one mill condition: ``model`` with ``n_balls`` balls at ``rpm`` (arm
-    speed, rev/min), and for ``restitution_preset`` = 0.3 its normal dashpot Ĉn raised by
-    the paper's factor 1800e6 / 700e6 (the paper's e = 0.3 sensitivity case; 0.5 keeps
-    the model's own Ĉn, the paper's e = 0.5 characterisation). Calibrating Ĉn therefore
-    moves both presets together (an effect's own dashpot, e.g. ``wall_damping`` or
-    ``hertz``, is left as it is). The impact-energy histogram is set to 1 mJ bins, at least
-    ``histogram_bins`` of them (only the observers change, not the dynamics). A
-    ``counting_rule`` (:data:`pmill_rs.measurements.COUNTING_RULES`; None: the model's
-    own) sets the departure rule, also only in the observers. ``start``: the ensemble
-    start (``Model.start``; None keeps the model's)."""
-    fields: dict[str, Any] = {"n_balls": int(n_balls), "histogram_bin": 1e-3}
-    if counting_rule is not None:
-        if counting_rule not in _meas.COUNTING_RULES:
-            raise invalid("counting_rule", counting_rule, f"must be one of {', '.join(_meas.COUNTING_RULES)}")
-        fields.update(_meas.COUNTING_RULES[counting_rule])
-    if start is not None:
-        fields["start"] = int(start)
-    if abs(model.rpm - rpm) > 1e-12 * max(rpm, 1.0):
-        fields["rpm"] = float(rpm)
-    if restitution_preset == 0.3:
-        fields["normal_damping"] = model.normal_damping * PAPER_DAMPING_RATIO
-    elif restitution_preset != 0.5:
-        raise invalid("restitution_preset", restitution_preset, "must be 0.5 or 0.3 (the paper's restitution presets)")
-    if histogram_bins is not None and histogram_bins > model.histogram_bins:
-        fields["histogram_bins"] = int(histogram_bins)
-    return model.replace(**fields)
-
-
-MillKey = tuple[int, float, float, "str | None"]
-
-
-def _mill_key(r: dict[str, Any]) -> MillKey:
-    return (int(r["n_balls"]), float(r["rpm"]), float(r["restitution_preset"]), r.get("counting_rule"))
-
-
-def _drop_key(r: dict[str, Any]) -> tuple[float, str]:
-    return (float(r["impact_speed"]), str(r["surface"]))
-
-
-# ---------------------------------------------------------------------------------------
-# One mill condition
-# ---------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class MillRun:
-    """What a prediction keeps of one simulated mill condition (SI units)."""
-
-    summary: dict[str, Any]
-    """``Simulation.summary()``: estimates and their batch-means standard errors."""
-    histogram_normal: np.ndarray
-    """Impacts per 1 mJ bin of normal dissipated energy, over the whole recorded run."""
-    histogram_bin: float
-    """Bin width (J)."""
-    departure_angles: np.ndarray
-    """Angle of each departure point from +x (rad)."""
-    departure_revolution: np.ndarray
-    """Recorded revolution (0-based) in which each departure started."""
-    revolutions: int
-    """Recorded vial revolutions."""
-    wall_time_s: float
-
-
-def _circular_mean(a: np.ndarray) -> tuple[float, float, float]:
-    """(mean direction, mean resultant length R̄, ρ₂ = mean cos 2(θ - θ̄))."""
-    c, s = _exact.mean(_exact.cos(a)), _exact.mean(_exact.sin(a))
-    mu = math.atan2(s, c)
-    rbar = math.hypot(c, s)
-    rho2 = _exact.mean(_exact.cos(2.0 * (a - mu)))
-    return mu, rbar, rho2
-
-
-def departure_angle(run: MillRun) -> tuple[float, float, str | None]:
-    """The mean departure point as an elevation up the wall (deg; 0 at the bottom of the
-    charge, +x, 180 at the top) with its standard error (deg), or NaN and why."""
-    a = run.departure_angles
-    if a.size == 0:
-        return math.nan, math.nan, "no departures: the charge does not tumble"
-    if a.size < 2:
-        return math.nan, math.nan, f"only {a.size} departure: too few for a mean and its uncertainty"
-    mu, rbar, rho2 = _circular_mean(a)
-    elevation = abs(math.degrees(mu))
-    if rbar <= 1e-9:
-        return math.nan, math.nan, "departures spread evenly round the wall: no mean direction"
-    delta = (1.0 - rho2) / (2.0 * rbar * rbar)
-    se = math.sqrt(max(delta, 0.0) / a.size)
-    # Batch means over revolutions: departures within a revolution are correlated.
-    revs = np.unique(run.departure_revolution)
-    if revs.size >= 4:
-        means = np.array([_circular_mean(a[run.departure_revolution == r])[0] for r in revs])
-        # Each revolution's offset from the mean direction, wrapped to (-π, π].
-        d = np.array([math.atan2(math.sin(x), math.cos(x)) for x in (means - mu).tolist()])
-        se = max(se, float(np.std(d, ddof=1) / math.sqrt(revs.size)))
-    return elevation, math.degrees(se), None
-
-
-class _Stop(Exception):
-    pass
-
-
-def _run_mill(model: Any, revolutions: float, warmup: float, counter: list[int], lock: threading.Lock, stop: threading.Event) -> MillRun:
-    t0 = time.perf_counter()
-    sim = _core.Simulation(model, record_events=False)
-    advance(sim, sim.steps_for_revolutions(warmup), counter=counter, lock=lock, stop=stop, stopped=_Stop)
-    sim.reset_observers()
-    t_start = sim.time
-    advance(sim, sim.steps_for_revolutions(revolutions), counter=counter, lock=lock, stop=stop, stopped=_Stop)
-    s = sim.summary()
-    h = sim.histograms()
-    deps = pl.DataFrame(sim.departures())
-    revs = int(s["revolutions"])
-    period = float(s["period"])
-    times = deps["time"].to_numpy() if deps.height else np.zeros(0)
-    rev_idx = np.clip(np.floor((times - t_start) / period), 0, max(revs - 1, 0)).astype(np.int64)
-    return MillRun(
-        summary=dict(s),
-        histogram_normal=np.asarray(h["normal"], dtype=float),
-        histogram_bin=float(h["bin_width"]),
-        departure_angles=deps["angle"].to_numpy() if deps.height else np.zeros(0),
-        departure_revolution=rev_idx,
-        revolutions=revs,
-        wall_time_s=time.perf_counter() - t0,
-    )
-
-
-# Cache of mill runs: the DEM is deterministic, so a (model, revolutions, warm-up) triple
-# always gives the same run. Bounded, least recently used out first.
-_CACHE: OrderedDict[tuple[Any, ...], MillRun] = OrderedDict()
-_CACHE_SIZE = 2048
-_CACHE_LOCK = threading.Lock()
-
-
-def _cache_key(model: Any, revolutions: float, warmup: float) -> tuple[Any, ...]:
-    # The model's own equality decides; its effects are added explicitly so that two
-    # models differing only in effects can never share a run.
-    return (model, repr(getattr(model, "effects", None)), float(revolutions), float(warmup))
-
-
-def clear_cache() -> None:
-    """Forget every cached mill run."""
-    with _CACHE_LOCK:
-        _CACHE.clear()
-
-
-def _run_many(jobs: list[Any], revolutions: float | Sequence[float], warmup: float, workers: int, progress: bool | None) -> list[MillRun]:
-    """Simulate each model in ``jobs`` (cached ones are not rerun), ``workers`` at a time,
-    for ``revolutions`` recorded revolutions (one figure, or one per job)."""
-    revs = [float(revolutions)] * len(jobs) if isinstance(revolutions, (int, float)) else [float(x) for x in revolutions]
-    results: dict[int, MillRun] = {}
-    todo: list[tuple[int, Any]] = []
-    with _CACHE_LOCK:
-        for i, m in enumerate(jobs):
-            hit = _CACHE.get(_cache_key(m, revs[i], warmup))
-            if hit is not None:
-                _CACHE.move_to_end(_cache_key(m, revs[i], warmup))
-                results[i] = hit
-            else:
-                todo.append((i, m))
-    # One simulation per distinct model among those left.
-    distinct: dict[tuple[Any, ...], tuple[int, Any]] = {}
-    for i, m in todo:
-        distinct.setdefault(_cache_key(m, revs[i], warmup), (i, m))
-    if distinct:
-        # Cost ∝ steps × (balls + contacts overhead): longest first, so workers end together.
-        order = sorted(distinct.items(), key=lambda kv: -(kv[1][1].n_balls + 4) * (revs[kv[1][0]] + warmup) / kv[1][1].rpm)
-        total = int(sum((revs[i] + warmup) * m.revolution_period / m.dt for _, (i, m) in order))
-        per_rev = sum(m.revolution_period / m.dt for _, (_, m) in order) / len(order)
-        tasks = {key: (lambda sh, m=m, r=revs[i]: _run_mill(m, r, warmup, sh.counter, sh.lock, sh.stop)) for key, (i, m) in order}
-        weights = {key: (revs[i] + warmup) * m.revolution_period / m.dt for key, (i, m) in order}
-        names = {key: cache_name("mill_run", m, revolutions=revs[i], warmup=float(warmup)) for key, (i, m) in order}
-        done = run_pool(tasks, workers=workers, total_steps=total, steps_per_rev=per_rev * len(order), progress=progress, weights=weights, names=names)
-        with _CACHE_LOCK:
-            for key, run in done.items():
-                _CACHE[key] = run
-                _CACHE.move_to_end(key)
-            while len(_CACHE) > _CACHE_SIZE:
-                _CACHE.popitem(last=False)
-        for i, m in todo:
-            results[i] = done[_cache_key(m, revs[i], warmup)]
-    return [results[i] for i in range(len(jobs))]
-
-
-# ---------------------------------------------------------------------------------------
-# Predictions
-# ---------------------------------------------------------------------------------------
-
-
-def _check_run_args(revolutions: Any, warmup: Any, workers: Any) -> tuple[float, float, int]:
-    if isinstance(revolutions, bool) or not isinstance(revolutions, (int, float)) or not math.isfinite(revolutions) or revolutions < 2:
-        raise invalid("revolutions", revolutions, "must be finite and >= 2 vial revolutions (batch means need two)")
-    if isinstance(warmup, bool) or not isinstance(warmup, (int, float)) or not math.isfinite(warmup) or warmup < 0:
-        raise invalid("warmup", warmup, "must be finite and >= 0 vial revolutions")
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise invalid("workers", workers, "must be an integer >= 1")
-    return float(revolutions), float(warmup), workers
-
-
-def _histogram_bins_needed(meas: pl.DataFrame) -> int | None:
-    h = meas.filter(pl.col("observable") == "impact_histogram")
-    if h.height == 0:
-        return None
-    # Two bins past the highest requested one, so that it is never the overflow bin.
-    return int(h["energy_bin_mj"].max()) + 2  # type: ignore[arg-type, operator]
-
-
-def _row_keys(meas: pl.DataFrame) -> dict[int, MillKey]:
-    """Each mill row's simulation key. The counting rule changes only the observers, so the
-    rows of one condition that state no rule share the run of the rule its other rows
-    state (when they state exactly one): one simulation per condition, not one per rule."""
-    stated: dict[tuple[int, float, float], set[str]] = {}
-    rows = [r for r in meas.iter_rows(named=True) if OBSERVABLES[r["observable"]].kind == "mill"]
-    for r in rows:
-        k = _mill_key(r)
-        if k[3] is not None:
-            stated.setdefault(k[:3], set()).add(k[3])
-    out: dict[int, MillKey] = {}
-    for r in rows:
-        k = _mill_key(r)
-        if k[3] is None and len(stated.get(k[:3], ())) == 1:
-            k = (*k[:3], next(iter(stated[k[:3]])))
-        out[int(r["row"])] = k
-    return out
-
-
-def _mill_variants(model: Any, meas: pl.DataFrame, keys: dict[int, MillKey] | None = None) -> dict[MillKey, Any]:
-    bins = _histogram_bins_needed(meas)
-    out: dict[MillKey, Any] = {}
-    bad: dict[MillKey, tuple[list[int], InvalidParameterError]] = {}
-    keys = _row_keys(meas) if keys is None else keys
-    for r in meas.iter_rows(named=True):
-        if OBSERVABLES[r["observable"]].kind != "mill":
-            continue
-        key = keys[int(r["row"])]
-        if key in out:
-            continue
-        if key in bad:
-            bad[key][0].append(r["row"])
-            continue
-        try:
-            out[key] = mill_model(model, *key, histogram_bins=bins)
-        except InvalidParameterError as e:
-            bad[key] = ([r["row"]], e)
-    if bad:
-        key, (rows, first) = next(iter(bad.items()))
-        err = InvalidParameterError(
-            f"measurement rows {rows} ask for a mill condition (n_balls, rpm, restitution_preset, counting_rule) = {key} this model cannot run: {first}"
-        )
-        err.field, err.value, err.expected = first.field, first.value, first.expected
-        err.row = rows[0]  # type: ignore[attr-defined]
-        raise err
-    return out
-
-
-def _mill_prediction(r: dict[str, Any], run: MillRun) -> tuple[float, float, float | None, float | None, str | None]:
-    """(prediction, σ, specific energy, its σ, note) of one mill row."""
-    obs = r["observable"]
-    s = run.summary
-    if obs in _SUMMARY_OBSERVABLES:
-        return float(s[obs]), float(s[f"{obs}_stderr"]), None, None, None
-    if obs == "impact_histogram":
-        k = int(r["energy_bin_mj"])
-        scale = 1e-3 / run.histogram_bin
-        if abs(scale - round(scale)) > 1e-9:
-            return math.nan, math.nan, None, None, f"the run's histogram bins are {run.histogram_bin} J, not 1 mJ"
-        counts = run.histogram_normal
-        c = float(counts[k]) if k < counts.size - 1 else math.nan
-        if math.isnan(c):
-            return math.nan, math.nan, None, None, f"bin {k} mJ is beyond the run's histogram"
-        return c / run.revolutions, math.sqrt(max(c, 1.0)) / run.revolutions, None, None, None
-    if obs == "departure_angle":
-        a, se, note = departure_angle(run)
-        return a, se, None, None, note
-    if obs == "reaction_fraction":
-        per_kg = float(r["time_s"]) / float(r["powder_mass_kg"])
-        # The kinetic law (in compare) turns the specific energy into a fraction.
-        return None, None, float(s["power_total"]) * per_kg, float(s["power_total_stderr"]) * per_kg, None  # type: ignore[return-value]
-    raise AssertionError(obs)
-
-
-def _drop_prediction(r: dict[str, Any], d: Any) -> tuple[float, float, None, None, None]:
-    return float(getattr(d, r["observable"])), 0.0, None, None, None
-
-
-def _attach(meas: pl.DataFrame, preds: list[tuple[Any, ...]]) -> pl.DataFrame:
-    cols = list(PREDICTION_COLUMNS)
-    data = {c: [p[i] for p in preds] for i, c in enumerate(cols)}
-    return pl.concat([meas, pl.DataFrame(data, schema=PREDICTION_COLUMNS)], how="horizontal")
-
-
-Ensemble = dict[tuple[int, float, float], int]
-"""Starts per mill condition (n_balls, rpm, restitution_preset); conditions not named run
-one start."""
-
-
-def _check_ensemble(ensemble: Any) -> Ensemble:
-    if ensemble is None:
-        return {}
-    if isinstance(ensemble, bool) or not isinstance(ensemble, (int, dict)):
-        raise invalid("ensemble", ensemble, "must be an integer >= 1 (starts for every mill condition) or a dict {(n_balls, rpm, restitution_preset): starts}")
-    if isinstance(ensemble, int):
-        if ensemble < 1:
-            raise invalid("ensemble", ensemble, "must be >= 1 (the number of starts per mill condition)")
-        return {"*": ensemble}  # type: ignore[dict-item]
-    out: Ensemble = {}
-    for k, v in ensemble.items():
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            raise invalid(f"ensemble[{k!r}]", v, "must be an integer >= 1 (the number of starts)")
-        if not (isinstance(k, tuple) and len(k) == 3):
-            raise invalid("ensemble", k, "keys must be (n_balls, rpm, restitution_preset) tuples")
-        out[(int(k[0]), float(k[1]), float(k[2]))] = v
-    return out
-
-
-def _starts(ens: Ensemble, key: MillKey) -> int:
-    return ens.get(key[:3], ens.get("*", 1))  # type: ignore[call-overload, no-any-return]
-
-
-#: Each start of an ensemble runs this fraction of ``revolutions`` (at least 4): the spread
-#: between starts, not each start's own noise, is what an ensemble is for, and the K starts
-#: together still record more than one full-length run (K/4 of it; 1.5× at K = 6).
-ENSEMBLE_FRACTION = 0.25
-
-
-def member_revolutions(revolutions: float, starts: int) -> float:
-    """Recorded revolutions of each start of a ``starts``-member ensemble."""
-    return float(revolutions) if starts <= 1 else max(4.0, float(revolutions) * ENSEMBLE_FRACTION)
-
-
-def _combine(members: list[tuple[float, float, float | None, float | None, str | None]]) -> tuple[Any, ...]:
-    """One row's prediction from the starts of an ensemble: the moment-matched mixture of
-    the starts (a realisation drawn from the ensemble: mean over starts, variance over
-    starts (1 + 1/K), floored at the starts' own mean squared standard error / K)."""
-    if len(members) == 1:
-        return members[0]
-    p = np.array([m[0] if m[0] is not None else math.nan for m in members], dtype=float)
-    se = np.array([m[1] if m[1] is not None else math.nan for m in members], dtype=float)
-    ok = np.isfinite(p)
-    note = next((m[4] for m in members if m[4]), None)
-    if members[0][2] is not None:  # reaction rows: the specific energy is combined instead
-        e = np.array([m[2] for m in members], dtype=float)
-        es = np.array([m[3] for m in members], dtype=float)
-        k = e.size
-        var = max(float(np.var(e, ddof=1)) * (1 + 1 / k), float(np.mean(es**2)) / k)
-        return None, None, float(np.mean(e)), math.sqrt(var), None
-    if ok.sum() < max(2, (len(members) + 1) // 2):
-        return math.nan, math.nan, None, None, note or f"predicted by only {int(ok.sum())} of {len(members)} starts"
-    p, se = p[ok], se[ok]
-    k = p.size
-    var = max(float(np.var(p, ddof=1)) * (1 + 1 / k), float(np.mean(np.nan_to_num(se) ** 2)) / k)
-    return float(np.mean(p)), math.sqrt(var), None, None, None
-
-
-@dataclass(frozen=True)
-class EnsembleInfo:
-    """What an ensemble of starts says about one mill condition."""
-
-    key: tuple[Any, ...]
-    """(n_balls, rpm, restitution_preset, counting_rule)."""
-    starts: int
-    slip_factor: np.ndarray
-    power_input: np.ndarray
-    impacts_per_rev: np.ndarray
-    regimes: list[tuple[float, float, float]]
-    """(fraction of starts, mean slip factor, mean power input W) of each regime."""
-    summaries: list[dict[str, Any]] = field(default_factory=list, repr=False)
-    """Each start's run summary."""
-    labels: list[int] = field(default_factory=list, repr=False)
-    """Each start's regime (0 or 1)."""
-
-    def spread(self) -> dict[str, float]:
-        """Half the distance between the two regimes' means, per summary observable (empty
-        for one regime): how far a realisation of this condition can sit from a prediction
-        made in the other regime. The diagnosis floors the σ of a multistable condition's
-        rows with it for every candidate, since a few starts cannot tell whether a nearby
-        parameter value has moved the regimes' fractions or only not sampled one."""
-        if not self.multistable:
-            return {}
-        lab = np.array(self.labels)
-        out = {}
-        for name in _SUMMARY_OBSERVABLES:
-            v = np.array([float(sm[name]) for sm in self.summaries])
-            out[name] = 0.5 * abs(float(np.mean(v[lab == 0])) - float(np.mean(v[lab == 1])))
-        return out
-
-    @property
-    def multistable(self) -> bool:
-        return len(self.regimes) > 1
-
-    def describe(self) -> str:
-        n, rpm, pre, rule = self.key
-        where = f"N = {n}, {rpm:g} rpm" + (f", e preset {pre:g}" if pre != 0.5 else "")
-        if not self.multistable:
-            return f"{where}: {self.starts} starts, one regime (f_s {np.mean(self.slip_factor):.2f}, P_in {np.mean(self.power_input):.3g} W)"
-        parts = [f"{w:.0%} with f_s {fs:.2f}, P_in {pw:.3g} W" for w, fs, pw in self.regimes]
-        return f"{where}: multistable over {self.starts} starts: " + "; ".join(parts)
-
-
-def regimes_of(slip: np.ndarray, power: np.ndarray, impacts: np.ndarray, se: np.ndarray, *, separation: float = 6.0) -> list[int]:
-    """Regime label (0, 1) of each start: split at the widest gap of the standardised
-    power and impact rate (first principal direction) when that gap is at least
-    ``separation`` pooled standard errors and wider than every spread within the two
-    sides; otherwise all 0. ``se``: (starts, 2) standard errors of power and impacts."""
-    k = power.size
-    if k < 2:
-        return [0] * k
-    x = np.column_stack([power, impacts]) / np.maximum(np.sqrt(np.mean(se**2, axis=0)), 1e-300)
-    x = x - x.mean(axis=0)
-    if not np.all(np.isfinite(x)):
-        return [0] * k
-    u, sv, vt = _exact.svd(x)
-    proj = _exact.matvec(x, vt[0])
-    order = np.argsort(proj)
-    gaps = np.diff(proj[order])
-    j = int(np.argmax(gaps))
-    gap = float(gaps[j])
-    lo, hi = proj[order[: j + 1]], proj[order[j + 1 :]]
-    inner = max(float(np.ptp(lo)) if lo.size else 0.0, float(np.ptp(hi)) if hi.size else 0.0)
-    if gap < separation or gap < inner:
-        return [0] * k
-    labels = np.zeros(k, dtype=int)
-    labels[order[j + 1 :]] = 1
-    return labels.tolist()
-
-
-def ensemble_info(key: tuple[Any, ...], runs: list[MillRun]) -> EnsembleInfo:
-    """:class:`EnsembleInfo` of the runs of one condition's starts."""
-    g = lambda name: np.array([float(r.summary[name]) for r in runs])  # noqa: E731
-    slip, power, imp = g("slip_factor"), g("power_input"), g("impacts_per_rev")
-    se = np.column_stack([g("power_input_stderr"), g("impacts_per_rev_stderr")])
-    labels = np.array(regimes_of(slip, power, imp, np.nan_to_num(se, nan=0.0)))
-    regimes = []
-    for lab in sorted(set(labels.tolist())):
-        sel = labels == lab
-        regimes.append((float(sel.mean()), float(np.mean(slip[sel])), float(np.mean(power[sel]))))
-    regimes.sort(key=lambda t: -t[1])
-    return EnsembleInfo(key=key, starts=len(runs), slip_factor=slip, power_input=power, impacts_per_rev=imp, regimes=regimes, summaries=[r.summary for r in runs], labels=labels.tolist())
-
-
-def predict_many(
-    models: Sequence[Any],
-    measurements: _meas.Source,
-    revolutions: float = 50,
-    warmup: float = 5,
-    *,
-    workers: int = 2,
-    progress: bool | None = None,
-    ensemble: int | Ensemble | None = None,
-    ensembles_out: list[dict[Any, EnsembleInfo]] | None = None,
-    spread: dict[tuple[int, float, float], dict[str, float]] | None = None,
-) -> list[pl.DataFrame]:
-    """:func:`predict` for several models at once, all their mill conditions sharing one
-    pool of ``workers`` threads (e.g. the perturbed models of a sensitivity).
-
-    ``ensemble``: starts per mill condition (an integer for all, or a dict
-    {(n_balls, rpm, restitution_preset): starts}; default 1, the lattice start). A
-    condition with K > 1 starts runs starts 0..K-1 (``Model.start``) for
-    :func:`member_revolutions` each and predicts every row as the moment-matched mixture of
-    its starts, so that a condition whose starts split into regimes (rolling or tumbling)
-    carries that spread in its σ. ``ensembles_out``: a list that receives, per model, the
-    :class:`EnsembleInfo` of each ensemble condition. ``spread``: per condition
-    (n_balls, rpm, restitution_preset), a floor on the prediction σ of each summary
-    observable (:meth:`EnsembleInfo.spread`)."""
-    revolutions, warmup, workers = _check_run_args(revolutions, warmup, workers)
-    ens = _check_ensemble(ensemble)
-    meas = _meas.load(measurements)
-    rows = meas.to_dicts()
-    keys = _row_keys(meas)
-    variants = [_mill_variants(m, meas, keys) for m in models]
-    jobs: list[tuple[int, MillKey, int, Any, float]] = []
-    for mi, vs in enumerate(variants):
-        for key, v in vs.items():
-            k = _starts(ens, key)
-            jobs += [(mi, key, st, v if st == 0 else v.replace(start=st), member_revolutions(revolutions, k)) for st in range(k)]
-    runs = _run_many([j[3] for j in jobs], [j[4] for j in jobs], warmup, workers, progress)
-    by: dict[tuple[int, MillKey], list[MillRun]] = {}
-    for (mi, key, _, _, _), run in zip(jobs, runs):
-        by.setdefault((mi, key), []).append(run)
-    if ensembles_out is not None:
-        for mi in range(len(models)):
-            ensembles_out.append({key: ensemble_info(key, rs) for (m2, key), rs in by.items() if m2 == mi and len(rs) > 1})
-    out = []
-    for mi, model in enumerate(models):
-        drops: dict[tuple[float, str], Any] = {}
-        preds: list[tuple[Any, ...]] = []
-        for r in rows:
-            o = OBSERVABLES[r["observable"]]
-            if o.kind == "drop":
-                key = _drop_key(r)
-                if key not in drops:
-                    drops[key] = _drop(model, *key)
-                preds.append(_drop_prediction(r, drops[key]))
-            elif r["observable"] in KINEMATIC_OBSERVABLES:
-                preds.append(_kinematic_prediction(r, variants[mi][keys[int(r["row"])]]))
-            else:
-                pr = _combine([_mill_prediction(r, run) for run in by[(mi, keys[int(r["row"])])]])
-                fl = (spread or {}).get(keys[int(r["row"])][:3], {}).get(r["observable"], 0.0)
-                if fl > 0 and pr[1] is not None and math.isfinite(pr[1]) and pr[1] < fl:
-                    pr = (pr[0], fl, *pr[2:])
-                preds.append(pr)
-        out.append(_attach(meas, preds))
-    return out
-
-
-def _drop(model: Any, speed: float, surface: str) -> Any:
-    from ._api import drop_test
-
-    return drop_test(model, impact_speed=speed, surface=surface)
-
-
-def predict(
-    model: Any,
-    measurements: _meas.Source,
-    revolutions: float = 50,
-    warmup: float = 5,
-    *,
-    workers: int = 2,
-    progress: bool | None = None,
-    ensemble: int | Ensemble | None = None,
-) -> pl.DataFrame:
-    """The DEM's predictions for every row of ``measurements`` (a path or DataFrame,
-    validated by :func:`pmill_rs.measurements.load`).
-
-    Each distinct mill condition is simulated once with :func:`mill_model` for
-    ``revolutions`` recorded vial revolutions (>= 2) after ``warmup`` discarded ones, on
-    ``workers`` threads; each distinct drop test runs once. Returns the measurement table
-    with :data:`PREDICTION_COLUMNS` added: ``prediction`` and ``prediction_sigma`` (the
-    simulation's standard error, in the row's unit), ``specific_energy`` and
-    ``specific_energy_sigma`` (J/kg, ``reaction_fraction`` rows, whose ``prediction`` is
-    left to the kinetic law of :func:`compare`) and a ``note`` where a row has no
-    prediction. ``ensemble``: starts per condition, see :func:`predict_many`."""
-    return predict_many([model], measurements, revolutions, warmup, workers=workers, progress=progress, ensemble=ensemble)[0]
-
-
-class DEM:
-    """The PMILL DEM as a :class:`Predictor`: ``model`` simulated for ``revolutions``
-    recorded vial revolutions after ``warmup``, on ``workers`` threads."""
-
-    def __init__(
-        self, model: Any, revolutions: float = 50, warmup: float = 5, *, workers: int = 2, progress: bool | None = None, name: str | None = None, ensemble: int | Ensemble | None = None
-    ) -> None:
-        if not isinstance(model, _core.Model):
-            raise invalid("model", type(model).__name__, "must be a pmill_rs.Model")
-        self.model = model
-        self.ensemble = ensemble
-        _check_ensemble(ensemble)
-        self.revolutions, self.warmup, self.workers = _check_run_args(revolutions, warmup, workers)
-        self.progress = progress
-        effects = getattr(model, "effects", None) or {}
-        self.name = name or ("PMILL DEM" + (" + " + " + ".join(effects) if effects else ""))
-
-    def predict(self, measurements: _meas.Source) -> pl.DataFrame:
-        """See :func:`predict`."""
-        return predict(self.model, measurements, self.revolutions, self.warmup, workers=self.workers, progress=self.progress, ensemble=self.ensemble)
-
-    def with_params(self, values: dict[str, float]) -> DEM:
-        """The same runs of the model with parameters set (see :func:`pmill_rs.calibration.set_params`)."""
-        from .params import set_params
-
-        return DEM(set_params(self.model, values), self.revolutions, self.warmup, workers=self.workers, progress=self.progress, name=self.name, ensemble=self.ensemble)
-
-    def __repr__(self) -> str:
-        return f"DEM(revolutions={self.revolutions:g}, warmup={self.warmup:g})"
-
-
-# ---------------------------------------------------------------------------------------
-# The kinetic law of reaction_fraction
-# ---------------------------------------------------------------------------------------
-
-
-def _kinetic_chi2(k: float, f: np.ndarray, sig: np.ndarray, e: np.ndarray, se: np.ndarray) -> float:
-    p = _exact.exp(-k * e)
-    var = sig**2 + (k * p * se) ** 2
-    return _exact.fsum(((f - p) ** 2 / var).tolist())
-
-
-def fit_rate_constant(f: np.ndarray, sigma: np.ndarray, energy: np.ndarray, energy_sigma: np.ndarray) -> tuple[float, float]:
-    """Least-squares rate constant k (kg/J) of f = exp(-k E) and its standard error, from
-    measured fractions ``f`` ± ``sigma`` and specific energies ``energy`` ± ``energy_sigma``
-    (J/kg). A coarse scan in log k over k E from 1e-4 to 30, then a bounded refinement
-    (χ²(k) can have a second local minimum when the fractions are noisy)."""
-    from scipy.optimize import minimize_scalar
-
-    e_pos = energy[energy > 0]
-    if e_pos.size == 0:
-        return math.nan, math.nan
-    lo, hi = math.log(1e-4 / float(e_pos.max())), math.log(30.0 / float(e_pos.min()))
-    grid = np.linspace(lo, hi, 121)
-    vals = [_kinetic_chi2(math.exp(g), f, sigma, energy, energy_sigma) for g in grid]
-    j = int(np.argmin(vals))
-    a, b = grid[max(j - 1, 0)], grid[min(j + 1, grid.size - 1)]
-    res = minimize_scalar(lambda g: _kinetic_chi2(math.exp(g), f, sigma, energy, energy_sigma), bounds=(a, b), method="bounded", options={"xatol": 1e-10})
-    k = math.exp(float(res.x))
-    # Curvature of χ²(k): σ_k² = 2 / (d²χ²/dk²).
-    h = 1e-3 * k
-    c0 = _kinetic_chi2(k, f, sigma, energy, energy_sigma)
-    cp = _kinetic_chi2(k + h, f, sigma, energy, energy_sigma)
-    cm = _kinetic_chi2(max(k - h, 0.0), f, sigma, energy, energy_sigma)
-    curv = (cp - 2 * c0 + cm) / (h * h)
-    return k, math.sqrt(2.0 / curv) if curv > 0 else math.nan
-
-
-# ---------------------------------------------------------------------------------------
-# Comparison
-# ---------------------------------------------------------------------------------------
 
 #: Columns of ``Comparison.table`` after the conditions.
-RESULT_COLUMNS = ("unit", "value", "sigma", "prediction", "prediction_sigma", "residual", "combined_sigma", "z", "used", "note")
+RESULT_COLUMNS = (
+    "unit",
+    "value",
+    "sigma",
+    "prediction",
+    "prediction_sigma",
+    "residual",
+    "combined_sigma",
+    "z",
+    "used",
+    "note",
+)
 
 
 def _rms(x: np.ndarray) -> float:
@@ -796,8 +205,6 @@ class Comparison:
         ``chi2``, ``chi2_dof``, ``p_value`` (of χ² at dof), ``nrmse``. Per-observable dof
         subtract only the kinetic rate constant (from ``reaction_fraction``); the overall
         dof also subtract ``n_fitted``."""
-        from scipy.stats import chi2 as chi2_dist
-
         rows = []
         t = self.table
         names = [o for o in OBSERVABLES if o in set(t["observable"].to_list())]
@@ -833,13 +240,26 @@ class Comparison:
                     "nrmse": nrmse,
                 }
             )
-        return pl.DataFrame(rows, schema={"observable": pl.Utf8, "n": pl.Int64, "unpredicted": pl.Int64, "dof": pl.Int64, "chi2": pl.Float64, "chi2_dof": pl.Float64, "p_value": pl.Float64, "nrmse": pl.Float64})
+        return pl.DataFrame(
+            rows,
+            schema={
+                "observable": pl.Utf8,
+                "n": pl.Int64,
+                "unpredicted": pl.Int64,
+                "dof": pl.Int64,
+                "chi2": pl.Float64,
+                "chi2_dof": pl.Float64,
+                "p_value": pl.Float64,
+                "nrmse": pl.Float64,
+            },
+        )
 
     def score(self, observable: str = "overall") -> dict[str, Any]:
         """One row of :attr:`scores` as a dict."""
         s = self.scores.filter(pl.col("observable") == observable)
         if s.height == 0:
-            raise KeyError(f"no observable {observable!r} in this comparison (have: {', '.join(self.scores['observable'].to_list())})")
+            have = ", ".join(self.scores["observable"].to_list())
+            raise KeyError(f"no observable {observable!r} in this comparison (have: {have})")
         return s.row(0, named=True)
 
     @property
@@ -914,7 +334,11 @@ class Comparison:
         return (
             self.used.filter(pl.col(condition).is_not_null())
             .group_by("observable", condition, maintain_order=True)
-            .agg(pl.len().alias("n"), (pl.col("z") ** 2).sum().alias("chi2"), pl.col("z").mean().alias("mean_z"))
+            .agg(
+                pl.len().alias("n"),
+                (pl.col("z") ** 2).sum().alias("chi2"),
+                pl.col("z").mean().alias("mean_z"),
+            )
             .sort("observable", condition)
         )
 
@@ -935,40 +359,45 @@ class Comparison:
                     break
         return axes
 
-    def plot_vs(self, condition: str, path: str | Path | None = None, *, observables: Sequence[str] | None = None) -> Any:
+    def plot_vs(
+        self, condition: str, path: str | Path | None = None, *, observables: Sequence[str] | None = None
+    ) -> Any:
         """Measured (points, ±σ) and predicted (line, ±σ_pred) against ``condition`` for every
         observable that uses it, one panel each; saved to ``path`` if given. Returns the
         matplotlib Figure."""
-        from .plot import measured_vs_predicted
-
-        return measured_vs_predicted(self, condition, path, observables=observables)
+        return _plot.measured_vs_predicted(self, condition, path, observables=observables)
 
     def plot_residuals(self, path: str | Path | None = None) -> Any:
         """z of every scored row, by observable, with the ±1, ±2, ±3 bands."""
-        from .plot import residuals
+        return _plot.residuals(self, path)
 
-        return residuals(self, path)
-
-    def report(self, directory: str | Path, *, history: Any = None, title: str | None = None, worst: int = 10) -> Path:
+    def report(
+        self, directory: str | Path, *, history: Any = None, title: str | None = None, worst: int = 10
+    ) -> Path:
         """Write ``report.md`` with the scores, the worst rows, the unpredicted rows and the
         figures (``figures/vs_<condition>.png``, ``figures/residuals.png``, and with
         ``history`` — a :func:`history` table or a list of (label, Comparison) — the score
         history table and ``figures/error_history.png``), plus ``comparison.csv`` and
         ``scores.csv``, in ``directory``, and ``report.html``: the same page with the figures
         embedded, to open in a browser or send alone. Returns the path of ``report.md``."""
-        from .plot import write_report
-
-        return write_report(self, Path(directory), history=history, title=title, worst=worst)
+        return _plot.write_report(self, Path(directory), history=history, title=title, worst=worst)
 
     def summary(self) -> str:
         """The scores as text."""
         s = self.scores
-        lines = [f"{self.model_name}: χ²/dof = {self.chi2_dof:.3g} (χ² = {self.chi2:.4g}, dof = {self.dof}), NRMSE = {self.nrmse:.3g}"]
+        lines = [
+            f"{self.model_name}: χ²/dof = {self.chi2_dof:.3g} (χ² = {self.chi2:.4g}, dof = {self.dof}), "
+            f"NRMSE = {self.nrmse:.3g}"
+        ]
         for name, (v, e) in self.fitted.items():
             lines.append(f"  fitted {name} = {v:.4g} ± {e:.2g}")
         w = max(len(o) for o in s["observable"].to_list())
         for r in s.iter_rows(named=True):
-            lines.append(f"  {r['observable']:<{w}}  n={r['n']:<4d} χ²/dof={_fmt(r['chi2_dof']):>9}  NRMSE={_fmt(r['nrmse'])}" + (f"  ({r['unpredicted']} unpredicted)" if r["unpredicted"] else ""))
+            lines.append(
+                f"  {r['observable']:<{w}}  n={r['n']:<4d} χ²/dof={_fmt(r['chi2_dof']):>9}  "
+                f"NRMSE={_fmt(r['nrmse'])}"
+                + (f"  ({r['unpredicted']} unpredicted)" if r["unpredicted"] else "")
+            )
         return "\n".join(lines)
 
     def __str__(self) -> str:
@@ -985,14 +414,22 @@ def _fmt(x: Any) -> str:
     return str(x)
 
 
-def _predictions_of(model: Any, meas: pl.DataFrame, revolutions: float, warmup: float, workers: int, progress: bool | None, ensemble: Any = None) -> tuple[pl.DataFrame, str]:
+def _predictions_of(
+    model: Any, meas: pl.DataFrame, run: RunOptions, ensemble: Any = None
+) -> tuple[pl.DataFrame, str]:
     if isinstance(model, _core.Model):
-        d = DEM(model, revolutions, warmup, workers=workers, progress=progress, ensemble=ensemble)
+        d = DEM(
+            model, run.revolutions, run.warmup, workers=run.workers, progress=run.progress, ensemble=ensemble
+        )
         return d.predict(meas), d.name
     if isinstance(model, Predictor):
         name = getattr(model, "name", None) or type(model).__name__
         return model.predict(meas), str(name)
-    raise invalid("model", type(model).__name__, "must be a pmill_rs.Model or an object with a predict(measurements) -> DataFrame method")
+    raise invalid(
+        "model",
+        type(model).__name__,
+        "must be a pmill_rs.Model or an object with a predict(measurements) -> DataFrame method",
+    )
 
 
 def _check_predictions(p: Any, meas: pl.DataFrame, name: str) -> pl.DataFrame:
@@ -1000,7 +437,9 @@ def _check_predictions(p: Any, meas: pl.DataFrame, name: str) -> pl.DataFrame:
         raise invalid("predictions", type(p).__name__, f"{name}.predict must return a polars DataFrame")
     for c in ("row", "prediction", "prediction_sigma"):
         if c not in p.columns:
-            raise invalid("predictions", c, f"{name}.predict must return the column `{c}` (has: {', '.join(p.columns)})")
+            raise invalid(
+                "predictions", c, f"{name}.predict must return the column `{c}` (has: {', '.join(p.columns)})"
+            )
     cols = ["row", *(c for c in PREDICTION_COLUMNS if c in p.columns)]
     p = p.select(cols)
     for c, dt in PREDICTION_COLUMNS.items():
@@ -1011,58 +450,59 @@ def _check_predictions(p: Any, meas: pl.DataFrame, name: str) -> pl.DataFrame:
     p = p.with_columns(pl.col("row").cast(pl.Int64))
     missing = set(meas["row"].to_list()) - set(p["row"].to_list())
     if missing:
-        raise invalid("predictions", sorted(missing)[:10], f"{name}.predict returned no row for these measurement rows")
+        raise invalid(
+            "predictions", sorted(missing)[:10], f"{name}.predict returned no row for these measurement rows"
+        )
     if p["row"].n_unique() != p.height:
-        raise invalid("predictions", "duplicate rows", f"{name}.predict must return one row per measurement row")
+        raise invalid(
+            "predictions", "duplicate rows", f"{name}.predict must return one row per measurement row"
+        )
     return p
 
 
-@accepts_run_options
+@takes_run_options(revolutions=50, warmup=5, workers=2)
 def compare(
     model: Any,
     measurements: _meas.Source,
     *,
-    revolutions: float = 50,
-    warmup: float = 5,
-    workers: int = 2,
-    progress: bool | None = None,
+    run: RunOptions,
     rate_constant: float | None = None,
     n_fitted: int = 0,
     name: str | None = None,
     predictions: pl.DataFrame | None = None,
     ensemble: int | Ensemble | None = None,
-    tracks: pl.DataFrame | None = None,
 ) -> Comparison:
     """Compare ``model`` with ``measurements`` and return a :class:`Comparison`.
 
-    ``model``: a :class:`pmill_rs.Model` (simulated with :class:`DEM` for ``revolutions``
-    recorded vial revolutions after ``warmup``, on ``workers`` threads, ``progress`` bar on
-    stderr) or any :class:`Predictor` (e.g. :class:`pmill_rs.kinematic.Kinematic`).
+    ``model``: a :class:`pmill_rs.Model` (simulated with :class:`DEM` for ``run.revolutions``
+    recorded vial revolutions after ``run.warmup``, on ``run.workers`` threads, ``run.progress``
+    bar on stderr) or any :class:`Predictor` (e.g. :class:`pmill_rs.kinematic.Kinematic`).
     ``measurements``: a path (CSV, Parquet) or DataFrame, validated by
     :func:`pmill_rs.measurements.load`. ``rate_constant`` (kg/J) fixes k of the kinetic law
     of ``reaction_fraction`` (default: fitted). ``n_fitted``: model parameters already
     fitted to these measurements (lowers the dof). ``predictions``: reuse a predictor's
     output instead of predicting again. ``ensemble``: starts per mill condition (see
     :func:`predict_many`; the diagnosis finds where they are needed with
-    :func:`pmill_rs.diagnosis.probe_multistable`). ``tracks``: camera tracks beside the
-    table; the speeds they show (:func:`pmill_rs.tracks.observables`: ``arm_speed``,
-    ``wall_speed``) join it as rows (read with ``model``'s geometry).
+    :func:`pmill_rs.diagnosis.probe_multistable`). Camera tracks: ``pmill_rs.compare(...,
+    tracks=...)`` (:func:`pmill_rs.analysis.compare`) merges their rows into the table first.
     """
-    if tracks is not None:
-        from .tracks import with_tracks
-
-        measurements = with_tracks(measurements, tracks, model if isinstance(model, _core.Model) else getattr(model, "model", None))
-    if rate_constant is not None and not (isinstance(rate_constant, (int, float)) and math.isfinite(rate_constant) and rate_constant >= 0):
+    if rate_constant is not None and not (
+        isinstance(rate_constant, (int, float)) and math.isfinite(rate_constant) and rate_constant >= 0
+    ):
         raise invalid("rate_constant", rate_constant, "must be None (fitted) or finite and >= 0 (kg/J)")
     if isinstance(n_fitted, bool) or not isinstance(n_fitted, int) or n_fitted < 0:
         raise invalid("n_fitted", n_fitted, "must be an integer >= 0")
     meas = _meas.load(measurements, model)
     t0 = time.perf_counter()
     if predictions is None:
-        raw, default_name = _predictions_of(model, meas, revolutions, warmup, workers, progress, ensemble)
+        raw, default_name = _predictions_of(model, meas, run, ensemble)
     else:
         raw = predictions
-        default_name = DEM(model).name if isinstance(model, _core.Model) else (getattr(model, "name", None) or type(model).__name__)
+        default_name = (
+            DEM(model).name
+            if isinstance(model, _core.Model)
+            else (getattr(model, "name", None) or type(model).__name__)
+        )
     wall = time.perf_counter() - t0
     mname = name or default_name
     p = _check_predictions(raw, meas, mname)
@@ -1079,19 +519,31 @@ def compare(
     rsub = t.filter(kin)
     if rsub.height:
         f, sig = rsub["value"].to_numpy(), rsub["sigma"].to_numpy()
-        e, se = rsub["specific_energy"].to_numpy(), np.nan_to_num(rsub["specific_energy_sigma"].fill_null(0.0).to_numpy(), nan=0.0)
+        e, se = (
+            rsub["specific_energy"].to_numpy(),
+            np.nan_to_num(rsub["specific_energy_sigma"].fill_null(0.0).to_numpy(), nan=0.0),
+        )
         if rate_constant is None:
             k, sk = fit_rate_constant(f, sig, e, se)
             fitted["rate_constant"] = (k, sk)
         else:
             k = float(rate_constant)
         kp = _exact.exp(-k * e)
-        upd = pl.DataFrame({"row": rsub["row"], "_p": kp, "_ps": k * kp * se}, schema={"row": pl.Int64, "_p": pl.Float64, "_ps": pl.Float64})
+        upd = pl.DataFrame(
+            {"row": rsub["row"], "_p": kp, "_ps": k * kp * se},
+            schema={"row": pl.Int64, "_p": pl.Float64, "_ps": pl.Float64},
+        )
         t = (
             t.join(upd, on="row", how="left", maintain_order="left")
             .with_columns(
-                pl.when(pl.col("_p").is_not_null()).then(pl.col("_p")).otherwise(pl.col("prediction")).alias("prediction"),
-                pl.when(pl.col("_p").is_not_null()).then(pl.col("_ps")).otherwise(pl.col("prediction_sigma")).alias("prediction_sigma"),
+                pl.when(pl.col("_p").is_not_null())
+                .then(pl.col("_p"))
+                .otherwise(pl.col("prediction"))
+                .alias("prediction"),
+                pl.when(pl.col("_p").is_not_null())
+                .then(pl.col("_ps"))
+                .otherwise(pl.col("prediction_sigma"))
+                .alias("prediction_sigma"),
             )
             .drop("_p", "_ps")
         )
@@ -1113,7 +565,9 @@ def compare(
     base = [c for c in _meas.COLUMNS if c not in ("unit", "value", "sigma")]
     extra = [c for c in meas.columns if c not in _meas.COLUMNS]
     t = t.select(*base, *RESULT_COLUMNS, *extra)
-    return Comparison(model_name=mname, table=t, fitted=fitted, n_fitted=n_fitted, predictions=p, wall_time_s=wall)
+    return Comparison(
+        model_name=mname, table=t, fitted=fitted, n_fitted=n_fitted, predictions=p, wall_time_s=wall
+    )
 
 
 # ---------------------------------------------------------------------------------------
@@ -1127,12 +581,8 @@ def history(entries: Iterable[tuple[str, Comparison]]) -> pl.DataFrame:
     (``overall`` included) with ``step`` (0, 1, ...), ``version``, ``model``,
     ``observable``, ``n``, ``dof``, ``chi2``, ``chi2_dof``, ``nrmse``. Plot it with
     :func:`pmill_rs.plot.error_history`."""
-    frames = []
-    for i, (label, comp) in enumerate(entries):
+    entries = list(entries)
+    for _, comp in entries:
         if not isinstance(comp, Comparison):
             raise invalid("history", type(comp).__name__, "entries must be (label, Comparison) pairs")
-        s = comp.scores.select("observable", "n", "dof", "chi2", "chi2_dof", "nrmse")
-        frames.append(s.with_columns(pl.lit(i, dtype=pl.Int64).alias("step"), pl.lit(str(label)).alias("version"), pl.lit(comp.model_name).alias("model")))
-    if not frames:
-        raise invalid("history", [], "needs at least one (label, Comparison) entry")
-    return pl.concat(frames).select("step", "version", "model", "observable", "n", "dof", "chi2", "chi2_dof", "nrmse")
+    return _plot.score_history(entries)

@@ -62,9 +62,13 @@ class RunOptions:
             raise invalid("progress", self.progress, "must be True, False or None (automatic)")
         c = self.client
         if c is not None and not all(hasattr(c, a) for a in ("submit", "gather", "cancel")):
-            raise invalid("client", type(c).__name__, "must be a dask.distributed.Client (or None for local threads)")
+            raise invalid(
+                "client", type(c).__name__, "must be a dask.distributed.Client (or None for local threads)"
+            )
         if self.cache_dir is not None and not isinstance(self.cache_dir, (str, os.PathLike)):
-            raise invalid("cache_dir", self.cache_dir, "must be a directory path (str or pathlib.Path) or None")
+            raise invalid(
+                "cache_dir", self.cache_dir, "must be a directory path (str or pathlib.Path) or None"
+            )
 
     def replace(self, **changes: Any) -> RunOptions:
         """A validated copy with ``changes``."""
@@ -88,30 +92,66 @@ RUN_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(RunOption
 F = TypeVar("F", bound=Callable[..., Any])
 
 
-def takes_run_options(**defaults: Any) -> Callable[[F], F]:
+def takes_run_options(*, positional: tuple[str, ...] = (), **defaults: Any) -> Callable[[F], F]:
     """Decorate a function whose keyword ``run`` is a :class:`RunOptions`: the wrapper also
     takes ``run=`` from the caller and every field of it as a keyword (a keyword given
     overrides ``run``'s field; ``defaults`` are the function's own for fields given
     neither way), validates them once, makes :attr:`RunOptions.client` and
-    :attr:`RunOptions.cache_dir` active for the call, and passes the result as ``run``."""
+    :attr:`RunOptions.cache_dir` active for the call, and passes the result as ``run``.
+
+    ``positional``: fields that may also be given by position, in this order, after the
+    function's own positional parameters (``predict(model, table, 50, 5)`` names
+    ``revolutions`` and ``warmup`` so)."""
+    unknown = [name for name in positional if name not in RUN_FIELDS]
+    if unknown:
+        raise TypeError(f"takes_run_options: not RunOptions fields: {', '.join(unknown)}")
     base = RunOptions(**defaults)
 
     def deco(fn: F) -> F:
+        sig = inspect.signature(fn)
+        params = [p for p in sig.parameters.values() if p.name != "run"]
+        kinds = (inspect.Parameter.POSITIONAL_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
+        n_own = sum(1 for p in params if p.kind in kinds)
+
         @functools.wraps(fn)
         def wrapper(*args: Any, run: RunOptions | None = None, **kwargs: Any) -> Any:
             if run is not None and not isinstance(run, RunOptions):
                 raise invalid("run", type(run).__name__, "must be a pmill_rs.options.RunOptions (or None)")
+            if len(args) > n_own:
+                extra = args[n_own:]
+                if len(extra) > len(positional):
+                    most = n_own + len(positional)
+                    raise TypeError(
+                        f"{fn.__name__}() takes at most {most} positional arguments ({len(args)} given)"
+                    )
+                for name, value in zip(positional, extra):
+                    if name in kwargs:
+                        raise TypeError(f"{fn.__name__}() got multiple values for argument '{name}'")
+                    kwargs[name] = value
+                args = args[:n_own]
             given = {k: kwargs.pop(k) for k in RUN_FIELDS if k in kwargs}
-            opts = (run if run is not None else base).replace(**given) if given else (run if run is not None else base)
+            opts = (
+                (run if run is not None else base).replace(**given)
+                if given
+                else (run if run is not None else base)
+            )
             with opts.active():
                 return fn(*args, run=opts, **kwargs)
 
-        sig = inspect.signature(fn)
-        params = [p for p in sig.parameters.values() if p.name != "run"]
-        at = next((i for i, p in enumerate(params) if p.kind is inspect.Parameter.VAR_KEYWORD), len(params))
-        extra = [inspect.Parameter("run", inspect.Parameter.KEYWORD_ONLY, default=None, annotation="RunOptions | None")]
-        extra += [inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=getattr(base, name)) for name in RUN_FIELDS]
+        keyword = inspect.Parameter.KEYWORD_ONLY
+        by_position = [
+            inspect.Parameter(name, inspect.Parameter.POSITIONAL_OR_KEYWORD, default=getattr(base, name))
+            for name in positional
+        ]
+        extra = [inspect.Parameter("run", keyword, default=None, annotation="RunOptions | None")]
+        extra += [
+            inspect.Parameter(name, keyword, default=getattr(base, name))
+            for name in RUN_FIELDS
+            if name not in positional
+        ]
         have = {p.name for p in params}
+        params[n_own:n_own] = [p for p in by_position if p.name not in have]
+        at = next((i for i, p in enumerate(params) if p.kind is inspect.Parameter.VAR_KEYWORD), len(params))
         params[at:at] = [p for p in extra if p.name not in have]
         wrapper.__signature__ = sig.replace(parameters=params)  # type: ignore[attr-defined]
         wrapper.__doc__ = (fn.__doc__ or "") + (

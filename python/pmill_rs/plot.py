@@ -8,9 +8,12 @@ given a path (PNG, PDF, SVG by the suffix).
 
 from __future__ import annotations
 
+import base64
+import html
 import math
+import re
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import TYPE_CHECKING, Any, Iterable, Sequence
 
 import numpy as np
 import polars as pl
@@ -21,7 +24,14 @@ from .measurements import CONDITIONS, OBSERVABLES
 if TYPE_CHECKING:
     from .comparison import Comparison
 
-__all__ = ["measured_vs_predicted", "residuals", "error_history", "write_report", "markdown_table"]
+__all__ = [
+    "measured_vs_predicted",
+    "residuals",
+    "error_history",
+    "score_history",
+    "write_report",
+    "markdown_table",
+]
 
 #: Axis labels of the condition columns, with units.
 CONDITION_LABELS: dict[str, str] = {
@@ -67,11 +77,21 @@ SHORT: dict[str, str] = {
 
 
 def _series_label(row: dict[str, Any], others: Sequence[str]) -> str:
-    parts = [f"{SHORT[c]}={row[c]:g}" if isinstance(row[c], float) else f"{SHORT[c]}={row[c]}" for c in others if row.get(c) is not None]
+    parts = [
+        f"{SHORT[c]}={row[c]:g}" if isinstance(row[c], float) else f"{SHORT[c]}={row[c]}"
+        for c in others
+        if row.get(c) is not None
+    ]
     return ", ".join(parts)
 
 
-def measured_vs_predicted(comp: Comparison, condition: str, path: str | Path | None = None, *, observables: Sequence[str] | None = None) -> Any:
+def measured_vs_predicted(
+    comp: Comparison,
+    condition: str,
+    path: str | Path | None = None,
+    *,
+    observables: Sequence[str] | None = None,
+) -> Any:
     """One panel per observable that uses ``condition``: measured values (points with ±σ
     error bars) and predictions (line with ±σ_pred bars) against ``condition``, one series
     per combination of that observable's other conditions. Rows without a prediction
@@ -81,9 +101,16 @@ def measured_vs_predicted(comp: Comparison, condition: str, path: str | Path | N
     t = comp.table
     present = [o for o in OBSERVABLES if o in set(t["observable"].to_list())]
     names = [o for o in (observables or present) if o in present and condition in OBSERVABLES[o].conditions]
-    names = [o for o in names if t.filter((pl.col("observable") == o) & pl.col(condition).is_not_null()).height > 0]
+    names = [
+        o for o in names if t.filter((pl.col("observable") == o) & pl.col(condition).is_not_null()).height > 0
+    ]
     if not names:
-        raise invalid("condition", condition, f"no observable of this comparison varies with it (axes: {', '.join(comp.condition_axes()) or 'none'})")
+        raise invalid(
+            "condition",
+            condition,
+            "no observable of this comparison varies with it "
+            f"(axes: {', '.join(comp.condition_axes()) or 'none'})",
+        )
     fig, axes = _figure(len(names))
     categorical = CONDITIONS[condition].dtype == pl.Utf8
     for ax, name in zip(axes, names):
@@ -94,14 +121,42 @@ def measured_vs_predicted(comp: Comparison, condition: str, path: str | Path | N
         groups = sub.partition_by(others, maintain_order=True) if others else [sub]
         for gi, g in enumerate(groups):
             g = g.sort(condition)
-            x = np.array([cats.index(v) for v in g[condition].to_list()], dtype=float) if categorical else g[condition].cast(pl.Float64).to_numpy()
+            x = (
+                np.array([cats.index(v) for v in g[condition].to_list()], dtype=float)
+                if categorical
+                else g[condition].cast(pl.Float64).to_numpy()
+            )
             label = _series_label(g.row(0, named=True), others)
             color = f"C{gi % 10}"
-            ax.errorbar(x, g["value"].to_numpy(), yerr=g["sigma"].to_numpy(), fmt="o", ms=4, capsize=2, color=color, label=f"measured {label}".strip())
+            ax.errorbar(
+                x,
+                g["value"].to_numpy(),
+                yerr=g["sigma"].to_numpy(),
+                fmt="o",
+                ms=4,
+                capsize=2,
+                color=color,
+                label=f"measured {label}".strip(),
+            )
             u = g.filter(pl.col("used"))
             if u.height:
-                xu = np.array([cats.index(v) for v in u[condition].to_list()], dtype=float) if categorical else u[condition].cast(pl.Float64).to_numpy()
-                ax.errorbar(xu, u["prediction"].to_numpy(), yerr=u["prediction_sigma"].to_numpy(), fmt="s" if categorical else "-s", ms=3, capsize=2, color=color, alpha=0.6, mfc="none", label=f"{comp.model_name} {label}".strip())
+                xu = (
+                    np.array([cats.index(v) for v in u[condition].to_list()], dtype=float)
+                    if categorical
+                    else u[condition].cast(pl.Float64).to_numpy()
+                )
+                ax.errorbar(
+                    xu,
+                    u["prediction"].to_numpy(),
+                    yerr=u["prediction_sigma"].to_numpy(),
+                    fmt="s" if categorical else "-s",
+                    ms=3,
+                    capsize=2,
+                    color=color,
+                    alpha=0.6,
+                    mfc="none",
+                    label=f"{comp.model_name} {label}".strip(),
+                )
         if categorical:
             ax.set_xticks(range(len(cats)), cats)
             ax.set_xlim(-0.5, len(cats) - 0.5)
@@ -129,7 +184,13 @@ def residuals(comp: Comparison, path: str | Path | None = None) -> Any:
     worst = comp.worst(5)
     for r in worst.iter_rows(named=True):
         if r["observable"] in names:
-            ax.annotate(str(r["row"]), (names.index(r["observable"]), r["z"]), fontsize=7, xytext=(4, 0), textcoords="offset points")
+            ax.annotate(
+                str(r["row"]),
+                (names.index(r["observable"]), r["z"]),
+                fontsize=7,
+                xytext=(4, 0),
+                textcoords="offset points",
+            )
     ax.set_xticks(range(len(names)), names, rotation=30, ha="right", fontsize=8)
     ax.set_ylabel("z = (measured − predicted) / σ")
     ax.set_title(f"{comp.model_name}: χ²/dof = {comp.chi2_dof:.3g}", fontsize=10)
@@ -140,15 +201,39 @@ def residuals(comp: Comparison, path: str | Path | None = None) -> Any:
     return fig
 
 
-def _history_table(history: Any) -> pl.DataFrame:
-    from .comparison import history as make_history
+def score_history(entries: Iterable[tuple[str, Comparison]]) -> pl.DataFrame:
+    """The table of :func:`pmill_rs.comparison.history` (which checks that every entry is
+    a Comparison): per (label, comparison) entry, its :attr:`Comparison.scores` with
+    ``step``, ``version`` and ``model``."""
+    frames = []
+    for i, (label, comp) in enumerate(entries):
+        if not (hasattr(comp, "scores") and hasattr(comp, "model_name")):
+            raise invalid("history", type(comp).__name__, "entries must be (label, Comparison) pairs")
+        s = comp.scores.select("observable", "n", "dof", "chi2", "chi2_dof", "nrmse")
+        frames.append(
+            s.with_columns(
+                pl.lit(i, dtype=pl.Int64).alias("step"),
+                pl.lit(str(label)).alias("version"),
+                pl.lit(comp.model_name).alias("model"),
+            )
+        )
+    if not frames:
+        raise invalid("history", [], "needs at least one (label, Comparison) entry")
+    columns = ("step", "version", "model", "observable", "n", "dof", "chi2", "chi2_dof", "nrmse")
+    return pl.concat(frames).select(*columns)
 
+
+def _history_table(history: Any) -> pl.DataFrame:
     if isinstance(history, pl.DataFrame):
         need = {"step", "version", "observable", "chi2_dof", "nrmse"}
         if not need <= set(history.columns):
-            raise invalid("history", history.columns, f"a history table needs the columns {sorted(need)} (see pmill_rs.comparison.history)")
+            raise invalid(
+                "history",
+                history.columns,
+                f"a history table needs the columns {sorted(need)} (see pmill_rs.comparison.history)",
+            )
         return history
-    return make_history(history)
+    return score_history(history)
 
 
 def error_history(history: Any, path: str | Path | None = None) -> Any:
@@ -166,7 +251,11 @@ def error_history(history: Any, path: str | Path | None = None) -> Any:
         g = h.filter(pl.col("observable") == name).sort("step")
         x = [steps.index(s) for s in g["step"].to_list()]
         bold = name == "overall"
-        style = {"color": "k", "lw": 2.4, "marker": "o", "zorder": 5} if bold else {"color": f"C{i % 10}", "lw": 1.0, "marker": ".", "alpha": 0.8}
+        style = (
+            {"color": "k", "lw": 2.4, "marker": "o", "zorder": 5}
+            if bold
+            else {"color": f"C{i % 10}", "lw": 1.0, "marker": ".", "alpha": 0.8}
+        )
         c2 = g["chi2_dof"].to_numpy()
         a1.plot(x, np.where(c2 > 0, c2, np.nan), label=name, **style)
         a2.plot(x, g["nrmse"].to_numpy(), label=name, **style)
@@ -212,7 +301,9 @@ def markdown_table(df: pl.DataFrame, columns: Sequence[str] | None = None) -> st
     return "\n".join(lines)
 
 
-def write_report(comp: Comparison, directory: Path, *, history: Any = None, title: str | None = None, worst: int = 10) -> Path:
+def write_report(
+    comp: Comparison, directory: Path, *, history: Any = None, title: str | None = None, worst: int = 10
+) -> Path:
     """See :meth:`pmill_rs.comparison.Comparison.report`."""
     directory.mkdir(parents=True, exist_ok=True)
     figdir = directory / "figures"
@@ -226,23 +317,41 @@ def write_report(comp: Comparison, directory: Path, *, history: Any = None, titl
         + f". Overall χ²/dof = **{_cell(comp.chi2_dof)}** (χ² = {_cell(comp.chi2)}, dof = {comp.dof}), "
         f"normalised RMSE = {_cell(comp.nrmse)}."
     )
-    md += ["", "z = (measured − predicted) / √(σ² + σ_pred²); σ_pred is the simulation's standard error (batch means over revolutions; Poisson for histogram bins; 0 for drop tests)."]
+    md += [
+        "",
+        "z = (measured − predicted) / √(σ² + σ_pred²); σ_pred is the simulation's standard error "
+        "(batch means over revolutions; Poisson for histogram bins; 0 for drop tests).",
+    ]
     md += ["", "## Scores", "", markdown_table(comp.scores), ""]
     if comp.fitted:
         md += ["## Parameters fitted in the comparison", ""]
         for name, (v, e) in comp.fitted.items():
-            unit = " kg/J (kinetic law f = exp(−k E), E = P_total t / m_powder)" if name == "rate_constant" else ""
+            unit = (
+                " kg/J (kinetic law f = exp(−k E), E = P_total t / m_powder)"
+                if name == "rate_constant"
+                else ""
+            )
             md.append(f"- {name} = {_cell(v)} ± {_cell(e)}{unit}")
         md.append("")
     md += [f"## Where it fails: the {worst} largest |z|", "", markdown_table(comp.worst(worst)), ""]
     if comp.unpredicted.height:
-        md += ["## Rows without a prediction", "", markdown_table(comp.unpredicted.select("row", "observable", "value", "unit", "note")), ""]
+        md += [
+            "## Rows without a prediction",
+            "",
+            markdown_table(comp.unpredicted.select("row", "observable", "value", "unit", "note")),
+            "",
+        ]
     md += ["## Figures", ""]
     for axis in comp.condition_axes():
         name = f"vs_{axis}.png"
         fig = measured_vs_predicted(comp, axis, figdir / name)
         del fig
-        md += [f"### Measured and predicted against {CONDITION_LABELS[axis]}", "", f"![{axis}](figures/{name})", ""]
+        md += [
+            f"### Measured and predicted against {CONDITION_LABELS[axis]}",
+            "",
+            f"![{axis}](figures/{name})",
+            "",
+        ]
     residuals(comp, figdir / "residuals.png")
     md += ["### Residuals", "", "![residuals](figures/residuals.png)", ""]
     if history is not None:
@@ -250,7 +359,12 @@ def write_report(comp: Comparison, directory: Path, *, history: Any = None, titl
         h.write_csv(directory / "history.csv")
         error_history(h, figdir / "error_history.png")
         overall = h.filter(pl.col("observable") == "overall").sort("step")
-        md += ["## Watch the error fall", "", markdown_table(overall, ["step", "version", "model", "n", "dof", "chi2", "chi2_dof", "nrmse"]), ""]
+        md += [
+            "## Watch the error fall",
+            "",
+            markdown_table(overall, ["step", "version", "model", "n", "dof", "chi2", "chi2_dof", "nrmse"]),
+            "",
+        ]
         md += ["![error history](figures/error_history.png)", ""]
     path = directory / "report.md"
     path.write_text("\n".join(md), encoding="utf-8")
@@ -259,9 +373,6 @@ def write_report(comp: Comparison, directory: Path, *, history: Any = None, titl
 
 
 def _inline(text: str) -> str:
-    import html
-    import re
-
     t = html.escape(text, quote=False)
     t = re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", t)
     t = re.sub(r"`([^`]+)`", r"<code>\1</code>", t)
@@ -270,16 +381,17 @@ def _inline(text: str) -> str:
 
 def markdown_html(md: str, base: Path, title: str = "pmill_rs report") -> str:
     """One self-contained HTML page from a report's Markdown (the subset the reports use:
-    headings, paragraphs, lists, pipe tables, fenced code, **bold**, `code`, links and images), every
-    image embedded as base64 PNG, so that the page can be mailed or archived alone."""
-    import base64
-    import html
-    import re
-
-    out = ["<!doctype html>", '<html><head><meta charset="utf-8">', f"<title>{html.escape(title)}</title>",
-           "<style>body{font-family:sans-serif;max-width:70em;margin:2em auto;line-height:1.4}"
-           "table{border-collapse:collapse;font-size:90%}td,th{border:1px solid #bbb;padding:2px 6px}"
-           "img{max-width:100%}code{background:#f3f3f3}</style></head><body>"]
+    headings, paragraphs, lists, pipe tables, fenced code, **bold**, `code`, links and
+    images), every image embedded as base64 PNG, so that the page can be mailed or archived
+    alone."""
+    out = [
+        "<!doctype html>",
+        '<html><head><meta charset="utf-8">',
+        f"<title>{html.escape(title)}</title>",
+        "<style>body{font-family:sans-serif;max-width:70em;margin:2em auto;line-height:1.4}"
+        "table{border-collapse:collapse;font-size:90%}td,th{border:1px solid #bbb;padding:2px 6px}"
+        "img{max-width:100%}code{background:#f3f3f3}</style></head><body>",
+    ]
     lines = md.splitlines()
     i = 0
     while i < len(lines):
@@ -296,7 +408,9 @@ def markdown_html(md: str, base: Path, title: str = "pmill_rs report") -> str:
             f = base / img.group(2)
             if f.is_file():
                 data = base64.b64encode(f.read_bytes()).decode("ascii")
-                out.append(f'<p><img alt="{html.escape(img.group(1))}" src="data:image/png;base64,{data}"></p>')
+                out.append(
+                    f'<p><img alt="{html.escape(img.group(1))}" src="data:image/png;base64,{data}"></p>'
+                )
             else:
                 out.append(f"<p>[missing figure {html.escape(img.group(2))}]</p>")
         elif ln.startswith("#"):
@@ -331,9 +445,9 @@ def markdown_html(md: str, base: Path, title: str = "pmill_rs report") -> str:
 def write_html(markdown_path: Path) -> Path:
     """Beside a report's ``NAME.md``, ``NAME.html``: the same page with its figures inside."""
     text = markdown_path.read_text(encoding="utf-8")
-    first = next((ln.lstrip("# ").strip() for ln in text.splitlines() if ln.startswith("#")), "pmill_rs report")
+    first = next(
+        (ln.lstrip("# ").strip() for ln in text.splitlines() if ln.startswith("#")), "pmill_rs report"
+    )
     out = markdown_path.with_suffix(".html")
     out.write_text(markdown_html(text, markdown_path.parent, first), encoding="utf-8")
     return out
-
-
