@@ -158,16 +158,22 @@ class _Plan:
     progress: bool | None
 
     @classmethod
-    def make(cls, model: object, revolutions: object, warmup: object, progress: object, chunk_steps: object) -> _Plan:
+    def make(
+        cls, model: object, revolutions: object, warmup: object, progress: object, chunk_steps: object
+    ) -> _Plan:
         m = _validate.model(model)
-        revs = _validate.real("revolutions", revolutions, minimum=0.0, inclusive=False, unit="vial revolutions")
+        revs = _validate.real(
+            "revolutions", revolutions, minimum=0.0, inclusive=False, unit="vial revolutions"
+        )
         warm = _validate.real("warmup", warmup, minimum=0.0, inclusive=True, unit="vial revolutions")
         chunk = None if chunk_steps is None else _validate.integer("chunk_steps", chunk_steps, minimum=1)
         prog = _validate.flag("progress", progress)
         sim = Simulation(m)
         # A revolution closes at the step nearest its end, so these counts complete exactly
         # `revolutions` (rounded down to whole revolutions) recorded revolutions.
-        return cls(m, sim, revs, warm, sim.steps_for_revolutions(warm), sim.steps_for_revolutions(revs), chunk, prog)
+        return cls(
+            m, sim, revs, warm, sim.steps_for_revolutions(warm), sim.steps_for_revolutions(revs), chunk, prog
+        )
 
     def bar(self) -> Progress:
         per_rev = self.model.revolution_period / self.model.dt

@@ -44,7 +44,8 @@ def _with_tracks_keyword(sig: inspect.Signature) -> inspect.Signature:
     return sig.replace(parameters=[*params[:at], tracks, *params[at:]])
 
 
-compare.__signature__ = _with_tracks_keyword(inspect.signature(_comparison.compare))  # type: ignore[attr-defined]
+_signature = _with_tracks_keyword(inspect.signature(_comparison.compare))
+compare.__signature__ = _signature  # type: ignore[attr-defined]
 compare.__doc__ = (_comparison.compare.__doc__ or "") + (
     "\n\n    ``tracks``: camera tracks beside the table; the speeds they show"
     " (:func:`pmill_rs.tracks.observables`:\n    ``arm_speed``, ``wall_speed``) join it as"

@@ -40,10 +40,20 @@ def fig2_slip(table: pl.DataFrame, path: Path) -> Path:
     """Fig 2: slip factor f_s vs filling fraction n_v, e = 0.5 (closed) and 0.3 (open)."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5.5, 4))
-    for e, style in ((0.5, dict(marker="o", color="k")), (0.3, dict(marker="o", mfc="none", color="k", ls="--"))):
+    for e, style in (
+        (0.5, dict(marker="o", color="k")),
+        (0.3, dict(marker="o", mfc="none", color="k", ls="--")),
+    ):
         t = _rows(table, e)
         if t.height:
-            ax.errorbar(t["filling_fraction"], t["slip_factor"], yerr=t["slip_factor_stderr"].fill_nan(0), capsize=2, label=f"e = {e}", **style)
+            ax.errorbar(
+                t["filling_fraction"],
+                t["slip_factor"],
+                yerr=t["slip_factor_stderr"].fill_nan(0),
+                capsize=2,
+                label=f"e = {e}",
+                **style,
+            )
     ax.set_xlabel("filling fraction $n_v$ (–)")
     ax.set_ylabel("slip factor $f_s$ (–)")
     ax.set_ylim(-0.05, 1.05)
@@ -81,7 +91,9 @@ def fig4_energy(table: pl.DataFrame, path: Path) -> Path:
     return _save(fig, path)
 
 
-def _map_grid(sweep: Any, key: str, fillings: Sequence[int], title: str, path: Path, e: float = 0.5, unit: str = "") -> Path:
+def _map_grid(
+    sweep: Any, key: str, fillings: Sequence[int], title: str, path: Path, e: float = 0.5, unit: str = ""
+) -> Path:
     plt = _plt()
     fig, axes = plt.subplots(1, len(fillings), figsize=(3.9 * len(fillings), 3.4), layout="constrained")
     axes = np.atleast_1d(axes)
@@ -92,7 +104,9 @@ def _map_grid(sweep: Any, key: str, fillings: Sequence[int], title: str, path: P
             continue
         data = np.asarray(m[key], dtype=float)
         hw = m["half_width"] * 1e3
-        im = ax.imshow(np.where(data > 0, data, np.nan), origin="lower", extent=(-hw, hw, -hw, hw), cmap="viridis")
+        im = ax.imshow(
+            np.where(data > 0, data, np.nan), origin="lower", extent=(-hw, hw, -hw, hw), cmap="viridis"
+        )
         ax.add_patch(plt.Circle((0, 0), hw, fill=False, color="0.4", lw=0.8))
         nv = sweep.condition(n, e)["filling_fraction"]
         ax.set_title(f"$n_v$ = {nv:.2f}")
@@ -108,14 +122,20 @@ def fig3_impact_maps(sweep: Any, path: Path, fillings: Sequence[int] = PAPER_FIL
     return _map_grid(sweep, "count", fillings, "Fig 3: impacts per cell", path, unit="impacts")
 
 
-def fig5_energy_maps(sweep: Any, path_normal: Path, path_tangential: Path, fillings: Sequence[int] = PAPER_FILLINGS) -> tuple[Path, Path]:
+def fig5_energy_maps(
+    sweep: Any, path_normal: Path, path_tangential: Path, fillings: Sequence[int] = PAPER_FILLINGS
+) -> tuple[Path, Path]:
     """Fig 5: 41×41 maps of normal and tangential energy dissipated by impact point."""
     a = _map_grid(sweep, "e_normal", fillings, "Fig 5: normal energy per cell", path_normal, unit="J")
-    b = _map_grid(sweep, "e_tangential", fillings, "Fig 5: tangential energy per cell", path_tangential, unit="J")
+    b = _map_grid(
+        sweep, "e_tangential", fillings, "Fig 5: tangential energy per cell", path_tangential, unit="J"
+    )
     return a, b
 
 
-def fig6_histograms(sweep: Any, path: Path, fillings: Sequence[int] = PAPER_FILLINGS, e: float = 0.5, max_mj: int = 30) -> Path:
+def fig6_histograms(
+    sweep: Any, path: Path, fillings: Sequence[int] = PAPER_FILLINGS, e: float = 0.5, max_mj: int = 30
+) -> Path:
     """Fig 6: impacts per revolution vs energy dissipated per impact, 1 mJ bins."""
     plt = _plt()
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True, layout="constrained")
@@ -129,7 +149,13 @@ def fig6_histograms(sweep: Any, path: Path, fillings: Sequence[int] = PAPER_FILL
         for ax, key in zip(axes, ("normal", "tangential")):
             counts = np.asarray(h[key], dtype=float)[:max_mj] / revs
             centres = (np.arange(counts.size) + 0.5) * width
-            ax.semilogy(centres, np.where(counts > 0, counts, np.nan), marker="o", ms=3, label=f"$n_v$ = {row['filling_fraction']:.2f}")
+            ax.semilogy(
+                centres,
+                np.where(counts > 0, counts, np.nan),
+                marker="o",
+                ms=3,
+                label=f"$n_v$ = {row['filling_fraction']:.2f}",
+            )
     for ax, key in zip(axes, ("normal", "tangential")):
         ax.set_xlabel(f"{key} energy per impact (mJ, 1 mJ bins)")
         ax.legend(fontsize=8)
@@ -138,7 +164,9 @@ def fig6_histograms(sweep: Any, path: Path, fillings: Sequence[int] = PAPER_FILL
     return _save(fig, path)
 
 
-def trajectories(sweep: Any, path: Path, fillings: Sequence[int] = (3, 8, 16), e: float = 0.5, revolutions: float = 1.0) -> Path:
+def trajectories(
+    sweep: Any, path: Path, fillings: Sequence[int] = (3, 8, 16), e: float = 0.5, revolutions: float = 1.0
+) -> Path:
     """Strobe image of one revolution of ball centres (vial frame) for a rolling, a tumbling
     and an over-filled charge; colour is time within the revolution."""
     plt = _plt()
@@ -161,7 +189,13 @@ def trajectories(sweep: Any, path: Path, fillings: Sequence[int] = (3, 8, 16), e
         ax.set_ylim(-33, 33)
         ax.set_xlabel("x (mm)")
         ax.set_ylabel("y (mm)")
-        kind = "rolling" if row["slip_factor"] > 0.9 else "over-filled" if row["filling_fraction"] > 0.75 else "tumbling"
+        kind = (
+            "rolling"
+            if row["slip_factor"] > 0.9
+            else "over-filled"
+            if row["filling_fraction"] > 0.75
+            else "tumbling"
+        )
         ax.set_title(f"N = {n} ($n_v$ = {row['filling_fraction']:.2f}), {kind}")
         fig.colorbar(sc, ax=ax, shrink=0.7, label="time (revolutions)")
     fig.suptitle("Ball centres over one vial revolution (vial frame; mill axis towards −x)")

@@ -168,9 +168,21 @@ OBSERVABLES: dict[str, Observable] = {
             ("energy_bin_mj",),
             "impacts per vial revolution with normal dissipated energy in [k, k+1) mJ, k = energy_bin_mj",
         ),
-        _obs("departure_angle", "deg", "mill", (), "mean departure point, elevation up the wall (0° bottom, 180° top)"),
+        _obs(
+            "departure_angle",
+            "deg",
+            "mill",
+            (),
+            "mean departure point, elevation up the wall (0° bottom, 180° top)",
+        ),
         _obs("arm_speed", "rad/s", "mill", (), "arm angular speed the mill ran at, from camera tracks"),
-        _obs("wall_speed", "rad/s", "mill", (), "vial wall's angular speed in the arm frame, (k - 1) Ω, from camera tracks"),
+        _obs(
+            "wall_speed",
+            "rad/s",
+            "mill",
+            (),
+            "vial wall's angular speed in the arm frame, (k - 1) Ω, from camera tracks",
+        ),
         _obs(
             "reaction_fraction",
             "-",
@@ -244,7 +256,10 @@ def _preset(x: Any) -> float:
 def _rule(x: Any) -> str:
     s = str(x).strip().lower() if isinstance(x, str) else None
     if s not in COUNTING_RULES:
-        raise ValueError(f"must be one of {', '.join(COUNTING_RULES)} (what counts as a departure), or empty for the model's own rule")
+        raise ValueError(
+            f"must be one of {', '.join(COUNTING_RULES)} (what counts as a departure), "
+            "or empty for the model's own rule"
+        )
     return s
 
 
@@ -314,7 +329,12 @@ class _Problems:
         more = len(self.items) - len(lines)
         msg = lines[0]
         if len(self.items) > 1:
-            msg += f"\n({len(self.items)} problems in all" + (f", first 20 shown" if more > 0 else "") + "):\n  " + "\n  ".join(lines)
+            msg += (
+                f"\n({len(self.items)} problems in all"
+                + (", first 20 shown" if more > 0 else "")
+                + "):\n  "
+                + "\n  ".join(lines)
+            )
         row, _, column, value, expected = self.items[0]
         err = InvalidParameterError(msg)
         err.field = column
@@ -340,9 +360,14 @@ def _read(source: Source) -> tuple[pl.DataFrame, str, int | None]:
         return source.collect(), "measurements", None
     if not isinstance(source, (str, os.PathLike)):
         err = InvalidParameterError(
-            f"invalid parameter `measurements` = {type(source).__name__}: must be a path to a CSV or Parquet file or a polars DataFrame"
+            f"invalid parameter `measurements` = {type(source).__name__}: must be a path to a CSV or "
+            "Parquet file or a polars DataFrame"
         )
-        err.field, err.value, err.expected = "measurements", type(source).__name__, "a path (.csv, .parquet) or a polars DataFrame"
+        err.field, err.value, err.expected = (
+            "measurements",
+            type(source).__name__,
+            "a path (.csv, .parquet) or a polars DataFrame",
+        )
         raise err
     path = Path(source)
     suffix = path.suffix.lower()
@@ -362,7 +387,9 @@ def _read(source: Source) -> tuple[pl.DataFrame, str, int | None]:
         return df, path.name, 2 + lead  # the header follows the comments
     if suffix in (".parquet", ".pq"):
         return pl.read_parquet(path), path.name, None
-    err = InvalidParameterError(f"invalid parameter `measurements` = {str(path)!r}: the file must end in .csv or .parquet")
+    err = InvalidParameterError(
+        f"invalid parameter `measurements` = {str(path)!r}: the file must end in .csv or .parquet"
+    )
     err.field, err.value, err.expected = "measurements", repr(str(path)), "a .csv or .parquet file"
     raise err
 
@@ -390,7 +417,9 @@ def load(source: Source, model: Any = None) -> pl.DataFrame:
     return out
 
 
-def check_against(meas: pl.DataFrame, model: Any, *, where: str = "measurements", line_offset: int | None = None) -> None:
+def check_against(
+    meas: pl.DataFrame, model: Any, *, where: str = "measurements", line_offset: int | None = None
+) -> None:
     """Check the conditions of a loaded table against the model it will be compared with,
     before anything runs: every mill row's ``n_balls`` must fit the model's vial (at most
     ``Model.max_balls`` balls of the model's radius, 19 for the paper's P5), and the model
@@ -407,7 +436,14 @@ def check_against(meas: pl.DataFrame, model: Any, *, where: str = "measurements"
         verdicts: dict[float, str | None] = {}
         for r in rows.iter_rows(named=True):
             if int(r["n_balls"]) > most:
-                probs.add(int(r["row"]), r["observable"], "n_balls", int(r["n_balls"]), f"the model's vial (R_v = {model.vial_radius:g} m) holds 1 to {most} balls of radius {model.ball_radius:g} m")
+                probs.add(
+                    int(r["row"]),
+                    r["observable"],
+                    "n_balls",
+                    int(r["n_balls"]),
+                    f"the model's vial (R_v = {model.vial_radius:g} m) holds 1 to {most} balls of radius "
+                    f"{model.ball_radius:g} m",
+                )
                 continue
             rpm = r.get("rpm")
             if rpm is None:
@@ -428,11 +464,117 @@ def validate(df: pl.DataFrame) -> pl.DataFrame:
     return load(df)
 
 
+def _add_conditions(
+    i: int, rec: dict[str, Any], obs: Any, probs: _Problems, out: dict[str, list[Any]]
+) -> None:
+    """Record ``i``'s conditions into ``out``: parsed, the observable's default where it
+    uses one and the record leaves it empty, None where it does not use it."""
+    oname = obs.name if obs else None
+    for cname, cond in CONDITIONS.items():
+        raw = rec.get(cname)
+        needed = obs is not None and cname in obs.conditions
+        if _missing(raw) or (isinstance(raw, float) and math.isnan(raw) and not needed):
+            if needed and cname in obs.required:
+                probs.add(i, oname, cname, None, f"`{oname}` needs the condition `{cname}` ({cond.unit})")
+                out[cname].append(None)
+            elif needed:
+                out[cname].append(cond.default)
+            else:
+                out[cname].append(None)
+            continue
+        if cname == "counting_rule" and obs is not None and not needed:
+            probs.add(
+                i,
+                oname,
+                cname,
+                raw,
+                f"`{oname}` has no counting rule: only {', '.join(RULED)} depend on what counts as a "
+                "departure (impacts per revolution count every contact episode that ends); leave it empty",
+            )
+            out[cname].append(None)
+            continue
+        try:
+            out[cname].append(cond.parse(raw))
+        except ValueError as e:
+            if needed:
+                probs.add(i, oname, cname, raw, str(e))
+                out[cname].append(None)
+            else:
+                # A condition this observable does not use is kept as given, but it
+                # must still be readable so that the column has one type.
+                probs.add(i, oname, cname, raw, f"{e} (or empty: `{oname}` does not use it)")
+                out[cname].append(None)
+
+
+def _add_measured(i: int, rec: dict[str, Any], obs: Any, probs: _Problems, out: dict[str, list[Any]]) -> None:
+    """Record ``i``'s unit, value and sigma into ``out``, converted to the observable's
+    unit (SI)."""
+    oname = obs.name if obs else None
+    unit = rec["unit"]
+    factor = 1.0
+    if _missing(unit):
+        probs.add(i, oname, "unit", unit, f"missing: `{oname}` is in {obs.unit!r}" if obs else "missing")
+        out["unit"].append(None)
+    else:
+        u = str(unit).strip()
+        if obs is not None:
+            aliases = UNIT_ALIASES[obs.unit]
+            if u in aliases:
+                factor = aliases[u]
+            else:
+                probs.add(
+                    i,
+                    oname,
+                    "unit",
+                    unit,
+                    f"`{oname}` is in {obs.unit!r} (accepted: {', '.join(repr(a) for a in aliases)})",
+                )
+        out["unit"].append(obs.unit if obs is not None else u)
+    for col in ("value", "sigma"):
+        raw = rec[col]
+        v: float | None
+        if _missing(raw):
+            probs.add(
+                i,
+                oname,
+                col,
+                raw,
+                "missing"
+                + (": every measurement needs a standard uncertainty > 0" if col == "sigma" else ""),
+            )
+            v = None
+        else:
+            try:
+                v = _real(raw)
+            except ValueError:
+                probs.add(i, oname, col, raw, "must be a real number")
+                v = None
+            else:
+                if not math.isfinite(v):
+                    probs.add(i, oname, col, raw, "must be finite")
+                elif col == "sigma" and v <= 0:
+                    probs.add(
+                        i,
+                        oname,
+                        col,
+                        raw,
+                        "must be > 0 (a standard uncertainty; zero would make the row infinitely certain)",
+                    )
+                v = v * factor
+        out[col].append(v)
+
+
 def _validate(df: pl.DataFrame, where: str, line_offset: int | None) -> pl.DataFrame:
     probs = _Problems(where, line_offset)
     for col in ("observable", "value", "sigma", "unit"):
         if col not in df.columns:
-            probs.add(None, None, col, None, f"the column `{col}` is missing (columns: {', '.join(df.columns) or 'none'})")
+            probs.add(
+                None,
+                None,
+                col,
+                None,
+                f"the column `{col}` is missing (columns: {', '.join(df.columns) or 'none'})",
+            )
     probs.raise_if_any()
     known = set(COLUMNS)
     extra = [c for c in df.columns if c not in known]
@@ -463,75 +605,8 @@ def _validate(df: pl.DataFrame, where: str, line_offset: int | None) -> pl.DataF
         if obs is None:
             probs.add(i, None, "observable", name, f"must be one of: {', '.join(OBSERVABLES)}")
         out["observable"].append(obs.name if obs else name)
-        oname = obs.name if obs else None
-
-        # Conditions.
-        for cname, cond in CONDITIONS.items():
-            raw = rec.get(cname)
-            needed = obs is not None and cname in obs.conditions
-            if _missing(raw) or (isinstance(raw, float) and math.isnan(raw) and not needed):
-                if needed and cname in obs.required:  # type: ignore[union-attr]
-                    probs.add(i, oname, cname, None, f"`{obs.name}` needs the condition `{cname}` ({cond.unit})")  # type: ignore[union-attr]
-                    out[cname].append(None)
-                elif needed:
-                    out[cname].append(cond.default)
-                else:
-                    out[cname].append(None)
-                continue
-            if cname == "counting_rule" and obs is not None and not needed:
-                probs.add(
-                    i, oname, cname, raw,
-                    f"`{oname}` has no counting rule: only {', '.join(RULED)} depend on what counts as a departure "
-                    "(impacts per revolution count every contact episode that ends); leave it empty",
-                )
-                out[cname].append(None)
-                continue
-            try:
-                out[cname].append(cond.parse(raw))
-            except ValueError as e:
-                if needed:
-                    probs.add(i, oname, cname, raw, str(e))
-                    out[cname].append(None)
-                else:
-                    # A condition this observable does not use is kept as given, but it
-                    # must still be readable so that the column has one type.
-                    probs.add(i, oname, cname, raw, f"{e} (or empty: `{oname}` does not use it)")
-                    out[cname].append(None)
-
-        # Unit, value, sigma.
-        unit = rec["unit"]
-        factor = 1.0
-        if _missing(unit):
-            probs.add(i, oname, "unit", unit, f"missing: `{oname}` is in {obs.unit!r}" if obs else "missing")
-            out["unit"].append(None)
-        else:
-            u = str(unit).strip()
-            if obs is not None:
-                aliases = UNIT_ALIASES[obs.unit]
-                if u in aliases:
-                    factor = aliases[u]
-                else:
-                    probs.add(i, oname, "unit", unit, f"`{oname}` is in {obs.unit!r} (accepted: {', '.join(repr(a) for a in aliases)})")
-            out["unit"].append(obs.unit if obs is not None else u)
-        for col in ("value", "sigma"):
-            raw = rec[col]
-            v: float | None
-            if _missing(raw):
-                probs.add(i, oname, col, raw, "missing" + (": every measurement needs a standard uncertainty > 0" if col == "sigma" else ""))
-                v = None
-            else:
-                try:
-                    v = _real(raw)
-                except ValueError:
-                    probs.add(i, oname, col, raw, "must be a real number")
-                    v = None
-                else:
-                    if not math.isfinite(v):
-                        probs.add(i, oname, col, raw, "must be finite")
-                    elif col == "sigma" and v <= 0:
-                        probs.add(i, oname, col, raw, "must be > 0 (a standard uncertainty; zero would make the row infinitely certain)")
-                    v = v * factor
-            out[col].append(v)
+        _add_conditions(i, rec, obs, probs, out)
+        _add_measured(i, rec, obs, probs, out)
     probs.raise_if_any()
     schema: dict[str, Any] = {"row": pl.Int64, "observable": pl.Utf8}
     schema.update({c: cond.dtype for c, cond in CONDITIONS.items()})
@@ -544,7 +619,12 @@ def _validate(df: pl.DataFrame, where: str, line_offset: int | None) -> pl.DataF
 
 def empty() -> pl.DataFrame:
     """An empty table with the canonical columns and types."""
-    return load(pl.DataFrame({"observable": [], "value": [], "sigma": [], "unit": []}, schema={"observable": pl.Utf8, "value": pl.Float64, "sigma": pl.Float64, "unit": pl.Utf8}))
+    return load(
+        pl.DataFrame(
+            {"observable": [], "value": [], "sigma": [], "unit": []},
+            schema={"observable": pl.Utf8, "value": pl.Float64, "sigma": pl.Float64, "unit": pl.Utf8},
+        )
+    )
 
 
 def write(measurements: pl.DataFrame, path: str | os.PathLike) -> Path:
@@ -586,7 +666,12 @@ _EXAMPLES: dict[str, tuple[dict[str, Any], float, float, str]] = {
     "departure_angle": ({"n_balls": 8, "rpm": 300.0}, 110.0, 5.0, "deg"),
     "arm_speed": ({"n_balls": 8, "rpm": 300.0}, 31.4, 0.1, "rad/s"),
     "wall_speed": ({"n_balls": 8, "rpm": 300.0}, -70.7, 0.3, "rad/s"),
-    "reaction_fraction": ({"n_balls": 8, "rpm": 300.0, "time_s": 3600.0, "powder_mass_kg": 0.01}, 0.5, 0.05, "-"),
+    "reaction_fraction": (
+        {"n_balls": 8, "rpm": 300.0, "time_s": 3600.0, "powder_mass_kg": 0.01},
+        0.5,
+        0.05,
+        "-",
+    ),
 }
 
 
@@ -597,8 +682,10 @@ def template() -> str:
     the example rows by measured ones (``pmill template > mine.csv``)."""
     conds = [c for c in CONDITIONS]
     lines = [
-        "# pmill_rs measurement table: one row per measured number (SI units unless the unit column says otherwise).",
-        "# Columns: row (an id), observable, the conditions, value, sigma (one standard uncertainty, same unit), unit.",
+        "# pmill_rs measurement table: one row per measured number (SI units unless the unit column "
+        "says otherwise).",
+        "# Columns: row (an id), observable, the conditions, value, sigma (one standard uncertainty, "
+        "same unit), unit.",
         "# Condition units: " + ", ".join(f"{c} [{CONDITIONS[c].unit}]" for c in conds) + ".",
         "# Observables (unit; accepted units; conditions, * required):",
     ]
@@ -610,6 +697,10 @@ def template() -> str:
     lines.append(",".join(header))
     for k, name in enumerate(OBSERVABLES, start=1):
         cond, value, sigma, unit = _EXAMPLES[name]
-        cells = [str(k), name] + [("" if cond.get(c) is None else str(cond[c])) for c in conds] + [repr(value), repr(sigma), unit]
+        cells = (
+            [str(k), name]
+            + [("" if cond.get(c) is None else str(cond[c])) for c in conds]
+            + [repr(value), repr(sigma), unit]
+        )
         lines.append(",".join(cells))
     return "\n".join(lines) + "\n"

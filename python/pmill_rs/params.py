@@ -56,12 +56,18 @@ def check_path(model: Any, path: Any) -> str:
         if isinstance(model, _core.Model):
             fields = _fields(model)
             if path not in fields:
-                raise invalid("params", path, f"must be a model field ({', '.join(f for f in fields if f not in _INTEGER_FIELDS and f != 'frame')}) or 'effect_name.param'")
+                continuous = ", ".join(f for f in fields if f not in _INTEGER_FIELDS and f != "frame")
+                raise invalid("params", path, f"must be a model field ({continuous}) or 'effect_name.param'")
             if path in _INTEGER_FIELDS or path == "frame":
                 raise invalid("params", path, "is not a continuous parameter and cannot be calibrated")
         return path
     if not hasattr(model, "with_params"):
-        raise invalid("params", path, "effect parameters need Model.with_effect / Model.with_params, which this build of pmill_rs lacks")
+        raise invalid(
+            "params",
+            path,
+            "effect parameters need Model.with_effect / Model.with_params, which this build of pmill_rs "
+            "lacks",
+        )
     name, _, param = path.partition(".")
     if not name or not param or "." in param:
         raise invalid("params", path, "effect parameters are written 'effect_name.param'")
@@ -106,7 +112,9 @@ def set_params(model: Any, values: dict[str, float]) -> Any:
         return model
     if not isinstance(model, _core.Model):
         if not hasattr(model, "with_params"):
-            raise invalid("model", type(model).__name__, "must be a pmill_rs.Model or have a with_params(dict) method")
+            raise invalid(
+                "model", type(model).__name__, "must be a pmill_rs.Model or have a with_params(dict) method"
+            )
         return model.with_params({p: float(v) for p, v in values.items()})
     plain = {p: float(v) for p, v in values.items() if is_field(check_path(model, p))}
     eff = {p: float(v) for p, v in values.items() if not is_field(p)}
@@ -128,7 +136,11 @@ def default_bounds(model: Any, path: str) -> tuple[float, float]:
     name, _, param = path.partition(".")
     entry = _catalog_entry(name)
     if entry is None:
-        raise invalid("bounds", path, f"no effect {name!r} in pmill_rs.effects.catalog(): give bounds={{path: (lower, upper)}}")
+        raise invalid(
+            "bounds",
+            path,
+            f"no effect {name!r} in pmill_rs.effects.catalog(): give bounds={{path: (lower, upper)}}",
+        )
     params = getattr(entry, "params", {})
     if param not in params:
         raise invalid("params", path, f"effect {name!r} has the parameters {', '.join(params)}")

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 import pmill_rs
-from pmill_rs import comparison, study
+from pmill_rs import predictions as comparison
+from pmill_rs import study
 
 
 def _no_simulation(*args, **kwargs):  # type: ignore[no-untyped-def]

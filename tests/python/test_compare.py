@@ -18,6 +18,7 @@ from scipy.stats import chi2 as chi2_dist
 
 import pmill_rs
 import pmill_rs.comparison as C
+import pmill_rs.predictions as P
 from pmill_rs import measurements
 from pmill_rs.errors import InvalidParameterError
 
@@ -106,18 +107,18 @@ def test_predictions_match_the_runs(model: pmill_rs.Model, preds: pl.DataFrame) 
 def test_each_condition_simulated_once_and_deterministic(model: pmill_rs.Model, preds: pl.DataFrame) -> None:
     C.clear_cache()
     calls: list[Any] = []
-    real = C._run_mill
+    real = P._run_mill
 
     def counting(m: Any, *a: Any) -> Any:
         calls.append(m.n_balls)
         return real(m, *a)
 
-    C._run_mill = counting  # type: ignore[assignment]
+    P._run_mill = counting  # type: ignore[assignment]
     try:
         one = C.predict(model, template(), REVS, WARM, workers=1)
         again = C.predict(model, template(), REVS, WARM, workers=2)
     finally:
-        C._run_mill = real  # type: ignore[assignment]
+        P._run_mill = real  # type: ignore[assignment]
     assert sorted(calls) == sorted(N_BALLS)  # three conditions, once each; the rerun is cached
     assert one.equals(preds) and again.equals(preds)  # same numbers on 1 or 2 threads
 
