@@ -79,7 +79,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 import polars as pl
-from scipy.stats import chi2 as chi2_dist
+from scipy.special import chdtrc  # χ² survival function (what scipy.stats.chi2.sf calls, not its import time)
 
 from . import _core, _exact
 from . import measurements as _meas
@@ -236,7 +236,7 @@ class Comparison:
                     "dof": dof,
                     "chi2": chi2,
                     "chi2_dof": chi2 / dof if dof > 0 else math.nan,
-                    "p_value": float(chi2_dist.sf(chi2, dof)) if dof > 0 else math.nan,
+                    "p_value": float(chdtrc(dof, chi2)) if dof > 0 else math.nan,
                     "nrmse": nrmse,
                 }
             )
