@@ -215,7 +215,10 @@ def pinv(a: np.ndarray, rtol: float = 1e-15) -> np.ndarray:
 
 
 def _gauss_jordan(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    m = [[float(v) for v in row] + [float(v) for v in brow] for row, brow in zip(np.asarray(a, float), np.asarray(b, float))]
+    m = [
+        [float(v) for v in row] + [float(v) for v in brow]
+        for row, brow in zip(np.asarray(a, float), np.asarray(b, float))
+    ]
     n = len(m)
     if any(len(np.atleast_1d(row)) != n for row in np.asarray(a, float)):
         raise np.linalg.LinAlgError("the matrix must be square")
@@ -282,7 +285,9 @@ def eigh(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return vals, vecs
 
 
-def polyfit(x: Sequence[float] | np.ndarray, y: Sequence[float] | np.ndarray, deg: int, *, cov: bool = False):  # type: ignore[no-untyped-def]
+def polyfit(  # type: ignore[no-untyped-def]
+    x: Sequence[float] | np.ndarray, y: Sequence[float] | np.ndarray, deg: int, *, cov: bool = False
+):
     """numpy's ``polyfit`` (highest power first; with ``cov``, the covariance scaled by the
     residual variance Σr² / (n − deg − 1)) in the arithmetic of this module."""
     xs = np.asarray(x, dtype=float)

@@ -118,7 +118,9 @@ def sensitivity(
     hs: dict[str, tuple[float, float]] = {}
     for p in params:
         x = values[p]
-        h = rel * abs(x) if x != 0 else rel * (lim[p][1] - lim[p][0] if lim[p] else 1.0)  # type: ignore[index]
+        # Relative to the value; at 0, relative to the bounds' range (or 1).
+        span = lim[p][1] - lim[p][0] if lim[p] else 1.0  # type: ignore[index]
+        h = rel * abs(x) if x != 0 else rel * span
         lo, hi = x - h, x + h
         if lim[p] is not None:
             lo, hi = max(lo, lim[p][0]), min(hi, lim[p][1])  # type: ignore[index]
