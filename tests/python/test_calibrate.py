@@ -23,15 +23,27 @@ from pmill_rs.errors import InvalidParameterError
 from pmill_rs.kinematic import Kinematic
 
 
-
-def drop_table(model: pmill_rs.Model, speeds: tuple[float, ...], observables: tuple[str, ...] = ("restitution",), rel: float = 0.01) -> pl.DataFrame:
+def drop_table(
+    model: pmill_rs.Model,
+    speeds: tuple[float, ...],
+    observables: tuple[str, ...] = ("restitution",),
+    rel: float = 0.01,
+) -> pl.DataFrame:
     """Drop-test measurements made with ``model`` (exact values, σ = ``rel`` of the value)."""
     rows = []
     for v in speeds:
         d = pmill_rs.drop_test(model, v)
         for o in observables:
             x = getattr(d, o)
-            rows.append({"observable": o, "impact_speed": v, "value": x, "sigma": rel * abs(x), "unit": {"restitution": "-", "contact_duration": "s", "peak_force": "N"}[o]})
+            rows.append(
+                {
+                    "observable": o,
+                    "impact_speed": v,
+                    "value": x,
+                    "sigma": rel * abs(x),
+                    "unit": {"restitution": "-", "contact_duration": "s", "peak_force": "N"}[o],
+                }
+            )
     return pl.DataFrame(rows)
 
 
@@ -53,7 +65,9 @@ def test_paper_calibration_gives_back_the_coefficients() -> None:
     assert 0 < fit.errors["normal_damping"] < 0.1 * 700e6
     assert fit.covariance.shape == (2, 2)
     d = pmill_rs.drop_test(fit.model, 2.0)
-    assert d.restitution == pytest.approx(0.506, abs=1e-3) and d.contact_duration == pytest.approx(62.5e-6, rel=2e-3)
+    assert d.restitution == pytest.approx(0.506, abs=1e-3) and d.contact_duration == pytest.approx(
+        62.5e-6, rel=2e-3
+    )
 
 
 def test_recover_damping_from_restitution() -> None:
@@ -75,21 +89,37 @@ def test_recover_mill_friction() -> None:
     0.65."""
     revs, warm = 5, 2
     base = pmill_rs.Model.paper()
-    rows = [{"observable": o, "n_balls": n, "unit": u} for n in (8, 11) for o, u in (("slip_factor", "-"), ("power_total", "W"), ("power_tangential", "W"), ("power_normal", "W"), ("impacts_per_rev", "1/rev"))]
+    rows = [
+        {"observable": o, "n_balls": n, "unit": u}
+        for n in (8, 11)
+        for o, u in (
+            ("slip_factor", "-"),
+            ("power_total", "W"),
+            ("power_tangential", "W"),
+            ("power_normal", "W"),
+            ("impacts_per_rev", "1/rev"),
+        )
+    ]
     tmpl = pl.DataFrame(rows).with_columns(pl.lit(1.0).alias("value"), pl.lit(1.0).alias("sigma"))
     p = C.predict(base.replace(friction=0.35), tmpl, revs, warm)
     rng = np.random.default_rng(1)
     pv, ps = p["prediction"].to_numpy(), p["prediction_sigma"].to_numpy()
     sig = 0.03 * np.abs(pv) + 1e-3
-    meas = tmpl.with_columns(pl.Series("value", pv + rng.standard_normal(pv.size) * np.hypot(sig, ps)), pl.Series("sigma", sig))
-    fit = cal.calibrate(base, meas, ["friction"], bounds={"friction": (0.1, 1.0)}, revolutions=revs, warmup=warm)
+    meas = tmpl.with_columns(
+        pl.Series("value", pv + rng.standard_normal(pv.size) * np.hypot(sig, ps)), pl.Series("sigma", sig)
+    )
+    fit = cal.calibrate(
+        base, meas, ["friction"], bounds={"friction": (0.1, 1.0)}, revolutions=revs, warmup=warm
+    )
     mu, err = fit.params["friction"], fit.errors["friction"]
     assert fit.method == "grid + local quadratic"
     assert abs(mu - 0.35) < max(3 * err, 0.04), fit.summary()
     assert fit.comparison.chi2_dof < 3 < fit.initial.chi2_dof
     # The error falls: baseline → the paper's model → calibrated.
     base_cmp = C.compare(Kinematic(), meas)
-    hist = C.history([("kinematic", base_cmp), ("PMILL (paper)", fit.initial), ("calibrated μ", fit.comparison)])
+    hist = C.history(
+        [("kinematic", base_cmp), ("PMILL (paper)", fit.initial), ("calibrated μ", fit.comparison)]
+    )
     overall = hist.filter(pl.col("observable") == "overall")["chi2_dof"].to_list()
     assert overall[2] < overall[1]
     fig = pmill_rs.plot.error_history(hist, None)
@@ -99,7 +129,16 @@ def test_recover_mill_friction() -> None:
 def test_kinematic_hindrance_is_calibratable() -> None:
     """Any model with with_params/get/predict calibrates: Burgio's hindrance factor φ_b."""
     k = Kinematic(hindrance=0.6)
-    rows = [{"observable": "power_total", "n_balls": n, "value": k.mill(n)["power_total"], "sigma": 0.1, "unit": "W"} for n in (4, 8, 12)]
+    rows = [
+        {
+            "observable": "power_total",
+            "n_balls": n,
+            "value": k.mill(n)["power_total"],
+            "sigma": 0.1,
+            "unit": "W",
+        }
+        for n in (4, 8, 12)
+    ]
     fit = cal.calibrate(Kinematic(), pl.DataFrame(rows), ["hindrance"], bounds={"hindrance": (0.1, 1.0)})
     assert fit.params["hindrance"] == pytest.approx(0.6, rel=1e-4)
     assert fit.model.hindrance == pytest.approx(0.6, rel=1e-4)
@@ -109,7 +148,13 @@ def test_two_parameters_nelder_mead_and_grid() -> None:
     truth = pmill_rs.Model.paper(normal_stiffness=5e13, normal_damping=1e9)
     meas = drop_table(truth, (1.0, 2.0), ("restitution", "contact_duration"), rel=0.002)
     for method in ("nelder-mead", "grid", "powell"):
-        fit = cal.calibrate(pmill_rs.Model.paper(), meas, ["normal_stiffness", "normal_damping"], method=method, max_evaluations=1500)
+        fit = cal.calibrate(
+            pmill_rs.Model.paper(),
+            meas,
+            ["normal_stiffness", "normal_damping"],
+            method=method,
+            max_evaluations=1500,
+        )
         assert fit.params["normal_stiffness"] == pytest.approx(5e13, rel=0.01), method
         assert fit.params["normal_damping"] == pytest.approx(1e9, rel=0.01), method
 
@@ -129,7 +174,9 @@ def test_report_with_calibrated_parameters(tmp_path: Path) -> None:
     fit = cal.calibrate(pmill_rs.Model.paper(), meas, ["normal_damping"])
     p = fit.report(tmp_path)
     text = p.read_text()
-    assert "## Calibrated parameters" in text and "normal_damping" in text and "## Watch the error fall" in text
+    assert (
+        "## Calibrated parameters" in text and "normal_damping" in text and "## Watch the error fall" in text
+    )
     assert (tmp_path / "figures" / "error_history.png").exists()
     assert "normal_damping" in str(fit)
 
@@ -154,7 +201,10 @@ def test_module_is_callable() -> None:
         ({"params": ["friction"], "bounds": {"normal_damping": (1.0, 2.0)}}, "not in params"),
         ({"params": ["ball_density"]}, "no default bounds"),
         ({"params": ["friction"], "method": "bfgs"}, "must be one of"),
-        ({"params": ["friction", "normal_damping", "normal_stiffness"], "method": "grid"}, "1 or 2 parameters"),
+        (
+            {"params": ["friction", "normal_damping", "normal_stiffness"], "method": "grid"},
+            "1 or 2 parameters",
+        ),
         ({"params": ["friction"], "scale": {"friction": "log"}}, "log scale needs bounds > 0"),
         ({"params": ["friction"], "x0": {"normal_damping": 1.0}}, "not in params"),
     ],
@@ -188,14 +238,28 @@ class FakeEffectModel:
 
     def predict(self, meas: pl.DataFrame) -> pl.DataFrame:
         s = self.get("adhesion.strength")
-        return meas.select("row", (0.55 - 1e-9 * s / pl.col("impact_speed")).alias("prediction"), pl.lit(0.0).alias("prediction_sigma"))
+        return meas.select(
+            "row",
+            (0.55 - 1e-9 * s / pl.col("impact_speed")).alias("prediction"),
+            pl.lit(0.0).alias("prediction_sigma"),
+        )
 
 
 def test_effect_paths_on_any_model() -> None:
     truth = FakeEffectModel({"adhesion": {"strength": 4e7}})
-    meas = pl.DataFrame({"observable": ["restitution"] * 3, "impact_speed": [0.5, 1.0, 2.0], "value": [0.0] * 3, "sigma": [0.005] * 3, "unit": ["-"] * 3})
+    meas = pl.DataFrame(
+        {
+            "observable": ["restitution"] * 3,
+            "impact_speed": [0.5, 1.0, 2.0],
+            "value": [0.0] * 3,
+            "sigma": [0.005] * 3,
+            "unit": ["-"] * 3,
+        }
+    )
     meas = meas.with_columns(truth.predict(measurements_load(meas))["prediction"].alias("value"))
-    fit = cal.calibrate(FakeEffectModel(), meas, ["adhesion.strength"], bounds={"adhesion.strength": (0.0, 1e8)})
+    fit = cal.calibrate(
+        FakeEffectModel(), meas, ["adhesion.strength"], bounds={"adhesion.strength": (0.0, 1e8)}
+    )
     assert fit.params["adhesion.strength"] == pytest.approx(4e7, rel=1e-4)
     assert fit.model.get("adhesion.strength") == pytest.approx(4e7, rel=1e-4)
     with pytest.raises(InvalidParameterError, match="effect_name.param"):
@@ -230,7 +294,12 @@ def test_recover_an_effect_parameter_from_drop_tests() -> None:
     drop tests; the fit adds the effect to the paper's model and recovers its Ĉn."""
     truth = pmill_rs.Model.paper().with_effect("wall_damping", normal_damping=1.5e9)
     meas = drop_table(truth, (1.0, 2.0, 4.0), rel=0.005)
-    fit = cal.calibrate(pmill_rs.Model.paper(), meas, ["wall_damping.normal_damping"], bounds={"wall_damping.normal_damping": (1e8, 1e10)})
+    fit = cal.calibrate(
+        pmill_rs.Model.paper(),
+        meas,
+        ["wall_damping.normal_damping"],
+        bounds={"wall_damping.normal_damping": (1e8, 1e10)},
+    )
     assert fit.params["wall_damping.normal_damping"] == pytest.approx(1.5e9, rel=0.01)
     assert "wall_damping" in fit.model.effects
     assert fit.comparison.chi2 < 1e-2
@@ -239,7 +308,9 @@ def test_recover_an_effect_parameter_from_drop_tests() -> None:
 def test_comparison_sees_effects_in_the_cache() -> None:
     """Two models that differ only by an effect never share a cached run."""
     m = pmill_rs.Model.paper()
-    meas = pl.DataFrame({"observable": ["power_total"], "n_balls": [6], "value": [5.0], "sigma": [0.5], "unit": ["W"]})
+    meas = pl.DataFrame(
+        {"observable": ["power_total"], "n_balls": [6], "value": [5.0], "sigma": [0.5], "unit": ["W"]}
+    )
     a = C.predict(m, meas, 3, 1)
     drag = m.with_effect("viscous_drag", coefficient=0.5)
     assert C.mill_model(drag, 6, 250.0, 0.3).effects == drag.effects  # conditions keep effects
@@ -258,7 +329,9 @@ def test_noisy_one_parameter_fit_does_not_leave_its_minimum() -> None:
     meas = demo.load().filter(pl.col("impact_speed").is_not_null() | (pl.col("n_balls") == 8))
     truth = demo.DEMO_TRUTH["wall_damping"]["normal_damping"]
     start = pmill_rs.Model.paper().with_effect("wall_damping", normal_damping=truth)
-    fit = cal.calibrate(start, meas, params=["wall_damping.normal_damping"], revolutions=5, warmup=2, progress=False)
+    fit = cal.calibrate(
+        start, meas, params=["wall_damping.normal_damping"], revolutions=5, warmup=2, progress=False
+    )
     value = fit.params["wall_damping.normal_damping"]
     assert value == pytest.approx(truth, rel=0.05)
     assert fit.comparison.chi2_dof < 2

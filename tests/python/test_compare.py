@@ -24,7 +24,15 @@ from pmill_rs.errors import InvalidParameterError
 
 REVS, WARM = 4, 1
 N_BALLS = (5, 8, 11)
-MILL_OBS = [("slip_factor", "-"), ("power_normal", "W"), ("power_tangential", "W"), ("power_total", "W"), ("power_input", "W"), ("impacts_per_rev", "1/rev"), ("departure_angle", "deg")]
+MILL_OBS = [
+    ("slip_factor", "-"),
+    ("power_normal", "W"),
+    ("power_tangential", "W"),
+    ("power_total", "W"),
+    ("power_input", "W"),
+    ("impacts_per_rev", "1/rev"),
+    ("departure_angle", "deg"),
+]
 
 
 def template() -> pl.DataFrame:
@@ -36,11 +44,21 @@ def template() -> pl.DataFrame:
             rows.append({"observable": o, "n_balls": n, "unit": u})
         for b in (0, 2, 5):
             rows.append({"observable": "impact_histogram", "n_balls": n, "energy_bin_mj": b, "unit": "1/rev"})
-        rows.append({"observable": "reaction_fraction", "n_balls": n, "time_s": 10800.0, "powder_mass_kg": 0.003, "unit": "-"})
+        rows.append(
+            {
+                "observable": "reaction_fraction",
+                "n_balls": n,
+                "time_s": 10800.0,
+                "powder_mass_kg": 0.003,
+                "unit": "-",
+            }
+        )
     for v in (0.5, 1.0, 2.0):
         for o, u in (("restitution", "-"), ("contact_duration", "s"), ("peak_force", "N")):
             rows.append({"observable": o, "impact_speed": v, "unit": u})
-    return pl.DataFrame(rows, infer_schema_length=None).with_columns(pl.lit(1.0).alias("value"), pl.lit(1.0).alias("sigma"))
+    return pl.DataFrame(rows, infer_schema_length=None).with_columns(
+        pl.lit(1.0).alias("value"), pl.lit(1.0).alias("sigma")
+    )
 
 
 @pytest.fixture(scope="module")
@@ -78,13 +96,17 @@ def test_predictions_match_the_runs(model: pmill_rs.Model, preds: pl.DataFrame) 
     assert preds.height == template().height
     assert preds["row"].to_list() == list(range(preds.height))
     # One condition against a direct simulation of the same model.
-    run = pmill_rs.simulate(C.mill_model(model, 8, histogram_bins=7), revolutions=REVS, warmup=WARM, progress=False)
+    run = pmill_rs.simulate(
+        C.mill_model(model, 8, histogram_bins=7), revolutions=REVS, warmup=WARM, progress=False
+    )
     p8 = preds.filter(pl.col("n_balls") == 8)
     for o, _ in MILL_OBS[:-1]:
         r = p8.filter(pl.col("observable") == o).row(0, named=True)
         assert r["prediction"] == getattr(run.summary, o), o
         assert r["prediction_sigma"] == getattr(run.summary, f"{o}_stderr"), o
-    h = p8.filter((pl.col("observable") == "impact_histogram") & (pl.col("energy_bin_mj") == 2)).row(0, named=True)
+    h = p8.filter((pl.col("observable") == "impact_histogram") & (pl.col("energy_bin_mj") == 2)).row(
+        0, named=True
+    )
     count = run.histograms["normal"][2]
     assert h["prediction"] == pytest.approx(count / REVS)
     assert h["prediction_sigma"] == pytest.approx(math.sqrt(max(count, 1)) / REVS)
@@ -99,7 +121,9 @@ def test_predictions_match_the_runs(model: pmill_rs.Model, preds: pl.DataFrame) 
     assert rf["prediction"] is None
     assert rf["specific_energy"] == pytest.approx(run.summary.power_total * 10800 / 0.003)
     # Drop tests: deterministic, σ = 0.
-    dr = preds.filter((pl.col("observable") == "restitution") & (pl.col("impact_speed") == 2.0)).row(0, named=True)
+    dr = preds.filter((pl.col("observable") == "restitution") & (pl.col("impact_speed") == 2.0)).row(
+        0, named=True
+    )
     assert dr["prediction"] == pytest.approx(pmill_rs.drop_test(model, 2.0).restitution)
     assert dr["prediction_sigma"] == 0.0
 
@@ -127,12 +151,22 @@ def test_restitution_preset_scales_the_dashpot(model: pmill_rs.Model) -> None:
     m3 = C.mill_model(model, 8, 250.0, 0.3)
     assert m3.n_balls == 8 and m3.rpm == pytest.approx(250.0)
     assert m3.normal_damping == pytest.approx(1800e6)
-    assert C.mill_model(model.replace(normal_damping=800e6), 8, 300.0, 0.3).normal_damping == pytest.approx(800e6 * 1800 / 700)
+    assert C.mill_model(model.replace(normal_damping=800e6), 8, 300.0, 0.3).normal_damping == pytest.approx(
+        800e6 * 1800 / 700
+    )
     assert C.mill_model(model, 8).normal_damping == model.normal_damping
 
 
 def test_impossible_condition_names_the_rows(model: pmill_rs.Model) -> None:
-    df = pl.DataFrame({"observable": ["power_total", "slip_factor"], "n_balls": [25, 25], "value": [1.0, 1.0], "sigma": [1.0, 1.0], "unit": ["W", "-"]})
+    df = pl.DataFrame(
+        {
+            "observable": ["power_total", "slip_factor"],
+            "n_balls": [25, 25],
+            "value": [1.0, 1.0],
+            "sigma": [1.0, 1.0],
+            "unit": ["W", "-"],
+        }
+    )
     with pytest.raises(InvalidParameterError, match=r"rows \[0, 1\].*n_balls"):
         C.predict(model, df, REVS, WARM)
 
@@ -184,7 +218,9 @@ def test_residuals_and_z(model: pmill_rs.Model, preds: pl.DataFrame) -> None:
 def test_worst_points_at_the_planted_error(model: pmill_rs.Model, preds: pl.DataFrame) -> None:
     meas = synthetic(preds, seed=5)
     target = meas.filter((pl.col("observable") == "power_total") & (pl.col("n_balls") == 8))["row"][0]
-    meas = meas.with_columns(pl.when(pl.col("row") == target).then(pl.col("value") * 2.0).otherwise(pl.col("value")).alias("value"))
+    meas = meas.with_columns(
+        pl.when(pl.col("row") == target).then(pl.col("value") * 2.0).otherwise(pl.col("value")).alias("value")
+    )
     comp = C.compare(model, meas, revolutions=REVS, warmup=WARM)
     w = comp.worst(3)
     assert w["row"][0] == target and w["observable"][0] == "power_total"
@@ -237,7 +273,9 @@ def test_bad_predictors(preds: pl.DataFrame) -> None:
 
     class NoRows:
         def predict(self, m: pl.DataFrame) -> pl.DataFrame:
-            return m.head(3).select("row", pl.lit(1.0).alias("prediction"), pl.lit(0.0).alias("prediction_sigma"))
+            return m.head(3).select(
+                "row", pl.lit(1.0).alias("prediction"), pl.lit(0.0).alias("prediction_sigma")
+            )
 
     class Wrong:
         def predict(self, m: pl.DataFrame) -> Any:
@@ -289,9 +327,26 @@ def test_plots_and_report(tmp_path: Path, model: pmill_rs.Model, preds: pl.DataF
     assert h.filter(pl.col("observable") == "overall")["version"].to_list() == ["kinematic baseline", "PMILL"]
     path = comp.report(tmp_path / "rep", history=h)
     text = path.read_text()
-    for part in ("## Scores", "## Where it fails", "## Watch the error fall", "figures/vs_n_balls.png", "figures/residuals.png", "figures/error_history.png", "rate_constant"):
+    for part in (
+        "## Scores",
+        "## Where it fails",
+        "## Watch the error fall",
+        "figures/vs_n_balls.png",
+        "figures/residuals.png",
+        "figures/error_history.png",
+        "rate_constant",
+    ):
         assert part in text, part
-    for f in ("comparison.csv", "scores.csv", "history.csv", "figures/vs_n_balls.png", "figures/vs_impact_speed.png", "figures/vs_energy_bin_mj.png", "figures/residuals.png", "figures/error_history.png"):
+    for f in (
+        "comparison.csv",
+        "scores.csv",
+        "history.csv",
+        "figures/vs_n_balls.png",
+        "figures/vs_impact_speed.png",
+        "figures/vs_energy_bin_mj.png",
+        "figures/residuals.png",
+        "figures/error_history.png",
+    ):
         assert (tmp_path / "rep" / f).stat().st_size > 0, f
     back = pl.read_csv(tmp_path / "rep" / "comparison.csv")
     assert back.height == meas.height

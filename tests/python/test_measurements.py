@@ -21,18 +21,54 @@ NAN, INF = math.nan, math.inf
 def good_rows() -> list[dict[str, Any]]:
     """One valid row of every observable."""
     return [
-        {"observable": "restitution", "impact_speed": 2.0, "surface": "wall", "value": 0.5, "sigma": 0.01, "unit": "-"},
+        {
+            "observable": "restitution",
+            "impact_speed": 2.0,
+            "surface": "wall",
+            "value": 0.5,
+            "sigma": 0.01,
+            "unit": "-",
+        },
         {"observable": "contact_duration", "impact_speed": 2.0, "value": 62.5, "sigma": 0.5, "unit": "µs"},
-        {"observable": "peak_force", "impact_speed": 1.0, "surface": "ball", "value": 0.9, "sigma": 0.01, "unit": "kN"},
+        {
+            "observable": "peak_force",
+            "impact_speed": 1.0,
+            "surface": "ball",
+            "value": 0.9,
+            "sigma": 0.01,
+            "unit": "kN",
+        },
         {"observable": "slip_factor", "n_balls": 8, "value": 0.6, "sigma": 0.05, "unit": "-"},
         {"observable": "power_normal", "n_balls": 8, "rpm": 250.0, "value": 2.0, "sigma": 0.1, "unit": "W"},
         {"observable": "power_tangential", "n_balls": 8, "value": 3000.0, "sigma": 100.0, "unit": "mW"},
-        {"observable": "power_total", "n_balls": 8, "restitution_preset": 0.3, "value": 5.0, "sigma": 0.2, "unit": "W"},
+        {
+            "observable": "power_total",
+            "n_balls": 8,
+            "restitution_preset": 0.3,
+            "value": 5.0,
+            "sigma": 0.2,
+            "unit": "W",
+        },
         {"observable": "power_input", "n_balls": 8, "value": 5.1, "sigma": 0.3, "unit": "W"},
         {"observable": "impacts_per_rev", "n_balls": 8, "value": 400.0, "sigma": 20.0, "unit": "1/rev"},
-        {"observable": "impact_histogram", "n_balls": 8, "energy_bin_mj": 3, "value": 5.0, "sigma": 1.0, "unit": "1/rev"},
+        {
+            "observable": "impact_histogram",
+            "n_balls": 8,
+            "energy_bin_mj": 3,
+            "value": 5.0,
+            "sigma": 1.0,
+            "unit": "1/rev",
+        },
         {"observable": "departure_angle", "n_balls": 8, "value": math.pi / 2, "sigma": 0.1, "unit": "rad"},
-        {"observable": "reaction_fraction", "n_balls": 8, "time_s": 10800.0, "powder_mass_kg": 0.003, "value": 0.2, "sigma": 0.02, "unit": "-"},
+        {
+            "observable": "reaction_fraction",
+            "n_balls": 8,
+            "time_s": 10800.0,
+            "powder_mass_kg": 0.003,
+            "value": 0.2,
+            "sigma": 0.02,
+            "unit": "-",
+        },
         {"observable": "arm_speed", "n_balls": 8, "value": 300.0, "sigma": 0.1, "unit": "rpm"},
         {"observable": "wall_speed", "n_balls": 8, "value": -70.7, "sigma": 0.05, "unit": "rad/s"},
     ]
@@ -58,7 +94,9 @@ def test_load_every_observable_with_defaults_and_units() -> None:
     # Conditions an observable does not use stay null.
     assert r["restitution"]["n_balls"] is None and r["restitution"]["rpm"] is None
     # Unit conversion to the canonical unit.
-    assert r["contact_duration"]["value"] == pytest.approx(62.5e-6) and r["contact_duration"]["sigma"] == pytest.approx(0.5e-6)
+    assert r["contact_duration"]["value"] == pytest.approx(62.5e-6) and r["contact_duration"][
+        "sigma"
+    ] == pytest.approx(0.5e-6)
     assert r["contact_duration"]["unit"] == "s"
     assert r["peak_force"]["value"] == pytest.approx(900.0) and r["peak_force"]["unit"] == "N"
     assert r["power_tangential"]["value"] == pytest.approx(3.0) and r["power_tangential"]["unit"] == "W"
@@ -83,7 +121,9 @@ def test_csv_and_parquet_round_trip(tmp_path: Path) -> None:
         assert back.equals(t), name
     # The same from a hand-written CSV with blank cells.
     csv = tmp_path / "hand.csv"
-    csv.write_text("observable,n_balls,impact_speed,value,sigma,unit\nrestitution,,2,0.5,0.01,-\npower_total,8,,5.0,0.2,W\n")
+    csv.write_text(
+        "observable,n_balls,impact_speed,value,sigma,unit\nrestitution,,2,0.5,0.01,-\npower_total,8,,5.0,0.2,W\n"
+    )
     h = measurements.load(csv)
     assert h["n_balls"].to_list() == [None, 8]
     assert h["rpm"].to_list() == [None, 300.0]
@@ -210,7 +250,16 @@ def test_conditions_are_checked_against_the_model_at_load(tmp_path) -> None:  # 
     # A row at 40 balls in the P5's 19-ball vial fails at load, naming row, column and range.
     import pmill_rs
 
-    t = pl.DataFrame({"observable": ["power_total", "power_total", "restitution"], "n_balls": [8, 40, None], "impact_speed": [None, None, 2.0], "value": [5.0, 9.0, 0.5], "sigma": [0.1, 0.1, 0.01], "unit": ["W", "W", "-"]})
+    t = pl.DataFrame(
+        {
+            "observable": ["power_total", "power_total", "restitution"],
+            "n_balls": [8, 40, None],
+            "impact_speed": [None, None, 2.0],
+            "value": [5.0, 9.0, 0.5],
+            "sigma": [0.1, 0.1, 0.01],
+            "unit": ["W", "W", "-"],
+        }
+    )
     loaded = measurements.load(t)  # without a model: nothing to check against
     assert loaded.height == 3
     with pytest.raises(InvalidParameterError) as e:
@@ -222,7 +271,16 @@ def test_conditions_are_checked_against_the_model_at_load(tmp_path) -> None:  # 
     with pytest.raises(InvalidParameterError, match="1 to 19 balls"):
         pmill_rs.compare(pmill_rs.Model.paper(), t, progress=False)
     # A speed the model's time step cannot follow is named at load too.
-    fast = pl.DataFrame({"observable": ["power_total"], "n_balls": [8], "rpm": [20000.0], "value": [5.0], "sigma": [0.1], "unit": ["W"]})
+    fast = pl.DataFrame(
+        {
+            "observable": ["power_total"],
+            "n_balls": [8],
+            "rpm": [20000.0],
+            "value": [5.0],
+            "sigma": [0.1],
+            "unit": ["W"],
+        }
+    )
     with pytest.raises(InvalidParameterError) as e:
         measurements.load(fast, pmill_rs.Model.paper())
     assert e.value.field == "rpm" and "cannot run at this speed" in str(e.value)  # type: ignore[attr-defined]
