@@ -460,6 +460,53 @@ def _check_predictions(p: Any, meas: pl.DataFrame, name: str) -> pl.DataFrame:
     return p
 
 
+def _kinetic_law(
+    t: pl.DataFrame, rate_constant: float | None
+) -> tuple[pl.DataFrame, dict[str, tuple[float, float]]]:
+    """The predictions of the ``reaction_fraction`` rows left to the kinetic law,
+    f = exp(-k E) with σ = k f σ_E, and k fitted (then in the returned dict, with its
+    standard error) unless ``rate_constant`` is given (kg/J)."""
+    fitted: dict[str, tuple[float, float]] = {}
+    kin = (
+        (pl.col("observable") == "reaction_fraction")
+        & (pl.col("prediction").is_null() | pl.col("prediction").is_nan())
+        & pl.col("specific_energy").is_not_null()
+        & pl.col("specific_energy").is_finite()
+    )
+    rsub = t.filter(kin)
+    if rsub.height:
+        f, sig = rsub["value"].to_numpy(), rsub["sigma"].to_numpy()
+        e, se = (
+            rsub["specific_energy"].to_numpy(),
+            np.nan_to_num(rsub["specific_energy_sigma"].fill_null(0.0).to_numpy(), nan=0.0),
+        )
+        if rate_constant is None:
+            k, sk = fit_rate_constant(f, sig, e, se)
+            fitted["rate_constant"] = (k, sk)
+        else:
+            k = float(rate_constant)
+        kp = _exact.exp(-k * e)
+        upd = pl.DataFrame(
+            {"row": rsub["row"], "_p": kp, "_ps": k * kp * se},
+            schema={"row": pl.Int64, "_p": pl.Float64, "_ps": pl.Float64},
+        )
+        t = (
+            t.join(upd, on="row", how="left", maintain_order="left")
+            .with_columns(
+                pl.when(pl.col("_p").is_not_null())
+                .then(pl.col("_p"))
+                .otherwise(pl.col("prediction"))
+                .alias("prediction"),
+                pl.when(pl.col("_p").is_not_null())
+                .then(pl.col("_ps"))
+                .otherwise(pl.col("prediction_sigma"))
+                .alias("prediction_sigma"),
+            )
+            .drop("_p", "_ps")
+        )
+    return t, fitted
+
+
 @takes_run_options(revolutions=50, warmup=5, workers=2)
 def compare(
     model: Any,
@@ -509,44 +556,7 @@ def compare(
     t = meas.join(p, on="row", how="left", maintain_order="left")
 
     # The kinetic law: reaction rows whose prediction is left to it.
-    fitted: dict[str, tuple[float, float]] = {}
-    kin = (
-        (pl.col("observable") == "reaction_fraction")
-        & (pl.col("prediction").is_null() | pl.col("prediction").is_nan())
-        & pl.col("specific_energy").is_not_null()
-        & pl.col("specific_energy").is_finite()
-    )
-    rsub = t.filter(kin)
-    if rsub.height:
-        f, sig = rsub["value"].to_numpy(), rsub["sigma"].to_numpy()
-        e, se = (
-            rsub["specific_energy"].to_numpy(),
-            np.nan_to_num(rsub["specific_energy_sigma"].fill_null(0.0).to_numpy(), nan=0.0),
-        )
-        if rate_constant is None:
-            k, sk = fit_rate_constant(f, sig, e, se)
-            fitted["rate_constant"] = (k, sk)
-        else:
-            k = float(rate_constant)
-        kp = _exact.exp(-k * e)
-        upd = pl.DataFrame(
-            {"row": rsub["row"], "_p": kp, "_ps": k * kp * se},
-            schema={"row": pl.Int64, "_p": pl.Float64, "_ps": pl.Float64},
-        )
-        t = (
-            t.join(upd, on="row", how="left", maintain_order="left")
-            .with_columns(
-                pl.when(pl.col("_p").is_not_null())
-                .then(pl.col("_p"))
-                .otherwise(pl.col("prediction"))
-                .alias("prediction"),
-                pl.when(pl.col("_p").is_not_null())
-                .then(pl.col("_ps"))
-                .otherwise(pl.col("prediction_sigma"))
-                .alias("prediction_sigma"),
-            )
-            .drop("_p", "_ps")
-        )
+    t, fitted = _kinetic_law(t, rate_constant)
     t = t.with_columns(
         pl.when(pl.col("note").is_null() & (pl.col("prediction").is_null() | pl.col("prediction").is_nan()))
         .then(pl.lit("no prediction"))
