@@ -22,12 +22,23 @@ All quantities are SI: m, kg, s, N, J, W, rad (rad/s for angular speeds).
 
 from __future__ import annotations
 
-from . import effects
-from . import calibration, comparison, diagnosis, kinematic, measurements, plot, study
-from . import synthetic, tracks, trajectory
-from .calibration import calibrate
-from .comparison import compare
-from .diagnosis import diagnose
+from . import (
+    analysis,
+    calibration,
+    comparison,
+    diagnosis,
+    effects,
+    kinematic,
+    measurements,
+    observables,
+    options,
+    plot,
+    predictions,
+    study,
+    synthetic,
+    tracks,
+    trajectory,
+)
 from ._api import DropTestResult, EventStream, Run, Summary, drop_test, simulate, stream
 from ._core import (
     CheckpointError,
@@ -39,6 +50,9 @@ from ._core import (
     __version__,
 )
 from ._core import event_columns as _event_columns
+from .analysis import compare
+from .calibration import calibrate
+from .diagnosis import diagnose
 
 #: Columns of the collision-event tables (``stream`` batches, ``Run.events``) and their
 #: units, in the core's schema order. ``ball_j`` is null for ball-wall events; positions
@@ -48,6 +62,10 @@ EVENT_COLUMNS: dict[str, str] = dict(_event_columns())
 __all__ = [
     "effects",
     "measurements",
+    "observables",
+    "options",
+    "predictions",
+    "analysis",
     "compare",
     "comparison",
     "calibrate",
