@@ -145,7 +145,10 @@ def _smooth(a: np.ndarray, window: int, h: float) -> tuple[np.ndarray, np.ndarra
     w = sliding_window_view(a, window, axis=0)
     p, v = w @ fp, w @ fv
     m = window // 2
-    pad = lambda z: np.concatenate([np.repeat(z[:1], m, axis=0), z, np.repeat(z[-1:], m, axis=0)], axis=0)  # noqa: E731
+
+    def pad(z: np.ndarray) -> np.ndarray:
+        return np.concatenate([np.repeat(z[:1], m, axis=0), z, np.repeat(z[-1:], m, axis=0)], axis=0)
+
     return pad(p), pad(v)
 
 

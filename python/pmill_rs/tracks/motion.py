@@ -13,8 +13,8 @@ import polars as pl
 
 from .. import _core
 from .. import measurements as _meas
-from ..comparison import departure_angle
 from ..errors import invalid
+from ..observables import departure_angle
 from .grid import _check_tracks, _condition_model, _conditions, _gaps, _grid, _smooth
 from .regression import _cluster_fit
 from .weak_form import weak_rows
@@ -290,7 +290,8 @@ def departures(
         "y": pl.Float64,
         "angle": pl.Float64,
     }
-    deps = pl.concat([p.cast(schema) for p in dep_parts]) if dep_parts else pl.DataFrame(schema=schema)  # type: ignore[arg-type]
+    empty = pl.DataFrame(schema=schema)  # type: ignore[arg-type]
+    deps = pl.concat([p.cast(schema) for p in dep_parts]) if dep_parts else empty
     return deps, pl.DataFrame(imp_rows, schema=schema)
 
 
