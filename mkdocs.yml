@@ -69,6 +69,7 @@ nav:
       - pmill_rs.effects: api/effects.md
       - pmill_rs.measurements: api/measurements.md
       - pmill_rs.comparison: api/comparison.md
+      - pmill_rs.predictions, observables: api/predictions.md
       - pmill_rs.calibration: api/calibration.md
       - pmill_rs.params: api/params.md
       - pmill_rs.options: api/options.md
