@@ -86,7 +86,7 @@ def test_same_json_with_another_hash_seed_and_worker_count(here: str) -> None:
     env = {**os.environ, "PYTHONHASHSEED": "12345"}
     code = (
         f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); "
-        "import test_determinism as t; sys.stdout.write(t.fixed_diagnosis_json(workers=1))"
+        "import test_determinism as t; sys.stdout.write(t.fixed_diagnosis_json(workers=3))"
     )
     out = subprocess.run(
         [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900, check=True
