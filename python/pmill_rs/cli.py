@@ -83,12 +83,17 @@ def _own_data(sub: Any, name: str, help: str) -> argparse.ArgumentParser:
     c.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
     c.add_argument("--revolutions", type=float, default=None, help="recorded vial revolutions per condition")
     c.add_argument("--warmup", type=float, default=5, help="warm-up revolutions (default 5)")
-    g = c.add_mutually_exclusive_group()
-    g.add_argument(
-        "--progress", dest="progress", action="store_true", default=None, help="always show progress"
-    )
-    g.add_argument("--no-progress", dest="progress", action="store_false", help="never show progress")
+    _add_progress(c, "progress")
     return c
+
+
+def _add_progress(parser: Any, what: str) -> None:
+    """``--progress`` / ``--no-progress`` (default: shown when stderr is a terminal)."""
+    g = parser.add_mutually_exclusive_group()
+    g.add_argument(
+        "--progress", dest="progress", action="store_true", default=None, help=f"always show {what}"
+    )
+    g.add_argument("--no-progress", dest="progress", action="store_false", help=f"never show {what}")
 
 
 def _add_run(sub: Any) -> None:
@@ -113,13 +118,7 @@ def _add_run(sub: Any) -> None:
         help="write the collision events to FILE.parquet or FILE.csv",
     )
     r.add_argument("--json", action="store_true", help="print the summary as JSON")
-    prog = r.add_mutually_exclusive_group()
-    prog.add_argument(
-        "--progress", dest="progress", action="store_true", default=None, help="always show the progress bar"
-    )
-    prog.add_argument(
-        "--no-progress", dest="progress", action="store_false", help="never show the progress bar"
-    )
+    _add_progress(r, "the progress bar")
 
 
 def _add_drop_test(sub: Any) -> None:
@@ -164,13 +163,7 @@ def _add_reproduce(sub: Any) -> None:
         action="store_true",
         help="rerun every condition (default: reuse those finished in OUT/cache by an interrupted run)",
     )
-    qp = q.add_mutually_exclusive_group()
-    qp.add_argument(
-        "--progress", dest="progress", action="store_true", default=None, help="always show the progress bar"
-    )
-    qp.add_argument(
-        "--no-progress", dest="progress", action="store_false", help="never show the progress bar"
-    )
+    _add_progress(q, "the progress bar")
 
 
 def _add_demo(sub: Any) -> None:
@@ -189,13 +182,7 @@ def _add_demo(sub: Any) -> None:
         "--revolutions", type=float, default=None, help="recorded revolutions per condition (default 15)"
     )
     m.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
-    mp = m.add_mutually_exclusive_group()
-    mp.add_argument(
-        "--progress", dest="progress", action="store_true", default=None, help="always show progress messages"
-    )
-    mp.add_argument(
-        "--no-progress", dest="progress", action="store_false", help="never show progress messages"
-    )
+    _add_progress(m, "progress messages")
 
 
 def _add_template(sub: Any) -> None:
