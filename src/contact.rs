@@ -203,6 +203,16 @@ impl ContactMap {
         }
     }
 
+    /// A map holding `records` (contacts in progress, in creation order, no pair twice).
+    pub(crate) fn from_records(n_balls: usize, records: Vec<ContactRecord>) -> Self {
+        let mut map = ContactMap::new(n_balls);
+        for (k, rec) in records.iter().enumerate() {
+            *map.slot_mut(rec.i, rec.j) = k as u32;
+        }
+        map.records = records;
+        map
+    }
+
     /// The contacts in progress.
     pub fn records(&self) -> &[ContactRecord] {
         &self.records

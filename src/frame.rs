@@ -44,14 +44,14 @@ pub struct WallKinematics {
     /// Rotation taking integration-frame axes to vial-frame (arm) axes (rad).
     pub to_vial: f64,
     /// sin and cos of `to_vial` (lab frame; 0 and 1 in the rotating frame).
-    sin_to_vial: f64,
-    cos_to_vial: f64,
+    pub(crate) sin_to_vial: f64,
+    pub(crate) cos_to_vial: f64,
     /// Arm angular velocity Ω (rad/s).
     pub omega: f64,
     /// dΩ/dt (rad/s²).
     pub omega_dot: f64,
     /// Arm radius L (m): the mill axis sits at (−L, 0) in the vial frame.
-    arm_radius: f64,
+    pub(crate) arm_radius: f64,
 }
 
 impl WallKinematics {

@@ -34,6 +34,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod batch;
 pub mod books;
 pub mod broad_phase;
 pub mod catalog;
@@ -58,6 +59,7 @@ pub mod timestep;
 #[cfg(feature = "python")]
 mod python;
 
+pub use batch::{Batch, LanePlan};
 pub use contact::{CollisionEvent, ContactKind, WALL};
 pub use dissipation::Dissipation;
 pub use error::{PmillError, Result};

@@ -114,32 +114,32 @@ pub struct Simulation {
     /// The user's description and what it resolves to: the step loop reads the resolved
     /// laws, body forces and kinematics (both saved, and checked against each other on
     /// restore).
-    physics: Physics,
+    pub(crate) physics: Physics,
     /// Ball state.
     pub balls: BallState,
     /// Simulated time (s).
     pub time: f64,
     /// Steps taken.
     pub step: u64,
-    contacts: ContactMap,
-    ledger: EnergyLedger,
-    observers: Observers,
+    pub(crate) contacts: ContactMap,
+    pub(crate) ledger: EnergyLedger,
+    pub(crate) observers: Observers,
     /// Finished events not yet drained (only when `record_events` is on).
-    pending: Vec<CollisionEvent>,
-    record_events: bool,
+    pub(crate) pending: Vec<CollisionEvent>,
+    pub(crate) record_events: bool,
     /// Sample every ball's vial-frame state every this many steps (0 = off).
-    trajectory_every: u64,
+    pub(crate) trajectory_every: u64,
     /// Trajectory samples not yet drained.
-    trajectory: Vec<TrajectorySample>,
+    pub(crate) trajectory: Vec<TrajectorySample>,
     #[serde(skip)]
-    scratch: Scratch,
+    pub(crate) scratch: Scratch,
 }
 
 /// Per-step working arrays (not saved: rebuilt from the physics on restore).
 #[derive(Debug, Clone, Default)]
-struct Scratch {
-    derived: Derived,
-    exprs: crate::expr::CompiledExpressions,
+pub(crate) struct Scratch {
+    pub(crate) derived: Derived,
+    pub(crate) exprs: crate::expr::CompiledExpressions,
     /// Predicted full-step velocities v* and spins ω* (see the module docs).
     vpred: Vec<Vector2<f64>>,
     wpred: Vec<f64>,
@@ -152,7 +152,7 @@ struct Scratch {
 }
 
 impl Scratch {
-    fn new(physics: &Model) -> Result<Self> {
+    pub(crate) fn new(physics: &Model) -> Result<Self> {
         let n = physics.balls.count;
         Ok(Scratch {
             derived: Derived::new(physics),
@@ -746,7 +746,7 @@ impl Simulation {
 
     /// Stage 6a: this step's work and dissipation into the ledger and the revolution in
     /// progress (which closes if the step crossed its end).
-    fn close_books(&mut self, books: &StepBooks) {
+    pub(crate) fn close_books(&mut self, books: &StepBooks) {
         self.ledger.book_step(books);
         self.observers.on_step_end(self.time, &books.flows());
     }
@@ -762,21 +762,9 @@ impl Simulation {
         let radius = physics.balls.radius;
         let (mut released_t, mut released_roll) = (0.0, 0.0);
         self.contacts.sweep_ceased(self.step, |rec| {
-            let mut ev = rec.event;
-            ev.duration = t - ev.start_time;
-            // Energy left in the tangential and rolling springs when the surfaces part is
-            // lost: the free Kelvin element relaxes through its dashpot.
-            let law = if rec.j == WALL {
-                &physics.ball_wall
-            } else {
-                &physics.ball_ball
-            };
-            let left = law.stored_energy(0.0, radius, rec.shape, &rec.state);
-            let left_t = law.tangential.stored_energy(&rec.state);
-            ev.dissipation.tangential_dashpot += left_t;
-            ev.dissipation.rolling += left - left_t;
+            let (ev, left_t, left_roll) = finish_episode(physics, radius, t, rec);
             released_t += left_t;
-            released_roll += left - left_t;
+            released_roll += left_roll;
             observers.on_event(&ev);
             if record {
                 pending.push(ev);
@@ -857,6 +845,31 @@ impl Simulation {
         sim.scratch = Scratch::new(&sim.physics)?;
         Ok(sim)
     }
+}
+
+/// The event of a contact that ceased at time `t`, and the energy left in its tangential
+/// and rolling springs (J), which is lost: the free Kelvin element relaxes through its
+/// dashpot when the surfaces part. The event's tangential-dashpot and rolling channels
+/// include it.
+#[inline]
+pub(crate) fn finish_episode(
+    physics: &Physics,
+    radius: f64,
+    t: f64,
+    rec: &ContactRecord,
+) -> (CollisionEvent, f64, f64) {
+    let mut ev = rec.event;
+    ev.duration = t - ev.start_time;
+    let law = if rec.j == WALL {
+        &physics.ball_wall
+    } else {
+        &physics.ball_ball
+    };
+    let left = law.stored_energy(0.0, radius, rec.shape, &rec.state);
+    let left_t = law.tangential.stored_energy(&rec.state);
+    ev.dissipation.tangential_dashpot += left_t;
+    ev.dissipation.rolling += left - left_t;
+    (ev, left_t, left - left_t)
 }
 
 /// Add the body effects' and body expressions' forces on one ball (at `pos`, moving at `v`
@@ -959,7 +972,7 @@ fn contact_expressions(
 
 /// The record of a contact first seen at time `t`: a fresh history, and the episode's
 /// impact point (vial frame) and impact speeds from this step's kinematics.
-fn new_record(i: u32, j: u32, t: f64, point: Vector2<f64>, kin: &ContactKinematics) -> ContactRecord {
+pub(crate) fn new_record(i: u32, j: u32, t: f64, point: Vector2<f64>, kin: &ContactKinematics) -> ContactRecord {
     ContactRecord {
         i,
         j,

@@ -41,6 +41,7 @@ from . import (
 )
 from ._api import DropTestResult, EventStream, Run, Summary, drop_test, simulate, stream
 from ._core import (
+    Batch,
     CheckpointError,
     InvalidParameterError,
     Model,
@@ -53,6 +54,7 @@ from ._core import event_columns as _event_columns
 from .analysis import compare
 from .calibration import calibrate
 from .diagnosis import diagnose
+from .many import simulate_many
 
 #: Columns of the collision-event tables (``stream`` batches, ``Run.events``) and their
 #: units, in the core's schema order. ``ball_j`` is null for ball-wall events; positions
@@ -81,6 +83,8 @@ __all__ = [
     "Model",
     "Simulation",
     "simulate",
+    "simulate_many",
+    "Batch",
     "stream",
     "drop_test",
     "Run",

@@ -4,6 +4,7 @@
 
 mod args;
 mod arrow;
+mod batch;
 mod catalog;
 mod droptest;
 mod effects;
@@ -25,6 +26,7 @@ fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     errors::register(m)?;
     m.add_class::<model::PyModel>()?;
     m.add_class::<simulation::PySimulation>()?;
+    m.add_class::<batch::PyBatch>()?;
     m.add_function(wrap_pyfunction!(droptest::drop_test, m)?)?;
     m.add_function(wrap_pyfunction!(catalog::effect_catalog, m)?)?;
     m.add_function(wrap_pyfunction!(catalog::effect_search, m)?)?;

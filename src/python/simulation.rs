@@ -45,6 +45,16 @@ pub struct PySimulation {
 }
 
 impl PySimulation {
+    /// The core simulation.
+    pub(crate) fn core(&self) -> &Simulation {
+        &self.sim
+    }
+
+    /// Wrap a core simulation (a batch's lane handed back).
+    pub(crate) fn from_core(sim: Simulation) -> Self {
+        Self::wrap(sim)
+    }
+
     fn wrap(sim: Simulation) -> Self {
         PySimulation {
             sim,
