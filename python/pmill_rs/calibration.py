@@ -56,7 +56,6 @@ from typing import Any, Sequence
 
 import numpy as np
 import polars as pl
-from scipy.optimize import minimize, minimize_scalar
 
 from . import _core, _exact
 from . import measurements as _meas
@@ -407,6 +406,8 @@ def _search_one(
     lo, hi = us[max(j - 1, 0)], us[min(j + 1, len(us) - 1)]
     obj.phase = "refine"
     if not noisy:
+        from scipy.optimize import minimize_scalar  # lazy: scipy costs ~0.5 s at import
+
         res = minimize_scalar(
             lambda u: obj.of_u([u]),
             bounds=(lo, hi),
@@ -489,6 +490,8 @@ def _search_many(
         opts.update({"initial_simplex": np.array(simplex), "fatol": fatol, "adaptive": len(axes) > 2})
     else:
         opts.update({"ftol": 1e-10 if not mill else 1e-4})
+    from scipy.optimize import minimize  # lazy: scipy costs ~0.5 s at import
+
     res = minimize(obj.of_u, x_start, method=method_, bounds=[(0.0, 1.0)] * len(axes), options=opts)
     return _Search(used, str(res.message))
 

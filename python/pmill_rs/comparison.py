@@ -79,7 +79,6 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 import polars as pl
-from scipy.special import chdtrc  # χ² survival function (what scipy.stats.chi2.sf calls, not its import time)
 
 from . import _core, _exact
 from . import measurements as _meas
@@ -205,6 +204,10 @@ class Comparison:
         ``chi2``, ``chi2_dof``, ``p_value`` (of χ² at dof), ``nrmse``. Per-observable dof
         subtract only the kinetic rate constant (from ``reaction_fraction``); the overall
         dof also subtract ``n_fitted``."""
+        # χ² survival function (what scipy.stats.chi2.sf calls, not its import time); lazy:
+        # scipy costs ~0.5 s at import.
+        from scipy.special import chdtrc
+
         rows = []
         t = self.table
         names = [o for o in OBSERVABLES if o in set(t["observable"].to_list())]

@@ -66,7 +66,6 @@ from typing import Any
 
 import numpy as np
 import polars as pl
-from scipy.optimize import brentq
 
 from . import _core
 from . import measurements as _meas
@@ -207,6 +206,8 @@ class Kinematic:
                 "geometry", (L, rho, k), "the departing ball never returns to the wall within two revolutions"
             )
         i = int(idx[0])
+        from scipy.optimize import brentq  # lazy: scipy costs ~0.5 s at import
+
         tf = float(brentq(gap, ts[i], ts[i + 1], xtol=1e-15, rtol=1e-13))
         centre = L * np.array([math.cos(omega * tf), math.sin(omega * tf)])
         xf = x0 + v0 * tf

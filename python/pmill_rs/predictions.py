@@ -33,7 +33,6 @@ from typing import Any, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 import polars as pl
-from scipy.optimize import minimize_scalar
 
 from . import _core, _exact
 from . import measurements as _meas
@@ -623,6 +622,8 @@ def fit_rate_constant(
     vals = [_kinetic_chi2(math.exp(g), f, sigma, energy, energy_sigma) for g in grid]
     j = int(np.argmin(vals))
     a, b = grid[max(j - 1, 0)], grid[min(j + 1, grid.size - 1)]
+    from scipy.optimize import minimize_scalar  # lazy: scipy costs ~0.5 s at import
+
     res = minimize_scalar(
         lambda g: _kinetic_chi2(math.exp(g), f, sigma, energy, energy_sigma),
         bounds=(a, b),
