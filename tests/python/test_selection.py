@@ -1,6 +1,14 @@
 """Forward selection over the catalog and mis-set parameters (opt-in: ``select=True``,
 ``parameters=True``), the joint refit and the probabilities of the candidate sets. Small
-configurations as in ``test_diagnose.py``; the held-out rates belong to a benchmark."""
+configurations as in ``test_diagnose.py``; the held-out rates belong to a benchmark.
+
+The strict xfail with two hidden effects (3 min, a full forward selection, expected to fail
+until the diagnosis issue is fixed) is marked slow: its case, wall damping 1.4e9 +
+wall friction 0.3 under ``select=True, parameters=True``, is the first pair of
+``python benches/diagnose_bench.py --selection``, and it runs with::
+
+    python -m pytest -m slow tests/python/test_selection.py
+"""
 
 from __future__ import annotations
 
@@ -42,6 +50,7 @@ def test_parameter_candidates() -> None:
     assert e.value.field == "max_effects"
 
 
+@pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
     reason=(
