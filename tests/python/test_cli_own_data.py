@@ -1,26 +1,38 @@
 """The command line on the user's own data: `pmill template`, `compare`, `diagnose`,
-`calibrate` with `--mill MILL.toml` and `--json`, and their exit codes."""
+`calibrate` with `--mill MILL.toml` and `--json`, and their exit codes.
+
+Each command runs in this process through :func:`pmill_rs.cli.main` (what ``python -m
+pmill_rs`` calls; ``test_cli.py`` runs that entry point in subprocesses), with its own
+stdout and stderr and an empty run cache, as a fresh process would have."""
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import polars as pl
 import pytest
 
 import pmill_rs
-from pmill_rs import measurements
+from pmill_rs import measurements, predictions
+from pmill_rs.cli import main
 
 SHORT = ("--revolutions", "2", "--warmup", "1", "--no-progress")
 
 
-def _cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "pmill_rs", *args], capture_output=True, text=True, timeout=timeout
-    )
+def _cli(*args: str) -> subprocess.CompletedProcess[str]:
+    """``pmill ARGS``: its exit code, stdout and stderr."""
+    out, err = io.StringIO(), io.StringIO()
+    predictions.clear_cache()  # nothing carried over from an earlier command
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(list(args))
+        except SystemExit as e:  # argparse's own errors
+            code = e.code if isinstance(e.code, int) else 2
+    return subprocess.CompletedProcess(["pmill", *args], code, out.getvalue(), err.getvalue())
 
 
 def test_template_reads_back_and_two_filled_rows_compare(tmp_path: Path) -> None:
