@@ -3,6 +3,7 @@ tracks (``pmill_rs.tracks``). Seeds here (7, 8, 9) are not the benchmark's (11, 
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +38,25 @@ def force(fx: str, fy: str, c: float):
     return lambda m: m.with_expression("hidden", fx=fx, fy=fy, c=c)
 
 
+# The same tracks and fits serve several tests (both are deterministic: fixed seeds, and
+# the regression's bags from its own ``seed``): each is made once per session.
+@functools.cache
+def forced_tracks(fx: str, fy: str, c: float) -> pl.DataFrame:
+    """:func:`three_fillings` with the missing force (fx, fy, c), 20 µm noise, seed 9."""
+    return three_fillings(force(fx, fy, c), seed=9)
+
+
+@functools.cache
+def forced_fit(fx: str, fy: str, c: float, model: pmill_rs.Model) -> tracks.TrackRegression:
+    return tracks.regress(forced_tracks(fx, fy, c), model)
+
+
+@functools.cache
+def ratio_tracks(ratio: float) -> pl.DataFrame:
+    """:func:`three_fillings` of a mill with the speed ratio ``ratio``, seed 7."""
+    return three_fillings(None, seed=7, speed_ratio=ratio)
+
+
 @pytest.fixture(scope="module")
 def model() -> pmill_rs.Model:
     return pmill_rs.Model.paper()
@@ -45,6 +65,11 @@ def model() -> pmill_rs.Model:
 @pytest.fixture(scope="module")
 def null_tracks() -> pl.DataFrame:
     return three_fillings(None, seed=8)
+
+
+@pytest.fixture(scope="module")
+def null_fit(model, null_tracks) -> tracks.TrackRegression:
+    return tracks.regress(null_tracks, model)
 
 
 def test_weak_form_is_exact_on_a_noise_free_free_flight(model) -> None:
@@ -56,15 +81,15 @@ def test_weak_form_is_exact_on_a_noise_free_free_flight(model) -> None:
     assert rows.model_scale == pytest.approx(92, rel=0.1)
 
 
-def test_pointwise_residual_is_noise_bound_where_the_weak_one_is_not(model, null_tracks) -> None:
-    weak = tracks.regress(null_tracks, model)
+def test_pointwise_residual_is_noise_bound_where_the_weak_one_is_not(model, null_tracks, null_fit) -> None:
+    weak = null_fit
     point = tracks.pointwise_baseline(null_tracks, model)
     assert point.rms_before > 100 * weak.rms_before
     assert weak.rms_before < 3.0
 
 
-def test_no_term_on_null_tracks(model, null_tracks) -> None:
-    fit = tracks.regress(null_tracks, model)
+def test_no_term_on_null_tracks(model, null_fit) -> None:
+    fit = null_fit
     assert not fit.found, fit.summary()
     assert fit.table["inclusion"].max() < 0.5
     assert fit.add_to(model) is model
@@ -88,8 +113,7 @@ def test_no_term_on_the_independent_tracks(model) -> None:
     ],
 )
 def test_finds_the_missing_force_through_20um_noise(model, fx, fy, c, term, sign) -> None:
-    tr = three_fillings(force(fx, fy, c), seed=9)
-    fit = tracks.regress(tr, model)
+    fit = forced_fit(fx, fy, c, model)
     assert set(fit.terms) == {term}, fit.summary()
     value, err = fit.terms[term]
     assert value == pytest.approx(sign * c, rel=0.10), fit.summary()
@@ -108,8 +132,8 @@ def test_quadratic_drag_through_50um_noise(model) -> None:
 
 
 def test_the_found_law_added_in_one_call_leaves_nothing_to_find(model) -> None:
-    tr = three_fillings(force("-c*mass*ux", "-c*mass*uy", 3.0), seed=9)
-    fit = tracks.regress(tr, model)
+    tr = forced_tracks("-c*mass*ux", "-c*mass*uy", 3.0)
+    fit = forced_fit("-c*mass*ux", "-c*mass*uy", 3.0, model)
     better = fit.add_to(model)
     assert "found" in better.expressions
     again = tracks.regress(tr, better)
@@ -130,7 +154,7 @@ def test_spin_terms_need_a_spin_column(model) -> None:
 
 @pytest.mark.parametrize("ratio", [-1.30, -1.22])
 def test_speed_ratio_read_from_the_tracks(model, ratio) -> None:
-    tr = three_fillings(None, seed=7, speed_ratio=ratio)
+    tr = ratio_tracks(ratio)
     kin = tracks.kinematics(tr, model)  # the model still has the nominal -1.25
     assert kin.model_speed_ratio == -1.25
     k, dk = kin.speed_ratio
@@ -245,7 +269,7 @@ def test_bad_tracks_get_clear_errors(model, null_tracks) -> None:
 
 
 def test_track_speeds_join_the_comparison_and_pin_the_speed_ratio(model) -> None:
-    tr = three_fillings(None, seed=7, speed_ratio=-1.30)
+    tr = ratio_tracks(-1.30)
     obs = tracks.observables(tr, model)
     assert set(obs["observable"]) == {"arm_speed", "wall_speed"} and obs.height == 6
     meas = synthetic.measurements(
@@ -293,8 +317,8 @@ def test_the_found_law_lowers_the_error_on_the_tables_too(model) -> None:
 def test_a_found_magnus_law_is_evaluated_with_the_tracks_spin(model) -> None:
     # The law found goes back into the weak form through the model's expression effect,
     # evaluated with the tracks' own spin: nothing is left to find.
-    tr = three_fillings(force("-c*mass*spin*uy", "c*mass*spin*ux", 0.03), seed=9)
-    fit = tracks.regress(tr, model)
+    tr = forced_tracks("-c*mass*spin*uy", "c*mass*spin*ux", 0.03)
+    fit = forced_fit("-c*mass*spin*uy", "c*mass*spin*ux", 0.03, model)
     assert set(fit.terms) == {"spin*z×u"}
     again = tracks.regress(tr, fit.add_to(model))
     assert not again.found, again.summary()
