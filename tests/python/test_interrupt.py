@@ -39,7 +39,7 @@ def test_reproduce_interrupted_half_way_resumes_to_the_same_numbers(tmp_path) ->
     # reuses those (OUT/cache) and writes the same sweep.csv as a clean run.
     import polars as pl
 
-    args = ["--balls", "3", "4", "5", "6", "--revolutions", "40", "--warmup", "1", "--no-progress"]
+    args = ["--balls", "3", "4", "5", "6", "--revolutions", "20", "--warmup", "1", "--no-progress"]
     cmd = [sys.executable, "-m", "pmill_rs", "reproduce", *args]
     out = tmp_path / "interrupted"
     p = subprocess.Popen([*cmd, "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
