@@ -72,6 +72,7 @@ def test_a_2000_revolution_stream_peaks_as_a_50_revolution_one() -> None:
 
 def test_kept_events_cost_their_size() -> None:
     # Resident memory held by the kept events (the peak may sit at the imports instead).
-    n, _, grown = _run(400, keep=True)
+    # 200 revolutions (90 000 events) give the same bytes per event as 400 (190 and 198).
+    n, _, grown = _run(200, keep=True)
     per_event = grown / n
     assert 50 <= per_event <= 400, per_event  # bytes per kept event (README: ~150 MB per million)
