@@ -10,6 +10,8 @@
 //! Further groups: `effect_cost` (a built-in effect against the same effect as
 //! expressions), `auto_dt` (simulated seconds per wall second with `dt = "auto"` against
 //! dt = 1e-6 s) and `many_balls` (cost per ball-step from 16 to 1000 balls).
+//! `batch`: eight paper-model variants per ball count stepped alone and as SIMD lanes of
+//! a `Batch` (mill-steps per second; the ratio is the batch's gain per core).
 //! `cargo bench --bench step -- auto_dt` runs one group.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
@@ -142,9 +144,90 @@ fn bench_many_balls(c: &mut Criterion) {
     group.finish();
 }
 
+/// Eight paper-model variants of `n` balls (e = 0.5 and 0.3, wall damping, wall friction,
+/// drag, a slow mill), warmed up 3 revolutions.
+fn variants(n: usize) -> Vec<Simulation> {
+    let b = Model::paper(n, 0.5).unwrap();
+    let h = Model::paper(n, 0.3).unwrap();
+    let ms = vec![
+        b.clone(),
+        h.clone(),
+        b.with_effect("wall_damping", &[("normal_damping", 1.5e9)]).unwrap(),
+        b.with_effect("wall_friction", &[("friction", 0.3)]).unwrap(),
+        b.with_effect("wall_friction", &[("friction", 0.6)]).unwrap(),
+        b.with_effect("viscous_drag", &[("coefficient", 0.03)]).unwrap(),
+        b.with_effect("mill_speed_factor", &[("factor", 0.95)]).unwrap(),
+        h.with_effect("wall_friction", &[("friction", 0.4)]).unwrap(),
+    ];
+    ms.into_iter()
+        .map(|m| {
+            let mut s = Simulation::new(m).unwrap();
+            s.run_steps(s.steps_for_revolutions(3.0)).unwrap();
+            s
+        })
+        .collect()
+}
+
+/// Many mills per step: eight variants stepped one after another as `Simulation`s
+/// (`alone_N`) and together as lanes of `Batch`es as wide as this CPU allows (`lanes_N`),
+/// dt = 1e-6 s; throughput in mill-steps. The ratio of the two is the batch's gain per core.
+fn bench_batch(c: &mut Criterion) {
+    use pmill_rs::{Batch, LanePlan};
+    const PER_MILL: u64 = 2_500;
+    let width = pmill_rs::batch::lane_width();
+    let mut group = c.benchmark_group("batch");
+    group.throughput(Throughput::Elements(8 * PER_MILL));
+    group.sample_size(20);
+    for n in [4usize, 8, 12, 16] {
+        let start = variants(n);
+        group.bench_function(format!("alone_{n}"), |b| {
+            b.iter_batched(
+                || start.clone(),
+                |mut sims| {
+                    for s in &mut sims {
+                        s.run_steps(PER_MILL).unwrap();
+                    }
+                    black_box(sims)
+                },
+                BatchSize::LargeInput,
+            )
+        });
+        group.bench_function(format!("lanes_{n}"), |b| {
+            b.iter_batched(
+                || {
+                    start
+                        .chunks(width)
+                        .map(|chunk| {
+                            let mut batch = Batch::new(chunk.to_vec()).unwrap();
+                            for (k, s) in chunk.iter().enumerate() {
+                                let plan = LanePlan {
+                                    reset_at: None,
+                                    record_events_after_reset: false,
+                                    until: s.step + PER_MILL,
+                                };
+                                batch.set_plan(k, plan).unwrap();
+                            }
+                            batch
+                        })
+                        .collect::<Vec<_>>()
+                },
+                |mut batches| {
+                    for batch in &mut batches {
+                        while batch.advance(u64::MAX) {}
+                    }
+                    black_box(batches)
+                },
+                BatchSize::LargeInput,
+            )
+        });
+    }
+    group.finish();
+}
+
 criterion_group!(
     benches,
     bench_steps,
+    bench_batch,
     bench_expression_cost,
     bench_auto_time_step,
     bench_many_balls

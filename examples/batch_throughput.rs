@@ -42,8 +42,8 @@ fn main() {
         if only.is_some() {
             // For a profiler: the batched run alone, once.
             let mut b = Batch::new(start[..width.min(start.len())].to_vec()).unwrap();
-            for k in 0..b.len() {
-                let until = start[k].step + steps;
+            for (k, s) in start.iter().enumerate().take(b.len()) {
+                let until = s.step + steps;
                 b.set_plan(
                     k,
                     LanePlan {
@@ -68,8 +68,8 @@ fn main() {
             let t = Instant::now();
             for chunk in start.chunks(width) {
                 let mut b = Batch::new(chunk.to_vec()).unwrap();
-                for k in 0..chunk.len() {
-                    let until = chunk[k].step + steps;
+                for (k, s) in chunk.iter().enumerate() {
+                    let until = s.step + steps;
                     b.set_plan(
                         k,
                         LanePlan {

@@ -21,6 +21,9 @@
 //! in its lane's record order, contacts that cease (events), the energy books and the
 //! observers (departures, maps, histograms), the divergence guard.
 
+// Lane loops index several arrays with one lane number: the form the vectoriser reads.
+#![allow(clippy::needless_range_loop)]
+
 use super::simd::{F, M};
 use crate::books::StepBooks;
 use crate::contact::{CollisionEvent, ContactKind, ContactMap, ContactRecord, WALL};

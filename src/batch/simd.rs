@@ -5,6 +5,9 @@
 //! are kept exactly: `a * b + c` stays a multiply then an add (Rust never fuses them),
 //! comparisons are IEEE's, `max` is `f64::max`, `signum` is `f64::signum`.
 
+// Lane loops index several arrays with one lane number: the form the vectoriser reads.
+#![allow(clippy::needless_range_loop)]
+
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
 /// An f64 in each of `L` lanes.
@@ -143,34 +146,6 @@ impl<const L: usize> M<L> {
         F(r)
     }
 
-    /// `a` where set, `b` elsewhere, for masks.
-    #[inline(always)]
-    pub(crate) fn select_mask(self, a: M<L>, b: M<L>) -> M<L> {
-        let mut r = [false; L];
-        for l in 0..L {
-            r[l] = if self.0[l] { a.0[l] } else { b.0[l] };
-        }
-        M(r)
-    }
-
-    #[inline(always)]
-    pub(crate) fn and(self, o: M<L>) -> M<L> {
-        let mut r = [false; L];
-        for l in 0..L {
-            r[l] = self.0[l] & o.0[l];
-        }
-        M(r)
-    }
-
-    #[inline(always)]
-    pub(crate) fn or(self, o: M<L>) -> M<L> {
-        let mut r = [false; L];
-        for l in 0..L {
-            r[l] = self.0[l] | o.0[l];
-        }
-        M(r)
-    }
-
     #[inline(always)]
     pub(crate) fn not(self) -> M<L> {
         let mut r = [false; L];
@@ -187,15 +162,5 @@ impl<const L: usize> M<L> {
             a |= self.0[l];
         }
         a
-    }
-
-    /// 1 where set, 0 elsewhere.
-    #[inline(always)]
-    pub(crate) fn count(self) -> [u32; L] {
-        let mut r = [0; L];
-        for l in 0..L {
-            r[l] = self.0[l] as u32;
-        }
-        r
     }
 }
