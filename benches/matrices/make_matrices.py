@@ -1,0 +1,196 @@
+"""Writes benches/matrices/development.json and heldout.json: deterministic, no randomness.
+
+    python benches/matrices/make_matrices.py benches/matrices
+
+The files are committed; the held-out one (its seeds and case list) before its first run. Changing
+this script changes no committed matrix: a new held-out matrix gets a new file, committed before
+its first run."""
+
+import json
+import sys
+from pathlib import Path
+
+#: refsim key -> (pmill_rs effect, parameter path); qdrag is outside the catalog.
+MAP = {
+    "mu_wall": ("wall_friction", "wall_friction.friction"),
+    "cn_wall": ("wall_damping", "wall_damping.normal_damping"),
+    "roll": ("rolling_resistance", "rolling_resistance.coefficient"),
+    "floor": ("floor_friction", "floor_friction.friction"),
+    "drag": ("viscous_drag", "viscous_drag.coefficient"),
+    "qdrag": ("outside", None),
+    "rpm_factor": ("mill_speed_factor", "mill_speed_factor.factor"),
+    "ratio": ("speed_ratio", "speed_ratio"),
+}
+#: Condition sets: the multistable ones hold the 5- and 6-ball fillings.
+MULTISTABLE = [
+    "5:300,6:300,8:300,10:300,12:300",
+    "5:250,6:250,9:250,6:350,10:350,14:350",
+    "5:250,6:250,11:250",
+    "5:300,6:300,9:300,13:300",
+]
+STABLE = [
+    "7:300,9:300,11:300,13:300",
+    "7:250,10:250,13:250,8:350,12:350",
+    "8:250,11:250,14:250",
+    "7:300,10:300,12:300,14:300,9:350,13:350",
+]
+DROPS = ["0.5,1,2,4", "none", "0.75,1.5,3"]
+
+DEV = {
+    "singles": {
+        "mu_wall": (0.35, 0.45),
+        "cn_wall": (1.3e9, 1.8e9),
+        "roll": (0.02, 0.05),
+        "floor": (0.15, 0.3),
+        "drag": (0.05, 0.15),
+        "qdrag": (0.03, 0.08),
+    },
+    "speed": [("rpm_factor", 0.95), ("rpm_factor", 1.04), ("ratio", -1.20), ("ratio", -1.20)],
+    "pairs": [
+        {"mu_wall": 0.45, "roll": 0.03},
+        {"mu_wall": 0.35, "cn_wall": 1.5e9},
+        {"cn_wall": 1.3e9, "drag": 0.1},
+        {"floor": 0.2, "rpm_factor": 0.95},
+        {"roll": 0.05, "drag": 0.08},
+        {"mu_wall": 0.4, "floor": 0.25},
+        {"cn_wall": 1.6e9, "roll": 0.04},
+        {"drag": 0.1, "rpm_factor": 1.04},
+        {"floor": 0.3, "cn_wall": 1.4e9},
+        {"roll": 0.03, "floor": 0.15},
+    ],
+    "extra": [("drag", 0.1), ("qdrag", 0.05)],
+    "nulls": 10,
+    "seed0": 1001,
+    "start0": 1,
+    "flip": 0,
+}
+HELDOUT = {
+    "singles": {
+        "mu_wall": (0.3, 0.5),
+        "cn_wall": (1.2e9, 1.7e9),
+        "roll": (0.025, 0.06),
+        "floor": (0.12, 0.35),
+        "drag": (0.06, 0.13),
+        "qdrag": (0.04, 0.07),
+    },
+    "speed": [("rpm_factor", 0.95), ("rpm_factor", 1.04), ("ratio", -1.20), ("ratio", -1.20)],
+    "pairs": [
+        {"mu_wall": 0.4, "roll": 0.02},
+        {"mu_wall": 0.3, "cn_wall": 1.6e9},
+        {"cn_wall": 1.4e9, "drag": 0.12},
+        {"floor": 0.25, "rpm_factor": 0.95},
+        {"roll": 0.04, "drag": 0.1},
+        {"mu_wall": 0.45, "floor": 0.2},
+        {"cn_wall": 1.5e9, "roll": 0.05},
+        {"drag": 0.07, "rpm_factor": 1.04},
+        {"floor": 0.3, "cn_wall": 1.3e9},
+        {"roll": 0.035, "floor": 0.25},
+    ],
+    "extra": [("drag", 0.09), ("qdrag", 0.06)],
+    "nulls": 10,
+    "seed0": 2001,
+    "start0": 101,
+    "flip": 1,
+}
+
+
+def tracks_for(mill: str) -> str:
+    rpm = mill.split(",")[0].split(":")[1]
+    return f"6:{rpm},10:{rpm}"
+
+
+def truth_of(effects: dict) -> dict:
+    items = []
+    for k, v in sorted(effects.items()):
+        eff, path = MAP[k]
+        kind = "outside" if eff == "outside" else ("parameter" if k in ("rpm_factor", "ratio") else "effect")
+        t = {"refsim": k, "effect": eff, "path": path, "value": v, "kind": kind}
+        if k == "qdrag":
+            t["tracks_term"] = "|u|u"
+            t["tracks_coefficient"] = -v / 8.3657e-3  # force per unit mass per |u|u: -c_q / m_ball
+        items.append(t)
+    if not items:
+        kind = "none"
+    elif len(items) == 2:
+        kind = "pair"
+    elif items[0]["kind"] == "outside":
+        kind = "outside"
+    elif items[0]["refsim"] in ("rpm_factor", "ratio"):
+        kind = "speed" if items[0]["refsim"] == "rpm_factor" else "gearing"
+    else:
+        kind = "single"
+    return {"kind": kind, "effects": items}
+
+
+def label(effects: dict) -> str:
+    return "+".join(f"{k}={v:g}" for k, v in sorted(effects.items())) or "null"
+
+
+def build(spec: dict, matrix: str) -> dict:
+    raw = []  # (effects, tracks?)
+    for k, (a, b) in spec["singles"].items():
+        raw.append(({k: a}, k == "qdrag"))
+        raw.append(({k: b}, k == "qdrag"))
+    for i, (k, v) in enumerate(spec["speed"]):
+        raw.append(({k: v}, i % 2 == 0))
+    for i, p in enumerate(spec["pairs"]):
+        raw.append((dict(p), i == 0))
+    for k, v in spec["extra"]:
+        raw.append(({k: v}, True))
+    for i in range(spec["nulls"]):
+        raw.append(({}, i < 2))
+    cases, n_ms, n_st = [], 0, 0
+    for i, (effects, tracks) in enumerate(raw):
+        ms = (i + spec["flip"]) % 2 == 0
+        if ms:
+            mill = MULTISTABLE[n_ms % len(MULTISTABLE)]
+            n_ms += 1
+        else:
+            mill = STABLE[n_st % len(STABLE)]
+            n_st += 1
+        drops = DROPS[(i // 2 + i % 2 + spec["flip"]) % len(DROPS)]
+        refsim_effects = {k: v for k, v in effects.items() if k not in ("rpm_factor", "ratio")}
+        args = {
+            "effects": refsim_effects,
+            "rpm_factor": effects.get("rpm_factor", 1.0),
+            "ratio": effects.get("ratio", -1.25),
+            "mill": mill,
+            "drops": drops,
+            "revs": 40 if len(mill.split(",")) > 4 else 60,
+            "warm": 5,
+            "dt": 1e-6,
+            "seed": spec["seed0"] + i,
+            "start_seed": spec["start0"] + i,
+            "tracks": tracks_for(mill) if tracks else None,
+        }
+        name = f"{matrix[0]}{i:02d}_{label(effects)}"
+        cases.append(
+            {
+                "name": name,
+                "multistable": ms,
+                "args": args,
+                "truth": truth_of(effects),
+            }
+        )
+    return {
+        "matrix": matrix,
+        "generator": "../shared/refsim/make_case.py",
+        "counting_rule": "radial",
+        "note": (
+            "refsim counts departures with the radial rule (one radius inward, no re-arm): the harness "
+            "states counting_rule = radial on the slip-factor rows. drops 'none': no drop tests. "
+            "Truth values are refsim's (SI units); 'outside' = not in pmill_rs's catalog."
+        ),
+        "cases": cases,
+    }
+
+
+def main() -> None:
+    out = Path(sys.argv[1])
+    for matrix, spec in (("development", DEV), ("heldout", HELDOUT)):
+        m = build(spec, matrix)
+        (out / f"{matrix}.json").write_text(json.dumps(m, indent=1, ensure_ascii=False) + "\n")
+
+
+if __name__ == "__main__":
+    main()
