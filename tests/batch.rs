@@ -204,6 +204,14 @@ fn refuses_what_a_lane_cannot_take_and_says_why() {
         .err()
         .unwrap();
     assert!(matches!(err, PmillError::InvalidParameter { .. }), "{err}");
+    // A width without a kernel of its own is rounded down: two mills at width 2 are too many
+    // for the one-lane kernel, and say so instead of panicking.
+    let two = vec![
+        Simulation::new(base.clone()).unwrap(),
+        Simulation::new(base.clone()).unwrap(),
+    ];
+    let err = Batch::with_width(two, 2).err().unwrap();
+    assert!(err.to_string().contains("1 to 1"), "{err}");
     let other = Simulation::new(Model::paper(6, 0.5).unwrap()).unwrap();
     let err = Batch::new(vec![Simulation::new(base).unwrap(), other]).err().unwrap();
     assert!(err.to_string().contains("ball count"), "{err}");

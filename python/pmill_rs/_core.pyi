@@ -12,6 +12,7 @@ __all__ = [
     "CheckpointError",
     "Model",
     "Simulation",
+    "Batch",
     "drop_test",
     "effect_catalog",
     "effect_search",
@@ -207,7 +208,7 @@ class Batch:
     """Up to ``Batch.lane_width()`` simulations of one ball count and frame stepped
     together, one SIMD lane each, each bit for bit as alone."""
 
-    def __init__(self, simulations: list[Simulation]) -> None: ...
+    def __new__(cls, simulations: list[Simulation]) -> Batch: ...
     @staticmethod
     def lane_width() -> int: ...
     @staticmethod

@@ -104,10 +104,15 @@ impl Batch {
         Self::with_width(sims, lane_width())
     }
 
-    /// [`Batch::new`] with `width` lanes (1, 4 or 8; more than the CPU has falls back to
-    /// what it has). Tests use it to compare widths.
+    /// [`Batch::new`] with `width` lanes (rounded down to 1, 4 or 8, and to what the CPU
+    /// has). Tests use it to compare widths.
     pub fn with_width(sims: Vec<Simulation>, width: usize) -> Result<Self> {
-        let width = if width <= best_width() { width } else { best_width() };
+        // The widths there are kernels for, within what the CPU has.
+        let width = match width.min(best_width()) {
+            w if w >= 8 => 8,
+            w if w >= 4 => 4,
+            _ => 1,
+        };
         if sims.is_empty() || sims.len() > width {
             return Err(invalid(
                 "simulations",
