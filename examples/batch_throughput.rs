@@ -29,6 +29,20 @@ fn variants(n: usize) -> Vec<Simulation> {
         .collect()
 }
 
+/// A batch of `sims`, each planned to run `steps` more steps.
+fn batch_of(sims: &[Simulation], steps: u64) -> Batch {
+    let mut b = Batch::new(sims.to_vec()).unwrap();
+    for (k, s) in sims.iter().enumerate() {
+        let plan = LanePlan {
+            reset_at: None,
+            record_events_after_reset: false,
+            until: s.step + steps,
+        };
+        b.set_plan(k, plan).unwrap();
+    }
+    b
+}
+
 fn main() {
     let steps: u64 = std::env::args().nth(1).map_or(200_000, |s| s.parse().expect("steps"));
     let width = pmill_rs::batch::lane_width();
@@ -41,19 +55,7 @@ fn main() {
         let start = variants(n);
         if only.is_some() {
             // For a profiler: the batched run alone, once.
-            let mut b = Batch::new(start[..width.min(start.len())].to_vec()).unwrap();
-            for (k, s) in start.iter().enumerate().take(b.len()) {
-                let until = s.step + steps;
-                b.set_plan(
-                    k,
-                    LanePlan {
-                        reset_at: None,
-                        record_events_after_reset: false,
-                        until,
-                    },
-                )
-                .unwrap();
-            }
+            let mut b = batch_of(&start[..width.min(start.len())], steps);
             while b.advance(u64::MAX) {}
             return;
         }
@@ -67,19 +69,7 @@ fn main() {
             t_alone = t_alone.min(t.elapsed().as_secs_f64());
             let t = Instant::now();
             for chunk in start.chunks(width) {
-                let mut b = Batch::new(chunk.to_vec()).unwrap();
-                for (k, s) in chunk.iter().enumerate() {
-                    let until = s.step + steps;
-                    b.set_plan(
-                        k,
-                        LanePlan {
-                            reset_at: None,
-                            record_events_after_reset: false,
-                            until,
-                        },
-                    )
-                    .unwrap();
-                }
+                let mut b = batch_of(chunk, steps);
                 while b.advance(u64::MAX) {}
                 std::hint::black_box(b.into_simulations());
             }

@@ -786,43 +786,17 @@ impl Simulation {
         let n = b.pos.len();
         let (pos, vel, spin) = (&b.pos[..n], &b.vel[..n], &b.spin[..n]);
         let (contacts, touches_wall) = (&self.scratch.contacts[..n], &self.scratch.touches_wall[..n]);
+        let trajectory = &mut self.trajectory;
         for i in 0..n {
-            let (x, v) = (pos[i], vel[i]);
-            // One test for the five numbers: their sum is finite when each is (a finite sum
-            // overflows only beyond 1e307, itself a divergence).
-            if !(x.x + x.y + v.x + v.y + spin[i]).is_finite() {
-                let finite = x.x.is_finite() && x.y.is_finite() && v.x.is_finite() && v.y.is_finite();
-                let reason = if finite && spin[i].is_finite() {
-                    "position, velocity or spin beyond 1e307".into()
-                } else {
-                    "non-finite position, velocity or spin".into()
-                };
-                return Err(PmillError::Diverged {
-                    step,
-                    time: t,
-                    ball: i,
-                    reason,
-                });
-            }
-            let (pv, vv) = w.to_vial_frame(x, v);
-            if sample {
-                self.trajectory.push(TrajectorySample {
-                    time: t,
-                    ball: i as u32,
-                    x: pv.x,
-                    y: pv.y,
-                    vx: vv.x,
-                    vy: vv.y,
-                    spin: w.vial_spin(spin[i]),
-                });
-            }
-            let view = BallView {
-                pos: pv,
-                vel: vv,
-                contacts: contacts[i],
-                touches_wall: touches_wall[i],
-            };
-            self.observers.on_ball(i, t, dt, &view);
+            observe_ball(
+                &mut self.observers,
+                sample.then_some(&mut *trajectory),
+                w,
+                (step, t, dt),
+                i,
+                (pos[i], vel[i], spin[i]),
+                (contacts[i], touches_wall[i]),
+            )?;
         }
         Ok(())
     }
@@ -845,6 +819,58 @@ impl Simulation {
         sim.scratch = Scratch::new(&sim.physics)?;
         Ok(sim)
     }
+}
+
+/// Stage 6c for ball `i` at position `x`, velocity `v` and spin `spin` (integration frame)
+/// after step `step` (time `t`, step `dt`), with its contacts of the step: the divergence
+/// guard, a trajectory sample (when `trajectory` is given) and the observers' view of the
+/// ball in the vial frame. The step and the batch's lanes both observe through it.
+#[inline(always)]
+pub(crate) fn observe_ball(
+    observers: &mut Observers,
+    trajectory: Option<&mut Vec<TrajectorySample>>,
+    w: &WallKinematics,
+    (step, t, dt): (u64, f64, f64),
+    i: usize,
+    (x, v, spin): (Vector2<f64>, Vector2<f64>, f64),
+    (contacts, touches_wall): (u32, bool),
+) -> Result<()> {
+    // One test for the five numbers: their sum is finite when each is (a finite sum
+    // overflows only beyond 1e307, itself a divergence).
+    if !(x.x + x.y + v.x + v.y + spin).is_finite() {
+        let finite = x.x.is_finite() && x.y.is_finite() && v.x.is_finite() && v.y.is_finite();
+        let reason = if finite && spin.is_finite() {
+            "position, velocity or spin beyond 1e307".into()
+        } else {
+            "non-finite position, velocity or spin".into()
+        };
+        return Err(PmillError::Diverged {
+            step,
+            time: t,
+            ball: i,
+            reason,
+        });
+    }
+    let (pv, vv) = w.to_vial_frame(x, v);
+    if let Some(trajectory) = trajectory {
+        trajectory.push(TrajectorySample {
+            time: t,
+            ball: i as u32,
+            x: pv.x,
+            y: pv.y,
+            vx: vv.x,
+            vy: vv.y,
+            spin: w.vial_spin(spin),
+        });
+    }
+    let view = BallView {
+        pos: pv,
+        vel: vv,
+        contacts,
+        touches_wall,
+    };
+    observers.on_ball(i, t, dt, &view);
+    Ok(())
 }
 
 /// The event of a contact that ceased at time `t`, and the energy left in its tangential

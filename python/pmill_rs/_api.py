@@ -273,7 +273,11 @@ def simulate(
         bar.update(plan.warmup_steps + plan.steps, force=True)
     finally:
         bar.close()
-    wall = time.perf_counter() - t0
+    return _plan_run(plan, sim, batches, keep_events, time.perf_counter() - t0)
+
+
+def _plan_run(plan: _Plan, sim: Simulation, batches: list[Any], keep_events: bool, wall: float) -> Run:
+    """The :class:`Run` of ``plan`` once ``sim`` has run it (``batches``: its events drained)."""
     return Run(
         model=plan.model,
         revolutions=plan.revolutions,

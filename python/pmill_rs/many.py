@@ -16,34 +16,13 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-import polars as pl
-
 from . import _validate
-from ._api import Run, Summary, _frames, _Plan
+from ._api import Run, _Plan, _plan_run
 from ._core import Batch
 from ._runner import CHUNK, Shared, advance, run_pool
 from .errors import invalid
 
 __all__ = ["simulate_many"]
-
-
-def _result(plan: _Plan, sim: Any, batches: list[Any], keep_events: bool, wall: float) -> Run:
-    # As simulate() builds its Run.
-    return Run(
-        model=plan.model,
-        revolutions=plan.revolutions,
-        warmup=plan.warmup,
-        summary=Summary.from_dict(sim.summary()),
-        events=_frames(batches) if keep_events else None,
-        departures=pl.DataFrame(sim.departures()),
-        maps=sim.maps(),
-        histograms=sim.histograms(),
-        ledger=sim.ledger(),
-        final_state=sim.state(),
-        wall_time_s=wall,
-        steps=sim.step,
-        simulation=sim,
-    )
 
 
 def _noted(k: int, e: BaseException) -> BaseException:
@@ -67,7 +46,7 @@ def _alone(plan: _Plan, keep_events: bool, shared: Shared) -> list[Run]:
     advance(sim, plan.steps, counter=shared.counter, lock=shared.lock, stop=shared.stop, after_chunk=drain)
     if keep_events:
         batches.append(sim.drain_events())
-    return [_result(plan, sim, batches, keep_events, time.perf_counter() - t0)]
+    return [_plan_run(plan, sim, batches, keep_events, time.perf_counter() - t0)]
 
 
 def _together(plans: list[_Plan], index: list[int], keep_events: bool, shared: Shared) -> list[Run]:
@@ -90,7 +69,7 @@ def _together(plans: list[_Plan], index: list[int], keep_events: bool, shared: S
     for k, p, (sim, err) in zip(index, plans, batch.simulations()):
         if err is not None:
             raise _noted(k, err)
-        out.append(_result(p, sim, [sim.drain_events()] if keep_events else [], keep_events, wall))
+        out.append(_plan_run(p, sim, [sim.drain_events()] if keep_events else [], keep_events, wall))
     return out
 
 

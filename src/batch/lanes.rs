@@ -31,9 +31,8 @@ use crate::dissipation::Dissipation;
 use crate::error::{PmillError, Result};
 use crate::frame::WallKinematics;
 use crate::laws::{ContactState, NormalModel, OverlapShape, TangentialModel};
-use crate::observe::BallView;
 use crate::params::Frame;
-use crate::sim::{add_body_forces, finish_episode, Derived, Simulation, TrajectorySample};
+use crate::sim::{add_body_forces, finish_episode, observe_ball, Derived, Simulation};
 use nalgebra::Vector2;
 
 /// What a lane does as it steps: reset its observers (and switch event recording) after
@@ -134,7 +133,7 @@ struct BookLanes<const L: usize> {
 }
 
 /// The first overlap past the divergence guard's limit in each lane: (slot, overlap).
-type Diverged<const L: usize> = [Option<(usize, f64, u32)>; L];
+type Diverged<const L: usize> = [Option<(usize, f64)>; L];
 
 /// One evaluated contact: what it adds to its balls and its lane's books.
 #[derive(Debug, Clone, Copy, Default)]
@@ -530,7 +529,7 @@ impl<const L: usize> Lanes<L> {
             e_slider: [0.0; L],
             touched: [0; L],
         };
-        let mut diverged: [Option<(usize, f64, u32)>; L] = [None; L];
+        let mut diverged: [Option<(usize, f64)>; L] = [None; L];
         self.wall_contacts(&wl, &mut books, &mut diverged);
         self.ball_contacts(&wl, &mut books, &mut diverged);
         let mut body = [(0.0, 0.0); L];
@@ -848,7 +847,7 @@ impl<const L: usize> Lanes<L> {
                 self.order[l].push(k as u32);
             }
             if o.overlap > self.max_overlap[l] && diverged[l].is_none() {
-                diverged[l] = Some((k, o.overlap, 0));
+                diverged[l] = Some((k, o.overlap));
             }
         }
     }
@@ -930,7 +929,7 @@ impl<const L: usize> Lanes<L> {
         w: &WallKinematics,
         b: &BookLanes<L>,
         (work_body, lost_body): (f64, f64),
-        diverged: Option<(usize, f64, u32)>,
+        diverged: Option<(usize, f64)>,
     ) {
         let books = StepBooks {
             work_wall: b.work_wall[l],
@@ -953,7 +952,7 @@ impl<const L: usize> Lanes<L> {
             sim.time = t;
             sim.close_books(&books);
         }
-        if let Some((k, overlap, _)) = diverged {
+        if let Some((k, overlap)) = diverged {
             let limit = self.max_overlap[l];
             let (ball, reason) = if k < self.n {
                 (k, format!("ball-wall overlap {overlap:.3e} m exceeds {limit:.3e} m"))
@@ -1035,42 +1034,19 @@ impl<const L: usize> Lanes<L> {
         let sim = &mut self.sims[l];
         let sample = sim.trajectory_every > 0 && step.is_multiple_of(sim.trajectory_every);
         for i in 0..self.n {
-            let x = Vector2::new(self.px[i][l], self.py[i][l]);
-            let v = Vector2::new(self.vx[i][l], self.vy[i][l]);
-            let spin = self.spin[i][l];
-            if !(x.x + x.y + v.x + v.y + spin).is_finite() {
-                let finite = x.x.is_finite() && x.y.is_finite() && v.x.is_finite() && v.y.is_finite();
-                let reason = if finite && spin.is_finite() {
-                    "position, velocity or spin beyond 1e307".into()
-                } else {
-                    "non-finite position, velocity or spin".into()
-                };
-                return Err(PmillError::Diverged {
-                    step,
-                    time: t,
-                    ball: i,
-                    reason,
-                });
-            }
-            let (pv, vv) = w.to_vial_frame(x, v);
-            if sample {
-                sim.trajectory.push(TrajectorySample {
-                    time: t,
-                    ball: i as u32,
-                    x: pv.x,
-                    y: pv.y,
-                    vx: vv.x,
-                    vy: vv.y,
-                    spin: w.vial_spin(spin),
-                });
-            }
-            let view = BallView {
-                pos: pv,
-                vel: vv,
-                contacts: self.contacts[i][l],
-                touches_wall: self.on_wall[i][l],
-            };
-            sim.observers.on_ball(i, t, dt, &view);
+            observe_ball(
+                &mut sim.observers,
+                sample.then_some(&mut sim.trajectory),
+                w,
+                (step, t, dt),
+                i,
+                (
+                    Vector2::new(self.px[i][l], self.py[i][l]),
+                    Vector2::new(self.vx[i][l], self.vy[i][l]),
+                    self.spin[i][l],
+                ),
+                (self.contacts[i][l], self.on_wall[i][l]),
+            )?;
         }
         Ok(())
     }
