@@ -27,6 +27,11 @@ lowers S by far more than a re-estimated τ can, and one that only absorbs the s
 between codes does not. The diagnosis compares candidate models by ΔS − k ln n (a BIC
 with the discrepancy profiled out, τ counted alike in every model so it cancels).
 
+Drop tests keep their own weight: a drop test is a single deterministic contact, so its
+scale is not profiled in the score but held at τ0 (the profiled τ_o is still fitted and
+reported, for the plausibility test below). A mill row cannot overrule a drop test by
+inflating a discrepancy they would otherwise share the estimate of.
+
 Plausibility: a discrepancy scale beyond ``plausible`` × τ0_o (default 5, the prior's
 upper 5 % point at w = 1) is more than implementations of one model differ by. The
 model *fits* when every scale it needs is plausible; a scale beyond it says the model
@@ -157,6 +162,12 @@ class Fit:
         return {o: (t, plausible * t0) for o, (t, t0) in self.scales().items() if t > plausible * t0}
 
 
+def _pinned(observable: str) -> bool:
+    """A drop test's observable: its scale is held at τ0 in the score (module docstring)."""
+    info = OBSERVABLES.get(observable)
+    return info is not None and info.kind == "drop"
+
+
 def _grid(t0: float, width: float) -> np.ndarray:
     # ln τ from ln τ0 − 4w to ln τ0 + 4.5w: the prior makes anything beyond negligible
     # unless the data demand it, and then the top of the grid says "implausible" anyway.
@@ -241,8 +252,16 @@ def fit(
                     gj = float(g[j])
             else:
                 gj = float(g[j])
-            v = base_v[sel] + (gj * s) ** 2
             tau[o] = gj
+            if _pinned(o):
+                # A drop test is one deterministic contact: its only discrepancy is what
+                # implementations of one contact law differ by (τ0; this code and the
+                # independent one agree to 1e-4 on e and the duration). Its scale is not
+                # profiled, so the mill rows cannot overrule it by inflating it: the score
+                # holds it at τ0, and the profiled τ is kept only to say whether the model
+                # misses it by more than implementations differ (the plausibility test).
+                gj = t0
+            v = base_v[sel] + (gj * s) ** 2
             score += (
                 _exact.fsum((r2[sel] / v + _exact.log(v / sm[sel] ** 2)).tolist())
                 + ((math.log(gj) - math.log(t0)) / width) ** 2
@@ -253,9 +272,9 @@ def fit(
     for i in np.flatnonzero(~inset & used):
         o = obs[i]
         if o in tau and fixed is None:
-            kind, _ = priors[o]
+            kind, t0 = priors[o]
             s1 = abs(p[i]) if kind == "relative" else 1.0
-            sig_eff[i] = math.sqrt(base_v[i] + (tau[o] * s1) ** 2)
+            sig_eff[i] = math.sqrt(base_v[i] + ((t0 if _pinned(o) else tau[o]) * s1) ** 2)
     table = t.with_columns(pl.Series("sigma_eff", sig_eff)).with_columns(
         pl.when(pl.col("used") & pl.col("sigma_eff").is_not_nan())
         .then((pl.col("value") - pl.col("prediction")) / pl.col("sigma_eff"))

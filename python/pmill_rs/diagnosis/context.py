@@ -112,6 +112,9 @@ class _Context:
     multistable) and every drop test of the table: the diagnosis's cost."""
     runs: int = 0
     """Mill simulations those variants took."""
+    temper: float = 1.0
+    """κ of the robustness stage (the largest of the rounds'): the score read as divided by
+    κ in the probabilities (:mod:`pmill_rs.diagnosis.robustness`)."""
 
     #: The phase messages are the progress; the runs' own bars would interleave.
     bars = False

@@ -131,6 +131,9 @@ def _pipeline(ctx: _Context, specs: list[Spec]) -> Diagnosis:
     # 4. verdict.
     ranked = sorted(chosen, key=lambda c: -c.delta_bic)
     values, errors = claim_values(selected, joint)
+    if joint is not None and ctx.temper > 1.0:
+        # The joint refit's errors read the same tempered score as the single fits' (× √κ).
+        errors = {p: e * math.sqrt(ctx.temper) if p in joint.errors else e for p, e in errors.items()}
     accepted = joint is not None and joint.accepted
     final_fit = (
         joint.score.fit
@@ -202,9 +205,23 @@ def _pipeline(ctx: _Context, specs: list[Spec]) -> Diagnosis:
         ensemble=ctx.ens,
         plausible=float(s.plausible),
         outside_catalog=v.outside_catalog,
+        alternatives=list(selected[0].alternatives) if len(selected) == 1 else [],
+        robustness=_robustness_records([main.rounds] + [r for r, _ in other]),
         settings=s,
         run=ctx.run,
     )
+
+
+def _robustness_records(paths: list[list[Any]]) -> list[Any]:
+    """The robustness records of every round of the paths, in order, each once (the
+    alternative path shares round 0)."""
+    out: list[Any] = []
+    for rounds in paths:
+        for _, _, _, chosen_r in rounds:
+            for c in chosen_r:
+                if c.robustness is not None and all(r is not c.robustness for r in out):
+                    out.append(c.robustness)
+    return out
 
 
 def _most_probable(
@@ -221,7 +238,9 @@ def _most_probable(
     s = ctx.settings
     rounds, selected = main.rounds, main.selected
     path_selected = list(selected)
-    probabilities = _probabilities(rounds, selected, joint, n, s.threshold, s.select, path_selected, other)
+    probabilities = _probabilities(
+        rounds, selected, joint, n, s.threshold, s.select, path_selected, other, temper=ctx.temper
+    )
     if s.select and selected:
         names = [c.effect for c in selected]
         k_top = _verdict.most_probable_prefix(_top_fitted_set(probabilities), names)
@@ -234,7 +253,7 @@ def _most_probable(
             if joint is not None and len(joint.paths) != len(selected):
                 joint = None
             probabilities = _probabilities(
-                rounds, selected, joint, n, s.threshold, s.select, path_selected, other
+                rounds, selected, joint, n, s.threshold, s.select, path_selected, other, temper=ctx.temper
             )
     return selected, joint, probabilities
 

@@ -27,6 +27,7 @@ def _probabilities(
     select: bool = False,
     path: list[CandidateResult] | None = None,
     extra: Sequence[tuple[list[Any], list[CandidateResult]]] = (),
+    temper: float = 1.0,
 ) -> pl.DataFrame:
     """Posterior probabilities of every candidate set the selection considered, as BIC
     weights: P(set) ∝ π(set) exp(−BIC/2), BIC = S + k ln n (S the discrepancy score, or χ²
@@ -47,7 +48,12 @@ def _probabilities(
     own. A set of round r therefore enters as the score its prefix had when it was chosen
     less the gain measured within round r: every set is the round-0 baseline less a chain
     of within-round gains. ``extra``: further (rounds, path) pairs, the alternative path
-    of a near tie in round 0 (it shares round 0), whose sets enter the same way."""
+    of a near tie in round 0 (it shares round 0), whose sets enter the same way.
+
+    ``temper``: κ ≥ 1 of the robustness stage (:func:`pmill_rs.diagnosis.robustness.temper`):
+    the scores are read as divided by κ, exp(−BIC / 2κ), the same temper as the claim's bar
+    (κ × threshold) and its errors (× √κ): a score that jitters by σ_J cannot make a set
+    e^(σ_J/2) times more probable than another."""
     ln_n = math.log(max(n, 1))
     best: dict[frozenset[str], tuple[float, int, str]] = {}
 
@@ -94,7 +100,7 @@ def _probabilities(
     b0 = best.get(frozenset(), (math.nan, 0, ""))[0]
     bics = np.array([v[0] for _, v in items])
     log_prior = np.array([-0.5 * threshold * v[1] for _, v in items])
-    lw = -0.5 * bics + log_prior
+    lw = -0.5 * bics / max(float(temper), 1.0) + log_prior
     w = _exact.exp(lw - lw.max())
     w = w / _exact.fsum(w.tolist())
     order_idx = np.argsort(-w, kind="stable")

@@ -77,6 +77,12 @@ class CandidateResult:
     """The screening's Δχ² at the discrepancy fitted to the model it was screened on (the
     first-order score gain of a set never refined; with ``select=True``
     ``linear_delta_chi2`` weighs by the prior-centre discrepancy instead)."""
+    robustness: Any = field(default=None, repr=False)
+    """The robustness stage's record (:class:`pmill_rs.diagnosis.robustness.Robustness`:
+    the score's jitter near the null, the bar, the value's distance from the null, the gain
+    without each condition), or None when the candidate was not tested."""
+    alternatives: list[str] = field(default_factory=list)
+    """Candidates the data do not tell apart from this one ("A or B"), best first."""
 
     @property
     def chi2_dof(self) -> float:
@@ -200,6 +206,12 @@ class Diagnosis:
     """Starts each multistable condition was predicted from (the others: one)."""
     plausible: float = 5.0
     outside_catalog: bool = False
+    alternatives: list[str] = field(default_factory=list)
+    """Candidates the data do not tell apart from the claim ("A or B": the claim or one of
+    these), best first; empty when the claim is decisive or nothing is claimed."""
+    robustness: list[Any] = field(default_factory=list, repr=False)
+    """The robustness stage's records of the candidates it tested, every round in order
+    (:class:`pmill_rs.diagnosis.robustness.Robustness`)."""
     """The misfit is more than the discrepancy and no candidate explains it."""
     selected: list[CandidateResult] = field(default_factory=list, repr=False)
     """The forward selection's choices, in order (their one-parameter fits)."""
@@ -432,6 +444,8 @@ class Diagnosis:
             "separating": rows(self.separating),
             "baseline_chi2_dof": self.baseline_chi2_dof,
             "model_variants": self.evaluations,
+            "alternatives": list(self.alternatives),
+            "robustness": [r.to_dict() for r in self.robustness],
         }
 
     def summary(self) -> str:

@@ -14,6 +14,7 @@ import numpy as np
 from ..comparison import Comparison
 from ..errors import InvalidParameterError, invalid
 from ..params import set_params
+from . import robustness as _robust
 from . import verdict as _verdict
 from .candidates import Spec, _respec, _spec_model
 from .context import _Context
@@ -113,6 +114,7 @@ def forward(
         )
         rounds.append((base_r, comp_r, results_r, chosen_r))
         ref_r = sorted(chosen_r, key=lambda c: -(c.selection_delta_bic if select else c.delta_bic))
+        ref_r = _robust_order(ctx, current, ref_r, base_r, comp_r, scored_rows, select)
         if not _verdict.selectable(ref_r[0] if ref_r else None, base_r, rule, select):
             if select and ref_r and ref_r[0].refined and ref_r[0].delta_bic >= threshold:
                 c = ref_r[0]
@@ -130,6 +132,44 @@ def forward(
         if not remaining:
             break
     return scored_rows
+
+
+def _gain(select: bool) -> Any:
+    return (lambda c: c.selection_delta_bic) if select else (lambda c: c.delta_bic)
+
+
+def _robust_order(
+    ctx: _Context,
+    current: Any,
+    ref_r: list[CandidateResult],
+    base_r: _Score,
+    comp_r: Comparison,
+    scored_rows: np.ndarray,
+    select: bool,
+) -> list[CandidateResult]:
+    """Step 3b (:mod:`pmill_rs.diagnosis.robustness`): the round's best candidates that the
+    rule would select are tested against the score's own jitter and against leaving out any
+    one condition. Returns the refined candidates re-ordered so that the first is the best
+    that passes (the others after it, in their order); when none passes, a candidate that
+    failed comes first marked by its record, and the rule refuses it."""
+    rule = ctx.settings.rule
+    gain = _gain(select)
+    tested = [c for c in ref_r if gain(c) >= rule.threshold and _verdict.selectable(c, base_r, rule, select)]
+    tested = tested[: _robust.TESTED]
+    if not tested:
+        return ref_r
+    robust = _robust.test(ctx, current, tested, base_r, comp_r, scored_rows, gain)
+    for c in tested:
+        c.robustness = robust[c.effect]
+        ctx.temper = max(ctx.temper, c.robustness.temper)
+    passing = [c for c in tested if c.robustness.passes]
+    if not passing:
+        return ref_r
+    lead = passing[0]
+    lead.alternatives = [c.effect for c in _robust.alternatives(lead, tested, robust, gain)]
+    if lead.alternatives:
+        ctx.say(f"  {lead.effect} or {' or '.join(lead.alternatives)}: the data do not tell them apart")
+    return [lead] + [c for c in ref_r if c is not lead]
 
 
 def alternative(ctx: _Context, main: Path, specs: list[Spec], scored_rows: np.ndarray | None) -> Path:
@@ -173,7 +213,15 @@ def choose_path(ctx: _Context, main: Path, alt: Path, n: int) -> tuple[Path, Pat
         return main, alt
     threshold, select = ctx.settings.threshold, ctx.settings.select
     pre = _probabilities(
-        main.rounds, main.selected, None, n, threshold, select, main.selected, [(alt.rounds, alt.selected)]
+        main.rounds,
+        main.selected,
+        None,
+        n,
+        threshold,
+        select,
+        main.selected,
+        [(alt.rounds, alt.selected)],
+        temper=ctx.temper,
     )
     top_pre = _top_fitted_set(pre)
 

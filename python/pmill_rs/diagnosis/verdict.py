@@ -122,7 +122,7 @@ def leaves_plausible(c: CandidateResult, rule: Rule) -> bool:
 
 def claimable(c: CandidateResult, base: _Score, rule: Rule) -> bool:
     """Rule 1 for one candidate against the model before it (``base``)."""
-    if not c.refined or c.delta_bic < rule.threshold:
+    if not c.refined or c.delta_bic < rule.threshold or not robust(c):
         return False
     if not rule.estimated:
         return c.chi2_dof <= rule.acceptable
@@ -141,7 +141,17 @@ def selectable(best: CandidateResult | None, base: _Score, rule: Rule, select: b
         return False
     if not select:
         return claimable(best, base, rule)
-    return bool(best.refined and best.selection_delta_bic >= rule.threshold and best.n_lost == 0)
+    return bool(
+        best.refined and best.selection_delta_bic >= rule.threshold and best.n_lost == 0 and robust(best)
+    )
+
+
+def robust(c: CandidateResult) -> bool:
+    """The candidate passed the robustness stage (:mod:`pmill_rs.diagnosis.robustness`:
+    above the score's jitter bar, clear of its null, carried by no single condition), or
+    was not tested there (a rule applied to scores alone, as in the tests of this module)."""
+    r = getattr(c, "robustness", None)
+    return r is None or bool(r.passes)
 
 
 def near_tie(lead: CandidateResult, second: CandidateResult, rule: Rule) -> bool:
@@ -160,11 +170,41 @@ def most_probable_prefix(top_set: set[str], names: list[str]) -> int | None:
     return None
 
 
-def _describe(c: CandidateResult, v: float, e: float) -> str:
+def _describe(c: CandidateResult, v: float, e: float, ranked: list[CandidateResult] | None = None) -> str:
     if c.spec.kind == "parameter":
         was = c.spec.null if c.spec.null is not None else float("nan")
-        return f"mis-set parameter: {c.path} = {v:.4g} ± {e:.2g} (the model has {was:.4g}; calibrate it)"
-    return f"missing effect: {c.effect} with {c.path} = {v:.4g} ± {e:.2g}"
+        text = f"mis-set parameter: {c.path} = {v:.4g} ± {e:.2g} (the model has {was:.4g}; calibrate it)"
+    else:
+        text = f"missing effect: {c.effect} with {c.path} = {v:.4g} ± {e:.2g}"
+    alts = [a for a in (ranked or []) if a.effect in c.alternatives]
+    if alts:
+        text += (
+            " — or "
+            + " or ".join(
+                f"{a.effect} ({a.path} = {a.value:.4g} ± {a.error:.2g}, ΔBIC {a.delta_bic:.1f})" for a in alts
+            )
+            + f": the data do not tell them apart (ΔBIC {c.delta_bic:.1f} against "
+            + ", ".join(f"{a.delta_bic:.1f}" for a in alts)
+            + (
+                f", within the score's jitter σ_J {c.robustness.jitter:.2g}"
+                if c.robustness is not None
+                else ""
+            )
+            + ")"
+        )
+    return text
+
+
+def not_robust_text(ranked: list[CandidateResult]) -> str:
+    """The candidates that gained ΔBIC ≥ threshold but failed the robustness stage ("" when
+    none did): not distinguishable from nothing, with their numbers."""
+    failed = [c for c in ranked if getattr(c, "robustness", None) is not None and not c.robustness.passes]
+    if not failed:
+        return ""
+    return "; not distinguishable from nothing: " + "; ".join(
+        f"{c.effect} ({c.path} = {c.value:.3g} ± {c.error:.2g}): " + "; ".join(c.robustness.reasons)
+        for c in failed
+    )
 
 
 def _scales_text(bad: dict[str, tuple[float, float]]) -> str:
@@ -182,7 +222,7 @@ def _claim_text(
     errors: dict[str, float],
     final_fit: Fit | None,
 ) -> str:
-    text = "; ".join(_describe(c, values[c.path], errors[c.path]) for c in selected)
+    text = "; ".join(_describe(c, values[c.path], errors[c.path], ranked) for c in selected)
     chi2_end = joint.score.plain_chi2 if joint is not None and joint.accepted else selected[-1].chi2
     text += (
         " (ΔBIC "
@@ -192,7 +232,12 @@ def _claim_text(
     )
     margin = NOT_DECISIVELY_BETTER
     others = [
-        c for c in ranked[1:] if claimable(c, base, rule) and selected[0].delta_bic - c.delta_bic < margin
+        c
+        for c in ranked[1:]
+        if claimable(c, base, rule)
+        and selected[0].delta_bic - c.delta_bic < margin
+        and c.effect not in selected[0].alternatives
+        and c.robustness is None
     ]
     if others and len(selected) == 1:
         text += "; not decisively better than " + ", ".join(
@@ -313,15 +358,20 @@ def verdict(
         return Verdict(text, fits, not fits, selected, partial)
     assert base.fit is not None
     base_bad = implausible(base.fit, rule.plausible)
+    shaky = not_robust_text(ranked)
     if not base_bad:
         lead = (
             f"; the best candidate, {best.effect}, gains ΔBIC {best.delta_bic:.1f} < {rule.threshold:g}"
-            if best is not None
+            if best is not None and not shaky
             else ""
         )
-        text = f"the model fits (no missing effect): the misfit is within a plausible model discrepancy{lead}"
+        text = (
+            "the model fits (no missing effect): the misfit is within a plausible model discrepancy"
+            + lead
+            + shaky
+        )
         return Verdict(text, True, False, selected, partial)
-    text = _outside_text(base, best, partial, rule, values, final_fit, base_bad)
+    text = _outside_text(base, best, partial, rule, values, final_fit, base_bad) + shaky
     return Verdict(text, False, True, selected, partial)
 
 

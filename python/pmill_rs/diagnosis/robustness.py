@@ -1,0 +1,337 @@
+"""Step 3b of a round: is a candidate's gain evidence, or the score's own chaos?
+
+A mill score is chaotic. Two parameter values a hair apart run the same starts into other
+trajectories, and a multistable filling (5–6 balls: rolling or cascading) can flip between
+regimes, which moves the score by 50–100 at once, ten times the claim threshold. The best
+of a dozen such evaluations then "gains" whatever the flips happened to give. So before a
+candidate may be claimed, this stage measures, with the same starts (common random
+numbers):
+
+1. **The score's jitter near the candidate's null.** The score at the null value (the
+   baseline, bit for bit) and at :data:`OFFSETS` small offsets from it, steps of a fifth of
+   the screening's error (at most :data:`MAX_OFFSET_U` of the search axis): too small to
+   explain much, large enough to re-draw the chaos. Their scatter σ_J about a straight line
+   (what the offsets do deterministically) is the score's jitter (:func:`jitter`). The
+   candidates tested in one round share the data and the conditions, so the jitter of the
+   round is the root mean square of theirs (more points, the same chaos).
+2. **The bar.** A claim's ΔBIC is the difference of two jittered scores: its standard
+   deviation is √2 σ_J, and the fitted score is the best of many evaluations, biased low by
+   about that much again. A claim needs ΔBIC ≥ max(threshold, :data:`JITTER_BAR` × σ_J)
+   (three standard deviations of the difference).
+3. **One temper for the bar, the errors and the probabilities.** The bar is κ × threshold
+   with κ = max(1, JITTER_BAR σ_J / threshold): the score is read as if divided by κ (its
+   jitter treated as over-dispersion, as one scales a fit's errors by √(χ²/dof)). So every
+   tested candidate's error is the ΔS = κ half-width of the profile of its score near its
+   minimum (:func:`profile_error`; the refinement's error × √κ where the profile has too
+   few points), and the probabilities weigh the sets by
+   exp(−BIC / 2κ) (:func:`pmill_rs.diagnosis.probabilities._probabilities`, ``temper``):
+   the claim rule, the errors and the probabilities read the same tempered score.
+4. **The value stands clear of the null**: at least :data:`NULL_Z` (honest) errors from it.
+5. **No single condition carries it**: with the rows of any one mill condition left out
+   (the same simulations, re-scored), the gain still reaches ``threshold``. A flipped row
+   then cannot make a claim on its own.
+
+A candidate that fails any of 2, 4, 5 is "not distinguishable from nothing", with its
+numbers (:attr:`Robustness.reasons`). Two candidates that both pass and whose gains lie
+within :data:`ALTERNATIVE_BAR` × σ_J (at least ``NOT_DECISIVELY_BETTER``) of each other are
+"A or B": the data do not tell them apart (:func:`alternatives`).
+
+Cost: :data:`OFFSETS` model variants per candidate tested (at most :data:`TESTED` per
+round): about 10 % of a whole-catalog diagnosis.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .. import _exact
+from .candidates import _spec_model
+from .context import _Context
+from .result import CandidateResult
+from .scoring import _Score
+
+__all__ = [
+    "Robustness",
+    "OFFSETS",
+    "MAX_OFFSET_U",
+    "JITTER_BAR",
+    "ALTERNATIVE_BAR",
+    "NULL_Z",
+    "TESTED",
+    "bar",
+    "temper",
+    "jitter",
+]
+
+#: Offsets from the null at which the score's jitter is measured (in units of the step δ).
+OFFSETS = (1.0, 2.0, -1.0)
+#: Further offsets for a null at an end of its range.
+SPARE_OFFSETS = (3.0, -2.0, -3.0)
+#: Largest step δ on the unit search axis (the step is a fifth of the screening's error).
+MAX_OFFSET_U = 0.01
+#: A claim's ΔBIC must reach this many σ_J: three standard deviations of the difference of
+#: two jittered scores (3 √2).
+JITTER_BAR = 3.0 * math.sqrt(2.0)
+#: Two claimable candidates whose ΔBIC differ by less than this many σ_J (two standard
+#: deviations of a difference) are "A or B".
+ALTERNATIVE_BAR = 2.0 * math.sqrt(2.0)
+#: A claimed value lies at least this many (honest) errors from the candidate's null.
+NULL_Z = 2.0
+#: Candidates tested per round (the best by ΔBIC and its runner-up): enough for "A or B".
+TESTED = 2
+
+
+@dataclass
+class Robustness:
+    """What the robustness stage measured for one candidate (scores are the diagnosis's S)."""
+
+    effect: str
+    jitter: float
+    """σ_J of the round (the root mean square over the candidates tested in it)."""
+    own_jitter: float
+    """σ_J of this candidate's own offsets."""
+    points: list[tuple[float, float]] = field(default_factory=list)
+    """(parameter value, score) at the null and the offsets."""
+    bar: float = math.nan
+    """The ΔBIC a claim needs: max(threshold, JITTER_BAR σ_J)."""
+    delta_bic: float = math.nan
+    temper: float = 1.0
+    """κ = max(1, JITTER_BAR σ_J / threshold): the bar is κ × threshold."""
+    error_scale: float = 1.0
+    """The honest error over the refinement's (the profile's, or √κ)."""
+    null_z: float = math.nan
+    """Honest errors between the value and the null."""
+    without: dict[str, float] = field(default_factory=dict)
+    """ΔBIC with the rows of one mill condition left out: condition label -> ΔBIC."""
+    reasons: list[str] = field(default_factory=list)
+    """Why it is not distinguishable from nothing (empty: it passes)."""
+
+    @property
+    def passes(self) -> bool:
+        return not self.reasons
+
+    def describe(self) -> str:
+        """One line: the numbers and the outcome."""
+        worst = min(self.without.items(), key=lambda kv: kv[1]) if self.without else None
+        w = f"; without {worst[0]}: ΔBIC {worst[1]:.1f}" if worst is not None else ""
+        head = (
+            f"{self.effect}: ΔBIC {self.delta_bic:.1f} against a bar of {self.bar:.1f}"
+            f" (score jitter σ_J {self.jitter:.2g}), {self.null_z:.1f} errors from its null{w}"
+        )
+        return head + (
+            "" if self.passes else ": not distinguishable from nothing (" + "; ".join(self.reasons) + ")"
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "effect": self.effect,
+            "jitter": self.jitter,
+            "own_jitter": self.own_jitter,
+            "points": [list(p) for p in self.points],
+            "bar": self.bar,
+            "delta_bic": self.delta_bic,
+            "temper": self.temper,
+            "error_scale": self.error_scale,
+            "null_z": self.null_z,
+            "without": dict(sorted(self.without.items())),
+            "reasons": list(self.reasons),
+            "passes": self.passes,
+        }
+
+
+def jitter(points: list[tuple[float, float]]) -> float:
+    """The score's scatter about a straight line through (u, score) ``points``: the residual
+    standard deviation of the least-squares line (exact sums; 0 below three points). The
+    line takes out what the offsets do deterministically (a drop test's slope: a strong
+    signal moves the score by ~ 0.4 √ΔS over a fifth of an error), so what is left is the
+    chaos."""
+    pts = [(float(u), float(s)) for u, s in points if math.isfinite(s)]
+    if len(pts) < 3:
+        return 0.0
+    k = len(pts)
+    mu = _exact.fsum([u for u, _ in pts]) / k
+    ms = _exact.fsum([s for _, s in pts]) / k
+    suu = _exact.fsum([(u - mu) ** 2 for u, _ in pts])
+    sus = _exact.fsum([(u - mu) * (s - ms) for u, s in pts])
+    slope = sus / suu if suu > 0 else 0.0
+    res = [s - ms - slope * (u - mu) for u, s in pts]
+    return math.sqrt(_exact.fsum([r * r for r in res]) / (k - 2))
+
+
+def temper(threshold: float, sigma_j: float) -> float:
+    """κ at score jitter ``sigma_j``: max(1, JITTER_BAR σ_J / threshold)."""
+    return max(1.0, JITTER_BAR * float(sigma_j) / float(threshold))
+
+
+def bar(threshold: float, sigma_j: float) -> float:
+    """The ΔBIC a claim needs at score jitter ``sigma_j``: κ × threshold."""
+    return temper(threshold, sigma_j) * float(threshold)
+
+
+#: The profile error reads the evaluations within max(PROFILE_WINDOW, PROFILE_JITTERS σ_J)
+#: of the best one: the local minimum, where the score is parabolic; further out a
+#: re-estimated discrepancy absorbs the misfit and the score grows more slowly than a
+#: parabola, which would make the curvature, and the error, a poor statement of it.
+PROFILE_WINDOW = 25.0
+PROFILE_JITTERS = 4.0
+
+
+def profile_error(c: CandidateResult, sigma_j: float, kappa: float) -> float | None:
+    """The error of the candidate's value from the profile of its score, tempered: a least
+    squares parabola S ≈ a u² + b u + c through the evaluations near the best one (on the
+    unit search axis), the error √(κ / a + var(u₀)) — the ΔS = κ half-width, plus the
+    vertex's own uncertainty with the score's jitter σ_J as the scatter (delta method on
+    the coefficients) — in the parameter's unit. None without four such evaluations on
+    both sides of the best, or without a convex parabola."""
+    sp = c.spec
+    pts = sorted((sp.to_u(x), s) for x, s in c.fit_points if math.isfinite(s) and sp.lower <= x <= sp.upper)
+    if len(pts) < 4:
+        return None
+    u_b, s_b = min(pts, key=lambda p: p[1])
+    near = [(u, s) for u, s in pts if s <= s_b + max(PROFILE_WINDOW, PROFILE_JITTERS * sigma_j)]
+    us = np.array([u for u, _ in near])
+    ss = np.array([s for _, s in near])
+    if us.size < 4 or not (us.min() < u_b < us.max()):
+        return None
+    X = np.column_stack([us**2, us, np.ones(us.size)])
+    a, b, _c0 = _exact.lstsq(X, ss)
+    if not a > 0:
+        return None
+    try:
+        cov = _exact.inv(_exact.matmul(X.T, X)) * max(sigma_j, 1.0) ** 2
+    except np.linalg.LinAlgError:
+        return None
+    g = np.array([b / (2 * a * a), -1.0 / (2 * a), 0.0])
+    err_u = math.sqrt(kappa / a + max(_exact.quad_form(g, cov), 0.0))
+    u0 = min(max(sp.to_u(c.value), 0.0), 1.0)
+    return err_u * sp.dx_du(u0)
+
+
+def _offsets(c: CandidateResult) -> list[float]:
+    """Parameter values near the null (or, for a switch without one, near the fit)."""
+    sp = c.spec
+    centre = sp.null if sp.null is not None else c.value
+    if not (math.isfinite(centre) and sp.lower <= centre <= sp.upper):
+        return []
+    u0 = sp.to_u(centre)
+    s_u = c.linear_error / max(sp.dx_du(u0), 1e-300) if math.isfinite(c.linear_error) else math.inf
+    step = min(0.2 * s_u, MAX_OFFSET_U) if s_u > 0 else MAX_OFFSET_U
+    out: list[float] = []
+    # A null at an end of its range (no drag is 0): the offsets that fall outside are
+    # replaced by further ones on the inside, so there are always len(OFFSETS) of them.
+    for k in (*OFFSETS, *SPARE_OFFSETS):
+        u = u0 + k * step
+        if len(out) < len(OFFSETS) and 0.0 <= u <= 1.0 and abs(u - u0) > 1e-12:
+            out.append(float(u))
+    return [sp.to_x(u) for u in out]
+
+
+def _conditions(base_comp: Any, scored: np.ndarray) -> dict[str, list[int]]:
+    """Scored rows by mill condition (drop tests apart: they are deterministic)."""
+    t = base_comp.table
+    rows = t["row"].to_list()
+    nb = t["n_balls"].to_list() if "n_balls" in t.columns else [None] * len(rows)
+    rpm = t["rpm"].to_list() if "rpm" in t.columns else [None] * len(rows)
+    want = {int(r) for r in scored.tolist()}
+    out: dict[str, list[int]] = {}
+    for r, n, w in zip(rows, nb, rpm):
+        if int(r) in want and n is not None and w is not None:
+            out.setdefault(f"{int(n)} balls at {float(w):g} rpm", []).append(int(r))
+    return dict(sorted(out.items()))
+
+
+def test(
+    ctx: _Context,
+    current: Any,
+    tested: list[CandidateResult],
+    base: _Score,
+    base_comp: Any,
+    scored: np.ndarray,
+    gain: Any,
+) -> dict[str, Robustness]:
+    """Steps 1–5 of the module docstring for the candidates ``tested`` (refined, on top of
+    ``current``, whose score is ``base``): one pool of simulations for all their offsets.
+    ``gain(c)``: the ΔBIC the rule reads (the selection's or the plain one). Scales each
+    tested candidate's error in place; returns effect -> :class:`Robustness`."""
+    if not tested:
+        return {}
+    t0 = time.perf_counter()
+    thr = ctx.settings.threshold
+    plan = [(c, x) for c in tested for x in _offsets(c)]
+    models = [_spec_model(current, c.spec, x) for c, x in plan]
+    ctx.say(
+        f"  robustness: the score's jitter near the null of {', '.join(c.effect for c in tested)}"
+        f" ({len(models)} model variants, the same starts)"
+    )
+    comps = ctx.comparisons(models, n_fitted=1) if models else []
+    own: dict[str, list[tuple[float, float]]] = {}
+    for c in tested:
+        centre = c.spec.null if c.spec.null is not None else c.value
+        own[c.effect] = [(float(centre), base.chi2)] if c.spec.null is not None else []
+    for (c, x), comp in zip(plan, comps):
+        own[c.effect].append((float(x), ctx.score(comp, scored).chi2))
+    spec = {c.effect: c.spec for c in tested}
+    own_j = {e: jitter([(spec[e].to_u(x), s) for x, s in pts]) for e, pts in own.items()}
+    # The round's jitter: the candidates share the data and the conditions.
+    sigma_j = math.sqrt(_exact.fsum([j * j for j in own_j.values()]) / len(own_j))
+    groups = _conditions(base_comp, scored)
+    out: dict[str, Robustness] = {}
+    for c in tested:
+        kappa = temper(thr, sigma_j)
+        prof = profile_error(c, sigma_j, kappa)
+        before = c.error
+        if prof is not None:
+            c.error = prof
+        elif math.isfinite(c.error):
+            c.error *= math.sqrt(kappa)
+        scale = c.error / before if math.isfinite(before) and before > 0 else math.nan
+        r = Robustness(
+            c.effect, sigma_j, own_j[c.effect], own[c.effect], bar(thr, sigma_j), gain(c), kappa, scale
+        )
+        r.null_z = c.null_z
+        if r.delta_bic < r.bar:
+            r.reasons.append(f"ΔBIC {r.delta_bic:.1f} < {r.bar:.1f}, the score's jitter bar")
+        if c.spec.null is not None and not (r.null_z >= NULL_Z):
+            r.reasons.append(f"{r.null_z:.1f} errors from its null (< {NULL_Z:g})")
+        if len(groups) > 1 and c.comparison is not None:
+            for label, rows in groups.items():
+                keep = np.array([int(x) for x in scored.tolist() if int(x) not in set(rows)], dtype=int)
+                if keep.size == 0:
+                    continue
+                b = ctx.score(base_comp, keep)
+                f = ctx.score(c.comparison, keep)
+                r.without[label] = b.chi2 - f.chi2 - math.log(max(int(keep.size), 1))
+            if r.without:
+                label, worst = min(r.without.items(), key=lambda kv: kv[1])
+                if worst < thr:
+                    r.reasons.append(f"without {label} it gains only ΔBIC {worst:.1f} < {thr:g}")
+        out[c.effect] = r
+        ctx.say("  " + r.describe())
+    ctx.lap("robustness", t0)
+    return out
+
+
+def alternatives(
+    lead: CandidateResult, others: list[CandidateResult], robust: dict[str, Robustness], gain: Any
+) -> list[CandidateResult]:
+    """The candidates the data do not tell apart from ``lead``: each passes the robustness
+    test itself and gains within max(NOT_DECISIVELY_BETTER, ALTERNATIVE_BAR σ_J) of it."""
+    from .verdict import NOT_DECISIVELY_BETTER
+
+    r0 = robust.get(lead.effect)
+    if r0 is None:
+        return []
+    margin = max(NOT_DECISIVELY_BETTER, ALTERNATIVE_BAR * r0.jitter)
+    out = []
+    for c in others:
+        r = robust.get(c.effect)
+        if c is lead or r is None or not r.passes:
+            continue
+        if gain(lead) - gain(c) < margin:
+            out.append(c)
+    return out
