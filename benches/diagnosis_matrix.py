@@ -6,6 +6,11 @@ as a user would, and the rates of issue 27 (item 5) over them.
     python benches/diagnosis_matrix.py --matrix development --cases d00,d28 --mode default
     python benches/diagnosis_matrix.py --matrix development --cases d05,d28 --quick   # a smoke test
     python benches/diagnosis_matrix.py --matrix heldout --report            # only to report (below)
+    python benches/diagnosis_matrix.py --matrix heldout --report --first 12 --mode default  # a partial run
+
+A partial run (``--first K``) takes the cases in a fixed order, every 7th of the list
+(:func:`run_order`, fixed before any held-out case was run), so that a prefix is not chosen
+after seeing results and mixes every kind of case.
 
 The matrices are data (``benches/matrices/development.json``, ``heldout.json``): each case names the
 arguments of ``make_case.py`` (effects and strengths, ``--rpm-factor``, ``--ratio``, the mill
@@ -418,8 +423,29 @@ def summary_md(df: pl.DataFrame, matrix: str, modes: list[str]) -> str:
 # ---------------------------------------------------------------------------------------- driver
 
 
-def select_cases(matrix: dict, names: str | None) -> list[dict]:
+#: The order in which a partial run takes the cases (``--first K``): every 7th case of the
+#: list, cyclically (7 is prime to 38), so that any prefix mixes singles, pairs, speeds and
+#: nulls, multistable or not. Fixed here before any held-out case was run.
+ORDER_STRIDE = 7
+
+
+def run_order(n: int) -> list[int]:
+    """Indices 0, 7, 14, … mod n: a permutation of the cases when 7 is prime to n."""
+    out: list[int] = []
+    k = 0
+    while len(out) < n:
+        i = (k * ORDER_STRIDE) % n
+        if i in out:  # 7 divides n: go on from the next free index
+            i = min(j for j in range(n) if j not in out)
+        out.append(i)
+        k += 1
+    return out
+
+
+def select_cases(matrix: dict, names: str | None, first: int | None = None) -> list[dict]:
     cases = matrix["cases"]
+    if first is not None:
+        return [cases[i] for i in run_order(len(cases))[:first]]
     if not names:
         return cases
     want = [n.strip() for n in names.split(",") if n.strip()]
@@ -463,6 +489,12 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     )
     ap.add_argument("--cache", type=Path, default=None, help="generated cases (default benches/out/cases)")
     ap.add_argument("--cases", default=None, help="a subset: NAME,... (full names or their prefix, e.g. d05)")
+    ap.add_argument(
+        "--first",
+        type=int,
+        default=None,
+        help="a partial run: the first K cases in the fixed run order (every 7th case, run_order)",
+    )
     ap.add_argument("--generate-only", action="store_true")
     ap.add_argument("--mode", choices=("default", "select", "both"), default="both")
     ap.add_argument("--workers", type=int, default=2)
@@ -492,7 +524,7 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> None:
     opt = parse(argv)
     matrix = json.loads((MATRICES / f"{opt.matrix}.json").read_text())
-    cases = select_cases(matrix, opt.cases)
+    cases = select_cases(matrix, opt.cases, opt.first)
     modes = list(MODES) if opt.mode == "both" else [opt.mode]
     t0 = time.perf_counter()
     if opt.generate_only:
