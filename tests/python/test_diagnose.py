@@ -67,6 +67,13 @@ def test_hidden_catalog_effect_is_found(effect: str) -> None:
     assert effect in d.verdict
     assert [c.effect for c in d.claimed] == [effect] and d.claimed[0].value == d.best.value and not d.fits
     assert d.fitted_model.get(f"{effect}.{param}") == pytest.approx(d.best.value)
+    # The claim passed the robustness stage: above the score's jitter bar, clear of its null,
+    # carried by no single filling; and its (tempered) error covers the truth within 3 σ.
+    r = d.best.robustness
+    assert r is not None and r.passes and r in d.robustness, d.summary()
+    assert d.best.delta_bic >= r.bar and len(r.without) == len(FILLINGS), r.describe()
+    assert abs(d.best.value - truth) < 3 * d.best.error, (d.best.value, d.best.error, r.describe())
+    assert d.to_dict()["robustness"][0]["effect"] == r.effect
 
 
 def test_null_case_claims_nothing() -> None:

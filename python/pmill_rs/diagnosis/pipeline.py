@@ -166,6 +166,15 @@ def _pipeline(ctx: _Context, specs: list[Spec]) -> Diagnosis:
         if s.select and ka in fitted_values and kb in fitted_values:
             separating = _separating_tests(model, ctx.meas, fitted_values[ka], fitted_values[kb])
             text += _verdict.separating_clause(separating, top2[0]["probability"])
+    if len(selected) == 1 and selected[0].alternatives and separating is None:
+        # "A or B": the drop test that would tell the claim from its first alternative.
+        lead = selected[0]
+        alt_c = next((c for c in ranked if c.effect == lead.alternatives[0]), None)
+        if alt_c is not None:
+            separating = _separating_tests(
+                model, ctx.meas, {lead.path: lead.value}, {alt_c.path: alt_c.value}
+            )
+            text += _verdict.separating_clause(separating, 0.0)
     if ctx.infos:
         text += _verdict.multistable_clause(ctx.infos.values())
 

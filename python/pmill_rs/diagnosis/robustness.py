@@ -203,7 +203,7 @@ def profile_error(c: CandidateResult, sigma_j: float, kappa: float) -> float | N
     if not a > 0:
         return None
     try:
-        cov = _exact.inv(_exact.matmul(X.T, X)) * max(sigma_j, 1.0) ** 2
+        cov = _exact.inv(_exact.matmul(X.T, X)) * sigma_j**2
     except np.linalg.LinAlgError:
         return None
     g = np.array([b / (2 * a * a), -1.0 / (2 * a), 0.0])

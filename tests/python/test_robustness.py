@@ -1,0 +1,104 @@
+"""The robustness stage's parts (pmill_rs.diagnosis.robustness), each against a case with a
+known answer: the jitter about a line, the bar and its temper, the profile error of a
+parabola, the offsets near a null at the end of its range, the rows of each condition and
+"A or B". The stage end to end runs in every diagnosis (test_diagnose: a claimed effect
+passes it; test_determinism: its records are in the recorded JSON)."""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import polars as pl
+import pytest
+
+from pmill_rs.diagnosis import robustness as rb
+from pmill_rs.diagnosis.candidates import Spec
+
+
+def test_jitter_is_the_scatter_about_a_line() -> None:
+    # On a line: no jitter, whatever the slope (a drop test's deterministic slope).
+    assert rb.jitter([(0.0, 5.0), (0.1, 7.0), (0.2, 9.0), (0.3, 11.0)]) == pytest.approx(0.0, abs=1e-12)
+    # Residuals +1, -1, -1, +1 about the line 10 + 0 u (its least-squares line): σ = √(4 / 2).
+    pts = [(0.0, 11.0), (1.0, 9.0), (2.0, 9.0), (3.0, 11.0)]
+    assert rb.jitter(pts) == pytest.approx(math.sqrt(4.0 / 2.0))
+    assert rb.jitter([(0.0, 1.0), (1.0, 2.0)]) == 0.0
+
+
+def test_the_bar_is_the_threshold_until_the_jitter_needs_more() -> None:
+    assert rb.bar(10.0, 1.0) == 10.0 and rb.temper(10.0, 1.0) == 1.0
+    # Three standard deviations of a difference of two scores that jitter by σ_J = 5.
+    assert rb.bar(10.0, 5.0) == pytest.approx(3 * math.sqrt(2) * 5)
+    assert rb.temper(10.0, 5.0) == pytest.approx(3 * math.sqrt(2) * 5 / 10)
+
+
+def _cand(spec: Spec, value: float, points, error: float = 0.1, linear_error: float = 0.05, **kw):
+    return SimpleNamespace(
+        effect=spec.effect,
+        spec=spec,
+        value=value,
+        error=error,
+        linear_error=linear_error,
+        fit_points=points,
+        delta_bic=kw.get("delta_bic", 50.0),
+        robustness=None,
+        alternatives=[],
+    )
+
+
+LINEAR = Spec("viscous_drag", "coefficient", 0.0, 0.05, 0.0, 1.0, False)
+
+
+def test_profile_error_of_a_parabola_is_its_tempered_half_width() -> None:
+    # S = a (x - 0.4)² + 3 on a unit axis: the ΔS = κ half-width is √(κ / a).
+    a = 400.0
+    xs = np.linspace(0.3, 0.5, 9)
+    c = _cand(LINEAR, 0.4, [(float(x), a * (x - 0.4) ** 2 + 3.0) for x in xs])
+    err = rb.profile_error(c, sigma_j=1e-9, kappa=1.0)
+    assert err == pytest.approx(1 / math.sqrt(a), rel=1e-6)
+    err4 = rb.profile_error(c, sigma_j=1e-9, kappa=4.0)
+    assert err4 == pytest.approx(2 / math.sqrt(a), rel=1e-6)
+    # The jitter adds the vertex's own uncertainty.
+    assert rb.profile_error(c, sigma_j=3.0, kappa=1.0) > err
+    # A best point at the edge of the evaluations: no profile.
+    edge = _cand(LINEAR, 0.3, [(float(x), a * (x - 0.3) ** 2) for x in xs])
+    assert rb.profile_error(edge, 1.0, 1.0) is None
+
+
+def test_offsets_stay_in_the_range_and_near_the_null() -> None:
+    c = _cand(LINEAR, 0.1, [], linear_error=0.5)
+    xs = rb._offsets(c)
+    # A null at the lower end: three offsets, all inside, the step capped at MAX_OFFSET_U.
+    assert len(xs) == len(rb.OFFSETS) and all(0.0 < x <= 3 * rb.MAX_OFFSET_U + 1e-15 for x in xs)
+    assert xs == pytest.approx([rb.MAX_OFFSET_U, 2 * rb.MAX_OFFSET_U, 3 * rb.MAX_OFFSET_U])
+    # A well-determined candidate: a fifth of its screening error.
+    small = _cand(LINEAR, 0.1, [], linear_error=0.005)
+    assert rb._offsets(small)[0] == pytest.approx(0.001)
+    # A null inside a log range: on both sides.
+    wall = Spec("wall_friction", "friction", 0.65, 0.39, 0.05, 1.5, True)
+    xw = rb._offsets(_cand(wall, 0.4, [], linear_error=1.0))
+    assert min(xw) < 0.65 < max(xw)
+
+
+def test_conditions_group_the_mill_rows_and_leave_the_drop_tests_out() -> None:
+    t = pl.DataFrame(
+        {
+            "row": [0, 1, 2, 3, 4],
+            "n_balls": [5, 5, 9, None, 9],
+            "rpm": [250.0, 250.0, 250.0, None, 300.0],
+        }
+    )
+    g = rb._conditions(SimpleNamespace(table=t), np.array([0, 1, 2, 3, 4]))
+    assert g == {"5 balls at 250 rpm": [0, 1], "9 balls at 250 rpm": [2], "9 balls at 300 rpm": [4]}
+
+
+def test_a_or_b_needs_both_to_pass_and_to_lie_within_the_jitter() -> None:
+    lead = _cand(LINEAR, 0.1, [], delta_bic=60.0)
+    close = _cand(Spec("floor_friction", "friction", 0.0, 0.6, 0.0, 2.0, False), 0.2, [], delta_bic=57.0)
+    far = _cand(Spec("rolling_resistance", "coefficient", 0.0, 0.05, 0.0, 0.2, False), 0.02, [], delta_bic=20)
+    rec = {c.effect: rb.Robustness(c.effect, 4.0, 4.0) for c in (lead, close, far)}
+    gain = lambda c: c.delta_bic  # noqa: E731
+    assert rb.alternatives(lead, [lead, close, far], rec, gain) == [close]
+    rec["floor_friction"].reasons.append("failed")
+    assert rb.alternatives(lead, [lead, close, far], rec, gain) == []
