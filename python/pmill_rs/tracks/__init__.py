@@ -56,6 +56,10 @@ Library (:data:`LIBRARY`)
     drag), ``z×u`` (a Coriolis-like force; a mis-set arm speed shows here), ``|u|u``
     (quadratic drag), ``|u|z×u``; with a ``spin`` column, ``spin*z×u`` (Magnus-like) and
     ``spin*u``. A coefficient ξ is the force per unit mass per unit of its field (SI).
+    Which of them a catalog effect makes (a linear drag ``u``, a mis-set mill speed the
+    frame terms, the floor friction ``u`` with ``|u|u`` bending it): :data:`CATALOG_TERMS`,
+    :func:`catalog_effects`; the rest, :func:`uncatalogued`, are forces the catalog lacks,
+    which :func:`pmill_rs.diagnose` with ``tracks`` reports as outside the catalog.
 
 Selection and errors
     Rows of one flight are correlated (the windows overlap, and a flight is one
@@ -121,7 +125,10 @@ from .regression import _fit as _fit
 from .regression import _ms as _ms
 from .regression import _select as _select
 from .weak_form import (
+    CATALOG_TERMS,
     LIBRARY,
+    catalog_effects,
+    uncatalogued,
     weak_rows,
 )
 from .weak_form import MIN_WINDOW_SAMPLES as MIN_WINDOW_SAMPLES
@@ -138,4 +145,13 @@ from .weak_form import _noise_amplification as _noise_amplification
 from .weak_form import _Rows as _Rows
 from .weak_form import _test_function as _test_function
 
-__all__ = ["LIBRARY", "TrackRegression", "regress", "weak_rows", "pointwise_baseline"]
+__all__ = [
+    "LIBRARY",
+    "CATALOG_TERMS",
+    "TrackRegression",
+    "regress",
+    "weak_rows",
+    "pointwise_baseline",
+    "catalog_effects",
+    "uncatalogued",
+]

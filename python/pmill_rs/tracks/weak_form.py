@@ -66,6 +66,40 @@ LIBRARY: dict[str, tuple[bool, tuple[str, str], Field]] = {
 #: cannot be told from a mis-set mill speed; :func:`observables` reads it as the speed.
 PSEUDO_TERMS = frozenset({"e_x", "r", "z×u"})
 
+#: Catalog effects (:func:`pmill_rs.effects.catalog`) that make a library term, with the sign
+#: its coefficient then has (0: either): a mis-set mill speed the frame terms
+#: (:data:`PSEUDO_TERMS`), a linear drag against the vial air ``u`` with ξ < 0. The ball-floor
+#: friction −μ g û has no term of its own: through 20 µm noise it shows as ``u`` alone
+#: (μ = 0.1), or as ``u`` (ξ < 0) with ``|u|u`` (ξ > 0) beside it, the pair bending a drag
+#: into a force of one magnitude (μ = 0.3: ξ_u = −4.4, ξ_|u|u = +1.5); see
+#: :func:`catalog_effects`. Every other term (a quadratic drag ``|u|u`` with ξ < 0, a
+#: Magnus force ``spin*z×u``, a position field) is a force the catalog lacks.
+CATALOG_TERMS: dict[str, tuple[tuple[str, int], ...]] = {
+    **{t: (("mill_speed_factor", 0),) for t in sorted(PSEUDO_TERMS)},
+    "u": (("viscous_drag", -1), ("floor_friction", -1)),
+}
+
+
+def catalog_effects(terms: dict[str, tuple[float, float]]) -> dict[str, tuple[str, ...]]:
+    """For each selected term (name -> (coefficient, error), as
+    :attr:`~pmill_rs.tracks.TrackRegression.terms`), the catalog effects that make it
+    (:data:`CATALOG_TERMS`; ``|u|u`` with ξ > 0 beside ``u`` with ξ < 0: the floor friction);
+    an empty tuple: a force no catalog effect makes."""
+    out: dict[str, tuple[str, ...]] = {}
+    for t, (c, _) in terms.items():
+        makers = tuple(e for e, sign in CATALOG_TERMS.get(t, ()) if sign == 0 or sign * c > 0)
+        if t == "|u|u" and c > 0 and terms.get("u", (0.0, 0.0))[0] < 0:
+            makers = ("floor_friction",)
+        out[t] = makers
+    return out
+
+
+def uncatalogued(terms: dict[str, tuple[float, float]]) -> dict[str, tuple[float, float]]:
+    """The selected ``terms`` (name -> (coefficient, error)) no catalog effect makes
+    (:func:`catalog_effects`)."""
+    makers = catalog_effects(terms)
+    return {t: v for t, v in terms.items() if not makers[t]}
+
 
 @dataclass(frozen=True)
 class _FrameMap:
