@@ -322,3 +322,55 @@ def test_a_found_magnus_law_is_evaluated_with_the_tracks_spin(model) -> None:
     assert set(fit.terms) == {"spin*z×u"}
     again = tracks.regress(tr, fit.add_to(model))
     assert not again.found, again.summary()
+
+
+def test_diagnose_with_tracks_of_a_force_the_catalog_lacks_claims_nothing(model, monkeypatch) -> None:
+    # Drop tests with a hidden wall dashpot, beside tracks of 8 balls with a quadratic drag
+    # (no catalog effect makes it). The mill data alone would claim the wall dashpot; with
+    # the tracks the verdict is outside the catalog, the dashpot only the nearest candidate,
+    # and the tracks' regression is run once (its fit also reads the speeds).
+    from pmill_rs.diagnosis import pipeline
+    from pmill_rs.tracks import measured
+
+    calls = []
+
+    def counted(*a, **kw):
+        calls.append(1)
+        return tracks.regress(*a, **kw)
+
+    monkeypatch.setattr(pipeline, "regress", counted)
+    monkeypatch.setattr(measured, "regress", counted)
+    m8 = pmill_rs.Model.paper(n_balls=8)
+    qdrag = force("-c*mass*sqrt(ux^2+uy^2)*ux", "-c*mass*sqrt(ux^2+uy^2)*uy", 1.5)
+    tr = synthetic.trajectory(
+        m8, qdrag, revolutions=0.2 / m8.revolution_period, warmup=3, position_noise=20e-6, seed=908, spin=True
+    ).with_columns(pl.lit(8).alias("n_balls"))
+    meas = synthetic.measurements(
+        hidden={"wall_damping": {"normal_damping": 2e9}}, n_balls=(), noise=0.02, seed=3
+    )
+    d = pmill_rs.diagnose(
+        model,
+        meas,
+        tracks=tr,
+        candidates=["wall_damping", "viscous_drag"],
+        ensemble=None,
+        revolutions=2,
+        warmup=1,
+        progress=False,
+    )
+    assert len(calls) == 1
+    assert set(d.tracks_terms) == {"|u|u"}, d.tracks_terms
+    c, e = d.tracks_terms["|u|u"]
+    assert c == pytest.approx(-1.5, rel=0.1) and 0 < e < 0.1
+    assert d.tracks_uncatalogued == d.tracks_terms
+    assert d.claimed == [] and d.best is None and d.outside_catalog and not d.fits, d.verdict
+    assert d.nearest == "wall_damping"
+    assert d.verdict.startswith(
+        f"outside the catalog: the camera tracks show a force the catalog lacks (|u|u, coefficient {c:.3g}"
+        f" ± {e:.2g}); nearest: wall_damping (wall_damping.normal_damping = "
+    ), d.verdict
+    assert "the mill data alone would claim: missing effect: wall_damping" in d.verdict
+    assert "most probable: nothing missing" not in d.verdict
+    js = d.to_dict()
+    assert js["nearest"] == "wall_damping" and js["claimed"] == [] and js["outside_catalog"]
+    assert js["tracks_terms"] == {"|u|u": [c, e]}

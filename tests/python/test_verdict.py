@@ -2,8 +2,10 @@
 simulation. Each test states one clause of the rule: a claim needs ΔBIC ≥ threshold and a
 plausible discrepancy left (or EXPLAINED of the excess removed); nothing claimed, the model
 fits when the baseline's discrepancy is plausible and the misfit lies outside the catalog
-when it is not; a selected set that leaves an implausible discrepancy and explains less
-than EXPLAINED of the excess is refused as a whole."""
+when it is not, with the nearest candidate named; a selected set that leaves an implausible
+discrepancy and explains less than EXPLAINED of the excess is refused as a whole; so is a
+claim that leaves χ²/dof above the baseline's, or one beside camera tracks that show a force
+no catalog effect makes; the verdict never puts "nothing missing" first when outside."""
 
 from __future__ import annotations
 
@@ -109,17 +111,17 @@ def test_outside_the_catalog_when_the_baseline_is_implausible_and_nothing_explai
     out = _decide([_candidate("wall_damping", 5.0, _fit(0.4))], base)
     assert out.outside_catalog and not out.fits and out.selected == []
     assert out.text == (
-        "outside the catalog: the model misses power_input (scale 0.5 > 0.1) by more than implementations"
-        " differ, and no candidate improves it by ΔBIC ≥ 10 (see pmill_rs.trajectory)"
+        "outside the catalog, nearest: wall_damping (wall_damping.normal_damping = 1.6e+09 ± 1e+08): the"
+        " model misses power_input (scale 0.5 > 0.1) by more than implementations differ, and no candidate"
+        " improves it by ΔBIC ≥ 10 (see pmill_rs.trajectory)"
     )
     # A candidate that gains enough but leaves the discrepancy implausible (and explains
     # little of the excess) is not claimed either; the verdict names it.
     strong = _candidate("wall_damping", 40.0, _fit(0.4, chi2_at_prior=39.0))
     out = _decide([strong], base)
     assert out.outside_catalog and out.selected == []
-    assert (
-        "; the best candidate, wall_damping (wall_damping.normal_damping = 1.6e+09), gains ΔBIC" in out.text
-    )
+    assert out.text.startswith("outside the catalog, nearest: wall_damping (wall_damping.normal_damping")
+    assert "; wall_damping gains ΔBIC" in out.text
     assert "but still leaves power_input implausible" in out.text
 
 
@@ -199,3 +201,134 @@ def test_settings_are_validated_once_with_the_fields_names() -> None:
     defaults["floors"] = None
     assert _settings(s, defaults) is s
     assert _settings(s, {**defaults, "top": 5}) == s.replace(top=5)
+
+
+def _diagnosis_of(out: v.Verdict, ranked: list[diagnosis.CandidateResult], **fields) -> diagnosis.Diagnosis:
+    """A Diagnosis holding a verdict of hand-made scores (only what to_dict reads)."""
+    return diagnosis.Diagnosis(
+        model=None,
+        measurements=pl.DataFrame(),
+        baseline=None,  # type: ignore[arg-type]
+        baseline_table=pl.DataFrame(),
+        baseline_chi2=120.0,
+        n=N,
+        candidates=ranked,
+        floor=0.02,
+        floors={},
+        threshold=10.0,
+        acceptable=2.0,
+        best=out.selected[0] if out.selected else None,
+        verdict=out.text,
+        outside_catalog=out.outside_catalog,
+        fits=out.fits,
+        **fields,
+    )
+
+
+def test_outside_the_catalog_names_the_nearest_candidate_with_its_fit() -> None:
+    base = _base(_fit(0.5))
+    a = _candidate("wall_damping", 40.0, _fit(0.4, chi2_at_prior=39.0))
+    b = _candidate("viscous_drag", 20.0, _fit(0.45, chi2_at_prior=39.5))
+    b.spec = diagnosis.Spec("viscous_drag", "coefficient", 0.0, 0.01, 0.0, 10.0, False)
+    b.path, b.value, b.error = b.spec.path, 0.031, 0.004
+    out = _decide([a, b], base)
+    assert out.outside_catalog and out.selected == []
+    near = v.nearest(a, out.partial)
+    assert near is a
+    assert out.text.startswith(
+        "outside the catalog, nearest: wall_damping (wall_damping.normal_damping = 1.6e+09 ± 1e+08): "
+    )
+    # The Diagnosis carries the name, and to_dict with it.
+    d = _diagnosis_of(out, [a, b], nearest=near.effect)
+    js = d.to_dict()
+    assert js["nearest"] == "wall_damping" and js["outside_catalog"] is True and js["claimed"] == []
+    assert js["tracks_terms"] is None
+    # A set refused as a whole: its first member is the nearest.
+    assert v.nearest(b, [a, b]) is a
+    # Nothing refined: no nearest, and the verdict names none.
+    screened = _candidate("wall_damping", 40.0, _fit(0.4))
+    screened.refined = False
+    assert v.nearest(screened) is None
+    assert _decide([], base).text.startswith("outside the catalog: the model misses power_input")
+
+
+def test_tracks_with_a_force_the_catalog_lacks_turn_a_claim_into_the_nearest() -> None:
+    from pmill_rs import tracks
+
+    base = _base(_fit(0.5))
+    c = _candidate("wall_damping", 30.0, _fit(0.03))
+    claim = _decide([c], base)
+    assert claim.selected == [c]
+    # The terms a catalog effect makes leave the claim alone: a linear drag (viscous_drag),
+    # a mis-set mill speed's frame terms, the floor friction's u with |u|u bending it.
+    for terms in (
+        {"u": (-0.55, 0.04)},
+        {"e_x": (3.1, 0.2), "r": (-120.0, 9.0), "z×u": (1.2, 0.1)},
+        {"u": (-4.4, 0.4), "|u|u": (1.5, 0.25)},
+    ):
+        assert tracks.uncatalogued(terms) == {}, terms
+        assert v.tracks_outside(claim, tracks.uncatalogued(terms), [c]) is claim
+    assert tracks.catalog_effects({"u": (-0.55, 0.04)}) == {"u": ("viscous_drag", "floor_friction")}
+    # A quadratic drag (|u|u with ξ < 0), an anti-drag or a Magnus force is none of them.
+    assert tracks.uncatalogued({"u": (0.5, 0.04)}) == {"u": (0.5, 0.04)}
+    assert tracks.uncatalogued({"spin*z×u": (0.03, 0.002)}) == {"spin*z×u": (0.03, 0.002)}
+    lacking = tracks.uncatalogued({"|u|u": (-1.52, 0.061), "u": (-0.5, 0.04)})
+    assert lacking == {"|u|u": (-1.52, 0.061)}
+    out = v.tracks_outside(claim, lacking, [c])
+    assert out.outside_catalog and not out.fits and out.selected == [] and out.partial == [c]
+    assert v.nearest(c, out.partial) is c
+    assert out.text.startswith(
+        "outside the catalog: the camera tracks show a force the catalog lacks (|u|u, coefficient -1.52"
+        " ± 0.061); nearest: wall_damping (wall_damping.normal_damping = 1.6e+09 ± 1e+08); the mill data"
+        " alone would claim: missing effect: wall_damping with "
+    )
+    # Outside already: the mill data's verdict follows without its head repeated.
+    weak = _candidate("wall_damping", 5.0, _fit(0.4))
+    outside = v.tracks_outside(_decide([weak], base), lacking, [weak])
+    assert outside.outside_catalog and outside.text.count("outside the catalog") == 2
+    assert "; the mill data alone are outside the catalog too: the model misses power_input" in outside.text
+    d = _diagnosis_of(out, [c], nearest="wall_damping", tracks_terms={"|u|u": (-1.52, 0.061)})
+    assert d.tracks_uncatalogued == {"|u|u": (-1.52, 0.061)}
+    assert d.to_dict()["tracks_terms"] == {"|u|u": [-1.52, 0.061]} and d.to_dict()["claimed"] == []
+
+
+def test_outside_the_catalog_never_says_nothing_missing_is_most_probable() -> None:
+    top2 = [
+        {"set": "nothing missing", "members": [], "k": 0, "probability": 0.98},
+        {"set": "wall_damping", "members": ["wall_damping"], "k": 1, "probability": 0.02},
+    ]
+    assert v.probability_clause(top2) == (
+        "; most probable: nothing missing (P = 0.98), runner-up wall_damping (P = 0.02, 49× less probable)"
+    )
+    assert v.probability_clause(top2, outside=True) == ""
+    # A catalog set that leads is weighed within the catalog only.
+    lead = [top2[1] | {"probability": 0.9}, top2[0] | {"probability": 0.1}]
+    assert v.probability_clause(lead, outside=True) == (
+        "; within the catalog, most probable: wall_damping (P = 0.90), runner-up nothing missing"
+        " (P = 0.1, 9× less probable)"
+    )
+
+
+def test_a_claim_that_leaves_a_worse_chi2_per_dof_than_the_baseline_is_not_a_claim() -> None:
+    base = _base(_fit(0.5))  # χ²/dof 120 / 40 = 3
+    c = _candidate("wall_damping", 10.0 + math.log(N) + 5.0, _fit(0.03))
+    c.chi2 = 130.0  # 130 / 39 = 3.33 > 3: the score gained, the fit did not
+    claim = _decide([c], base)
+    assert claim.selected == [c]
+    out = v.worse_than_baseline(claim, [c], base, N, RULE)
+    assert out.selected == [] and out.partial == [c] and out.outside_catalog and not out.fits
+    assert out.text == (
+        "outside the catalog, nearest: wall_damping (wall_damping.normal_damping = 1.6e+09 ± 1e+08): the"
+        " model misses power_input (scale 0.5 > 0.1) by more than implementations differ; wall_damping"
+        " (wall_damping.normal_damping = 1.6e+09) gains ΔBIC 15.0 but leaves χ²/dof 3.33, above the 3 of"
+        " the model as it is: not a claim"
+    )
+    # The baseline's discrepancy plausible: the model fits, and the verdict says why no claim.
+    plausible = _base(_fit(0.04))
+    fits = v.worse_than_baseline(_decide([c], plausible), [c], plausible, N, RULE)
+    assert fits.fits and not fits.outside_catalog and fits.selected == []
+    assert fits.text.startswith("the model fits (no missing effect): the misfit is within a plausible")
+    assert "above the 3 of the model as it is: not a claim" in fits.text
+    # A claim that lowers χ²/dof stands.
+    c.chi2 = 60.0
+    assert v.worse_than_baseline(claim, [c], base, N, RULE) is claim

@@ -41,7 +41,12 @@ How it works
        strong evidence") and the discrepancy it leaves is plausible (every scale ≤
        ``plausible`` × its prior centre). Otherwise the model *fits* when the baseline's
        own scales are plausible, and the misfit lies *outside the catalog* when they are
-       not. :attr:`Diagnosis.fits` and :attr:`Diagnosis.claimed` carry the verdict.
+       not, the nearest candidate named (:attr:`Diagnosis.nearest`). A claim that leaves
+       χ²/dof above the baseline's is none; camera tracks (``tracks=``) whose regression
+       finds a force no catalog effect makes (:attr:`Diagnosis.tracks_terms`) put the
+       verdict outside the catalog, a claim becoming the nearest candidate.
+       :attr:`Diagnosis.fits`, :attr:`Diagnosis.claimed` and
+       :attr:`Diagnosis.outside_catalog` carry the verdict.
 
 Several effects and mis-set parameters (``select=True``, ``parameters=True``)
     5. *Forward selection*: after a round's best candidate is chosen (ΔBIC ≥ ``threshold``

@@ -16,7 +16,7 @@ from .._progress import Log
 from ..comparison import Comparison
 from ..errors import invalid
 from ..options import RunOptions, takes_run_options
-from ..tracks import with_tracks
+from ..tracks import regress, uncatalogued, with_tracks
 from . import verdict as _verdict
 from .candidates import Spec, _spec_model, candidate_specs
 from .context import _Context, probe_step
@@ -98,19 +98,27 @@ def diagnose(
             "model", type(model).__name__, "must be a pmill_rs.Model (the diagnosis adds effects to it)"
         )
     s = _settings(settings, keywords)
+    track_terms = None
     if tracks is not None:
-        # The speeds the tracks show join the table as rows of their own (merged here, once).
-        measurements = with_tracks(measurements, tracks, model)
+        # The tracks' regression, once: its terms go on the Diagnosis (a force the catalog
+        # lacks puts the verdict outside it), and the speeds the tracks show, read against it,
+        # join the table as rows of their own (merged here, once).
+        track_fit = regress(tracks, model)
+        track_terms = dict(track_fit.terms)
+        measurements = with_tracks(measurements, tracks, model, fit=track_fit)
     meas = _meas.load(measurements, model)
     specs = candidate_specs(model, candidates, s.parameters)
     ctx = _Context(model, meas, s, run, Log(run.progress, "diagnose"), s.disc, t0)
     probe_step(ctx)
-    return _pipeline(ctx, specs)
+    return _pipeline(ctx, specs, track_terms)
 
 
-def _pipeline(ctx: _Context, specs: list[Spec]) -> Diagnosis:
+def _pipeline(
+    ctx: _Context, specs: list[Spec], track_terms: dict[str, tuple[float, float]] | None = None
+) -> Diagnosis:
     """Steps 1–7 on the probed context: the rounds, the joint refit, the probabilities, the
-    verdict and the separating drop tests, as a :class:`Diagnosis`."""
+    verdict and the separating drop tests, as a :class:`Diagnosis`. ``track_terms``: the
+    terms the camera tracks' regression selected (None without tracks)."""
     s, model = ctx.settings, ctx.model
     # 1–3. Forward selection. Each round screens the remaining candidates on top of the
     # model so far (one probe simulation per condition each, with the baseline in the same
@@ -150,11 +158,16 @@ def _pipeline(ctx: _Context, specs: list[Spec]) -> Diagnosis:
         errors=errors,
         final_fit=final_fit,
     )
+    # Rules 5 and 6: a claim the plain χ² does not bear out is none; a force in the camera
+    # tracks that no catalog effect makes puts the verdict outside the catalog.
+    v = _verdict.worse_than_baseline(v, ranked, base, n, rule, joint=joint, values=values, errors=errors)
+    v = _verdict.tracks_outside(v, uncatalogued(track_terms or {}), ranked, values=values, errors=errors)
+    near = _verdict.nearest(ranked[0] if ranked else None, v.partial) if v.outside_catalog else None
     selected = v.selected
     text, separating = v.text, None
     if probabilities.height > 1:
         top2 = probabilities.head(2).rows(named=True)
-        text += _verdict.probability_clause(top2)
+        text += _verdict.probability_clause(top2, outside=v.outside_catalog)
         # Which cheap measurement would tell the two apart: to decide when the answer is not
         # decisive, and to check it when it is (a probability is only as good as the
         # candidates and the data: a held-out pair was claimed wrongly at P 0.93).
@@ -162,7 +175,8 @@ def _pipeline(ctx: _Context, specs: list[Spec]) -> Diagnosis:
         ka, kb = frozenset(top2[0]["members"]), frozenset(top2[1]["members"])
         if s.select and ka in fitted_values and kb in fitted_values:
             separating = _separating_tests(model, ctx.meas, fitted_values[ka], fitted_values[kb])
-            text += _verdict.separating_clause(separating, top2[0]["probability"])
+            if not v.outside_catalog:  # no claim to check or decide
+                text += _verdict.separating_clause(separating, top2[0]["probability"])
     if ctx.infos:
         text += _verdict.multistable_clause(ctx.infos.values())
 
@@ -202,6 +216,8 @@ def _pipeline(ctx: _Context, specs: list[Spec]) -> Diagnosis:
         ensemble=ctx.ens,
         plausible=float(s.plausible),
         outside_catalog=v.outside_catalog,
+        nearest=near.effect if near is not None else None,
+        tracks_terms=track_terms,
         settings=s,
         run=ctx.run,
     )

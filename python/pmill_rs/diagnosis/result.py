@@ -200,7 +200,16 @@ class Diagnosis:
     """Starts each multistable condition was predicted from (the others: one)."""
     plausible: float = 5.0
     outside_catalog: bool = False
-    """The misfit is more than the discrepancy and no candidate explains it."""
+    """The misfit is more than the discrepancy and no candidate explains it, or the camera
+    tracks show a force no catalog effect makes (:attr:`tracks_uncatalogued`)."""
+    nearest: str | None = None
+    """Outside the catalog, the catalog candidate nearest the data (the verdict gives its
+    fitted value ± error): round 0's best refined candidate by ΔBIC, or the first of the set
+    refused as a whole (a claim the tracks or the plain χ² overrule); None otherwise."""
+    tracks_terms: dict[str, tuple[float, float]] | None = None
+    """With ``tracks``, the terms the weak-form regression of the camera tracks selected
+    (:func:`pmill_rs.tracks.regress`): term -> (coefficient, standard error), SI units (empty:
+    no term); None without tracks."""
     selected: list[CandidateResult] = field(default_factory=list, repr=False)
     """The forward selection's choices, in order (their one-parameter fits)."""
     alternative: list[CandidateResult] = field(default_factory=list, repr=False)
@@ -257,6 +266,14 @@ class Diagnosis:
                 "nrmse": pl.Float64,
             },
         )
+
+    @property
+    def tracks_uncatalogued(self) -> dict[str, tuple[float, float]]:
+        """The :attr:`tracks_terms` no catalog effect makes (:func:`pmill_rs.tracks.uncatalogued`):
+        forces outside the catalog."""
+        from ..tracks import uncatalogued
+
+        return uncatalogued(self.tracks_terms or {})
 
     @property
     def multistable(self) -> list[EnsembleInfo]:
@@ -411,8 +428,10 @@ class Diagnosis:
 
     def to_dict(self) -> dict[str, Any]:
         """The result as plain data (what ``pmill diagnose --json`` prints, less the wall
-        time): the verdict, the claims, the ranking, the probabilities, the separating drop
-        tests, the baseline's χ²/dof and the number of model variants simulated. The same
+        time): the verdict, whether the model fits or the data lie outside the catalog (and the
+        nearest candidate then), the claims, the camera tracks' terms, the ranking, the
+        probabilities, the separating drop tests, the baseline's χ²/dof and the number of
+        model variants simulated. The same
         data and settings give the same dict on every machine, bit for bit."""
 
         def rows(df: pl.DataFrame | None) -> list[dict[str, Any]] | None:
@@ -421,10 +440,17 @@ class Diagnosis:
         return {
             "verdict": self.verdict,
             "fits": self.fits,
+            "outside_catalog": self.outside_catalog,
+            "nearest": self.nearest,
             "claimed": [
                 {"effect": c.effect, "path": c.path, "value": c.value, "error": c.error, "kind": c.kind}
                 for c in self.claimed
             ],
+            "tracks_terms": (
+                {t: [c, e] for t, (c, e) in self.tracks_terms.items()}
+                if self.tracks_terms is not None
+                else None
+            ),
             "ranking": rows(self.ranking),
             "probabilities": rows(self.probabilities.drop("members"))
             if self.probabilities is not None

@@ -5,6 +5,10 @@
 2. With ``select``: a round's best joins on ΔBIC ≥ threshold alone; the set must then pass rule 1.
 3. Nothing claimed: the model *fits* if the baseline's scales are plausible, else *outside the catalog*.
 4. Fixed floors (``discrepancy="fixed"``): "plausible" is χ²/dof ≤ ``acceptable`` (2).
+5. A claim that leaves χ²/dof above the baseline's is none (:func:`worse_than_baseline`).
+6. Camera tracks showing a force no catalog effect makes put the verdict outside the catalog,
+   a claim becoming the nearest candidate (:func:`tracks_outside`). Outside the catalog the
+   verdict names the nearest candidate (:func:`nearest`).
 
 :data:`EXPLAINED` is the share of the baseline's excess misfit (χ² at the prior-centre
 discrepancy, above its dof) removed. With ``select`` a round's gain is its
@@ -45,6 +49,9 @@ __all__ = [
     "implausible",
     "claimable",
     "verdict",
+    "nearest",
+    "worse_than_baseline",
+    "tracks_outside",
 ]
 
 #: ΔBIC a claim needs by default: "very strong evidence" (Kass & Raftery); the held-out
@@ -97,7 +104,8 @@ class Verdict:
     selected: list[CandidateResult]
     """What is claimed (empty when nothing is)."""
     partial: list[CandidateResult]
-    """A selected set refused as a whole (it leaves an implausible discrepancy)."""
+    """A selected set refused as a whole (it leaves an implausible discrepancy; rules 5 and 6:
+    χ²/dof above the baseline's, a force in the tracks the catalog lacks)."""
 
 
 def implausible(fit: Fit, plausible: float) -> dict[str, tuple[float, float]]:
@@ -160,6 +168,39 @@ def most_probable_prefix(top_set: set[str], names: list[str]) -> int | None:
     return None
 
 
+def nearest(best: CandidateResult | None, partial: Iterable[CandidateResult] = ()) -> CandidateResult | None:
+    """The catalog candidate nearest the data when nothing is claimed: the first of a set
+    refused as a whole (``partial``), else ``best``, round 0's best refined candidate by ΔBIC;
+    None without a refined fit."""
+    c = next(iter(partial), best)
+    if c is None or not c.refined or not math.isfinite(c.value):
+        return None
+    return c
+
+
+def _nearest_text(c: CandidateResult, value: float | None = None, error: float | None = None) -> str:
+    v = c.value if value is None else value
+    e = c.error if error is None else error
+    return f"nearest: {c.effect} ({c.path} = {v:.4g} ± {e:.2g})"
+
+
+def _outside_head(
+    near: CandidateResult | None, values: dict[str, float], errors: dict[str, float] | None = None
+) -> str:
+    """The head of a verdict outside the catalog, naming the nearest candidate when there is one."""
+    if near is None:
+        return "outside the catalog"
+    return "outside the catalog, " + _nearest_text(near, values.get(near.path), (errors or {}).get(near.path))
+
+
+def chi2_dof_after(selected: list[CandidateResult], n: int, joint: _JointFit | None) -> float:
+    """The χ²/dof the claimed set leaves (Σ z² at the fit's own discrepancy, as the verdict
+    states it beside the baseline's): the joint refit's when it was accepted, else the last
+    selected's fit (which holds the choices before it)."""
+    chi2_end = joint.score.plain_chi2 if joint is not None and joint.accepted else selected[-1].chi2
+    return chi2_end / max(n - len(selected), 1)
+
+
 def _describe(c: CandidateResult, v: float, e: float) -> str:
     if c.spec.kind == "parameter":
         was = c.spec.null if c.spec.null is not None else float("nan")
@@ -183,12 +224,11 @@ def _claim_text(
     final_fit: Fit | None,
 ) -> str:
     text = "; ".join(_describe(c, values[c.path], errors[c.path]) for c in selected)
-    chi2_end = joint.score.plain_chi2 if joint is not None and joint.accepted else selected[-1].chi2
     text += (
         " (ΔBIC "
         + ", ".join(f"{c.delta_bic:.1f}" for c in selected)
         + " over the model before each; χ²/dof "
-        + f"{base.plain_chi2 / n:.3g} → {chi2_end / max(n - len(selected), 1):.3g})"
+        + f"{base.plain_chi2 / n:.3g} → {chi2_dof_after(selected, n, joint):.3g})"
     )
     margin = NOT_DECISIVELY_BETTER
     others = [
@@ -229,7 +269,8 @@ def _outside_text(
             "; the rows state no counting_rule: if the measurement counted departures by"
             " another rule, say which (measurements.COUNTING_RULES)"
         )
-    misses = f"outside the catalog: the model misses {what} by more than implementations differ"
+    head = _outside_head(nearest(best, partial), values)
+    misses = f"{head}: the model misses {what} by more than implementations differ"
     if partial:
         return (
             f"{misses}; the best set found, "
@@ -242,8 +283,7 @@ def _outside_text(
     if best is not None and best.delta_bic >= rule.threshold:
         left = implausible(best.discrepancy, rule.plausible) if best.discrepancy is not None else {}
         return (
-            f"{misses}; the best candidate, {best.effect} "
-            f"({best.path} = {best.value:.3g}), gains ΔBIC {best.delta_bic:.1f} but still leaves "
+            f"{misses}; {best.effect} gains ΔBIC {best.delta_bic:.1f} but still leaves "
             + (", ".join(left) or f"{best.n_lost} rows unpredicted")
             + " implausible: an effect outside the catalog (see pmill_rs.trajectory), or several at once"
             + hint
@@ -262,15 +302,15 @@ def _fixed_text(base: _Score, best: CandidateResult | None, n: int, rule: Rule) 
             f"the model fits (no missing effect): χ²/dof = {base.chi2 / n:.3g} and no candidate beats it"
             f" by ΔBIC ≥ {threshold:g}"
         ), True
+    head = _outside_head(nearest(best), {})
     if best is not None and best.delta_bic >= threshold:
         return (
-            f"outside the catalog: no candidate explains the misfit: the best, {best.effect} "
-            f"({best.path} = {best.value:.3g}), improves χ² by {best.delta_chi2:.0f} "
+            f"{head}: no candidate explains the misfit: {best.effect} improves χ² by {best.delta_chi2:.0f} "
             f"but leaves χ²/dof = {best.chi2_dof:.3g} > {acceptable:g}: an effect outside the catalog "
             "(see pmill_rs.trajectory), or several at once"
         ), False
     return (
-        f"outside the catalog: no candidate explains the misfit (χ²/dof = {base.chi2 / n:.3g}): none improves"
+        f"{head}: no candidate explains the misfit (χ²/dof = {base.chi2 / n:.3g}): none improves"
         f" it by ΔBIC ≥ {threshold:g}; an effect outside the catalog (see pmill_rs.trajectory)?"
     ), False
 
@@ -325,12 +365,104 @@ def verdict(
     return Verdict(text, False, True, selected, partial)
 
 
-def probability_clause(top2: list[dict[str, Any]]) -> str:
-    """The most probable set and its runner-up (rows of the probabilities)."""
+def _fits_alone(base: _Score, n: int, rule: Rule) -> bool:
+    """Rule 3 (4 with fixed floors) when nothing is claimed: the baseline's discrepancy is
+    plausible."""
+    if not rule.estimated or base.fit is None:
+        return base.chi2 / n <= rule.acceptable
+    return not implausible(base.fit, rule.plausible)
+
+
+def worse_than_baseline(
+    v: Verdict,
+    ranked: list[CandidateResult],
+    base: _Score,
+    n: int,
+    rule: Rule,
+    *,
+    joint: _JointFit | None = None,
+    values: dict[str, float] | None = None,
+    errors: dict[str, float] | None = None,
+) -> Verdict:
+    """Rule 5: a claim that leaves χ²/dof (:func:`chi2_dof_after`) above the baseline's is
+    not a claim — its score gained by shrinking the discrepancy, not by fitting better. The
+    set is refused as a whole (:attr:`Verdict.partial`), and the verdict says so beside rule 3's
+    (the model fits, or outside the catalog with the nearest candidate). ``v`` itself otherwise."""
+    if not v.selected:
+        return v
+    sel, values, errors = v.selected, values or {}, errors or {}
+    before, after = base.plain_chi2 / n, chi2_dof_after(v.selected, n, joint)
+    if not after > before:
+        return v
+    why = (
+        " + ".join(f"{c.effect} ({c.path} = {values.get(c.path, c.value):.4g})" for c in sel)
+        + f" gains ΔBIC {', '.join(f'{c.delta_bic:.1f}' for c in sel)} but leaves χ²/dof {after:.3g},"
+        f" above the {before:.3g} of the model as it is: not a claim"
+    )
+    if _fits_alone(base, n, rule):
+        within = (
+            "the misfit is within a plausible model discrepancy"
+            if rule.estimated
+            else f"χ²/dof = {base.chi2 / n:.3g} ≤ {rule.acceptable:g}"
+        )
+        return Verdict(f"the model fits (no missing effect): {within}; {why}", True, False, [], list(sel))
+    head = _outside_head(nearest(ranked[0] if ranked else None, sel), values, errors)
+    if rule.estimated and base.fit is not None:
+        bad = _scales_text(implausible(base.fit, rule.plausible))
+        miss = f"the model misses {bad} by more than implementations differ"
+    else:
+        miss = f"χ²/dof = {base.chi2 / n:.3g} > {rule.acceptable:g}"
+    return Verdict(f"{head}: {miss}; {why}", False, True, [], list(sel))
+
+
+def tracks_outside(
+    v: Verdict,
+    lacking: dict[str, tuple[float, float]],
+    ranked: list[CandidateResult],
+    *,
+    values: dict[str, float] | None = None,
+    errors: dict[str, float] | None = None,
+) -> Verdict:
+    """Rule 6: camera tracks whose regression selects a force no catalog effect makes
+    (``lacking``: term -> (coefficient, error), :func:`pmill_rs.tracks.uncatalogued`) put the
+    verdict outside the catalog whatever the mill data alone say: a claim is refused as a
+    whole and its first member is the nearest candidate; the mill data's own verdict
+    follows. ``v`` itself when nothing is lacking."""
+    if not lacking:
+        return v
+    values, errors = values or {}, errors or {}
+    refused = list(v.selected or v.partial)
+    forces = " and ".join(f"{t}, coefficient {c:.3g} ± {e:.2g}" for t, (c, e) in lacking.items())
+    text = f"outside the catalog: the camera tracks show a force the catalog lacks ({forces})"
+    near = nearest(ranked[0] if ranked else None, refused)
+    if near is not None:
+        text += "; " + _nearest_text(near, values.get(near.path), errors.get(near.path))
+    # The mill data's own verdict, without repeating its head.
+    own = _outside_head(nearest(ranked[0] if ranked else None, v.partial), values) + ": "
+    if v.outside_catalog and v.text.startswith(own):
+        mill = "are outside the catalog too: " + v.text[len(own) :]
+    else:
+        mill = ("would claim: " if v.selected else "say: ") + v.text
+    return Verdict(f"{text}; the mill data alone {mill}", False, True, [], refused)
+
+
+#: The probabilities' name of the empty set.
+NOTHING_MISSING = "nothing missing"
+
+
+def probability_clause(top2: list[dict[str, Any]], *, outside: bool = False) -> str:
+    """The most probable set and its runner-up (rows of the probabilities). ``outside`` (the
+    verdict is outside the catalog): the probabilities weigh the catalog's sets only, as if
+    one of them were the answer, so the clause says "within the catalog", and a most probable
+    "nothing missing" is left out — the verdict names the nearest candidate instead, and
+    "outside the catalog; most probable: nothing missing" would contradict itself."""
+    if outside and top2[0]["set"] == NOTHING_MISSING:
+        return ""
     ratio = top2[0]["probability"] / max(top2[1]["probability"], 1e-300)
+    within = "within the catalog, " if outside else ""
     return (
-        f"; most probable: {top2[0]['set']} (P = {top2[0]['probability']:.2f}), runner-up {top2[1]['set']}"
-        f" (P = {top2[1]['probability']:.2g}, {ratio:.3g}× less probable)"
+        f"; {within}most probable: {top2[0]['set']} (P = {top2[0]['probability']:.2f}), runner-up"
+        f" {top2[1]['set']} (P = {top2[1]['probability']:.2g}, {ratio:.3g}× less probable)"
     )
 
 
