@@ -119,6 +119,14 @@ def test_ranking_signatures_and_report(tmp_path) -> None:
         assert (tmp_path / "figures" / f).stat().st_size > 1000
     assert (tmp_path / "recalibrated" / "report.md").exists()
     assert "wall_damping" in str(d)
+    # Each claim in one plain sentence: what, how much (with the unit), how sure, what would
+    # change it; no share of an "excess" misfit in what the user reads.
+    sentence = next(line for line in text.splitlines() if line.startswith("- wall_damping is missing: "))
+    assert "N s m^-3 (ΔBIC " in sentence and ", P = " in sentence, sentence
+    assert "would overturn it" in sentence or "more mill conditions" in sentence, sentence
+    assert sentence[2:] in str(d)  # the summary says the same
+    for shown in (text, str(d)):
+        assert "excess" not in shown and "% of the" not in shown
 
 
 def test_report_says_when_no_drop_test_separates_the_runner_up(tmp_path) -> None:

@@ -374,3 +374,4 @@ def test_diagnose_with_tracks_of_a_force_the_catalog_lacks_claims_nothing(model,
     js = d.to_dict()
     assert js["nearest"] == "wall_damping" and js["claimed"] == [] and js["outside_catalog"]
     assert js["tracks_terms"] == {"|u|u": [c, e]}
+    assert "no catalog effect makes it" in d.summary()

@@ -12,12 +12,20 @@ import polars as pl
 
 from .. import discrepancy as _disc
 from ..plot import error_history, markdown_table, write_html
-from .verdict import SEPARATES_Z
+from .verdict import SEPARATES_Z, chi2_dof_after
 
 if TYPE_CHECKING:  # types only: the Diagnosis's methods call these functions
     from .result import Diagnosis
 
-__all__ = ["summary", "discrepancy_text", "plot_signatures", "plot_fits", "write_report"]
+__all__ = [
+    "summary",
+    "claim_sentences",
+    "outcome_lines",
+    "discrepancy_text",
+    "plot_signatures",
+    "plot_fits",
+    "write_report",
+]
 
 
 def summary(d: Diagnosis) -> str:
@@ -97,13 +105,144 @@ def summary(d: Diagnosis) -> str:
                 f"{r['set']} {r['probability']:.3g}" for r in d.probabilities.head(4).iter_rows(named=True)
             )
         )
-    u = d.unexplained
     lines.append(f"  verdict: {d.verdict}")
-    lines.append(
-        f"  unexplained misfit: χ²/dof = {u['chi2_dof']:.3g} (excess χ² − dof = {u['excess']:.1f};"
-        f" {np.nan_to_num(u['explained_fraction'], nan=0.0):.0%} of the baseline's excess explained)"
-    )
+    lines += ["  " + t for t in outcome_lines(d)]
+    misfit = _misfit_text(d)
+    if misfit:
+        lines.append("  " + misfit)
     return "\n".join(lines)
+
+
+def _unit(path: str) -> str:
+    """The unit of a parameter path (a model field's, or the catalog's for ``effect.param``);
+    "" for a dimensionless one or one not known."""
+    from .. import _core
+    from .. import effects as _effects
+
+    try:
+        if "." not in path:
+            unit = dict(_core.Model.field_units()).get(path, "")
+        else:
+            name, _, param = path.partition(".")
+            unit = _effects.get(name).params[param].unit
+    except (KeyError, AttributeError):
+        return ""
+    return "" if unit in ("-", "") else unit
+
+
+def _amount(path: str, value: float, error: float) -> str:
+    unit = _unit(path)
+    return f"{path} = {value:.4g} ± {error:.2g}" + (f" {unit}" if unit else "")
+
+
+def _set_probability(d: Diagnosis, members: set[str]) -> float:
+    pr = d.probabilities
+    if pr is None:
+        return math.nan
+    for r in pr.iter_rows(named=True):
+        if set(r["members"]) == members:
+            return float(r["probability"])
+    return math.nan
+
+
+def _changer(d: Diagnosis) -> str:
+    """What would change the claim: the drop test that separates it from the runner-up, or
+    more mill conditions."""
+    sep, pr = d.separating, d.probabilities
+    if sep is not None and sep.height and float(cast(float, sep["z"].max())) >= SEPARATES_Z:
+        t = sep.row(0, named=True)
+        runner = pr["set"][1] if pr is not None and pr.height > 1 else "the runner-up"
+        unit, scale = (" µs", 1e6) if t["observable"] == "contact_duration" else ("", 1.0)
+        return (
+            f"a drop test would overturn it: {t['observable']} on the {t['surface']} at"
+            f" {t['impact_speed']:g} m/s reading {t['runner_up'] * scale:.3g}{unit} (the runner-up"
+            f" {runner}'s prediction) instead of {t['top'] * scale:.3g}{unit} ({t['z']:.0f} σ apart)"
+        )
+    return "only more mill conditions (other fillings or speeds) could change it"
+
+
+def claim_sentences(d: Diagnosis) -> list[str]:
+    """Each claim in one plain sentence: what (a missing effect or a mis-set parameter), how
+    much (value ± error, with the unit), how sure (ΔBIC over the model before it and the
+    probability of the claimed set) and what would change it (the drop test that separates
+    the claim from the runner-up, or more mill conditions)."""
+    fits = {c.effect: c for c in d.selected}
+    members = {c.effect for c in d.claimed}
+    p_set = _set_probability(d, members)
+    of_set = f" for {' + '.join(c.effect for c in d.claimed)}" if len(d.claimed) > 1 else ""
+    sure_set = f"P = {p_set:.2f}{of_set}" if math.isfinite(p_set) else ""
+    change = _changer(d)
+    out = []
+    for c in d.claimed:
+        r = fits.get(c.effect)
+        if c.kind == "parameter":
+            was = r.spec.null if r is not None and r.spec.null is not None else math.nan
+            what = f"{c.effect} is mis-set (the model has {was:.4g}; calibrate it)"
+        else:
+            what = f"{c.effect} is missing"
+        sure = ", ".join(
+            x for x in (f"ΔBIC {r.delta_bic:.1f} over the model before it" if r else "", sure_set) if x
+        )
+        out.append(
+            f"{what}: {_amount(c.path, c.value, c.error)}" + (f" ({sure})" if sure else "") + f"; {change}."
+        )
+    return out
+
+
+def _tracks_text(d: Diagnosis) -> str:
+    from ..tracks import catalog_effects
+
+    if d.tracks_terms is None:
+        return ""
+    if not d.tracks_terms:
+        return "The camera tracks show no force beyond the model's."
+    makers = catalog_effects(d.tracks_terms)
+    parts = [
+        f"{t} (coefficient {c:.3g} ± {e:.2g}: "
+        + (" or ".join(makers[t]) if makers[t] else "no catalog effect makes it")
+        + ")"
+        for t, (c, e) in d.tracks_terms.items()
+    ]
+    return "The camera tracks show " + ", ".join(parts) + "."
+
+
+def outcome_lines(d: Diagnosis) -> list[str]:
+    """What the diagnosis concludes, in plain sentences: each claim
+    (:func:`claim_sentences`), or that nothing is claimed (with the nearest candidate when
+    the data lie outside the catalog), and what the camera tracks show."""
+    lines = claim_sentences(d)
+    if not lines:
+        near = next((c for c in d.candidates if c.effect == d.nearest), None)
+        if d.outside_catalog and near is not None:
+            lines.append(
+                f"Nothing is claimed: the data lie outside the catalog; the nearest candidate is"
+                f" {near.effect}"
+                f" ({_amount(near.path, near.value, near.error)}, ΔBIC {near.delta_bic:.1f})."
+            )
+        elif d.outside_catalog:
+            lines.append("Nothing is claimed: the data lie outside the catalog.")
+        else:
+            lines.append("Nothing is claimed" + (": the model fits." if d.fits else "."))
+    tracks = _tracks_text(d)
+    return lines + ([tracks] if tracks else [])
+
+
+def _misfit_text(d: Diagnosis) -> str:
+    """χ²/dof (at each fit's own discrepancy) of the model as it is and with the claimed set
+    (as the verdict states them), or with the best candidate when nothing is claimed."""
+    if d.selected:
+        after = chi2_dof_after(d.selected, d.n, d.joint)
+        return (
+            f"χ²/dof: {d.baseline_chi2_dof:.3g} for the model as it is,"
+            f" {after:.3g} with {' + '.join(c.effect for c in d.selected)}."
+        )
+    best = d._best_refined()
+    if best is None:
+        return ""
+    return (
+        f"χ²/dof: {d.baseline_chi2_dof:.3g} for the model as it is,"
+        f" {best.chi2_dof:.3g} with {best.effect} (not claimed)."
+    )
 
 
 def discrepancy_text(f: _disc.Fit) -> str:
@@ -246,23 +385,19 @@ def write_report(
 
 def _head_lines(d: Diagnosis, title: str, rk: pl.DataFrame, h: pl.DataFrame) -> list[str]:
     """The report's verdict, baseline, settings, ranking, signatures and error history."""
-    u = d.unexplained
     lines = [
         f"# {title}",
         "",
         f"**Verdict:** {d.verdict}",
+        "",
+        *[f"- {t}" for t in outcome_lines(d)],
         "",
         (
             f"Baseline: χ²/dof = {d.baseline_chi2_dof:.3g} over {d.n} rows with the model discrepancy"
             " estimated per observable "
             f"({discrepancy_text(d.discrepancy)}; plausible up to ×{d.plausible:g} the prior centre τ0);"
             f" without it χ²/dof = {d.baseline.chi2_dof:.3g}. "
-            f"The model fits: **{d.fits}**. Claimed: "
-            + (
-                ", ".join(f"{c.effect} ({c.path} = {c.value:.4g} ± {c.error:.2g})" for c in d.claimed)
-                or "nothing"
-            )
-            + "."
+            f"The model fits: **{d.fits}**."
             if d.discrepancy is not None
             else f"Baseline: χ²/dof = {d.baseline_chi2_dof:.3g} over {d.n} rows (σ_eff includes a"
             f" {d.floor:.0%} model-discrepancy floor{floors_text(d)}; without it χ²/dof ="
@@ -272,9 +407,7 @@ def _head_lines(d: Diagnosis, title: str, rk: pl.DataFrame, h: pl.DataFrame) -> 
             f"Multistable: {e.describe()}; predicted from {d.ensemble.get(e.key[:3], 1)} starts."
             for e in d.multistable
         ],
-        f"Unexplained misfit after the best candidate: χ²/dof = {u['chi2_dof']:.3g}, excess χ² − dof ="
-        f" {u['excess']:.1f} "
-        f"({np.nan_to_num(u['explained_fraction'], nan=0.0):.0%} of the baseline's excess explained).",
+        *([_misfit_text(d)] if _misfit_text(d) else []),
         (
             f"A candidate is claimed when it beats the discrepancy alone by ΔBIC ≥ {d.threshold:g} and"
             " leaves every discrepancy scale plausible (ΔBIC and Δχ² columns: the score S of"
