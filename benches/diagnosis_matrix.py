@@ -23,11 +23,14 @@ states ``counting_rule = radial`` on the slip-factor rows, as a user reading tha
 the whole-catalog ``pmill_rs.diagnose`` (``--mode default``, what ``pmill diagnose`` does) and the
 forward selection with the mis-set parameters (``--mode select``, ``pmill diagnose --select``), each
 with the case's camera tracks when it has them; ``--mode both`` (default) runs both. With tracks the
-weak-form regression (``pmill tracks``) is run too, for the term that is not in the catalog.
+diagnosis runs the weak-form regression itself (``Diagnosis.tracks_terms``; a term no catalog effect
+makes puts its verdict outside the catalog, ``Diagnosis.nearest`` naming the nearest candidate);
+``--tracks-apart`` diagnoses without them and runs the regression (``pmill tracks``) on its own.
 
 Written to ``--out DIR`` (default ``benches/out/matrix-<matrix>``): per case and mode
 ``<case>/<mode>.csv`` (one row per truth item and per wrong claim: truth, claim, value, error, relative
-error, z, P, χ²/dof before and after, verdict kind, time) and ``<mode>.json`` (``Diagnosis.to_dict``
+error, z, P, χ²/dof before and after, verdict kind, the nearest candidate, the tracks' terms and those no
+catalog effect makes, time) and ``<mode>.json`` (``Diagnosis.to_dict``
 and the verdict), then ``table.csv``, ``table.parquet`` and ``summary.md`` over the cases run, and the
 rates printed:
 
@@ -38,8 +41,9 @@ rates printed:
   term named);
 - coverage of the truth by ±1σ and ±2σ over every claimed true value.
 
-Verdict kinds: ``claim`` (``Diagnosis.claimed``), ``A or B`` (one claim whose verdict names an
-effect it is "not decisively better than"), ``outside`` (``Diagnosis.outside_catalog``), ``nothing``.
+Verdict kinds: ``claim`` (``Diagnosis.claimed``), ``A or B`` (one claim with alternatives:
+``Diagnosis.alternatives`` where the diagnosis has it, else the effects its verdict says it is "not
+decisively better than"), ``outside`` (``Diagnosis.outside_catalog``), ``nothing``.
 """
 
 from __future__ import annotations
@@ -156,8 +160,12 @@ def load_case(d: Path, name: str) -> tuple[pl.DataFrame, pl.DataFrame | None]:
 
 
 def _alternatives(d, claimed: list[str]) -> list[str]:
-    """The effects the verdict says one claim is "not decisively better than" (the diagnosis
-    holds no structured "A or B": the names are read from the verdict text)."""
+    """The effects the claim is "A or B" with: ``Diagnosis.alternatives`` (effect names) where the
+    diagnosis has the field, else the effects its verdict says one claim is "not decisively better
+    than" (read from the text)."""
+    alt = getattr(d, "alternatives", None)
+    if alt is not None:
+        return [n for n in (getattr(a, "effect", a) for a in alt) if n not in claimed]
     if len(claimed) != 1 or "not decisively better than" not in d.verdict:
         return []
     tail = d.verdict.split("not decisively better than", 1)[1].split(";")[0]
@@ -195,7 +203,7 @@ def run_diagnosis(meas: pl.DataFrame, tracks, mode: str, opt: argparse.Namespace
         kw["revolutions"] = opt.revolutions
     if mode == "select":
         kw.update(select=True, parameters=True)
-    if tracks is not None:
+    if tracks is not None and not opt.tracks_apart:
         kw["tracks"] = tracks
     if not opt.share_runs:
         # As a user's `pmill diagnose` in its own process: no mill run cached by an earlier diagnosis.
@@ -208,7 +216,8 @@ def run_diagnosis(meas: pl.DataFrame, tracks, mode: str, opt: argparse.Namespace
 
 
 def tracks_terms(tracks) -> dict[str, tuple[float, float]]:
-    """The terms the weak-form regression of the tracks selects (``pmill tracks``)."""
+    """The terms the weak-form regression of the tracks selects (``pmill tracks``): for a diagnosis
+    that did not get the tracks (``--tracks-apart``)."""
     import pmill_rs
     from pmill_rs.tracks import regress
 
@@ -221,8 +230,17 @@ def verdict_kind(d, alternatives: list[str]) -> str:
     return "outside" if d.outside_catalog else "nothing"
 
 
+def _terms_text(terms: dict | None) -> str:
+    if terms is None:
+        return ""
+    return ", ".join(f"{t}={c:.4g}±{e:.2g}" for t, (c, e) in sorted(terms.items())) or "(none)"
+
+
 def judge(case: dict, mode: str, d, seconds: float, terms: dict | None) -> list[dict]:
-    """One row per truth item (a null: one row "none") and one per wrong claim."""
+    """One row per truth item (a null: one row "none") and one per wrong claim. ``terms``: the
+    tracks' terms (``Diagnosis.tracks_terms``, or the harness's own regression), None without."""
+    from pmill_rs.tracks import uncatalogued
+
     truth = case["truth"]
     claims = {c.effect: c for c in d.claimed}
     alt = _alternatives(d, list(claims))
@@ -241,8 +259,10 @@ def judge(case: dict, mode: str, d, seconds: float, terms: dict | None) -> list[
         "verdict_kind": kind,
         "outside_catalog": bool(d.outside_catalog),
         "fits": bool(d.fits),
-        "nearest": d.best.effect if d.best is not None else (d.ordered()[0].effect if d.candidates else ""),
+        "nearest": d.nearest or "",
         "tracks_terms": (", ".join(sorted(terms)) or "(none)") if terms is not None else "",
+        "tracks_coefficients": _terms_text(terms),
+        "tracks_lacking": ", ".join(sorted(uncatalogued(terms))) if terms is not None else "",
         "P_claim": _set_probability(d, set(claims)) if claims else _set_probability(d, set()),
         "P_truth": _set_probability(d, true_names - {"outside"}),
         "P_top": p_top,
@@ -317,6 +337,8 @@ COLUMNS = [
     "fits",
     "nearest",
     "tracks_terms",
+    "tracks_coefficients",
+    "tracks_lacking",
     "time_s",
     "verdict",
 ]
@@ -433,23 +455,27 @@ def select_cases(matrix: dict, names: str | None) -> list[dict]:
 def run_case(case: dict, modes: list[str], opt: argparse.Namespace) -> list[dict]:
     d_case, _ = generate(case, opt)
     meas, tracks = load_case(d_case, case["name"])
-    t0 = time.perf_counter()
-    terms = tracks_terms(tracks) if tracks is not None else None
-    if terms is not None:
-        print(
-            f"{case['name']:<34} tracks  {time.perf_counter() - t0:5.0f} s  "
-            f"terms: {', '.join(terms) or 'none'}"
-        )
+    apart = None
+    if tracks is not None and opt.tracks_apart:
+        t0 = time.perf_counter()
+        apart = tracks_terms(tracks)
+        print(f"{case['name']:<34} tracks  {time.perf_counter() - t0:5.0f} s  terms: {_terms_text(apart)}")
     out = opt.out / case["name"]
     out.mkdir(parents=True, exist_ok=True)
     rows = []
     for mode in modes:
         d, seconds = run_diagnosis(meas, tracks, mode, opt)
+        # The diagnosis's own regression of the tracks when it had them, else the harness's.
+        terms = d.tracks_terms if d.tracks_terms is not None else apart
         r = judge(case, mode, d, seconds, terms)
         frame(r).write_csv(out / f"{mode}.csv")
         js = d.to_dict() | {"time_s": seconds, "tracks_terms": terms, "truth": case["truth"]}
         (out / f"{mode}.json").write_text(json.dumps(js, indent=1, default=str, ensure_ascii=False))
-        print(f"{case['name']:<34} {mode:<7} {seconds:5.0f} s  {r[0]['verdict_kind']:<7} {r[0]['claims']}")
+        print(
+            f"{case['name']:<34} {mode:<7} {seconds:5.0f} s  {r[0]['verdict_kind']:<7} {r[0]['claims']}"
+            + (f"  nearest: {d.nearest}" if d.nearest else "")
+            + (f"  tracks: {_terms_text(terms)}" if terms is not None else "")
+        )
         print(f"{'':<34} verdict: {d.verdict}", flush=True)
         rows += r
     return rows
@@ -475,6 +501,11 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
         "--share-runs",
         action="store_true",
         help="keep the in-process cache of mill runs between diagnoses (faster; times no longer fresh)",
+    )
+    ap.add_argument(
+        "--tracks-apart",
+        action="store_true",
+        help="diagnose without the camera tracks and regress them on their own (pmill tracks)",
     )
     ap.add_argument("--progress", action="store_true")
     opt = ap.parse_args(argv)
