@@ -31,6 +31,7 @@ __all__ = [
     "dot",
     "sum_sq",
     "mean",
+    "var",
     "elementwise",
     "exp",
     "log",
@@ -71,6 +72,17 @@ def mean(a: Sequence[float] | np.ndarray) -> float:
     """The arithmetic mean, its sum exactly rounded (NaN for no values)."""
     n = len(a)
     return math.fsum(float(x) for x in a) / n if n else math.nan
+
+
+def var(a: Sequence[float] | np.ndarray, ddof: int = 0) -> float:
+    """The variance Σ (a_i − ā)² / (n − ``ddof``), ā the exactly rounded :func:`mean` and the
+    sum of squared deviations exactly rounded (NaN for n <= ``ddof``), as ``np.var``."""
+    xs = [float(x) for x in a]
+    n = len(xs)
+    if n <= ddof:
+        return math.nan
+    m = math.fsum(xs) / n
+    return math.fsum((x - m) * (x - m) for x in xs) / (n - ddof)
 
 
 def elementwise(f: Callable[[float], float], x: float | Sequence[float] | np.ndarray) -> np.ndarray:

@@ -158,7 +158,7 @@ RESULT_COLUMNS = (
 
 
 def _rms(x: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(x * x))) if x.size else math.nan
+    return math.sqrt(_exact.sum_sq(x) / x.size) if x.size else math.nan
 
 
 @dataclass(eq=False)

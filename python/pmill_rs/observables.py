@@ -93,7 +93,7 @@ def departure_angle(run: MillRun) -> tuple[float, float, str | None]:
         means = np.array([_circular_mean(a[run.departure_revolution == r])[0] for r in revs])
         # Each revolution's offset from the mean direction, wrapped to (-π, π].
         d = np.array([math.atan2(math.sin(x), math.cos(x)) for x in (means - mu).tolist()])
-        se = max(se, float(np.std(d, ddof=1) / math.sqrt(revs.size)))
+        se = max(se, math.sqrt(_exact.var(d, ddof=1)) / math.sqrt(revs.size))
     return elevation, math.degrees(se), None
 
 
@@ -126,7 +126,7 @@ class EnsembleInfo:
         out = {}
         for name in SUMMARY_OBSERVABLES:
             v = np.array([float(sm[name]) for sm in self.summaries])
-            out[name] = 0.5 * abs(float(np.mean(v[lab == 0])) - float(np.mean(v[lab == 1])))
+            out[name] = 0.5 * abs(_exact.mean(v[lab == 0]) - _exact.mean(v[lab == 1]))
         return out
 
     @property
@@ -137,7 +137,7 @@ class EnsembleInfo:
         n, rpm, pre, rule = self.key
         where = f"N = {n}, {rpm:g} rpm" + (f", e preset {pre:g}" if pre != 0.5 else "")
         if not self.multistable:
-            fs, p_in = np.mean(self.slip_factor), np.mean(self.power_input)
+            fs, p_in = _exact.mean(self.slip_factor), _exact.mean(self.power_input)
             return f"{where}: {self.starts} starts, one regime (f_s {fs:.2f}, P_in {p_in:.3g} W)"
         parts = [f"{w:.0%} with f_s {fs:.2f}, P_in {pw:.3g} W" for w, fs, pw in self.regimes]
         return f"{where}: multistable over {self.starts} starts: " + "; ".join(parts)
@@ -153,10 +153,11 @@ def regimes_of(
     k = power.size
     if k < 2:
         return [0] * k
-    x = np.column_stack([power, impacts]) / np.maximum(np.sqrt(np.mean(se**2, axis=0)), 1e-300)
-    x = x - x.mean(axis=0)
+    rms = np.array([math.sqrt(_exact.sum_sq(col) / k) for col in np.asarray(se, dtype=float).T.tolist()])
+    x = np.column_stack([power, impacts]) / np.maximum(rms, 1e-300)
     if not np.all(np.isfinite(x)):
         return [0] * k
+    x = x - np.array([_exact.mean(col) for col in x.T.tolist()])
     u, sv, vt = _exact.svd(x)
     proj = _exact.matvec(x, vt[0])
     order = np.argsort(proj)
@@ -181,7 +182,7 @@ def ensemble_info(key: tuple[Any, ...], runs: list[MillRun]) -> EnsembleInfo:
     regimes = []
     for lab in sorted(set(labels.tolist())):
         sel = labels == lab
-        regimes.append((float(sel.mean()), float(np.mean(slip[sel])), float(np.mean(power[sel]))))
+        regimes.append((int(sel.sum()) / sel.size, _exact.mean(slip[sel]), _exact.mean(power[sel])))
     regimes.sort(key=lambda t: -t[1])
     return EnsembleInfo(
         key=key,

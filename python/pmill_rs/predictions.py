@@ -429,7 +429,8 @@ def member_revolutions(revolutions: float, starts: int) -> float:
 def _combine(members: list[tuple[float, float, float | None, float | None, str | None]]) -> tuple[Any, ...]:
     """One row's prediction from the starts of an ensemble: the moment-matched mixture of
     the starts (a realisation drawn from the ensemble: mean over starts, variance over
-    starts (1 + 1/K), floored at the starts' own mean squared standard error / K)."""
+    starts (1 + 1/K), floored at the starts' own mean squared standard error / K). Every sum
+    is exactly rounded (:mod:`pmill_rs._exact`), not numpy's SIMD-dependent reductions."""
     if len(members) == 1:
         return members[0]
     p = np.array([m[0] if m[0] is not None else math.nan for m in members], dtype=float)
@@ -440,8 +441,8 @@ def _combine(members: list[tuple[float, float, float | None, float | None, str |
         e = np.array([m[2] for m in members], dtype=float)
         es = np.array([m[3] for m in members], dtype=float)
         k = e.size
-        var = max(float(np.var(e, ddof=1)) * (1 + 1 / k), float(np.mean(es**2)) / k)
-        return None, None, float(np.mean(e)), math.sqrt(var), None
+        var = max(_exact.var(e, ddof=1) * (1 + 1 / k), _exact.sum_sq(es) / k / k)
+        return None, None, _exact.mean(e), math.sqrt(var), None
     if ok.sum() < max(2, (len(members) + 1) // 2):
         return (
             math.nan,
@@ -452,8 +453,8 @@ def _combine(members: list[tuple[float, float, float | None, float | None, str |
         )
     p, se = p[ok], se[ok]
     k = p.size
-    var = max(float(np.var(p, ddof=1)) * (1 + 1 / k), float(np.mean(np.nan_to_num(se) ** 2)) / k)
-    return float(np.mean(p)), math.sqrt(var), None, None, None
+    var = max(_exact.var(p, ddof=1) * (1 + 1 / k), _exact.sum_sq(np.nan_to_num(se)) / k / k)
+    return _exact.mean(p), math.sqrt(var), None, None, None
 
 
 @takes_run_options(revolutions=50, warmup=5, workers=2, positional=("revolutions", "warmup"))

@@ -115,6 +115,12 @@ def test_exact_sums_and_functions_agree_with_numpy() -> None:
     x = rng.normal(size=257)
     assert _exact.fsum(x.tolist()) == pytest.approx(float(np.sum(x)), abs=1e-12)
     assert _exact.dot(x, x[::-1]) == pytest.approx(float(x @ x[::-1]), rel=1e-13)
+    for ddof in (0, 1):
+        assert _exact.var(x, ddof=ddof) == pytest.approx(float(np.var(x, ddof=ddof)), rel=1e-14)
+        assert _exact.var(x[:3] + 1e3, ddof=ddof) == pytest.approx(
+            float(np.var(x[:3] + 1e3, ddof=ddof)), rel=1e-9
+        )
+    assert math.isnan(_exact.var([1.0], ddof=1)) and _exact.var([2.0, 2.0, 2.0]) == 0.0
     for f, g in ((_exact.exp, np.exp), (_exact.sin, np.sin), (_exact.cos, np.cos)):
         np.testing.assert_allclose(f(x), g(x), rtol=1e-15, atol=1e-300)
     np.testing.assert_allclose(_exact.log(np.abs(x)), np.log(np.abs(x)), rtol=1e-14)

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 import polars as pl
 
+from .. import _exact
 from .. import discrepancy as _disc
 from ..comparison import Comparison, EnsembleInfo, history
 from ..options import RunOptions
@@ -361,19 +362,27 @@ class Diagnosis:
         """χ² per observable (with the discrepancy term; ``plain``: without it, measurement
         and simulation σ only): baseline, and with candidate ``c`` fitted."""
         z = "z" if plain else "z_eff"
-        base = (
-            self.baseline_table.filter(pl.col("row").is_in(self._scored))
-            .group_by("observable", maintain_order=True)
-            .agg((pl.col(z) ** 2).sum().alias("chi2_baseline"), pl.len().alias("n"))
+        scored = self._scored
+        base_z = _z_by_observable(self.baseline_table, scored, z, None)
+        base = pl.DataFrame(
+            {
+                "observable": list(base_z),
+                "chi2_baseline": [_exact.sum_sq(v for v in zs if v is not None) for zs in base_z.values()],
+                "n": [len(zs) for zs in base_z.values()],
+            },
+            schema={"observable": pl.Utf8, "chi2_baseline": pl.Float64, "n": pl.UInt32},
         )
         if c is None or c.table is None:
             return base
-        fit = (
-            c.table.filter(pl.col("row").is_in(self._scored))
-            .group_by("observable", maintain_order=True)
-            .agg((pl.col(z).fill_null(5.0) ** 2).sum().alias("chi2_fit"))
+        fit_z = _z_by_observable(c.table, scored, z, 5.0)
+        fit = pl.DataFrame(
+            {
+                "observable": list(fit_z),
+                "chi2_fit": [_exact.sum_sq(v for v in zs if v is not None) for zs in fit_z.values()],
+            },
+            schema={"observable": pl.Utf8, "chi2_fit": pl.Float64},
         )
-        return base.join(fit, on="observable", how="left")
+        return base.join(fit, on="observable", how="left", maintain_order="left")
 
     @property
     def _scored(self) -> list[int]:
@@ -464,3 +473,16 @@ class Diagnosis:
         ``directory``, plus the recalibrated comparison's own report under
         ``recalibrated/``. Returns the path of ``diagnosis.md``."""
         return _report.write_report(self, directory, title=title)
+
+
+def _z_by_observable(
+    table: pl.DataFrame, scored: list[int], z: str, fill: float | None
+) -> dict[str, list[float | None]]:
+    """The ``z`` column of the ``scored`` rows of ``table`` by observable (first-seen order;
+    nulls replaced by ``fill`` unless it is None): the pieces of :meth:`Diagnosis.by_observable`'s
+    χ², summed exactly rounded (:mod:`pmill_rs._exact`) rather than by polars."""
+    sub = table.filter(pl.col("row").is_in(scored))
+    out: dict[str, list[float | None]] = {}
+    for o, v in zip(sub["observable"].to_list(), sub[z].to_list()):
+        out.setdefault(o, []).append(fill if v is None else v)
+    return out
