@@ -7,7 +7,11 @@ replace BLAS, LAPACK and numpy's SIMD transcendental kernels on the score's path
 (``pmill_rs._exact``).
 
 To re-record the golden JSON after a change that is *meant* to change the diagnosis:
-``python tests/python/test_determinism.py --record`` (say why in the commit)."""
+``python tests/python/test_determinism.py --record`` (say why in the commit).
+
+Same answer for (almost) the same inputs: a small diagnosis run on a table and on the same
+table with every measured value multiplied by 1 + 1e-12 makes the same claims, at values
+equal to 1e-6, with the same kind of verdict (the diagnosis issue)."""
 
 from __future__ import annotations
 
@@ -19,6 +23,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import polars as pl
 import pytest
 
 import pmill_rs
@@ -104,6 +109,71 @@ def test_the_claim_is_what_the_recording_says(here: str) -> None:
     assert "wall_damping" in got and abs(got["wall_damping"] / 1.6e9 - 1) < 0.25, d["verdict"]
     assert set(got) - {"wall_damping"} <= {"wall_friction", "friction"}, d["verdict"]
     assert d["probabilities"][0]["probability"] > 0.5
+
+
+# --- a perturbation of the measured values far below their noise changes no claim
+
+#: The perturbation test's small diagnosis: a wall dashpot hidden in two fillings (4 and 6
+#: balls: the probe of the 6-ball filling can split into regimes) and a drop test on the wall,
+#: three candidates, grid refinement, short runs.
+PERTURBATION_HIDDEN = {"wall_damping": {"normal_damping": 1.6e9}}
+PERTURBATION_DATA = {
+    "n_balls": (4, 6),
+    "impact_speeds": (2.0,),
+    "surfaces": ("wall",),
+    "revolutions": 8,
+    "warmup": 2,
+    "noise": 0.03,
+    "seed": 7,
+}
+PERTURBATION_SETTINGS = {
+    "candidates": ["wall_damping", "viscous_drag", "wall_friction"],
+    "revolutions": 3,
+    "warmup": 1,
+    "top": 2,
+    "grid": 4,
+    "refine": 2,
+    "probe_starts": 3,
+    "probe_revolutions": 3,
+    "ensemble_size": 3,
+    "progress": False,
+}
+PERTURBATION = 1e-12
+
+
+def verdict_kind(d: pmill_rs.diagnosis.Diagnosis) -> str:
+    """What a verdict says, in one word: an effect claimed, the model fits, the misfit lies
+    outside the catalog, or none of these."""
+    if d.claimed:
+        return "claimed"
+    return "fits" if d.fits else "outside" if d.outside_catalog else "neither"
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="the refinement simulates at parameter values that are continuous functions of the data "
+    "(the grid's extra point at the screening's linear estimate, the bracket's parabola vertex): a "
+    "1e-12 shift of such a value is a different chaotic run, whose score differs by the jitter "
+    "(here S 20.7 against 15.2 at u = 0.62224583303 ± 6e-13), and the fit follows it (1.637e9 "
+    "against 1.597e9)",
+)
+def test_values_times_one_plus_1e_12_give_the_same_claims() -> None:
+    meas = synthetic.measurements(hidden=PERTURBATION_HIDDEN, progress=False, **PERTURBATION_DATA)
+    moved = meas.with_columns(pl.col("value") * (1.0 + PERTURBATION))
+    assert (moved["value"] != meas["value"]).all()
+    a, b = (
+        pmill_rs.diagnose(pmill_rs.Model.paper(), m, workers=2, **PERTURBATION_SETTINGS)
+        for m in (meas, moved)
+    )
+    # The hidden dashpot is found, so that the claims compared are not empty.
+    assert verdict_kind(a) == "claimed" and a.claimed[0].effect == "wall_damping", a.verdict
+    assert verdict_kind(b) == verdict_kind(a), (a.verdict, b.verdict)
+    assert [(c.effect, c.path) for c in b.claimed] == [(c.effect, c.path) for c in a.claimed], (
+        a.verdict,
+        b.verdict,
+    )
+    for ca, cb in zip(a.claimed, b.claimed):
+        assert cb.value == pytest.approx(ca.value, rel=1e-6), (ca, cb)
 
 
 # --- the exact numerics against numpy (agreement to rounding; identity across CPUs is the
