@@ -149,14 +149,6 @@ def verdict_kind(d: pmill_rs.diagnosis.Diagnosis) -> str:
     return "fits" if d.fits else "outside" if d.outside_catalog else "neither"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the refinement simulates at parameter values that are continuous functions of the data "
-    "(the grid's extra point at the screening's linear estimate, the bracket's parabola vertex): a "
-    "1e-12 shift of such a value is a different chaotic run, whose score differs by the jitter "
-    "(here S 20.7 against 15.2 at u = 0.62224583303 ± 6e-13), and the fit follows it (1.637e9 "
-    "against 1.597e9)",
-)
 def test_values_times_one_plus_1e_12_give_the_same_claims() -> None:
     meas = synthetic.measurements(hidden=PERTURBATION_HIDDEN, progress=False, **PERTURBATION_DATA)
     moved = meas.with_columns(pl.col("value") * (1.0 + PERTURBATION))

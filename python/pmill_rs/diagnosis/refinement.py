@@ -23,6 +23,19 @@ __all__: list[str] = []
 Fitted = dict[str, tuple[float, float | None, str]]
 
 
+#: Data-dependent points of the search axis are simulated on this lattice (2⁻¹², far below a
+#: fit's error in u): the DEM is chaotic, so a run at u and one at u + 1e-13 differ by the
+#: score's jitter, and a point that moved with a last-digit change of the data would move
+#: the fit with it. On the lattice, such a change moves no simulated point (unless it
+#: crosses a half-step, a chance of ~|Δu| × 4096).
+LATTICE = 4096.0
+
+
+def _snap(u: float) -> float:
+    """``u`` rounded to the nearest point of the lattice (see :data:`LATTICE`)."""
+    return round(u * LATTICE) / LATTICE
+
+
 class _Evaluator:
     """Simulates candidates at points u of their search axes on top of ``current`` and keeps
     every score in ``pts`` (effect -> u -> score); a point already there is not rerun."""
@@ -167,7 +180,7 @@ def _grid_round(
         batch += [(c, float(u)) for u in np.linspace(0.0, 1.0, grid if c is leader else runner_grid)]
         # A null value inside the range needs no point of its own: the grid brackets it.
         if math.isfinite(c.linear_value) and c.spec.lower < c.linear_value < c.spec.upper:
-            batch.append((c, float(c.spec.to_u(c.linear_value))))
+            batch.append((c, _snap(float(c.spec.to_u(c.linear_value)))))
     evaluate(batch)
     brackets: dict[str, tuple[float, float]] = {}
     # A runner-up whose best grid point scores far above the best grid point of any
@@ -214,7 +227,7 @@ def _grid_round(
             if len(sub) >= 3:
                 a2, b2, _ = _exact.polyfit([p[0] for p in sub], [p[1] for p in sub], 2)
                 if a2 > 0:
-                    v = (float(np.clip(-b2 / (2 * a2), lo, hi)), 1.0 / math.sqrt(a2))
+                    v = (_snap(float(np.clip(-b2 / (2 * a2), lo, hi))), 1.0 / math.sqrt(a2))
             vertex[c.effect] = v
             if v is not None:
                 batch.append((c, v[0]))
