@@ -30,6 +30,8 @@ __all__ = [
     "resolved",
     "MIN_REGION",
     "DIVERGED_PENALTY",
+    "LATTICE",
+    "snap",
 ]
 
 #: A score at or above this is a failed evaluation (a diverged run), not a number to fit.
@@ -41,6 +43,18 @@ DIVERGED_PENALTY = 1e12
 MISS_PENALTY = 25.0
 
 Score = Callable[[Any], float]
+
+#: Data-dependent points of a search axis are simulated on this lattice (2⁻¹², far below a
+#: fit's error in u): the DEM is chaotic, so a run at u and one at u + 1e-13 differ by the
+#: score's jitter, and a point that moved with a last-digit change of the data would move
+#: the fit with it. On the lattice such a change moves no simulated point (unless it
+#: crosses a half-step: a chance of about |Δu| × 4096).
+LATTICE = 4096.0
+
+
+def snap(u: float) -> float:
+    """``u`` on the unit search axis rounded to the nearest point of :data:`LATTICE`."""
+    return round(float(u) * LATTICE) / LATTICE
 
 
 def _plain(v: Any) -> float:
@@ -188,7 +202,7 @@ def surrogate_refine(
     def design(c: float, w: float, offs: tuple[float, ...]) -> list[float]:
         out: list[float] = []
         for o in offs:
-            u = float(np.clip(c + o * w, 0.0, 1.0))
+            u = snap(float(np.clip(c + o * w, 0.0, 1.0)))
             if all(abs(u - v) > 1e-4 for v in list(points) + out):
                 out.append(u)
         return out

@@ -13,6 +13,7 @@ import numpy as np
 import polars as pl
 import pytest
 
+from pmill_rs._fitting import LATTICE, snap
 from pmill_rs.diagnosis import robustness as rb
 from pmill_rs.diagnosis.candidates import Spec
 
@@ -70,11 +71,18 @@ def test_offsets_stay_in_the_range_and_near_the_null() -> None:
     c = _cand(LINEAR, 0.1, [], linear_error=0.5)
     xs = rb._offsets(c)
     # A null at the lower end: three offsets, all inside, the step capped at MAX_OFFSET_U.
-    assert len(xs) == len(rb.OFFSETS) and all(0.0 < x <= 3 * rb.MAX_OFFSET_U + 1e-15 for x in xs)
-    assert xs == pytest.approx([rb.MAX_OFFSET_U, 2 * rb.MAX_OFFSET_U, 3 * rb.MAX_OFFSET_U])
-    # A well-determined candidate: a fifth of its screening error.
+    assert len(xs) == len(rb.OFFSETS) and all(0.0 < x <= 3 * snap(rb.MAX_OFFSET_U) + 1e-15 for x in xs)
+    # The step is on the lattice of data-dependent points (a last-digit change moves none).
+    step = snap(rb.MAX_OFFSET_U)
+    assert xs == pytest.approx([step, 2 * step, 3 * step], rel=1e-12) and step * LATTICE == round(
+        step * LATTICE
+    )
+    # A well-determined candidate: a fifth of its screening error, on the lattice.
     small = _cand(LINEAR, 0.1, [], linear_error=0.005)
-    assert rb._offsets(small)[0] == pytest.approx(0.001)
+    assert rb._offsets(small)[0] == pytest.approx(snap(0.001), rel=1e-12)
+    # Never below one step of the lattice.
+    tiny = _cand(LINEAR, 0.1, [], linear_error=1e-9)
+    assert rb._offsets(tiny)[0] == pytest.approx(1 / LATTICE, rel=1e-12)
     # A null inside a log range: on both sides.
     wall = Spec("wall_friction", "friction", 0.65, 0.39, 0.05, 1.5, True)
     xw = rb._offsets(_cand(wall, 0.4, [], linear_error=1.0))

@@ -33,6 +33,18 @@ How it works
        get a grid two points coarser, and one whose best grid point is far worse than the
        round's best at a resolved minimum keeps its grid fit (the cost of a diagnosis is
        its simulations; these cannot change the verdict).
+    3b. *Robustness* (:mod:`~pmill_rs.diagnosis.robustness`): the round's best candidates
+       that the rule would claim (at most two) are tested against the score's own chaos,
+       with the same starts: the score at the candidate's null and three tiny offsets from
+       it gives the jitter σ_J (the scatter about a line); a claim needs ΔBIC ≥ max(
+       ``threshold``, 3√2 σ_J), a value at least 2 errors from its null, and the gain ≥
+       ``threshold`` with any one mill condition left out. Its error is the ΔS = κ
+       half-width of its score's profile, κ = max(1, 3√2 σ_J / ``threshold``), the same
+       temper the probabilities use. One that fails is "not distinguishable from nothing",
+       with its numbers; two that pass within 2√2 σ_J of each other are "A or B"
+       (:attr:`Diagnosis.alternatives`), with the drop test that would separate them.
+       Drop tests keep their own weight: their discrepancy is held at its prior centre
+       (:mod:`pmill_rs.discrepancy`), so a mill row cannot overrule one.
     4. *Verdict* (``discrepancy="estimated"``, the default): every score is the
        discrepancy score S of :mod:`pmill_rs.discrepancy` — each observable's
        model-discrepancy scale estimated from the data under a log-normal prior and

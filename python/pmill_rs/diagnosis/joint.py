@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from .. import _exact
+from .._fitting import snap
 from ..params import set_params
 from .result import CandidateResult, _JointFit
 
@@ -25,7 +26,9 @@ def _joint_fit(model: Any, selected: list[CandidateResult], *, say: Any, evaluat
     # of the range, so that the design spans the minimum without leaving it.
     h = np.array(
         [
-            min(max(2.0 * c.error / max(sp.dx_du(u), 1e-300), 0.03), 0.15) if math.isfinite(c.error) else 0.08
+            snap(min(max(2.0 * c.error / max(sp.dx_du(u), 1e-300), 0.03), 0.15))
+            if math.isfinite(c.error)
+            else 0.08
             for sp, c, u in zip(specs, selected, u0)
         ]
     )
@@ -41,7 +44,8 @@ def _joint_fit(model: Any, selected: list[CandidateResult], *, say: Any, evaluat
                 d = np.zeros(k)
                 d[i], d[j] = si * h[i], sj * h[j]
                 design.append(d)
-    pts = [np.clip(u0 + d, 0.0, 1.0) for d in design]
+    # Every simulated point on the lattice (a last-digit change of the data moves none).
+    pts = [np.array([snap(x) for x in np.clip(u0 + d, 0.0, 1.0)]) for d in design]
 
     def model_at(u: np.ndarray) -> Any:
         return set_params(model, {sp.path: sp.to_x(float(x)) for sp, x in zip(specs, u)})
@@ -85,7 +89,7 @@ def _joint_fit(model: Any, selected: list[CandidateResult], *, say: Any, evaluat
     cov_u = 2.0 * _exact.inv(H) if resolved else sequential_cov
     if pd:
         d_star = np.clip(-_exact.solve(H, g), -2 * h, 2 * h)
-        u_star = np.clip(u0 + d_star, 0.0, 1.0)
+        u_star = np.array([snap(x) for x in np.clip(u0 + d_star, 0.0, 1.0)])
         sc_star = evaluate([model_at(u_star)])[0]
         evals += 1
         if sc_star.chi2 <= y[ib] + max(4.0, 0.1 * y[ib]):

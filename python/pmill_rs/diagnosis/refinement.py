@@ -12,6 +12,7 @@ import numpy as np
 
 from .. import _exact
 from .._fitting import points_trend_error, quadratic, resolved, surrogate_refine
+from .._fitting import snap as _snap
 from .candidates import _spec_model
 from .context import _Context
 from .result import CandidateResult
@@ -21,19 +22,6 @@ __all__: list[str] = []
 
 #: (u of the fit, its error in u or None, note) of a surrogate fit, by effect.
 Fitted = dict[str, tuple[float, float | None, str]]
-
-
-#: Data-dependent points of the search axis are simulated on this lattice (2⁻¹², far below a
-#: fit's error in u): the DEM is chaotic, so a run at u and one at u + 1e-13 differ by the
-#: score's jitter, and a point that moved with a last-digit change of the data would move
-#: the fit with it. On the lattice, such a change moves no simulated point (unless it
-#: crosses a half-step, a chance of ~|Δu| × 4096).
-LATTICE = 4096.0
-
-
-def _snap(u: float) -> float:
-    """``u`` rounded to the nearest point of the lattice (see :data:`LATTICE`)."""
-    return round(u * LATTICE) / LATTICE
 
 
 class _Evaluator:
@@ -78,12 +66,13 @@ def _surrogate_round(
         if sp.null is not None and sp.lower <= sp.null <= sp.upper:
             pts[c.effect][float(sp.to_u(sp.null))] = base
         x = c.linear_value if math.isfinite(c.linear_value) else sp.probe
-        u_c = float(np.clip(sp.to_u(min(max(x, sp.lower), sp.upper)), 0.0, 1.0))
+        # The design's centre and width follow the data: on the lattice (_fitting.snap).
+        u_c = _snap(float(np.clip(sp.to_u(min(max(x, sp.lower), sp.upper)), 0.0, 1.0)))
         s_u = c.linear_error / max(sp.dx_du(u_c), 1e-300) if math.isfinite(c.linear_error) else 0.1
-        h = float(np.clip(2.0 * s_u, 0.06, 0.2))
+        h = _snap(float(np.clip(2.0 * s_u, 0.06, 0.2)))
         start[c.effect] = (u_c, h)
         for o in (-1.0, -1.0 / 3.0, 1.0 / 3.0, 1.0):
-            u = float(np.clip(u_c + o * h, 0.0, 1.0))
+            u = _snap(float(np.clip(u_c + o * h, 0.0, 1.0)))
             if all(abs(u - v) > 1e-3 for v in pts[c.effect]) and all(
                 abs(u - v) > 1e-3 for cc, v in batch if cc is c
             ):

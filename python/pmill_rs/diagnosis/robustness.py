@@ -50,6 +50,7 @@ from typing import Any
 import numpy as np
 
 from .. import _exact
+from .._fitting import LATTICE, snap
 from .candidates import _spec_model
 from .context import _Context
 from .result import CandidateResult
@@ -221,11 +222,13 @@ def _offsets(c: CandidateResult) -> list[float]:
     u0 = sp.to_u(centre)
     s_u = c.linear_error / max(sp.dx_du(u0), 1e-300) if math.isfinite(c.linear_error) else math.inf
     step = min(0.2 * s_u, MAX_OFFSET_U) if s_u > 0 else MAX_OFFSET_U
+    # On the lattice, at least one step of it (_fitting.snap: the step follows the data).
+    step = max(snap(step), 1.0 / LATTICE)
     out: list[float] = []
     # A null at an end of its range (no drag is 0): the offsets that fall outside are
     # replaced by further ones on the inside, so there are always len(OFFSETS) of them.
     for k in (*OFFSETS, *SPARE_OFFSETS):
-        u = u0 + k * step
+        u = snap(u0 + k * step) if sp.null is None else u0 + k * step
         if len(out) < len(OFFSETS) and 0.0 <= u <= 1.0 and abs(u - u0) > 1e-12:
             out.append(float(u))
     return [sp.to_x(u) for u in out]

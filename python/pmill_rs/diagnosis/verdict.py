@@ -1,7 +1,9 @@
 """When does the diagnosis claim? The verdict rule, in one place (ΔBIC = S_before − S_fit − k ln n):
 
 1. Claim the best refined candidate if ΔBIC ≥ ``threshold`` (10), it predicts every row, and
-   its discrepancy scales are all plausible (≤ ``plausible`` = 5 × τ0) or it removes ≥ EXPLAINED.
+   its discrepancy scales are all plausible (≤ ``plausible`` = 5 × τ0) or it removes ≥ EXPLAINED,
+   and it passes the robustness stage (:mod:`pmill_rs.diagnosis.robustness`: ΔBIC above the
+   score's jitter bar, 2 errors from its null, no single condition carrying it; :func:`robust`).
 2. With ``select``: a round's best joins on ΔBIC ≥ threshold alone; the set must then pass rule 1.
 3. Nothing claimed: the model *fits* if the baseline's scales are plausible, else *outside the catalog*.
 4. Fixed floors (``discrepancy="fixed"``): "plausible" is χ²/dof ≤ ``acceptable`` (2).
