@@ -51,7 +51,15 @@ def _diagnosis(key: str) -> diagnosis.Diagnosis:
     return _cache[key]
 
 
-@pytest.mark.parametrize("effect", list(HIDDEN))
+#: The default run diagnoses the wall dashpot (its diagnosis is the report tests' too) and the
+#: mill speed; the other three run with ``-m slow`` and at full strength in
+#: ``python benches/diagnose_bench.py --sweep --cases adhesion hertz wall_friction``.
+SLOW_HIDDEN = ("adhesion", "hertz", "wall_friction")
+
+
+@pytest.mark.parametrize(
+    "effect", [pytest.param(e, marks=pytest.mark.slow) if e in SLOW_HIDDEN else e for e in HIDDEN]
+)
 def test_hidden_catalog_effect_is_found(effect: str) -> None:
     d = _diagnosis(effect)
     param, truth = HIDDEN[effect]

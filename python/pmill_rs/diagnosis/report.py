@@ -327,7 +327,8 @@ def plot_signatures(d: Diagnosis, path: str | Path | None = None, *, k: int | No
 
 
 def plot_fits(d: Diagnosis, path: str | Path | None = None) -> Any:
-    """χ² (with the floor) against the parameter for every refined candidate."""
+    """The score against the parameter for every refined candidate, with the band of the
+    score's own jitter (±2σ_J, the robustness stage's) and its points near the null (×)."""
     from matplotlib.figure import Figure
 
     ref = [c for c in d.ordered() if c.refined]
@@ -337,6 +338,18 @@ def plot_fits(d: Diagnosis, path: str | Path | None = None) -> Any:
         pts = sorted(c.fit_points)
         if pts:
             ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", ms=3)
+        r = c.robustness
+        if r is not None and pts and r.jitter > 0:
+            # The score's own jitter (measured near the null with the same starts): a step
+            # of the profile within this band is chaos, not physics.
+            xs = [p[0] for p in pts]
+            ys = [p[1] for p in pts]
+            lo = [max(y - 2 * r.jitter, 1e-3) for y in ys]
+            ax.fill_between(xs, lo, [y + 2 * r.jitter for y in ys], color="C0", alpha=0.18, lw=0)
+            jp = [p for p in r.points if p[0] > 0 or not c.spec.log]
+            if jp:
+                ax.plot([p[0] for p in jp], [p[1] for p in jp], "x", color="C3", ms=4)
+            ax.text(0.02, 0.04, f"band: ±2σ_J, σ_J = {r.jitter:.2g}", transform=ax.transAxes, fontsize=7)
         ax.axhline(d.baseline_chi2, color="0.5", ls="--", lw=0.8, label="baseline")
         if math.isfinite(c.value):
             ax.axvline(c.value, color="C1", lw=0.8)
