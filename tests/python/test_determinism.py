@@ -101,14 +101,17 @@ def test_same_json_with_another_hash_seed_and_worker_count(here: str) -> None:
 
 def test_the_claim_is_what_the_recording_says(here: str) -> None:
     # What the golden JSON holds, read as a user would: the wall dashpot is claimed close to
-    # its hidden value. The wall friction is claimed as a mis-set ball-ball friction — the
-    # two are a near-degenerate pair on mill data, which a better verdict should report as
-    # "A or B" (the diagnosis issue); this test pins the arithmetic, not that judgement.
+    # its hidden value (the drop tests keep their own weight). The wall friction and a
+    # mis-set ball-ball friction are a near-degenerate pair on mill data: the set with the
+    # other one is the runner-up and the verdict says the claim is not decisive; each claim
+    # passed the robustness stage.
     d = json.loads(here)
     got = {c["effect"]: c["value"] for c in d["claimed"]}
     assert "wall_damping" in got and abs(got["wall_damping"] / 1.6e9 - 1) < 0.25, d["verdict"]
     assert set(got) - {"wall_damping"} <= {"wall_friction", "friction"}, d["verdict"]
     assert d["probabilities"][0]["probability"] > 0.5
+    tested = {r["effect"]: r for r in d["robustness"]}
+    assert set(got) <= set(tested) and all(tested[e]["passes"] for e in got), d["robustness"]
 
 
 # --- a perturbation of the measured values far below their noise changes no claim
