@@ -181,14 +181,8 @@ def _pipeline(
             if not v.outside_catalog:  # no claim to check or decide
                 text += _verdict.separating_clause(separating, top2[0]["probability"])
     if len(selected) == 1 and selected[0].alternatives and separating is None:
-        # "A or B": the drop test that would tell the claim from its first alternative.
-        lead = selected[0]
-        alt_c = next((c for c in ranked if c.effect == lead.alternatives[0]), None)
-        if alt_c is not None:
-            separating = _separating_tests(
-                model, ctx.meas, {lead.path: lead.value}, {alt_c.path: alt_c.value}
-            )
-            text += _verdict.separating_clause(separating, 0.0)
+        separating, clause = _a_or_b_test(ctx, selected[0], ranked)
+        text += clause
     if ctx.infos:
         text += _verdict.multistable_clause(ctx.infos.values())
 
@@ -235,6 +229,18 @@ def _pipeline(
         settings=s,
         run=ctx.run,
     )
+
+
+def _a_or_b_test(
+    ctx: _Context, lead: CandidateResult, ranked: list[CandidateResult]
+) -> tuple[pl.DataFrame | None, str]:
+    """ "A or B": the drop test that would tell the claim from its first alternative, and its
+    clause of the verdict."""
+    alt_c = next((c for c in ranked if c.effect == lead.alternatives[0]), None)
+    if alt_c is None:
+        return None, ""
+    separating = _separating_tests(ctx.model, ctx.meas, {lead.path: lead.value}, {alt_c.path: alt_c.value})
+    return separating, _verdict.separating_clause(separating, 0.0)
 
 
 def _robustness_records(paths: list[list[Any]]) -> list[Any]:
