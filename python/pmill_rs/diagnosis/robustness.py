@@ -67,6 +67,9 @@ __all__ = [
     "bar",
     "temper",
     "jitter",
+    "profile_error",
+    "examine",
+    "alternatives",
 ]
 
 #: Offsets from the null at which the score's jitter is measured (in units of the step δ).
@@ -248,7 +251,7 @@ def _conditions(base_comp: Any, scored: np.ndarray) -> dict[str, list[int]]:
     return dict(sorted(out.items()))
 
 
-def test(
+def examine(
     ctx: _Context,
     current: Any,
     tested: list[CandidateResult],

@@ -158,7 +158,7 @@ def _robust_order(
     tested = tested[: _robust.TESTED]
     if not tested:
         return ref_r
-    robust = _robust.test(ctx, current, tested, base_r, comp_r, scored_rows, gain)
+    robust = _robust.examine(ctx, current, tested, base_r, comp_r, scored_rows, gain)
     for c in tested:
         c.robustness = robust[c.effect]
         ctx.temper = max(ctx.temper, c.robustness.temper)
