@@ -356,7 +356,7 @@ def plot_fits(d: Diagnosis, path: str | Path | None = None) -> Any:
         ax.set_xscale("log" if c.spec.log else "linear")
         ax.set_yscale("log")
         ax.set_xlabel(c.path)
-        ax.set_ylabel("χ² (with floor)")
+        ax.set_ylabel("score S" if d.discrepancy is not None else "χ² (with floor)")
         ax.set_title(c.effect, fontsize=9)
     if path is not None:
         p = Path(path)
@@ -396,6 +396,21 @@ def write_report(
     return p
 
 
+def robustness_lines(d: Diagnosis) -> list[str]:
+    """The robustness stage's records, one line each (none when no candidate reached it)."""
+    recs = getattr(d, "robustness", [])
+    if not recs:
+        return []
+    return [
+        "",
+        "Robustness (the score's own jitter σ_J near each candidate's null, with the same starts;"
+        " a claim needs ΔBIC above the bar max(threshold, 3√2 σ_J), 2 errors from its null, and"
+        " ΔBIC ≥ threshold without any one mill condition):",
+        "",
+        *[f"- {r.describe()}" for r in recs],
+    ]
+
+
 def _head_lines(d: Diagnosis, title: str, rk: pl.DataFrame, h: pl.DataFrame) -> list[str]:
     """The report's verdict, baseline, settings, ranking, signatures and error history."""
     lines = [
@@ -428,6 +443,7 @@ def _head_lines(d: Diagnosis, title: str, rk: pl.DataFrame, h: pl.DataFrame) -> 
             if d.discrepancy is not None
             else f"A candidate is claimed when ΔBIC ≥ {d.threshold:g} and its χ²/dof ≤ {d.acceptable:g}."
         ),
+        *robustness_lines(d),
         "",
         *settings_lines(d),
         "## Ranking",
