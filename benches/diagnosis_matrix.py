@@ -522,6 +522,9 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
         help="a partial run: the first K cases in the fixed run order (every 7th case, run_order)",
     )
     ap.add_argument("--generate-only", action="store_true")
+    ap.add_argument(
+        "--summarize", action="store_true", help="no runs: the tables and rates of the cases already run"
+    )
     ap.add_argument("--mode", choices=("default", "select", "both"), default="both")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=None, help="default benches/out/matrix-<matrix>")
@@ -562,10 +565,24 @@ def main(argv: list[str] | None = None) -> None:
         spent = sum(generate(c, opt)[1] for c in cases)
         print(f"{len(cases)} cases in {opt.cache} ({spent:.0f} s of generation)")
         return
-    rows = []
-    for case in cases:
-        rows += run_case(case, modes, opt)
-    df = frame(rows)
+    if opt.summarize:
+        # The tables and rates of the cases already run (e.g. a partial run stopped early),
+        # from their own files, in the run's order.
+        parts = [
+            pl.read_csv(f, infer_schema_length=None)
+            for case in cases
+            for mode in modes
+            if (f := opt.out / case["name"] / f"{mode}.csv").exists()
+        ]
+        if not parts:
+            raise SystemExit(f"no case tables under {opt.out}")
+        df = pl.concat(parts, how="diagonal_relaxed")
+        cases = [c for c in cases if any((opt.out / c["name"] / f"{m}.csv").exists() for m in modes)]
+    else:
+        rows = []
+        for case in cases:
+            rows += run_case(case, modes, opt)
+        df = frame(rows)
     opt.out.mkdir(parents=True, exist_ok=True)
     df.write_csv(opt.out / "table.csv")
     df.write_parquet(opt.out / "table.parquet")
