@@ -110,3 +110,37 @@ def test_a_or_b_needs_both_to_pass_and_to_lie_within_the_jitter() -> None:
     assert rb.alternatives(lead, [lead, close, far], rec, gain) == [close]
     rec["floor_friction"].reasons.append("failed")
     assert rb.alternatives(lead, [lead, close, far], rec, gain) == []
+
+
+def test_a_candidate_that_failed_is_credited_no_probability() -> None:
+    # Two refined candidates gain ΔS 60 each; the one that failed the robustness stage
+    # enters at the baseline's score, so "nothing missing" outweighs it and no probability
+    # says what the verdict refuses.
+    from pmill_rs.diagnosis.probabilities import _probabilities
+
+    def cand(effect: str, passes: bool):
+        r = rb.Robustness(effect, 2.0, 2.0)
+        if not passes:
+            r.reasons.append("without 5 balls at 250 rpm it gains only ΔBIC 3")
+        return SimpleNamespace(
+            effect=effect,
+            refined=True,
+            score=40.0,
+            chi2=40.0,
+            delta_chi2=60.0,
+            selection_gain=60.0,
+            robustness=r,
+        )
+
+    base = SimpleNamespace(chi2=100.0)
+    good, bad = cand("wall_damping", True), cand("viscous_drag", False)
+    p = _probabilities([(base, None, [good, bad], [good, bad])], [], None, 20, 10.0)
+    prob = dict(zip(p["set"].to_list(), p["probability"].to_list()))
+    src = dict(zip(p["set"].to_list(), p["source"].to_list()))
+    assert prob["wall_damping"] > 0.99 and src["viscous_drag"] == "not distinguishable"
+    assert prob["viscous_drag"] < prob["nothing missing"] < 0.01
+    # The temper κ flattens the weights: ΔBIC / κ is what counts.
+    pt = _probabilities([(base, None, [good], [good])], [], None, 20, 10.0, temper=4.0)
+    pt_prob = dict(zip(pt["set"].to_list(), pt["probability"].to_list()))
+    lw = -0.5 * (40.0 + math.log(20)) / 4.0 - 5.0 - (-0.5 * 100.0 / 4.0)
+    assert pt_prob["wall_damping"] == pytest.approx(1 / (1 + math.exp(-lw)), rel=1e-9)

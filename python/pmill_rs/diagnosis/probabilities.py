@@ -50,6 +50,10 @@ def _probabilities(
     of within-round gains. ``extra``: further (rounds, path) pairs, the alternative path
     of a near tie in round 0 (it shares round 0), whose sets enter the same way.
 
+    A refined candidate that failed the robustness stage (its gain is the score's chaos) is
+    credited no gain: its set enters at the score of the model before it, source "not
+    distinguishable", so no probability says what the verdict refuses.
+
     ``temper``: κ ≥ 1 of the robustness stage (:func:`pmill_rs.diagnosis.robustness.temper`):
     the scores are read as divided by κ, exp(−BIC / 2κ), the same temper as the claim's bar
     (κ × threshold) and its errors (× √κ): a score that jitters by σ_J cannot make a set
@@ -76,7 +80,11 @@ def _probabilities(
             anchor = best.get(frozenset(prefix))
             offset = (anchor[0] - len(prefix) * ln_n) - base_r.chi2 if anchor is not None and r > 0 else 0.0
             for c in results_r:
-                if c.refined:
+                if c.refined and c.robustness is not None and not c.robustness.passes:
+                    # Not distinguishable from nothing (the robustness stage): its gain is the
+                    # score's chaos, so its set is credited none.
+                    put(prefix + [c.effect], offset + base_r.chi2, "not distinguishable")
+                elif c.refined:
                     fitted = c.score if math.isfinite(c.score) else c.chi2
                     # The gain not credited to a dip at one evaluation (selection_gain).
                     put(
