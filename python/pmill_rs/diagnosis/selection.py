@@ -116,7 +116,10 @@ def forward(
         ref_r = sorted(chosen_r, key=lambda c: -(c.selection_delta_bic if select else c.delta_bic))
         ref_r = _robust_order(ctx, current, ref_r, base_r, comp_r, scored_rows, select)
         if not _verdict.selectable(ref_r[0] if ref_r else None, base_r, rule, select):
-            if select and ref_r and ref_r[0].refined and ref_r[0].delta_bic >= threshold:
+            c0 = ref_r[0] if ref_r else None
+            if c0 is not None and c0.robustness is not None and not c0.robustness.passes:
+                ctx.say(f"{label}: {c0.effect} not selected: {'; '.join(c0.robustness.reasons)}")
+            elif select and ref_r and ref_r[0].refined and ref_r[0].delta_bic >= threshold:
                 c = ref_r[0]
                 ctx.say(
                     f"{label}: {c.effect} not selected: its best evaluation, {c.path} = {c.value:.4g}, gains"
@@ -189,7 +192,7 @@ def alternative(ctx: _Context, main: Path, specs: list[Spec], scored_rows: np.nd
     if not (len(ranked) > 1 and ranked[0].effect == main.selected[0].effect):
         return alt
     lead, second = ranked[0], ranked[1]
-    if not _verdict.near_tie(lead, second, s.rule):
+    if not _verdict.near_tie(lead, second, s.rule) or not _verdict.robust(second):
         return alt
     gap = lead.selection_delta_bic - second.selection_delta_bic
     ctx.say(
