@@ -50,14 +50,9 @@ def _probabilities(
     of within-round gains. ``extra``: further (rounds, path) pairs, the alternative path
     of a near tie in round 0 (it shares round 0), whose sets enter the same way.
 
-    A refined candidate that failed the robustness stage (its gain is the score's chaos) is
-    credited no gain: its set enters at the score of the model before it, source "not
-    distinguishable", so no probability says what the verdict refuses.
-
-    ``temper``: κ ≥ 1 of the robustness stage (:func:`pmill_rs.diagnosis.robustness.temper`):
-    the scores are read as divided by κ, exp(−BIC / 2κ), the same temper as the claim's bar
-    (κ × threshold) and its errors (× √κ): a score that jitters by σ_J cannot make a set
-    e^(σ_J/2) times more probable than another."""
+    A candidate that failed the robustness stage is credited no gain (source "not
+    distinguishable"). ``temper``: κ ≥ 1 of that stage (:func:`~pmill_rs.diagnosis.robustness.temper`):
+    weights exp(−BIC / 2κ), the temper of the claim's bar (κ × threshold) and errors (× √κ)."""
     ln_n = math.log(max(n, 1))
     best: dict[frozenset[str], tuple[float, int, str]] = {}
 
