@@ -306,7 +306,8 @@ def examine(
             r.reasons.append(f"{r.null_z:.1f} errors from its null (< {NULL_Z:g})")
         if len(groups) > 1 and c.comparison is not None:
             for label, rows in groups.items():
-                keep = np.array([int(x) for x in scored.tolist() if int(x) not in set(rows)], dtype=int)
+                left_out = set(rows)
+                keep = np.array([int(x) for x in scored.tolist() if int(x) not in left_out], dtype=int)
                 if keep.size == 0:
                     continue
                 b = ctx.score(base_comp, keep)
