@@ -329,10 +329,14 @@ def _outside_text(
         )
     if best is not None and best.delta_bic >= rule.threshold:
         left = implausible(best.discrepancy, rule.plausible) if best.discrepancy is not None else {}
+        if not left and best.n_lost == 0:
+            # Refused by the robustness stage, not by what it leaves: its reasons follow.
+            return f"{misses}; no candidate explains it above the score's own jitter" + hint
         return (
             f"{misses}; {best.effect} gains ΔBIC {best.delta_bic:.1f} but still leaves "
-            + (", ".join(left) or f"{best.n_lost} rows unpredicted")
-            + " implausible: an effect outside the catalog (see pmill_rs.trajectory), or several at once"
+            + (", ".join(left) if left else f"{best.n_lost} rows unpredicted")
+            + (" implausible" if left else "")
+            + ": an effect outside the catalog (see pmill_rs.trajectory), or several at once"
             + hint
         )
     return (
