@@ -24,6 +24,7 @@ from . import _exact
 __all__ = [
     "Axis",
     "trend_error",
+    "vertex_error",
     "points_trend_error",
     "quadratic",
     "surrogate_refine",
@@ -88,6 +89,14 @@ class Axis:
         return self.upper - self.lower
 
 
+def vertex_error(a: float, b: float, cov: np.ndarray, rise: float = 1.0) -> float:
+    """The error of the vertex of a fitted parabola a u² + b u + c (a > 0) whose coefficients
+    have covariance ``cov``: √(rise / a + var(u₀)) — the half-width where it rises by
+    ``rise``, plus the vertex's own variance (delta method on the coefficients)."""
+    g = np.array([b / (2 * a * a), -1.0 / (2 * a), 0.0])
+    return math.sqrt(rise / a + max(_exact.quad_form(g, cov), 0.0))
+
+
 def trend_error(u: np.ndarray, chi2: np.ndarray) -> float | None:
     """Uncertainty of a one-parameter fit, in the coordinate ``u``, from the trend of the
     evaluations ``chi2(u)`` round their minimum; None when χ² shows no convex trend.
@@ -117,8 +126,7 @@ def trend_error(u: np.ndarray, chi2: np.ndarray) -> float | None:
         if us.size >= 5 and us.min() < uu[j] < us.max():
             (a, b, c0), cov = _exact.polyfit(us, cs, 2, cov=True)
             if a > 0:
-                g = np.array([b / (2 * a * a), -1.0 / (2 * a), 0.0])
-                err = math.sqrt(1.0 / a + max(_exact.quad_form(g, cov), 0.0))
+                err = vertex_error(a, b, cov)
                 scatter = math.sqrt(_exact.sum_sq(cs - _exact.polyval((a, b, c0), us)) / cs.size)
                 last = err
                 if a * (0.5 * (us.max() - us.min())) ** 2 >= 10.0 * scatter:
@@ -240,8 +248,7 @@ def surrogate_refine(
                     # Refit with the vertex in: the error is that parabola's.
                     fit2 = parabola(region(c, w)) or fit
                     a, b, sigma, cov = fit2
-                    g = np.array([b / (2 * a * a), -1.0 / (2 * a), 0.0])
-                    err = math.sqrt(1.0 / a + max(_exact.quad_form(g, cov), 0.0))
+                    err = vertex_error(a, b, cov)
                     return u_v, err, sigma, ""
                 if 0.5 * w < MIN_REGION:
                     break

@@ -50,7 +50,7 @@ from typing import Any
 import numpy as np
 
 from .. import _exact
-from .._fitting import LATTICE, snap
+from .._fitting import LATTICE, snap, vertex_error
 from .candidates import _spec_model
 from .context import _Context
 from .result import CandidateResult
@@ -210,8 +210,7 @@ def profile_error(c: CandidateResult, sigma_j: float, kappa: float) -> float | N
         cov = _exact.inv(_exact.matmul(X.T, X)) * sigma_j**2
     except np.linalg.LinAlgError:
         return None
-    g = np.array([b / (2 * a * a), -1.0 / (2 * a), 0.0])
-    err_u = math.sqrt(kappa / a + max(_exact.quad_form(g, cov), 0.0))
+    err_u = vertex_error(a, b, cov, kappa)
     u0 = min(max(sp.to_u(c.value), 0.0), 1.0)
     return err_u * sp.dx_du(u0)
 

@@ -113,7 +113,8 @@ def forward(
             ctx, current, round_specs, label, scored_rows, min_lead, current_comp
         )
         rounds.append((base_r, comp_r, results_r, chosen_r))
-        ref_r = sorted(chosen_r, key=lambda c: -(c.selection_delta_bic if select else c.delta_bic))
+        gain = _gain(select)
+        ref_r = sorted(chosen_r, key=lambda c: -gain(c))
         ref_r = _robust_order(ctx, current, ref_r, base_r, comp_r, scored_rows, select)
         if not _verdict.selectable(ref_r[0] if ref_r else None, base_r, rule, select):
             c0 = ref_r[0] if ref_r else None
