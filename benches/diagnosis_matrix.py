@@ -7,6 +7,8 @@ as a user would, and the rates of issue 27 (item 5) over them.
     python benches/diagnosis_matrix.py --matrix development --cases d05,d28 --quick   # a smoke test
     python benches/diagnosis_matrix.py --matrix heldout --report            # only to report (below)
     python benches/diagnosis_matrix.py --matrix heldout --report --first 12 --mode default  # a partial run
+    python benches/diagnosis_matrix.py --matrix development --cases d06 --oracle --run-cache /tmp/runs
+    python benches/diagnosis_matrix.py --matrix heldout --report --first 24 --mode default --oracle-only
 
 A partial run (``--first K``) takes the cases in a fixed order, every 7th of the list
 (:func:`run_order`, fixed before any held-out case was run), so that a prefix is not chosen
@@ -44,7 +46,16 @@ rates printed:
 - a wrong effect claimed (% of all cases); nulls with nothing claimed; pairs with both named;
 - mis-set speed and gearing within 2 %; out-of-catalog cases flagged as outside (or the tracks' |u|u
   term named);
-- coverage of the truth by ±1σ and ±2σ over every claimed true value.
+- coverage of the truth by ±1σ and ±2σ over every claimed true value;
+- with ``--oracle`` (or ``--oracle-only`` for the cases already run): how detectable each case is,
+  the ΔBIC of the truth itself over the paper model, scored as the default diagnosis scores
+  (:func:`oracle_gain`), and the single-effect rate over the cases whose truth clears the claim
+  threshold. A hidden effect whose truth gains less than that does not stand out of that data for
+  any search of the catalog; the rates over all cases stay the ones the issue judges.
+
+``--run-cache DIR`` keeps every mill run on disk (``RunOptions.cache_dir``) and reuses it: a
+development case re-decided after a change to the claim rule then costs only the simulations the
+change adds (its times are not fresh).
 
 Verdict kinds: ``claim`` (``Diagnosis.claimed``), ``A or B`` (one claim with alternatives:
 ``Diagnosis.alternatives`` where the diagnosis has it, else the effects its verdict says it is "not
@@ -70,6 +81,9 @@ MATRICES = ROOT / "benches" / "matrices"
 QUICK = {"revs": 6, "warm": 2, "diagnose_revolutions": 4.0, "warmup": 2.0}
 RIGHT_VALUE = 0.15
 SPEED_VALUE = 0.02
+#: A single effect is "detectable" when its truth, scored as the diagnosis scores, gains at
+#: least the claim threshold (oracle_gain): what no search of the catalog can beat.
+ORACLE_BAR = 10.0
 MODES = ("default", "select")
 
 
@@ -202,6 +216,8 @@ def run_diagnosis(meas: pl.DataFrame, tracks, mode: str, opt: argparse.Namespace
     import pmill_rs
 
     kw: dict = {"workers": opt.workers, "progress": opt.progress}
+    if opt.run_cache is not None:
+        kw["cache_dir"] = opt.run_cache / opt.matrix
     if opt.quick:
         kw.update(revolutions=QUICK["diagnose_revolutions"], warmup=QUICK["warmup"])
     elif opt.revolutions is not None:
@@ -218,6 +234,45 @@ def run_diagnosis(meas: pl.DataFrame, tracks, mode: str, opt: argparse.Namespace
     t0 = time.perf_counter()
     d = pmill_rs.diagnose(pmill_rs.Model.paper(), meas, **kw)
     return d, time.perf_counter() - t0
+
+
+def oracle_gain(meas: pl.DataFrame, tracks, case: dict, opt: argparse.Namespace) -> float:
+    """How detectable the case is for any method that searches this catalog: ΔBIC of the
+    paper model with the hidden effects at their true values over the paper model alone,
+    scored as the default diagnosis scores (the same probes, ensembles, scored rows and
+    estimated discrepancy), one parameter per hidden effect. Below the claim threshold the
+    truth itself does not stand out of this data; nan for nulls and out-of-catalog cases."""
+    import pmill_rs
+    from pmill_rs import measurements as _meas
+    from pmill_rs._progress import Log
+    from pmill_rs.diagnosis.context import _Context, probe_step
+    from pmill_rs.diagnosis.settings import DiagnoseSettings
+    from pmill_rs.options import RunOptions
+    from pmill_rs.params import set_params
+    from pmill_rs.tracks import with_tracks
+
+    items = [t for t in case["truth"]["effects"] if t.get("path")]
+    if not items:
+        return math.nan
+    model = pmill_rs.Model.paper()
+    kw: dict = {"workers": opt.workers}
+    if opt.quick:
+        kw.update(revolutions=QUICK["diagnose_revolutions"], warmup=QUICK["warmup"])
+    elif opt.revolutions is not None:
+        kw["revolutions"] = opt.revolutions
+    defaults = {"revolutions": 20, "warmup": 5}  # diagnose's own (pipeline.diagnose)
+    run = RunOptions(**(defaults | kw), cache_dir=(opt.run_cache / opt.matrix) if opt.run_cache else None)
+    if tracks is not None and not opt.tracks_apart:
+        meas = with_tracks(meas, tracks, model)
+    s = DiagnoseSettings()
+    with run.active():
+        ctx = _Context(model, _meas.load(meas, model), s, run, Log(False, "oracle"), s.disc)
+        probe_step(ctx)
+        truth = set_params(model, {t["path"]: float(t["value"]) for t in items})
+        base_c, truth_c = ctx.comparisons([model, truth], n_fitted=len(items))
+        scored = base_c.used["row"].to_numpy()
+        gain = ctx.score(base_c, scored).chi2 - ctx.score(truth_c, scored).chi2
+    return float(gain - len(items) * math.log(max(int(scored.size), 1)))
 
 
 def tracks_terms(tracks) -> dict[str, tuple[float, float]]:
@@ -345,15 +400,21 @@ COLUMNS = [
     "tracks_coefficients",
     "tracks_lacking",
     "time_s",
+    "oracle_dbic",
     "verdict",
 ]
 
 
 def frame(rows: list[dict]) -> pl.DataFrame:
-    return pl.DataFrame([{k: r[k] for k in COLUMNS} for r in rows], infer_schema_length=None)
+    # oracle_dbic: nan when not measured (and in the tables of runs made before it existed).
+    return pl.DataFrame([{k: r.get(k, math.nan) for k in COLUMNS} for r in rows], infer_schema_length=None)
 
 
 # ---------------------------------------------------------------------------------------- rates
+
+
+def _finite(x) -> bool:
+    return isinstance(x, (int, float)) and math.isfinite(x)
 
 
 def _frac(k: int, n: int) -> str:
@@ -395,11 +456,20 @@ def rates(df: pl.DataFrame, mode: str) -> list[tuple[str, str, str]]:
     zs = [r["z"] for c in cases for r in truth_rows(c) if r["claim"] == r["truth"] and math.isfinite(r["z"])]
     c1, c2 = sum(abs(z) <= 1 for z in zs), sum(abs(z) <= 2 for z in zs)
     times = sorted(c[0]["time_s"] for c in cases)
+    # The singles whose truth itself clears the claim threshold (oracle_gain; --oracle).
+    seen = [c for c in singles if _finite(c[0].get("oracle_dbic"))]
+    detectable = [c for c in seen if c[0]["oracle_dbic"] >= ORACLE_BAR]
+    right_d = sum(_single_right(truth_rows(c)) for c in detectable)
     gear_note = " (speed_ratio is not a candidate without --select)" if mode == "default" else ""
     return [
         ("cases", f"{len(cases)}", ""),
         ("in-catalog single effects: right effect (alone or A or B)", _frac(right, len(singles)), "≥ 85 %"),
         ("in-catalog single effects: value within 15 %", _frac(close, len(singles)), "≥ 80 %"),
+        (
+            f"singles whose truth gains ΔBIC ≥ {ORACLE_BAR:g} (of {len(seen)} with the oracle): right",
+            _frac(right_d, len(detectable)),
+            "",
+        ),
         ("wrong effect claimed (all cases)", _frac(wrong, len(cases)), "≤ 5 %"),
         ("nulls: nothing claimed", _frac(empty, len(nulls)), "≥ 90 %"),
         ("pairs: both named", _frac(both, len(pairs)), "≥ 70 %"),
@@ -488,12 +558,17 @@ def run_case(case: dict, modes: list[str], opt: argparse.Namespace) -> list[dict
         print(f"{case['name']:<34} tracks  {time.perf_counter() - t0:5.0f} s  terms: {_terms_text(apart)}")
     out = opt.out / case["name"]
     out.mkdir(parents=True, exist_ok=True)
+    oracle = math.nan
+    if opt.oracle:
+        t0 = time.perf_counter()
+        oracle = oracle_gain(meas, tracks, case, opt)
+        print(f"{case['name']:<34} oracle  {time.perf_counter() - t0:5.0f} s  ΔBIC of the truth {oracle:.1f}")
     rows = []
     for mode in modes:
         d, seconds = run_diagnosis(meas, tracks, mode, opt)
         # The diagnosis's own regression of the tracks when it had them, else the harness's.
         terms = d.tracks_terms if d.tracks_terms is not None else apart
-        r = judge(case, mode, d, seconds, terms)
+        r = [x | {"oracle_dbic": oracle} for x in judge(case, mode, d, seconds, terms)]
         frame(r).write_csv(out / f"{mode}.csv")
         js = d.to_dict() | {"time_s": seconds, "tracks_terms": terms, "truth": case["truth"]}
         (out / f"{mode}.json").write_text(json.dumps(js, indent=1, default=str, ensure_ascii=False))
@@ -542,6 +617,23 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
         action="store_true",
         help="diagnose without the camera tracks and regress them on their own (pmill tracks)",
     )
+    ap.add_argument(
+        "--run-cache",
+        type=Path,
+        default=None,
+        help="keep every mill run on disk here and reuse it (RunOptions.cache_dir): for re-deciding"
+        " the development cases after a change to the rule; times are then not fresh",
+    )
+    ap.add_argument(
+        "--oracle",
+        action="store_true",
+        help="also score the truth itself (oracle_gain): is the hidden effect detectable in this data?",
+    )
+    ap.add_argument(
+        "--oracle-only",
+        action="store_true",
+        help="no diagnosis: add the oracle to the tables of the cases already run, then --summarize",
+    )
     ap.add_argument("--progress", action="store_true")
     opt = ap.parse_args(argv)
     if opt.matrix == "heldout" and not opt.report:
@@ -565,6 +657,20 @@ def main(argv: list[str] | None = None) -> None:
         spent = sum(generate(c, opt)[1] for c in cases)
         print(f"{len(cases)} cases in {opt.cache} ({spent:.0f} s of generation)")
         return
+    if opt.oracle_only:
+        # The oracle of cases already run, added to their tables (no diagnosis is re-run).
+        for case in cases:
+            files = [f for m in modes if (f := opt.out / case["name"] / f"{m}.csv").exists()]
+            if not files:
+                continue
+            d_case, _ = generate(case, opt)
+            meas, tracks = load_case(d_case, case["name"])
+            g = oracle_gain(meas, tracks, case, opt)
+            print(f"{case['name']:<34} oracle ΔBIC of the truth {g:.1f}", flush=True)
+            for f in files:
+                t = pl.read_csv(f, infer_schema_length=None)
+                t.with_columns(pl.lit(g, dtype=pl.Float64).alias("oracle_dbic")).write_csv(f)
+        opt.summarize = True
     if opt.summarize:
         # The tables and rates of the cases already run (e.g. a partial run stopped early),
         # from their own files, in the run's order.

@@ -27,6 +27,30 @@ def test_jitter_is_the_scatter_about_a_line() -> None:
     assert rb.jitter([(0.0, 1.0), (1.0, 2.0)]) == 0.0
 
 
+def test_the_jitter_pools_the_null_and_the_fit() -> None:
+    # Null offsets with residuals ±1 about their line (Σr² 4, 2 dof) and a fit whose
+    # evaluations lie on a parabola but for +2, -2 at two of them.
+    null = rb._line_residuals([(0.0, 11.0), (1.0, 9.0), (2.0, 9.0), (3.0, 11.0)])
+    assert null == (pytest.approx(4.0), 2)
+    xs = np.linspace(0.3, 0.5, 7)
+    s = [400.0 * (x - 0.4) ** 2 + 3.0 for x in xs]
+    c = _cand(LINEAR, 0.4, [(float(x), v) for x, v in zip(xs, s)])
+    ss0, dof0 = rb.fit_residuals(c, 1.0)
+    assert ss0 == pytest.approx(0.0, abs=1e-9) and dof0 == 4
+    s[1] += 2.0
+    s[5] -= 2.0
+    ss, dof = rb.fit_residuals(_cand(LINEAR, 0.4, [(float(x), v) for x, v in zip(xs, s)]), 1.0)
+    assert dof == 4 and 0.0 < ss <= 8.0
+    # Pooled: Σ Σr² / Σ dof; a part without degrees of freedom adds nothing.
+    assert rb.pooled_jitter(null, (ss, dof)) == pytest.approx(math.sqrt((4.0 + ss) / 6.0))
+    assert rb.pooled_jitter(null, (0.0, 0)) == pytest.approx(
+        rb.jitter([(0.0, 11.0), (1.0, 9.0), (2.0, 9.0), (3.0, 11.0)])
+    )
+    assert rb.pooled_jitter((0.0, 0)) == 0.0
+    # Too few evaluations near the best: no profile, nothing to pool.
+    assert rb.fit_residuals(_cand(LINEAR, 0.4, [(0.3, 5.0), (0.4, 3.0)]), 1.0) == (0.0, 0)
+
+
 def test_the_bar_is_the_threshold_until_the_jitter_needs_more() -> None:
     assert rb.bar(10.0, 1.0) == 10.0 and rb.temper(10.0, 1.0) == 1.0
     # Three standard deviations of a difference of two scores that jitter by σ_J = 5.
@@ -144,3 +168,72 @@ def test_a_candidate_that_failed_is_credited_no_probability() -> None:
     pt_prob = dict(zip(pt["set"].to_list(), pt["probability"].to_list()))
     lw = -0.5 * (40.0 + math.log(20)) / 4.0 - 5.0 - (-0.5 * 100.0 / 4.0)
     assert pt_prob["wall_damping"] == pytest.approx(1 / (1 + math.exp(-lw)), rel=1e-9)
+
+
+def test_the_jackknife_over_conditions_is_the_spread_of_the_left_out_fits() -> None:
+    # Three conditions whose rows prefer 0.4, 0.5 and 0.6 with equal weight: the summed
+    # score's vertex is their mean, each leave-one-out vertex the mean of the other two, and
+    # the jackknife error that of a mean of three values: sd / √3 = 0.1 / √3.
+    prefer = {0: 0.4, 1: 0.5, 2: 0.6}
+    groups = {"A": [0], "B": [1], "C": [2]}
+
+    def score(comp, rows):
+        return SimpleNamespace(chi2=sum(comp[int(r)] for r in rows))
+
+    xs = [0.3 + 0.025 * k for k in range(17)]
+    comps = [(x, {r: 400.0 * (x - p) ** 2 for r, p in prefer.items()}) for x in xs]
+    c = _cand(LINEAR, 0.5, [(x, sum(cp.values())) for x, cp in comps])
+    c.fit_comparisons = comps
+    err, theta = rb.jackknife_error(c, groups, np.array([0, 1, 2]), score, window=1e9)
+    assert theta == pytest.approx({"A": 0.55, "B": 0.5, "C": 0.45}, rel=1e-9)
+    assert err == pytest.approx(0.1 / math.sqrt(3), rel=1e-9)
+    # Conditions that agree: no spread.
+    same = [(x, {r: 400.0 * (x - 0.5) ** 2 for r in prefer}) for x in xs]
+    c.fit_comparisons = same
+    assert rb.jackknife_error(c, groups, np.array([0, 1, 2]), score, 1e9)[0] == pytest.approx(0.0, abs=1e-9)
+    # Two conditions are too few to say anything.
+    assert math.isnan(rb.jackknife_error(c, {"A": [0], "B": [1, 2]}, np.array([0, 1, 2]), score, 1e9)[0])
+
+
+def test_a_condition_that_pulls_off_the_design_moves_the_value_to_its_edge() -> None:
+    # One condition prefers 0.9, far outside the evaluations round the fit (0.4–0.6): left
+    # out, the others agree on 0.5; kept, the re-fit vertex is clipped to the design's edge.
+    groups = {"A": [0], "B": [1], "C": [2], "D": [3]}
+    prefer = {0: 0.5, 1: 0.5, 2: 0.5, 3: 0.9}
+    weight = {0: 4000.0, 1: 4000.0, 2: 4000.0, 3: 40.0}
+
+    def score(comp, rows):
+        return SimpleNamespace(chi2=sum(comp[int(r)] for r in rows))
+
+    xs = [0.4 + 0.025 * k for k in range(9)]
+    comps = [(x, {r: weight[r] * (x - p) ** 2 for r, p in prefer.items()}) for x in xs]
+    c = _cand(LINEAR, 0.5, [(x, sum(cp.values())) for x, cp in comps])
+    c.fit_comparisons = comps
+    err, theta = rb.jackknife_error(c, groups, np.array([0, 1, 2, 3]), score, window=1e9)
+    assert theta["D"] == pytest.approx(0.5, abs=1e-9)
+    assert all(0.4 <= v <= 0.6 for v in theta.values()) and err > 0
+
+
+def test_an_offset_shared_by_every_condition_moves_the_value_by_the_projection() -> None:
+    # Two power rows (relative prior 2 %) and one slip row (absolute 0.03), signature s:
+    # a 2 % shift of both powers moves a weighted least-squares fit by Σ s w e / Σ s² w.
+    table = pl.DataFrame(
+        {
+            "row": [0, 1, 2],
+            "observable": ["power_input", "power_input", "slip_factor"],
+            "prediction": [5.0, 6.0, 0.4],
+            "sigma_eff": [0.1, 0.2, 0.02],
+        }
+    )
+    prior = {"power_input": ("relative", 0.02), "slip_factor": ("absolute", 0.03)}
+    base = SimpleNamespace(fit=SimpleNamespace(prior=prior), table=table)
+    c = SimpleNamespace(signature=np.array([10.0, 12.0, -0.5]))
+    w = np.array([1 / 0.1**2, 1 / 0.2**2, 1 / 0.02**2])
+    s = c.signature
+    denom = float(np.sum(s * s * w))
+    d_power = (10.0 * w[0] * 0.02 * 5.0 + 12.0 * w[1] * 0.02 * 6.0) / denom
+    d_slip = (-0.5 * w[2] * 0.03) / denom
+    got = rb.implementation_error(c, base, np.array([0, 1, 2]))
+    assert got == pytest.approx(math.hypot(d_power, d_slip), rel=1e-12)
+    # Without an estimated discrepancy (the fixed floors) there is no prior to shift by.
+    assert math.isnan(rb.implementation_error(c, SimpleNamespace(fit=None, table=table), np.array([0, 1, 2])))

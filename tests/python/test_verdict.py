@@ -332,3 +332,15 @@ def test_a_claim_that_leaves_a_worse_chi2_per_dof_than_the_baseline_is_not_a_cla
     # A claim that lowers χ²/dof stands.
     c.chi2 = 60.0
     assert v.worse_than_baseline(claim, [c], base, N, RULE) is claim
+
+
+def test_tracks_clause_states_a_catalog_drag_in_the_effects_unit() -> None:
+    from pmill_rs.diagnosis.verdict import tracks_clause
+
+    m = 8.0e-3  # kg
+    text = tracks_clause({"u": (-12.5, 0.02)}, m)
+    # c = −ξ m: 12.5 /s × 8 g = 0.1 N s/m, its error 0.02 × 8 g.
+    assert "coefficient 0.1 ± 0.00016 N s/m" in text and "floor friction" in text
+    # A positive ξ (an anti-drag) is no catalog drag, and other terms say nothing here.
+    assert tracks_clause({"u": (12.5, 0.02)}, m) == ""
+    assert tracks_clause({"e_x": (0.3, 0.01)}, m) == "" and tracks_clause(None, m) == ""

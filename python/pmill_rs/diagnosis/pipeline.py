@@ -183,6 +183,8 @@ def _pipeline(
     if len(selected) == 1 and selected[0].alternatives and separating is None:
         separating, clause = _a_or_b_test(ctx, selected[0], ranked)
         text += clause
+    if not uncatalogued(track_terms or {}):
+        text += _verdict.tracks_clause(track_terms, float(model.ball_mass))
     if ctx.infos:
         text += _verdict.multistable_clause(ctx.infos.values())
 

@@ -291,6 +291,7 @@ def _finish(
         c.comparison = sc.comp
         c.table = sc.table
         c.fit_points = [(c.spec.to_x(u), s_.chi2) for u, s_ in cand_pts.items()]
+        c.fit_comparisons = [(c.spec.to_x(u), s_.comp) for u, s_ in cand_pts.items()]
         if sc.lost:
             c.note = (c.note + "; " if c.note else "") + f"{sc.lost} rows unpredicted at the fit"
         if min(abs(u0), abs(1 - u0)) < 1e-3:

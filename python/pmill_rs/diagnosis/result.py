@@ -62,6 +62,9 @@ class CandidateResult:
     comparison: Comparison | None = field(default=None, repr=False)
     table: pl.DataFrame | None = field(default=None, repr=False)
     fit_points: list[tuple[float, float]] = field(default_factory=list, repr=False)
+    fit_comparisons: list[tuple[float, Comparison]] = field(default_factory=list, repr=False)
+    """(parameter value, comparison) of every evaluation in :attr:`fit_points`: the robustness
+    stage re-scores them with one condition's rows left out (the jackknife of the value)."""
     note: str = ""
     parabola_error: bool = False
     """The fit is the vertex of a parabola the score follows round it (its error the

@@ -7,13 +7,15 @@ of a dozen such evaluations then "gains" whatever the flips happened to give. So
 candidate may be claimed, this stage measures, with the same starts (common random
 numbers):
 
-1. **The score's jitter near the candidate's null.** The score at the null value (the
+1. **The score's jitter near the candidate's null and its fit.** The score at the null value (the
    baseline, bit for bit) and at :data:`OFFSETS` small offsets from it, steps of a fifth of
    the screening's error (at most :data:`MAX_OFFSET_U` of the search axis): too small to
-   explain much, large enough to re-draw the chaos. Their scatter σ_J about a straight line
-   (what the offsets do deterministically) is the score's jitter (:func:`jitter`). The
-   candidates tested in one round share the data and the conditions, so the jitter of the
-   round is the root mean square of theirs (more points, the same chaos).
+   explain much, large enough to re-draw the chaos. Their scatter about a straight line
+   (what the offsets do deterministically, :func:`jitter`) is pooled with the scatter of
+   the refinement's evaluations near the fit about their parabola (:func:`fit_residuals`):
+   the candidate's own jitter σ_J (:func:`pooled_jitter`), at both ends of its gain. Each
+   candidate has its own: one whose small steps flip a multistable row is jittery, and that
+   says nothing of another whose steps flip none.
 2. **The bar.** A claim's ΔBIC is the difference of two jittered scores: its standard
    deviation is √2 σ_J, and the fitted score is the best of many evaluations, biased low by
    about that much again. A claim needs ΔBIC ≥ max(threshold, :data:`JITTER_BAR` × σ_J)
@@ -30,6 +32,17 @@ numbers):
 5. **No single condition carries it**: with the rows of any one mill condition left out
    (the same simulations, re-scored), the gain still reaches ``threshold``. A flipped row
    then cannot make a claim on its own.
+6. **The conditions' own say on the value**: the refinement's evaluations re-scored with
+   each mill condition's rows left out give the value each leave-one-out set fits; their
+   jackknife spread (:func:`jackknife_error`) is the error when it exceeds the profile's.
+   Conditions that disagree on the value (another implementation, a regime the model does
+   not reach) then widen the error, where the curvature of the summed score alone would not.
+7. **An offset shared by every condition**: the score treats the discrepancy between codes
+   as independent from row to row, but an implementation can also shift an observable by a
+   few % in every condition alike, and that moves the value whatever the number of
+   conditions. Each observable shifted by its discrepancy prior τ0 in every row, propagated
+   through the candidate's signature (:func:`implementation_error`), is added in quadrature
+   to the error.
 
 A candidate that fails any of 2, 4, 5 is "not distinguishable from nothing", with its
 numbers (:attr:`Robustness.reasons`). Two candidates that both pass and whose gains lie
@@ -96,9 +109,10 @@ class Robustness:
 
     effect: str
     jitter: float
-    """σ_J of the round (the root mean square over the candidates tested in it)."""
+    """σ_J of this candidate: its offsets near the null and its evaluations near the fit,
+    pooled (:func:`pooled_jitter`)."""
     own_jitter: float
-    """σ_J of this candidate's own offsets."""
+    """σ_J of the offsets near the null alone."""
     points: list[tuple[float, float]] = field(default_factory=list)
     """(parameter value, score) at the null and the offsets."""
     bar: float = math.nan
@@ -114,6 +128,15 @@ class Robustness:
     """ΔBIC with the rows of one mill condition left out: condition label -> ΔBIC."""
     reasons: list[str] = field(default_factory=list)
     """Why it is not distinguishable from nothing (empty: it passes)."""
+    fit_jitter: float = math.nan
+    """The scatter of the evaluations near the fit about their parabola (nan: too few)."""
+    jackknife_error: float = math.nan
+    """The jackknife error of the value over mill conditions (:func:`jackknife_error`)."""
+    jackknife_values: dict[str, float] = field(default_factory=dict)
+    """The value re-fitted with each condition's rows left out: condition label -> value."""
+    implementation_error: float = math.nan
+    """What an offset of each observable by its discrepancy prior in every row alike would
+    move the value by (:func:`implementation_error`), added in quadrature to the error."""
 
     @property
     def passes(self) -> bool:
@@ -136,6 +159,10 @@ class Robustness:
             "effect": self.effect,
             "jitter": self.jitter,
             "own_jitter": self.own_jitter,
+            "fit_jitter": self.fit_jitter,
+            "jackknife_error": self.jackknife_error,
+            "jackknife_values": dict(sorted(self.jackknife_values.items())),
+            "implementation_error": self.implementation_error,
             "points": [list(p) for p in self.points],
             "bar": self.bar,
             "delta_bic": self.delta_bic,
@@ -148,15 +175,12 @@ class Robustness:
         }
 
 
-def jitter(points: list[tuple[float, float]]) -> float:
-    """The score's scatter about a straight line through (u, score) ``points``: the residual
-    standard deviation of the least-squares line (exact sums; 0 below three points). The
-    line takes out what the offsets do deterministically (a drop test's slope: a strong
-    signal moves the score by ~ 0.4 √ΔS over a fifth of an error), so what is left is the
-    chaos."""
+def _line_residuals(points: list[tuple[float, float]]) -> tuple[float, int]:
+    """(Σ r², degrees of freedom) of the (u, score) ``points`` about their least-squares line
+    (exact sums; (0, 0) below three points)."""
     pts = [(float(u), float(s)) for u, s in points if math.isfinite(s)]
     if len(pts) < 3:
-        return 0.0
+        return 0.0, 0
     k = len(pts)
     mu = _exact.fsum([u for u, _ in pts]) / k
     ms = _exact.fsum([s for _, s in pts]) / k
@@ -164,7 +188,24 @@ def jitter(points: list[tuple[float, float]]) -> float:
     sus = _exact.fsum([(u - mu) * (s - ms) for u, s in pts])
     slope = sus / suu if suu > 0 else 0.0
     res = [s - ms - slope * (u - mu) for u, s in pts]
-    return math.sqrt(_exact.fsum([r * r for r in res]) / (k - 2))
+    return _exact.fsum([r * r for r in res]), k - 2
+
+
+def jitter(points: list[tuple[float, float]]) -> float:
+    """The score's scatter about a straight line through (u, score) ``points``: the residual
+    standard deviation of the least-squares line (exact sums; 0 below three points). The
+    line takes out what the offsets do deterministically (a drop test's slope: a strong
+    signal moves the score by ~ 0.4 √ΔS over a fifth of an error), so what is left is the
+    chaos."""
+    ss, dof = _line_residuals(points)
+    return math.sqrt(ss / dof) if dof > 0 else 0.0
+
+
+def pooled_jitter(*parts: tuple[float, int]) -> float:
+    """σ_J from several independent (Σ r², dof) estimates of the same scatter: the pooled
+    standard deviation √(Σ Σr² / Σ dof) (0 without degrees of freedom)."""
+    dof = sum(d for _, d in parts)
+    return math.sqrt(_exact.fsum([ss for ss, _ in parts]) / dof) if dof > 0 else 0.0
 
 
 def temper(threshold: float, sigma_j: float) -> float:
@@ -185,6 +226,70 @@ PROFILE_WINDOW = 25.0
 PROFILE_JITTERS = 4.0
 
 
+@dataclass(frozen=True)
+class _Profile:
+    """A least-squares parabola S ≈ a u² + b u + c through a candidate's evaluations near
+    its best one (unit search axis)."""
+
+    a: float
+    b: float
+    xtx_inv: np.ndarray
+    """(XᵀX)⁻¹ of the design: times σ² it is the coefficients' covariance."""
+    residual_ss: float
+    dof: int
+    us: tuple[float, ...] = ()
+    """The evaluations it was fitted to (unit search axis)."""
+
+
+def _profile(c: CandidateResult, window: float) -> _Profile | None:
+    """The parabola through the evaluations within ``window`` of the best one; None without
+    four of them on both sides of the best, or when the design is singular."""
+    return _profile_of(c.spec, c.fit_points, window)
+
+
+def _profile_of(
+    sp: Any, points: list[tuple[float, float]], window: float, interior: bool = True
+) -> _Profile | None:
+    """:func:`_profile` of (parameter value, score) ``points`` on the search axis of ``sp``
+    (``interior=False``: the best evaluation may lie at an end of them)."""
+    pts = sorted((sp.to_u(x), s) for x, s in points if math.isfinite(s) and sp.lower <= x <= sp.upper)
+    if len(pts) < 4:
+        return None
+    u_b, s_b = min(pts, key=lambda p: p[1])
+    near = [(u, s) for u, s in pts if s <= s_b + window]
+    us = np.array([u for u, _ in near])
+    ss = np.array([s for _, s in near])
+    if us.size < 4 or (interior and not (us.min() < u_b < us.max())):
+        return None
+    X = np.column_stack([us**2, us, np.ones(us.size)])
+    coef = _exact.lstsq(X, ss)
+    try:
+        xtx_inv = _exact.inv(_exact.matmul(X.T, X))
+    except np.linalg.LinAlgError:
+        return None
+    res = [float(s - (coef[0] * u * u + coef[1] * u + coef[2])) for u, s in zip(us.tolist(), ss.tolist())]
+    return _Profile(
+        float(coef[0]),
+        float(coef[1]),
+        xtx_inv,
+        _exact.fsum([r * r for r in res]),
+        int(us.size) - 3,
+        tuple(float(u) for u in us.tolist()),
+    )
+
+
+def profile_window(sigma_j: float) -> float:
+    """The score above the best evaluation within which the profile is read."""
+    return max(PROFILE_WINDOW, PROFILE_JITTERS * sigma_j)
+
+
+def fit_residuals(c: CandidateResult, sigma_j: float) -> tuple[float, int]:
+    """(Σ r², dof) of the evaluations near the candidate's best one about their parabola:
+    the score's jitter where the claim is made ((0, 0) without a profile)."""
+    p = _profile(c, profile_window(sigma_j))
+    return (p.residual_ss, p.dof) if p is not None else (0.0, 0)
+
+
 def profile_error(c: CandidateResult, sigma_j: float, kappa: float) -> float | None:
     """The error of the candidate's value from the profile of its score, tempered: a least
     squares parabola S ≈ a u² + b u + c through the evaluations near the best one (on the
@@ -192,27 +297,105 @@ def profile_error(c: CandidateResult, sigma_j: float, kappa: float) -> float | N
     vertex's own uncertainty with the score's jitter σ_J as the scatter (delta method on
     the coefficients) — in the parameter's unit. None without four such evaluations on
     both sides of the best, or without a convex parabola."""
+    p = _profile(c, profile_window(sigma_j))
+    if p is None or not p.a > 0:
+        return None
+    err_u = vertex_error(p.a, p.b, p.xtx_inv * sigma_j**2, kappa)
     sp = c.spec
-    pts = sorted((sp.to_u(x), s) for x, s in c.fit_points if math.isfinite(s) and sp.lower <= x <= sp.upper)
-    if len(pts) < 4:
-        return None
-    u_b, s_b = min(pts, key=lambda p: p[1])
-    near = [(u, s) for u, s in pts if s <= s_b + max(PROFILE_WINDOW, PROFILE_JITTERS * sigma_j)]
-    us = np.array([u for u, _ in near])
-    ss = np.array([s for _, s in near])
-    if us.size < 4 or not (us.min() < u_b < us.max()):
-        return None
-    X = np.column_stack([us**2, us, np.ones(us.size)])
-    a, b, _c0 = _exact.lstsq(X, ss)
-    if not a > 0:
-        return None
-    try:
-        cov = _exact.inv(_exact.matmul(X.T, X)) * sigma_j**2
-    except np.linalg.LinAlgError:
-        return None
-    err_u = vertex_error(a, b, cov, kappa)
     u0 = min(max(sp.to_u(c.value), 0.0), 1.0)
     return err_u * sp.dx_du(u0)
+
+
+#: The jackknife over conditions needs the value re-fitted without at least this many of them.
+JACKKNIFE_MIN = 3
+
+
+def jackknife_error(
+    c: CandidateResult, groups: dict[str, list[int]], scored: np.ndarray, score: Any, window: float
+) -> tuple[float, dict[str, float]]:
+    """The jackknife error of the candidate's value over mill conditions: for each condition,
+    the vertex of the profile of the refinement's own evaluations re-scored with that
+    condition's rows left out (θ₍ᵢ₎; the same simulations), then √((K−1)/K Σ (θ₍ᵢ₎ − θ̄)²).
+    Where the conditions disagree on the value (another implementation, a regime the model
+    does not reach) this is larger than the profile's curvature says; the honest error is the
+    larger of the two. (nan, {}) with fewer than :data:`JACKKNIFE_MIN` re-fitted values.
+    ``score(comparison, rows)``: the diagnosis's score."""
+    full = _profile(c, window)
+    if len(groups) < JACKKNIFE_MIN or not c.fit_comparisons or full is None:
+        return math.nan, {}
+    sp = c.spec
+    # The same local design for every left-out set: the evaluations the full profile used.
+    # A left-out parabola is then a local re-fit, and a condition that pulls hard moves the
+    # vertex at most to the design's edge (an extrapolated vertex would measure the jitter).
+    near = set(full.us)
+    local = [(x, comp) for x, comp in c.fit_comparisons if float(sp.to_u(x)) in near]
+    lo, hi = min(full.us), max(full.us)
+    theta: dict[str, float] = {}
+    for label, rows in groups.items():
+        left_out = set(rows)
+        keep = np.array([int(x) for x in scored.tolist() if int(x) not in left_out], dtype=int)
+        if keep.size == 0:
+            continue
+        p = _profile_of(sp, [(x, score(comp, keep).chi2) for x, comp in local], math.inf, interior=False)
+        if p is None or not p.a > 0:
+            continue
+        theta[label] = float(sp.to_x(min(max(-p.b / (2.0 * p.a), lo), hi)))
+    k = len(theta)
+    if k < JACKKNIFE_MIN:
+        return math.nan, theta
+    vals = [theta[lab] for lab in sorted(theta)]
+    mean = _exact.fsum(vals) / k
+    return math.sqrt((k - 1) / k * _exact.fsum([(v - mean) ** 2 for v in vals])), theta
+
+
+def implementation_error(c: CandidateResult, base: _Score, scored: np.ndarray) -> float:
+    """The error a shared offset between implementations puts on the value: each observable
+    o shifted in every row at once by its discrepancy prior τ0_o (relative: τ0 × prediction;
+    absolute: τ0), propagated through the candidate's signature s (∂prediction/∂value, from
+    the screening) by weighted least squares, δθ_o = Σ s w e_o / Σ s² w with w = 1/σ_eff²,
+    and summed in quadrature over observables. The score treats the discrepancy as
+    independent from row to row, which is right for scatter between codes but not for an
+    offset the other code makes in every condition alike (an integrator's few %), and such an
+    offset moves the value by δθ_o whatever the number of conditions. nan without a
+    signature or an estimated discrepancy."""
+    fit = base.fit
+    sig = getattr(c, "signature", None)
+    if fit is None or sig is None:
+        return math.nan
+    t = base.table
+    info = {
+        int(r): (o, p, se)
+        for r, o, p, se in zip(
+            t["row"].to_list(), t["observable"].to_list(), t["prediction"].to_list(), t["sigma_eff"].to_list()
+        )
+    }
+    rows = [
+        (float(sv), *info[int(r)])
+        for sv, r in zip(np.asarray(sig, dtype=float).tolist(), scored.tolist())
+        if int(r) in info
+    ]
+    rows = [
+        (sv, o, p, se)
+        for sv, o, p, se in rows
+        if math.isfinite(sv) and p is not None and se is not None and math.isfinite(se) and se > 0
+    ]
+    denom = _exact.fsum([sv * sv / (se * se) for sv, _, _, se in rows])
+    if not rows or not denom > 0:
+        return math.nan
+    parts = []
+    for o in sorted({o for _, o, _, _ in rows}):
+        if o not in fit.prior:
+            continue
+        kind, t0 = fit.prior[o]
+        num = _exact.fsum(
+            [
+                sv * (t0 * abs(p) if kind == "relative" else t0) / (se * se)
+                for sv, ob, p, se in rows
+                if ob == o
+            ]
+        )
+        parts.append((num / denom) ** 2)
+    return math.sqrt(_exact.fsum(parts)) if parts else math.nan
 
 
 def _offsets(c: CandidateResult) -> list[float]:
@@ -266,7 +449,6 @@ def examine(
     if not tested:
         return {}
     t0 = time.perf_counter()
-    thr = ctx.settings.threshold
     plan = [(c, x) for c in tested for x in _offsets(c)]
     models = [_spec_model(current, c.spec, x) for c, x in plan]
     ctx.say(
@@ -280,46 +462,74 @@ def examine(
         own[c.effect] = [(float(centre), base.chi2)] if c.spec.null is not None else []
     for (c, x), comp in zip(plan, comps):
         own[c.effect].append((float(x), ctx.score(comp, scored).chi2))
-    spec = {c.effect: c.spec for c in tested}
-    own_j = {e: jitter([(spec[e].to_u(x), s) for x, s in pts]) for e, pts in own.items()}
-    # The round's jitter: the candidates share the data and the conditions.
-    sigma_j = math.sqrt(_exact.fsum([j * j for j in own_j.values()]) / len(own_j))
     groups = _conditions(base_comp, scored)
     out: dict[str, Robustness] = {}
     for c in tested:
-        kappa = temper(thr, sigma_j)
-        prof = profile_error(c, sigma_j, kappa)
-        before = c.error
-        if prof is not None:
-            c.error = prof
-        elif math.isfinite(c.error):
-            c.error *= math.sqrt(kappa)
-        scale = c.error / before if math.isfinite(before) and before > 0 else math.nan
-        r = Robustness(
-            c.effect, sigma_j, own_j[c.effect], own[c.effect], bar(thr, sigma_j), gain(c), kappa, scale
-        )
-        r.null_z = c.null_z
-        if r.delta_bic < r.bar:
-            r.reasons.append(f"ΔBIC {r.delta_bic:.1f} < {r.bar:.1f}, the score's jitter bar")
-        if c.spec.null is not None and not (r.null_z >= NULL_Z):
-            r.reasons.append(f"{r.null_z:.1f} errors from its null (< {NULL_Z:g})")
-        if len(groups) > 1 and c.comparison is not None:
-            for label, rows in groups.items():
-                left_out = set(rows)
-                keep = np.array([int(x) for x in scored.tolist() if int(x) not in left_out], dtype=int)
-                if keep.size == 0:
-                    continue
-                b = ctx.score(base_comp, keep)
-                f = ctx.score(c.comparison, keep)
-                r.without[label] = b.chi2 - f.chi2 - math.log(max(int(keep.size), 1))
-            if r.without:
-                label, worst = min(r.without.items(), key=lambda kv: kv[1])
-                if worst < thr:
-                    r.reasons.append(f"without {label} it gains only ΔBIC {worst:.1f} < {thr:g}")
-        out[c.effect] = r
-        ctx.say("  " + r.describe())
+        out[c.effect] = _assess(ctx, c, own[c.effect], groups, base, base_comp, scored, gain(c))
+        ctx.say("  " + out[c.effect].describe())
     ctx.lap("robustness", t0)
     return out
+
+
+def _assess(
+    ctx: _Context,
+    c: CandidateResult,
+    null_pts: list[tuple[float, float]],
+    groups: dict[str, list[int]],
+    base: _Score,
+    base_comp: Any,
+    scored: np.ndarray,
+    delta_bic: float,
+) -> Robustness:
+    """Steps 1–5 for one candidate, from the scores at its null and offsets (``null_pts``):
+    its record; sets the candidate's honest error in place."""
+    thr = ctx.settings.threshold
+    # The candidate's own jitter, where the gain is measured: at its null (the offsets,
+    # about a line) and at its fit (the refinement's evaluations near the best, about
+    # their parabola), pooled. Another candidate's chaos is not this one's.
+    null_part = _line_residuals([(c.spec.to_u(x), s) for x, s in null_pts])
+    own_null = math.sqrt(null_part[0] / null_part[1]) if null_part[1] > 0 else 0.0
+    fit_part = fit_residuals(c, own_null)
+    sigma_j = pooled_jitter(null_part, fit_part)
+    kappa = temper(thr, sigma_j)
+    prof = profile_error(c, sigma_j, kappa)
+    before = c.error
+    if prof is not None:
+        c.error = prof
+    elif math.isfinite(c.error):
+        c.error *= math.sqrt(kappa)
+    # The conditions' own say: the value re-fitted without each (the same simulations).
+    jk, theta = jackknife_error(c, groups, scored, ctx.score, profile_window(sigma_j))
+    if math.isfinite(jk) and (not math.isfinite(c.error) or jk > c.error):
+        c.error = jk
+    # And what an offset the other implementation makes in every condition alike would move.
+    impl = implementation_error(c, base, scored)
+    if math.isfinite(impl) and math.isfinite(c.error):
+        c.error = math.hypot(c.error, impl)
+    scale = c.error / before if math.isfinite(before) and before > 0 else math.nan
+    r = Robustness(c.effect, sigma_j, own_null, null_pts, bar(thr, sigma_j), delta_bic, kappa, scale)
+    r.fit_jitter = math.sqrt(fit_part[0] / fit_part[1]) if fit_part[1] > 0 else math.nan
+    r.jackknife_error, r.jackknife_values = jk, theta
+    r.implementation_error = impl
+    r.null_z = c.null_z
+    if r.delta_bic < r.bar:
+        r.reasons.append(f"ΔBIC {r.delta_bic:.1f} < {r.bar:.1f}, the score's jitter bar")
+    if c.spec.null is not None and not (r.null_z >= NULL_Z):
+        r.reasons.append(f"{r.null_z:.1f} errors from its null (< {NULL_Z:g})")
+    if len(groups) > 1 and c.comparison is not None:
+        for label, rows in groups.items():
+            left_out = set(rows)
+            keep = np.array([int(x) for x in scored.tolist() if int(x) not in left_out], dtype=int)
+            if keep.size == 0:
+                continue
+            b = ctx.score(base_comp, keep)
+            f = ctx.score(c.comparison, keep)
+            r.without[label] = b.chi2 - f.chi2 - math.log(max(int(keep.size), 1))
+        if r.without:
+            label, worst = min(r.without.items(), key=lambda kv: kv[1])
+            if worst < thr:
+                r.reasons.append(f"without {label} it gains only ΔBIC {worst:.1f} < {thr:g}")
+    return r
 
 
 def alternatives(

@@ -70,6 +70,21 @@ def one_round(
         say(f"{label}: no candidate screens above Δχ² {min_lead:g}: none refined")
         return base, base_comp, scored, results, []
     refine(ctx, current, chosen, base, scored)
+    # A leader whose linear estimate misled (its full fit gains nothing) left the others
+    # unrefined below a tenth of its screened Δχ²: when no refined candidate reaches the
+    # threshold, the next of the top few that screened above a quarter of it are refined too.
+    skipped = [
+        c
+        for c in order[: min(top, len(order))]
+        if all(c is not x for x in chosen) and c.linear_delta_chi2 >= threshold / 4
+    ]
+    if skipped and not any(c.delta_bic >= threshold for c in chosen):
+        say(
+            f"  {', '.join(c.effect for c in chosen)} gain below the threshold after the full fit:"
+            f" refining {', '.join(c.effect for c in skipped)} too"
+        )
+        refine(ctx, current, skipped, base, scored)
+        chosen = chosen + skipped
     return base, base_comp, scored, results, chosen
 
 

@@ -54,6 +54,7 @@ __all__ = [
     "nearest",
     "worse_than_baseline",
     "tracks_outside",
+    "tracks_clause",
 ]
 
 #: ΔBIC a claim needs by default: "very strong evidence" (Kass & Raftery); the held-out
@@ -500,6 +501,29 @@ def tracks_outside(
     else:
         mill = ("would claim: " if v.selected else "say: ") + v.text
     return Verdict(f"{text}; the mill data alone {mill}", False, True, [], refused)
+
+
+def tracks_clause(terms: dict[str, tuple[float, float]] | None, ball_mass: float) -> str:
+    """What the camera tracks measured of a force the catalog does make, in the effect's own
+    unit ("" without such a term): a linear drag ``u`` (ξ < 0) is a viscous drag of
+    c = −ξ m (N s/m) or a floor friction (:data:`pmill_rs.tracks.weak_form.CATALOG_TERMS`).
+    The tracks read the force directly, where the mill rows see it only through the charge's
+    motion, so they can show a drag the mill rows leave below the claim threshold; the claim
+    rule itself reads the mill rows and the drop tests only."""
+    from ..tracks.weak_form import catalog_effects
+
+    if not terms:
+        return ""
+    makers = catalog_effects(terms)
+    parts = []
+    if "u" in terms and "viscous_drag" in makers.get("u", ()):
+        xi, err = terms["u"]
+        parts.append(
+            f"a linear drag against the vial air (u: ξ = {xi:.4g} ± {err:.2g} /s), which a viscous_drag"
+            f" of coefficient {-xi * ball_mass:.3g} ± {err * ball_mass:.2g} N s/m would make"
+            " (or a floor friction)"
+        )
+    return "; the camera tracks show " + " and ".join(parts) if parts else ""
 
 
 #: The probabilities' name of the empty set.
