@@ -227,7 +227,7 @@ def test_an_offset_shared_by_every_condition_moves_the_value_by_the_projection()
     )
     prior = {"power_input": ("relative", 0.02), "slip_factor": ("absolute", 0.03)}
     base = SimpleNamespace(fit=SimpleNamespace(prior=prior), table=table)
-    c = SimpleNamespace(signature=np.array([10.0, 12.0, -0.5]))
+    c = SimpleNamespace(signature=np.array([10.0, 12.0, -0.5]), spec=LINEAR)
     w = np.array([1 / 0.1**2, 1 / 0.2**2, 1 / 0.02**2])
     s = c.signature
     denom = float(np.sum(s * s * w))
@@ -237,3 +237,8 @@ def test_an_offset_shared_by_every_condition_moves_the_value_by_the_projection()
     assert got == pytest.approx(math.hypot(d_power, d_slip), rel=1e-12)
     # Without an estimated discrepancy (the fixed floors) there is no prior to shift by.
     assert math.isnan(rb.implementation_error(c, SimpleNamespace(fit=None, table=table), np.array([0, 1, 2])))
+    # A switch (no null): its signature is per unit of amplitude, not of a parameter.
+    switch = SimpleNamespace(
+        signature=c.signature, spec=Spec("hertz", "modulus", None, 1e10, 1e9, 1e11, True)
+    )
+    assert math.isnan(rb.implementation_error(switch, base, np.array([0, 1, 2])))

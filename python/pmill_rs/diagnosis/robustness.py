@@ -357,10 +357,11 @@ def implementation_error(c: CandidateResult, base: _Score, scored: np.ndarray) -
     independent from row to row, which is right for scatter between codes but not for an
     offset the other code makes in every condition alike (an integrator's few %), and such an
     offset moves the value by δθ_o whatever the number of conditions. nan without a
-    signature or an estimated discrepancy."""
+    signature, an estimated discrepancy or a null (a switch's signature is per unit of its
+    amplitude, not of its parameter)."""
     fit = base.fit
     sig = getattr(c, "signature", None)
-    if fit is None or sig is None:
+    if fit is None or sig is None or getattr(c.spec, "null", None) is None:
         return math.nan
     t = base.table
     info = {
