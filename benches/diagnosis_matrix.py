@@ -212,16 +212,22 @@ def _chi2_after(d) -> float:
     return float(d.baseline.chi2_dof)
 
 
-def run_diagnosis(meas: pl.DataFrame, tracks, mode: str, opt: argparse.Namespace):
-    import pmill_rs
-
-    kw: dict = {"workers": opt.workers, "progress": opt.progress}
+def run_keywords(opt: argparse.Namespace) -> dict:
+    """The RunOptions fields the harness sets for every diagnosis (and the oracle)."""
+    kw: dict = {"workers": opt.workers}
     if opt.run_cache is not None:
         kw["cache_dir"] = opt.run_cache / opt.matrix
     if opt.quick:
         kw.update(revolutions=QUICK["diagnose_revolutions"], warmup=QUICK["warmup"])
     elif opt.revolutions is not None:
         kw["revolutions"] = opt.revolutions
+    return kw
+
+
+def run_diagnosis(meas: pl.DataFrame, tracks, mode: str, opt: argparse.Namespace):
+    import pmill_rs
+
+    kw: dict = run_keywords(opt) | {"progress": opt.progress}
     if mode == "select":
         kw.update(select=True, parameters=True)
     if tracks is not None and not opt.tracks_apart:
@@ -255,13 +261,8 @@ def oracle_gain(meas: pl.DataFrame, tracks, case: dict, opt: argparse.Namespace)
     if not items:
         return math.nan
     model = pmill_rs.Model.paper()
-    kw: dict = {"workers": opt.workers}
-    if opt.quick:
-        kw.update(revolutions=QUICK["diagnose_revolutions"], warmup=QUICK["warmup"])
-    elif opt.revolutions is not None:
-        kw["revolutions"] = opt.revolutions
     defaults = {"revolutions": 20, "warmup": 5}  # diagnose's own (pipeline.diagnose)
-    run = RunOptions(**(defaults | kw), cache_dir=(opt.run_cache / opt.matrix) if opt.run_cache else None)
+    run = RunOptions(**(defaults | run_keywords(opt)))
     if tracks is not None and not opt.tracks_apart:
         meas = with_tracks(meas, tracks, model)
     s = DiagnoseSettings()

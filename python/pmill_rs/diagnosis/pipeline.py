@@ -164,7 +164,8 @@ def _pipeline(
     # Rules 5 and 6: a claim the plain χ² does not bear out is none; a force in the camera
     # tracks that no catalog effect makes puts the verdict outside the catalog.
     v = _verdict.worse_than_baseline(v, ranked, base, n, rule, joint=joint, values=values, errors=errors)
-    v = _verdict.tracks_outside(v, uncatalogued(track_terms or {}), ranked, values=values, errors=errors)
+    lacking = uncatalogued(track_terms or {})
+    v = _verdict.tracks_outside(v, lacking, ranked, values=values, errors=errors)
     near = _verdict.nearest(ranked[0] if ranked else None, v.partial) if v.outside_catalog else None
     selected = v.selected
     text, separating = v.text, None
@@ -183,7 +184,7 @@ def _pipeline(
     if len(selected) == 1 and selected[0].alternatives and separating is None:
         separating, clause = _a_or_b_test(ctx, selected[0], ranked)
         text += clause
-    if not uncatalogued(track_terms or {}):
+    if not lacking:
         text += _verdict.tracks_clause(track_terms, float(model.ball_mass))
     if ctx.infos:
         text += _verdict.multistable_clause(ctx.infos.values())

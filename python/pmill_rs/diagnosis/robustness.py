@@ -331,11 +331,7 @@ def jackknife_error(
     local = [(x, comp) for x, comp in c.fit_comparisons if float(sp.to_u(x)) in near]
     lo, hi = min(full.us), max(full.us)
     theta: dict[str, float] = {}
-    for label, rows in groups.items():
-        left_out = set(rows)
-        keep = np.array([int(x) for x in scored.tolist() if int(x) not in left_out], dtype=int)
-        if keep.size == 0:
-            continue
+    for label, keep in _left_out(groups, scored).items():
         p = _profile_of(sp, [(x, score(comp, keep).chi2) for x, comp in local], math.inf, interior=False)
         if p is None or not p.a > 0:
             continue
@@ -359,9 +355,8 @@ def implementation_error(c: CandidateResult, base: _Score, scored: np.ndarray) -
     offset moves the value by δθ_o whatever the number of conditions. nan without a
     signature, an estimated discrepancy or a null (a switch's signature is per unit of its
     amplitude, not of its parameter)."""
-    fit = base.fit
-    sig = getattr(c, "signature", None)
-    if fit is None or sig is None or getattr(c.spec, "null", None) is None:
+    fit, sig = base.fit, c.signature
+    if fit is None or sig is None or c.spec.null is None:
         return math.nan
     t = base.table
     info = {
@@ -420,6 +415,18 @@ def _offsets(c: CandidateResult) -> list[float]:
     return [sp.to_x(u) for u in out]
 
 
+def _left_out(groups: dict[str, list[int]], scored: np.ndarray) -> dict[str, np.ndarray]:
+    """The scored rows with each condition's rows left out: condition label -> rows (the
+    conditions that would leave none are skipped)."""
+    out = {}
+    for label, rows in groups.items():
+        gone = set(rows)
+        keep = np.array([int(x) for x in scored.tolist() if int(x) not in gone], dtype=int)
+        if keep.size:
+            out[label] = keep
+    return out
+
+
 def _conditions(base_comp: Any, scored: np.ndarray) -> dict[str, list[int]]:
     """Scored rows by mill condition (drop tests apart: they are deterministic)."""
     t = base_comp.table
@@ -464,9 +471,15 @@ def examine(
     for (c, x), comp in zip(plan, comps):
         own[c.effect].append((float(x), ctx.score(comp, scored).chi2))
     groups = _conditions(base_comp, scored)
+    # The baseline with each condition left out, once for every candidate tested.
+    base_without = (
+        {lab: (keep, ctx.score(base_comp, keep).chi2) for lab, keep in _left_out(groups, scored).items()}
+        if len(groups) > 1
+        else {}
+    )
     out: dict[str, Robustness] = {}
     for c in tested:
-        out[c.effect] = _assess(ctx, c, own[c.effect], groups, base, base_comp, scored, gain(c))
+        out[c.effect] = _assess(ctx, c, own[c.effect], groups, base, base_without, scored, gain(c))
         ctx.say("  " + out[c.effect].describe())
     ctx.lap("robustness", t0)
     return out
@@ -478,18 +491,19 @@ def _assess(
     null_pts: list[tuple[float, float]],
     groups: dict[str, list[int]],
     base: _Score,
-    base_comp: Any,
+    base_without: dict[str, tuple[np.ndarray, float]],
     scored: np.ndarray,
     delta_bic: float,
 ) -> Robustness:
-    """Steps 1–5 for one candidate, from the scores at its null and offsets (``null_pts``):
-    its record; sets the candidate's honest error in place."""
+    """Steps 1–7 for one candidate, from the scores at its null and offsets (``null_pts``)
+    and the baseline's with each condition left out (``base_without``: label -> (rows,
+    score)): its record; sets the candidate's honest error in place."""
     thr = ctx.settings.threshold
     # The candidate's own jitter, where the gain is measured: at its null (the offsets,
     # about a line) and at its fit (the refinement's evaluations near the best, about
     # their parabola), pooled. Another candidate's chaos is not this one's.
     null_part = _line_residuals([(c.spec.to_u(x), s) for x, s in null_pts])
-    own_null = math.sqrt(null_part[0] / null_part[1]) if null_part[1] > 0 else 0.0
+    own_null = pooled_jitter(null_part)
     fit_part = fit_residuals(c, own_null)
     sigma_j = pooled_jitter(null_part, fit_part)
     kappa = temper(thr, sigma_j)
@@ -517,15 +531,9 @@ def _assess(
         r.reasons.append(f"ΔBIC {r.delta_bic:.1f} < {r.bar:.1f}, the score's jitter bar")
     if c.spec.null is not None and not (r.null_z >= NULL_Z):
         r.reasons.append(f"{r.null_z:.1f} errors from its null (< {NULL_Z:g})")
-    if len(groups) > 1 and c.comparison is not None:
-        for label, rows in groups.items():
-            left_out = set(rows)
-            keep = np.array([int(x) for x in scored.tolist() if int(x) not in left_out], dtype=int)
-            if keep.size == 0:
-                continue
-            b = ctx.score(base_comp, keep)
-            f = ctx.score(c.comparison, keep)
-            r.without[label] = b.chi2 - f.chi2 - math.log(max(int(keep.size), 1))
+    if c.comparison is not None:
+        for label, (keep, b) in base_without.items():
+            r.without[label] = b - ctx.score(c.comparison, keep).chi2 - math.log(max(int(keep.size), 1))
         if r.without:
             label, worst = min(r.without.items(), key=lambda kv: kv[1])
             if worst < thr:

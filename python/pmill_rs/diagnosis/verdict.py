@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, Any, Iterable
 import polars as pl
 
 from .. import measurements as _meas
+from ..tracks.weak_form import catalog_effects
 
 if TYPE_CHECKING:  # types only: the rule reads the records, it builds none of them
     from ..comparison import EnsembleInfo
@@ -510,20 +511,14 @@ def tracks_clause(terms: dict[str, tuple[float, float]] | None, ball_mass: float
     The tracks read the force directly, where the mill rows see it only through the charge's
     motion, so they can show a drag the mill rows leave below the claim threshold; the claim
     rule itself reads the mill rows and the drop tests only."""
-    from ..tracks.weak_form import catalog_effects
-
-    if not terms:
+    if not terms or "u" not in terms or "viscous_drag" not in catalog_effects(terms)["u"]:
         return ""
-    makers = catalog_effects(terms)
-    parts = []
-    if "u" in terms and "viscous_drag" in makers.get("u", ()):
-        xi, err = terms["u"]
-        parts.append(
-            f"a linear drag against the vial air (u: ξ = {xi:.4g} ± {err:.2g} /s), which a viscous_drag"
-            f" of coefficient {-xi * ball_mass:.3g} ± {err * ball_mass:.2g} N s/m would make"
-            " (or a floor friction)"
-        )
-    return "; the camera tracks show " + " and ".join(parts) if parts else ""
+    xi, err = terms["u"]
+    return (
+        f"; the camera tracks show a linear drag against the vial air (u: ξ = {xi:.4g} ± {err:.2g} /s),"
+        f" which a viscous_drag of coefficient {-xi * ball_mass:.3g} ± {err * ball_mass:.2g} N s/m would"
+        " make (or a floor friction)"
+    )
 
 
 #: The probabilities' name of the empty set.
