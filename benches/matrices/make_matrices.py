@@ -94,6 +94,92 @@ HELDOUT = {
 }
 
 
+#: The second held-out matrix (committed before its first run, 2026-12-23). Its strengths are
+#: those at which the development scan and matrix found the truth itself gaining ΔBIC ≳ 20
+#: (``diagnosis_matrix.py --oracle``; docs/diagnosis.md), so that it measures the method, not
+#: the data's resolution: the first held-out matrix's strengths were mostly below detection.
+#: Wall damping is only seen through the drop tests (1.3e9 without them gains −3.8, with them
+#: 500), so its cases always have drop tests (``drops_with_cn_wall``). Its cases are named k00–k37.
+HELDOUT2 = {
+    "singles": {
+        "mu_wall": (0.25, 0.35),
+        "cn_wall": (1.2e9, 2.0e9),
+        "roll": (0.2, 0.3),
+        "floor": (1.2, 1.8),
+        "drag": (0.15, 0.3),
+        "qdrag": (0.05, 0.08),
+    },
+    "speed": [("rpm_factor", 0.95), ("rpm_factor", 1.04), ("ratio", -1.20), ("ratio", -1.20)],
+    "pairs": [
+        {"mu_wall": 0.3, "roll": 0.25},
+        {"mu_wall": 0.25, "cn_wall": 1.6e9},
+        {"cn_wall": 1.4e9, "drag": 0.2},
+        {"floor": 1.5, "rpm_factor": 0.95},
+        {"roll": 0.25, "drag": 0.2},
+        {"mu_wall": 0.35, "floor": 1.5},
+        {"cn_wall": 1.8e9, "roll": 0.2},
+        {"drag": 0.25, "rpm_factor": 1.04},
+        {"floor": 1.2, "cn_wall": 1.3e9},
+        {"roll": 0.3, "floor": 1.8},
+    ],
+    "extra": [("drag", 0.2), ("qdrag", 0.06)],
+    "nulls": 10,
+    "seed0": 4001,
+    "start0": 301,
+    "flip": 0,
+    "drops_with_cn_wall": True,
+    "prefix": "k",
+}
+
+
+#: The strengths scan, a development matrix (it may be tuned on): the single effects the two
+#: first matrices left below detection (their truth gains less than the claim threshold,
+#: ``diagnosis_matrix.py --oracle``) at stronger values, each on one stable and one
+#: multistable condition set with drop tests, to choose the next held-out matrix's strengths.
+SCAN = {
+    "singles": {
+        "cn_wall": (1.3e9, 2.5e9),
+        "roll": (0.1, 0.2),
+        "floor": (0.6, 1.2),
+        "drag": (0.1, 0.25),
+    },
+    "mills": ("7:300,9:300,11:300,13:300", "5:300,6:300,9:300,13:300"),
+    "drops": "0.75,1.5,3",
+    "seed0": 3001,
+    "start0": 201,
+}
+
+
+def build_scan(spec: dict, matrix: str) -> dict:
+    cases = []
+    for k, strengths in spec["singles"].items():
+        for v in strengths:
+            for ms, mill in enumerate(spec["mills"]):
+                i = len(cases)
+                args = {
+                    "effects": {k: v},
+                    "rpm_factor": 1.0,
+                    "ratio": -1.25,
+                    "mill": mill,
+                    "drops": spec["drops"],
+                    "revs": 60,
+                    "warm": 5,
+                    "dt": 1e-6,
+                    "seed": spec["seed0"] + i,
+                    "start_seed": spec["start0"] + i,
+                    "tracks": None,
+                }
+                name = f"s{i:02d}_{label({k: v})}" + ("_ms" if ms else "")
+                cases.append({"name": name, "multistable": bool(ms), "args": args, "truth": truth_of({k: v})})
+    return {
+        "matrix": matrix,
+        "generator": "../shared/refsim/make_case.py",
+        "counting_rule": "radial",
+        "note": "A development scan of strengths (see SCAN in make_matrices.py); it may be tuned on.",
+        "cases": cases,
+    }
+
+
 def tracks_for(mill: str) -> str:
     rpm = mill.split(",")[0].split(":")[1]
     return f"6:{rpm},10:{rpm}"
@@ -149,6 +235,8 @@ def build(spec: dict, matrix: str) -> dict:
             mill = STABLE[n_st % len(STABLE)]
             n_st += 1
         drops = DROPS[(i // 2 + i % 2 + spec["flip"]) % len(DROPS)]
+        if spec.get("drops_with_cn_wall") and "cn_wall" in effects and drops == "none":
+            drops = DROPS[(i + 1) % 2 * 2]  # "0.5,1,2,4" or "0.75,1.5,3"
         refsim_effects = {k: v for k, v in effects.items() if k not in ("rpm_factor", "ratio")}
         args = {
             "effects": refsim_effects,
@@ -163,7 +251,7 @@ def build(spec: dict, matrix: str) -> dict:
             "start_seed": spec["start0"] + i,
             "tracks": tracks_for(mill) if tracks else None,
         }
-        name = f"{matrix[0]}{i:02d}_{label(effects)}"
+        name = f"{spec.get('prefix', matrix[0])}{i:02d}_{label(effects)}"
         cases.append(
             {
                 "name": name,
@@ -187,9 +275,11 @@ def build(spec: dict, matrix: str) -> dict:
 
 def main() -> None:
     out = Path(sys.argv[1])
-    for matrix, spec in (("development", DEV), ("heldout", HELDOUT)):
+    for matrix, spec in (("development", DEV), ("heldout", HELDOUT), ("heldout2", HELDOUT2)):
         m = build(spec, matrix)
         (out / f"{matrix}.json").write_text(json.dumps(m, indent=1, ensure_ascii=False) + "\n")
+    m = build_scan(SCAN, "strengths")
+    (out / "strengths.json").write_text(json.dumps(m, indent=1, ensure_ascii=False) + "\n")
 
 
 if __name__ == "__main__":
