@@ -14,7 +14,8 @@ A partial run (``--first K``) takes the cases in a fixed order, every 7th of the
 (:func:`run_order`, fixed before any held-out case was run), so that a prefix is not chosen
 after seeing results and mixes every kind of case.
 
-The matrices are data (``benches/matrices/development.json``, ``heldout.json``): each case names the
+The matrices are data (``benches/matrices/development.json``, ``heldout.json``, ``heldout2.json``, and the
+development scan of strengths ``strengths.json``; ``make_matrices.py`` writes them): each case names the
 arguments of ``make_case.py`` (effects and strengths, ``--rpm-factor``, ``--ratio``, the mill
 conditions, the drop tests or none, the revolutions, ``--dt``, the noise ``--seed``, ``--start-seed``,
 the camera tracks or none) and its truth in pmill_rs's names (``outside``: not in the catalog). The
@@ -585,7 +586,9 @@ def run_case(case: dict, modes: list[str], opt: argparse.Namespace) -> list[dict
 
 def parse(argv: list[str] | None = None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--matrix", choices=("development", "heldout"), default="development")
+    ap.add_argument(
+        "--matrix", choices=("development", "heldout", "heldout2", "strengths"), default="development"
+    )
     ap.add_argument(
         "--report", action="store_true", help="required for the held-out matrix: run only to report"
     )
@@ -637,7 +640,7 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     )
     ap.add_argument("--progress", action="store_true")
     opt = ap.parse_args(argv)
-    if opt.matrix == "heldout" and not opt.report:
+    if opt.matrix.startswith("heldout") and not opt.report:
         ap.error("the held-out matrix is run only to report a release's rates: add --report")
     tag = opt.matrix + ("-quick" if opt.quick else "")
     opt.cache = (opt.cache or ROOT / "benches" / "out" / "cases") / tag

@@ -32,6 +32,25 @@ scale is not profiled in the score but held at τ0 (the profiled τ_o is still f
 reported, for the plausibility test below). A mill row cannot overrule a drop test by
 inflating a discrepancy they would otherwise share the estimate of.
 
+Regimes: a mill filling near a regime boundary may roll in one implementation (or a real
+mill) and cascade in another; its slip factor, impact rate and power then differ by tens of
+% to a factor of several, not by τ. With ``regime`` = ε > 0 each mill row may, with prior
+probability ε, belong to such an unreached regime, modelled as a broad normal of scale
+:data:`REGIME_MULTIPLE` × τ0 s_i, so the row's term becomes
+
+    −2 ln[(1 − ε) e^(−a_i/2) + ε e^(−b_i/2)],   a_i = r_i²/v_i + ln(v_i/σ_i²),
+                                               b_i = r_i²/v_o,i + ln(v_o,i/σ_i²),
+
+(the contaminated normal of robust statistics; Box & Tiao 1968). A row in another regime
+then costs a bounded amount whatever τ is, so it neither drags its observable's scale past
+the plausible nor, when a candidate flips it back, buys that candidate more than about
+2 ln(1/ε) + 2 ln :data:`REGIME_MULTIPLE` ≈ 12 per row (a condition's flip moves its three
+or so rows together; the diagnosis's leave-one-condition-out test refuses a claim that
+rests on one condition).
+A pattern over many rows (an effect) still costs more as outliers than as a larger τ, so
+it is still carried by the scale and still reported as implausible. Drop tests are single
+contacts with no regimes and never get the broad component.
+
 Plausibility: a discrepancy scale beyond ``plausible`` × τ0_o (default 5, the prior's
 upper 5 % point at w = 1) is more than implementations of one model differ by. The
 model *fits* when every scale it needs is plausible; a scale beyond it says the model
@@ -52,7 +71,15 @@ from ._fitting import MISS_PENALTY
 from .errors import invalid
 from .measurements import OBSERVABLES, RULED
 
-__all__ = ["DISCREPANCY_PRIOR", "UNSTATED_RULE_PRIOR", "Fit", "fit", "prior_for"]
+__all__ = [
+    "DISCREPANCY_PRIOR",
+    "REGIME_MULTIPLE",
+    "REGIME_PRIOR",
+    "UNSTATED_RULE_PRIOR",
+    "Fit",
+    "fit",
+    "prior_for",
+]
 
 #: Prior median τ0 of each observable's discrepancy scale: ("relative", fraction) or
 #: ("absolute", amount in the observable's unit). Measured between this code and an
@@ -162,6 +189,39 @@ class Fit:
         return {o: (t, plausible * t0) for o, (t, t0) in self.scales().items() if t > plausible * t0}
 
 
+#: How far another regime moves a row, in units of what implementations differ by (τ0 s):
+#: rolling against cascading changes powers and impact rates by tens of % to a factor of
+#: several, and the slip factor by ~0.5 (τ0 = 0.02 relative, 0.03 absolute).
+REGIME_MULTIPLE = 20.0
+
+#: Default ε of :func:`fit`'s ``regime`` in the diagnosis (``DiagnoseSettings.regime``): a
+#: mill row's prior probability of lying in a regime the model does not reach. Off (0) by
+#: default until the refinement's errors take it into account: with ε = 0.05 the claims on
+#: the development cases stay right, but a wall friction's error grows 4–10× (the mixed
+#: score saturates away from the fit, and the parabola over the refinement's wide design
+#: reads that as a flat profile). ``diagnose(regime=0.05)`` turns it on.
+REGIME_PRIOR = 0.0
+
+
+def _with_regime(own: np.ndarray, other: np.ndarray, eps: float) -> np.ndarray:
+    """−2 ln[(1 − ε) e^(−a/2) + ε e^(−b/2)] elementwise, for the rows' own terms ``a``
+    (k × m: one row of m per grid scale) and their other-regime terms ``b`` (m), exactly
+    rounded libm logarithms (pmill_rs._exact)."""
+    la, lb = math.log1p(-eps), math.log(eps)
+    out = np.empty_like(own)
+    for k in range(own.shape[0]):
+        for i in range(own.shape[1]):
+            x, y = la - 0.5 * float(own[k, i]), lb - 0.5 * float(other[i])
+            hi, lo = (x, y) if x >= y else (y, x)
+            out[k, i] = -2.0 * (hi + math.log1p(math.exp(lo - hi)))
+    return out
+
+
+def _regime_share(mixed: np.ndarray, other: np.ndarray, eps: float) -> np.ndarray:
+    """The other regime's posterior share of each row: ε e^(−b/2) / mixture."""
+    return np.array([math.exp(math.log(eps) - 0.5 * (b - m)) for m, b in zip(mixed.tolist(), other.tolist())])
+
+
 def _pinned(observable: str) -> bool:
     """A drop test's observable: its scale is held at τ0 in the score (module docstring)."""
     info = OBSERVABLES.get(observable)
@@ -174,6 +234,56 @@ def _grid(t0: float, width: float) -> np.ndarray:
     return t0 * _exact.exp(np.linspace(-4.0 * width, 4.5 * width, 69))
 
 
+def _profile_scale(
+    o: str,
+    r2: np.ndarray,
+    base_v: np.ndarray,
+    sm: np.ndarray,
+    s: np.ndarray,
+    t0: float,
+    width: float,
+    regime: float,
+) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """One observable's rows (squared residuals ``r2``, variances ``base_v`` = σ² + σ_pred²,
+    measurement σ ``sm``, scale units ``s``): the profiled scale τ, the rows' variances v at
+    the scale the score holds, their terms there, and each row's other-regime share.
+
+    Each sum is exactly rounded and each logarithm libm's (pmill_rs._exact): a last-digit
+    difference here once changed a verdict between two CPUs."""
+    g = _grid(t0, width)
+    lt = _exact.log(g)
+    v = base_v[None, :] + (g[:, None] * s[None, :]) ** 2
+    mixed = regime > 0 and not _pinned(o)
+    vo = base_v + (REGIME_MULTIPLE * t0 * s) ** 2
+    other = r2 / vo + _exact.log(vo / sm**2)
+    per_row = r2[None, :] / v + _exact.log(v / sm[None, :] ** 2)
+    if mixed:
+        per_row = _with_regime(per_row, other, regime)
+    terms = np.array(
+        [_exact.fsum(row) + ((lt[k] - math.log(t0)) / width) ** 2 for k, row in enumerate(per_row.tolist())]
+    )
+    j = int(np.argmin(terms))
+    gj = float(g[j])
+    # A parabola through the grid's three best points refines ln τ (smooth terms).
+    if 0 < j < g.size - 1:
+        a, b, _ = _exact.parabola3(lt[j - 1 : j + 2], terms[j - 1 : j + 2])
+        if a > 0:
+            gj = math.exp(float(np.clip(-b / (2 * a), lt[j - 1], lt[j + 1])))
+    # A drop test is one deterministic contact: its only discrepancy is what implementations
+    # of one contact law differ by (τ0; this code and the independent one agree to 1e-4 on e
+    # and the duration). Its scale is not profiled, so the mill rows cannot overrule it by
+    # inflating it: the score holds it at τ0, and the profiled τ is kept only to say whether
+    # the model misses it by more than implementations differ (the plausibility test).
+    held = t0 if _pinned(o) else gj
+    v1 = base_v + (held * s) ** 2
+    own = r2 / v1 + _exact.log(v1 / sm**2)
+    share = np.zeros(r2.size)
+    if mixed:
+        own = _with_regime(own[None, :], other, regime)[0]
+        share = _regime_share(own, other, regime)
+    return gj, v1, own, share
+
+
 def fit(
     comp_table: pl.DataFrame,
     scored: list[int],
@@ -182,6 +292,7 @@ def fit(
     prior: dict[str, tuple[str, float]] | None = None,
     fixed: dict[str, tuple[float, float]] | None = None,
     floor: float = 0.02,
+    regime: float = 0.0,
 ) -> Fit:
     """Fit the discrepancy scales to a comparison's table (columns ``row``, ``observable``,
     ``value``, ``sigma``, ``prediction``, ``prediction_sigma``, ``used``, and
@@ -190,7 +301,11 @@ def fit(
 
     ``fixed``: instead of estimating, use fixed (relative, absolute) floors per observable
     with ``floor`` for the rest (the earlier fixed-floor rule; ``fixed={}``, ``floor=0``:
-    the plain χ²)."""
+    the plain χ²).
+
+    ``regime`` = ε > 0: each mill row may, with prior probability ε, lie in a regime the
+    model does not reach (*Regimes* in the module docstring); its term is then the
+    mixture's, and ``regime_share`` in the table is that component's posterior share."""
     pr = DISCREPANCY_PRIOR if prior is None else prior
     t = comp_table
     rule = t["counting_rule"].to_list() if "counting_rule" in t.columns else [None] * t.height
@@ -206,6 +321,7 @@ def fit(
     base_v = sm**2 + sp**2
     r2 = (y - p) ** 2
     sig_eff = np.full(t.height, np.nan)
+    regime_p = np.zeros(t.height)
     lost = int(np.sum(inset & ~used))
     score = MISS_PENALTY * lost
     chi2 = MISS_PENALTY * lost
@@ -231,41 +347,12 @@ def fit(
             score += sc
             chi2 += sc
         else:
-            g = _grid(t0, width)
-            lt = _exact.log(g)
-            v = base_v[sel][None, :] + (g[:, None] * s[None, :]) ** 2
-            per_row = r2[sel][None, :] / v + _exact.log(v / sm[sel][None, :] ** 2)
-            terms = np.array(
-                [
-                    _exact.fsum(row) + ((lt[k] - math.log(t0)) / width) ** 2
-                    for k, row in enumerate(per_row.tolist())
-                ]
-            )
-            j = int(np.argmin(terms))
-            # A parabola through the grid's three best points refines ln τ (smooth terms).
-            if 0 < j < g.size - 1:
-                a, b, _ = _exact.parabola3(lt[j - 1 : j + 2], terms[j - 1 : j + 2])
-                if a > 0:
-                    lt_star = float(np.clip(-b / (2 * a), lt[j - 1], lt[j + 1]))
-                    gj = math.exp(lt_star)
-                else:
-                    gj = float(g[j])
-            else:
-                gj = float(g[j])
+            gj, v, own, share = _profile_scale(o, r2[sel], base_v[sel], sm[sel], s, t0, width, regime)
             tau[o] = gj
-            if _pinned(o):
-                # A drop test is one deterministic contact: its only discrepancy is what
-                # implementations of one contact law differ by (τ0; this code and the
-                # independent one agree to 1e-4 on e and the duration). Its scale is not
-                # profiled, so the mill rows cannot overrule it by inflating it: the score
-                # holds it at τ0, and the profiled τ is kept only to say whether the model
-                # misses it by more than implementations differ (the plausibility test).
-                gj = t0
-            v = base_v[sel] + (gj * s) ** 2
-            score += (
-                _exact.fsum((r2[sel] / v + _exact.log(v / sm[sel] ** 2)).tolist())
-                + ((math.log(gj) - math.log(t0)) / width) ** 2
-            )
+            regime_p[np.flatnonzero(sel)] = share
+            # The scale the score holds (a drop test's is τ0: see _profile_scale).
+            held = t0 if _pinned(o) else gj
+            score += _exact.fsum(own.tolist()) + ((math.log(held) - math.log(t0)) / width) ** 2
             chi2 += _exact.fsum((r2[sel] / v).tolist())
         sig_eff[np.flatnonzero(sel)] = np.sqrt(v)
     # Rows outside the scored set keep a σ_eff with their observable's scale.
@@ -275,7 +362,7 @@ def fit(
             kind, t0 = priors[o]
             s1 = abs(p[i]) if kind == "relative" else 1.0
             sig_eff[i] = math.sqrt(base_v[i] + ((t0 if _pinned(o) else tau[o]) * s1) ** 2)
-    table = t.with_columns(pl.Series("sigma_eff", sig_eff)).with_columns(
+    table = t.with_columns(pl.Series("sigma_eff", sig_eff), pl.Series("regime_share", regime_p)).with_columns(
         pl.when(pl.col("used") & pl.col("sigma_eff").is_not_nan())
         .then((pl.col("value") - pl.col("prediction")) / pl.col("sigma_eff"))
         .otherwise(None)

@@ -8,6 +8,7 @@ of the same methods is ``python benches/diagnose_bench.py --matrix``."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -242,6 +243,61 @@ def test_a_patterned_misfit_is_not_absorbed_by_the_discrepancy() -> None:
         list(range(p.size)),
     )
     assert "power_input" in f.implausible(5.0)
+
+
+def test_a_row_in_another_regime_does_not_inflate_the_scale() -> None:
+    """Eleven rows within 2 % and one at a quarter of its prediction (a charge that rolls
+    where the model cascades). Without the regime component the one row drags the fitted
+    scale far past the plausible; with ε = 0.05 the scale stays that of the eleven, the row
+    gets nearly all of the other regime's share, and the rest none of it. Moving that row
+    further off changes the score by little more than its broad component's r²/v_o."""
+    p = np.linspace(2.0, 10.0, 12)
+    y = p * (1 + 0.02 * np.where(np.arange(12) % 2 == 0, 1.0, -1.0))
+    y[5] = 0.25 * p[5]
+    t = _table(["impacts_per_rev"] * 12, y.tolist(), p.tolist(), (0.005 * p).tolist())
+    rows = list(range(12))
+    plain = discrepancy.fit(t, rows)
+    mixed = discrepancy.fit(t, rows, regime=0.05)
+    assert plain.tau["impacts_per_rev"] > 0.1, plain.tau
+    assert mixed.tau["impacts_per_rev"] < 0.03, mixed.tau
+    share = mixed.table["regime_share"].to_list()
+    assert share[5] > 0.99 and max(share[:5] + share[6:]) < 0.01, share
+    assert plain.table["regime_share"].to_list() == [0.0] * 12
+    y2 = y.copy()
+    y2[5] = 0.05 * p[5]
+    further = discrepancy.fit(
+        _table(["impacts_per_rev"] * 12, y2.tolist(), p.tolist(), (0.005 * p).tolist()), rows, regime=0.05
+    )
+    vo = (0.005 * p[5]) ** 2 + (discrepancy.REGIME_MULTIPLE * 0.02 * p[5]) ** 2
+    expect = ((y2[5] - p[5]) ** 2 - (y[5] - p[5]) ** 2) / vo
+    assert further.score - mixed.score == pytest.approx(expect, rel=1e-3)
+
+
+def test_the_regime_mixture_in_closed_form_and_off_for_a_patterned_misfit() -> None:
+    """The mixed term is −2 ln[(1 − ε) e^(−a/2) + ε e^(−b/2)]; an offset of 20 % in every
+    row (an effect, not a regime) is still carried by an implausible scale, not by the
+    other regime; drop tests never get the other regime."""
+    a, b, eps = np.array([[3.0, 40.0]]), np.array([9.0, 12.0]), 0.05
+    got = discrepancy._with_regime(a, b, eps)[0]
+    want = [-2 * math.log((1 - eps) * math.exp(-x / 2) + eps * math.exp(-y / 2)) for x, y in zip(a[0], b)]
+    assert got.tolist() == pytest.approx(want, rel=1e-14)
+    p = np.linspace(2.0, 10.0, 12)
+    t = _table(["power_input"] * 12, (1.2 * p).tolist(), p.tolist(), (0.02 * p).tolist())
+    f = discrepancy.fit(t, list(range(12)), regime=0.05)
+    assert "power_input" in f.implausible(5.0)
+    assert max(f.table["regime_share"].to_list()) < 0.5
+    d = _table(["restitution"] * 3, [0.3, 0.31, 0.9], [0.3, 0.3, 0.3], [0.003] * 3)
+    assert discrepancy.fit(d, [0, 1, 2], regime=0.05).table["regime_share"].to_list() == [0.0] * 3
+
+
+def test_bad_regime_probability_names_the_field() -> None:
+    from pmill_rs.diagnosis.settings import DiagnoseSettings
+
+    assert DiagnoseSettings().regime == discrepancy.REGIME_PRIOR
+    assert DiagnoseSettings(regime=0.05).disc.regime == 0.05  # what the scores receive
+    for bad in (0.5, -0.1, True, "0.05", math.nan):
+        with pytest.raises(InvalidParameterError, match="regime"):
+            DiagnoseSettings(regime=bad)
 
 
 def test_bad_discrepancy_prior() -> None:

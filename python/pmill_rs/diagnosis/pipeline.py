@@ -11,6 +11,7 @@ from typing import Any, Sequence
 import polars as pl
 
 from .. import _core
+from .. import discrepancy as _disc
 from .. import measurements as _meas
 from .._progress import Log
 from ..comparison import Comparison
@@ -67,6 +68,7 @@ def diagnose(
     discrepancy_prior: dict[str, tuple[str, float]] | None = None,
     width: float = 1.0,
     plausible: float = _verdict.PLAUSIBLE,
+    regime: float = _disc.REGIME_PRIOR,
     ensemble: Any = "auto",
     ensemble_size: int = 6,
     probe_starts: int = 6,

@@ -83,7 +83,7 @@ class _Score:
         disc: _DiscSettings | None = None,
     ) -> _Score:
         if disc is not None and disc.estimated:
-            f = _disc.fit(comp.table, scored.tolist(), width=disc.width, prior=disc.prior)
+            f = _disc.fit(comp.table, scored.tolist(), width=disc.width, prior=disc.prior, regime=disc.regime)
             return cls(comp, f.table, f.score, int(scored.size), f.lost, f, f.chi2)
         t = chi2_table(comp, floor, floors)
         z = dict(zip(t["row"].to_list(), t["z_eff"].to_list()))
@@ -104,6 +104,8 @@ class _DiscSettings:
     width: float
     prior: dict[str, tuple[str, float]]
     plausible: float
+    regime: float = 0.0
+    """ε: each mill row's prior probability of lying in a regime the model does not reach."""
 
 
 def _chi2(sc: _Score) -> float:

@@ -20,6 +20,12 @@ baseline's scales are plausible. ``"fixed"``: the earlier rule — fixed floors
 (``floor``, ``floors``) and χ²/dof ≤ ``acceptable`` for a claim. The rule in full is
 :mod:`pmill_rs.diagnosis.verdict`'s.
 
+``regime``: ε, each mill row's prior probability of lying in a regime the model does not
+reach (rolling where it cascades): its term in the score is then a mixture with a broad
+component (:mod:`pmill_rs.discrepancy`, *Regimes*), so one such row can neither inflate an
+observable's scale nor decide a claim. Default 0 (off: :data:`pmill_rs.discrepancy.REGIME_PRIOR`
+says why); 0.05 is the value measured on the development matrix.
+
 ``ensemble``: ``"auto"`` (default) probes every mill condition from ``probe_starts``
 starts for ``probe_revolutions`` (:func:`~pmill_rs.diagnosis.probe_multistable`) and
 predicts the conditions whose starts split into regimes from ``ensemble_size`` starts,
@@ -81,6 +87,7 @@ class DiagnoseSettings:
     discrepancy_prior: dict[str, tuple[str, float]] | None = None
     width: float = 1.0
     plausible: float = PLAUSIBLE
+    regime: float = _disc.REGIME_PRIOR
     ensemble: Any = "auto"
     ensemble_size: int = 6
     probe_starts: int = 6
@@ -132,6 +139,11 @@ class DiagnoseSettings:
                 self.discrepancy,
                 'must be "estimated" (scales fitted to the data) or "fixed" (the floors)',
             )
+        r = self.regime
+        if isinstance(r, bool) or not isinstance(r, (int, float)) or not (0.0 <= r < 0.5):
+            raise invalid(
+                "regime", r, "must be a number in [0, 0.5): a row's prior probability of another regime"
+            )
         for name, v, lo in (
             ("width", self.width, 0.0),
             ("plausible", self.plausible, 1.0),
@@ -173,6 +185,7 @@ class DiagnoseSettings:
             float(self.width),
             _disc.check_prior(self.discrepancy_prior),
             float(self.plausible),
+            float(self.regime),
         )
 
     @property
