@@ -156,28 +156,12 @@ def build_scan(spec: dict, matrix: str) -> dict:
         for v in strengths:
             for ms, mill in enumerate(spec["mills"]):
                 i = len(cases)
-                args = {
-                    "effects": {k: v},
-                    "rpm_factor": 1.0,
-                    "ratio": -1.25,
-                    "mill": mill,
-                    "drops": spec["drops"],
-                    "revs": 60,
-                    "warm": 5,
-                    "dt": 1e-6,
-                    "seed": spec["seed0"] + i,
-                    "start_seed": spec["start0"] + i,
-                    "tracks": None,
-                }
+                args = case_args({k: v}, mill, spec["drops"], 60, spec, i, None)
                 name = f"s{i:02d}_{label({k: v})}" + ("_ms" if ms else "")
                 cases.append({"name": name, "multistable": bool(ms), "args": args, "truth": truth_of({k: v})})
-    return {
-        "matrix": matrix,
-        "generator": "../shared/refsim/make_case.py",
-        "counting_rule": "radial",
-        "note": "A development scan of strengths (see SCAN in make_matrices.py); it may be tuned on.",
-        "cases": cases,
-    }
+    return matrix_of(
+        matrix, "A development scan of strengths (see SCAN in make_matrices.py); it may be tuned on.", cases
+    )
 
 
 def tracks_for(mill: str) -> str:
@@ -212,6 +196,36 @@ def label(effects: dict) -> str:
     return "+".join(f"{k}={v:g}" for k, v in sorted(effects.items())) or "null"
 
 
+def case_args(
+    effects: dict, mill: str, drops: str, revs: int, spec: dict, i: int, tracks: str | None
+) -> dict:
+    """The make_case.py arguments of case ``i``: refsim's effects, the mis-set speed and
+    gearing (refsim's defaults when not hidden), the conditions and the case's own seeds."""
+    return {
+        "effects": {k: v for k, v in effects.items() if k not in ("rpm_factor", "ratio")},
+        "rpm_factor": effects.get("rpm_factor", 1.0),
+        "ratio": effects.get("ratio", -1.25),
+        "mill": mill,
+        "drops": drops,
+        "revs": revs,
+        "warm": 5,
+        "dt": 1e-6,
+        "seed": spec["seed0"] + i,
+        "start_seed": spec["start0"] + i,
+        "tracks": tracks,
+    }
+
+
+def matrix_of(matrix: str, note: str, cases: list[dict]) -> dict:
+    return {
+        "matrix": matrix,
+        "generator": "../shared/refsim/make_case.py",
+        "counting_rule": "radial",
+        "note": note,
+        "cases": cases,
+    }
+
+
 def build(spec: dict, matrix: str) -> dict:
     raw = []  # (effects, tracks?)
     for k, (a, b) in spec["singles"].items():
@@ -237,20 +251,8 @@ def build(spec: dict, matrix: str) -> dict:
         drops = DROPS[(i // 2 + i % 2 + spec["flip"]) % len(DROPS)]
         if spec.get("drops_with_cn_wall") and "cn_wall" in effects and drops == "none":
             drops = DROPS[(i + 1) % 2 * 2]  # "0.5,1,2,4" or "0.75,1.5,3"
-        refsim_effects = {k: v for k, v in effects.items() if k not in ("rpm_factor", "ratio")}
-        args = {
-            "effects": refsim_effects,
-            "rpm_factor": effects.get("rpm_factor", 1.0),
-            "ratio": effects.get("ratio", -1.25),
-            "mill": mill,
-            "drops": drops,
-            "revs": 40 if len(mill.split(",")) > 4 else 60,
-            "warm": 5,
-            "dt": 1e-6,
-            "seed": spec["seed0"] + i,
-            "start_seed": spec["start0"] + i,
-            "tracks": tracks_for(mill) if tracks else None,
-        }
+        revs = 40 if len(mill.split(",")) > 4 else 60
+        args = case_args(effects, mill, drops, revs, spec, i, tracks_for(mill) if tracks else None)
         name = f"{spec.get('prefix', matrix[0])}{i:02d}_{label(effects)}"
         cases.append(
             {
@@ -260,17 +262,12 @@ def build(spec: dict, matrix: str) -> dict:
                 "truth": truth_of(effects),
             }
         )
-    return {
-        "matrix": matrix,
-        "generator": "../shared/refsim/make_case.py",
-        "counting_rule": "radial",
-        "note": (
-            "refsim counts departures with the radial rule (one radius inward, no re-arm): the harness "
-            "states counting_rule = radial on the slip-factor rows. drops 'none': no drop tests. "
-            "Truth values are refsim's (SI units); 'outside' = not in pmill_rs's catalog."
-        ),
-        "cases": cases,
-    }
+    note = (
+        "refsim counts departures with the radial rule (one radius inward, no re-arm): the harness "
+        "states counting_rule = radial on the slip-factor rows. drops 'none': no drop tests. "
+        "Truth values are refsim's (SI units); 'outside' = not in pmill_rs's catalog."
+    )
+    return matrix_of(matrix, note, cases)
 
 
 def main() -> None:

@@ -254,10 +254,10 @@ def _profile_scale(
     lt = _exact.log(g)
     v = base_v[None, :] + (g[:, None] * s[None, :]) ** 2
     mixed = regime > 0 and not _pinned(o)
-    vo = base_v + (REGIME_MULTIPLE * t0 * s) ** 2
-    other = r2 / vo + _exact.log(vo / sm**2)
     per_row = r2[None, :] / v + _exact.log(v / sm[None, :] ** 2)
     if mixed:
+        vo = base_v + (REGIME_MULTIPLE * t0 * s) ** 2
+        other = r2 / vo + _exact.log(vo / sm**2)
         per_row = _with_regime(per_row, other, regime)
     terms = np.array(
         [_exact.fsum(row) + ((lt[k] - math.log(t0)) / width) ** 2 for k, row in enumerate(per_row.tolist())]
