@@ -334,6 +334,7 @@ def judge(case: dict, mode: str, d, seconds: float, terms: dict | None) -> list[
         "verdict": d.verdict,
     }
     rows = []
+    bars = {r.effect: float(r.bar) for r in d.robustness if math.isfinite(r.bar)}
     for t in items or [{"effect": "none", "value": math.nan, "refsim": "none"}]:
         c = claims.get(t["effect"])
         if c is None and t["effect"] in alt:
@@ -353,6 +354,7 @@ def judge(case: dict, mode: str, d, seconds: float, terms: dict | None) -> list[
                 "error": error,
                 "rel_error": value / v - 1 if v and math.isfinite(value) else math.nan,
                 "z": (value - v) / error if error and math.isfinite(error) and error > 0 else math.nan,
+                "jitter_bar": _jitter_bar(t["effect"], bars, float(d.threshold)),
             }
         )
     for name in sorted(set(claims) - true_names):
@@ -403,8 +405,29 @@ COLUMNS = [
     "tracks_lacking",
     "time_s",
     "oracle_dbic",
+    "jitter_bar",
     "verdict",
 ]
+
+
+def _jitter_bar(effect: str, bars: dict[str, float], threshold: float) -> float:
+    """The ΔBIC a claim of ``effect`` had to clear in this diagnosis: its own jitter bar
+    (κ × threshold, robustness) when it was examined, else the highest bar of the candidates
+    that were (the score's jitter in this data), else the threshold."""
+    if effect in bars:
+        return bars[effect]
+    return max([threshold, *bars.values()])
+
+
+def _with_jitter_bar(t: pl.DataFrame, js: Path) -> pl.DataFrame:
+    """A case table from before the ``jitter_bar`` column, given it from the diagnosis's JSON
+    beside it (its robustness records, the threshold 10 of those runs)."""
+    if "jitter_bar" in t.columns or not js.exists():
+        return t
+    recs = json.loads(js.read_text()).get("robustness") or []
+    bars = {r["effect"]: float(r["bar"]) for r in recs if _finite(r.get("bar"))}
+    col = [_jitter_bar(e, bars, ORACLE_BAR) for e in t["truth"].to_list()]
+    return t.with_columns(pl.Series("jitter_bar", col, dtype=pl.Float64))
 
 
 def frame(rows: list[dict]) -> pl.DataFrame:
@@ -462,6 +485,10 @@ def rates(df: pl.DataFrame, mode: str) -> list[tuple[str, str, str]]:
     seen = [c for c in singles if _finite(c[0].get("oracle_dbic"))]
     detectable = [c for c in seen if c[0]["oracle_dbic"] >= ORACLE_BAR]
     right_d = sum(_single_right(truth_rows(c)) for c in detectable)
+    # ... and those whose truth clears the case's own jitter bar, which a multistable case
+    # raises to 3–4× the threshold (tables made before the column: nan, not counted).
+    above = [c for c in seen if _finite(c[0].get("jitter_bar")) and c[0]["oracle_dbic"] >= c[0]["jitter_bar"]]
+    right_b = sum(_single_right(truth_rows(c)) for c in above)
     gear_note = " (speed_ratio is not a candidate without --select)" if mode == "default" else ""
     return [
         ("cases", f"{len(cases)}", ""),
@@ -472,6 +499,7 @@ def rates(df: pl.DataFrame, mode: str) -> list[tuple[str, str, str]]:
             _frac(right_d, len(detectable)),
             "",
         ),
+        ("singles whose truth gains at least the case's jitter bar: right", _frac(right_b, len(above)), ""),
         ("wrong effect claimed (all cases)", _frac(wrong, len(cases)), "≤ 5 %"),
         ("nulls: nothing claimed", _frac(empty, len(nulls)), "≥ 90 %"),
         ("pairs: both named", _frac(both, len(pairs)), "≥ 70 %"),
@@ -587,7 +615,9 @@ def run_case(case: dict, modes: list[str], opt: argparse.Namespace) -> list[dict
 def parse(argv: list[str] | None = None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument(
-        "--matrix", choices=("development", "heldout", "heldout2", "strengths"), default="development"
+        "--matrix",
+        choices=("development", "heldout", "heldout2", "heldout3", "strengths"),
+        default="development",
     )
     ap.add_argument(
         "--report", action="store_true", help="required for the held-out matrix: run only to report"
@@ -679,7 +709,7 @@ def main(argv: list[str] | None = None) -> None:
         # The tables and rates of the cases already run (e.g. a partial run stopped early),
         # from their own files, in the run's order.
         parts = [
-            pl.read_csv(f, infer_schema_length=None)
+            _with_jitter_bar(pl.read_csv(f, infer_schema_length=None), f.with_suffix(".json"))
             for case in cases
             for mode in modes
             if (f := opt.out / case["name"] / f"{mode}.csv").exists()

@@ -1,4 +1,5 @@
-"""Writes benches/matrices/development.json and heldout.json: deterministic, no randomness.
+"""Writes benches/matrices/development.json, the held-out matrices (heldout.json, heldout2.json,
+heldout3.json) and the strengths scan: deterministic, no randomness.
 
     python benches/matrices/make_matrices.py benches/matrices
 
@@ -130,6 +131,15 @@ HELDOUT2 = {
     "drops_with_cn_wall": True,
     "prefix": "k",
 }
+
+
+#: The third held-out matrix: the second's strengths (chosen from the development oracle and
+#: scan) on new seeds and starts, with the stable and multistable condition sets and the drop
+#: tests swapped between the cases (flip 1). Its cases are named j00–j37. Committed before
+#: its first run, to judge the release that adds the aliases' refinement and the inliers'
+#: errors of the regime mixture, which were developed on the development matrix and scan
+#: after the second held-out matrix had been run in part.
+HELDOUT3 = HELDOUT2 | {"seed0": 5001, "start0": 401, "flip": 1, "prefix": "j"}
 
 
 #: The strengths scan, a development matrix (it may be tuned on): the single effects the two
@@ -272,7 +282,12 @@ def build(spec: dict, matrix: str) -> dict:
 
 def main() -> None:
     out = Path(sys.argv[1])
-    for matrix, spec in (("development", DEV), ("heldout", HELDOUT), ("heldout2", HELDOUT2)):
+    for matrix, spec in (
+        ("development", DEV),
+        ("heldout", HELDOUT),
+        ("heldout2", HELDOUT2),
+        ("heldout3", HELDOUT3),
+    ):
         m = build(spec, matrix)
         (out / f"{matrix}.json").write_text(json.dumps(m, indent=1, ensure_ascii=False) + "\n")
     m = build_scan(SCAN, "strengths")
