@@ -326,3 +326,47 @@ def test_independent_wall_damping_set_is_claimed() -> None:
     assert len(d.claimed) == 1 and d.claimed[0].effect == "wall_damping", d.summary()
     assert abs(d.claimed[0].value / 1.3e9 - 1) < 0.15, d.summary()
     assert not d.fits
+
+
+def test_the_error_is_read_from_the_inliers_plain_score_with_the_mixture() -> None:
+    """With the regime mixture on, a value's error comes from the score of the rows the fit
+    puts in the model's regime, without the mixture (``scoring.inlier_scores``). Twelve rows
+    whose predictions scale with a parameter u; one is at a quarter of its prediction at
+    every u (another regime). At each u that score is exactly the plain score of the other
+    eleven, with the set fixed at the best evaluation. It is not the twelve's plain score,
+    whose scale the other-regime row inflates, nor the mixed score. With the mixture off
+    there is no such score: the search's own gives the error."""
+    from types import SimpleNamespace
+
+    from pmill_rs._fitting import points_trend_error
+    from pmill_rs.diagnosis.scoring import _DiscSettings, inlier_scores
+
+    p0 = np.linspace(2.0, 10.0, 12)
+    y = p0 * (1 + 0.01 * np.where(np.arange(12) % 2 == 0, 1.0, -1.0))
+    y[5] = 0.25 * p0[5]
+    rows = list(range(12))
+    prior = discrepancy.DISCREPANCY_PRIOR
+
+    def evaluation(u: float) -> SimpleNamespace:
+        p = p0 * (1 + 0.6 * (u - 0.5))
+        t = _table(["impacts_per_rev"] * 12, y.tolist(), p.tolist(), (0.005 * p0).tolist())
+        f = discrepancy.fit(t, rows, prior=prior, regime=0.05)
+        return SimpleNamespace(comp=SimpleNamespace(table=t), table=f.table, fit=f, chi2=f.score)
+
+    us = [round(0.5 + 0.05 * k, 10) for k in range(-8, 9)]
+    mixed = {u: evaluation(u) for u in us}
+    on = _DiscSettings(True, 1.0, prior, 5.0, regime=0.05)
+    off = _DiscSettings(True, 1.0, prior, 5.0, regime=0.0)
+    assert inlier_scores(mixed, mixed[0.5], np.array(rows), off) is None
+    got = inlier_scores(mixed, mixed[0.5], np.array(rows), on)
+    assert got is not None and sorted(got) == us
+    eleven = [r for r in rows if r != 5]
+    for u in us:
+        t = mixed[u].comp.table
+        assert got[u] == discrepancy.fit(t, eleven, prior=prior).score
+        assert got[u] != discrepancy.fit(t, rows, prior=prior).score
+        assert got[u] != mixed[u].chi2
+    # The inliers' profile has its minimum at the fit and a finite, convex trend.
+    assert min(got, key=got.get) == 0.5
+    err = points_trend_error(got, float)
+    assert err is not None and 0 < err < 0.5

@@ -12,6 +12,8 @@ wall friction 0.3 under ``select=True, parameters=True``, is the first pair of
 
 from __future__ import annotations
 
+import math
+
 import polars as pl
 import pytest
 
@@ -332,3 +334,52 @@ def test_a_resolved_curvature_gives_the_errors_when_the_vertex_is_refused() -> N
     for c in sel:
         assert j.values[c.path] == c.value
         assert j.errors[c.path] == pytest.approx(c.error / 5.0, rel=0.05), (c.path, j.errors, c.error)
+
+
+def test_a_candidate_whose_signature_aliases_a_refined_one_is_refined_too() -> None:
+    """The screening ranks two effects that move the same rows the same way by its probe's
+    curvature, not by the data, so a candidate outside the top few whose whitened signature
+    lies within ALIAS_COSINE of a refined one's is refined too. Closest first, at most
+    MAX_ALIASES. Either sign counts. Not one that screens below a quarter of the threshold,
+    nor one pointing elsewhere. The cosine is whitened by σ_eff: a row with a large σ barely
+    counts."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from pmill_rs.diagnosis import selection
+
+    sigma = np.array([1.0, 1.0, 1.0, 1.0, 100.0])
+    table = pl.DataFrame({"row": [0, 1, 2, 3, 4], "sigma_eff": sigma.tolist()})
+    base = SimpleNamespace(table=table)
+    scored = np.arange(5)
+
+    def cand(name: str, sig: list[float], lin: float) -> SimpleNamespace:
+        return SimpleNamespace(effect=name, signature=np.array(sig), linear_delta_chi2=lin)
+
+    lead = cand("rolling_resistance", [1, 0, 0, 0, 0], 12.0)
+    second = cand("viscous_drag", [0, 1, 1, 0, 0], 9.0)
+    third = cand("adhesion", [0, 0, 0, 1, 0], 8.0)
+    floor = cand("floor_friction", [0, 1, 0.9, 0, 900], 6.0)  # the 900 is at σ 100: 9 in z
+    flipped = cand("mill_speed_factor", [-1, -0.1, 0, 0, 0], 5.0)
+    weak = cand("hertz", [1, 0, 0, 0, 0], 2.0)  # aliases the leader, but screens below 10/4
+    other = cand("wall_friction", [0, 0, 0, 0.3, 100], 5.0)
+    order = [lead, second, third, floor, flipped, other, weak]
+    chosen = [lead, second, third]
+    cos = selection.signature_cosine(floor.signature, second.signature, sigma)
+    wa = np.array([0, 1, 0.9, 0, 9.0])
+    assert cos == pytest.approx(float(wa @ [0, 1, 1, 0, 0] / np.linalg.norm(wa) / np.sqrt(2)), rel=1e-12)
+    assert cos < selection.ALIAS_COSINE  # the large-σ row does count, whitened
+    floor.signature = np.array([0, 1, 0.9, 0, 0.0])
+    got = selection._aliases(order, chosen, base, scored, 10.0)
+    assert [(c.effect, x.effect) for c, x, _ in got] == [
+        ("floor_friction", "viscous_drag"),
+        ("mill_speed_factor", "rolling_resistance"),
+    ]
+    assert got[1][2] < 0 and all(abs(c) >= selection.ALIAS_COSINE for _, _, c in got)
+    assert abs(got[0][2]) >= abs(got[1][2])
+    # Nothing is refined on a round whose leader screens below a quarter of the threshold.
+    assert selection._aliases(order, chosen, base, scored, 100.0) == []
+    # A candidate with no finite signature is never an alias.
+    nan = cand("adhesion2", [math.nan] * 5, 9.0)
+    assert selection._aliases([lead, nan], [lead], base, scored, 10.0) == []

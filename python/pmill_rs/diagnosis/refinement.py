@@ -16,7 +16,7 @@ from .._fitting import snap as _snap
 from .candidates import _spec_model
 from .context import _Context
 from .result import CandidateResult
-from .scoring import _chi2, _Score
+from .scoring import _chi2, _Score, inlier_scores
 
 __all__: list[str] = []
 
@@ -133,7 +133,7 @@ def refine(
         _surrogate_round(chosen, ev.pts, ev, base, s.threshold, fitted)
     else:
         _grid_round(ctx, ev, chosen, vertex, gridded)
-    _finish(ctx, chosen, ev.pts, fitted, vertex, gridded, int(scored.size))
+    _finish(ctx, chosen, ev.pts, fitted, vertex, gridded, scored)
     for c in sorted(chosen, key=lambda c: -c.delta_bic):
         z = f", {c.null_z:.1f} errors from its null" if math.isfinite(c.null_z) else ""
         ctx.say(
@@ -242,11 +242,11 @@ def _finish(
     fitted: Fitted,
     vertex: dict[str, tuple[float, float] | None],
     gridded: set[str],
-    n: int,
+    scored: np.ndarray,
 ) -> None:
     """Each candidate's fit from its evaluations: the value, its error, the score and
     discrepancy at it, and the notes on how it was found."""
-    estimated = ctx.disc.estimated
+    estimated, n = ctx.disc.estimated, int(scored.size)
     for c in chosen:
         cand_pts = pts[c.effect]
         if c.effect in fitted:
@@ -269,6 +269,11 @@ def _finish(
                         c.note + "; " if c.note else ""
                     ) + "χ² not parabolic in the bracket: best evaluation taken"
         sc = cand_pts[u0]
+        inliers = inlier_scores(cand_pts, sc, scored, ctx.disc)
+        if inliers is not None:
+            # The mixture's score saturates far from the fit: the error is read from the
+            # inliers' plain score (a parabola of the surrogate's design included).
+            trend = points_trend_error(inliers, float) or trend
         c.value = c.spec.to_x(u0)
         if trend is not None:
             c.error = trend * c.spec.dx_du(u0)
@@ -291,6 +296,9 @@ def _finish(
         c.comparison = sc.comp
         c.table = sc.table
         c.fit_points = [(c.spec.to_x(u), s_.chi2) for u, s_ in cand_pts.items()]
+        c.error_points = (
+            [(c.spec.to_x(u), inliers[u]) for u in cand_pts] if inliers is not None else list(c.fit_points)
+        )
         c.fit_comparisons = [(c.spec.to_x(u), s_.comp) for u, s_ in cand_pts.items()]
         if sc.lost:
             c.note = (c.note + "; " if c.note else "") + f"{sc.lost} rows unpredicted at the fit"

@@ -244,7 +244,7 @@ class _Profile:
 def _profile(c: CandidateResult, window: float) -> _Profile | None:
     """The parabola through the evaluations within ``window`` of the best one; None without
     four of them on both sides of the best, or when the design is singular."""
-    return _profile_of(c.spec, c.fit_points, window)
+    return _profile_of(c.spec, getattr(c, "error_points", None) or c.fit_points, window)
 
 
 def _profile_of(

@@ -112,6 +112,37 @@ def _chi2(sc: _Score) -> float:
     return sc.chi2
 
 
+#: A row whose other-regime share at a fit exceeds this is left out of the score its error
+#: is read from (:func:`inlier_scores`).
+OUTLIER_SHARE = 0.5
+
+
+def inlier_scores(
+    points: dict[float, _Score], best: _Score, scored: np.ndarray, disc: _DiscSettings
+) -> dict[float, float] | None:
+    """With the regime mixture on (ε > 0), the score each evaluation in ``points`` gets
+    from the ``scored`` rows that the ``best`` one puts in the model's regime (other-regime
+    share ≤ :data:`OUTLIER_SHARE`), without the mixture: the score a value's error is read
+    from. The mixed score saturates where a row moves far, and read over a wide design that
+    is a flat profile (errors 4–10× too large, measured on the development matrix). A row
+    in another regime at the fit carries no information on the value, so the inliers'
+    Gaussian score holds the curvature; the set of rows is fixed at the best evaluation, so
+    the score is smooth across the points. None when the mixture is off: the search's own
+    score then gives the error."""
+    if (
+        not (disc.estimated and disc.regime > 0)
+        or best.fit is None
+        or "regime_share" not in best.table.columns
+    ):
+        return None
+    share = dict(zip(best.table["row"].to_list(), best.table["regime_share"].to_list()))
+    inliers = [int(r) for r in scored.tolist() if (share.get(r) or 0.0) <= OUTLIER_SHARE]
+    return {
+        u: float(_disc.fit(sc.comp.table, inliers, width=disc.width, prior=disc.prior, regime=0.0).score)
+        for u, sc in points.items()
+    }
+
+
 def _prior_sigma(table: pl.DataFrame, prior: dict[str, tuple[str, float]]) -> np.ndarray:
     """σ of each row of ``table`` with its observable's discrepancy at the prior centre τ0:
     √(σ² + σ_pred² + (τ0 × prediction)²) for a relative prior, √(σ² + σ_pred² + τ0²) for an

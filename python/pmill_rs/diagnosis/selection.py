@@ -6,11 +6,14 @@ probable set is the selection."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import polars as pl
 
+from .. import _exact
 from ..comparison import Comparison
 from ..errors import InvalidParameterError, invalid
 from ..params import set_params
@@ -69,6 +72,14 @@ def one_round(
         # A later round of the selection: nothing screened comes near the threshold.
         say(f"{label}: no candidate screens above Δχ² {min_lead:g}: none refined")
         return base, base_comp, scored, results, []
+    aliases = _aliases(order, chosen, base, scored, threshold)
+    if aliases:
+        say(
+            "  refining "
+            + ", ".join(f"{c.effect} (signature cosine {cos:+.2f} with {x.effect})" for c, x, cos in aliases)
+            + " too: the screening cannot tell them apart"
+        )
+        chosen = chosen + [c for c, _, _ in aliases]
     refine(ctx, current, chosen, base, scored)
     # A leader whose linear estimate misled (its full fit gains nothing) left the others
     # unrefined below a tenth of its screened Δχ²: when no refined candidate reaches the
@@ -86,6 +97,66 @@ def one_round(
         refine(ctx, current, skipped, base, scored)
         chosen = chosen + skipped
     return base, base_comp, scored, results, chosen
+
+
+#: A candidate outside the round's top few is refined too when its signature, whitened by
+#: the rows' σ_eff, points within this cosine of a refined one's (either sign): the
+#: screening's linear Δχ² then ranks two effects that move the same rows the same way by the
+#: probe's curvature, not by the data, and only full fits can tell them apart — or say "A or
+#: B". On the development scan floor friction's signature lies at 0.90–0.93 to viscous
+#: drag's (both slow the charge's sliding layer), at 0.56–0.78 to rolling resistance's and
+#: the mill speed's; adhesion's at 0.72–0.84 to wall friction's.
+ALIAS_COSINE = 0.85
+#: At most this many such aliases are refined in a round (the closest first).
+MAX_ALIASES = 2
+
+
+def signature_cosine(a: np.ndarray, b: np.ndarray, sigma: np.ndarray) -> float:
+    """The cosine of two signatures whitened by ``sigma`` (rows where either is not finite
+    left out; nan when either is all zero there), from exact sums."""
+    ok = np.isfinite(a) & np.isfinite(b) & np.isfinite(sigma) & (sigma > 0)
+    wa, wb = (a[ok] / sigma[ok]).tolist(), (b[ok] / sigma[ok]).tolist()
+    aa = _exact.fsum([x * x for x in wa])
+    bb = _exact.fsum([x * x for x in wb])
+    if not (aa > 0 and bb > 0):
+        return math.nan
+    return _exact.fsum([x * y for x, y in zip(wa, wb)]) / math.sqrt(aa * bb)
+
+
+def _aliases(
+    order: list[CandidateResult],
+    chosen: list[CandidateResult],
+    base: _Score,
+    scored: np.ndarray,
+    threshold: float,
+) -> list[tuple[CandidateResult, CandidateResult, float]]:
+    """The unrefined candidates that screen above a quarter of the threshold and whose
+    signature is within :data:`ALIAS_COSINE` of a ``chosen`` one's: (candidate, the chosen
+    one it is closest to, their cosine), the closest first, at most :data:`MAX_ALIASES`."""
+    if order[0].linear_delta_chi2 < threshold / 4:
+        return []
+    bt = base.table.filter(pl.col("row").is_in(scored.tolist()))
+    sigma = bt["sigma_eff"].to_numpy().astype(float)
+    found = []
+    for c in order:
+        if (
+            any(c is x for x in chosen)
+            or c.linear_delta_chi2 < threshold / 4
+            or c.signature.size != sigma.size
+        ):
+            continue
+        near = [
+            (x, signature_cosine(c.signature, x.signature, sigma))
+            for x in chosen
+            if x.signature.size == sigma.size
+        ]
+        near = [(x, cos) for x, cos in near if math.isfinite(cos)]
+        if near:
+            x, cos = max(near, key=lambda p: abs(p[1]))
+            if abs(cos) >= ALIAS_COSINE:
+                found.append((c, x, cos))
+    found.sort(key=lambda p: (-abs(p[2]), p[0].effect))
+    return found[:MAX_ALIASES]
 
 
 def _round_specs(ctx: _Context, current: Any, remaining: list[Spec], label: str) -> list[Spec]:
