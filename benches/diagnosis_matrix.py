@@ -14,13 +14,13 @@ A partial run (``--first K``) takes the cases in a fixed order, every 7th of the
 (:func:`run_order`, fixed before any held-out case was run), so that a prefix is not chosen
 after seeing results and mixes every kind of case.
 
-The matrices are data (``benches/matrices/development.json``, ``heldout.json``, ``heldout2.json``, and the
-development scan of strengths ``strengths.json``; ``make_matrices.py`` writes them): each case names the
-arguments of ``make_case.py`` (effects and strengths, ``--rpm-factor``, ``--ratio``, the mill
-conditions, the drop tests or none, the revolutions, ``--dt``, the noise ``--seed``, ``--start-seed``,
-the camera tracks or none) and its truth in pmill_rs's names (``outside``: not in the catalog). The
-**development** matrix may be tuned on. The **held-out** matrix (other seeds, other strengths, its
-case list committed before its first run) is run only to report a release's rates: it needs
+The matrices are data (``benches/matrices/development.json``, ``heldout.json``, ``heldout2.json``,
+``heldout3.json``, and the development scan of strengths ``strengths.json``; ``make_matrices.py`` writes
+them): each case names the arguments of ``make_case.py`` (effects and strengths, ``--rpm-factor``,
+``--ratio``, the mill conditions, the drop tests or none, the revolutions, ``--dt``, the noise ``--seed``,
+``--start-seed``, the camera tracks or none) and its truth in pmill_rs's names (``outside``: not in the
+catalog). The **development** matrix may be tuned on. The **held-out** matrix (other seeds, other strengths,
+its case list committed before its first run) is run only to report a release's rates: it needs
 ``--report``, and nothing is to be changed because of what it shows.
 
 Each case is made once by ``make_case.py`` as a subprocess (``--refsim DIR``, default
@@ -52,7 +52,13 @@ rates printed:
   the ΔBIC of the truth itself over the paper model, scored as the default diagnosis scores
   (:func:`oracle_gain`), and the single-effect rate over the cases whose truth clears the claim
   threshold. A hidden effect whose truth gains less than that does not stand out of that data for
-  any search of the catalog; the rates over all cases stay the ones the issue judges.
+  any search of the catalog; the rates over all cases stay the ones the issue judges. The same rate
+  over the cases whose truth clears the case's own jitter bar (``jitter_bar``: the ΔBIC a claim of
+  the truth had to clear in that diagnosis, κ × threshold from its robustness records), which a
+  multistable case raises to 3–4× the threshold.
+
+``--cases`` runs the cases in the order given, so a partial run of a list in the fixed order stays a
+prefix of it.
 
 ``--run-cache DIR`` keeps every mill run on disk (``RunOptions.cache_dir``) and reuses it: a
 development case re-decided after a change to the claim rule then costs only the simulations the
@@ -571,7 +577,8 @@ def select_cases(matrix: dict, names: str | None, first: int | None = None) -> l
     if not names:
         return cases
     want = [n.strip() for n in names.split(",") if n.strip()]
-    sel = [c for c in cases if any(c["name"] == w or c["name"].split("_")[0] == w for w in want)]
+    # In the order given: a partial run of a list in the fixed run order stays a prefix of it.
+    sel = [c for w in want for c in cases if c["name"] == w or c["name"].split("_")[0] == w]
     missing = [w for w in want if not any(c["name"] == w or c["name"].split("_")[0] == w for c in cases)]
     if missing:
         raise SystemExit(f"no case {', '.join(missing)} in the {matrix['matrix']} matrix")

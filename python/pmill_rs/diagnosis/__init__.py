@@ -32,7 +32,11 @@ How it works
        uncertainty is where χ² rises by 1 on that parabola. The screening's runners-up
        get a grid two points coarser, and one whose best grid point is far worse than the
        round's best at a resolved minimum keeps its grid fit (the cost of a diagnosis is
-       its simulations; these cannot change the verdict).
+       its simulations; these cannot change the verdict). A candidate outside the top few
+       whose signature, whitened by σ_eff, lies within cosine
+       :data:`~pmill_rs.diagnosis.selection.ALIAS_COSINE` of a refined one's is refined too
+       (at most two a round): the linear screening cannot rank two effects that move the same
+       rows the same way, and only their full fits decide between them, or say "A or B".
     3b. *Robustness* (:mod:`~pmill_rs.diagnosis.robustness`): the round's best candidates
        that the rule would claim (at most two) are tested against the score's own chaos,
        with the same starts: the score at the candidate's null and three tiny offsets from
