@@ -577,9 +577,13 @@ def select_cases(matrix: dict, names: str | None, first: int | None = None) -> l
     if not names:
         return cases
     want = [n.strip() for n in names.split(",") if n.strip()]
+
+    def named(c: dict, w: str) -> bool:  # its full name or its prefix (d05)
+        return c["name"] == w or c["name"].split("_")[0] == w
+
     # In the order given: a partial run of a list in the fixed run order stays a prefix of it.
-    sel = [c for w in want for c in cases if c["name"] == w or c["name"].split("_")[0] == w]
-    missing = [w for w in want if not any(c["name"] == w or c["name"].split("_")[0] == w for c in cases)]
+    sel = [c for w in want for c in cases if named(c, w)]
+    missing = [w for w in want if not any(named(c, w) for c in cases)]
     if missing:
         raise SystemExit(f"no case {', '.join(missing)} in the {matrix['matrix']} matrix")
     return sel

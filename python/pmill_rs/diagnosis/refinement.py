@@ -296,9 +296,7 @@ def _finish(
         c.comparison = sc.comp
         c.table = sc.table
         c.fit_points = [(c.spec.to_x(u), s_.chi2) for u, s_ in cand_pts.items()]
-        c.error_points = (
-            [(c.spec.to_x(u), inliers[u]) for u in cand_pts] if inliers is not None else list(c.fit_points)
-        )
+        c.error_points = [(c.spec.to_x(u), inliers[u]) for u in cand_pts] if inliers is not None else []
         c.fit_comparisons = [(c.spec.to_x(u), s_.comp) for u, s_ in cand_pts.items()]
         if sc.lost:
             c.note = (c.note + "; " if c.note else "") + f"{sc.lost} rows unpredicted at the fit"

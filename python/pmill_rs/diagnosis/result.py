@@ -63,8 +63,9 @@ class CandidateResult:
     table: pl.DataFrame | None = field(default=None, repr=False)
     fit_points: list[tuple[float, float]] = field(default_factory=list, repr=False)
     error_points: list[tuple[float, float]] = field(default_factory=list, repr=False)
-    """(parameter value, score) the value's error is read from: :attr:`fit_points`, or with
-    the regime mixture on the inliers' score at each (:func:`~pmill_rs.diagnosis.scoring.inlier_scores`)."""
+    """With the regime mixture on, (parameter value, score) the value's error is read from: the
+    inliers' score at each evaluation (:func:`~pmill_rs.diagnosis.scoring.inlier_scores`).
+    Empty otherwise: :attr:`fit_points` gives the error."""
     fit_comparisons: list[tuple[float, Comparison]] = field(default_factory=list, repr=False)
     """(parameter value, comparison) of every evaluation in :attr:`fit_points`: the robustness
     stage re-scores them with one condition's rows left out (the jackknife of the value)."""

@@ -129,12 +129,8 @@ def inlier_scores(
     Gaussian score holds the curvature; the set of rows is fixed at the best evaluation, so
     the score is smooth across the points. None when the mixture is off: the search's own
     score then gives the error."""
-    if (
-        not (disc.estimated and disc.regime > 0)
-        or best.fit is None
-        or "regime_share" not in best.table.columns
-    ):
-        return None
+    if not (disc.estimated and disc.regime > 0):
+        return None  # (estimated: every score holds its discrepancy fit and regime shares)
     share = dict(zip(best.table["row"].to_list(), best.table["regime_share"].to_list()))
     inliers = [int(r) for r in scored.tolist() if (share.get(r) or 0.0) <= OUTLIER_SHARE]
     return {
