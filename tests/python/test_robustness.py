@@ -136,6 +136,38 @@ def test_a_or_b_needs_both_to_pass_and_to_lie_within_the_jitter() -> None:
     assert rb.alternatives(lead, [lead, close, far], rec, gain) == []
 
 
+def test_a_passing_candidate_is_not_claimed_by_elimination() -> None:
+    # Rolling resistance gains the most but fails leave-one-condition-out; floor friction,
+    # which gains less, passes: the verdict is "floor friction or rolling resistance".
+    from pmill_rs.diagnosis.verdict import _describe
+
+    floor = Spec("floor_friction", "friction", 0.0, 0.6, 0.0, 2.0, False)
+    roll = Spec("rolling_resistance", "coefficient", 0.0, 0.05, 0.0, 0.2, False)
+    better = _cand(roll, 0.197, [], delta_bic=24.0, error=0.03)
+    lead = _cand(floor, 1.97, [], delta_bic=15.0, error=0.4)
+    worse = _cand(LINEAR, 0.05, [], delta_bic=12.0)
+    for c in (better, lead, worse):
+        c.path = c.spec.path
+        c.robustness = rb.Robustness(c.effect, 1.0, 1.0)
+    better.robustness.reasons.append("without 6 balls at 250 rpm it gains only ΔBIC 9.6 < 10")
+    worse.robustness.reasons.append("ΔBIC 12.0 < 13.0, the score's jitter bar")
+    gain = lambda c: c.delta_bic  # noqa: E731
+    tested = [better, lead, worse]
+    assert rb.outranked(lead, tested, gain) == [better]
+    # A failed candidate that gains less is no alternative; one that passes is none either.
+    assert rb.outranked(better, [lead, better], gain) == []
+    better.robustness.reasons.clear()
+    assert rb.outranked(lead, tested, gain) == []
+    better.robustness.reasons.append("without 6 balls at 250 rpm it gains only ΔBIC 9.6 < 10")
+    lead.alternatives = [better.effect]
+    text = _describe(lead, lead.value, lead.error, tested)
+    assert text.startswith(
+        "missing effect: floor_friction with floor_friction.friction = 1.97 ± 0.4 — or rolling_resistance ("
+    )
+    assert "gains more (ΔBIC 24.0 against 15.0) but is not robust (without 6 balls" in text
+    assert text.endswith("the data do not tell them apart")
+
+
 def test_a_candidate_that_failed_is_credited_no_probability() -> None:
     # Two refined candidates gain ΔS 60 each; the one that failed the robustness stage
     # enters at the baseline's score, so "nothing missing" outweighs it and no probability

@@ -383,3 +383,83 @@ def test_a_candidate_whose_signature_aliases_a_refined_one_is_refined_too() -> N
     # A candidate with no finite signature is never an alias.
     nan = cand("adhesion2", [math.nan] * 5, 9.0)
     assert selection._aliases([lead, nan], [lead], base, scored, 10.0) == []
+
+
+def test_a_fit_at_the_upper_edge_of_its_range_is_refitted_on_a_wider_one() -> None:
+    """An effect that grows from nothing and is fitted at the upper end of its linear range
+    wants more than the range holds (the other implementation's rolling resistance 0.3 lies
+    beyond the catalog's 0.2): its range is widened WIDEN-fold and it is refitted, its
+    evaluations carried over as the same parameter values, bit for bit. A log axis, a null
+    inside the range, a mis-set parameter or a fit inside the range is left alone."""
+    from types import SimpleNamespace
+
+    from pmill_rs.diagnosis import refinement as rf
+    from pmill_rs.diagnosis.candidates import Spec
+
+    roll = Spec("rolling_resistance", "coefficient", 0.0, 0.05, 0.0, 0.2, False)
+
+    def cand(spec: Spec, value: float, refined: bool = True, error: float = 0.01) -> SimpleNamespace:
+        return SimpleNamespace(
+            effect=spec.effect, path=spec.path, spec=spec, value=value, error=error, refined=refined, note=""
+        )
+
+    assert rf.at_upper_edge(cand(roll, 0.19)) and rf.at_upper_edge(cand(roll, 0.2))
+    assert not rf.at_upper_edge(cand(roll, 0.18))  # u = 0.9 < EDGE_U, its error inside the range
+    # ... but an error that reaches past the end from the upper half cuts the profile.
+    assert rf.at_upper_edge(cand(roll, 0.185, error=0.048))
+    assert rf.at_upper_edge(cand(roll, 0.12, error=math.inf)) is False  # not a finite error
+    assert not rf.at_upper_edge(cand(roll, 0.09, error=0.5))  # the lower half: a flat profile
+    assert not rf.at_upper_edge(cand(roll, 0.2, refined=False))
+    assert not rf.at_upper_edge(cand(roll, math.nan))
+    wall = Spec("wall_friction", "friction", 0.65, 0.39, 0.05, 1.5, True)
+    assert not rf.at_upper_edge(cand(wall, 1.5))  # a log axis, its null inside the range
+    gear = Spec("speed_ratio", "speed_ratio", -1.25, -1.275, -1.375, -1.125, False, kind="parameter")
+    assert not rf.at_upper_edge(cand(gear, -1.125))
+    # The carried evaluations: u / WIDEN on the wide axis is the same value, bit for bit.
+    wide = Spec("rolling_resistance", "coefficient", 0.0, 0.05, 0.0, 0.2 * rf.WIDEN, False)
+    for u in (0.0, 0.25, 1.0 / 3.0, 0.5875, 0.95, 1.0, 0.123456789):
+        assert wide.to_x(u / rf.WIDEN) == roll.to_x(u), u
+
+    # widen_at_edge refits only the edge candidates, on the wide range, with their points.
+    calls = []
+
+    def fake_refine(ctx, current, chosen, base, scored, carried=None):
+        calls.append(([c.effect for c in chosen], {k: sorted(v) for k, v in (carried or {}).items()}))
+        for c in chosen:
+            c.value = 0.3
+        return {}
+
+    said = []
+    ctx = SimpleNamespace(say=said.append)
+    at_edge, inside = cand(roll, 0.2), cand(wall, 1.0)
+    orig = rf.refine
+    rf.refine = fake_refine
+    try:
+        got = rf.widen_at_edge(
+            ctx, None, [at_edge, inside], None, None, {"rolling_resistance": {0.5: 1, 1.0: 2}}
+        )
+    finally:
+        rf.refine = orig
+    assert got == [at_edge] and calls == [(["rolling_resistance"], {"rolling_resistance": [0.25, 0.5]})]
+    assert at_edge.spec.upper == 0.4 and inside.spec is wall and at_edge.value == 0.3
+    assert "widened from [0, 0.2]" in at_edge.note and "rolling_resistance" in said[0]
+    # Not past the values the catalog accepts: floor friction's range ends at its bound, 2.
+    floor = cand(Spec("floor_friction", "friction", 0.0, 0.6, 0.0, 2.0, False), 1.99)
+    assert rf.at_upper_edge(floor) and rf._wider(floor.spec) == 2.0
+    assert rf.widen_at_edge(ctx, None, [floor], None, None, {}) == []
+    assert floor.spec.upper == 2.0 and "the values the catalog accepts" in floor.note
+    # A range capped by the bound: viscous drag's 0.3 widens to 0.6 (its bound is 10).
+    assert rf._wider(Spec("viscous_drag", "coefficient", 0.0, 0.05, 0.0, 0.3, False)) == 0.6
+    assert rf._wider(Spec("rolling_resistance", "coefficient", 0.0, 0.05, 0.0, 0.3, False)) == 0.5
+
+    # A wider range that diverges (adhesion holding a dropped ball) leaves the first fits.
+    def diverging(ctx, current, chosen, base, scored, carried=None):
+        raise pmill_rs.SimulationDiverged("simulation diverged at step 7. more")
+
+    back = cand(roll, 0.2)
+    rf.refine = diverging
+    try:
+        assert rf.widen_at_edge(ctx, None, [back], None, None, {}) == []
+    finally:
+        rf.refine = orig
+    assert back.spec is roll and back.value == 0.2 and "a wider one diverges" in back.note

@@ -344,3 +344,28 @@ def test_tracks_clause_states_a_catalog_drag_in_the_effects_unit() -> None:
     # A positive ξ (an anti-drag) is no catalog drag, and other terms say nothing here.
     assert tracks_clause({"u": (12.5, 0.02)}, m) == ""
     assert tracks_clause({"e_x": (0.3, 0.01)}, m) == "" and tracks_clause(None, m) == ""
+
+
+def test_the_plain_sentence_of_an_a_or_b_names_both() -> None:
+    from types import SimpleNamespace
+
+    from pmill_rs.diagnosis.report import claim_sentences
+
+    claim = SimpleNamespace(effect="viscous_drag", path="viscous_drag.coefficient", value=0.3, error=0.065)
+    claim.kind = "effect"
+    fit = SimpleNamespace(effect="viscous_drag", delta_bic=24.4, spec=None)
+    d = SimpleNamespace(
+        selected=[fit],
+        claimed=[claim],
+        probabilities=None,
+        separating=None,
+        alternatives=["rolling_resistance"],
+    )
+    (s,) = claim_sentences(d)
+    assert s.startswith(
+        "viscous_drag or rolling_resistance is missing (the data do not tell them apart):"
+        " viscous_drag.coefficient = 0.3 ± 0.065 N s/m (ΔBIC 24.4 over the model before it)"
+    ), s
+    d.alternatives = []
+    (s,) = claim_sentences(d)
+    assert s.startswith("viscous_drag is missing: viscous_drag.coefficient = 0.3"), s

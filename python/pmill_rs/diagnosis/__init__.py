@@ -37,6 +37,10 @@ How it works
        :data:`~pmill_rs.diagnosis.selection.ALIAS_COSINE` of a refined one's is refined too
        (at most two a round): the linear screening cannot rank two effects that move the same
        rows the same way, and only their full fits decide between them, or say "A or B".
+       An effect that grows from nothing and is fitted at the upper edge of its range (or
+       whose error reaches past it from the upper half) is refitted on a range twice as
+       wide, its evaluations kept (:func:`~pmill_rs.diagnosis.refinement.widen_at_edge`):
+       the fit is otherwise the range's, not the data's.
     3b. *Robustness* (:mod:`~pmill_rs.diagnosis.robustness`): the round's best candidates
        that the rule would claim (at most two) are tested against the score's own chaos,
        with the same starts: the score at the candidate's null and three tiny offsets from
@@ -46,7 +50,9 @@ How it works
        half-width of its score's profile, κ = max(1, 3√2 σ_J / ``threshold``), the same
        temper the probabilities use. One that fails is "not distinguishable from nothing",
        with its numbers; two that pass within 2√2 σ_J of each other are "A or B"
-       (:attr:`Diagnosis.alternatives`), with the drop test that would separate them.
+       (:attr:`Diagnosis.alternatives`), with the drop test that would separate them, and
+       one that passes while one that gains more fails is "A or B" with it too (nothing is
+       claimed by elimination).
        Drop tests keep their own weight: their discrepancy is held at its prior centre
        (:mod:`pmill_rs.discrepancy`), so a mill row cannot overrule one.
     4. *Verdict* (``discrepancy="estimated"``, the default): every score is the

@@ -4,6 +4,7 @@ a least-squares parabola of the score round the screened estimate (``"surrogate"
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from typing import Any
@@ -11,9 +12,12 @@ from typing import Any
 import numpy as np
 
 from .. import _exact
+from .. import effects as _effects
+from .._core import SimulationDiverged
 from .._fitting import points_trend_error, quadratic, resolved, surrogate_refine
 from .._fitting import snap as _snap
-from .candidates import _spec_model
+from ..errors import InvalidParameterError
+from .candidates import Spec, _spec_model
 from .context import _Context
 from .result import CandidateResult
 from .scoring import _chi2, _Score, inlier_scores
@@ -118,13 +122,23 @@ def _surrogate_fit(
 
 
 def refine(
-    ctx: _Context, current: Any, chosen: list[CandidateResult], base: _Score, scored: np.ndarray
-) -> None:
+    ctx: _Context,
+    current: Any,
+    chosen: list[CandidateResult],
+    base: _Score,
+    scored: np.ndarray,
+    carried: dict[str, dict[float, _Score]] | None = None,
+) -> dict[str, dict[float, _Score]]:
     """Fit every ``chosen`` candidate (the screening's leader first) on top of ``current``
-    by the settings' refinement; fills each candidate's fit in place."""
+    by the settings' refinement; fills each candidate's fit in place. ``carried``: scores
+    already simulated (effect -> u -> score on the candidate's axis), not rerun. Returns
+    every score of the fits (effect -> u -> score)."""
     s = ctx.settings
     t1 = time.perf_counter()
     ev = _Evaluator(ctx, current, chosen, scored)
+    for effect, pts in (carried or {}).items():
+        if effect in ev.pts:
+            ev.pts[effect].update(pts)
     fitted: Fitted = {}
     vertex: dict[str, tuple[float, float] | None] = {c.effect: None for c in chosen}
     gridded: set[str] = set()
@@ -141,6 +155,100 @@ def refine(
             + (f"; {c.note}" if c.note else "")
         )
     ctx.lap("refinement", t1)
+    return ev.pts
+
+
+#: A fit within this share of the search axis of its upper end is at the edge of the range;
+#: so is one in the upper half whose own error reaches past the end (the range cuts its
+#: profile on one side).
+EDGE_U = 0.95
+#: The factor by which such a range is widened (once per round; exact on a linear axis from 0).
+WIDEN = 2.0
+
+
+def at_upper_edge(c: CandidateResult) -> bool:
+    """A refined effect that grows from nothing (its null is the lower end of a linear
+    search range) whose fit lies at the upper end of the range, or whose error reaches past
+    it from the upper half: the data may want more of it than the range holds, and the fit
+    (its value, its error, its gain) is then the range's, not the data's. The other
+    implementation's rolling resistance 0.3 lies beyond the catalog's 0.2 (this model's own
+    0.3 first fits 0.185 ± 0.048); a stand-in for another effect also runs to the edge."""
+    sp = c.spec
+    return (
+        c.refined
+        and sp.kind == "effect"
+        and not sp.log
+        and sp.null is not None
+        and sp.null == sp.lower == 0.0
+        and sp.upper > 0.0
+        and math.isfinite(c.value)
+        and (
+            sp.to_u(c.value) >= EDGE_U
+            or (sp.to_u(c.value) >= 0.5 and math.isfinite(c.error) and c.value + c.error > sp.upper)
+        )
+    )
+
+
+def _wider(sp: Spec) -> float:
+    """The upper end of ``sp``'s widened range: :data:`WIDEN` × its own, at most the largest
+    value the catalog accepts for the parameter (the bound the model validates)."""
+    try:
+        cap = _effects.get(sp.effect).params[sp.param].upper
+    except KeyError:  # not a catalog parameter: no bound but the widening's own
+        cap = math.inf
+    return min(sp.upper * WIDEN, cap)
+
+
+def widen_at_edge(
+    ctx: _Context,
+    current: Any,
+    chosen: list[CandidateResult],
+    base: _Score,
+    scored: np.ndarray,
+    pts: dict[str, dict[float, _Score]],
+) -> list[CandidateResult]:
+    """The ``chosen`` candidates fitted at the upper edge of their range (:func:`at_upper_edge`)
+    refitted on a range :data:`WIDEN` times as wide (at most up to the largest value the
+    catalog accepts: floor friction's 2 is both), their evaluations so far carried over
+    (u / WIDEN on the new axis is the same parameter value, bit for bit, on a linear axis
+    from 0). Returns those refitted."""
+    wide = {c.effect: _wider(c.spec) for c in chosen if at_upper_edge(c)}
+    edge = [c for c in chosen if wide.get(c.effect, 0.0) > c.spec.upper]
+    for c in chosen:
+        if c.effect in wide and c not in edge:
+            c.note = (c.note + "; " if c.note else "") + "at the edge of the values the catalog accepts"
+    if not edge:
+        return []
+    ctx.say(
+        "  at the edge of the search range: "
+        + ", ".join(f"{c.effect} ({c.path} = {c.value:.4g} of {c.spec.upper:g})" for c in edge)
+        + " refitted on "
+        + ", ".join(f"[0, {wide[c.effect]:g}]" for c in edge)
+    )
+    carried, kept = {}, {c.effect: (c.spec, c.note) for c in edge}
+    for c in edge:
+        # u / 2 on a range twice as wide is the same value bit for bit; a range capped by
+        # the catalog's bound maps its points to within a rounding of theirs.
+        f = wide[c.effect] / c.spec.upper
+        c.spec = dataclasses.replace(c.spec, upper=wide[c.effect])
+        carried[c.effect] = {u / f: sc for u, sc in pts.get(c.effect, {}).items()}
+        c.note = ""
+    try:
+        refine(ctx, current, edge, base, scored, carried)
+    except (SimulationDiverged, InvalidParameterError) as e:
+        # Beyond its catalog range an effect can leave the model's valid physics (adhesion
+        # that holds a dropped ball to the wall): the first fits stand (refine fills a
+        # candidate's fit only once all its evaluations ran), with the reason noted.
+        for c in edge:
+            c.spec, c.note = kept[c.effect]
+            c.note = (c.note + "; " if c.note else "") + "at the edge of its range; a wider one diverges"
+        ctx.say(f"  the wider range diverges ({str(e).split('.')[0]}): the first fits stand")
+        return []
+    for c in edge:
+        c.note = (c.note + "; " if c.note else "") + (
+            f"search range widened from [0, {kept[c.effect][0].upper:g}] (the first fit was at its edge)"
+        )
+    return edge
 
 
 def _grid_round(

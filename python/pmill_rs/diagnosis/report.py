@@ -180,6 +180,11 @@ def claim_sentences(d: Diagnosis) -> list[str]:
             what = f"{c.effect} is mis-set (the model has {was:.4g}; calibrate it)"
         else:
             what = f"{c.effect} is missing"
+        alts = [a for a in getattr(d, "alternatives", []) if a != c.effect] if len(d.claimed) == 1 else []
+        if alts:
+            # "A or B": the sentence names both, as the verdict does.
+            head = f"{c.effect} is mis-set, or" if c.kind == "parameter" else f"{c.effect} or"
+            what = f"{head} {' or '.join(alts)} is missing (the data do not tell them apart)"
         sure = ", ".join(
             x for x in (f"ΔBIC {r.delta_bic:.1f} over the model before it" if r else "", sure_set) if x
         )

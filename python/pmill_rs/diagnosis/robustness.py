@@ -27,7 +27,11 @@ numbers):
    minimum (:func:`profile_error`; the refinement's error × √κ where the profile has too
    few points), and the probabilities weigh the sets by
    exp(−BIC / 2κ) (:func:`pmill_rs.diagnosis.probabilities._probabilities`, ``temper``):
-   the claim rule, the errors and the probabilities read the same tempered score.
+   the claim rule, the errors and the probabilities read the same tempered score. The
+   probabilities' κ is the largest of the candidates that pass (those that can be claimed);
+   only when none passes is it the largest of those tested. A failed candidate's κ (its
+   wide steps flipping multistable rows) would otherwise flatten the weights until
+   "nothing missing" is the most probable set beside a claim.
 4. **The value stands clear of the null**: at least :data:`NULL_Z` (honest) errors from it.
 5. **No single condition carries it**: with the rows of any one mill condition left out
    (the same simulations, re-scored), the gain still reaches ``threshold``. A flipped row
@@ -47,7 +51,9 @@ numbers):
 A candidate that fails any of 2, 4, 5 is "not distinguishable from nothing", with its
 numbers (:attr:`Robustness.reasons`). Two candidates that both pass and whose gains lie
 within :data:`ALTERNATIVE_BAR` × σ_J (at least ``NOT_DECISIVELY_BETTER``) of each other are
-"A or B": the data do not tell them apart (:func:`alternatives`).
+"A or B": the data do not tell them apart (:func:`alternatives`). Nor is a candidate that
+passes claimed by elimination: one tested beside it that gains more but failed is "A or B"
+with it too (:func:`outranked`).
 
 Cost: :data:`OFFSETS` model variants per candidate tested (at most :data:`TESTED` per
 round): about 10 % of a whole-catalog diagnosis.
@@ -83,6 +89,7 @@ __all__ = [
     "profile_error",
     "examine",
     "alternatives",
+    "outranked",
 ]
 
 #: Offsets from the null at which the score's jitter is measured (in units of the step δ).
@@ -560,3 +567,15 @@ def alternatives(
         if gain(lead) - gain(c) < margin:
             out.append(c)
     return out
+
+
+def outranked(lead: CandidateResult, tested: list[CandidateResult], gain: Any) -> list[CandidateResult]:
+    """The tested candidates that gain more than ``lead`` but failed the robustness stage.
+    Their failure says the data cannot claim them; it does not say the data prefer the lead,
+    whose own gain is the lower: the lead is not claimed by elimination but as "A or B"
+    with them (in ``tested``'s order)."""
+    return [
+        c
+        for c in tested
+        if c is not lead and c.robustness is not None and not c.robustness.passes and gain(c) > gain(lead)
+    ]

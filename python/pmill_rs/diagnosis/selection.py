@@ -22,7 +22,7 @@ from . import verdict as _verdict
 from .candidates import Spec, _respec, _spec_model
 from .context import _Context
 from .probabilities import _probabilities, _top_fitted_set
-from .refinement import refine
+from .refinement import refine, widen_at_edge
 from .result import CandidateResult
 from .scoring import _Score
 from .screening import screen
@@ -80,7 +80,7 @@ def one_round(
             + " too: the screening cannot tell them apart"
         )
         chosen = chosen + [c for c, _, _ in aliases]
-    refine(ctx, current, chosen, base, scored)
+    pts = refine(ctx, current, chosen, base, scored)
     # A leader whose linear estimate misled (its full fit gains nothing) left the others
     # unrefined below a tenth of its screened Δχ²: when no refined candidate reaches the
     # threshold, the next of the top few that screened above a quarter of it are refined too.
@@ -94,8 +94,9 @@ def one_round(
             f"  {', '.join(c.effect for c in chosen)} gain below the threshold after the full fit:"
             f" refining {', '.join(c.effect for c in skipped)} too"
         )
-        refine(ctx, current, skipped, base, scored)
+        pts |= refine(ctx, current, skipped, base, scored)
         chosen = chosen + skipped
+    widen_at_edge(ctx, current, chosen, base, scored, pts)
     return base, base_comp, scored, results, chosen
 
 
@@ -251,12 +252,27 @@ def _robust_order(
     robust = _robust.examine(ctx, current, tested, base_r, comp_r, scored_rows, gain)
     for c in tested:
         c.robustness = robust[c.effect]
-        ctx.temper = max(ctx.temper, c.robustness.temper)
     passing = [c for c in tested if c.robustness.passes]
+    # One temper for the claim and the probabilities: a claim's κ, not that of a candidate
+    # it outranks that failed (whose own wide steps may flip multistable rows, κ ≈ 60, and
+    # would make "nothing missing" the most probable set beside a claim). When none passes,
+    # the most cautious κ of those tested.
+    ctx.temper = max([ctx.temper] + [c.robustness.temper for c in (passing or tested)])
     if not passing:
         return ref_r
     lead = passing[0]
-    lead.alternatives = [c.effect for c in _robust.alternatives(lead, tested, robust, gain)]
+    # No claim by elimination: a tested candidate that gains more than the lead but failed
+    # the robustness stage is not evidence against the lead, and the lead is none against
+    # it either (its own gain is the lower). The verdict is then "lead or it", not the lead.
+    fragile = _robust.outranked(lead, tested, gain)
+    lead.alternatives = [c.effect for c in fragile] + [
+        c.effect for c in _robust.alternatives(lead, tested, robust, gain)
+    ]
+    for c in fragile:
+        ctx.say(
+            f"  {c.effect} gains more (ΔBIC {gain(c):.1f} against {gain(lead):.1f}) but fails the robustness"
+            f" stage ({'; '.join(c.robustness.reasons)}): {lead.effect} is not claimed by elimination"
+        )
     if lead.alternatives:
         ctx.say(f"  {lead.effect} or {' or '.join(lead.alternatives)}: the data do not tell them apart")
     return [lead] + [c for c in ref_r if c is not lead]

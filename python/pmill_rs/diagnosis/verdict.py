@@ -222,6 +222,17 @@ def _describe(c: CandidateResult, v: float, e: float, ranked: list[CandidateResu
     else:
         text = f"missing effect: {c.effect} with {c.path} = {v:.4g} ± {e:.2g}"
     alts = [a for a in (ranked or []) if a.effect in c.alternatives]
+    # An alternative that gains more than the claim but failed the robustness stage: the
+    # claim stands only as "this or that", with the reason the other was not claimed.
+    fragile = [a for a in alts if a.robustness is not None and not a.robustness.passes]
+    alts = [a for a in alts if a not in fragile]
+    if fragile:
+        text += " — or " + " or ".join(
+            f"{a.effect} ({a.path} = {a.value:.4g} ± {a.error:.2g}), which gains more (ΔBIC {a.delta_bic:.1f}"
+            f" against {c.delta_bic:.1f}) but is not robust ({'; '.join(a.robustness.reasons)})"
+            for a in fragile
+        )
+        text += ": the data do not tell them apart"
     if alts:
         text += (
             " — or "
