@@ -461,6 +461,25 @@ def _single_right(rows: list[dict]) -> bool:
     return r["verdict_kind"] == "A or B" and r["truth"] in claimed | alt and len(claimed | alt) <= 2
 
 
+def _a_or_b_with_truth(rows: list[dict]) -> bool:
+    """An "A or B" verdict one of whose alternatives is a true effect of the case."""
+    r = rows[0]
+    alt = set(filter(None, r["alternatives"].split(", ")))
+    truths = {x["truth"] for x in rows if x["truth"] not in ("—", "none")}
+    return r["verdict_kind"] == "A or B" and bool(alt & truths)
+
+
+def _claims_other(rows: list[dict]) -> bool:
+    """A case with a claimed effect that is not a true one (judge()'s "(wrong)" rows)."""
+    return any(r["claim"].endswith("(wrong)") for r in rows)
+
+
+def _wrong(rows: list[dict]) -> bool:
+    """A case with a claim that is not a true effect, "A or B" verdicts that hold the truth
+    apart (their lead is one of two the verdict names, not a claim on its own)."""
+    return _claims_other(rows) and not _a_or_b_with_truth(rows)
+
+
 def rates(df: pl.DataFrame, mode: str) -> list[tuple[str, str, str]]:
     """(measure, result, the issue's bar) for one mode's rows."""
     by = {}
@@ -478,7 +497,10 @@ def rates(df: pl.DataFrame, mode: str) -> list[tuple[str, str, str]]:
     speed, gearing, outside = kind("speed"), kind("gearing"), kind("outside")
     right = sum(_single_right(truth_rows(c)) for c in singles)
     close = sum(abs(truth_rows(c)[0]["rel_error"]) <= RIGHT_VALUE for c in singles)
-    wrong = sum(any(r["claim"].endswith("(wrong)") for r in c) for c in cases)
+    wrong = sum(_wrong(c) for c in cases)
+    # An "A or B" whose lead is not the truth but whose alternative is: counted right above
+    # (the issue's "alone, or in an A or B of two"), so not as a wrong claim; shown apart.
+    lead_off = sum(_a_or_b_with_truth(c) and _claims_other(c) for c in cases)
     empty = sum(c[0]["claimed_set"] == "" for c in nulls)
     both = sum(all(r["claim"] == r["truth"] for r in truth_rows(c)) for c in pairs)
     sp = sum(abs(truth_rows(c)[0]["rel_error"]) <= SPEED_VALUE for c in speed)
@@ -507,6 +529,7 @@ def rates(df: pl.DataFrame, mode: str) -> list[tuple[str, str, str]]:
         ),
         ("singles whose truth gains at least the case's jitter bar: right", _frac(right_b, len(above)), ""),
         ("wrong effect claimed (all cases)", _frac(wrong, len(cases)), "≤ 5 %"),
+        ("… not counted: an A or B that holds the truth, its lead another effect", f"{lead_off}", ""),
         ("nulls: nothing claimed", _frac(empty, len(nulls)), "≥ 90 %"),
         ("pairs: both named", _frac(both, len(pairs)), "≥ 70 %"),
         ("mis-set speed (mill_speed_factor) within 2 %", _frac(sp, len(speed)), "all"),

@@ -112,15 +112,43 @@ def test_the_rates_count_right_wrong_and_the_detectable_singles() -> None:
             oracle_dbic=30.0,
             jitter_bar=15.0,
         ),
+        # ... its lead's row: not a wrong claim, since the verdict names the truth beside it
+        _row(
+            "c",
+            truth="—",
+            claim="viscous_drag (wrong)",
+            claimed_set="viscous_drag",
+            alternatives="floor_friction",
+            verdict_kind="A or B",
+        ),
+        # an "A or B" of two wrong effects on a null is a wrong claim
+        _row(
+            "e",
+            truth_kind="none",
+            truth="none",
+            claimed_set="adhesion",
+            alternatives="wall_friction",
+            verdict_kind="A or B",
+        ),
+        _row(
+            "e",
+            truth_kind="none",
+            truth="—",
+            claim="adhesion (wrong)",
+            claimed_set="adhesion",
+            alternatives="wall_friction",
+            verdict_kind="A or B",
+        ),
         # a wrong claim on a null (every row of a case shares its claims, as judge() writes them)
         _row("d", truth_kind="none", truth="none", claimed_set="adhesion", verdict_kind="claim"),
         _row("d", truth_kind="none", truth="—", claim="adhesion (wrong)", claimed_set="adhesion"),
     ]
     rates = {a: b for a, b, _ in dm.rates(pl.DataFrame(rows, infer_schema_length=None), "default")}
-    assert rates["cases"] == "4"
+    assert rates["cases"] == "5"
     assert rates["in-catalog single effects: right effect (alone or A or B)"] == "2/3 (67%)"
     assert rates["in-catalog single effects: value within 15 %"] == "1/3 (33%)"
     assert rates["singles whose truth gains at least the case's jitter bar: right"] == "2/2 (100%)"
-    assert rates["wrong effect claimed (all cases)"] == "1/4 (25%)"
-    assert rates["nulls: nothing claimed"] == "0/1 (0%)"
+    assert rates["wrong effect claimed (all cases)"] == "2/5 (40%)"
+    assert rates["… not counted: an A or B that holds the truth, its lead another effect"] == "1"
+    assert rates["nulls: nothing claimed"] == "0/2 (0%)"
     assert rates["coverage ±1σ (claimed true values)"] == "1/1 (100%)"
