@@ -15,13 +15,13 @@ A partial run (``--first K``) takes the cases in a fixed order, every 7th of the
 after seeing results and mixes every kind of case.
 
 The matrices are data (``benches/matrices/development.json``, ``heldout.json``, ``heldout2.json``,
-``heldout3.json``, and the development scan of strengths ``strengths.json``; ``make_matrices.py`` writes
-them): each case names the arguments of ``make_case.py`` (effects and strengths, ``--rpm-factor``,
-``--ratio``, the mill conditions, the drop tests or none, the revolutions, ``--dt``, the noise ``--seed``,
-``--start-seed``, the camera tracks or none) and its truth in pmill_rs's names (``outside``: not in the
-catalog). The **development** matrix may be tuned on. The **held-out** matrix (other seeds, other strengths,
-its case list committed before its first run) is run only to report a release's rates: it needs
-``--report``, and nothing is to be changed because of what it shows.
+``heldout3.json``, ``heldout4.json``, and the development scan of strengths ``strengths.json``;
+``make_matrices.py`` writes them): each case names the arguments of ``make_case.py`` (effects and
+strengths, ``--rpm-factor``, ``--ratio``, the mill conditions, the drop tests or none, the revolutions,
+``--dt``, the noise ``--seed``, ``--start-seed``, the camera tracks or none) and its truth in pmill_rs's
+names (``outside``: not in the catalog). The **development** matrix may be tuned on. The **held-out**
+matrix (other seeds, other strengths, its case list committed before its first run) is run only to report
+a release's rates: it needs ``--report``, and nothing is to be changed because of what it shows.
 
 Each case is made once by ``make_case.py`` as a subprocess (``--refsim DIR``, default
 ``../shared/refsim`` beside the repository; ``--refsim-python``: a python with numba, numpy and polars)
@@ -650,7 +650,7 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument(
         "--matrix",
-        choices=("development", "heldout", "heldout2", "heldout3", "strengths"),
+        choices=("development", "heldout", "heldout2", "heldout3", "heldout4", "strengths"),
         default="development",
     )
     ap.add_argument(

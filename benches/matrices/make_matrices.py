@@ -1,5 +1,5 @@
 """Writes benches/matrices/development.json, the held-out matrices (heldout.json, heldout2.json,
-heldout3.json) and the strengths scan: deterministic, no randomness.
+heldout3.json, heldout4.json) and the strengths scan: deterministic, no randomness.
 
     python benches/matrices/make_matrices.py benches/matrices
 
@@ -140,6 +140,14 @@ HELDOUT2 = {
 #: errors of the regime mixture, which were developed on the development matrix and scan
 #: after the second held-out matrix had been run in part.
 HELDOUT3 = HELDOUT2 | {"seed0": 5001, "start0": 401, "flip": 1, "prefix": "j"}
+
+#: The fourth held-out matrix: the same strengths on new seeds and starts, the multistable
+#: cases where the second matrix had them and the drop tests rotated by two (flip 2), so that
+#: each effect meets another pairing of conditions and drop tests. Its cases are named
+#: m00–m37. Committed before its first run, to judge the release whose rules against a claim
+#: by elimination, for a fit at the edge of its range and for one temper were prompted by
+#: the third matrix's first partial run (j04, j09), and what follows them.
+HELDOUT4 = HELDOUT2 | {"seed0": 6001, "start0": 501, "flip": 2, "prefix": "m"}
 
 
 #: The strengths scan, a development matrix (it may be tuned on): the single effects the two
@@ -287,6 +295,7 @@ def main() -> None:
         ("heldout", HELDOUT),
         ("heldout2", HELDOUT2),
         ("heldout3", HELDOUT3),
+        ("heldout4", HELDOUT4),
     ):
         m = build(spec, matrix)
         (out / f"{matrix}.json").write_text(json.dumps(m, indent=1, ensure_ascii=False) + "\n")

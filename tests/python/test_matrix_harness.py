@@ -34,7 +34,7 @@ def test_the_committed_matrices_regenerate_byte_for_byte(tmp_path: Path, monkeyp
     monkeypatch.setattr(sys, "argv", ["make_matrices.py", str(tmp_path)])
     mm.main()
     names = sorted(p.name for p in tmp_path.glob("*.json"))
-    assert {"development.json", "heldout.json", "heldout2.json", "heldout3.json", "strengths.json"} <= set(
+    assert {"heldout3.json", "heldout4.json", "strengths.json", "development.json", "heldout.json"} <= set(
         names
     )
     for name in names:
@@ -43,7 +43,7 @@ def test_the_committed_matrices_regenerate_byte_for_byte(tmp_path: Path, monkeyp
 
 def test_the_held_out_matrices_share_no_seed() -> None:
     seen: dict[tuple[int, int], str] = {}
-    for name in ("development", "heldout", "heldout2", "heldout3", "strengths"):
+    for name in ("development", "heldout", "heldout2", "heldout3", "heldout4", "strengths"):
         for c in json.loads((ROOT / "benches" / "matrices" / f"{name}.json").read_text())["cases"]:
             key = (c["args"]["seed"], c["args"]["start_seed"])
             assert key not in seen, (c["name"], seen.get(key))
