@@ -136,6 +136,24 @@ def test_a_or_b_needs_both_to_pass_and_to_lie_within_the_jitter() -> None:
     assert rb.alternatives(lead, [lead, close, far], rec, gain) == []
 
 
+def test_a_third_candidate_within_the_margin_is_tested_too() -> None:
+    # Two are tested; a third that gains within the verdict's "not decisively better" margin
+    # of the best is tested too (else it could be named beside the claim but never be "A or
+    # B" with it); a fourth never.
+    from pmill_rs.diagnosis.verdict import NOT_DECISIVELY_BETTER
+
+    def at(gain: float):
+        return _cand(LINEAR, 0.1, [], delta_bic=gain)
+
+    gain = lambda c: c.delta_bic  # noqa: E731
+    a, b, c, d = at(30.0), at(28.0), at(30.0 - NOT_DECISIVELY_BETTER + 0.1), at(29.0)
+    assert rb.to_test([a, b, c, d], gain) == [a, b, c]
+    far = at(30.0 - NOT_DECISIVELY_BETTER)
+    assert rb.to_test([a, b, far, d], gain) == [a, b]
+    assert rb.to_test([a], gain) == [a] and rb.to_test([], gain) == []
+    assert rb.TESTED == 2 and rb.TESTED_NEAR == 3
+
+
 def test_a_passing_candidate_is_not_claimed_by_elimination() -> None:
     # Rolling resistance gains the most but fails leave-one-condition-out; floor friction,
     # which gains less, passes: the verdict is "floor friction or rolling resistance".
@@ -162,7 +180,8 @@ def test_a_passing_candidate_is_not_claimed_by_elimination() -> None:
     lead.alternatives = [better.effect]
     text = _describe(lead, lead.value, lead.error, tested)
     assert text.startswith(
-        "missing effect: floor_friction with floor_friction.friction = 1.97 ± 0.4 — or rolling_resistance ("
+        "missing effect: floor_friction with floor_friction.friction = 1.97 ± 0.4 (at the end of its search"
+        " range, 2: a lower bound, its error the range's) — or rolling_resistance ("
     )
     assert "gains more (ΔBIC 24.0 against 15.0) but is not robust (without 6 balls" in text
     assert text.endswith("the data do not tell them apart")

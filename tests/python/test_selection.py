@@ -385,6 +385,73 @@ def test_a_candidate_whose_signature_aliases_a_refined_one_is_refined_too() -> N
     assert selection._aliases([lead, nan], [lead], base, scored, 10.0) == []
 
 
+def test_a_claim_is_weighed_against_the_full_fits_of_its_challengers() -> None:
+    """When a round's best full fit clears the threshold, the unrefined candidates whose
+    whitened signature lies within CHALLENGER_COSINE of the leader's (and that screened above
+    a quarter of the threshold) are refined too, the closest first, at most MAX_CHALLENGERS,
+    and widened at an edge like the others. Nothing more is refined when no full fit clears
+    the threshold."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from pmill_rs.diagnosis import selection
+
+    sigma = np.ones(4)
+    base = SimpleNamespace(table=pl.DataFrame({"row": [0, 1, 2, 3], "sigma_eff": sigma.tolist()}))
+    scored = np.arange(4)
+
+    def cand(name: str, sig: list[float], lin: float, gain: float = math.nan) -> SimpleNamespace:
+        return SimpleNamespace(
+            effect=name,
+            signature=np.array(sig, dtype=float),
+            linear_delta_chi2=lin,
+            delta_bic=gain,
+            selection_delta_bic=gain,
+            refined=math.isfinite(gain),
+        )
+
+    lead = cand("viscous_drag", [1, 1, 0, 0], 20.0, gain=16.9)
+    second = cand("adhesion", [0, 0, 1, 0], 12.0, gain=3.0)
+    floor = cand("floor_friction", [2, 0, 1, 1], 4.0)  # cosine 0.58 with the lead
+    roll = cand("rolling_resistance", [1, 0, 1, 1], 3.0)  # cosine 0.41: not a challenger
+    speed = cand("mill_speed_factor", [-1, -1, 0.2, 0], 5.0)  # cosine -0.99: either sign
+    faint = cand("hertz", [1, 1, 0, 0], 2.0)  # screens below 10 / 4
+    order = [lead, second, speed, floor, roll, faint]
+    calls = []
+
+    def fake_refine(ctx, current, chosen, base, scored, carried=None):
+        calls.append([c.effect for c in chosen])
+        for c in chosen:
+            c.refined, c.delta_bic = True, 15.0
+        return {c.effect: {0.5: None} for c in chosen}
+
+    widened = []
+    said: list[str] = []
+    ctx = SimpleNamespace(settings=SimpleNamespace(select=False, threshold=10.0), say=said.append)
+    orig = selection.refine, selection.widen_at_edge
+    selection.refine = fake_refine
+    selection.widen_at_edge = lambda ctx, cur, ch, b, sc, pts: widened.append([c.effect for c in ch])
+    try:
+        pts: dict = {}
+        got = selection._challenge(ctx, None, order, [lead, second], base, scored, pts)
+        assert [c.effect for c in got] == ["mill_speed_factor", "floor_friction"]
+        assert calls == [["mill_speed_factor", "floor_friction"]] and widened == [calls[0]]
+        assert set(pts) == {"mill_speed_factor", "floor_friction"}
+        assert (
+            "before a claim of viscous_drag" in said[0]
+            and "floor_friction (signature cosine +0.58)" in said[0]
+        )
+        # No full fit clears the threshold: no challenger is refined.
+        lead.delta_bic = lead.selection_delta_bic = 9.0
+        floor.refined = speed.refined = False
+        calls.clear()
+        assert selection._challenge(ctx, None, order, [lead, second], base, scored, {}) == [] and calls == []
+    finally:
+        selection.refine, selection.widen_at_edge = orig
+    assert selection.MAX_CHALLENGERS == 2 and selection.CHALLENGER_COSINE < selection.ALIAS_COSINE
+
+
 def test_a_fit_at_the_upper_edge_of_its_range_is_refitted_on_a_wider_one() -> None:
     """An effect that grows from nothing and is fitted at the upper end of its linear range
     wants more than the range holds (the other implementation's rolling resistance 0.3 lies

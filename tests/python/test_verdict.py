@@ -369,3 +369,30 @@ def test_the_plain_sentence_of_an_a_or_b_names_both() -> None:
     d.alternatives = []
     (s,) = claim_sentences(d)
     assert s.startswith("viscous_drag is missing: viscous_drag.coefficient = 0.3"), s
+    # At the end of its (widened) search range the sentence says it is a lower bound.
+    from pmill_rs.diagnosis.candidates import Spec
+
+    fit.spec = Spec("viscous_drag", "coefficient", 0.0, 0.05, 0.0, 0.3, False)
+    (s,) = claim_sentences(d)
+    assert "N s/m, at the end of its search range (at least this much; the error is the range's)" in s, s
+
+
+def test_a_claim_at_the_end_of_its_search_range_is_called_a_lower_bound() -> None:
+    # The held-out pair j20 (drag 0.2 + rolling resistance 0.25) was claimed as rolling
+    # resistance 0.4 ± 0.009: the end of its widened range, its error the parabola's there.
+    from types import SimpleNamespace
+
+    from pmill_rs.diagnosis.candidates import Spec
+
+    roll = Spec("rolling_resistance", "coefficient", 0.0, 0.05, 0.0, 0.4, False)
+    c = SimpleNamespace(effect="rolling_resistance", path="rolling_resistance.coefficient", spec=roll)
+    c.alternatives = []
+    text = v._describe(c, 0.4, 0.009)
+    assert text.endswith(
+        "= 0.4 ± 0.009 (at the end of its search range, 0.4: a lower bound, its error the range's)"
+    )
+    assert "lower bound" not in v._describe(c, 0.3, 0.02)
+    # Not a mis-set parameter, nor a log axis whose null lies inside the range.
+    wall = Spec("wall_friction", "friction", 0.65, 0.39, 0.05, 1.5, True)
+    w = SimpleNamespace(effect="wall_friction", path="wall_friction.friction", spec=wall, alternatives=[])
+    assert "lower bound" not in v._describe(w, 1.5, 0.1)

@@ -40,9 +40,14 @@ How it works
        An effect that grows from nothing and is fitted at the upper edge of its range (or
        whose error reaches past it from the upper half) is refitted on a range twice as
        wide, its evaluations kept (:func:`~pmill_rs.diagnosis.refinement.widen_at_edge`):
-       the fit is otherwise the range's, not the data's.
+       the fit is otherwise the range's, not the data's. Before a claim, its challengers:
+       when the round's best full fit clears the threshold, an unrefined candidate whose
+       signature lies within cosine :data:`~pmill_rs.diagnosis.selection.CHALLENGER_COSINE`
+       of the leader's is refined too (at most two), so that the claim is weighed against
+       full fits, not screened estimates.
     3b. *Robustness* (:mod:`~pmill_rs.diagnosis.robustness`): the round's best candidates
-       that the rule would claim (at most two) are tested against the score's own chaos,
+       that the rule would claim (two, or three when the third gains within the verdict's
+       "not decisively better" margin of the best) are tested against the score's own chaos,
        with the same starts: the score at the candidate's null and three tiny offsets from
        it gives the jitter σ_J (the scatter about a line); a claim needs ΔBIC ≥ max(
        ``threshold``, 3√2 σ_J), a value at least 2 errors from its null, and the gain ≥

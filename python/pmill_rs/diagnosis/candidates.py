@@ -4,6 +4,7 @@ mis-set, with its fitted parameter, null value, probe value and search range
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Sequence
 
@@ -14,6 +15,10 @@ from ..errors import invalid
 from ..params import set_params
 
 __all__ = ["Spec", "SEARCH", "PARAMETERS", "PARAMETER_EFFECTS", "parameter_spec", "spec_for"]
+
+
+#: A value within this share of the search axis of its upper end is at the edge of the range.
+EDGE_U = 0.95
 
 
 @dataclass(frozen=True)
@@ -54,6 +59,22 @@ class Spec:
 
     def dx_du(self, u: float) -> float:
         return self.axis.dx_du(u)
+
+    @property
+    def grows_from_nothing(self) -> bool:
+        """An effect whose null is the lower end of a linear search range from 0 (a friction,
+        a drag, a rolling resistance, an adhesion): more of it is always possible."""
+        return (
+            self.kind == "effect"
+            and not self.log
+            and self.null is not None
+            and self.null == self.lower == 0.0
+            and self.upper > 0.0
+        )
+
+    def at_range_end(self, x: float) -> bool:
+        """``x`` within :data:`EDGE_U` of the upper end of a range that grows from nothing."""
+        return self.grows_from_nothing and math.isfinite(x) and self.to_u(x) >= EDGE_U
 
 
 def _catalog_search(name: str) -> Any:

@@ -158,10 +158,9 @@ def refine(
     return ev.pts
 
 
-#: A fit within this share of the search axis of its upper end is at the edge of the range;
-#: so is one in the upper half whose own error reaches past the end (the range cuts its
-#: profile on one side).
-EDGE_U = 0.95
+#: A fit within EDGE_U of the search axis of its upper end is at the edge of the range
+#: (:meth:`Spec.at_range_end`); so is one in the upper half whose own error reaches past the
+#: end (the range cuts its profile on one side).
 #: The factor by which such a range is widened (once per round; exact on a linear axis from 0).
 WIDEN = 2.0
 
@@ -176,14 +175,10 @@ def at_upper_edge(c: CandidateResult) -> bool:
     sp = c.spec
     return (
         c.refined
-        and sp.kind == "effect"
-        and not sp.log
-        and sp.null is not None
-        and sp.null == sp.lower == 0.0
-        and sp.upper > 0.0
+        and sp.grows_from_nothing
         and math.isfinite(c.value)
         and (
-            sp.to_u(c.value) >= EDGE_U
+            sp.at_range_end(c.value)
             or (sp.to_u(c.value) >= 0.5 and math.isfinite(c.error) and c.value + c.error > sp.upper)
         )
     )

@@ -55,8 +55,9 @@ within :data:`ALTERNATIVE_BAR` × σ_J (at least ``NOT_DECISIVELY_BETTER``) of e
 passes claimed by elimination: one tested beside it that gains more but failed is "A or B"
 with it too (:func:`outranked`).
 
-Cost: :data:`OFFSETS` model variants per candidate tested (at most :data:`TESTED` per
-round): about 10 % of a whole-catalog diagnosis.
+Cost: :data:`OFFSETS` model variants per candidate tested (:data:`TESTED` per round, or
+:data:`TESTED_NEAR` when the third gains within the "not decisively better" margin of the
+best, :func:`to_test`): about 10 % of a whole-catalog diagnosis.
 """
 
 from __future__ import annotations
@@ -83,6 +84,7 @@ __all__ = [
     "ALTERNATIVE_BAR",
     "NULL_Z",
     "TESTED",
+    "TESTED_NEAR",
     "bar",
     "temper",
     "jitter",
@@ -90,6 +92,7 @@ __all__ = [
     "examine",
     "alternatives",
     "outranked",
+    "to_test",
 ]
 
 #: Offsets from the null at which the score's jitter is measured (in units of the step δ).
@@ -108,6 +111,9 @@ ALTERNATIVE_BAR = 2.0 * math.sqrt(2.0)
 NULL_Z = 2.0
 #: Candidates tested per round (the best by ΔBIC and its runner-up): enough for "A or B".
 TESTED = 2
+#: At most this many when the next ones gain within the verdict's "not decisively better"
+#: margin of the best (:func:`to_test`).
+TESTED_NEAR = 3
 
 
 @dataclass
@@ -546,6 +552,21 @@ def _assess(
             if worst < thr:
                 r.reasons.append(f"without {label} it gains only ΔBIC {worst:.1f} < {thr:g}")
     return r
+
+
+def to_test(claimable: list[CandidateResult], gain: Any) -> list[CandidateResult]:
+    """The candidates the robustness stage tests, from the ``claimable`` ones best first: the
+    first :data:`TESTED`, and up to :data:`TESTED_NEAR` when the next gain within the
+    verdict's "not decisively better" margin of the best. Such a candidate is one the data do
+    not tell apart from the claim; untested it could only be named beside the claim, never
+    be "A or B" with it."""
+    from .verdict import NOT_DECISIVELY_BETTER
+
+    if not claimable:
+        return []
+    top = gain(claimable[0])
+    near = [c for c in claimable[TESTED:TESTED_NEAR] if top - gain(c) < NOT_DECISIVELY_BETTER]
+    return claimable[:TESTED] + near
 
 
 def alternatives(

@@ -97,7 +97,43 @@ def one_round(
         pts |= refine(ctx, current, skipped, base, scored)
         chosen = chosen + skipped
     widen_at_edge(ctx, current, chosen, base, scored, pts)
+    chosen = chosen + _challenge(ctx, current, order, chosen, base, scored, pts)
     return base, base_comp, scored, results, chosen
+
+
+def _challenge(
+    ctx: _Context,
+    current: Any,
+    order: list[CandidateResult],
+    chosen: list[CandidateResult],
+    base: _Score,
+    scored: np.ndarray,
+    pts: dict[str, dict[float, _Score]],
+) -> list[CandidateResult]:
+    """Before a claim, its challengers (:data:`CHALLENGER_COSINE`): when the round's best
+    full fit clears the threshold, the unrefined candidates whose signature lies near its
+    own are refined too (and widened at an edge), so that the claim is weighed against
+    their full fits, not against their screened estimates. Returns those refined."""
+    gain = _gain(ctx.settings.select)
+    threshold = ctx.settings.threshold
+    fitted = [c for c in chosen if c.refined and math.isfinite(gain(c))]
+    if not fitted:
+        return []
+    lead = max(fitted, key=gain)
+    if gain(lead) < threshold:
+        return []
+    rivals = _aliases(order, chosen, base, scored, threshold, [lead], CHALLENGER_COSINE, MAX_CHALLENGERS)
+    if not rivals:
+        return []
+    ctx.say(
+        f"  before a claim of {lead.effect}: refining "
+        + ", ".join(f"{c.effect} (signature cosine {cos:+.2f})" for c, _, cos in rivals)
+        + ", its challengers"
+    )
+    more = [c for c, _, _ in rivals]
+    pts |= refine(ctx, current, more, base, scored)
+    widen_at_edge(ctx, current, more, base, scored, pts)
+    return more
 
 
 #: A candidate outside the round's top few is refined too when its signature, whitened by
@@ -110,6 +146,16 @@ def one_round(
 ALIAS_COSINE = 0.85
 #: At most this many such aliases are refined in a round (the closest first).
 MAX_ALIASES = 2
+#: A claim's challengers: when a round's best full fit clears the threshold, an unrefined
+#: candidate that screened above a quarter of it and whose whitened signature lies within
+#: this cosine of the leader's (either sign) is refined too. The screening ranks such a
+#: candidate by its probe's curvature as much as by the data, and a claim is only as good
+#: as the full fits it was weighed against. On the development scan viscous drag, floor
+#: friction and rolling resistance, which all slow the sliding layer, lie at 0.56–0.93 to
+#: one another; the alias rule (:data:`ALIAS_COSINE`) joins only the closest pair.
+CHALLENGER_COSINE = 0.5
+#: At most this many challengers are refined (the closest first).
+MAX_CHALLENGERS = 2
 
 
 def signature_cosine(a: np.ndarray, b: np.ndarray, sigma: np.ndarray) -> float:
@@ -130,10 +176,14 @@ def _aliases(
     base: _Score,
     scored: np.ndarray,
     threshold: float,
+    against: list[CandidateResult] | None = None,
+    cosine: float = ALIAS_COSINE,
+    limit: int = MAX_ALIASES,
 ) -> list[tuple[CandidateResult, CandidateResult, float]]:
     """The unrefined candidates that screen above a quarter of the threshold and whose
-    signature is within :data:`ALIAS_COSINE` of a ``chosen`` one's: (candidate, the chosen
-    one it is closest to, their cosine), the closest first, at most :data:`MAX_ALIASES`."""
+    signature is within ``cosine`` of one of ``against``'s (default: the ``chosen``):
+    (candidate, the one it is closest to, their cosine), the closest first, at most
+    ``limit``."""
     if order[0].linear_delta_chi2 < threshold / 4:
         return []
     bt = base.table.filter(pl.col("row").is_in(scored.tolist()))
@@ -148,16 +198,16 @@ def _aliases(
             continue
         near = [
             (x, signature_cosine(c.signature, x.signature, sigma))
-            for x in chosen
+            for x in (chosen if against is None else against)
             if x.signature.size == sigma.size
         ]
         near = [(x, cos) for x, cos in near if math.isfinite(cos)]
         if near:
             x, cos = max(near, key=lambda p: abs(p[1]))
-            if abs(cos) >= ALIAS_COSINE:
+            if abs(cos) >= cosine:
                 found.append((c, x, cos))
     found.sort(key=lambda p: (-abs(p[2]), p[0].effect))
-    return found[:MAX_ALIASES]
+    return found[:limit]
 
 
 def _round_specs(ctx: _Context, current: Any, remaining: list[Spec], label: str) -> list[Spec]:
@@ -246,7 +296,7 @@ def _robust_order(
     rule = ctx.settings.rule
     gain = _gain(select)
     tested = [c for c in ref_r if gain(c) >= rule.threshold and _verdict.selectable(c, base_r, rule, select)]
-    tested = tested[: _robust.TESTED]
+    tested = _robust.to_test(tested, gain)
     if not tested:
         return ref_r
     robust = _robust.examine(ctx, current, tested, base_r, comp_r, scored_rows, gain)
