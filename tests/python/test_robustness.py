@@ -293,3 +293,9 @@ def test_an_offset_shared_by_every_condition_moves_the_value_by_the_projection()
         signature=c.signature, spec=Spec("hertz", "modulus", None, 1e10, 1e9, 1e11, True)
     )
     assert math.isnan(rb.implementation_error(switch, base, np.array([0, 1, 2])))
+
+
+def test_a_value_just_below_a_bar_is_shown_below_it() -> None:
+    assert rb._below(1.996, 2.0) == "1.996" and rb._below(0.83, 2.0) == "0.8"
+    assert rb._below(1.94, 2.0) == "1.9" and rb._below(1.99999, 2.0) == "1.99999"
+    assert rb._below(math.nan, 2.0) == "nan"

@@ -543,7 +543,7 @@ def _assess(
     if r.delta_bic < r.bar:
         r.reasons.append(f"ΔBIC {r.delta_bic:.1f} < {r.bar:.1f}, the score's jitter bar")
     if c.spec.null is not None and not (r.null_z >= NULL_Z):
-        r.reasons.append(f"{r.null_z:.1f} errors from its null (< {NULL_Z:g})")
+        r.reasons.append(f"{_below(r.null_z, NULL_Z)} errors from its null (< {NULL_Z:g})")
     if c.comparison is not None:
         for label, (keep, b) in base_without.items():
             r.without[label] = b - ctx.score(c.comparison, keep).chi2 - math.log(max(int(keep.size), 1))
@@ -552,6 +552,15 @@ def _assess(
             if worst < thr:
                 r.reasons.append(f"without {label} it gains only ΔBIC {worst:.1f} < {thr:g}")
     return r
+
+
+def _below(x: float, bar: float) -> str:
+    """``x`` (below ``bar``) to one decimal, or to as many as show it below the bar (1.996
+    against 2 reads 1.996, not 2.0)."""
+    for digits in (1, 2, 3):
+        if round(x, digits) < bar:
+            return f"{x:.{digits}f}"
+    return f"{x:.6g}"
 
 
 def to_test(claimable: list[CandidateResult], gain: Any) -> list[CandidateResult]:
