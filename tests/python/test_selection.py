@@ -510,6 +510,16 @@ def test_a_fit_at_the_upper_edge_of_its_range_is_refitted_on_a_wider_one() -> No
     assert got == [at_edge] and calls == [(["rolling_resistance"], {"rolling_resistance": [0.25, 0.5]})]
     assert at_edge.spec.upper == 0.4 and inside.spec is wall and at_edge.value == 0.3
     assert "widened from [0, 0.2]" in at_edge.note and "rolling_resistance" in said[0]
+    # A mis-set parameter whose range lies below 0 (the gearing) is never widened, nor does it
+    # break the widening of the others (select mode with parameters raised KeyError here).
+    at_edge2 = cand(roll, 0.2)
+    rf.refine = fake_refine
+    try:
+        got = rf.widen_at_edge(ctx, None, [cand(gear, -1.125), at_edge2], None, None, {})
+    finally:
+        rf.refine = orig
+    assert got == [at_edge2]
+    assert rf.widen_at_edge(ctx, None, [cand(gear, -1.2)], None, None, {}) == []
     # Not past the values the catalog accepts: floor friction's range ends at its bound, 2.
     floor = cand(Spec("floor_friction", "friction", 0.0, 0.6, 0.0, 2.0, False), 1.99)
     assert rf.at_upper_edge(floor) and rf._wider(floor.spec) == 2.0

@@ -209,7 +209,9 @@ def widen_at_edge(
     (u / WIDEN on the new axis is the same parameter value, bit for bit, on a linear axis
     from 0). Returns those refitted."""
     wide = {c.effect: _wider(c.spec) for c in chosen if at_upper_edge(c)}
-    edge = [c for c in chosen if wide.get(c.effect, 0.0) > c.spec.upper]
+    # Only those at the edge, and only where the range grows: a mis-set parameter's range may
+    # lie below 0 (the gearing's [-1.375, -1.125]), so no default may stand in for "not at it".
+    edge = [c for c in chosen if c.effect in wide and wide[c.effect] > c.spec.upper]
     for c in chosen:
         if c.effect in wide and c not in edge:
             c.note = (c.note + "; " if c.note else "") + "at the edge of the values the catalog accepts"
