@@ -158,10 +158,6 @@ def refine(
     return ev.pts
 
 
-# A fit within EDGE_U of the search axis of its upper end is at the edge of the range
-# (Spec.at_range_end); so is one in the upper half whose own error reaches past the end
-# (the range cuts its profile on one side): at_upper_edge.
-
 #: The factor by which such a range is widened (once per round; exact on a linear axis from 0).
 WIDEN = 2.0
 

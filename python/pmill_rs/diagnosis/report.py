@@ -12,7 +12,7 @@ import polars as pl
 
 from .. import discrepancy as _disc
 from ..plot import error_history, markdown_table, write_html
-from .verdict import SEPARATES_Z, _at_range_end, chi2_dof_after
+from .verdict import SEPARATES_Z, chi2_dof_after
 
 if TYPE_CHECKING:  # types only: the Diagnosis's methods call these functions
     from .result import Diagnosis
@@ -189,7 +189,7 @@ def claim_sentences(d: Diagnosis) -> list[str]:
             x for x in (f"ΔBIC {r.delta_bic:.1f} over the model before it" if r else "", sure_set) if x
         )
         bound = ""
-        if r is not None and r.spec is not None and _at_range_end(r, c.value):
+        if r is not None and r.spec is not None and r.spec.at_range_end(c.value):
             bound = ", at the end of its search range (at least this much; the error is the range's)"
         out.append(
             f"{what}: {_amount(c.path, c.value, c.error)}{bound}"

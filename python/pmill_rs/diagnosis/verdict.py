@@ -215,19 +215,13 @@ def chi2_dof_after(selected: list[CandidateResult], n: int, joint: _JointFit | N
     return chi2_end / max(n - len(selected), 1)
 
 
-def _at_range_end(c: CandidateResult, v: float) -> bool:
-    """A claimed value at the upper end of its (widened) search range, on an effect that
-    grows from nothing (:meth:`~pmill_rs.diagnosis.candidates.Spec.at_range_end`)."""
-    return c.spec is not None and c.spec.at_range_end(v)
-
-
 def _describe(c: CandidateResult, v: float, e: float, ranked: list[CandidateResult] | None = None) -> str:
     if c.spec.kind == "parameter":
         was = c.spec.null if c.spec.null is not None else float("nan")
         text = f"mis-set parameter: {c.path} = {v:.4g} ± {e:.2g} (the model has {was:.4g}; calibrate it)"
     else:
         text = f"missing effect: {c.effect} with {c.path} = {v:.4g} ± {e:.2g}"
-    if _at_range_end(c, v):
+    if c.spec.at_range_end(v):
         # The fit stopped at the end of the widest range it may take: the data want at least
         # this much, and the error is the parabola's at the range's end, not the data's.
         text += f" (at the end of its search range, {c.spec.upper:g}: a lower bound, its error the range's)"
