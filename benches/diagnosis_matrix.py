@@ -14,8 +14,8 @@ A partial run (``--first K``) takes the cases in a fixed order, every 7th of the
 (:func:`run_order`, fixed before any held-out case was run), so that a prefix is not chosen
 after seeing results and mixes every kind of case.
 
-The matrices are data (``benches/matrices/development.json``, ``heldout.json``, ``heldout2.json``,
-``heldout3.json``, ``heldout4.json``, and the development scan of strengths ``strengths.json``;
+The matrices are data (``benches/matrices/development.json``, ``development2.json``, ``heldout.json``,
+``heldout2.json`` to ``heldout5.json``, and the development scan of strengths ``strengths.json``;
 ``make_matrices.py`` writes them): each case names the arguments of ``make_case.py`` (effects and
 strengths, ``--rpm-factor``, ``--ratio``, the mill conditions, the drop tests or none, the revolutions,
 ``--dt``, the noise ``--seed``, ``--start-seed``, the camera tracks or none) and its truth in pmill_rs's
@@ -650,7 +650,16 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument(
         "--matrix",
-        choices=("development", "heldout", "heldout2", "heldout3", "heldout4", "strengths"),
+        choices=(
+            "development",
+            "development2",
+            "heldout",
+            "heldout2",
+            "heldout3",
+            "heldout4",
+            "heldout5",
+            "strengths",
+        ),
         default="development",
     )
     ap.add_argument(

@@ -1,5 +1,6 @@
-"""Writes benches/matrices/development.json, the held-out matrices (heldout.json, heldout2.json,
-heldout3.json, heldout4.json) and the strengths scan: deterministic, no randomness.
+"""Writes benches/matrices/development.json and development2.json, the held-out matrices (heldout.json,
+heldout2.json, heldout3.json, heldout4.json, heldout5.json) and the strengths scan: deterministic, no
+randomness.
 
     python benches/matrices/make_matrices.py benches/matrices
 
@@ -149,6 +150,18 @@ HELDOUT3 = HELDOUT2 | {"seed0": 5001, "start0": 401, "flip": 1, "prefix": "j"}
 #: the third matrix's first partial run (j04, j09), and what follows them.
 HELDOUT4 = HELDOUT2 | {"seed0": 6001, "start0": 501, "flip": 2, "prefix": "m"}
 
+#: A second development matrix (it may be tuned on): the held-out strengths on seeds and starts
+#: of its own (flip 3: the multistable arrangement of the third matrix, the drop tests of the
+#: second), to develop the second round of the default diagnosis on pairs strong enough to be
+#: seen (the first development matrix's pairs are mostly below detection). Cases p00–p37.
+DEVELOPMENT2 = HELDOUT2 | {"seed0": 7001, "start0": 601, "flip": 3, "prefix": "p"}
+
+#: The fifth held-out matrix: the same strengths on new seeds and starts (flip 4: the
+#: multistable arrangement of the second matrix, the drop tests rotated by one). Its cases are
+#: named q00–q37. Committed before its first run, to judge the release that gives the default
+#: diagnosis a second round (pairs), developed on ``development2``.
+HELDOUT5 = HELDOUT2 | {"seed0": 8001, "start0": 701, "flip": 4, "prefix": "q"}
+
 
 #: The strengths scan, a development matrix (it may be tuned on): the single effects the two
 #: first matrices left below detection (their truth gains less than the claim threshold,
@@ -296,6 +309,8 @@ def main() -> None:
         ("heldout2", HELDOUT2),
         ("heldout3", HELDOUT3),
         ("heldout4", HELDOUT4),
+        ("development2", DEVELOPMENT2),
+        ("heldout5", HELDOUT5),
     ):
         m = build(spec, matrix)
         (out / f"{matrix}.json").write_text(json.dumps(m, indent=1, ensure_ascii=False) + "\n")

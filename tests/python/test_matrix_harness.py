@@ -34,16 +34,31 @@ def test_the_committed_matrices_regenerate_byte_for_byte(tmp_path: Path, monkeyp
     monkeypatch.setattr(sys, "argv", ["make_matrices.py", str(tmp_path)])
     mm.main()
     names = sorted(p.name for p in tmp_path.glob("*.json"))
-    assert {"heldout3.json", "heldout4.json", "strengths.json", "development.json", "heldout.json"} <= set(
-        names
-    )
+    assert {
+        "heldout3.json",
+        "heldout4.json",
+        "heldout5.json",
+        "development2.json",
+        "strengths.json",
+        "development.json",
+        "heldout.json",
+    } <= set(names)
     for name in names:
         assert (tmp_path / name).read_bytes() == (ROOT / "benches" / "matrices" / name).read_bytes(), name
 
 
 def test_the_held_out_matrices_share_no_seed() -> None:
     seen: dict[tuple[int, int], str] = {}
-    for name in ("development", "heldout", "heldout2", "heldout3", "heldout4", "strengths"):
+    for name in (
+        "development",
+        "development2",
+        "heldout",
+        "heldout2",
+        "heldout3",
+        "heldout4",
+        "heldout5",
+        "strengths",
+    ):
         for c in json.loads((ROOT / "benches" / "matrices" / f"{name}.json").read_text())["cases"]:
             key = (c["args"]["seed"], c["args"]["start_seed"])
             assert key not in seen, (c["name"], seen.get(key))
