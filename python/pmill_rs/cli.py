@@ -211,6 +211,13 @@ def _add_own_data_commands(sub: Any) -> None:
         help="forward selection: several effects and mis-set parameters, with probabilities",
     )
     dg.add_argument(
+        "--max-effects",
+        type=int,
+        default=None,
+        metavar="K",
+        help="at most K effects claimed together (default: 2 without --select, 3 with; 1: one effect)",
+    )
+    dg.add_argument(
         "--tracks",
         type=Path,
         default=None,
@@ -385,6 +392,8 @@ def _diagnose(a: argparse.Namespace) -> int:
         return d.to_dict()
 
     extra: dict[str, Any] = {"select": True, "parameters": True} if a.select else {}
+    if a.max_effects is not None:
+        extra["max_effects"] = a.max_effects
     if a.tracks is not None:
         extra["tracks"] = _read_tracks(a.tracks)
     return _on_own_data(a, diagnose, to_json, **extra)

@@ -104,6 +104,7 @@ def test_calibrate_json(tmp_path: Path) -> None:
     [
         (("compare", "missing.csv"), "does not exist"),
         (("diagnose", "TABLE", "--mill", "BADMILL"), "balls.count"),
+        (("diagnose", "TABLE", "--max-effects", "0"), "max_effects"),
         (("calibrate", "TABLE", "--param", "colour"), "colour"),
     ],
 )

@@ -452,6 +452,29 @@ def test_a_claim_is_weighed_against_the_full_fits_of_its_challengers() -> None:
     assert selection.MAX_CHALLENGERS == 2 and selection.CHALLENGER_COSINE < selection.ALIAS_COSINE
 
 
+def test_a_later_round_refines_every_candidate_near_its_leader() -> None:
+    """After a first choice the screened Δχ² lie close together: a later round refines every
+    candidate that screens within LATER_ROUND_SHARE of the leader's and above the round's
+    minimum, beyond the top few, in screening order; round 0 keeps the top few."""
+    from types import SimpleNamespace
+
+    from pmill_rs.diagnosis import selection
+
+    def cand(name: str, lin: float) -> SimpleNamespace:
+        return SimpleNamespace(effect=name, linear_delta_chi2=lin)
+
+    # development2 p18 on top of wall_damping: the truth (viscous_drag) screened fourth.
+    order = [cand(n, x) for n, x in [("rolling", 12.0), ("floor", 10.0), ("wall", 9.0), ("drag", 7.0)]]
+    order += [cand("speed", 5.0), cand("adhesion", 3.0)]
+    got = selection.later_round_extra(order, order[:3], 5.0)
+    assert [c.effect for c in got] == ["drag"]  # 7 ≥ 12/2; 5 < 6
+    assert [c.effect for c in selection.later_round_extra(order, order[:1], 5.0)] == ["floor", "wall", "drag"]
+    # The round's minimum holds when the leader is weak: 4 × 0.5 = 2 < 5.
+    weak = [cand("a", 6.0), cand("b", 4.0)]
+    assert selection.later_round_extra(weak, weak[:1], 5.0) == []
+    assert selection.LATER_ROUND_SHARE == 0.5
+
+
 def test_a_fit_at_the_upper_edge_of_its_range_is_refitted_on_a_wider_one() -> None:
     """An effect that grows from nothing and is fitted at the upper end of its linear range
     wants more than the range holds (the other implementation's rolling resistance 0.3 lies

@@ -138,6 +138,54 @@ def test_removing_most_of_the_excess_is_a_claim_even_with_a_scale_left_implausib
     )
 
 
+def test_without_select_a_first_effect_that_leaves_a_scale_implausible_leads_to_a_second_round() -> None:
+    # A pair in the data: the first alone gains much but leaves power_input implausible. It
+    # joins the selection (the next round looks for the second), and alone it is refused.
+    base_fit = _fit(0.5, chi2_at_prior=400.0)
+    base = _base(base_fit)
+    a = _candidate("wall_damping", 40.0, _fit(0.3, chi2_at_prior=300.0))
+    assert not v.claimable(a, base, RULE) and v.selectable(a, base, RULE, select=False)
+    alone = v.verdict([a], [a], base, N, RULE)
+    assert alone.selected == [] and alone.partial == [a] and alone.outside_catalog
+    assert "; wall_damping gains ΔBIC 36.3 but still leaves power_input implausible" in alone.text
+    # With the second effect found, the pair leaves a plausible discrepancy: both claimed.
+    b = _candidate("viscous_drag", 30.0, _fit(0.03, chi2_at_prior=41.0))
+    pair = v.verdict([a, b], [a], base, N, RULE, final_fit=b.discrepancy)
+    assert pair.selected == [a, b] and not pair.outside_catalog
+    assert pair.text.startswith(
+        "missing effect: wall_damping with "
+    ) and "; missing effect: viscous_drag" in (pair.text)
+    # The second member's "A or B" is among the candidates of its own round (pools).
+    rival = _candidate("floor_friction", 29.0, _fit(0.03, chi2_at_prior=41.0))
+    b.alternatives = ["floor_friction"]
+    both = v.verdict([a, b], [a], base, N, RULE, final_fit=b.discrepancy, pools=[[a], [b, rival]])
+    assert (
+        "; missing effect: viscous_drag with viscous_drag.normal_damping = 1.6e+09 ± 1e+08"
+        " — or floor_friction (" in both.text
+    )
+    assert v.verdict([a, b], [a], base, N, RULE, final_fit=b.discrepancy).text == pair.text  # not in round 0
+    # Not robust, a row unpredicted or below the threshold: not selected, with select or without.
+    weak = _candidate("wall_damping", 10.0 + math.log(N) - 0.5, _fit(0.3))
+    lost = _candidate("wall_damping", 40.0, _fit(0.3))
+    lost.n_lost = 1
+    for c in (weak, lost):
+        assert not v.selectable(c, base, RULE, select=False) and not v.selectable(c, base, RULE, select=True)
+    # With fixed floors the single-round rule stays: χ²/dof ≤ acceptable.
+    fixed = v.Rule(threshold=10.0, acceptable=2.0, plausible=5.0, estimated=False)
+    assert v.selectable(a, base, fixed, select=False) == v.claimable(a, base, fixed)
+
+
+def test_without_select_a_second_effect_is_claimed_only_when_decisive() -> None:
+    # development2: p17's first effect alone kept P 0.072 (its pair is claimed), p22's 0.44
+    # beside a wrong adhesion at 0.55 (not claimed).
+    assert v.decisive_extension(0.072) and v.decisive_extension(0.0008)
+    assert not v.decisive_extension(0.44) and not v.decisive_extension(1.0 - v.DECISIVE)
+    assert v.undecided_clause("adhesion", 0.552, 0.4377) == (
+        "; a further effect, adhesion, is possible but not decisive (P = 0.55 with it, 0.44 without):"
+        " not claimed"
+    )
+
+
 def test_a_selected_set_that_leaves_an_implausible_discrepancy_is_refused_as_a_whole() -> None:
     base_fit = _fit(0.5, chi2_at_prior=400.0)
     a = _candidate("wall_damping", 40.0, _fit(0.3, chi2_at_prior=300.0))
@@ -353,7 +401,9 @@ def test_the_plain_sentence_of_an_a_or_b_names_both() -> None:
 
     claim = SimpleNamespace(effect="viscous_drag", path="viscous_drag.coefficient", value=0.3, error=0.065)
     claim.kind = "effect"
-    fit = SimpleNamespace(effect="viscous_drag", delta_bic=24.4, spec=None)
+    fit = SimpleNamespace(
+        effect="viscous_drag", delta_bic=24.4, spec=None, alternatives=["rolling_resistance"]
+    )
     d = SimpleNamespace(
         selected=[fit],
         claimed=[claim],
@@ -366,7 +416,22 @@ def test_the_plain_sentence_of_an_a_or_b_names_both() -> None:
         "viscous_drag or rolling_resistance is missing (the data do not tell them apart):"
         " viscous_drag.coefficient = 0.3 ± 0.065 N s/m (ΔBIC 24.4 over the model before it)"
     ), s
-    d.alternatives = []
+    # A pair whose second member is "A or B" in its own round: its sentence names both, the
+    # first member's does not.
+    first = SimpleNamespace(effect="wall_damping", path="wall_damping.normal_damping", value=1.4e9, error=4e7)
+    first.kind = "effect"
+    first_fit = SimpleNamespace(effect="wall_damping", delta_bic=744.9, spec=None, alternatives=[])
+    pair = SimpleNamespace(
+        selected=[first_fit, fit],
+        claimed=[first, claim],
+        probabilities=None,
+        separating=None,
+        alternatives=["rolling_resistance"],
+    )
+    a, b = claim_sentences(pair)
+    assert a.startswith("wall_damping is missing: ") and " or " not in a.split(":")[0], a
+    assert b.startswith("viscous_drag or rolling_resistance is missing (the data do not tell them apart)"), b
+    fit.alternatives = d.alternatives = []
     (s,) = claim_sentences(d)
     assert s.startswith("viscous_drag is missing: viscous_drag.coefficient = 0.3"), s
     # At the end of its (widened) search range the sentence says it is a lower bound.

@@ -74,6 +74,15 @@ How it works
        verdict outside the catalog, a claim becoming the nearest candidate.
        :attr:`Diagnosis.fits`, :attr:`Diagnosis.claimed` and
        :attr:`Diagnosis.outside_catalog` carry the verdict.
+    4b. *A second round* (without ``select`` too,
+       :data:`~pmill_rs.diagnosis.selection.DEFAULT_ROUNDS`): a round-0 best that gains
+       ΔBIC ≥ ``threshold``, predicts every row and passes the robustness stage is set at its
+       fitted value, and the other candidates are screened again on top of it; the best of
+       them joins by the same rule (refined only when it screens above half the threshold).
+       Two chosen are refitted jointly (step 5), and the set is claimed when the discrepancy
+       it leaves *as a whole* is plausible. With two effects in the data the first alone
+       leaves some scale implausible, which one round could only call outside the catalog.
+       ``max_effects=1`` gives the single-effect diagnosis.
 
 Several effects and mis-set parameters (``select=True``, ``parameters=True``)
     5. *Forward selection*: after a round's best candidate is chosen (ΔBIC ≥ ``threshold``

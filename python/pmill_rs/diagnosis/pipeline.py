@@ -136,7 +136,7 @@ def _pipeline(
     main, alt = choose_path(ctx, main, alt, n)
     other = [(alt.rounds, list(alt.selected))] if alt.selected else []
     path_joint = _joint_step(ctx, main.selected, scored)
-    selected, joint, probabilities = _most_probable(ctx, main, other, path_joint, n)
+    selected, joint, probabilities, undecided = _most_probable(ctx, main, other, path_joint, n)
 
     # 4. verdict.
     ranked = sorted(chosen, key=lambda c: -c.delta_bic)
@@ -162,6 +162,7 @@ def _pipeline(
         values=values,
         errors=errors,
         final_fit=final_fit,
+        pools=[main.rounds[k][3] for k in range(min(len(selected), len(main.rounds)))],
     )
     # Rules 5 and 6: a claim the plain χ² does not bear out is none; a force in the camera
     # tracks that no catalog effect makes puts the verdict outside the catalog.
@@ -173,7 +174,7 @@ def _pipeline(
     text, separating = v.text, None
     if probabilities.height > 1:
         top2 = probabilities.head(2).rows(named=True)
-        text += _verdict.probability_clause(top2, outside=v.outside_catalog)
+        text += _verdict.probability_clause(top2, outside=v.outside_catalog) + undecided
         # Which cheap measurement would tell the two apart: to decide when the answer is not
         # decisive, and to check it when it is (a probability is only as good as the
         # candidates and the data: a held-out pair was claimed wrongly at P 0.93).
@@ -227,13 +228,23 @@ def _pipeline(
         ensemble=ctx.ens,
         plausible=float(s.plausible),
         outside_catalog=v.outside_catalog,
-        alternatives=list(selected[0].alternatives) if len(selected) == 1 else [],
+        alternatives=_members_alternatives(selected),
         robustness=_robustness_records([main.rounds] + [r for r, _ in other]),
         nearest=near.effect if near is not None else None,
         tracks_terms=track_terms,
         settings=s,
         run=ctx.run,
     )
+
+
+def _members_alternatives(selected: list[CandidateResult]) -> list[str]:
+    """The "A or B" of the claim: each member's alternatives in the members' order, each
+    once, none of them a member."""
+    names = {c.effect for c in selected}
+    out: list[str] = []
+    for c in selected:
+        out += [a for a in c.alternatives if a not in names and a not in out]
+    return out
 
 
 def _a_or_b_test(
@@ -266,32 +277,51 @@ def _most_probable(
     other: list[tuple[list[Any], list[CandidateResult]]],
     joint: _JointFit | None,
     n: int,
-) -> tuple[list[CandidateResult], _JointFit | None, pl.DataFrame]:
-    """(the selection cut to the most probable set, its joint refit, the probabilities).
-    The claim is the most probable set: the forward path and the prior of
-    :func:`_probabilities` agree by construction, but a joint refit can make a shorter
-    prefix of the path the more probable set, and then the later choices are not claimed."""
+) -> tuple[list[CandidateResult], _JointFit | None, pl.DataFrame, str]:
+    """(the selection cut to the most probable set, its joint refit, the probabilities, the
+    verdict's clause on a later member not claimed). The claim is the most probable set: the
+    forward path and the prior of :func:`_probabilities` agree by construction, but a joint
+    refit can make a shorter prefix of the path the more probable set, and then the later
+    choices are not claimed. Without ``select`` a later member must also be decisive
+    (:func:`~pmill_rs.diagnosis.verdict.decisive_extension`)."""
     s = ctx.settings
     rounds, selected = main.rounds, main.selected
     path_selected = list(selected)
     probabilities = _probabilities(
         rounds, selected, joint, n, s.threshold, s.select, path_selected, other, temper=ctx.temper
     )
-    if s.select and selected:
+    undecided = ""
+    if (s.select or len(selected) > 1) and selected:
         names = [c.effect for c in selected]
         k_top = _verdict.most_probable_prefix(_top_fitted_set(probabilities), names)
+        if k_top is None and not s.select:
+            p_with, p_without = _set_p(probabilities, names), _set_p(probabilities, names[:-1])
+            if not _verdict.decisive_extension(p_without):
+                k_top = len(names) - 1
+                undecided = _verdict.undecided_clause(names[-1], p_with, p_without)
         if k_top is not None:
-            ctx.say(
-                f"most probable set: {' + '.join(names[:k_top]) or 'nothing missing'};"
-                f" not claimed: {', '.join(names[k_top:])}"
+            why = (
+                "not decisive"
+                if undecided
+                else f"most probable set: {' + '.join(names[:k_top]) or 'nothing missing'}"
             )
+            ctx.say(f"{why}; not claimed: {', '.join(names[k_top:])}")
             selected = selected[:k_top]
             if joint is not None and len(joint.paths) != len(selected):
                 joint = None
             probabilities = _probabilities(
                 rounds, selected, joint, n, s.threshold, s.select, path_selected, other, temper=ctx.temper
             )
-    return selected, joint, probabilities
+    return selected, joint, probabilities, undecided
+
+
+def _set_p(probabilities: pl.DataFrame, names: list[str]) -> float:
+    """P of the set of ``names`` in the probabilities (0 when it is not there)."""
+    want = sorted(names)
+    for members, p in zip(probabilities["members"].to_list(), probabilities["probability"].to_list()):
+        if sorted(members) == want:
+            return float(p)
+    return 0.0
 
 
 def _joint_step(ctx: _Context, selected: list[CandidateResult], scored: Any) -> _JointFit | None:

@@ -180,7 +180,8 @@ def claim_sentences(d: Diagnosis) -> list[str]:
             what = f"{c.effect} is mis-set (the model has {was:.4g}; calibrate it)"
         else:
             what = f"{c.effect} is missing"
-        alts = [a for a in getattr(d, "alternatives", []) if a != c.effect] if len(d.claimed) == 1 else []
+        # Each member's own "or" (a pair's second member may have one from its round).
+        alts = [a for a in (r.alternatives if r is not None else []) if a not in members]
         if alts:
             # "A or B": the sentence names both, as the verdict does.
             head = f"{c.effect} is mis-set, or" if c.kind == "parameter" else f"{c.effect} or"

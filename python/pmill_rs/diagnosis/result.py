@@ -226,7 +226,9 @@ class Diagnosis:
     no term); None without tracks."""
     alternatives: list[str] = field(default_factory=list)
     """Candidates the data do not tell apart from the claim ("A or B": the claim or one of
-    these), best first; empty when the claim is decisive or nothing is claimed."""
+    these), best first; with two or more claimed, each member's in the members' order (the
+    verdict says which member each is an alternative to); empty when the claim is decisive
+    or nothing is claimed."""
     robustness: list[Any] = field(default_factory=list, repr=False)
     """The robustness stage's records of the candidates it tested, every round in order
     (:class:`pmill_rs.diagnosis.robustness.Robustness`)."""

@@ -37,10 +37,11 @@ restitution_preset): K}: those starts, no probe.
 screened again on top of it, and the next best is added while it gains ΔBIC ≥
 ``threshold`` (at most ``max_effects``); two or more are then refitted jointly (a
 quadratic surrogate of the score). The claim is the most probable set of
-:attr:`Diagnosis.probabilities`. Default False (one candidate at most: the rule the
-single-effect benchmark matrix measured). ``parameters``: mis-set-parameter candidates
-beside the effects (True: all of :data:`~pmill_rs.diagnosis.PARAMETERS`; a list of their
-names; default False: none).
+:attr:`Diagnosis.probabilities`. Default False: two rounds at most, min(``max_effects``,
+:data:`~pmill_rs.diagnosis.selection.DEFAULT_ROUNDS`), refined by the grid, without the
+near-tie path (``max_effects=1``: one candidate at most, the single-effect rule).
+``parameters``: mis-set-parameter candidates beside the effects (True: all of
+:data:`~pmill_rs.diagnosis.PARAMETERS`; a list of their names; default False: none).
 
 ``refinement``: how a refined candidate is fitted. ``"grid"``: the grid and brackets of
 step 3 (about 15 simulations of the conditions per candidate). ``"surrogate"``: a

@@ -4,7 +4,11 @@
    its discrepancy scales are all plausible (≤ ``plausible`` = 5 × τ0) or it removes ≥ EXPLAINED,
    and it passes the robustness stage (:mod:`pmill_rs.diagnosis.robustness`: ΔBIC above the
    score's jitter bar, 2 errors from its null, no single condition carrying it; :func:`robust`).
-2. With ``select``: a round's best joins on ΔBIC ≥ threshold alone; the set must then pass rule 1.
+2. The forward selection (without ``select`` two rounds at most,
+   :data:`~pmill_rs.diagnosis.selection.DEFAULT_ROUNDS`, a later member claimed only when
+   decisive, :func:`decisive_extension`; ``max_effects`` with it): a round's best joins on
+   ΔBIC ≥ threshold, every row predicted and the robustness stage passed; the set as a
+   whole must then pass rule 1.
 3. Nothing claimed: the model *fits* if the baseline's scales are plausible, else *outside the catalog*.
 4. Fixed floors (``discrepancy="fixed"``): "plausible" is χ²/dof ≤ ``acceptable`` (2).
 5. A claim that leaves χ²/dof above the baseline's is none (:func:`worse_than_baseline`).
@@ -53,6 +57,8 @@ __all__ = [
     "claimable",
     "verdict",
     "nearest",
+    "decisive_extension",
+    "undecided_clause",
     "worse_than_baseline",
     "tracks_outside",
     "tracks_clause",
@@ -145,17 +151,20 @@ def claimable(c: CandidateResult, base: _Score, rule: Rule) -> bool:
 
 
 def selectable(best: CandidateResult | None, base: _Score, rule: Rule, select: bool) -> bool:
-    """Whether a round's best candidate joins the selection. With ``select`` it only has to
-    beat the model before it: with two effects in the data neither alone leaves a plausible
-    discrepancy, and whether the chosen set as a whole explains the data is judged after
-    the last round (:func:`verdict`)."""
+    """Whether a round's best candidate joins the selection. It only has to beat the model
+    before it (with ``select``, by its :attr:`~CandidateResult.selection_delta_bic`): with
+    two effects in the data neither alone leaves a plausible discrepancy, and whether the
+    chosen set as a whole explains the data is judged after the last round (:func:`verdict`,
+    rule 1). With fixed floors and without ``select``: :func:`claimable`."""
     if best is None:
         return False
-    if not select:
+    if not select and not rule.estimated:
         return claimable(best, base, rule)
-    return bool(
-        best.refined and best.selection_delta_bic >= rule.threshold and best.n_lost == 0 and robust(best)
-    )
+    # Without ``select`` too (at most DEFAULT_ROUNDS): a round's best that leaves some scale
+    # implausible joins, and the next round looks for the second effect; the set is judged
+    # as a whole by :func:`verdict`, so that a lone such choice is still refused there.
+    gain = best.selection_delta_bic if select else best.delta_bic
+    return bool(best.refined and gain >= rule.threshold and best.n_lost == 0 and robust(best))
 
 
 def robust(c: CandidateResult) -> bool:
@@ -180,6 +189,23 @@ def most_probable_prefix(top_set: set[str], names: list[str]) -> int | None:
     if top_set != set(names) and top_set == set(names[:k_top]):
         return k_top
     return None
+
+
+def decisive_extension(p_without: float) -> bool:
+    """Without ``select``, a later member is claimed only when the set without it is
+    improbable, P < 1 − :data:`DECISIVE`: the default verdict has no "not decisive" for a
+    set, so a second effect it names must be decisive (the set with it, or an "A or B" of such
+    sets, holds P ≥ DECISIVE against the first alone). On development2 p22 a wrong adhesion
+    passed its jitter bar by 0.8 and its set reached P 0.55 against 0.44 without it."""
+    return not (p_without >= 1.0 - DECISIVE)
+
+
+def undecided_clause(name: str, p_with: float, p_without: float) -> str:
+    """The verdict's clause for a later member not claimed by :func:`decisive_extension`."""
+    return (
+        f"; a further effect, {name}, is possible but not decisive (P = {p_with:.2f} with it,"
+        f" {p_without:.2f} without): not claimed"
+    )
 
 
 def nearest(best: CandidateResult | None, partial: Iterable[CandidateResult] = ()) -> CandidateResult | None:
@@ -281,8 +307,11 @@ def _claim_text(
     values: dict[str, float],
     errors: dict[str, float],
     final_fit: Fit | None,
+    pools: list[list[CandidateResult]] | None = None,
 ) -> str:
-    text = "; ".join(_describe(c, values[c.path], errors[c.path], ranked) for c in selected)
+    # Each member's "or" is among the candidates of its own round (``pools``; round 0's: ``ranked``).
+    pool = [pools[k] if pools is not None and k < len(pools) else ranked for k in range(len(selected))]
+    text = "; ".join(_describe(c, values[c.path], errors[c.path], pool[k]) for k, c in enumerate(selected))
     text += (
         " (ΔBIC "
         + ", ".join(f"{c.delta_bic:.1f}" for c in selected)
@@ -335,7 +364,7 @@ def _outside_text(
         )
     head = _outside_head(nearest(best, partial), values)
     misses = f"{head}: the model misses {what} by more than implementations differ"
-    if partial:
+    if len(partial) > 1:
         return (
             f"{misses}; the best set found, "
             + " + ".join(f"{c.effect} ({c.path} = {values.get(c.path, c.value):.3g})" for c in partial)
@@ -344,6 +373,8 @@ def _outside_text(
             + " implausible: an effect outside the catalog (see pmill_rs.trajectory)"
             + hint
         )
+    # A lone choice refused (the second round found nothing to add to it): said of it alone.
+    best = partial[0] if partial else best
     if best is not None and best.delta_bic >= rule.threshold:
         left = implausible(best.discrepancy, rule.plausible) if best.discrepancy is not None else {}
         if not left and best.n_lost == 0:
@@ -395,26 +426,29 @@ def verdict(
     values: dict[str, float] | None = None,
     errors: dict[str, float] | None = None,
     final_fit: Fit | None = None,
+    pools: list[list[CandidateResult]] | None = None,
 ) -> Verdict:
     """The verdict from the scores: ``selected``, the selection (the most probable set);
     ``ranked``, round 0's refined candidates best first (ΔBIC); ``base``, the baseline's
     score over ``n`` rows; ``values`` and ``errors`` of the claims (default: the
     candidates' own fits); ``final_fit``, the discrepancy the whole set leaves (default:
-    the last selected's, or the baseline's). Rules 1–4 of the module docstring."""
+    the last selected's, or the baseline's); ``pools``, the refined candidates of the
+    round each member was chosen in (its "A or B" is among them; default: ``ranked``).
+    Rules 1–4 of the module docstring."""
     values = {c.path: c.value for c in selected} if values is None else values
     errors = {c.path: c.error for c in selected} if errors is None else errors
     if final_fit is None:
         final_fit = selected[-1].discrepancy if selected else base.fit
     best = ranked[0] if ranked else None
     partial: list[CandidateResult] = []
-    if select and selected and rule.estimated and final_fit is not None and base.fit is not None:
+    if selected and rule.estimated and final_fit is not None and base.fit is not None:
         # The chosen set must explain the data as a whole: a plausible discrepancy left, or
         # nearly all (EXPLAINED) of the baseline's misfit removed; otherwise nothing is
         # claimed and the verdict says how far the best set got.
         if implausible(final_fit, rule.plausible) and not share(base.fit, final_fit) >= EXPLAINED:
             partial, selected = selected, []
     if selected:
-        text = _claim_text(selected, ranked, base, n, rule, joint, values, errors, final_fit)
+        text = _claim_text(selected, ranked, base, n, rule, joint, values, errors, final_fit, pools)
         return Verdict(text, False, False, selected, partial)
     if not rule.estimated:
         text, fits = _fixed_text(base, best, n, rule)
