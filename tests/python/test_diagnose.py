@@ -247,3 +247,35 @@ def test_an_effect_beyond_its_search_range_is_fitted_on_a_wider_one() -> None:
     # The evaluations of the first fit are kept: points at and below the old edge.
     assert min(x for x, _ in c.fit_points) == 0.0 and any(0.15 < x < 0.2 for x, _ in c.fit_points)
     assert [x.effect for x in d.claimed] == ["rolling_resistance"], d.summary()
+
+
+def test_the_default_diagnosis_names_both_effects_of_a_pair() -> None:
+    """Without ``select`` a second round looks for a second effect on top of the first (the
+    fourth held-out matrix named 0 of 10 pairs with one round). A wall dashpot and a wall
+    friction hidden in three fillings: both are claimed near their values, the set is the
+    most probable; ``max_effects=1`` claims the dashpot alone and says that a scale is still
+    beyond a plausible discrepancy."""
+    hidden = {"wall_damping": {"normal_damping": 1.6e9}, "wall_friction": {"friction": 0.3}}
+    meas = synthetic.measurements(hidden=hidden, n_balls=(6, 9, 12), revolutions=12, noise=0.03, seed=2512)
+    settings = {
+        "candidates": ["wall_damping", "wall_friction", "viscous_drag", "rolling_resistance"],
+        "revolutions": 6,
+        "warmup": 2,
+        "top": 2,
+        "probe_starts": 3,
+        "probe_revolutions": 3,
+        "ensemble_size": 3,
+        "progress": False,
+    }
+    d = pmill_rs.diagnose(pmill_rs.Model.paper(), meas, **settings)
+    got = {c.effect: c for c in d.claimed}
+    assert list(got) == ["wall_damping", "wall_friction"], d.verdict
+    assert (
+        abs(got["wall_damping"].value / 1.6e9 - 1) < 0.1 and abs(got["wall_friction"].value / 0.3 - 1) < 0.25
+    )
+    assert len(d.rounds) == 2 and d.joint is not None, d.verdict  # the joint refit ran
+    assert set(d.probabilities["members"][0].to_list()) == set(got), d.probabilities
+    assert "; missing effect: wall_friction with wall_friction.friction = " in d.verdict
+    one = pmill_rs.diagnose(pmill_rs.Model.paper(), meas, max_effects=1, **settings)
+    assert [c.effect for c in one.claimed] == ["wall_damping"] and len(one.rounds) == 1, one.verdict
+    assert "still beyond a plausible discrepancy" in one.verdict

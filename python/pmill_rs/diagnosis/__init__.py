@@ -78,7 +78,7 @@ How it works
        :data:`~pmill_rs.diagnosis.selection.DEFAULT_ROUNDS`): a round-0 best that gains
        ΔBIC ≥ ``threshold``, predicts every row and passes the robustness stage is set at its
        fitted value, and the other candidates are screened again on top of it; the best of
-       them joins by the same rule (refined only when it screens above half the threshold).
+       them joins by the same rule (refined only when it screens above the threshold).
        Two chosen are refitted jointly (step 5), and the set is claimed when the discrepancy
        it leaves *as a whole* is plausible. With two effects in the data the first alone
        leaves some scale implausible, which one round could only call outside the catalog.

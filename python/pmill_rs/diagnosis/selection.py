@@ -73,7 +73,9 @@ def one_round(
         say(f"{label}: no candidate screens above Δχ² {min_lead:g}: none refined")
         return base, base_comp, scored, results, []
     if min_lead is not None:
-        chosen += later_round_extra(order, chosen, min_lead)
+        # Once a later round refines at all, the candidates near its leader down to half the
+        # threshold are refined with it (development2 p18's truth screened 7 beside 12).
+        chosen += later_round_extra(order, chosen, threshold / 2)
     aliases = _aliases(order, chosen, base, scored, threshold)
     if aliases:
         say(
@@ -106,9 +108,9 @@ def one_round(
 def later_round_extra(
     order: list[CandidateResult], chosen: list[CandidateResult], min_lead: float
 ) -> list[CandidateResult]:
-    """In a later round of the selection, the candidates beyond ``chosen`` that are refined
-    too: every one that screens within :data:`LATER_ROUND_SHARE` of the leader's Δχ² and
-    above ``min_lead``, in screening order. What is left after a first choice is small and
+    """In a later round of the selection that refines, the candidates beyond ``chosen`` that
+    are refined too: every one that screens within :data:`LATER_ROUND_SHARE` of the leader's
+    Δχ² and above ``min_lead``, in screening order. What is left after a first choice is small and
     the screened Δχ² lie close together (development2 p18: 12, 10, 9 and 7, the truth
     fourth), so the top few alone may leave the truth unfitted."""
     lead = max(order[0].linear_delta_chi2, 0.0) if order else 0.0
@@ -262,7 +264,9 @@ def forward(
                     "candidates", [sp.effect for sp in remaining], "none of them can be added to this model"
                 )
             break
-        min_lead = None if step == 0 else threshold / 2
+        # A later round refines only what screens above half the threshold (with ``select``)
+        # or the whole threshold (without it: DEFAULT_LATER_LEAD).
+        min_lead = None if step == 0 else threshold * (0.5 if select else DEFAULT_LATER_LEAD)
         current_comp = selected[-1].comparison if selected else None
         base_r, comp_r, scored_rows, results_r, chosen_r = one_round(
             ctx, current, round_specs, label, scored_rows, min_lead, current_comp
@@ -270,7 +274,7 @@ def forward(
         rounds.append((base_r, comp_r, results_r, chosen_r))
         gain = _gain(select)
         ref_r = sorted(chosen_r, key=lambda c: -gain(c))
-        ref_r = _robust_order(ctx, current, ref_r, base_r, comp_r, scored_rows, select)
+        ref_r = _robust_order(ctx, current, ref_r, base_r, comp_r, scored_rows, select, later=step > 0)
         if not _verdict.selectable(ref_r[0] if ref_r else None, base_r, rule, select):
             c0 = ref_r[0] if ref_r else None
             if c0 is not None and c0.robustness is not None and not c0.robustness.passes:
@@ -299,8 +303,15 @@ def forward(
 #: implausible, which a single round could only call "outside the catalog" (heldout4: 0/10
 #: pairs named, three of them outside with one of their truths as the nearest). The second
 #: round screens the rest on top of the first choice; it refines only when one screens above
-#: half the threshold, so a single effect or a null costs one screening more at most.
+#: the threshold (:data:`DEFAULT_LATER_LEAD`), so a single effect mostly costs one screening
+#: more and a null nothing.
 DEFAULT_ROUNDS = 2
+#: Without ``select`` a later round refines only when a candidate screens above this many
+#: claim thresholds (with it, half of one). A refinement costs about as much as round 0's
+#: (the own-model benchmark: 126 s for a wall friction that screened 7 and then failed its
+#: jitter bar of 296, which made the diagnosis 1.7× as long); the pairs named on development2
+#: screened 14 and 12 in their second round.
+DEFAULT_LATER_LEAD = 1.0
 
 
 def _gain(select: bool) -> Any:
@@ -315,12 +326,14 @@ def _robust_order(
     comp_r: Comparison,
     scored_rows: np.ndarray,
     select: bool,
+    later: bool = False,
 ) -> list[CandidateResult]:
     """Step 3b (:mod:`pmill_rs.diagnosis.robustness`): the round's best candidates that the
     rule would select are tested against the score's own jitter and against leaving out any
-    one condition. Returns the refined candidates re-ordered so that the first is the best
-    that passes (the others after it, in their order); when none passes, a candidate that
-    failed comes first marked by its record, and the rule refuses it."""
+    one condition (``later``: a later round of the selection). Returns the refined
+    candidates re-ordered so that the first is the best that passes (the others after it,
+    in their order); when none passes, a candidate that failed comes first marked by its
+    record, and the rule refuses it."""
     rule = ctx.settings.rule
     gain = _gain(select)
     tested = [c for c in ref_r if gain(c) >= rule.threshold and _verdict.selectable(c, base_r, rule, select)]
@@ -334,8 +347,11 @@ def _robust_order(
     # One temper for the claim and the probabilities: a claim's κ, not that of a candidate
     # it outranks that failed (whose own wide steps may flip multistable rows, κ ≈ 60, and
     # would make "nothing missing" the most probable set beside a claim). When none passes,
-    # the most cautious κ of those tested.
-    ctx.temper = max([ctx.temper] + [c.robustness.temper for c in (passing or tested)])
+    # the most cautious κ of those tested — in round 0 only: in a later round a choice was
+    # made already, and a candidate that fails beside it must not temper the probabilities
+    # of that choice (the own-model benchmark's mill speed 0.8775 was claimed beside "most
+    # probable: nothing missing (P 0.77)" when a failed wall friction's κ 30 tempered them).
+    ctx.temper = max([ctx.temper] + [c.robustness.temper for c in (passing or ([] if later else tested))])
     if not passing:
         return ref_r
     lead = passing[0]
