@@ -434,7 +434,9 @@ def verdict(
     candidates' own fits); ``final_fit``, the discrepancy the whole set leaves (default:
     the last selected's, or the baseline's); ``pools``, the refined candidates of the
     round each member was chosen in (its "A or B" is among them; default: ``ranked``).
-    Rules 1–4 of the module docstring."""
+    Rules 1–4 of the module docstring. ``select`` no longer changes the rule (the set is
+    judged as a whole in both modes since the default has a second round); it is kept so
+    that callers passing it still work."""
     values = {c.path: c.value for c in selected} if values is None else values
     errors = {c.path: c.error for c in selected} if errors is None else errors
     if final_fit is None:
