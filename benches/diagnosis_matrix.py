@@ -646,20 +646,24 @@ def run_case(case: dict, modes: list[str], opt: argparse.Namespace) -> list[dict
     return rows
 
 
+#: The committed matrices (benches/matrices/<name>.json) the harness runs.
+MATRICES = (
+    "development",
+    "development2",
+    "heldout",
+    "heldout2",
+    "heldout3",
+    "heldout4",
+    "heldout5",
+    "strengths",
+)
+
+
 def parse(argv: list[str] | None = None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument(
         "--matrix",
-        choices=(
-            "development",
-            "development2",
-            "heldout",
-            "heldout2",
-            "heldout3",
-            "heldout4",
-            "heldout5",
-            "strengths",
-        ),
+        choices=MATRICES,
         default="development",
     )
     ap.add_argument(

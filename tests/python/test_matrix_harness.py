@@ -49,16 +49,7 @@ def test_the_committed_matrices_regenerate_byte_for_byte(tmp_path: Path, monkeyp
 
 def test_the_held_out_matrices_share_no_seed() -> None:
     seen: dict[tuple[int, int], str] = {}
-    for name in (
-        "development",
-        "development2",
-        "heldout",
-        "heldout2",
-        "heldout3",
-        "heldout4",
-        "heldout5",
-        "strengths",
-    ):
+    for name in dm.MATRICES:
         for c in json.loads((ROOT / "benches" / "matrices" / f"{name}.json").read_text())["cases"]:
             key = (c["args"]["seed"], c["args"]["start_seed"])
             assert key not in seen, (c["name"], seen.get(key))
