@@ -647,7 +647,7 @@ def run_case(case: dict, modes: list[str], opt: argparse.Namespace) -> list[dict
 
 
 #: The committed matrices (benches/matrices/<name>.json) the harness runs.
-MATRICES = (
+MATRIX_NAMES = (
     "development",
     "development2",
     "heldout",
@@ -659,11 +659,16 @@ MATRICES = (
 )
 
 
+def load_matrix(name: str) -> dict:
+    """The committed matrix ``name`` (one of :data:`MATRIX_NAMES`), as its JSON says."""
+    return json.loads((MATRICES / f"{name}.json").read_text())
+
+
 def parse(argv: list[str] | None = None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument(
         "--matrix",
-        choices=MATRICES,
+        choices=MATRIX_NAMES,
         default="development",
     )
     ap.add_argument(
@@ -730,7 +735,7 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> None:
     opt = parse(argv)
-    matrix = json.loads((MATRICES / f"{opt.matrix}.json").read_text())
+    matrix = load_matrix(opt.matrix)
     cases = select_cases(matrix, opt.cases, opt.first)
     modes = list(MODES) if opt.mode == "both" else [opt.mode]
     t0 = time.perf_counter()

@@ -49,8 +49,9 @@ def test_the_committed_matrices_regenerate_byte_for_byte(tmp_path: Path, monkeyp
 
 def test_the_held_out_matrices_share_no_seed() -> None:
     seen: dict[tuple[int, int], str] = {}
-    for name in dm.MATRICES:
-        for c in json.loads((ROOT / "benches" / "matrices" / f"{name}.json").read_text())["cases"]:
+    for name in dm.MATRIX_NAMES:
+        # Through the harness's own loader: the path main() reads each matrix from.
+        for c in dm.load_matrix(name)["cases"]:
             key = (c["args"]["seed"], c["args"]["start_seed"])
             assert key not in seen, (c["name"], seen.get(key))
             seen[key] = c["name"]
