@@ -162,6 +162,13 @@ DEVELOPMENT2 = HELDOUT2 | {"seed0": 7001, "start0": 601, "flip": 3, "prefix": "p
 #: diagnosis a second round (pairs), developed on ``development2``.
 HELDOUT5 = HELDOUT2 | {"seed0": 8001, "start0": 701, "flip": 4, "prefix": "q"}
 
+#: The sixth held-out matrix: the same strengths on new seeds and starts (flip 5: the
+#: multistable arrangement of the third matrix, the drop tests of the fourth, a pairing of the
+#: two no matrix had). Its cases are named r00–r37. Committed before its first run, to judge
+#: the release whose claims may stand on the steady conditions when a multistable one jitters
+#: (``robustness.steady_bar``), developed on ``development2``.
+HELDOUT6 = HELDOUT2 | {"seed0": 9001, "start0": 801, "flip": 5, "prefix": "r"}
+
 
 #: The strengths scan, a development matrix (it may be tuned on): the single effects the two
 #: first matrices left below detection (their truth gains less than the claim threshold,
@@ -311,6 +318,7 @@ def main() -> None:
         ("heldout4", HELDOUT4),
         ("development2", DEVELOPMENT2),
         ("heldout5", HELDOUT5),
+        ("heldout6", HELDOUT6),
     ):
         m = build(spec, matrix)
         (out / f"{matrix}.json").write_text(json.dumps(m, indent=1, ensure_ascii=False) + "\n")

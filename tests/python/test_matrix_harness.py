@@ -38,6 +38,7 @@ def test_the_committed_matrices_regenerate_byte_for_byte(tmp_path: Path, monkeyp
         "heldout3.json",
         "heldout4.json",
         "heldout5.json",
+        "heldout6.json",
         "development2.json",
         "strengths.json",
         "development.json",
