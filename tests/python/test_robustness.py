@@ -299,3 +299,73 @@ def test_a_value_just_below_a_bar_is_shown_below_it() -> None:
     assert rb._below(1.996, 2.0) == "1.996" and rb._below(0.83, 2.0) == "0.8"
     assert rb._below(1.94, 2.0) == "1.9" and rb._below(1.99999, 2.0) == "1.99999"
     assert rb._below(math.nan, 2.0) == "nan"
+
+
+def _steady_case(steady_signal: bool):
+    """Three conditions of one row each: a jittery 5-ball row (its score jumps by ±60 from one
+    small step of the parameter to the next, a start that flips regime) and two steady rows,
+    which prefer 0.4 with curvature 100 each (``steady_signal``) or are flat."""
+    flip = {0.0: 0.0, 0.01: 60.0, 0.02: -60.0, 0.03: 60.0}
+
+    def row_scores(x: float) -> dict[int, float]:
+        jitter = flip.get(round(x, 6), 60.0 * math.cos(40.0 * x))
+        steady = 100.0 * (x - 0.4) ** 2 if steady_signal else 5.0
+        return {0: 20.0 + jitter, 1: steady, 2: steady}
+
+    t = pl.DataFrame({"row": [0, 1, 2], "n_balls": [5, 9, 13], "rpm": [300.0, 300.0, 300.0]})
+    base_comp = SimpleNamespace(table=t, rows=row_scores(0.0))
+    ctx = SimpleNamespace(
+        settings=SimpleNamespace(threshold=10.0),
+        score=lambda comp, rows: SimpleNamespace(chi2=sum(comp.rows[int(r)] for r in rows)),
+        ens={(5, 300.0, 0.0): 6},
+    )
+    xs = [0.3 + 0.025 * k for k in range(9)]
+    fit = [(x, SimpleNamespace(rows=row_scores(x))) for x in xs]
+    c = _cand(LINEAR, 0.4, [(x, sum(cp.rows.values())) for x, cp in fit])
+    c.fit_comparisons = fit
+    c.comparison = SimpleNamespace(rows=row_scores(0.4))
+    offsets = [(x, SimpleNamespace(rows=row_scores(x))) for x in (0.01, 0.02, 0.03)]
+    groups = rb._conditions(base_comp, np.array([0, 1, 2]))
+    steady = rb._Steady(offsets, rb._jittery_sets(ctx, groups))
+    return ctx, c, steady, base_comp
+
+
+def test_a_claim_the_steady_conditions_carry_above_their_own_jitter_stands_without_the_jittery_one() -> None:
+    ctx, c, steady, base_comp = _steady_case(steady_signal=True)
+    scored = np.array([0, 1, 2])
+    # Every condition together: the flipping row sets σ_J ≈ 60 and a bar of about 350.
+    null_pts = [(0.0, ctx.score(base_comp, scored).chi2)] + [
+        (x, ctx.score(cp, scored).chi2) for x, cp in steady.offsets
+    ]
+    assert rb.bar(10.0, rb.jitter([(LINEAR.to_u(x), s) for x, s in null_pts])) > 200.0
+    found = rb.steady_bar(ctx, c, steady, base_comp, scored)
+    assert found is not None
+    label, gain, need, sigma = found
+    # Without the 5-ball row: the steady rows' 2 × 16 at the null, 0 at the fit, less ln 2.
+    assert label == "5 balls at 300 rpm"
+    assert gain == pytest.approx(32.0 - math.log(2.0))
+    # Their own jitter is only the parabola's curvature about a line over the offsets.
+    assert 0.0 < sigma < 0.1 and need == 10.0
+
+
+def test_without_signal_in_the_steady_conditions_the_jittery_one_cannot_claim() -> None:
+    # The same flipping row, the steady rows flat: whatever the full score gained came from the
+    # flips, and without them nothing is left to claim.
+    ctx, c, steady, base_comp = _steady_case(steady_signal=False)
+    assert rb.steady_bar(ctx, c, steady, base_comp, np.array([0, 1, 2])) is None
+
+
+def test_the_sets_left_out_are_each_condition_and_the_multistable_ones_together() -> None:
+    groups = {"5 balls at 300 rpm": [0], "6 balls at 300 rpm": [1], "9 balls at 300 rpm": [2]}
+    ctx = SimpleNamespace(ens={(5, 300.0, 0.0): 6, (6, 300.0, 0.0): 6})
+    sets = rb._jittery_sets(ctx, groups)
+    assert [name for name, _ in sets] == [
+        "5 balls at 300 rpm",
+        "6 balls at 300 rpm",
+        "9 balls at 300 rpm",
+        "5 balls at 300 rpm and 6 balls at 300 rpm",
+    ]
+    # Every condition multistable: leaving them all out leaves nothing, so no such set.
+    ctx_all = SimpleNamespace(ens={(5, 300.0, 0.0): 6, (6, 300.0, 0.0): 6, (9, 300.0, 0.0): 6})
+    assert len(rb._jittery_sets(ctx_all, groups)) == 3
+    assert rb._jittery_sets(ctx, {"5 balls at 300 rpm": [0]}) == []

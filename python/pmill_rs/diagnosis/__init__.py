@@ -50,7 +50,9 @@ How it works
        "not decisively better" margin of the best) are tested against the score's own chaos,
        with the same starts: the score at the candidate's null and three tiny offsets from
        it gives the jitter σ_J (the scatter about a line); a claim needs ΔBIC ≥ max(
-       ``threshold``, 3√2 σ_J), a value at least 2 errors from its null, and the gain ≥
+       ``threshold``, 3√2 σ_J) — or the same bar of the steady conditions' own σ_J when
+       one jittery condition, or the multistable ones, are left out — a value at least 2
+       errors from its null, and the gain ≥
        ``threshold`` with any one mill condition left out. Its error is the ΔS = κ
        half-width of its score's profile, κ = max(1, 3√2 σ_J / ``threshold``), the same
        temper the probabilities use. One that fails is "not distinguishable from nothing",

@@ -415,7 +415,8 @@ def robustness_lines(d: Diagnosis) -> list[str]:
     return [
         "",
         "Robustness (the score's own jitter σ_J near each candidate's null, with the same starts;"
-        " a claim needs ΔBIC above the bar max(threshold, 3√2 σ_J), 2 errors from its null, and"
+        " a claim needs ΔBIC above the bar max(threshold, 3√2 σ_J), or above the bar of the steady"
+        " conditions without a jittery one or the multistable ones, 2 errors from its null, and"
         " ΔBIC ≥ threshold without any one mill condition):",
         "",
         *[f"- {r.describe()}" for r in recs],

@@ -20,6 +20,12 @@ numbers):
    deviation is √2 σ_J, and the fitted score is the best of many evaluations, biased low by
    about that much again. A claim needs ΔBIC ≥ max(threshold, :data:`JITTER_BAR` × σ_J)
    (three standard deviations of the difference).
+   **Or the steady conditions carry it** (:func:`steady_bar`): one condition whose starts
+   flip regime sets σ_J for all (a 5-ball row's σ_J of 470 beside 0.9 for the rest). With
+   every row of one condition, or of all the multistable ones, left out and everything
+   re-scored (the same simulations), the claim's ΔBIC without them reaches the bar of their
+   own σ_J. That σ_J then sets κ below; rule 5 still asks the gain to survive the loss of
+   any one condition.
 3. **One temper for the bar, the errors and the probabilities.** The bar is κ × threshold
    with κ = max(1, JITTER_BAR σ_J / threshold): the score is read as if divided by κ (its
    jitter treated as over-dispersion, as one scales a fit's errors by √(χ²/dof)). So every
@@ -93,6 +99,7 @@ __all__ = [
     "alternatives",
     "outranked",
     "to_test",
+    "steady_bar",
 ]
 
 #: Offsets from the null at which the score's jitter is measured (in units of the step δ).
@@ -150,6 +157,10 @@ class Robustness:
     implementation_error: float = math.nan
     """What an offset of each observable by its discrepancy prior in every row alike would
     move the value by (:func:`implementation_error`), added in quadrature to the error."""
+    steady: tuple[str, float, float, float] | None = None
+    """When the claim fails its bar on every condition but stands clear of it on the steady
+    ones (:func:`steady_bar`): (the conditions left out, ΔBIC without them, their bar, their
+    σ_J). None otherwise."""
 
     @property
     def passes(self) -> bool:
@@ -159,6 +170,9 @@ class Robustness:
         """One line: the numbers and the outcome."""
         worst = min(self.without.items(), key=lambda kv: kv[1]) if self.without else None
         w = f"; without {worst[0]}: ΔBIC {worst[1]:.1f}" if worst is not None else ""
+        if self.steady is not None:
+            lab, d, b, sj = self.steady
+            w += f"; without the jittery {lab}: ΔBIC {d:.1f} against a bar of {b:.1f} (σ_J {sj:.2g})"
         head = (
             f"{self.effect}: ΔBIC {self.delta_bic:.1f} against a bar of {self.bar:.1f}"
             f" (score jitter σ_J {self.jitter:.2g}), {self.null_z:.1f} errors from its null{w}"
@@ -183,6 +197,7 @@ class Robustness:
             "error_scale": self.error_scale,
             "null_z": self.null_z,
             "without": dict(sorted(self.without.items())),
+            "steady": list(self.steady) if self.steady is not None else None,
             "reasons": list(self.reasons),
             "passes": self.passes,
         }
@@ -454,6 +469,72 @@ def _conditions(base_comp: Any, scored: np.ndarray) -> dict[str, list[int]]:
     return dict(sorted(out.items()))
 
 
+@dataclass(frozen=True)
+class _Steady:
+    """What :func:`steady_bar` reads for one candidate: its offsets' comparisons ((value,
+    comparison), the same starts as the baseline's) and the condition sets it may leave out
+    ((name, condition labels), :func:`_jittery_sets`)."""
+
+    offsets: list[tuple[float, Any]]
+    sets: list[tuple[str, list[str]]]
+
+
+def _jittery_sets(ctx: _Context, groups: dict[str, list[int]]) -> list[tuple[str, list[str]]]:
+    """The condition sets a claim may stand without (:func:`steady_bar`): each mill condition
+    alone, and every condition predicted from an ensemble of starts (the probe found them
+    multistable) together, when there are two or more of them and others besides. Empty
+    with fewer than two conditions: nothing would be left."""
+    if len(groups) < 2:
+        return []
+    out = [(label, [label]) for label in groups]
+    split = sorted(f"{int(n)} balls at {float(w):g} rpm" for n, w, _ in ctx.ens)
+    split = [lab for lab in dict.fromkeys(split) if lab in groups]
+    if 2 <= len(split) < len(groups):
+        out.append((" and ".join(split), split))
+    return out
+
+
+def steady_bar(
+    ctx: _Context,
+    c: CandidateResult,
+    steady: _Steady,
+    base_comp: Any,
+    scored: np.ndarray,
+) -> tuple[str, float, float, float] | None:
+    """A claim that fails its jitter bar because some conditions jitter (a multistable row
+    whose starts flip regime under a small step of the parameter moves the score by 50–100
+    and sets σ_J for all), tested on the others: for each set of :func:`_jittery_sets`,
+    everything is re-scored with its rows left out (the same simulations) — the baseline, the
+    offsets near the null, the refinement's evaluations near the fit — giving that set's own
+    σ_J and the claim's ΔBIC without it. The claim stands when, without some set, ΔBIC ≥
+    max(threshold, JITTER_BAR σ_J) of what is left: the steady conditions carry it on their
+    own, above their own chaos. Returns (the set's name, ΔBIC, bar, σ_J) of the set it
+    stands clearest of (the largest ΔBIC over bar), or None."""
+    if c.comparison is None or not steady.sets:
+        return None
+    thr = ctx.settings.threshold
+    groups = _conditions(base_comp, scored)
+    sp = c.spec
+    best: tuple[float, tuple[str, float, float, float]] | None = None
+    for name, labels in steady.sets:
+        gone = {r for lab in labels for r in groups.get(lab, [])}
+        keep = np.array([int(x) for x in scored.tolist() if int(x) not in gone], dtype=int)
+        if not keep.size or len(gone) == 0:
+            continue
+        b = ctx.score(base_comp, keep).chi2
+        null_pts = [(float(sp.null), b)] if sp.null is not None else []
+        null_pts += [(x, ctx.score(comp, keep).chi2) for x, comp in steady.offsets]
+        null_part = _line_residuals([(sp.to_u(x), s) for x, s in null_pts])
+        fit_pts = [(x, ctx.score(comp, keep).chi2) for x, comp in (c.fit_comparisons or [])]
+        p = _profile_of(sp, fit_pts, profile_window(pooled_jitter(null_part))) if fit_pts else None
+        sigma = pooled_jitter(null_part, (p.residual_ss, p.dof) if p is not None else (0.0, 0))
+        gain = b - ctx.score(c.comparison, keep).chi2 - math.log(max(int(keep.size), 1))
+        need = bar(thr, sigma)
+        if gain >= need and (best is None or gain / need > best[0]):
+            best = (gain / need, (name, gain, need, sigma))
+    return best[1] if best is not None else None
+
+
 def examine(
     ctx: _Context,
     current: Any,
@@ -478,11 +559,13 @@ def examine(
     )
     comps = ctx.comparisons(models, n_fitted=1) if models else []
     own: dict[str, list[tuple[float, float]]] = {}
+    own_comps: dict[str, list[tuple[float, Any]]] = {c.effect: [] for c in tested}
     for c in tested:
         centre = c.spec.null if c.spec.null is not None else c.value
         own[c.effect] = [(float(centre), base.chi2)] if c.spec.null is not None else []
     for (c, x), comp in zip(plan, comps):
         own[c.effect].append((float(x), ctx.score(comp, scored).chi2))
+        own_comps[c.effect].append((float(x), comp))
     groups = _conditions(base_comp, scored)
     # The baseline with each condition left out, once for every candidate tested.
     base_without = (
@@ -491,8 +574,12 @@ def examine(
         else {}
     )
     out: dict[str, Robustness] = {}
+    jittery = _jittery_sets(ctx, groups)
     for c in tested:
-        out[c.effect] = _assess(ctx, c, own[c.effect], groups, base, base_without, scored, gain(c))
+        steady = _Steady(own_comps[c.effect], jittery)
+        out[c.effect] = _assess(
+            ctx, c, own[c.effect], groups, base, base_without, scored, gain(c), (steady, base_comp)
+        )
         ctx.say("  " + out[c.effect].describe())
     ctx.lap("robustness", t0)
     return out
@@ -507,10 +594,13 @@ def _assess(
     base_without: dict[str, tuple[np.ndarray, float]],
     scored: np.ndarray,
     delta_bic: float,
+    steady: tuple[_Steady, Any] | None = None,
 ) -> Robustness:
     """Steps 1–7 for one candidate, from the scores at its null and offsets (``null_pts``)
     and the baseline's with each condition left out (``base_without``: label -> (rows,
-    score)): its record; sets the candidate's honest error in place."""
+    score)): its record; sets the candidate's honest error in place. ``steady``: the
+    offsets' comparisons and jittery condition sets, and the baseline's comparison, for
+    :func:`steady_bar`."""
     thr = ctx.settings.threshold
     # The candidate's own jitter, where the gain is measured: at its null (the offsets,
     # about a line) and at its fit (the refinement's evaluations near the best, about
@@ -520,6 +610,14 @@ def _assess(
     fit_part = fit_residuals(c, own_null)
     sigma_j = pooled_jitter(null_part, fit_part)
     kappa = temper(thr, sigma_j)
+    # Above the bar on the steady conditions alone, when every condition's is too high.
+    found = (
+        steady_bar(ctx, c, steady[0], steady[1], scored)
+        if steady is not None and delta_bic < bar(thr, sigma_j)
+        else None
+    )
+    if found is not None:
+        kappa = temper(thr, found[3])
     prof = profile_error(c, sigma_j, kappa)
     before = c.error
     if prof is not None:
@@ -536,11 +634,12 @@ def _assess(
         c.error = math.hypot(c.error, impl)
     scale = c.error / before if math.isfinite(before) and before > 0 else math.nan
     r = Robustness(c.effect, sigma_j, own_null, null_pts, bar(thr, sigma_j), delta_bic, kappa, scale)
+    r.steady = found
     r.fit_jitter = math.sqrt(fit_part[0] / fit_part[1]) if fit_part[1] > 0 else math.nan
     r.jackknife_error, r.jackknife_values = jk, theta
     r.implementation_error = impl
     r.null_z = c.null_z
-    if r.delta_bic < r.bar:
+    if r.delta_bic < r.bar and r.steady is None:
         r.reasons.append(f"ΔBIC {r.delta_bic:.1f} < {r.bar:.1f}, the score's jitter bar")
     if c.spec.null is not None and not (r.null_z >= NULL_Z):
         r.reasons.append(f"{_below(r.null_z, NULL_Z)} errors from its null (< {NULL_Z:g})")
