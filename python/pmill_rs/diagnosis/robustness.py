@@ -139,7 +139,8 @@ class Robustness:
     """The ΔBIC a claim needs: max(threshold, JITTER_BAR σ_J)."""
     delta_bic: float = math.nan
     temper: float = 1.0
-    """κ = max(1, JITTER_BAR σ_J / threshold): the bar is κ × threshold."""
+    """κ = max(1, JITTER_BAR σ_J / threshold): the bar is κ × threshold. When the claim
+    stands on the steady conditions (:attr:`steady`), their σ_J gives κ."""
     error_scale: float = 1.0
     """The honest error over the refinement's (the profile's, or √κ)."""
     null_z: float = math.nan
