@@ -29,32 +29,21 @@ import pytest
 import pmill_rs
 from pmill_rs import _exact, synthetic
 
+sys.path.insert(0, str(Path(__file__).parent))  # run as a script (--record) too
+import small_pair  # noqa: E402
+
 GOLDEN = Path(__file__).parent / "data" / "diagnosis_golden.json"
 
-#: The fixed small diagnosis: a wall dashpot and a wall friction hidden in three fillings
-#: (6 balls among them, a filling that can be multistable), forward selection over four
-#: candidates and one mis-set parameter: probes, ensembles, several rounds, the joint refit,
-#: probabilities and separating drop tests all run.
-HIDDEN = {"wall_damping": {"normal_damping": 1.6e9}, "wall_friction": {"friction": 0.3}}
-DATA = {"n_balls": (6, 9, 12), "revolutions": 12, "noise": 0.03, "seed": 2512}
-SETTINGS = {
-    "candidates": ["wall_damping", "wall_friction", "viscous_drag", "rolling_resistance"],
-    "parameters": ["friction"],
-    "select": True,
-    "revolutions": 6,
-    "warmup": 2,
-    "top": 2,
-    "probe_starts": 3,
-    "probe_revolutions": 3,
-    "ensemble_size": 3,
-    "progress": False,
-}
+#: The fixed small diagnosis: the shared small pair case (:mod:`small_pair`: a wall dashpot
+#: and a wall friction hidden in three fillings, 6 balls among them, a filling that can be
+#: multistable), forward selection over four candidates and one mis-set parameter: probes,
+#: ensembles, several rounds, the joint refit, probabilities and separating drop tests all run.
+SETTINGS = {**small_pair.SETTINGS, "parameters": ["friction"], "select": True}
 
 
 def fixed_diagnosis_json(workers: int = 2) -> str:
     """The fixed small diagnosis as canonical JSON text."""
-    meas = synthetic.measurements(hidden=HIDDEN, progress=False, **DATA)
-    d = pmill_rs.diagnose(pmill_rs.Model.paper(), meas, workers=workers, **SETTINGS)
+    d = pmill_rs.diagnose(pmill_rs.Model.paper(), small_pair.measurements(), workers=workers, **SETTINGS)
     return canonical(d.to_dict())
 
 

@@ -12,6 +12,7 @@ import polars as pl
 import pytest
 
 import pmill_rs
+import small_pair  # the shared small pair case (tests/python/small_pair.py)
 from pmill_rs import diagnosis, synthetic
 
 FILLINGS = (7, 10, 13)
@@ -251,22 +252,12 @@ def test_an_effect_beyond_its_search_range_is_fitted_on_a_wider_one() -> None:
 
 def test_the_default_diagnosis_names_both_effects_of_a_pair() -> None:
     """Without ``select`` a second round looks for a second effect on top of the first (the
-    fourth held-out matrix named 0 of 10 pairs with one round). A wall dashpot and a wall
-    friction hidden in three fillings: both are claimed near their values, the set is the
-    most probable; ``max_effects=1`` claims the dashpot alone and says that a scale is still
-    beyond a plausible discrepancy."""
-    hidden = {"wall_damping": {"normal_damping": 1.6e9}, "wall_friction": {"friction": 0.3}}
-    meas = synthetic.measurements(hidden=hidden, n_balls=(6, 9, 12), revolutions=12, noise=0.03, seed=2512)
-    settings = {
-        "candidates": ["wall_damping", "wall_friction", "viscous_drag", "rolling_resistance"],
-        "revolutions": 6,
-        "warmup": 2,
-        "top": 2,
-        "probe_starts": 3,
-        "probe_revolutions": 3,
-        "ensemble_size": 3,
-        "progress": False,
-    }
+    fourth held-out matrix named 0 of 10 pairs with one round). The small pair case (a wall
+    dashpot and a wall friction hidden in three fillings, :mod:`small_pair`): both are
+    claimed near their values, the set is the most probable; ``max_effects=1`` claims the
+    dashpot alone and says that a scale is still beyond a plausible discrepancy."""
+    meas = small_pair.measurements()
+    settings = small_pair.SETTINGS
     d = pmill_rs.diagnose(pmill_rs.Model.paper(), meas, **settings)
     got = {c.effect: c for c in d.claimed}
     assert list(got) == ["wall_damping", "wall_friction"], d.verdict

@@ -326,7 +326,7 @@ def _steady_case(steady_signal: bool):
     c.comparison = SimpleNamespace(rows=row_scores(0.4))
     offsets = [(x, SimpleNamespace(rows=row_scores(x))) for x in (0.01, 0.02, 0.03)]
     groups = rb._conditions(base_comp, np.array([0, 1, 2]))
-    steady = rb._Steady(offsets, rb._jittery_sets(ctx, groups))
+    steady = rb._Steady(offsets, rb._jittery_sets(ctx, groups), groups, base_comp)
     return ctx, c, steady, base_comp
 
 
@@ -338,7 +338,7 @@ def test_a_claim_the_steady_conditions_carry_above_their_own_jitter_stands_witho
         (x, ctx.score(cp, scored).chi2) for x, cp in steady.offsets
     ]
     assert rb.bar(10.0, rb.jitter([(LINEAR.to_u(x), s) for x, s in null_pts])) > 200.0
-    found = rb.steady_bar(ctx, c, steady, base_comp, scored)
+    found = rb.steady_bar(ctx, c, steady, scored)
     assert found is not None
     label, gain, need, sigma = found
     # Without the 5-ball row: the steady rows' 2 × 16 at the null, 0 at the fit, less ln 2.
@@ -352,7 +352,7 @@ def test_without_signal_in_the_steady_conditions_the_jittery_one_cannot_claim() 
     # The same flipping row, the steady rows flat: whatever the full score gained came from the
     # flips, and without them nothing is left to claim.
     ctx, c, steady, base_comp = _steady_case(steady_signal=False)
-    assert rb.steady_bar(ctx, c, steady, base_comp, np.array([0, 1, 2])) is None
+    assert rb.steady_bar(ctx, c, steady, np.array([0, 1, 2])) is None
 
 
 def test_the_sets_left_out_are_each_condition_and_the_multistable_ones_together() -> None:

@@ -473,11 +473,14 @@ def _conditions(base_comp: Any, scored: np.ndarray) -> dict[str, list[int]]:
 @dataclass(frozen=True)
 class _Steady:
     """What :func:`steady_bar` reads for one candidate: its offsets' comparisons ((value,
-    comparison), the same starts as the baseline's) and the condition sets it may leave out
-    ((name, condition labels), :func:`_jittery_sets`)."""
+    comparison), the same starts as the baseline's), the condition sets it may leave out
+    ((name, condition labels), :func:`_jittery_sets`), the scored rows by condition
+    (:func:`_conditions`) and the baseline's comparison."""
 
     offsets: list[tuple[float, Any]]
     sets: list[tuple[str, list[str]]]
+    groups: dict[str, list[int]]
+    base_comp: Any
 
 
 def _jittery_sets(ctx: _Context, groups: dict[str, list[int]]) -> list[tuple[str, list[str]]]:
@@ -496,11 +499,7 @@ def _jittery_sets(ctx: _Context, groups: dict[str, list[int]]) -> list[tuple[str
 
 
 def steady_bar(
-    ctx: _Context,
-    c: CandidateResult,
-    steady: _Steady,
-    base_comp: Any,
-    scored: np.ndarray,
+    ctx: _Context, c: CandidateResult, steady: _Steady, scored: np.ndarray
 ) -> tuple[str, float, float, float] | None:
     """A claim that fails its jitter bar because some conditions jitter (a multistable row
     whose starts flip regime under a small step of the parameter moves the score by 50–100
@@ -514,11 +513,10 @@ def steady_bar(
     if c.comparison is None or not steady.sets:
         return None
     thr = ctx.settings.threshold
-    groups = _conditions(base_comp, scored)
-    sp = c.spec
+    sp, base_comp = c.spec, steady.base_comp
     best: tuple[float, tuple[str, float, float, float]] | None = None
     for name, labels in steady.sets:
-        gone = {r for lab in labels for r in groups.get(lab, [])}
+        gone = {r for lab in labels for r in steady.groups.get(lab, [])}
         keep = np.array([int(x) for x in scored.tolist() if int(x) not in gone], dtype=int)
         if not keep.size or len(gone) == 0:
             continue
@@ -577,10 +575,8 @@ def examine(
     out: dict[str, Robustness] = {}
     jittery = _jittery_sets(ctx, groups)
     for c in tested:
-        steady = _Steady(own_comps[c.effect], jittery)
-        out[c.effect] = _assess(
-            ctx, c, own[c.effect], groups, base, base_without, scored, gain(c), (steady, base_comp)
-        )
+        steady = _Steady(own_comps[c.effect], jittery, groups, base_comp)
+        out[c.effect] = _assess(ctx, c, own[c.effect], groups, base, base_without, scored, gain(c), steady)
         ctx.say("  " + out[c.effect].describe())
     ctx.lap("robustness", t0)
     return out
@@ -595,13 +591,12 @@ def _assess(
     base_without: dict[str, tuple[np.ndarray, float]],
     scored: np.ndarray,
     delta_bic: float,
-    steady: tuple[_Steady, Any] | None = None,
+    steady: _Steady | None = None,
 ) -> Robustness:
     """Steps 1–7 for one candidate, from the scores at its null and offsets (``null_pts``)
     and the baseline's with each condition left out (``base_without``: label -> (rows,
-    score)): its record; sets the candidate's honest error in place. ``steady``: the
-    offsets' comparisons and jittery condition sets, and the baseline's comparison, for
-    :func:`steady_bar`."""
+    score)): its record; sets the candidate's honest error in place. ``steady``: what
+    :func:`steady_bar` reads."""
     thr = ctx.settings.threshold
     # The candidate's own jitter, where the gain is measured: at its null (the offsets,
     # about a line) and at its fit (the refinement's evaluations near the best, about
@@ -613,9 +608,7 @@ def _assess(
     kappa = temper(thr, sigma_j)
     # Above the bar on the steady conditions alone, when every condition's is too high.
     found = (
-        steady_bar(ctx, c, steady[0], steady[1], scored)
-        if steady is not None and delta_bic < bar(thr, sigma_j)
-        else None
+        steady_bar(ctx, c, steady, scored) if steady is not None and delta_bic < bar(thr, sigma_j) else None
     )
     if found is not None:
         kappa = temper(thr, found[3])
