@@ -1,5 +1,5 @@
 """Writes benches/matrices/development.json and development2.json, the held-out matrices (heldout.json,
-heldout2.json, heldout3.json, heldout4.json, heldout5.json) and the strengths scan: deterministic, no
+heldout2.json to heldout7.json) and the strengths scan: deterministic, no
 randomness.
 
     python benches/matrices/make_matrices.py benches/matrices
@@ -169,6 +169,14 @@ HELDOUT5 = HELDOUT2 | {"seed0": 8001, "start0": 701, "flip": 4, "prefix": "q"}
 #: (``robustness.steady_bar``), developed on ``development2``.
 HELDOUT6 = HELDOUT2 | {"seed0": 9001, "start0": 801, "flip": 5, "prefix": "r"}
 
+#: The seventh held-out matrix: the same strengths on new seeds and starts (flip 6: the
+#: arrangement of the second matrix, flip 0, on seeds 9501–9538 and starts 901–938). Its cases
+#: are named t00–t37. Committed before its first run, to judge the release whose screening
+#: probes an effect that grows from nothing twice, whose later round probes only what could
+#: matter on top of the choice and whose profile errors are read on a resolved profile,
+#: developed on ``development2``.
+HELDOUT7 = HELDOUT2 | {"seed0": 9501, "start0": 901, "flip": 6, "prefix": "t"}
+
 
 #: The strengths scan, a development matrix (it may be tuned on): the single effects the two
 #: first matrices left below detection (their truth gains less than the claim threshold,
@@ -319,6 +327,7 @@ def main() -> None:
         ("development2", DEVELOPMENT2),
         ("heldout5", HELDOUT5),
         ("heldout6", HELDOUT6),
+        ("heldout7", HELDOUT7),
     ):
         m = build(spec, matrix)
         (out / f"{matrix}.json").write_text(json.dumps(m, indent=1, ensure_ascii=False) + "\n")
