@@ -12,6 +12,7 @@ wall friction 0.3 under ``select=True, parameters=True``, is the first pair of
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import polars as pl
@@ -563,3 +564,151 @@ def test_a_fit_at_the_upper_edge_of_its_range_is_refitted_on_a_wider_one() -> No
     finally:
         rf.refine = orig
     assert back.spec is roll and back.value == 0.2 and "a wider one diverges" in back.note
+
+
+def test_a_later_round_probes_only_what_could_matter_on_top_of_the_choice() -> None:
+    """Without ``select`` a later round keeps round 0's signature for a candidate near
+    nothing in round 0 whose round-0 signature projected on the residuals the choice leaves
+    is near nothing too (both below REUSE_BELOW × threshold): no probe for it, its screening
+    that projection. Every other candidate is probed on top of the choice, in one pool; with
+    no round 0 to reuse (or another probe value there) every candidate is probed."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from pmill_rs.diagnosis import screening
+    from pmill_rs.diagnosis.candidates import spec_for
+
+    model = pmill_rs.Model.paper()
+    rows = [0, 1, 2, 3]
+    residual = [1.0, 2.0, 0.0, 0.0]  # what the choice so far leaves
+    table = pl.DataFrame(
+        {"row": rows, "residual": residual, "sigma_eff": [1.0] * 4, "prediction": [10.0, 10.0, 10.0, 10.0]}
+    )
+    base = SimpleNamespace(table=table, plain_chi2=5.0, chi2=5.0, fit=None)
+    # Each probe moves the rows by its effect's own pattern (per unit of its parameter).
+    moves = {
+        "rolling_resistance": [0.5, 1.0, 0.0, 0.0],
+        "floor_friction": [0.0, 0.0, 0.0, 3.0],
+        "viscous_drag": [0.0] * 4,
+    }
+    calls: list[list[str]] = []
+
+    def comparisons(models: list) -> list:
+        calls.append([next(iter(m.effects)) for m in models])
+        out = []
+        for m in models:
+            ((name, params),) = m.effects.items()
+            x = next(iter(params.values()))
+            out.append(
+                SimpleNamespace(
+                    table=pl.DataFrame({"row": rows, "prediction": [10.0 + x * d for d in moves[name]]})
+                )
+            )
+        return out
+
+    said: list[str] = []
+    ctx = SimpleNamespace(
+        settings=SimpleNamespace(select=False, threshold=10.0),
+        disc=SimpleNamespace(estimated=True),
+        say=said.append,
+        lap=lambda *a: None,
+        score=lambda comp, scored: base,
+        comparisons=comparisons,
+    )
+    specs = [spec_for(model, e) for e in ("viscous_drag", "rolling_resistance", "floor_friction")]
+
+    def round0(sp, sig: list[float], lin: float) -> SimpleNamespace:
+        return SimpleNamespace(spec=sp, signature=np.array(sig), linear_delta_chi2=lin, probe=sp.probe)
+
+    reuse = {
+        "viscous_drag": round0(specs[0], [0.0, 0.0, 7.0, 0.0], 1.0),  # near nothing in both: kept
+        "rolling_resistance": round0(specs[1], [1.0, 2.0, 0.0, 0.0], 1.0),  # projects 5 now: probed
+        "floor_friction": round0(specs[2], [0.0, 0.0, 0.0, 0.0], 8.0),  # screened 8 in round 0: probed
+    }
+    scored = np.array(rows)
+    current_comp = SimpleNamespace(used=None)
+    got = screening.screen(ctx, model, specs, "with wall_damping", scored, current_comp, reuse)
+    assert got[1] is current_comp and calls == [["rolling_resistance", "floor_friction"]]
+    res = {c.effect: c for c in got[3]}
+    assert res["viscous_drag"].signature is reuse["viscous_drag"].signature
+    assert res["viscous_drag"].linear_delta_chi2 == 0.0  # its signature misses the residual rows
+    # The probed ones read their own probes: the rolling resistance's signature is its move.
+    assert res["rolling_resistance"].signature.tolist() == pytest.approx([0.5, 1.0, 0.0, 0.0])
+    assert res["rolling_resistance"].linear_delta_chi2 == pytest.approx(5.0)
+    assert res["floor_friction"].linear_delta_chi2 == 0.0
+    assert "2 model variants; viscous_drag by their round-0 signatures" in said[0]
+    # Without round 0's screening, or with another probe value there, everything is probed.
+    calls.clear()
+    screening.screen(ctx, model, specs, "with wall_damping", scored, current_comp, None)
+    assert calls == [["viscous_drag", "rolling_resistance", "floor_friction"]]
+    other = dataclasses.replace(specs[0], probe=2 * specs[0].probe)
+    assert not screening.reusable(reuse, other, scored) and screening.reusable(reuse, specs[0], scored)
+    assert not screening.reusable(reuse, specs[0], np.arange(3))  # other scored rows
+    assert screening.REUSE_BELOW == 0.25
+
+
+def test_round_0_screens_an_effect_that_grows_from_nothing_by_the_better_of_two_probes() -> None:
+    """A strong effect's signature can change shape between its null and its value, so the
+    small probe alone may miss it (development2 p05: a rolling resistance 0.3 screened 1.3 at
+    0.05 and 11.1 at 0.1). Round 0 probes an effect that grows from nothing at its probe and
+    at SECOND_PROBE_SHARE of its range, and screens it by the secant that fits better (its
+    value, error and signature that secant's, its ``probe`` the value read); an effect with
+    a null inside its range (the wall friction) is probed once. A later round probes each at
+    the value round 0 read."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from pmill_rs.diagnosis import screening
+    from pmill_rs.diagnosis.candidates import spec_for
+
+    model = pmill_rs.Model.paper()
+    rows = [0, 1, 2]
+    table = pl.DataFrame(
+        {"row": rows, "residual": [0.0, 0.0, 2.0], "sigma_eff": [1.0] * 3, "prediction": [10.0] * 3}
+    )
+    base = SimpleNamespace(table=table, plain_chi2=4.0, chi2=4.0, fit=None)
+    roll, wall = spec_for(model, "rolling_resistance"), spec_for(model, "wall_friction")
+    second = screening.SECOND_PROBE_SHARE * roll.upper
+    calls: list[list[tuple[str, float]]] = []
+
+    def predictions(name: str, x: float) -> list[float]:
+        if name == "rolling_resistance":  # moves row 0 up to the probe, row 2 beyond it
+            return [10.0 + x, 10.0, 10.0 + 20.0 * max(x - roll.probe, 0.0)]
+        return [10.0, 10.0 + (x - wall.null), 10.0]
+
+    def comparisons(models: list) -> list:
+        out, call = [], []
+        for m in models:
+            if not m.effects:
+                out.append(SimpleNamespace(table=pl.DataFrame({"row": rows, "prediction": [10.0] * 3})))
+                call.append(("baseline", math.nan))
+                continue
+            ((name, params),) = m.effects.items()
+            x = params.get("coefficient", params.get("friction"))
+            call.append((name, x))
+            out.append(SimpleNamespace(table=pl.DataFrame({"row": rows, "prediction": predictions(name, x)})))
+        calls.append(call)
+        return out
+
+    ctx = SimpleNamespace(
+        settings=SimpleNamespace(select=False, threshold=10.0),
+        disc=SimpleNamespace(estimated=True),
+        say=lambda *a: None,
+        lap=lambda *a: None,
+        score=lambda comp, scored: base,
+        comparisons=comparisons,
+    )
+    got = screening.screen(ctx, model, [roll, wall], "baseline", np.array(rows), None)
+    assert [x for _, x in calls[0][1:]] == [roll.probe, second, wall.probe]
+    res = {c.effect: c for c in got[3]}
+    r = res["rolling_resistance"]
+    # The first secant moves row 0 only (Δχ² 0); the second, per unit, (1, 0, 20 (x − probe) / x).
+    s2 = 20.0 * (second - roll.probe) / second
+    assert r.signature.tolist() == pytest.approx([1.0, 0.0, s2])
+    assert r.probe == second and r.linear_delta_chi2 == pytest.approx((2 * s2) ** 2 / (1 + s2**2))
+    assert res["wall_friction"].probe == wall.probe and res["wall_friction"].linear_delta_chi2 == 0.0
+    assert screening.probes(roll) == [roll.probe, second] and screening.probes(wall) == [wall.probe]
+    assert screening.probes(roll, {"rolling_resistance": r}, later=True) == [second]
+    assert screening.probes(roll, None, later=True) == [roll.probe]

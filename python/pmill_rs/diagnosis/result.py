@@ -52,6 +52,9 @@ class CandidateResult:
     linear_value: float
     linear_error: float
     linear_delta_chi2: float
+    probe: float = math.nan
+    """The parameter value of the probe the screening read (the spec's probe, or its second
+    probe when that secant fits better: :func:`pmill_rs.diagnosis.screening.probes`)."""
     # refinement
     refined: bool = False
     value: float = math.nan

@@ -52,73 +52,173 @@ def screen(
     label: str,
     scored: np.ndarray | None,
     current_comp: Comparison | None,
+    reuse: dict[str, CandidateResult] | None = None,
 ) -> tuple[_Score, Comparison, np.ndarray, list[CandidateResult]]:
     """1. The baseline of the round (``current``, the model so far) and 2. the screening of
     ``round_specs`` on top of it: (its score, its comparison, the scored rows, one
     :class:`CandidateResult` per spec with its signature and linear fit). ``scored``: the
-    rows of round 0 (None in round 0: those the baseline predicts)."""
-    say, select, disc = ctx.say, ctx.settings.select, ctx.disc
+    rows of round 0 (None in round 0: those the baseline predicts). ``reuse``: round 0's
+    screening by effect, in a later round whose baseline is ``current_comp``: a candidate
+    that screened below :data:`REUSE_BELOW` there, and whose round-0 signature projected on
+    this round's residuals does too, keeps that projection without a probe of its own
+    (:func:`reusable`); the others are probed on top of the choice."""
     t_round = time.perf_counter()
-    # 1. baseline and 2. screening, in one pool.
-    say(f"{label}: screening of {len(round_specs)} candidates ({1 + len(round_specs)} model variants)")
-    probes = [_spec_model(current, s, s.probe) for s in round_specs]
-    # The model so far was simulated already as the last round's fit (same model, same
-    # starts: the same predictions); only the probes are new.
-    comps = (
-        [current_comp, *ctx.comparisons(probes)]
-        if current_comp is not None
-        else ctx.comparisons([current, *probes])
-    )
-    base_comp = comps[0]
+    kept = {sp.effect: reuse[sp.effect] for sp in round_specs if reusable(reuse, sp, scored)}
+    plan: list[tuple[Spec, float]] = []
+    if current_comp is None or not kept:
+        kept = {}
+        plan = [(sp, x) for sp in round_specs for x in probes(sp, reuse, later=current_comp is not None)]
+        # 1. baseline and 2. screening, in one pool. The model so far was simulated already
+        # as the last round's fit (same model, same starts: the same predictions).
+        ctx.say(
+            f"{label}: screening of {len(round_specs)} candidates"
+            f" ({int(current_comp is None) + len(plan)} model variants)"
+        )
+        models = [_spec_model(current, sp, x) for sp, x in plan]
+        comps = (
+            [current_comp, *ctx.comparisons(models)]
+            if current_comp is not None
+            else ctx.comparisons([current, *models])
+        )
+        base_comp, probed = comps[0], comps[1:]
+    else:
+        base_comp, probed = current_comp, []
     if scored is None:
         scored = base_comp.used["row"].to_numpy()
-    base = ctx.score(base_comp, scored)
-    n = int(scored.size)
+    lin = _Linear(ctx, base_comp, scored)
+    if kept:
+        # A candidate the round-0 signature says is near nothing here either keeps it; the
+        # rest are probed on top of the choice (the choice can change their signatures:
+        # a wall friction's screened 11 → 5 by its round-0 signature, 19 probed on a wall
+        # dashpot 2.3× the model's, in the small pair case).
+        below = REUSE_BELOW * ctx.settings.threshold
+        kept = {
+            e: c for e, c in kept.items() if max(c.linear_delta_chi2, lin.fit(c.signature, c.spec)[2]) < below
+        }
+        plan = [(sp, x) for sp in round_specs if sp.effect not in kept for x in probes(sp, reuse, later=True)]
+        ctx.say(
+            f"{label}: screening of {len(round_specs)} candidates ({len(plan)} model variants; "
+            f"{', '.join(sorted(kept)) or 'none'} by their round-0 signatures, near nothing in both)"
+        )
+        probed = ctx.comparisons([_spec_model(current, sp, x) for sp, x in plan])
     ctx.lap("screening", t_round)
-    if n == 0:
-        raise invalid("measurements", "no predicted rows", "the model predicts none of the measurement rows")
-    bt = base.table.filter(pl.col("row").is_in(scored.tolist()))
-    r_vec = bt["residual"].to_numpy()
-    s_vec = bt["sigma_eff"].to_numpy()
-    s_fit = s_vec
-    p_base = bt["prediction"].to_numpy()
-    if select and base.fit is not None:
-        # With the selection, signatures are weighed at the prior-centre discrepancy,
-        # not at the scales fitted to the model so far: a scale inflated by a misfit (a
-        # restitution 20 % off before the wall damping is found) would hide the very
-        # signature that removes it, and the later rounds would not see it.
-        s_vec = _prior_sigma(bt, base.fit.prior)
-    results: list[CandidateResult] = []
-    for s, comp in zip(round_specs, comps[1:]):
+    # Each spec's secants (probe value, signature); it screens by the one that fits best.
+    secants: dict[str, list[tuple[float, np.ndarray]]] = {}
+    for (sp, x), comp in zip(plan, probed):
         pp = dict(zip(comp.table["row"].to_list(), comp.table["prediction"].to_list()))
         p_probe = np.array([np.nan if pp.get(r) is None else pp[r] for r in scored.tolist()], dtype=float)
-        dtheta = (s.probe - s.null) if s.null is not None else 1.0
-        sig = (p_probe - p_base) / dtheta
-        ok = np.isfinite(sig)
-        a, err, dchi = _linear_fit(sig[ok], r_vec[ok], s_vec[ok], s, clip=select)
-        # The same projection at the scales fitted to the model so far: the first-order
-        # score gain the probabilities use for a set never refined.
-        dchi_fit = _linear_fit(sig[ok], r_vec[ok], s_fit[ok], s, clip=True)[2] if select else dchi
-        lin = (s.null + a) if s.null is not None else (s.probe if a > 0 else math.nan)
+        dtheta = (x - sp.null) if sp.null is not None else 1.0
+        secants.setdefault(sp.effect, []).append((x, (p_probe - lin.p_base) / dtheta))
+    for e, c in kept.items():
+        secants[e] = [(c.probe, c.signature)]
+    results: list[CandidateResult] = []
+    for sp in round_specs:
+        fits = [(x, sig, lin.fit(sig, sp)) for x, sig in secants[sp.effect]]
+        # The better secant (the first on a tie): a strong effect whose signature changes
+        # shape on the way from its null screens by the second probe.
+        x_used, sig, (a, err, dchi, dchi_fit) = max(
+            fits, key=lambda f: f[2][2] if math.isfinite(f[2][2]) else -1.0
+        )
+        value = (sp.null + a) if sp.null is not None else (sp.probe if a > 0 else math.nan)
         note = (
             ""
-            if s.null is not None
-            else f"switch amplitude {a:.2g} ± {err:.2g} (1 = the effect at {s.probe:.3g})"
+            if sp.null is not None
+            else f"switch amplitude {a:.2g} ± {err:.2g} (1 = the effect at {sp.probe:.3g})"
         )
         results.append(
             CandidateResult(
-                effect=s.effect,
-                path=s.path,
-                spec=s,
+                effect=sp.effect,
+                path=sp.path,
+                spec=sp,
                 signature=sig,
-                linear_value=lin,
-                linear_error=err if s.null is not None else math.nan,
+                linear_value=value,
+                linear_error=err if sp.null is not None else math.nan,
                 linear_delta_chi2=dchi,
+                probe=x_used,
                 note=note,
-                base_chi2=base.plain_chi2,
-                n=n,
-                base_score=base.chi2 if disc.estimated else math.nan,
+                base_chi2=lin.base.plain_chi2,
+                n=lin.n,
+                base_score=lin.base.chi2 if ctx.disc.estimated else math.nan,
                 linear_delta_score=dchi_fit,
             )
         )
-    return base, base_comp, scored, results
+    return lin.base, base_comp, scored, results
+
+
+#: A candidate that grows from nothing (a friction, a drag, a rolling resistance, an
+#: adhesion: :attr:`~pmill_rs.diagnosis.candidates.Spec.grows_from_nothing`) is probed in
+#: round 0 at its probe and at this share of its search range too, and screened by the
+#: secant that fits better. The other implementation's rolling resistance 0.3 screened 1.3
+#: at the probe 0.05 (fitted 0.06: the small probe's signature has another shape) and 11.1
+#: (0.35) at 0.1; a viscous drag 0.3, 2.1 at 0.05 and 15.1 (0.27) at 0.15 (development2
+#: p05, p09). It costs one variant more per such candidate.
+SECOND_PROBE_SHARE = 0.5
+
+
+def probes(sp: Spec, reuse: dict[str, CandidateResult] | None = None, later: bool = False) -> list[float]:
+    """The values ``sp`` is probed at: in round 0 its probe, and for an effect that grows from
+    nothing also :data:`SECOND_PROBE_SHARE` of its range; in a ``later`` round the one round 0
+    screened it by (``reuse``: round 0's screening), else its probe."""
+    if later:
+        used = reuse[sp.effect].probe if reuse and sp.effect in reuse else math.nan
+        return [used if math.isfinite(used) else sp.probe]
+    out = [sp.probe]
+    if sp.grows_from_nothing:
+        second = sp.null + SECOND_PROBE_SHARE * (sp.upper - sp.null)
+        if second != sp.probe:
+            out.append(second)
+    return out
+
+
+#: A later round without ``select`` keeps a candidate's round-0 signature (no probe) when it
+#: screened below this share of the claim threshold in round 0 and does so on this round's
+#: residuals too: the quarter below which no candidate is refined in any round
+#: (:func:`pmill_rs.diagnosis.selection.one_round`). Only such a candidate is left unprobed.
+REUSE_BELOW = 0.25
+
+
+class _Linear:
+    """The round's baseline score over the scored rows and the screening's linear projection
+    of its residuals on a signature."""
+
+    def __init__(self, ctx: _Context, base_comp: Comparison, scored: np.ndarray) -> None:
+        self.base = base = ctx.score(base_comp, scored)
+        self.n = int(scored.size)
+        if self.n == 0:
+            raise invalid(
+                "measurements", "no predicted rows", "the model predicts none of the measurement rows"
+            )
+        bt = base.table.filter(pl.col("row").is_in(scored.tolist()))
+        self.r_vec = bt["residual"].to_numpy()
+        self.s_vec = self.s_fit = bt["sigma_eff"].to_numpy()
+        self.p_base = bt["prediction"].to_numpy()
+        self.select = ctx.settings.select
+        if self.select and base.fit is not None:
+            # With the selection, signatures are weighed at the prior-centre discrepancy,
+            # not at the scales fitted to the model so far: a scale inflated by a misfit (a
+            # restitution 20 % off before the wall damping is found) would hide the very
+            # signature that removes it, and the later rounds would not see it.
+            self.s_vec = _prior_sigma(bt, base.fit.prior)
+
+    def fit(self, sig: np.ndarray, sp: Spec) -> tuple[float, float, float, float]:
+        """(offset or amplitude, its error, Δχ², the same Δχ² at the scales fitted to the
+        model so far: the first-order score gain the probabilities use for a set never
+        refined) of :func:`_linear_fit` for signature ``sig``."""
+        ok = np.isfinite(sig)
+        a, err, dchi = _linear_fit(sig[ok], self.r_vec[ok], self.s_vec[ok], sp, clip=self.select)
+        dchi_fit = (
+            _linear_fit(sig[ok], self.r_vec[ok], self.s_fit[ok], sp, clip=True)[2] if self.select else dchi
+        )
+        return a, err, dchi, dchi_fit
+
+
+def reusable(reuse: dict[str, CandidateResult] | None, spec: Spec, scored: np.ndarray | None) -> bool:
+    """Round 0's screening of ``spec``'s effect holds a signature for it: probed at the same
+    null and probe value, over the same scored rows. That signature is the derivative of the
+    predictions at the baseline, the Jacobian column a Gauss–Newton step (or orthogonal
+    matching pursuit) projects the residuals a choice leaves on."""
+    if not reuse or spec.effect not in reuse or scored is None:
+        return False
+    c = reuse[spec.effect]
+    same = (c.spec.param, c.spec.null, c.spec.probe) == (spec.param, spec.null, spec.probe)
+    return same and c.signature is not None and c.signature.size == scored.size
