@@ -91,6 +91,45 @@ def test_profile_error_of_a_parabola_is_its_tempered_half_width() -> None:
     assert rb.profile_error(edge, 1.0, 1.0) is None
 
 
+def test_an_unresolved_profile_gives_way_to_the_chords_of_the_evaluations() -> None:
+    """Evaluations near the best that lie within the jitter of one another give the jitter's
+    curvature, and κ / a can exceed the search range (heldout6 r01: ± 9.8 on [0.05, 1.5]).
+    Such a profile is not resolved, and the error is read from the chords instead: S = 1000
+    (x − 0.4)² + 10 with jitter on the five points near the best, whose own parabola says
+    0.139; the evaluations beyond the jitter bound the ΔS = κ half-width √(κ / 1000) within
+    5 %. A resolved parabola keeps its own error; a best at an end of the evaluations has no
+    chord error (its value is a bound)."""
+    a, sigma_j = 1000.0, 2.0
+    near = [0.36, 0.38, 0.40, 0.42, 0.44]
+    noise = [-1.2, -0.3, 0.3, -0.3, -1.2]
+    far = [0.0, 0.1, 0.2, 0.6, 0.7, 0.8, 1.0]
+    pts = [(x, a * (x - 0.4) ** 2 + n + 10.0) for x, n in zip(near, noise)]
+    pts += [(x, a * (x - 0.4) ** 2 + 10.0) for x in far]
+    c = _cand(LINEAR, 0.4, pts)
+    kappa = rb.temper(10.0, sigma_j)
+    narrow = rb._profile(c, rb.profile_window(sigma_j))
+    assert narrow is not None and narrow.us == tuple(near)  # the far points lie beyond the window
+    assert not rb.resolved(narrow, sigma_j, kappa)
+    old = rb.vertex_error(narrow.a, narrow.b, narrow.xtx_inv * sigma_j**2, kappa)
+    assert old > 4 * math.sqrt(kappa / a)
+    got = rb.profile_error(c, sigma_j, kappa)
+    assert got == rb.chord_error(c, sigma_j, kappa) and got == pytest.approx(math.sqrt(kappa / a), rel=0.05)
+    # Each chord: |Δu| √(κ / (ΔS − 2√2 σ_J)) from the best (x = 0.38, S 10.1); the smallest.
+    s_b = 1000 * 0.02**2 - 0.3 + 10.0
+    chords = [
+        abs(x - 0.38) * math.sqrt(kappa / (a * (x - 0.4) ** 2 + 10.0 - s_b - 2 * math.sqrt(2) * sigma_j))
+        for x in far
+    ]
+    assert got == pytest.approx(min(chords), rel=1e-12) and min(chords) == chords[1]  # x = 0.1
+    # A clean parabola is resolved and keeps its vertex error.
+    clean = _cand(LINEAR, 0.4, [(x, a * (x - 0.4) ** 2 + 10.0) for x in near + far])
+    p = rb._profile(clean, rb.profile_window(1e-9))
+    assert rb.resolved(p, 1e-9, 1.0) and rb.profile_error(clean, 1e-9, 1.0) == pytest.approx(1 / math.sqrt(a))
+    # A best at the end of the evaluations: no chord.
+    edge = _cand(LINEAR, 1.0, [(x, 1000 * (1 - x) ** 2) for x in (0.2, 0.5, 0.8, 0.9, 1.0)])
+    assert rb.chord_error(edge, sigma_j, kappa) is None
+
+
 def test_offsets_stay_in_the_range_and_near_the_null() -> None:
     c = _cand(LINEAR, 0.1, [], linear_error=0.5)
     xs = rb._offsets(c)
@@ -185,6 +224,48 @@ def test_a_passing_candidate_is_not_claimed_by_elimination() -> None:
     )
     assert "gains more (ΔBIC 24.0 against 15.0) but is not robust (without 6 balls" in text
     assert text.endswith("the data do not tell them apart")
+
+
+def test_a_failed_rival_that_gains_nearly_as_much_makes_the_claim_a_or_b() -> None:
+    """development2 p05: viscous drag passes at ΔBIC 29.5; rolling resistance gains 25.1 at
+    the end of its range but stands 1.4 errors from its null. Within the "A or B" margin,
+    max(6, 2√2 σ_J), below the lead, the failed rival is named beside it (near_failed); one
+    further below, one that passed (an ordinary alternative) or one that gains more (outranked)
+    is not near_failed's."""
+    from pmill_rs.diagnosis.verdict import _describe
+
+    roll = Spec("rolling_resistance", "coefficient", 0.0, 0.05, 0.0, 0.4, False)
+    floor = Spec("floor_friction", "friction", 0.0, 0.6, 0.0, 2.0, False)
+    lead = _cand(LINEAR, 0.388, [], delta_bic=29.5, error=0.072)
+    rival = _cand(roll, 0.4, [], delta_bic=25.1, error=0.28)
+    far = _cand(floor, 2.0, [], delta_bic=15.9, error=0.003)
+    for c in (lead, rival, far):
+        c.path = c.spec.path
+        c.robustness = rb.Robustness(c.effect, 1.0, 1.0)
+    rival.robustness.reasons.append("1.4 errors from its null (< 2)")
+    far.robustness.reasons.append("0.1 errors from its null (< 2)")
+    robust = {c.effect: c.robustness for c in (lead, rival, far)}
+    gain = lambda c: c.delta_bic  # noqa: E731
+    tested = [lead, rival, far]
+    assert rb.near_failed(lead, tested, robust, gain) == [rival]
+    assert rb.outranked(lead, tested, gain) == []
+    # A jittery lead widens the margin: 2√2 σ_J = 14.1 at σ_J 5 reaches the floor friction too.
+    robust[lead.effect] = rb.Robustness(lead.effect, 5.0, 5.0)
+    assert rb.near_failed(lead, tested, robust, gain) == [rival, far]
+    robust[lead.effect] = lead.robustness
+    # One that passed is an ordinary alternative, not near_failed's.
+    rival.robustness.reasons.clear()
+    assert rb.near_failed(lead, tested, robust, gain) == [] and rb.alternatives(
+        lead, tested, robust, gain
+    ) == [rival]
+    rival.robustness.reasons.append("1.4 errors from its null (< 2)")
+    lead.alternatives = [rival.effect]
+    text = _describe(lead, lead.value, lead.error, tested)
+    assert (
+        " — or rolling_resistance (rolling_resistance.coefficient = 0.4 ± 0.28), which gains nearly as much"
+        " (ΔBIC 25.1 against 29.5) but is not robust (1.4 errors from its null (< 2)): the data do not tell"
+        " them apart" in text
+    )
 
 
 def test_a_candidate_that_failed_is_credited_no_probability() -> None:

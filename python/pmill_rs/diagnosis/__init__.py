@@ -58,8 +58,8 @@ How it works
        temper the probabilities use. One that fails is "not distinguishable from nothing",
        with its numbers; two that pass within 2√2 σ_J of each other are "A or B"
        (:attr:`Diagnosis.alternatives`), with the drop test that would separate them, and
-       one that passes while one that gains more fails is "A or B" with it too (nothing is
-       claimed by elimination).
+       one that passes while one that gains more, or nearly as much, fails is "A or B" with
+       it too (nothing is claimed by elimination).
        Drop tests keep their own weight: their discrepancy is held at its prior centre
        (:mod:`pmill_rs.discrepancy`), so a mill row cannot overrule one.
     4. *Verdict* (``discrepancy="estimated"``, the default): every score is the

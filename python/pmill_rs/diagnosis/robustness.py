@@ -59,7 +59,8 @@ numbers (:attr:`Robustness.reasons`). Two candidates that both pass and whose ga
 within :data:`ALTERNATIVE_BAR` × σ_J (at least ``NOT_DECISIVELY_BETTER``) of each other are
 "A or B": the data do not tell them apart (:func:`alternatives`). Nor is a candidate that
 passes claimed by elimination: one tested beside it that gains more but failed is "A or B"
-with it too (:func:`outranked`).
+with it too (:func:`outranked`), and so is one that failed but gains within that margin
+below it (:func:`near_failed`).
 
 Cost: :data:`OFFSETS` model variants per candidate tested (:data:`TESTED` per round, or
 :data:`TESTED_NEAR` when the third gains within the "not decisively better" margin of the
@@ -95,9 +96,13 @@ __all__ = [
     "temper",
     "jitter",
     "profile_error",
+    "resolved",
+    "chord_error",
+    "PROFILE_RESOLVED",
     "examine",
     "alternatives",
     "outranked",
+    "near_failed",
     "to_test",
     "steady_bar",
 ]
@@ -319,14 +324,69 @@ def fit_residuals(c: CandidateResult, sigma_j: float) -> tuple[float, int]:
     return (p.residual_ss, p.dof) if p is not None else (0.0, 0)
 
 
+#: The parabola of a profile gives the error only when it is resolved: it rises across the
+#: half-span of its evaluations by at least max(κ, PROFILE_RESOLVED σ_J), and its vertex lies
+#: within them. Otherwise the evaluations near the best lie within the jitter of one another
+#: (the curvature fitted to them is the jitter's, and κ / a can exceed the search range:
+#: heldout6 r01's wall friction 0.33 came with ± 9.8 on [0.05, 1.5] while its null, 0.65,
+#: scored 70 higher), or the profile is not a parabola there (development2 p04: a long
+#: shallow slope from the null and a steep rise beyond the best put the vertex past the end
+#: of the range, ± 1.2 on [0, 0.4]), and :func:`chord_error` reads the error instead.
+PROFILE_RESOLVED = 4.0
+
+
+def resolved(p: _Profile | None, sigma_j: float, kappa: float) -> bool:
+    """The profile's parabola is convex, its vertex within its evaluations, and it rises
+    across their half-span by max(κ, :data:`PROFILE_RESOLVED` σ_J)."""
+    if p is None or not p.a > 0 or not p.us:
+        return False
+    lo, hi = min(p.us), max(p.us)
+    half = 0.5 * (hi - lo)
+    return lo <= -p.b / (2.0 * p.a) <= hi and p.a * half * half >= max(kappa, PROFILE_RESOLVED * sigma_j)
+
+
+def chord_error(c: CandidateResult, sigma_j: float, kappa: float) -> float | None:
+    """The error read from the evaluations themselves when the profile's parabola is not
+    resolved: each evaluation whose score stands above the best one by ΔS, less the jitter
+    of the difference of the two (2√2 σ_J, two standard deviations), by at least 4κ (beyond
+    the 2σ level of the tempered score), bounds the half-width: a parabola through the best
+    and it has the ΔS = κ half-width |Δu| √(κ / (ΔS − 2√2 σ_J)). The smallest such bound, in
+    the parameter's unit at the best; None when no evaluation stands that far above it. For a
+    parabolic profile every bound is its half-width; where the profile flattens further out
+    (a discrepancy absorbing the misfit) the nearest ones bound it."""
+    sp = c.spec
+    points = getattr(c, "error_points", None) or c.fit_points
+    pts = [(sp.to_u(x), s) for x, s in points if math.isfinite(s) and sp.lower <= x <= sp.upper]
+    if len(pts) < 2:
+        return None
+    u_b, s_b = min(pts, key=lambda p: p[1])
+    if not (min(u for u, _ in pts) < u_b < max(u for u, _ in pts)):
+        return None  # a best at an end of the evaluations: a bound, whose error is the range's
+    allowance = 2.0 * math.sqrt(2.0) * sigma_j
+    bounds = [
+        abs(u - u_b) * math.sqrt(kappa / (s - s_b - allowance))
+        for u, s in pts
+        if s - s_b - allowance >= 4.0 * kappa and u != u_b
+    ]
+    if not bounds:
+        return None
+    return min(bounds) * sp.dx_du(min(max(u_b, 0.0), 1.0))
+
+
 def profile_error(c: CandidateResult, sigma_j: float, kappa: float) -> float | None:
     """The error of the candidate's value from the profile of its score, tempered: a least
     squares parabola S ≈ a u² + b u + c through the evaluations near the best one (on the
     unit search axis), the error √(κ / a + var(u₀)) — the ΔS = κ half-width, plus the
     vertex's own uncertainty with the score's jitter σ_J as the scatter (delta method on
-    the coefficients) — in the parameter's unit. None without four such evaluations on
-    both sides of the best, or without a convex parabola."""
+    the coefficients) — in the parameter's unit, when that parabola is :func:`resolved`;
+    else :func:`chord_error`, or the parabola's when no evaluation bounds it. None without
+    four evaluations on both sides of the best, or without a convex parabola, when no chord
+    bounds it either."""
     p = _profile(c, profile_window(sigma_j))
+    if not resolved(p, sigma_j, kappa):
+        chord = chord_error(c, sigma_j, kappa)
+        if chord is not None:
+            return chord
     if p is None or not p.a > 0:
         return None
     err_u = vertex_error(p.a, p.b, p.xtx_inv * sigma_j**2, kappa)
@@ -701,4 +761,32 @@ def outranked(lead: CandidateResult, tested: list[CandidateResult], gain: Any) -
         c
         for c in tested
         if c is not lead and c.robustness is not None and not c.robustness.passes and gain(c) > gain(lead)
+    ]
+
+
+def near_failed(
+    lead: CandidateResult, tested: list[CandidateResult], robust: dict[str, Robustness], gain: Any
+) -> list[CandidateResult]:
+    """The tested candidates that failed the robustness stage and gain no more than ``lead``
+    but within the margin of :func:`alternatives` below it (in ``tested``'s order). The lead
+    does not fit the data better than such a rival beyond the score's jitter, and the rival's
+    failure (an error too wide to stand clear of its null, a condition that carries it) says
+    it cannot be claimed alone, not that the data prefer the lead: the verdict is "lead or
+    it". development2 p05 (rolling resistance 0.3): viscous drag passed at ΔBIC 29.5,
+    rolling resistance gained 25.1 at the end of its range and stood 1.4 errors from its
+    null; the drag alone was claimed."""
+    from .verdict import NOT_DECISIVELY_BETTER
+
+    r0 = robust.get(lead.effect)
+    if r0 is None:
+        return []
+    margin = max(NOT_DECISIVELY_BETTER, ALTERNATIVE_BAR * r0.jitter)
+    return [
+        c
+        for c in tested
+        if c is not lead
+        and c.robustness is not None
+        and not c.robustness.passes
+        and gain(c) <= gain(lead)
+        and gain(lead) - gain(c) < margin
     ]

@@ -50,12 +50,15 @@ def one_round(
     scored: np.ndarray | None,
     min_lead: float | None,
     current_comp: Comparison | None = None,
+    reuse: dict[str, CandidateResult] | None = None,
 ) -> tuple[_Score, Comparison, np.ndarray, list[CandidateResult], list[CandidateResult]]:
     """Screen ``round_specs`` on top of ``current`` and refine the best few: (the round's
     baseline score and comparison, the scored rows, every candidate, those refined).
-    ``min_lead``: in a later round, the screened Δχ² below which none is refined."""
+    ``min_lead``: in a later round, the screened Δχ² below which none is refined.
+    ``reuse``: round 0's screening, whose signatures a later round projects on its own
+    residuals (:func:`~pmill_rs.diagnosis.screening.screen`)."""
     say, top, threshold = ctx.say, ctx.settings.top, ctx.settings.threshold
-    base, base_comp, scored, results = screen(ctx, current, round_specs, label, scored, current_comp)
+    base, base_comp, scored, results = screen(ctx, current, round_specs, label, scored, current_comp, reuse)
     order = sorted(results, key=lambda c: -c.linear_delta_chi2)
     say("screening: " + ", ".join(f"{c.effect} {c.linear_delta_chi2:.0f}" for c in order))
     # 3. refinement of the best few: a grid for all of them in one pool, then the brackets.
@@ -268,8 +271,11 @@ def forward(
         # or the whole threshold (without it: DEFAULT_LATER_LEAD).
         min_lead = None if step == 0 else threshold * (0.5 if select else DEFAULT_LATER_LEAD)
         current_comp = selected[-1].comparison if selected else None
+        # Without ``select`` a later round screens with round 0's signatures
+        # (:data:`REUSE_SIGNATURES`); what it refines is simulated on top of the choice.
+        reuse = {c.effect: c for c in rounds[0][2]} if step > 0 and not select and REUSE_SIGNATURES else None
         base_r, comp_r, scored_rows, results_r, chosen_r = one_round(
-            ctx, current, round_specs, label, scored_rows, min_lead, current_comp
+            ctx, current, round_specs, label, scored_rows, min_lead, current_comp, reuse
         )
         rounds.append((base_r, comp_r, results_r, chosen_r))
         gain = _gain(select)
@@ -312,6 +318,14 @@ DEFAULT_ROUNDS = 2
 #: jitter bar of 296, which made the diagnosis 1.7× as long); the pairs named on development2
 #: screened 14 and 12 in their second round.
 DEFAULT_LATER_LEAD = 1.0
+#: Without ``select`` a later round probes only what could matter on top of the choice: a
+#: candidate near nothing in round 0 whose round-0 signature (its predictions' derivative at
+#: the baseline) projected on the residuals the choice leaves is near nothing too keeps that
+#: projection (:data:`pmill_rs.diagnosis.screening.REUSE_BELOW`). The probes of the second
+#: round were 31 s of the own-model benchmark's 220 s (the second round cost 23–29 % in all,
+#: above the issue's bound of 20 %). With ``select`` every round probes every candidate on
+#: top of the choice (a mis-set parameter can change the others' signatures).
+REUSE_SIGNATURES = True
 
 
 def _gain(select: bool) -> Any:
@@ -359,12 +373,17 @@ def _robust_order(
     # the robustness stage is not evidence against the lead, and the lead is none against
     # it either (its own gain is the lower). The verdict is then "lead or it", not the lead.
     fragile = _robust.outranked(lead, tested, gain)
-    lead.alternatives = [c.effect for c in fragile] + [
-        c.effect for c in _robust.alternatives(lead, tested, robust, gain)
-    ]
-    for c in fragile:
+    # Nor is it claimed alone beside a rival that failed but fits as well within the jitter.
+    level = _robust.near_failed(lead, tested, robust, gain)
+    lead.alternatives = (
+        [c.effect for c in fragile]
+        + [c.effect for c in _robust.alternatives(lead, tested, robust, gain)]
+        + [c.effect for c in level]
+    )
+    for c in fragile + level:
+        how = "more" if c in fragile else "nearly as much"
         ctx.say(
-            f"  {c.effect} gains more (ΔBIC {gain(c):.1f} against {gain(lead):.1f}) but fails the robustness"
+            f"  {c.effect} gains {how} (ΔBIC {gain(c):.1f} against {gain(lead):.1f}) but fails the robustness"
             f" stage ({'; '.join(c.robustness.reasons)}): {lead.effect} is not claimed by elimination"
         )
     if lead.alternatives:

@@ -252,13 +252,17 @@ def _describe(c: CandidateResult, v: float, e: float, ranked: list[CandidateResu
         # this much, and the error is the parabola's at the range's end, not the data's.
         text += f" (at the end of its search range, {c.spec.upper:g}: a lower bound, its error the range's)"
     alts = [a for a in (ranked or []) if a.effect in c.alternatives]
-    # An alternative that gains more than the claim but failed the robustness stage: the
-    # claim stands only as "this or that", with the reason the other was not claimed.
+    # An alternative that gains more than the claim, or nearly as much, but failed the
+    # robustness stage: the claim stands only as "this or that", with the reason the other
+    # was not claimed.
     fragile = [a for a in alts if a.robustness is not None and not a.robustness.passes]
     alts = [a for a in alts if a not in fragile]
     if fragile:
+        # A failed rival that gains more, or nearly as much (within the jitter margin below
+        # the claim: robustness.near_failed).
         text += " — or " + " or ".join(
-            f"{a.effect} ({a.path} = {a.value:.4g} ± {a.error:.2g}), which gains more (ΔBIC {a.delta_bic:.1f}"
+            f"{a.effect} ({a.path} = {a.value:.4g} ± {a.error:.2g}), which gains"
+            f" {'more' if a.delta_bic > c.delta_bic else 'nearly as much'} (ΔBIC {a.delta_bic:.1f}"
             f" against {c.delta_bic:.1f}) but is not robust ({'; '.join(a.robustness.reasons)})"
             for a in fragile
         )
