@@ -651,11 +651,12 @@ def test_a_later_round_probes_only_what_could_matter_on_top_of_the_choice() -> N
 def test_round_0_screens_an_effect_that_grows_from_nothing_by_the_better_of_two_probes() -> None:
     """A strong effect's signature can change shape between its null and its value, so the
     small probe alone may miss it (development2 p05: a rolling resistance 0.3 screened 1.3 at
-    0.05 and 11.1 at 0.1). Round 0 probes an effect that grows from nothing at its probe and
-    at SECOND_PROBE_SHARE of its range, and screens it by the secant that fits better (its
-    value, error and signature that secant's, its ``probe`` the value read); an effect with
-    a null inside its range (the wall friction) is probed once. A later round probes each at
-    the value round 0 read."""
+    0.05 and 11.1 at 0.1). When no candidate screens above SECOND_PROBE_BELOW × threshold at
+    its probe, round 0 probes each effect that grows from nothing at SECOND_PROBE_SHARE of its
+    range too, and screens it by the secant that fits better (its value, error and signature
+    that secant's, its ``probe`` the value read); an effect with a null inside its range (the
+    wall friction) is probed once. A round 0 whose leader screens above the threshold probes
+    nothing more. A later round probes each at the value round 0 read."""
     from types import SimpleNamespace
 
     import numpy as np
@@ -701,7 +702,9 @@ def test_round_0_screens_an_effect_that_grows_from_nothing_by_the_better_of_two_
         comparisons=comparisons,
     )
     got = screening.screen(ctx, model, [roll, wall], "baseline", np.array(rows), None)
-    assert [x for _, x in calls[0][1:]] == [roll.probe, second, wall.probe]
+    assert [x for _, x in calls[0][1:]] == [roll.probe, wall.probe] and calls[1] == [
+        ("rolling_resistance", second)
+    ]
     res = {c.effect: c for c in got[3]}
     r = res["rolling_resistance"]
     # The first secant moves row 0 only (Δχ² 0); the second, per unit, (1, 0, 20 (x − probe) / x).
@@ -709,6 +712,12 @@ def test_round_0_screens_an_effect_that_grows_from_nothing_by_the_better_of_two_
     assert r.signature.tolist() == pytest.approx([1.0, 0.0, s2])
     assert r.probe == second and r.linear_delta_chi2 == pytest.approx((2 * s2) ** 2 / (1 + s2**2))
     assert res["wall_friction"].probe == wall.probe and res["wall_friction"].linear_delta_chi2 == 0.0
-    assert screening.probes(roll) == [roll.probe, second] and screening.probes(wall) == [wall.probe]
-    assert screening.probes(roll, {"rolling_resistance": r}, later=True) == [second]
-    assert screening.probes(roll, None, later=True) == [roll.probe]
+    assert screening.second_probe(roll) == second and screening.second_probe(wall) is None
+    assert screening.probe_value(roll, {"rolling_resistance": r}, later=True) == second
+    assert screening.probe_value(roll, None, later=True) == roll.probe == screening.probe_value(roll)
+    # A leader above the threshold at its probe (the wall friction moving the residual row):
+    # no second probe.
+    calls.clear()
+    base.table = table.with_columns(pl.Series("residual", [0.0, 20.0, 0.0]))
+    got = screening.screen(ctx, model, [roll, wall], "baseline", np.array(rows), None)
+    assert len(calls) == 1 and {c.effect: c.probe for c in got[3]}["rolling_resistance"] == roll.probe

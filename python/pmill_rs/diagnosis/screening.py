@@ -67,7 +67,7 @@ def screen(
     plan: list[tuple[Spec, float]] = []
     if current_comp is None or not kept:
         kept = {}
-        plan = [(sp, x) for sp in round_specs for x in probes(sp, reuse, later=current_comp is not None)]
+        plan = [(sp, probe_value(sp, reuse, later=current_comp is not None)) for sp in round_specs]
         # 1. baseline and 2. screening, in one pool. The model so far was simulated already
         # as the last round's fit (same model, same starts: the same predictions).
         ctx.say(
@@ -95,22 +95,32 @@ def screen(
         kept = {
             e: c for e, c in kept.items() if max(c.linear_delta_chi2, lin.fit(c.signature, c.spec)[2]) < below
         }
-        plan = [(sp, x) for sp in round_specs if sp.effect not in kept for x in probes(sp, reuse, later=True)]
+        plan = [(sp, probe_value(sp, reuse, later=True)) for sp in round_specs if sp.effect not in kept]
         ctx.say(
             f"{label}: screening of {len(round_specs)} candidates ({len(plan)} model variants; "
             f"{', '.join(sorted(kept)) or 'none'} by their round-0 signatures, near nothing in both)"
         )
         probed = ctx.comparisons([_spec_model(current, sp, x) for sp, x in plan])
-    ctx.lap("screening", t_round)
     # Each spec's secants (probe value, signature); it screens by the one that fits best.
     secants: dict[str, list[tuple[float, np.ndarray]]] = {}
-    for (sp, x), comp in zip(plan, probed):
-        pp = dict(zip(comp.table["row"].to_list(), comp.table["prediction"].to_list()))
-        p_probe = np.array([np.nan if pp.get(r) is None else pp[r] for r in scored.tolist()], dtype=float)
-        dtheta = (x - sp.null) if sp.null is not None else 1.0
-        secants.setdefault(sp.effect, []).append((x, (p_probe - lin.p_base) / dtheta))
     for e, c in kept.items():
         secants[e] = [(c.probe, c.signature)]
+    _add_secants(secants, plan, probed, scored, lin)
+    if current_comp is None:
+        # Round 0 with no candidate near the threshold at its probe: a strong effect whose
+        # signature changes shape on the way from its null may be among them, and each
+        # effect that grows from nothing is probed at SECOND_PROBE_SHARE of its range too.
+        lead = max((lin.fit(sig, sp)[2] for sp, x in plan for x_, sig in secants[sp.effect]), default=0.0)
+        second = [(sp, x) for sp in round_specs if (x := second_probe(sp)) is not None]
+        if second and not lead >= SECOND_PROBE_BELOW * ctx.settings.threshold:
+            ctx.say(
+                f"  no candidate screens Δχ² ≥ {SECOND_PROBE_BELOW * ctx.settings.threshold:g} at its probe:"
+                f" probing {', '.join(sp.effect for sp, _ in second)} at {SECOND_PROBE_SHARE:g} of their"
+                f" ranges too ({len(second)} model variants)"
+            )
+            probed2 = ctx.comparisons([_spec_model(current, sp, x) for sp, x in second])
+            _add_secants(secants, second, probed2, scored, lin)
+    ctx.lap("screening", t_round)
     results: list[CandidateResult] = []
     for sp in round_specs:
         fits = [(x, sig, lin.fit(sig, sp)) for x, sig in secants[sp.effect]]
@@ -145,29 +155,50 @@ def screen(
     return lin.base, base_comp, scored, results
 
 
-#: A candidate that grows from nothing (a friction, a drag, a rolling resistance, an
-#: adhesion: :attr:`~pmill_rs.diagnosis.candidates.Spec.grows_from_nothing`) is probed in
-#: round 0 at its probe and at this share of its search range too, and screened by the
-#: secant that fits better. The other implementation's rolling resistance 0.3 screened 1.3
-#: at the probe 0.05 (fitted 0.06: the small probe's signature has another shape) and 11.1
-#: (0.35) at 0.1; a viscous drag 0.3, 2.1 at 0.05 and 15.1 (0.27) at 0.15 (development2
-#: p05, p09). It costs one variant more per such candidate.
+#: In round 0, when no candidate screens above this many claim thresholds at its probe, a
+#: candidate that grows from nothing (a friction, a drag, a rolling resistance, an adhesion:
+#: :attr:`~pmill_rs.diagnosis.candidates.Spec.grows_from_nothing`) is probed at
+#: :data:`SECOND_PROBE_SHARE` of its search range too, and screened by the secant that fits
+#: better. The other implementation's rolling resistance 0.3 screened 1.3 at the probe 0.05
+#: (fitted 0.06: the small probe's signature has another shape) and 11.1 (0.35) at 0.1; a
+#: viscous drag 0.3, 2.1 at 0.05 and 15.1 (0.27) at 0.15 (development2 p05, p09). A round
+#: whose leader screens above the threshold has found its lead: probing every case twice made
+#: the own-model benchmark's floor friction screen 7 beside the mill speed's 42 and refined
+#: two candidates more (×1.6 in all).
+SECOND_PROBE_BELOW = 1.0
 SECOND_PROBE_SHARE = 0.5
 
 
-def probes(sp: Spec, reuse: dict[str, CandidateResult] | None = None, later: bool = False) -> list[float]:
-    """The values ``sp`` is probed at: in round 0 its probe, and for an effect that grows from
-    nothing also :data:`SECOND_PROBE_SHARE` of its range; in a ``later`` round the one round 0
-    screened it by (``reuse``: round 0's screening), else its probe."""
-    if later:
-        used = reuse[sp.effect].probe if reuse and sp.effect in reuse else math.nan
-        return [used if math.isfinite(used) else sp.probe]
-    out = [sp.probe]
-    if sp.grows_from_nothing:
-        second = sp.null + SECOND_PROBE_SHARE * (sp.upper - sp.null)
-        if second != sp.probe:
-            out.append(second)
-    return out
+def second_probe(sp: Spec) -> float | None:
+    """The second probe value of an effect that grows from nothing (None for another
+    candidate): :data:`SECOND_PROBE_SHARE` of its range."""
+    if not sp.grows_from_nothing:
+        return None
+    x = sp.null + SECOND_PROBE_SHARE * (sp.upper - sp.null)
+    return x if x != sp.probe else None
+
+
+def probe_value(sp: Spec, reuse: dict[str, CandidateResult] | None = None, later: bool = False) -> float:
+    """The value ``sp`` is probed at first: its probe; in a ``later`` round the value round 0
+    screened it by (``reuse``: round 0's screening; its probe or :func:`second_probe`)."""
+    used = reuse[sp.effect].probe if later and reuse and sp.effect in reuse else math.nan
+    return used if math.isfinite(used) else sp.probe
+
+
+def _add_secants(
+    secants: dict[str, list[tuple[float, np.ndarray]]],
+    plan: list[tuple[Spec, float]],
+    probed: list[Comparison],
+    scored: np.ndarray,
+    lin: _Linear,
+) -> None:
+    """Each probe's secant (probe value, signature per unit of the parameter) appended to its
+    effect's."""
+    for (sp, x), comp in zip(plan, probed):
+        pp = dict(zip(comp.table["row"].to_list(), comp.table["prediction"].to_list()))
+        p_probe = np.array([np.nan if pp.get(r) is None else pp[r] for r in scored.tolist()], dtype=float)
+        dtheta = (x - sp.null) if sp.null is not None else 1.0
+        secants.setdefault(sp.effect, []).append((x, (p_probe - lin.p_base) / dtheta))
 
 
 #: A later round without ``select`` keeps a candidate's round-0 signature (no probe) when it
