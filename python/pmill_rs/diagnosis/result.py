@@ -54,7 +54,7 @@ class CandidateResult:
     linear_delta_chi2: float
     probe: float = math.nan
     """The parameter value of the probe the screening read (the spec's probe, or its second
-    probe when that secant fits better: :func:`pmill_rs.diagnosis.screening.probes`)."""
+    probe when that secant fits better: :func:`pmill_rs.diagnosis.screening.second_probe`)."""
     # refinement
     refined: bool = False
     value: float = math.nan

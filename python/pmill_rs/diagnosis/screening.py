@@ -110,7 +110,7 @@ def screen(
         # Round 0 with no candidate near the threshold at its probe: a strong effect whose
         # signature changes shape on the way from its null may be among them, and each
         # effect that grows from nothing is probed at SECOND_PROBE_SHARE of its range too.
-        lead = max((lin.fit(sig, sp)[2] for sp, x in plan for x_, sig in secants[sp.effect]), default=0.0)
+        lead = max((lin.fit(sig, sp)[2] for sp in round_specs for _, sig in secants[sp.effect]), default=0.0)
         second = [(sp, x) for sp in round_specs if (x := second_probe(sp)) is not None]
         if second and not lead >= SECOND_PROBE_BELOW * ctx.settings.threshold:
             ctx.say(
