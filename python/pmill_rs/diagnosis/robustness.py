@@ -103,6 +103,7 @@ __all__ = [
     "alternatives",
     "outranked",
     "near_failed",
+    "a_or_b_margin",
     "to_test",
     "steady_bar",
 ]
@@ -278,7 +279,19 @@ class _Profile:
 def _profile(c: CandidateResult, window: float) -> _Profile | None:
     """The parabola through the evaluations within ``window`` of the best one; None without
     four of them on both sides of the best, or when the design is singular."""
-    return _profile_of(c.spec, getattr(c, "error_points", None) or c.fit_points, window)
+    return _profile_of(c.spec, _error_points(c), window)
+
+
+def _error_points(c: CandidateResult) -> list[tuple[float, float]]:
+    """(parameter value, score) the candidate's error is read from: the inliers' scores with
+    the regime mixture on (:attr:`~CandidateResult.error_points`), else its fit's."""
+    return getattr(c, "error_points", None) or c.fit_points
+
+
+def _on_axis(sp: Any, points: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """``points`` with a finite score inside the search range, as (u on the unit axis, score),
+    in order of u."""
+    return sorted((sp.to_u(x), s) for x, s in points if math.isfinite(s) and sp.lower <= x <= sp.upper)
 
 
 def _profile_of(
@@ -286,7 +299,7 @@ def _profile_of(
 ) -> _Profile | None:
     """:func:`_profile` of (parameter value, score) ``points`` on the search axis of ``sp``
     (``interior=False``: the best evaluation may lie at an end of them)."""
-    pts = sorted((sp.to_u(x), s) for x, s in points if math.isfinite(s) and sp.lower <= x <= sp.upper)
+    pts = _on_axis(sp, points)
     if len(pts) < 4:
         return None
     u_b, s_b = min(pts, key=lambda p: p[1])
@@ -355,12 +368,11 @@ def chord_error(c: CandidateResult, sigma_j: float, kappa: float) -> float | Non
     parabolic profile every bound is its half-width; where the profile flattens further out
     (a discrepancy absorbing the misfit) the nearest ones bound it."""
     sp = c.spec
-    points = getattr(c, "error_points", None) or c.fit_points
-    pts = [(sp.to_u(x), s) for x, s in points if math.isfinite(s) and sp.lower <= x <= sp.upper]
+    pts = _on_axis(sp, _error_points(c))
     if len(pts) < 2:
         return None
     u_b, s_b = min(pts, key=lambda p: p[1])
-    if not (min(u for u, _ in pts) < u_b < max(u for u, _ in pts)):
+    if not (pts[0][0] < u_b < pts[-1][0]):
         return None  # a best at an end of the evaluations: a bound, whose error is the range's
     allowance = 2.0 * math.sqrt(2.0) * sigma_j
     bounds = [
@@ -735,13 +747,11 @@ def alternatives(
     lead: CandidateResult, others: list[CandidateResult], robust: dict[str, Robustness], gain: Any
 ) -> list[CandidateResult]:
     """The candidates the data do not tell apart from ``lead``: each passes the robustness
-    test itself and gains within max(NOT_DECISIVELY_BETTER, ALTERNATIVE_BAR σ_J) of it."""
-    from .verdict import NOT_DECISIVELY_BETTER
-
+    test itself and gains within :func:`a_or_b_margin` of it."""
     r0 = robust.get(lead.effect)
     if r0 is None:
         return []
-    margin = max(NOT_DECISIVELY_BETTER, ALTERNATIVE_BAR * r0.jitter)
+    margin = a_or_b_margin(r0)
     out = []
     for c in others:
         r = robust.get(c.effect)
@@ -775,12 +785,10 @@ def near_failed(
     it". development2 p05 (rolling resistance 0.3): viscous drag passed at ΔBIC 29.5,
     rolling resistance gained 25.1 at the end of its range and stood 1.4 errors from its
     null; the drag alone was claimed."""
-    from .verdict import NOT_DECISIVELY_BETTER
-
     r0 = robust.get(lead.effect)
     if r0 is None:
         return []
-    margin = max(NOT_DECISIVELY_BETTER, ALTERNATIVE_BAR * r0.jitter)
+    margin = a_or_b_margin(r0)
     return [
         c
         for c in tested
@@ -790,3 +798,11 @@ def near_failed(
         and gain(c) <= gain(lead)
         and gain(lead) - gain(c) < margin
     ]
+
+
+def a_or_b_margin(r: Robustness) -> float:
+    """The ΔBIC below a claim (its record ``r``) within which another candidate is "A or B"
+    with it: max(NOT_DECISIVELY_BETTER, :data:`ALTERNATIVE_BAR` σ_J)."""
+    from .verdict import NOT_DECISIVELY_BETTER
+
+    return max(NOT_DECISIVELY_BETTER, ALTERNATIVE_BAR * r.jitter)

@@ -65,6 +65,7 @@ def screen(
     t_round = time.perf_counter()
     kept = {sp.effect: reuse[sp.effect] for sp in round_specs if reusable(reuse, sp, scored)}
     plan: list[tuple[Spec, float]] = []
+    now: dict[str, tuple[float, float, float, float]] = {}  # the kept ones' fits on this round
     if current_comp is None or not kept:
         kept = {}
         plan = [(sp, probe_value(sp, reuse, later=current_comp is not None)) for sp in round_specs]
@@ -92,25 +93,25 @@ def screen(
         # a wall friction's screened 11 → 5 by its round-0 signature, 19 probed on a wall
         # dashpot 2.3× the model's, in the small pair case).
         below = REUSE_BELOW * ctx.settings.threshold
-        kept = {
-            e: c for e, c in kept.items() if max(c.linear_delta_chi2, lin.fit(c.signature, c.spec)[2]) < below
-        }
+        now = {e: lin.fit(c.signature, c.spec) for e, c in kept.items()}
+        kept = {e: c for e, c in kept.items() if max(c.linear_delta_chi2, now[e][2]) < below}
         plan = [(sp, probe_value(sp, reuse, later=True)) for sp in round_specs if sp.effect not in kept]
         ctx.say(
             f"{label}: screening of {len(round_specs)} candidates ({len(plan)} model variants; "
             f"{', '.join(sorted(kept)) or 'none'} by their round-0 signatures, near nothing in both)"
         )
         probed = ctx.comparisons([_spec_model(current, sp, x) for sp, x in plan])
-    # Each spec's secants (probe value, signature); it screens by the one that fits best.
-    secants: dict[str, list[tuple[float, np.ndarray]]] = {}
-    for e, c in kept.items():
-        secants[e] = [(c.probe, c.signature)]
+    # Each spec's secants (probe value, signature, its linear fit); it screens by the one that
+    # fits best.
+    secants: dict[str, list[tuple[float, np.ndarray, tuple[float, float, float, float]]]] = {
+        e: [(c.probe, c.signature, now[e])] for e, c in kept.items()
+    }
     _add_secants(secants, plan, probed, scored, lin)
     if current_comp is None:
         # Round 0 with no candidate near the threshold at its probe: a strong effect whose
         # signature changes shape on the way from its null may be among them, and each
         # effect that grows from nothing is probed at SECOND_PROBE_SHARE of its range too.
-        lead = max((lin.fit(sig, sp)[2] for sp in round_specs for _, sig in secants[sp.effect]), default=0.0)
+        lead = max((f[2] for sec in secants.values() for _, _, f in sec), default=0.0)
         second = [(sp, x) for sp in round_specs if (x := second_probe(sp)) is not None]
         if second and not lead >= SECOND_PROBE_BELOW * ctx.settings.threshold:
             ctx.say(
@@ -123,11 +124,10 @@ def screen(
     ctx.lap("screening", t_round)
     results: list[CandidateResult] = []
     for sp in round_specs:
-        fits = [(x, sig, lin.fit(sig, sp)) for x, sig in secants[sp.effect]]
         # The better secant (the first on a tie): a strong effect whose signature changes
         # shape on the way from its null screens by the second probe.
         x_used, sig, (a, err, dchi, dchi_fit) = max(
-            fits, key=lambda f: f[2][2] if math.isfinite(f[2][2]) else -1.0
+            secants[sp.effect], key=lambda f: f[2][2] if math.isfinite(f[2][2]) else -1.0
         )
         value = (sp.null + a) if sp.null is not None else (sp.probe if a > 0 else math.nan)
         note = (
@@ -186,19 +186,20 @@ def probe_value(sp: Spec, reuse: dict[str, CandidateResult] | None = None, later
 
 
 def _add_secants(
-    secants: dict[str, list[tuple[float, np.ndarray]]],
+    secants: dict[str, list[tuple[float, np.ndarray, tuple[float, float, float, float]]]],
     plan: list[tuple[Spec, float]],
     probed: list[Comparison],
     scored: np.ndarray,
     lin: _Linear,
 ) -> None:
-    """Each probe's secant (probe value, signature per unit of the parameter) appended to its
-    effect's."""
+    """Each probe's secant (probe value, signature per unit of the parameter, its linear fit
+    :meth:`_Linear.fit`) appended to its effect's."""
     for (sp, x), comp in zip(plan, probed):
         pp = dict(zip(comp.table["row"].to_list(), comp.table["prediction"].to_list()))
         p_probe = np.array([np.nan if pp.get(r) is None else pp[r] for r in scored.tolist()], dtype=float)
         dtheta = (x - sp.null) if sp.null is not None else 1.0
-        secants.setdefault(sp.effect, []).append((x, (p_probe - lin.p_base) / dtheta))
+        sig = (p_probe - lin.p_base) / dtheta
+        secants.setdefault(sp.effect, []).append((x, sig, lin.fit(sig, sp)))
 
 
 #: A later round without ``select`` keeps a candidate's round-0 signature (no probe) when it
