@@ -283,14 +283,12 @@ def _profile(c: CandidateResult, window: float) -> _Profile | None:
 
 
 def _error_points(c: CandidateResult) -> list[tuple[float, float]]:
-    """(parameter value, score) the candidate's error is read from: the inliers' scores with
-    the regime mixture on (:attr:`~CandidateResult.error_points`), else its fit's."""
+    """(value, score) the error is read from: :attr:`~CandidateResult.error_points` or the fit's."""
     return getattr(c, "error_points", None) or c.fit_points
 
 
 def _on_axis(sp: Any, points: list[tuple[float, float]]) -> list[tuple[float, float]]:
-    """``points`` with a finite score inside the search range, as (u on the unit axis, score),
-    in order of u."""
+    """``points`` with a finite score inside the range, as (u, score) on the unit axis, by u."""
     return sorted((sp.to_u(x), s) for x, s in points if math.isfinite(s) and sp.lower <= x <= sp.upper)
 
 
@@ -337,14 +335,10 @@ def fit_residuals(c: CandidateResult, sigma_j: float) -> tuple[float, int]:
     return (p.residual_ss, p.dof) if p is not None else (0.0, 0)
 
 
-#: The parabola of a profile gives the error only when it is resolved: it rises across the
-#: half-span of its evaluations by at least max(κ, PROFILE_RESOLVED σ_J), and its vertex lies
-#: within them. Otherwise the evaluations near the best lie within the jitter of one another
-#: (the curvature fitted to them is the jitter's, and κ / a can exceed the search range:
-#: heldout6 r01's wall friction 0.33 came with ± 9.8 on [0.05, 1.5] while its null, 0.65,
-#: scored 70 higher), or the profile is not a parabola there (development2 p04: a long
-#: shallow slope from the null and a steep rise beyond the best put the vertex past the end
-#: of the range, ± 1.2 on [0, 0.4]), and :func:`chord_error` reads the error instead.
+#: A profile's parabola gives the error only when resolved (:func:`resolved`); else the
+#: curvature is the jitter's (heldout6 r01: ± 9.8 on [0.05, 1.5], its null 70 higher) or the
+#: profile is no parabola there (development2 p04: a long slope and a steep rise put the
+#: vertex past the range, ± 1.2 on [0, 0.4]), and :func:`chord_error` reads the error.
 PROFILE_RESOLVED = 4.0
 
 
@@ -782,9 +776,8 @@ def near_failed(
     does not fit the data better than such a rival beyond the score's jitter, and the rival's
     failure (an error too wide to stand clear of its null, a condition that carries it) says
     it cannot be claimed alone, not that the data prefer the lead: the verdict is "lead or
-    it". development2 p05 (rolling resistance 0.3): viscous drag passed at ΔBIC 29.5,
-    rolling resistance gained 25.1 at the end of its range and stood 1.4 errors from its
-    null; the drag alone was claimed."""
+    it" (development2 p05: drag passed at 29.5, rolling resistance gained 25.1, 1.4 errors
+    from its null; the drag alone had been claimed)."""
     r0 = robust.get(lead.effect)
     if r0 is None:
         return []
@@ -801,8 +794,7 @@ def near_failed(
 
 
 def a_or_b_margin(r: Robustness) -> float:
-    """The ΔBIC below a claim (its record ``r``) within which another candidate is "A or B"
-    with it: max(NOT_DECISIVELY_BETTER, :data:`ALTERNATIVE_BAR` σ_J)."""
+    """ΔBIC below a claim (record ``r``) that is "A or B": max(NOT_DECISIVELY_BETTER, ALTERNATIVE_BAR σ_J)."""
     from .verdict import NOT_DECISIVELY_BETTER
 
     return max(NOT_DECISIVELY_BETTER, ALTERNATIVE_BAR * r.jitter)
