@@ -1,5 +1,5 @@
 """Writes benches/matrices/development.json and development2.json, the held-out matrices (heldout.json,
-heldout2.json to heldout7.json) and the strengths scan: deterministic, no
+heldout2.json to heldout8.json) and the strengths scan: deterministic, no
 randomness.
 
     python benches/matrices/make_matrices.py benches/matrices
@@ -177,6 +177,13 @@ HELDOUT6 = HELDOUT2 | {"seed0": 9001, "start0": 801, "flip": 5, "prefix": "r"}
 #: developed on ``development2``.
 HELDOUT7 = HELDOUT2 | {"seed0": 9501, "start0": 901, "flip": 6, "prefix": "t"}
 
+#: The eighth held-out matrix: the same strengths on new seeds and starts (flip 7: the
+#: multistable arrangement of the third matrix, the drop tests rotated by seven, on seeds
+#: 9601–9638 and starts 1001–1038). Its cases are named u00–u37. Committed before its first
+#: run and before the release it judges, whose errors take in what an unclaimed partner
+#: effect could shift, developed on ``development2`` and the seventh matrix's tables.
+HELDOUT8 = HELDOUT2 | {"seed0": 9601, "start0": 1001, "flip": 7, "prefix": "u"}
+
 
 #: The strengths scan, a development matrix (it may be tuned on): the single effects the two
 #: first matrices left below detection (their truth gains less than the claim threshold,
@@ -328,6 +335,7 @@ def main() -> None:
         ("heldout5", HELDOUT5),
         ("heldout6", HELDOUT6),
         ("heldout7", HELDOUT7),
+        ("heldout8", HELDOUT8),
     ):
         m = build(spec, matrix)
         (out / f"{matrix}.json").write_text(json.dumps(m, indent=1, ensure_ascii=False) + "\n")

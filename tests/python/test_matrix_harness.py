@@ -40,6 +40,7 @@ def test_the_committed_matrices_regenerate_byte_for_byte(tmp_path: Path, monkeyp
         "heldout5.json",
         "heldout6.json",
         "heldout7.json",
+        "heldout8.json",
         "development2.json",
         "strengths.json",
         "development.json",
