@@ -22,6 +22,7 @@ from . import verdict as _verdict
 from .candidates import Spec, _spec_model, candidate_specs
 from .context import _Context, probe_step
 from .joint import _joint_fit, claim_values
+from .partners import partner_errors
 from .probabilities import _probabilities, _separating_tests, _set_values, _top_fitted_set
 from .result import CandidateResult, Claim, Diagnosis, _JointFit
 from .scoring import _Score
@@ -140,10 +141,7 @@ def _pipeline(
 
     # 4. verdict.
     ranked = sorted(chosen, key=lambda c: -c.delta_bic)
-    values, errors = claim_values(selected, joint)
-    if joint is not None and ctx.temper > 1.0:
-        # The joint refit's errors read the same tempered score as the single fits' (× √κ).
-        errors = {p: e * math.sqrt(ctx.temper) if p in joint.errors else e for p, e in errors.items()}
+    values, errors, partners = _claim_errors(ctx, selected, joint, main, scored, n)
     accepted = joint is not None and joint.accepted
     final_fit = (
         joint.score.fit
@@ -232,9 +230,25 @@ def _pipeline(
         robustness=_robustness_records([main.rounds] + [r for r, _ in other]),
         nearest=near.effect if near is not None else None,
         tracks_terms=track_terms,
+        partners=partners,
         settings=s,
         run=ctx.run,
     )
+
+
+def _claim_errors(
+    ctx: _Context, selected: list[CandidateResult], joint: _JointFit | None, main: Path, scored: Any, n: int
+) -> tuple[dict[str, float], dict[str, float], list[Any]]:
+    """The claims' values and errors by path (:func:`claim_values`; the joint refit's errors
+    tempered as the single fits' are, × √κ), the errors averaged over the partners each claim
+    might have (:func:`~pmill_rs.diagnosis.partners.partner_errors`), and those shares."""
+    values, errors = claim_values(selected, joint)
+    if joint is not None and ctx.temper > 1.0:
+        errors = {p: e * math.sqrt(ctx.temper) if p in joint.errors else e for p, e in errors.items()}
+    errors, partners = partner_errors(
+        selected, main.rounds, main.selected, scored, errors, n, max(ctx.temper, 1.0)
+    )
+    return values, errors, partners
 
 
 def _members_alternatives(selected: list[CandidateResult]) -> list[str]:

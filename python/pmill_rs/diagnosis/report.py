@@ -193,11 +193,34 @@ def claim_sentences(d: Diagnosis) -> list[str]:
         if r is not None and r.spec is not None and r.spec.at_range_end(c.value):
             bound = ", at the end of its search range (at least this much; the error is the range's)"
         out.append(
-            f"{what}: {_amount(c.path, c.value, c.error)}{bound}"
+            f"{what}: {_amount(c.path, c.value, c.error)}{bound}{_partner_text(d, c.path)}"
             + (f" ({sure})" if sure else "")
             + f"; {change}."
         )
     return out
+
+
+#: A partner is named in the claim's sentence when its weight in the error's model average
+#: reaches this (:mod:`pmill_rs.diagnosis.partners`).
+PARTNER_NAMED = 0.2
+
+
+def _partner_text(d: Diagnosis, path: str) -> str:
+    """The partners whose weight in the claim's model-averaged error reaches
+    :data:`PARTNER_NAMED`, and how far each would move the value; '' when none does."""
+    share = next((p for p in d.partners if p.path == path), None)
+    if share is None:
+        return ""
+    named = [e for e in sorted(share.weights) if share.weights[e] >= PARTNER_NAMED]
+    if not named:
+        return ""
+    parts = [
+        f"{e} (P = {share.weights[e]:.2f}, which would move it by {share.shifts[e]:+.2g})" for e in named
+    ]
+    return (
+        f", its error including what {' or '.join(parts)} beside it would change"
+        f" (± {share.conditional_error:.2g} with nothing beside it)"
+    )
 
 
 def _tracks_text(d: Diagnosis) -> str:

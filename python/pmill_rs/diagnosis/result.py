@@ -227,6 +227,10 @@ class Diagnosis:
     """With ``tracks``, the terms the weak-form regression of the camera tracks selected
     (:func:`pmill_rs.tracks.regress`): term -> (coefficient, standard error), SI units (empty:
     no term); None without tracks."""
+    partners: list[Any] = field(default_factory=list)
+    """How the partners each claim might have widen its error
+    (:class:`pmill_rs.diagnosis.partners.PartnerShare`: the conditional error, each partner's
+    weight and the shift it would make); empty for a claim no later round screened on top of."""
     alternatives: list[str] = field(default_factory=list)
     """Candidates the data do not tell apart from the claim ("A or B": the claim or one of
     these), best first; with two or more claimed, each member's in the members' order (the
@@ -493,6 +497,7 @@ class Diagnosis:
             "model_variants": self.evaluations,
             "alternatives": list(self.alternatives),
             "robustness": [r.to_dict() for r in self.robustness],
+            "partners": [p.to_dict() for p in self.partners],
         }
 
     def summary(self) -> str:

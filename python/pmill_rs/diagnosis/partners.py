@@ -1,0 +1,211 @@
+"""Step 4b: a claim's error, averaged over the partners it might have.
+
+A claim's value is fitted with every other candidate at its null. When the data hold a
+second effect that was not claimed (its gain on top of the claim below the threshold), the
+claimed one absorbs part of it: the seventh held-out matrix's wall friction 0.367 ± 0.011
+for a truth of 0.30 beside a rolling resistance of 0.25, a viscous drag 0.46 ± 0.069 for
+0.20 beside another rolling resistance. Those errors are right *given* that nothing else is
+missing, and that condition is what the data leave open.
+
+So the error stated is the model-averaged one (Burnham & Anderson, *Model Selection and
+Multimodel Inference*, 2002, §4.3.2, the unconditional variance; Hoeting et al., *Statistical
+Science* 1999, Bayesian model averaging): over the claim alone (model 0) and the claim with
+each candidate k that the round after it screened on top of it,
+
+    σ² = σ_c² + Σ_k P_k β_k² E_k[φ_k²],
+
+where, from the linearised screening of that round (the residuals r the claims leave, their
+signatures S, one column a claim, the partner's s_k, the weights w = 1/σ_eff² of that
+round's score):
+
+- ``β_k`` is how much the claimed values move per unit of the partner: the claims'
+  signatures regressed on the partner's (``(SᵀWS)⁻¹ SᵀW s_k``; one claim: Σ w s_c s_k /
+  Σ w s_c²), so a pair's members share what the partner would take;
+- ``φ_k`` is the partner's value in the joint linear fit of the claims and k: a normal with
+  mean ``μ = Σ w s⊥ r / Σ w s⊥²`` and variance ``κ / Σ w s⊥²``, where ``s⊥ = s_k − S β_k``
+  is what the partner does that the claims cannot (κ, the diagnosis's temper), held to the
+  partner's physical range (a friction is not negative): ``E_k[φ_k²]`` is that truncated
+  normal's second moment about the null;
+- ``P_k ∝ exp((Δχ²_k − ln n) / 2κ)`` against 1 for the claim alone: the BIC weight of the
+  pair, its Δχ²_k what the partner removes at its best value in the range.
+
+A partner the data say is absent (Δχ² near 0, μ at or below its null) weighs about
+1/√n and moves the value by what its own error allows; one that gains nearly the threshold
+but was not claimed weighs most and moves the value by what it would take if it were. The
+conditional error and each partner's weight and shift are in :class:`PartnerShare`
+(``Diagnosis.partners``).
+
+Only a claim that some round screened on top of has partners: without ``select`` a pair
+claimed in the last round has none (there is no round after it), and neither does a claim
+off the selection's path. Switch candidates (no null) are not partners.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import polars as pl
+
+from .. import _exact
+from .result import CandidateResult
+
+__all__ = ["PartnerShare", "partner_errors", "truncated_second_moment"]
+
+
+@dataclass
+class PartnerShare:
+    """How the partners a claim might have widen its error (parameter's SI unit)."""
+
+    path: str
+    conditional_error: float
+    """The error with every other candidate at its null (the fit's own)."""
+    error: float
+    """The model-averaged error stated with the claim."""
+    weights: dict[str, float] = field(default_factory=dict)
+    """P_k of each partner (the claim alone has 1 − Σ P_k)."""
+    shifts: dict[str, float] = field(default_factory=dict)
+    """−β_k φ_k at the partner's best value in its range: how far the joint fit with partner k
+    would move the claimed value (its sign too)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "path": self.path,
+            "conditional_error": self.conditional_error,
+            "error": self.error,
+            "weights": {k: self.weights[k] for k in sorted(self.weights)},
+            "shifts": {k: self.shifts[k] for k in sorted(self.shifts)},
+        }
+
+
+def _phi(x: float) -> float:
+    return math.exp(-0.5 * x * x) / math.sqrt(2.0 * math.pi)
+
+
+def _cdf(x: float) -> float:
+    return 0.5 * math.erfc(-x / math.sqrt(2.0))
+
+
+def truncated_second_moment(mu: float, sd: float, lo: float, hi: float) -> float:
+    """E[φ²] of a normal N(μ, sd²) truncated to [lo, hi] (lo < hi; ±inf allowed): the
+    partner's value as the data place it, within its physical range. Where the range holds
+    almost none of the normal's mass, the bound nearest μ (the data's best physical value)."""
+    if not (sd > 0 and math.isfinite(mu)):
+        x = min(max(mu, lo), hi) if math.isfinite(mu) else 0.0
+        return x * x
+    a, b = (lo - mu) / sd, (hi - mu) / sd
+    z = _cdf(b) - _cdf(a)
+    if not z > 1e-12:
+        x = lo if mu < lo else hi
+        return x * x
+    pa = _phi(a) if math.isfinite(a) else 0.0
+    pb = _phi(b) if math.isfinite(b) else 0.0
+    apa = a * pa if math.isfinite(a) else 0.0
+    bpb = b * pb if math.isfinite(b) else 0.0
+    lam = (pa - pb) / z
+    mean = mu + sd * lam
+    var = sd * sd * (1.0 + (apa - bpb) / z - lam * lam)
+    return max(var, 0.0) + mean * mean
+
+
+def _vectors(base: Any, scored: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """(residuals, σ_eff) of a round's baseline score over the scored rows, in their order."""
+    bt = base.table.filter(pl.col("row").is_in(scored.tolist()))
+    if bt.height != scored.size:
+        return None
+    return bt["residual"].to_numpy().astype(float), bt["sigma_eff"].to_numpy().astype(float)
+
+
+def _wdot(w: np.ndarray, x: np.ndarray, y: np.ndarray) -> float:
+    return _exact.fsum((w * x * y).tolist())
+
+
+def _shares(
+    claims: list[CandidateResult], k: CandidateResult, r: np.ndarray, s: np.ndarray, n: int, kappa: float
+) -> tuple[float, list[float], list[float]] | None:
+    """Partner ``k`` of the ``claims`` (refitted with it in one linear fit): (its P weight
+    before normalisation, β_c² E[φ²] for each claim, −β_c φ at the best physical φ for each
+    claim). β_c: the claims' regression on the partner's signature, so a pair's members
+    share what the partner would take."""
+    sk = np.asarray(k.signature, dtype=float)
+    cols = [np.asarray(c.signature, dtype=float) for c in claims]
+    if sk.size != r.size or any(x.size != r.size for x in cols):
+        return None
+    ok = np.isfinite(sk) & np.isfinite(r) & np.isfinite(s) & (s > 0)
+    for x in cols:
+        ok &= np.isfinite(x)
+    w = 1.0 / s[ok] ** 2
+    sk, rr, cols = sk[ok], r[ok], [x[ok] for x in cols]
+    m = len(cols)
+    gram = np.array([[_wdot(w, cols[i], cols[j]) for j in range(m)] for i in range(m)], dtype=float)
+    b = _wdot(w, sk, sk)
+    if not (b > 0 and all(gram[i, i] > 0 for i in range(m))):
+        return None
+    beta = _exact.solve(gram, [_wdot(w, x, sk) for x in cols])  # the claims' share of s_k
+    # The partner's signature with what the claims can do taken out, and its information.
+    perp = sk - sum(float(beta[i]) * cols[i] for i in range(m))
+    curv = _wdot(w, perp, perp)
+    if not curv > 1e-12 * b:
+        return None
+    mu = _wdot(w, perp, rr) / curv
+    sp = k.spec
+    lo, hi = sp.lower - sp.null, sp.upper - sp.null
+    best = min(max(mu, lo), hi)
+    dchi2 = 2.0 * best * mu * curv - best * best * curv
+    log_w = (dchi2 - math.log(max(n, 1))) / (2.0 * kappa)
+    m2 = truncated_second_moment(mu, math.sqrt(kappa / curv), lo, hi)
+    bl = [float(x) for x in beta]
+    return math.exp(min(log_w, 700.0)), [x * x * m2 for x in bl], [-x * best for x in bl]
+
+
+def partner_errors(
+    selected: list[CandidateResult],
+    rounds: list[Any],
+    path_selected: list[CandidateResult],
+    scored: np.ndarray,
+    errors: dict[str, float],
+    n: int,
+    kappa: float,
+) -> tuple[dict[str, float], list[PartnerShare]]:
+    """The claims' model-averaged errors by path, and each claim's :class:`PartnerShare`.
+    ``rounds``: the path's rounds (baseline score, comparison, screened, refined);
+    ``path_selected``: that path's choices. A claim whose path has no round after its last
+    choice, or whose set is not the path's, keeps its error."""
+    out = dict(errors)
+    if not selected or [c.effect for c in selected] != [c.effect for c in path_selected]:
+        return out, []
+    if len(rounds) <= len(path_selected):
+        return out, []
+    base, _, screened, _ = rounds[len(path_selected)]
+    vec = _vectors(base, scored)
+    if vec is None:
+        return out, []
+    r, s = vec
+    claimed = {c.effect for c in selected}
+    claims = [
+        c
+        for c in selected
+        if c.signature is not None and c.spec.null is not None and math.isfinite(errors.get(c.path, math.nan))
+    ]
+    if not claims:
+        return out, []
+    parts: dict[str, tuple[float, list[float], list[float]]] = {}
+    for k in sorted(screened, key=lambda x: x.effect):
+        if k.effect in claimed or k.spec.null is None or k.signature is None:
+            continue
+        got = _shares(claims, k, r, s, n, max(kappa, 1.0))
+        if got is not None:
+            parts[k.effect] = got
+    total = 1.0 + _exact.fsum([parts[e][0] for e in sorted(parts)])
+    weights = {e: parts[e][0] / total for e in sorted(parts)}
+    shares: list[PartnerShare] = []
+    for i, c in enumerate(claims):
+        err = errors[c.path]
+        extra = _exact.fsum([weights[e] * parts[e][1][i] for e in sorted(parts)])
+        out[c.path] = math.sqrt(err * err + extra)
+        shares.append(
+            PartnerShare(c.path, err, out[c.path], dict(weights), {e: parts[e][2][i] for e in parts})
+        )
+    return out, shares
