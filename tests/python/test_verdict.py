@@ -461,3 +461,38 @@ def test_a_claim_at_the_end_of_its_search_range_is_called_a_lower_bound() -> Non
     wall = Spec("wall_friction", "friction", 0.65, 0.39, 0.05, 1.5, True)
     w = SimpleNamespace(effect="wall_friction", path="wall_friction.friction", spec=wall, alternatives=[])
     assert "lower bound" not in v._describe(w, 1.5, 0.1)
+
+
+def test_the_plain_sentence_names_a_partner_that_widens_the_error() -> None:
+    from types import SimpleNamespace
+
+    from pmill_rs.diagnosis.partners import PartnerShare
+    from pmill_rs.diagnosis.report import claim_sentences
+
+    claim = SimpleNamespace(effect="wall_friction", path="wall_friction.friction", value=0.367, error=0.05)
+    claim.kind = "effect"
+    fit = SimpleNamespace(effect="wall_friction", delta_bic=120.0, spec=None, alternatives=[])
+    share = PartnerShare(
+        "wall_friction.friction",
+        0.011,
+        0.05,
+        {"rolling_resistance": 0.45, "viscous_drag": 0.05},
+        {"rolling_resistance": -0.06, "viscous_drag": 0.001},
+    )
+    d = SimpleNamespace(
+        selected=[fit],
+        claimed=[claim],
+        probabilities=None,
+        separating=None,
+        alternatives=[],
+        partners=[share],
+    )
+    (s,) = claim_sentences(d)
+    assert (
+        "= 0.367 ± 0.05, its error including what rolling_resistance (P = 0.45, which would move it by"
+        " -0.06) beside it would change (± 0.011 with nothing beside it)"
+    ) in s, s
+    assert "viscous_drag" not in s  # below the weight a partner is named at
+    share.weights["rolling_resistance"] = 0.1
+    (s,) = claim_sentences(d)
+    assert "beside it" not in s, s

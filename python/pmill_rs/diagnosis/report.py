@@ -208,7 +208,7 @@ PARTNER_NAMED = 0.2
 def _partner_text(d: Diagnosis, path: str) -> str:
     """The partners whose weight in the claim's model-averaged error reaches
     :data:`PARTNER_NAMED`, and how far each would move the value; '' when none does."""
-    share = next((p for p in d.partners if p.path == path), None)
+    share = next((p for p in getattr(d, "partners", None) or [] if p.path == path), None)
     if share is None:
         return ""
     named = [e for e in sorted(share.weights) if share.weights[e] >= PARTNER_NAMED]

@@ -349,7 +349,8 @@ class Diagnosis:
     def ranking(self) -> pl.DataFrame:
         """One row per candidate, best first: refined candidates by ΔBIC, then the others by
         their screened Δχ². Columns: ``rank``, ``effect``, ``param``, ``linear_value``,
-        ``linear_error``, ``linear_delta_chi2``, ``refined``, ``value``, ``error``,
+        ``linear_error``, ``linear_delta_chi2``, ``probe`` (the parameter value whose secant the
+        screening read), ``refined``, ``value``, ``error``,
         ``chi2``, ``dof``, ``chi2_dof``, ``delta_chi2``, ``delta_aic``, ``delta_bic``,
         ``fixes``, ``worsens``, ``note``."""
         rows = []
@@ -363,6 +364,7 @@ class Diagnosis:
                     "linear_value": c.linear_value,
                     "linear_error": c.linear_error,
                     "linear_delta_chi2": c.linear_delta_chi2,
+                    "probe": c.probe,
                     "refined": c.refined,
                     "value": c.value,
                     "error": c.error,
