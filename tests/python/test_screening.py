@@ -20,12 +20,12 @@ def test_an_unphysical_screened_offset_gains_nothing_in_every_mode() -> None:
     spec = diagnosis.Spec("wall_friction", "friction", 0.0, 0.05, 0.0, 1.0, False)
     sig = np.linspace(1.0, 2.0, N)
     sigma = np.full(N, 0.1)
-    a, err, dchi = _linear_fit(sig, -0.3 * sig, sigma, spec, clip=True)
+    a, err, dchi = _linear_fit(sig, -0.3 * sig, sigma, spec)
     assert a == 0.0 and dchi == 0.0 and math.copysign(1.0, dchi) == 1.0
-    a, err, dchi = _linear_fit(sig, -0.3 * sig, sigma, spec, clip=False)
-    assert a == pytest.approx(-0.3) and dchi > 100
-    # A physical offset gains its full Δχ² either way.
-    a, err, dchi = _linear_fit(sig, 0.3 * sig, sigma, spec, clip=True)
+    # Unclipped, the projection would have "gained" this much.
+    assert float(np.sum((0.3 * sig / sigma) ** 2)) > 100
+    # A physical offset gains its full Δχ².
+    a, err, dchi = _linear_fit(sig, 0.3 * sig, sigma, spec)
     assert a == pytest.approx(0.3) and dchi == pytest.approx(float(np.sum((0.3 * sig / sigma) ** 2)))
     # _Linear.fit clips without the selection too.
     lin = _Linear.__new__(_Linear)

@@ -21,14 +21,12 @@ from .scoring import _prior_sigma, _Score
 __all__: list[str] = []
 
 
-def _linear_fit(
-    sig: np.ndarray, r: np.ndarray, sigma: np.ndarray, spec: Spec, clip: bool
-) -> tuple[float, float, float]:
+def _linear_fit(sig: np.ndarray, r: np.ndarray, sigma: np.ndarray, spec: Spec) -> tuple[float, float, float]:
     """The screening's weighted projection of the residuals ``r`` on a signature: (the
     parameter's offset from its null value — for a switch, the amplitude —, its error, the
-    Δχ² it removes). ``clip``: the offset is held to the search range (a switch's amplitude
-    to ≥ 0), and Δχ² = 2 a Σwsr − a² Σws² is what that offset removes — an unphysical
-    negative friction gains nothing it could not have."""
+    Δχ² it removes). The offset is held to the search range (a switch's amplitude to ≥ 0),
+    and Δχ² = 2 a Σwsr − a² Σws² is what that offset removes: an unphysical negative
+    friction gains nothing it could not have."""
     w = 1.0 / sigma**2
     ss = _exact.fsum((w * sig**2).tolist())
     sr = _exact.fsum((w * sig * r).tolist())
@@ -36,8 +34,6 @@ def _linear_fit(
         return math.nan, math.nan, 0.0
     a = sr / ss
     err = 1.0 / math.sqrt(ss)
-    if not clip:
-        return a, err, sr * sr / ss
     if spec.null is not None:
         a = min(max(a, spec.lower - spec.null), spec.upper - spec.null)
     else:
@@ -238,15 +234,14 @@ class _Linear:
         model so far: the first-order score gain the probabilities use for a set never
         refined) of :func:`_linear_fit` for signature ``sig``."""
         ok = np.isfinite(sig)
-        # Clipped in every mode: an unphysical offset (a negative friction, drag or dashpot
-        # change past its range) gains nothing. Unclipped, heldout8 u00's wall friction
-        # (linear value 0.274, the truth 0.25) screened 4.1 behind five candidates whose
-        # negative offsets "gained" 4–7; those five were refined, each to its null, and the
-        # case went outside the catalog. Clipped, the wall friction leads and is claimed.
-        a, err, dchi = _linear_fit(sig[ok], self.r_vec[ok], self.s_vec[ok], sp, clip=True)
-        dchi_fit = (
-            _linear_fit(sig[ok], self.r_vec[ok], self.s_fit[ok], sp, clip=True)[2] if self.select else dchi
-        )
+        # Held to the range in every mode (the selection always was): an unphysical offset
+        # (a negative friction, drag or dashpot change past its range) gains nothing.
+        # Unclipped, heldout8 u00's wall friction (linear value 0.274, the truth 0.25)
+        # screened 4.1 behind five candidates whose negative offsets "gained" 4–7; those
+        # five were refined, each to its null, and the case went outside the catalog.
+        # Clipped, the wall friction leads and is claimed.
+        a, err, dchi = _linear_fit(sig[ok], self.r_vec[ok], self.s_vec[ok], sp)
+        dchi_fit = _linear_fit(sig[ok], self.r_vec[ok], self.s_fit[ok], sp)[2] if self.select else dchi
         return a, err, dchi, dchi_fit
 
 
