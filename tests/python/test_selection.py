@@ -587,8 +587,10 @@ def test_a_later_round_probes_only_what_could_matter_on_top_of_the_choice() -> N
     )
     base = SimpleNamespace(table=table, plain_chi2=5.0, chi2=5.0, fit=None)
     # Each probe moves the rows by its effect's own pattern (per unit of its parameter).
+    # (Scaled so that every linear offset lies within its search range: a gain is what a
+    # physical value removes, and rolling resistance's range ends at 0.2.)
     moves = {
-        "rolling_resistance": [0.5, 1.0, 0.0, 0.0],
+        "rolling_resistance": [5.0, 10.0, 0.0, 0.0],
         "floor_friction": [0.0, 0.0, 0.0, 3.0],
         "viscous_drag": [0.0] * 4,
     }
@@ -623,7 +625,7 @@ def test_a_later_round_probes_only_what_could_matter_on_top_of_the_choice() -> N
 
     reuse = {
         "viscous_drag": round0(specs[0], [0.0, 0.0, 7.0, 0.0], 1.0),  # near nothing in both: kept
-        "rolling_resistance": round0(specs[1], [1.0, 2.0, 0.0, 0.0], 1.0),  # projects 5 now: probed
+        "rolling_resistance": round0(specs[1], [10.0, 20.0, 0.0, 0.0], 1.0),  # projects 5 now: probed
         "floor_friction": round0(specs[2], [0.0, 0.0, 0.0, 0.0], 8.0),  # screened 8 in round 0: probed
     }
     scored = np.array(rows)
@@ -634,7 +636,7 @@ def test_a_later_round_probes_only_what_could_matter_on_top_of_the_choice() -> N
     assert res["viscous_drag"].signature is reuse["viscous_drag"].signature
     assert res["viscous_drag"].linear_delta_chi2 == 0.0  # its signature misses the residual rows
     # The probed ones read their own probes: the rolling resistance's signature is its move.
-    assert res["rolling_resistance"].signature.tolist() == pytest.approx([0.5, 1.0, 0.0, 0.0])
+    assert res["rolling_resistance"].signature.tolist() == pytest.approx([5.0, 10.0, 0.0, 0.0])
     assert res["rolling_resistance"].linear_delta_chi2 == pytest.approx(5.0)
     assert res["floor_friction"].linear_delta_chi2 == 0.0
     assert "2 model variants; viscous_drag by their round-0 signatures" in said[0]
