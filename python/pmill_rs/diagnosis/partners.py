@@ -119,7 +119,8 @@ def _vectors(base: Any, scored: np.ndarray) -> tuple[np.ndarray, np.ndarray] | N
 
 
 def _wdot(w: np.ndarray, x: np.ndarray, y: np.ndarray) -> float:
-    return _exact.fsum((w * x * y).tolist())
+    """Σ w x y, exactly rounded (:func:`pmill_rs._exact.dot` of w x and y)."""
+    return _exact.dot(w * x, y)
 
 
 def _shares(
@@ -172,7 +173,8 @@ def partner_errors(
     """The claims' model-averaged errors by path, and each claim's :class:`PartnerShare`.
     ``rounds``: the path's rounds (baseline score, comparison, screened, refined);
     ``path_selected``: that path's choices. A claim whose path has no round after its last
-    choice, or whose set is not the path's, keeps its error."""
+    choice, or whose set is not the path's, keeps its error. ``kappa``: the diagnosis's
+    temper (at least 1 is used)."""
     out = dict(errors)
     if not selected or [c.effect for c in selected] != [c.effect for c in path_selected]:
         return out, []

@@ -245,9 +245,7 @@ def _claim_errors(
     values, errors = claim_values(selected, joint)
     if joint is not None and ctx.temper > 1.0:
         errors = {p: e * math.sqrt(ctx.temper) if p in joint.errors else e for p, e in errors.items()}
-    errors, partners = partner_errors(
-        selected, main.rounds, main.selected, scored, errors, n, max(ctx.temper, 1.0)
-    )
+    errors, partners = partner_errors(selected, main.rounds, main.selected, scored, errors, n, ctx.temper)
     return values, errors, partners
 
 
