@@ -1,5 +1,5 @@
 """Writes benches/matrices/development.json and development2.json, the held-out matrices (heldout.json,
-heldout2.json to heldout8.json) and the strengths scan: deterministic, no
+heldout2.json to heldout9.json) and the strengths scan: deterministic, no
 randomness.
 
     python benches/matrices/make_matrices.py benches/matrices
@@ -184,6 +184,13 @@ HELDOUT7 = HELDOUT2 | {"seed0": 9501, "start0": 901, "flip": 6, "prefix": "t"}
 #: effect could shift, developed on ``development2`` and the seventh matrix's tables.
 HELDOUT8 = HELDOUT2 | {"seed0": 9601, "start0": 1001, "flip": 7, "prefix": "u"}
 
+#: The ninth held-out matrix: the same strengths on new seeds and starts (flip 8: the
+#: arrangement of the fourth matrix, on seeds 9701–9738 and starts 1101–1138). Its cases are
+#: named v00–v37. Committed before its first run and before the release it judges, whose
+#: screening gains are clipped in every mode and whose rolling resistance is a constant
+#: torque, developed on ``development2`` and the eighth matrix's tables.
+HELDOUT9 = HELDOUT2 | {"seed0": 9701, "start0": 1101, "flip": 8, "prefix": "v"}
+
 
 #: The strengths scan, a development matrix (it may be tuned on): the single effects the two
 #: first matrices left below detection (their truth gains less than the claim threshold,
@@ -336,6 +343,7 @@ def main() -> None:
         ("heldout6", HELDOUT6),
         ("heldout7", HELDOUT7),
         ("heldout8", HELDOUT8),
+        ("heldout9", HELDOUT9),
     ):
         m = build(spec, matrix)
         (out / f"{matrix}.json").write_text(json.dumps(m, indent=1, ensure_ascii=False) + "\n")
