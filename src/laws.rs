@@ -339,6 +339,16 @@ pub enum RollingModel {
         /// Rolling-resistance coefficient μ_r (–).
         coefficient: f64,
     },
+    /// Constant directional torque (Zhou et al. 1999; type A of Ai et al. 2011; EDEM's
+    /// "CDT"): a torque μ_r R F_n against the relative rotation ω_i − ω_j, R the ball's
+    /// lever arm to the contact point (its radius, at the wall and between balls). Near
+    /// zero relative rotation it is capped at ½ I* |ω_i − ω_j| / dt (I* = 2/5 m* R², the
+    /// pair's effective inertia), so that it brings the rotation to rest without turning it
+    /// back: a torque that reversed the rotation within one step would chatter.
+    ConstantTorque {
+        /// Rolling-resistance coefficient μ_r (–).
+        coefficient: f64,
+    },
 }
 
 /// The cohesion part of a contact law (none in the paper's model).
@@ -360,7 +370,7 @@ impl RollingModel {
     #[inline]
     pub fn stiffness(&self, normal: &NormalModel, delta: f64, r: f64, shape: OverlapShape) -> f64 {
         match *self {
-            RollingModel::None => 0.0,
+            RollingModel::None | RollingModel::ConstantTorque { .. } => 0.0,
             RollingModel::Epsd2 { coefficient } => {
                 let rs = shape.effective_radius(r);
                 let (kn, _) = normal.linearised(delta, r, shape);
@@ -404,6 +414,21 @@ impl RollingModel {
                 // Work the torque takes out of the relative rotation, less what the spring keeps.
                 (m, -m, -m * k.rolling_rate * dt - (stored_new - stored_old))
             }
+            RollingModel::ConstantTorque { coefficient } => {
+                let rate = k.rolling_rate;
+                if rate == 0.0 {
+                    return (0.0, 0.0, 0.0);
+                }
+                // The cap's factor ½: with the half kicks of velocity Verlet a torque
+                // −c·rate damps the rotation by the roots of z² − (1 − 3k/2) z − k/2 (k =
+                // c dt / I*), which reach |z| = 1 at k = 1; at k = ½ they are 0.64 and −0.39.
+                let inertia = 0.4 * k.eff_mass * k.radius * k.radius;
+                let cap = 0.5 * inertia * rate.abs() / dt;
+                let tau = (coefficient * k.radius * f_contact.max(0.0)).min(cap);
+                let m = -tau * rate.signum();
+                // No spring: all the work the torque takes from the relative rotation is lost.
+                (m, -m, -m * rate * dt)
+            }
         }
     }
 
@@ -418,7 +443,7 @@ impl RollingModel {
         state: &ContactState,
     ) -> f64 {
         match *self {
-            RollingModel::None => 0.0,
+            RollingModel::None | RollingModel::ConstantTorque { .. } => 0.0,
             RollingModel::Epsd2 { .. } => {
                 let kr = self.stiffness(normal, delta, r, shape);
                 if kr > 0.0 {

@@ -335,6 +335,120 @@ fn rolling_resistance_stops_a_spinning_ball_under_a_fixed_load() {
     }
 }
 
+#[test]
+fn constant_torque_rolling_resistance_stops_a_spin_at_a_constant_rate_and_rests() {
+    // Unit level, the catalog's law: a ball spinning at ω0 against a surface at rest (cap),
+    // or two balls spinning against each other (lens), pressed with a fixed F_n (fixed
+    // overlap, no friction), integrated as the step pipeline does. The torque μ_r R F_n is
+    // constant, so the relative rotation falls linearly and stops at
+    //     t = I* |ω0| / (μ_r R F_n),  I* = I (cap), I/2 (lens: both balls turn),
+    // and then rests: no chatter about zero, no turning back. All of ½ I* ω0² is dissipated.
+    let model = Model::paper(1, 0.5).unwrap();
+    let inertia = model.balls.inertia();
+    let (r, m) = (model.balls.radius, model.ball_mass());
+    let dt = 1e-6;
+    let normal = model.ball_wall.normal;
+    for mu_r in [0.02, 0.3] {
+        let law = ContactLaw {
+            normal,
+            tangential: TangentialModel::Frictionless,
+            rolling: RollingModel::ConstantTorque { coefficient: mu_r },
+            cohesion: CohesionModel::None,
+        };
+        assert!(!law.is_two_part());
+        for (shape, delta, eff_mass) in [(OverlapShape::Cap, 20e-6, m), (OverlapShape::Lens, 30e-6, 0.5 * m)] {
+            let both = shape == OverlapShape::Lens;
+            let i_eff = if both { 0.5 * inertia } else { inertia };
+            for omega0 in [2000.0, -1500.0] {
+                let mut kin = ContactKinematics {
+                    overlap: delta,
+                    v_n: 0.0,
+                    v_t: 0.0,
+                    rolling_rate: omega0,
+                    radius: r,
+                    shape,
+                    eff_mass,
+                    relax: 1.0,
+                };
+                let (f_n, _) = normal.force(&kin);
+                let tau = mu_r * r * f_n;
+                let t_pred = i_eff * omega0.abs() / tau;
+                let mut state = ContactState::default();
+                // Ball i starts with ω0 (cap), or i with +ω0/2 and j with −ω0/2 (lens).
+                let (mut wi, mut wj) = if both {
+                    (0.5 * omega0, -0.5 * omega0)
+                } else {
+                    (omega0, 0.0)
+                };
+                let (mut ai, mut aj) = (0.0f64, 0.0f64);
+                let e0 = 0.5 * inertia * (wi * wi + wj * wj);
+                let (mut t, mut diss) = (0.0f64, 0.0f64);
+                let mut stop: Option<f64> = None;
+                let mut after = 0.0f64; // largest |ω_i − ω_j| once stopped (and 20 steps on)
+                let mut prev = omega0;
+                let s = omega0.signum();
+                for k in 0..(2.0 * t_pred / dt) as usize {
+                    let (pi, pj) = (wi + 0.5 * ai * dt, wj + 0.5 * aj * dt);
+                    kin.rolling_rate = pi - pj;
+                    let resp = law.respond(&kin, &mut state, dt);
+                    assert!(resp.torque_i.abs() <= tau * (1.0 + 1e-12), "torque beyond μ_r R F_n");
+                    assert!(
+                        resp.torque_i * kin.rolling_rate <= 0.0,
+                        "the torque drives the rotation"
+                    );
+                    ai = resp.torque_i / inertia;
+                    aj = if both { resp.torque_j / inertia } else { 0.0 };
+                    wi = pi + 0.5 * ai * dt;
+                    wj = pj + 0.5 * aj * dt;
+                    t += dt;
+                    diss += resp.dissipation.rolling;
+                    let rate = wi - wj;
+                    match stop {
+                        None if rate * s <= 0.5 * tau / i_eff * dt => stop = Some(t),
+                        Some(t0) if t > t0 + 20.0 * dt => after = after.max(rate.abs()),
+                        _ => {}
+                    }
+                    if (1..10).contains(&k) {
+                        // Each step loses μ_r R F_n dt / I* of the rate (the first step half:
+                        // its torque acts from the second half kick on).
+                        assert!(((prev - rate) * s / dt / (tau / i_eff) - 1.0).abs() < 1e-9);
+                    }
+                    prev = rate;
+                }
+                let t_stop = stop.expect("rolling resistance must stop the relative rotation");
+                let left = 0.5 * inertia * (wi * wi + wj * wj);
+                let common = if both { inertia * (wi + wj).powi(2) / 4.0 } else { 0.0 };
+                eprintln!(
+                    "constant torque {shape:?} μ_r={mu_r} ω0={omega0}: F_n = {f_n:.1} N, τ = {tau:.4e} N m, t_stop = {:.4} ms (predicted {:.4}), |Δω| after {after:.2e} rad/s, dissipated {diss:.4e} J of {e0:.4e} J",
+                    t_stop * 1e3,
+                    t_pred * 1e3
+                );
+                // Within 3 steps: the first step's torque acts on its second half kick only, and
+                // the last steps are under the cap.
+                assert!(
+                    (t_stop - t_pred).abs() < 3.0 * dt,
+                    "stopped at {t_stop} s, predicted {t_pred} s"
+                );
+                // A chatter would swing by about one step's change, τ dt / I*; allowed 1e-3 of it.
+                let step_change = tau / i_eff * dt;
+                assert!(
+                    after < 1e-3 * step_change,
+                    "after the stop the rotation chatters: {after} rad/s"
+                );
+                // Both balls of a lens keep their common spin (zero here); the rest is lost.
+                assert!(common < 1e-12 * e0);
+                // The booking (torque × predicted rate × dt per step) closes to within one
+                // step's work at the full rate, τ |ω0| dt (1e-4–2e-3 of e0 here).
+                let one_step = tau * omega0.abs() * dt;
+                assert!(
+                    (diss + left - e0).abs() < 1.5 * one_step,
+                    "energy: dissipated {diss} + left {left} vs {e0} (one step {one_step})"
+                );
+            }
+        }
+    }
+}
+
 /// Overlap δ of a lone ball at rest on the wall at polar angle φ in the rotating frame, where
 /// the wall's spring balances the centrifugal force: F_n(δ) = m Ω² (R_v − R + δ + L cos φ).
 fn wall_equilibrium_overlap(model: &Model, phi: f64) -> f64 {
@@ -1004,11 +1118,12 @@ fn energy_audit_closes_with_each_effect_on() {
 
 #[test]
 fn checkpoint_is_bit_exact_with_effects_on() {
-    // Effects with contact history (rolling spring), body forces and changed kinematics.
-    let m = Model::paper(8, 0.5)
-        .unwrap()
-        .with_effect("rolling_resistance", &[])
-        .unwrap()
+    // Effects with contact history (the EPSD2 rolling spring: the catalog's constant torque
+    // keeps none), body forces and changed kinematics.
+    let mut m = Model::paper(8, 0.5).unwrap();
+    m.ball_ball.rolling = RollingModel::Epsd2 { coefficient: 0.02 };
+    m.ball_wall.rolling = RollingModel::Epsd2 { coefficient: 0.02 };
+    let m = m
         .with_effect("adhesion", &[])
         .unwrap()
         .with_effect("floor_friction", &[])

@@ -13,6 +13,7 @@
 //! is meant to be a pure refactor must leave them alone.
 
 use pmill_rs::expr::{ExpressionKind, ExpressionSpec};
+use pmill_rs::laws::RollingModel;
 use pmill_rs::params::{DepartureRule, Frame};
 use pmill_rs::{Model, Simulation};
 
@@ -107,10 +108,12 @@ fn cases() -> Vec<(&'static str, Model, u64)> {
     let mut lab = Model::paper(8, 0.5).unwrap();
     lab.frame = Frame::Lab;
 
-    let effects = Model::paper(8, 0.5)
-        .unwrap()
-        .with_effect("rolling_resistance", &[("coefficient", 0.02)])
-        .unwrap()
+    // The rolling part is EPSD2, set directly: the catalog's rolling resistance was EPSD2
+    // when the digests were recorded (it is a constant torque now: `rolling_torque_8`).
+    let mut effects = Model::paper(8, 0.5).unwrap();
+    effects.ball_ball.rolling = RollingModel::Epsd2 { coefficient: 0.02 };
+    effects.ball_wall.rolling = RollingModel::Epsd2 { coefficient: 0.02 };
+    let effects = effects
         .with_effect("adhesion", &[])
         .unwrap()
         .with_effect("viscous_drag", &[("coefficient", 0.02)])
@@ -154,6 +157,14 @@ fn cases() -> Vec<(&'static str, Model, u64)> {
     small.balls.count = 120;
     small.validate().unwrap();
 
+    // The catalog's rolling resistance (a constant torque), beside a wall friction.
+    let rolling_torque = Model::paper(8, 0.5)
+        .unwrap()
+        .with_effect("rolling_resistance", &[("coefficient", 0.05)])
+        .unwrap()
+        .with_effect("wall_friction", &[("friction", 0.3)])
+        .unwrap();
+
     vec![
         ("paper_8_rotating", paper8, steps),
         ("paper_8_lab", lab, steps),
@@ -161,19 +172,22 @@ fn cases() -> Vec<(&'static str, Model, u64)> {
         ("hertz_12_lab_spin_up_radial", hertz_lab, steps),
         ("expressions_6", expressions, steps),
         ("small_120_sweep", small, 200_000),
+        ("rolling_torque_8", rolling_torque, steps),
     ]
 }
 
 /// (case, digest, events), re-recorded when the rolling, cohesion and body dissipation got
 /// books of their own (ledger and event fields); the physical state is the same bit for
-/// bit as at 4b5187e ([`GOLDEN_STATE`]).
-const GOLDEN: [(&str, u64, usize); 6] = [
+/// bit as at 4b5187e ([`GOLDEN_STATE`]). `rolling_torque_8` was added, the others left
+/// alone, when the catalog's rolling resistance became a constant torque.
+const GOLDEN: [(&str, u64, usize); 7] = [
     ("paper_8_rotating", 0x228a98bc6d575118, 647),
     ("paper_8_lab", 0xb29d72f95cdda127, 642),
     ("effects_8", 0x032e3092425f4da1, 260),
     ("hertz_12_lab_spin_up_radial", 0x6de7bf6f3a8f5b2f, 1197),
     ("expressions_6", 0x0d34b0992ac3dd6e, 422),
     ("small_120_sweep", 0x7b90759add96a5af, 5950),
+    ("rolling_torque_8", 0xbe322b088d4ebbe4, 812),
 ];
 
 #[test]
@@ -200,14 +214,16 @@ fn golden_runs_are_bit_identical() {
 }
 
 /// (case, [`state_digest`]), recorded at commit 4b5187e (the engine before the step was
-/// restructured), before the rolling, cohesion and body dissipation got books of their own.
-const GOLDEN_STATE: [(&str, u64); 6] = [
+/// restructured), before the rolling, cohesion and body dissipation got books of their own;
+/// `rolling_torque_8` since the catalog's rolling resistance became a constant torque.
+const GOLDEN_STATE: [(&str, u64); 7] = [
     ("paper_8_rotating", 0x0508e6fa77761261),
     ("paper_8_lab", 0xd73b194ea97d1bb0),
     ("effects_8", 0xf942da2f30ca9896),
     ("hertz_12_lab_spin_up_radial", 0x20f63225409e3154),
     ("expressions_6", 0x3d33de5a737fab61),
     ("small_120_sweep", 0x30ee08e94c384a65),
+    ("rolling_torque_8", 0xb5d6b4396417409e),
 ];
 
 #[test]

@@ -167,8 +167,9 @@ def at_upper_edge(c: CandidateResult) -> bool:
     search range) whose fit lies at the upper end of the range, or whose error reaches past
     it from the upper half: the data may want more of it than the range holds, and the fit
     (its value, its error, its gain) is then the range's, not the data's. The other
-    implementation's rolling resistance 0.3 lies beyond the catalog's 0.2 (this model's own
-    0.3 first fits 0.185 ± 0.048); a stand-in for another effect also runs to the edge."""
+    implementation's rolling resistance 0.3 lies beyond the catalog's 0.2 (with the former
+    EPSD2 law this model's own 0.3 first fitted 0.185 ± 0.048); a stand-in for another effect
+    also runs to the edge."""
     sp = c.spec
     return (
         c.refined
