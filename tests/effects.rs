@@ -224,6 +224,21 @@ fn viscous_drag_relaxes_a_free_ball_exponentially() {
 // rolling_resistance
 // ---------------------------------------------------------------------------------------
 
+/// A contact held at a fixed overlap (m), no normal or sliding speed, spinning at a relative
+/// rate `omega` (rad/s): the rolling-resistance unit tests' kinematics.
+fn pressed_spin(overlap: f64, omega: f64, radius: f64, shape: OverlapShape, eff_mass: f64) -> ContactKinematics {
+    ContactKinematics {
+        overlap,
+        v_n: 0.0,
+        v_t: 0.0,
+        rolling_rate: omega,
+        radius,
+        shape,
+        eff_mass,
+        relax: 1.0,
+    }
+}
+
 #[test]
 fn rolling_resistance_stops_a_spinning_ball_under_a_fixed_load() {
     // Unit level: a ball spinning at ω0 against a surface at rest, pressed with a fixed normal
@@ -249,16 +264,7 @@ fn rolling_resistance_stops_a_spinning_ball_under_a_fixed_load() {
     };
     for (shape, delta) in [(OverlapShape::Cap, 20e-6), (OverlapShape::Lens, 30e-6)] {
         for omega0 in [2000.0, -1500.0] {
-            let mut kin = ContactKinematics {
-                overlap: delta,
-                v_n: 0.0,
-                v_t: 0.0,
-                rolling_rate: omega0,
-                radius: r,
-                shape,
-                eff_mass: model.ball_mass(),
-                relax: 1.0,
-            };
+            let mut kin = pressed_spin(delta, omega0, r, shape, model.ball_mass());
             let (f_n, _) = normal.force(&kin);
             let rs = shape.effective_radius(r);
             let cap = mu_r * rs * f_n;
@@ -360,16 +366,7 @@ fn constant_torque_rolling_resistance_stops_a_spin_at_a_constant_rate_and_rests(
             let both = shape == OverlapShape::Lens;
             let i_eff = if both { 0.5 * inertia } else { inertia };
             for omega0 in [2000.0, -1500.0] {
-                let mut kin = ContactKinematics {
-                    overlap: delta,
-                    v_n: 0.0,
-                    v_t: 0.0,
-                    rolling_rate: omega0,
-                    radius: r,
-                    shape,
-                    eff_mass,
-                    relax: 1.0,
-                };
+                let mut kin = pressed_spin(delta, omega0, r, shape, eff_mass);
                 let (f_n, _) = normal.force(&kin);
                 let tau = mu_r * r * f_n;
                 let t_pred = i_eff * omega0.abs() / tau;
