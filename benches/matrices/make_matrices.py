@@ -1,5 +1,5 @@
 """Writes benches/matrices/development.json and development2.json, the held-out matrices (heldout.json,
-heldout2.json to heldout9.json) and the strengths scan: deterministic, no
+heldout2.json to heldout10.json) and the strengths scan: deterministic, no
 randomness.
 
     python benches/matrices/make_matrices.py benches/matrices
@@ -191,6 +191,13 @@ HELDOUT8 = HELDOUT2 | {"seed0": 9601, "start0": 1001, "flip": 7, "prefix": "u"}
 #: torque, developed on ``development2`` and the eighth matrix's tables.
 HELDOUT9 = HELDOUT2 | {"seed0": 9701, "start0": 1101, "flip": 8, "prefix": "v"}
 
+#: The tenth held-out matrix: the same strengths on new seeds and starts (flip 9: the
+#: arrangement of ``development2``, flip 3, on seeds 9801–9838 and starts 1201–1238). Its
+#: cases are named w00–w37. Committed before its first run and before the release it judges,
+#: whose later round probes twice when the choice still leaves a scale implausible,
+#: developed on ``development2`` and the ninth matrix's tables.
+HELDOUT10 = HELDOUT2 | {"seed0": 9801, "start0": 1201, "flip": 9, "prefix": "w"}
+
 
 #: The strengths scan, a development matrix (it may be tuned on): the single effects the two
 #: first matrices left below detection (their truth gains less than the claim threshold,
@@ -344,6 +351,7 @@ def main() -> None:
         ("heldout7", HELDOUT7),
         ("heldout8", HELDOUT8),
         ("heldout9", HELDOUT9),
+        ("heldout10", HELDOUT10),
     ):
         m = build(spec, matrix)
         (out / f"{matrix}.json").write_text(json.dumps(m, indent=1, ensure_ascii=False) + "\n")
