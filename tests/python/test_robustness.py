@@ -14,6 +14,7 @@ import polars as pl
 import pytest
 
 from pmill_rs._fitting import LATTICE, snap
+from pmill_rs.diagnosis import rivals
 from pmill_rs.diagnosis import robustness as rb
 from pmill_rs.diagnosis.candidates import Spec
 
@@ -170,9 +171,9 @@ def test_a_or_b_needs_both_to_pass_and_to_lie_within_the_jitter() -> None:
     far = _cand(Spec("rolling_resistance", "coefficient", 0.0, 0.05, 0.0, 0.2, False), 0.02, [], delta_bic=20)
     rec = {c.effect: rb.Robustness(c.effect, 4.0, 4.0) for c in (lead, close, far)}
     gain = lambda c: c.delta_bic  # noqa: E731
-    assert rb.alternatives(lead, [lead, close, far], rec, gain) == [close]
+    assert rivals.alternatives(lead, [lead, close, far], rec, gain) == [close]
     rec["floor_friction"].reasons.append("failed")
-    assert rb.alternatives(lead, [lead, close, far], rec, gain) == []
+    assert rivals.alternatives(lead, [lead, close, far], rec, gain) == []
 
 
 def test_a_third_candidate_within_the_margin_is_tested_too() -> None:
@@ -186,10 +187,10 @@ def test_a_third_candidate_within_the_margin_is_tested_too() -> None:
 
     gain = lambda c: c.delta_bic  # noqa: E731
     a, b, c, d = at(30.0), at(28.0), at(30.0 - NOT_DECISIVELY_BETTER + 0.1), at(29.0)
-    assert rb.to_test([a, b, c, d], gain) == [a, b, c]
+    assert rivals.to_test([a, b, c, d], gain) == [a, b, c]
     far = at(30.0 - NOT_DECISIVELY_BETTER)
-    assert rb.to_test([a, b, far, d], gain) == [a, b]
-    assert rb.to_test([a], gain) == [a] and rb.to_test([], gain) == []
+    assert rivals.to_test([a, b, far, d], gain) == [a, b]
+    assert rivals.to_test([a], gain) == [a] and rivals.to_test([], gain) == []
     assert rb.TESTED == 2 and rb.TESTED_NEAR == 3
 
 
@@ -210,11 +211,11 @@ def test_a_passing_candidate_is_not_claimed_by_elimination() -> None:
     worse.robustness.reasons.append("ΔBIC 12.0 < 13.0, the score's jitter bar")
     gain = lambda c: c.delta_bic  # noqa: E731
     tested = [better, lead, worse]
-    assert rb.outranked(lead, tested, gain) == [better]
+    assert rivals.outranked(lead, tested, gain) == [better]
     # A failed candidate that gains less is no alternative; one that passes is none either.
-    assert rb.outranked(better, [lead, better], gain) == []
+    assert rivals.outranked(better, [lead, better], gain) == []
     better.robustness.reasons.clear()
-    assert rb.outranked(lead, tested, gain) == []
+    assert rivals.outranked(lead, tested, gain) == []
     better.robustness.reasons.append("without 6 balls at 250 rpm it gains only ΔBIC 9.6 < 10")
     lead.alternatives = [better.effect]
     text = _describe(lead, lead.value, lead.error, tested)
@@ -247,15 +248,15 @@ def test_a_failed_rival_that_gains_nearly_as_much_makes_the_claim_a_or_b() -> No
     robust = {c.effect: c.robustness for c in (lead, rival, far)}
     gain = lambda c: c.delta_bic  # noqa: E731
     tested = [lead, rival, far]
-    assert rb.near_failed(lead, tested, robust, gain) == [rival]
-    assert rb.outranked(lead, tested, gain) == []
+    assert rivals.near_failed(lead, tested, robust, gain) == [rival]
+    assert rivals.outranked(lead, tested, gain) == []
     # A jittery lead widens the margin: 2√2 σ_J = 14.1 at σ_J 5 reaches the floor friction too.
     robust[lead.effect] = rb.Robustness(lead.effect, 5.0, 5.0)
-    assert rb.near_failed(lead, tested, robust, gain) == [rival, far]
+    assert rivals.near_failed(lead, tested, robust, gain) == [rival, far]
     robust[lead.effect] = lead.robustness
     # One that passed is an ordinary alternative, not near_failed's.
     rival.robustness.reasons.clear()
-    assert rb.near_failed(lead, tested, robust, gain) == [] and rb.alternatives(
+    assert rivals.near_failed(lead, tested, robust, gain) == [] and rivals.alternatives(
         lead, tested, robust, gain
     ) == [rival]
     rival.robustness.reasons.append("1.4 errors from its null (< 2)")
@@ -427,6 +428,23 @@ def test_a_claim_the_steady_conditions_carry_above_their_own_jitter_stands_witho
     assert gain == pytest.approx(32.0 - math.log(2.0))
     # Their own jitter is only the parabola's curvature about a line over the offsets.
     assert 0.0 < sigma < 0.1 and need == 10.0
+
+
+def test_a_claim_the_steady_conditions_carry_reads_its_error_from_them() -> None:
+    # The steady rows' profile is 2 × 100 (x − 0.4)²: its ΔS = κ half-width is √(κ / 200).
+    # Read on every row, the flipping row's ±60 swings give the profile their own curvature.
+    ctx, c, steady, _ = _steady_case(steady_signal=True)
+    scored = np.array([0, 1, 2])
+    label, _, _, sigma = rb.steady_bar(ctx, c, steady, scored)
+    keep = rb.steady_rows(steady, label, scored)
+    assert keep.tolist() == [1, 2]
+    kappa = rb.temper(10.0, sigma)
+    on_steady = rb.profile_error(rb._on_rows(ctx, c, keep), sigma, kappa)
+    assert on_steady == pytest.approx(math.sqrt(kappa / 200.0), rel=0.05)
+    on_all = rb.profile_error(c, 60.0, kappa)
+    assert on_all is None or on_all != pytest.approx(on_steady, rel=0.5)
+    # The candidate itself keeps the points of every row.
+    assert c.fit_points and not getattr(c, "error_points", None)
 
 
 def test_without_signal_in_the_steady_conditions_the_jittery_one_cannot_claim() -> None:

@@ -723,3 +723,70 @@ def test_round_0_screens_an_effect_that_grows_from_nothing_by_the_better_of_two_
     base.table = table.with_columns(pl.Series("residual", [0.0, 20.0, 0.0]))
     got = screening.screen(ctx, model, [roll, wall], "baseline", np.array(rows), None)
     assert len(calls) == 1 and {c.effect: c.probe for c in got[3]}["rolling_resistance"] == roll.probe
+
+
+def test_a_later_round_probes_twice_only_when_the_choice_still_leaves_a_scale_implausible() -> None:
+    """heldout9 v22: a rolling resistance 0.2 beside a wall damping screened 7 at its probe on
+    top of the choice and 13 at SECOND_PROBE_SHARE of its range. A later round whose baseline
+    (the choice so far) still leaves some discrepancy scale implausible probes each effect
+    that grows from nothing a second time when no candidate reaches the gate; one whose
+    choice leaves every scale plausible probes once."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from pmill_rs.diagnosis import screening
+    from pmill_rs.diagnosis.candidates import spec_for
+
+    model = pmill_rs.Model.paper()
+    rows = [0, 1, 2]
+    table = pl.DataFrame(
+        {"row": rows, "residual": [0.0, 0.0, 2.0], "sigma_eff": [1.0] * 3, "prediction": [10.0] * 3}
+    )
+    left = {"impacts_per_rev": (0.139, 0.1)}
+    fit = SimpleNamespace(implausible=lambda plausible: dict(left) if plausible == 5.0 else {})
+    base = SimpleNamespace(table=table, plain_chi2=4.0, chi2=4.0, fit=fit)
+    roll, wall = spec_for(model, "rolling_resistance"), spec_for(model, "wall_friction")
+    calls: list[list[tuple[str, float]]] = []
+
+    def comparisons(models: list) -> list:
+        out, call = [], []
+        for m in models:
+            ((name, params),) = m.effects.items()
+            x = params.get("coefficient", params.get("friction"))
+            call.append((name, x))
+            moved = (
+                [10.0 + x, 10.0, 10.0 + 20.0 * max(x - roll.probe, 0.0)]
+                if name == "rolling_resistance"
+                else [10.0] * 3
+            )
+            out.append(SimpleNamespace(table=pl.DataFrame({"row": rows, "prediction": moved})))
+        calls.append(call)
+        return out
+
+    said: list[str] = []
+    ctx = SimpleNamespace(
+        settings=SimpleNamespace(select=False, threshold=10.0, plausible=5.0),
+        disc=SimpleNamespace(estimated=True),
+        say=said.append,
+        lap=lambda *a: None,
+        score=lambda comp, scored: base,
+        comparisons=comparisons,
+    )
+    current_comp = SimpleNamespace(used=None)
+    got = screening.screen(ctx, model, [roll, wall], "with wall_damping", np.array(rows), current_comp, None)
+    second = screening.SECOND_PROBE_SHARE * roll.upper
+    assert calls == [
+        [("rolling_resistance", roll.probe), ("wall_friction", wall.probe)],
+        [("rolling_resistance", second)],
+    ]
+    assert "still leaves impacts_per_rev implausible" in said[-1]
+    assert {c.effect: c.probe for c in got[3]}["rolling_resistance"] == second
+    assert screening.still_missing(ctx, base) == left
+    # Every scale plausible after the choice: one probe each, as before.
+    calls.clear()
+    left.clear()
+    got = screening.screen(ctx, model, [roll, wall], "with wall_damping", np.array(rows), current_comp, None)
+    assert len(calls) == 1 and {c.effect: c.probe for c in got[3]}["rolling_resistance"] == roll.probe
+    # Without an estimated discrepancy (fixed floors) there is no scale to judge.
+    assert screening.still_missing(ctx, SimpleNamespace(fit=None)) == {}

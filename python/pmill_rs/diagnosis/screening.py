@@ -104,17 +104,25 @@ def screen(
         e: [(c.probe, c.signature, now[e])] for e, c in kept.items()
     }
     _add_secants(secants, plan, probed, scored, lin)
-    if current_comp is None:
-        # Round 0 with no candidate near the threshold at its probe: a strong effect whose
-        # signature changes shape on the way from its null may be among them, and each
-        # effect that grows from nothing is probed at SECOND_PROBE_SHARE of its range too.
+    left = {} if current_comp is None else still_missing(ctx, lin.base)
+    if current_comp is None or left:
+        # Round 0, or a later round whose baseline (the choice so far) still leaves some
+        # discrepancy scale implausible, with no candidate near the threshold at its probe:
+        # a strong effect whose signature changes shape on the way from its null may be
+        # among them, and each effect that grows from nothing is probed at
+        # SECOND_PROBE_SHARE of its range too (unless it was screened there already).
         lead = max((f[2] for sec in secants.values() for _, _, f in sec), default=0.0)
-        second = [(sp, x) for sp in round_specs if (x := second_probe(sp)) is not None]
+        second = [
+            (sp, x)
+            for sp in round_specs
+            if (x := second_probe(sp)) is not None and all(x != u for u, _, _ in secants.get(sp.effect, []))
+        ]
         if second and not lead >= SECOND_PROBE_BELOW * ctx.settings.threshold:
+            why = "" if not left else f" and the choice still leaves {', '.join(sorted(left))} implausible"
             ctx.say(
-                f"  no candidate screens Δχ² ≥ {SECOND_PROBE_BELOW * ctx.settings.threshold:g} at its probe:"
-                f" probing {', '.join(sp.effect for sp, _ in second)} at {SECOND_PROBE_SHARE:g} of their"
-                f" ranges too ({len(second)} model variants)"
+                f"  no candidate screens Δχ² ≥ {SECOND_PROBE_BELOW * ctx.settings.threshold:g} at its probe"
+                f"{why}: probing {', '.join(sp.effect for sp, _ in second)} at {SECOND_PROBE_SHARE:g} of"
+                f" their ranges too ({len(second)} model variants)"
             )
             probed2 = ctx.comparisons([_spec_model(current, sp, x) for sp, x in second])
             _add_secants(secants, second, probed2, scored, lin)
@@ -161,9 +169,22 @@ def screen(
 #: viscous drag 0.3, 2.1 at 0.05 and 15.1 (0.27) at 0.15 (development2 p05, p09). A round
 #: whose leader screens above the threshold has found its lead: probing every case twice made
 #: the own-model benchmark's floor friction screen 7 beside the mill speed's 42 and refined
-#: two candidates more (×1.6 in all).
+#: two candidates more (×1.6 in all). A later round probes twice by the same gate when the
+#: choice so far still leaves some discrepancy scale implausible (:func:`still_missing`):
+#: heldout9 v22's rolling resistance 0.2 beside a wall damping screened 7 at the probe 0.05
+#: and 13 at 0.1, and was refined to 0.185 ± 0.039; a choice that leaves every scale
+#: plausible costs nothing more.
 SECOND_PROBE_BELOW = 1.0
 SECOND_PROBE_SHARE = 0.5
+
+
+def still_missing(ctx: _Context, base: _Score) -> dict[str, tuple[float, float]]:
+    """The observables whose discrepancy scale the round's baseline ``base`` leaves above
+    the plausible bound (name -> (τ, bound); empty without an estimated discrepancy): in a
+    later round, what the choice so far leaves for a second effect to explain."""
+    if base.fit is None:
+        return {}
+    return base.fit.implausible(float(ctx.settings.plausible))
 
 
 def second_probe(sp: Spec) -> float | None:

@@ -17,6 +17,7 @@ from .. import _exact
 from ..comparison import Comparison
 from ..errors import InvalidParameterError, invalid
 from ..params import set_params
+from . import rivals as _rivals
 from . import robustness as _robust
 from . import verdict as _verdict
 from .candidates import Spec, _respec, _spec_model
@@ -351,7 +352,7 @@ def _robust_order(
     rule = ctx.settings.rule
     gain = _gain(select)
     tested = [c for c in ref_r if gain(c) >= rule.threshold and _verdict.selectable(c, base_r, rule, select)]
-    tested = _robust.to_test(tested, gain)
+    tested = _rivals.to_test(tested, gain)
     if not tested:
         return ref_r
     robust = _robust.examine(ctx, current, tested, base_r, comp_r, scored_rows, gain)
@@ -372,12 +373,12 @@ def _robust_order(
     # No claim by elimination: a tested candidate that gains more than the lead but failed
     # the robustness stage is not evidence against the lead, and the lead is none against
     # it either (its own gain is the lower). The verdict is then "lead or it", not the lead.
-    fragile = _robust.outranked(lead, tested, gain)
+    fragile = _rivals.outranked(lead, tested, gain)
     # Nor is it claimed alone beside a rival that failed but fits as well within the jitter.
-    level = _robust.near_failed(lead, tested, robust, gain)
+    level = _rivals.near_failed(lead, tested, robust, gain)
     lead.alternatives = (
         [c.effect for c in fragile]
-        + [c.effect for c in _robust.alternatives(lead, tested, robust, gain)]
+        + [c.effect for c in _rivals.alternatives(lead, tested, robust, gain)]
         + [c.effect for c in level]
     )
     for c in fragile + level:

@@ -259,7 +259,7 @@ def _describe(c: CandidateResult, v: float, e: float, ranked: list[CandidateResu
     alts = [a for a in alts if a not in fragile]
     if fragile:
         # A failed rival that gains more, or nearly as much (within the jitter margin below
-        # the claim: robustness.near_failed).
+        # the claim: rivals.near_failed).
         text += " — or " + " or ".join(
             f"{a.effect} ({a.path} = {a.value:.4g} ± {a.error:.2g}), which gains"
             f" {'more' if a.delta_bic > c.delta_bic else 'nearly as much'} (ΔBIC {a.delta_bic:.1f}"
