@@ -1,5 +1,5 @@
 """Writes benches/matrices/development.json and development2.json, the held-out matrices (heldout.json,
-heldout2.json to heldout10.json) and the strengths scan: deterministic, no
+heldout2.json to heldout11.json) and the strengths scan: deterministic, no
 randomness.
 
     python benches/matrices/make_matrices.py benches/matrices
@@ -198,6 +198,13 @@ HELDOUT9 = HELDOUT2 | {"seed0": 9701, "start0": 1101, "flip": 8, "prefix": "v"}
 #: developed on ``development2`` and the ninth matrix's tables.
 HELDOUT10 = HELDOUT2 | {"seed0": 9801, "start0": 1201, "flip": 9, "prefix": "w"}
 
+#: The eleventh held-out matrix: the same strengths on new seeds and starts (flip 10: the
+#: arrangement of the fifth matrix, flip 4, on seeds 9901–9938 and starts 1301–1338). Its
+#: cases are named x00–x37. Committed before its first run and before the release it judges,
+#: whose single claim measures its closest partners along the ridge, developed on the tenth
+#: matrix's tables (w20, w25).
+HELDOUT11 = HELDOUT2 | {"seed0": 9901, "start0": 1301, "flip": 10, "prefix": "x"}
+
 
 #: The strengths scan, a development matrix (it may be tuned on): the single effects the two
 #: first matrices left below detection (their truth gains less than the claim threshold,
@@ -352,6 +359,7 @@ def main() -> None:
         ("heldout8", HELDOUT8),
         ("heldout9", HELDOUT9),
         ("heldout10", HELDOUT10),
+        ("heldout11", HELDOUT11),
     ):
         m = build(spec, matrix)
         (out / f"{matrix}.json").write_text(json.dumps(m, indent=1, ensure_ascii=False) + "\n")
