@@ -123,3 +123,90 @@ def test_a_pair_shares_what_the_partner_would_take() -> None:
     assert shares[0].shifts["k"] == pytest.approx(0.3 - alone[0], rel=1e-6)
     assert shares[1].shifts["k"] == pytest.approx(-0.2 - alone[1], rel=1e-6)
     assert min(abs(0.3 - alone[0]), abs(-0.2 - alone[1])) > 0.05
+
+
+# ------------------------------------------------------------------ measured along the ridge
+
+
+def _saturating_setup(take: float):
+    """A claim and a partner that feed one saturating channel (both dissipate: the rows grow as
+    tanh of their sum), the partner with a little of its own shape beside it. The data hold
+    the claim at 0.25 and the partner at ``take``; fitted alone the claim absorbs the partner
+    (0.25 + 0.7 × 0.2 = 0.39). The partner is screened on top of the claim, where the channel
+    is saturated, so the linear β (from the claim's signature at its null) says it would move
+    the claim by far less than it does."""
+    x = np.linspace(0.0, 1.0, N)
+    s_c = 1.0 + 3.0 * x
+    s_o = np.sin(5 * x)  # the partner's own shape
+    sigma = np.full(N, 0.5)  # the flat valley of a mill score: σ_eff wide against the signatures
+    sat, eps = 0.5, 1.5
+
+    def rows(theta: float, phi: float) -> np.ndarray:
+        return s_c * sat * np.tanh((theta + 0.7 * phi) / sat) + eps * s_o * phi
+
+    y = rows(0.25, take)
+
+    def score(points: list[dict[str, float]]) -> list[float]:
+        return [
+            float(np.sum(((y - rows(p["c.coefficient"], p.get("k.coefficient", 0.0))) / sigma) ** 2))
+            for p in points
+        ]
+
+    thetas = np.linspace(0.0, 1.0, 20001)
+    alone = float(thetas[np.argmin(score([{"c.coefficient": float(v)} for v in thetas]))])
+    # The partner's signature as screened on top of the claim fitted alone (probe 0.05), and as
+    # the claim's own round screened it, from the null.
+    s_k = (rows(alone, 0.05) - rows(alone, 0.0)) / 0.05
+    s_k0 = (rows(0.0, 0.05) - rows(0.0, 0.0)) / 0.05
+    table = pl.DataFrame({"row": np.arange(N), "residual": y - rows(alone, 0.0), "sigma_eff": sigma})
+    table0 = pl.DataFrame({"row": np.arange(N), "residual": y - rows(0.0, 0.0), "sigma_eff": sigma})
+    rounds = [
+        (SimpleNamespace(table=table0), None, [_cand("k", s_k0)], []),
+        (SimpleNamespace(table=table), None, [_cand("k", s_k)], []),
+    ]
+    c = _cand("c", s_c)
+    c.value = alone
+    return c, rounds, score
+
+
+def test_a_partner_the_linearisation_misses_is_measured_along_the_ridge() -> None:
+    c, rounds, score = _saturating_setup(take=0.2)
+    err = 0.02
+    lin, (lin_share,) = partner_errors([c], rounds, [c], np.arange(N), {c.path: err}, N, 1.0)
+    out, (share,) = partner_errors([c], rounds, [c], np.arange(N), {c.path: err}, N, 1.0, ridge=score)
+    assert c.value > 0.35  # fitted alone, the claim absorbs the partner
+    truth_shift = 0.25 - c.value
+    # Linearised on top of the saturated claim, the partner's shift falls short and ±1σ misses
+    # the truth: the test could fail.
+    assert abs(truth_shift) > lin[c.path] and lin_share.measured == []
+    assert share.measured == ["k"]
+    # Measured along the ridge, the shift is nearer the truth's, the pair carries the weight,
+    # the error widens and ±2σ covers the truth.
+    assert abs(share.shifts["k"] - truth_shift) < abs(lin_share.shifts["k"] - truth_shift)
+    assert share.weights["k"] > 0.5
+    assert out[c.path] > lin[c.path]
+    assert abs(truth_shift) < 2.0 * out[c.path]
+
+
+def test_an_absent_partner_measured_along_the_ridge_barely_widens_the_error() -> None:
+    c, rounds, score = _saturating_setup(take=0.0)
+    err = 0.02
+    out, (share,) = partner_errors([c], rounds, [c], np.arange(N), {c.path: err}, N, 1.0, ridge=score)
+    assert c.value == pytest.approx(0.25, abs=1e-3)
+    assert share.measured == ["k"]
+    assert share.weights["k"] < 0.1  # the data hold no partner: its points on the ridge fit worse
+    assert err <= out[c.path] < 1.5 * err
+
+
+def test_the_ridge_is_not_measured_for_a_partner_that_would_undo_the_claim() -> None:
+    c, rounds, score = _saturating_setup(take=0.2)
+    (_, _, screened, _) = rounds[0]
+    screened[0].signature = -screened[0].signature  # β < 0 from the null: it could only add to the claim
+    calls: list[int] = []
+
+    def counted(points: list[dict[str, float]]) -> list[float]:
+        calls.append(len(points))
+        return score(points)
+
+    _, (share,) = partner_errors([c], rounds, [c], np.arange(N), {c.path: 1e-3}, N, 1.0, ridge=counted)
+    assert share.measured == [] and calls == []

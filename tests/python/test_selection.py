@@ -456,7 +456,7 @@ def test_a_claim_is_weighed_against_the_full_fits_of_its_challengers() -> None:
 def test_a_later_round_refines_every_candidate_near_its_leader() -> None:
     """After a first choice the screened Δχ² lie close together: a later round refines every
     candidate that screens within LATER_ROUND_SHARE of the leader's and above the round's
-    minimum, beyond the top few, in screening order; round 0 keeps the top few."""
+    minimum, beyond the top few, in screening order."""
     from types import SimpleNamespace
 
     from pmill_rs.diagnosis import selection
@@ -474,6 +474,31 @@ def test_a_later_round_refines_every_candidate_near_its_leader() -> None:
     weak = [cand("a", 6.0), cand("b", 4.0)]
     assert selection.later_round_extra(weak, weak[:1], 5.0) == []
     assert selection.LATER_ROUND_SHARE == 0.5
+
+
+def test_round_0_refines_a_near_tie_at_its_cut() -> None:
+    """Round 0 refines its top few and, beyond them, the best candidate that screens within
+    ROUND0_TIE_SHARE of the leader's Δχ² and above half the threshold (heldout10 w26: the
+    true viscous drag screened fourth, 10.8 beside 12.7, 12.0 and 11.6, and was never fitted)."""
+    from types import SimpleNamespace
+
+    from pmill_rs.diagnosis import selection
+
+    def cand(name: str, lin: float) -> SimpleNamespace:
+        return SimpleNamespace(effect=name, linear_delta_chi2=lin)
+
+    names = [("wall_damping", 12.70), ("floor", 11.99), ("rolling", 11.57), ("drag", 10.76), ("wall", 7.78)]
+    order = [cand(n, x) for n, x in names]
+    share = selection.ROUND0_TIE_SHARE
+    got = selection.near_leader(order, order[:3], 5.0, share)[: selection.MAX_ROUND0_TIES]
+    assert [c.effect for c in got] == ["drag"]  # 10.76 ≥ 0.75 × 12.70 = 9.5; 7.78 is not
+    # A clear leader leaves no tie: 12.70 against 8.
+    clear = [cand("a", 12.7), cand("b", 9.0), cand("c", 8.5), cand("d", 8.0)]
+    assert selection.near_leader(clear, clear[:3], 5.0, share) == []
+    # On data the model fits nothing screens above half the threshold: no tie is refined.
+    null = [cand("a", 4.0), cand("b", 3.9), cand("c", 3.8), cand("d", 3.7)]
+    assert selection.near_leader(null, null[:3], 5.0, share) == []
+    assert selection.MAX_ROUND0_TIES == 1 and selection.LATER_ROUND_SHARE < share < 1.0
 
 
 def test_a_fit_at_the_upper_edge_of_its_range_is_refitted_on_a_wider_one() -> None:

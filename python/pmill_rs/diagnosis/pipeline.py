@@ -15,8 +15,9 @@ from .. import discrepancy as _disc
 from .. import measurements as _meas
 from .._progress import Log
 from ..comparison import Comparison
-from ..errors import invalid
+from ..errors import InvalidParameterError, invalid
 from ..options import RunOptions, takes_run_options
+from ..params import set_params
 from ..tracks import regress, uncatalogued, with_tracks
 from . import verdict as _verdict
 from .candidates import Spec, _spec_model, candidate_specs
@@ -245,7 +246,20 @@ def _claim_errors(
     values, errors = claim_values(selected, joint)
     if joint is not None and ctx.temper > 1.0:
         errors = {p: e * math.sqrt(ctx.temper) if p in joint.errors else e for p, e in errors.items()}
-    errors, partners = partner_errors(selected, main.rounds, main.selected, scored, errors, n, ctx.temper)
+
+    def ridge(points: list[dict[str, float]]) -> list[float]:
+        # The claim as fitted, each point's settings over it, scored with the same starts.
+        try:
+            ms = [set_params(ctx.model, values | p) for p in points]
+        except InvalidParameterError:  # a partner that cannot join the claim: not measured
+            return [math.nan] * len(points)
+        return [ctx.score(c, scored).chi2 for c in ctx.comparisons(ms, n_fitted=len(selected) + 1)]
+
+    t0 = time.perf_counter()
+    errors, partners = partner_errors(
+        selected, main.rounds, main.selected, scored, errors, n, ctx.temper, ridge=ridge
+    )
+    ctx.lap("partners", t0)
     return values, errors, partners
 
 

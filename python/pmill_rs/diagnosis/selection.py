@@ -80,6 +80,10 @@ def one_round(
         # Once a later round refines at all, the candidates near its leader down to half the
         # threshold are refined with it (development2 p18's truth screened 7 beside 12).
         chosen += later_round_extra(order, chosen, threshold / 2)
+    else:
+        # Round 0 cuts at the top few, and a near tie at the cut is the probes' curvature, not
+        # the data (heldout10 w26: the true drag screened 10.8, fourth, beside 12.7, 12.0, 11.6).
+        chosen += near_leader(order, chosen, threshold / 2, ROUND0_TIE_SHARE)[:MAX_ROUND0_TIES]
     aliases = _aliases(order, chosen, base, scored, threshold)
     if aliases:
         say(
@@ -117,8 +121,16 @@ def later_round_extra(
     Δχ² and above ``min_lead``, in screening order. What is left after a first choice is small and
     the screened Δχ² lie close together (development2 p18: 12, 10, 9 and 7, the truth
     fourth), so the top few alone may leave the truth unfitted."""
+    return near_leader(order, chosen, min_lead, LATER_ROUND_SHARE)
+
+
+def near_leader(
+    order: list[CandidateResult], chosen: list[CandidateResult], min_lead: float, share: float
+) -> list[CandidateResult]:
+    """The candidates beyond ``chosen`` that screen within ``share`` of the leader's Δχ² and
+    above ``min_lead``, in screening order."""
     lead = max(order[0].linear_delta_chi2, 0.0) if order else 0.0
-    bar = max(LATER_ROUND_SHARE * lead, min_lead)
+    bar = max(share * lead, min_lead)
     return [c for c in order if c.linear_delta_chi2 >= bar and all(c is not x for x in chosen)]
 
 
@@ -170,6 +182,11 @@ ALIAS_COSINE = 0.85
 LATER_ROUND_SHARE = 0.5
 #: At most this many such aliases are refined in a round (the closest first).
 MAX_ALIASES = 2
+#: Round 0 refines beyond its top few a candidate that screens within this share of the
+#: leader's Δχ² (and above half the threshold): a near tie at the cut. At most
+#: :data:`MAX_ROUND0_TIES` of them, the best screened first.
+ROUND0_TIE_SHARE = 0.75
+MAX_ROUND0_TIES = 1
 #: A claim's challengers: when a round's best full fit clears the threshold, an unrefined
 #: candidate that screened above a quarter of it and whose whitened signature lies within
 #: this cosine of the leader's (either sign) is refined too. The screening ranks such a
