@@ -43,11 +43,11 @@ off the selection's path. Switch candidates (no null) are not partners.
 there two effects that slow the charge alike (a rolling resistance near the end of its range
 and a drag) share a saturated channel: the partner, screened on top of the claim, moves the
 rows far less per unit than it would beside a smaller claim, and the claim's signature, taken
-at its null, says nothing of how far it would give way. So the linear fit can show no gain
-for a partner (μ at its null) where the claim lowered and the partner raised fit better.
-The tenth held-out matrix: rolling resistance 0.390 ± 0.021 for 0.25 beside a viscous drag
-of 0.2, the pair scoring 9.7 against the claim's 13.7; 0.387 ± 0.019 for 0.3 beside a floor
-friction, the claim lowered to 0.25 with floor friction 2.0 scoring 28.7 against 34.4.
+at its null, says nothing of how far it would give way. So the linear fit can give a partner no
+weight (μ at its null) where the claim lowered and the partner raised fit nearly as well.
+The tenth held-out matrix, w20: rolling resistance 0.390 ± 0.021 for 0.25 beside a viscous
+drag of 0.2; the linear fit puts the drag at its null, while rolling 0.195 with drag 0.23
+scores 13.0 against the claim's 12.1. With that point the error is ± 0.052.
 
 So a single claim's partners whose whitened signature lies within cosine
 :data:`RIDGE_COSINE` of the claim's (at most :data:`MAX_RIDGE`, the closest first) and that
