@@ -10,10 +10,12 @@ import math
 import numpy as np
 import polars as pl
 import pytest
+from matplotlib.ticker import NullFormatter
 
 import pmill_rs
 import small_pair  # the shared small pair case (tests/python/small_pair.py)
 from pmill_rs import diagnosis, synthetic
+from pmill_rs.diagnosis.report import plot_fits
 
 FILLINGS = (7, 10, 13)
 RUN = {"revolutions": 8, "warmup": 3, "top": 2, "grid": 5, "refine": 3, "progress": False}
@@ -134,6 +136,11 @@ def test_ranking_signatures_and_report(tmp_path) -> None:
     for f in ("signatures.png", "fits.png", "error_history.png"):
         assert (tmp_path / "figures" / f).stat().st_size > 1000
     assert (tmp_path / "recalibrated" / "report.md").exists()
+    # The profile's log axes label their decades only (minor labels overlap on a short axis).
+    fig = plot_fits(d)
+    ax = fig.axes[[c.effect for c in d.ordered() if c.refined].index("wall_damping")]
+    assert ax.get_xscale() == "log"
+    assert isinstance(ax.xaxis.get_minor_formatter(), NullFormatter)
     assert "wall_damping" in str(d)
     # Each claim in one plain sentence: what, how much (with the unit), how sure, what would
     # change it; no share of an "excess" misfit in what the user reads.

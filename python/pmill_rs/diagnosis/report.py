@@ -364,6 +364,7 @@ def plot_fits(d: Diagnosis, path: str | Path | None = None) -> Any:
     """The score against the parameter for every refined candidate, with the band of the
     score's own jitter (±2σ_J, the robustness stage's) and its points near the null (×)."""
     from matplotlib.figure import Figure
+    from matplotlib.ticker import NullFormatter
 
     ref = [c for c in d.ordered() if c.refined]
     fig = Figure(figsize=(4.2 * max(1, len(ref)), 3.0), layout="constrained")
@@ -389,6 +390,10 @@ def plot_fits(d: Diagnosis, path: str | Path | None = None) -> Any:
             ax.axvline(c.value, color="C1", lw=0.8)
         ax.set_xscale("log" if c.spec.log else "linear")
         ax.set_yscale("log")
+        # A log axis within one decade labels its minor ticks, which then overlap (the demo's
+        # wall damping, 2e8–9e9): the decades alone are labelled.
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.yaxis.set_minor_formatter(NullFormatter())
         ax.set_xlabel(c.path)
         ax.set_ylabel("score S" if d.discrepancy is not None else "χ² (with floor)")
         ax.set_title(c.effect, fontsize=9)
