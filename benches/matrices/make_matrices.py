@@ -1,5 +1,5 @@
 """Writes benches/matrices/development.json and development2.json, the held-out matrices (heldout.json,
-heldout2.json to heldout11.json) and the strengths scan: deterministic, no
+heldout2.json to heldout12.json) and the strengths scan: deterministic, no
 randomness.
 
     python benches/matrices/make_matrices.py benches/matrices
@@ -205,6 +205,13 @@ HELDOUT10 = HELDOUT2 | {"seed0": 9801, "start0": 1201, "flip": 9, "prefix": "w"}
 #: matrix's tables (w20, w25).
 HELDOUT11 = HELDOUT2 | {"seed0": 9901, "start0": 1301, "flip": 10, "prefix": "x"}
 
+#: The twelfth held-out matrix: the same strengths on new seeds and starts (flip 11: the
+#: arrangement of the sixth matrix, flip 5, on seeds 10001–10038 and starts 1401–1438). Its
+#: cases are named y00–y37. Committed before its first run and before the release it judges,
+#: developed on the eleventh matrix's tables (x05, x25: a value at the widened range's edge)
+#: and on the demo's profile.
+HELDOUT12 = HELDOUT2 | {"seed0": 10001, "start0": 1401, "flip": 11, "prefix": "y"}
+
 
 #: The strengths scan, a development matrix (it may be tuned on): the single effects the two
 #: first matrices left below detection (their truth gains less than the claim threshold,
@@ -360,6 +367,7 @@ def main() -> None:
         ("heldout9", HELDOUT9),
         ("heldout10", HELDOUT10),
         ("heldout11", HELDOUT11),
+        ("heldout12", HELDOUT12),
     ):
         m = build(spec, matrix)
         (out / f"{matrix}.json").write_text(json.dumps(m, indent=1, ensure_ascii=False) + "\n")
