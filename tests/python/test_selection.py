@@ -590,6 +590,27 @@ def test_a_fit_at_the_upper_edge_of_its_range_is_refitted_on_a_wider_one() -> No
         rf.refine = orig
     assert back.spec is roll and back.value == 0.2 and "a wider one diverges" in back.note
 
+    # A refit still at the end of its widened range is widened again, up to the catalog's
+    # bound (rolling resistance: 0.2 -> 0.4 -> 0.5), each time with the points it has on its
+    # new axis; it stops there, at the values the catalog accepts.
+    steps = []
+
+    def to_edge(ctx, current, chosen, base, scored, carried=None):
+        steps.append((chosen[0].spec.upper, sorted(carried["rolling_resistance"])))
+        for c in chosen:
+            c.value = c.spec.upper
+        return {"rolling_resistance": {u: 0 for u in carried["rolling_resistance"]} | {0.75: 0}}
+
+    far = cand(roll, 0.2)
+    rf.refine = to_edge
+    try:
+        assert rf.widen_at_edge(ctx, None, [far], None, None, {"rolling_resistance": {1.0: 0}}) == [far]
+    finally:
+        rf.refine = orig
+    assert [u for u, _ in steps] == [0.4, 0.5] and far.spec.upper == 0.5
+    assert steps[0][1] == [0.5] and steps[1][1] == pytest.approx([0.4, 0.6])
+    assert "widened from [0, 0.2] to [0, 0.5]" in far.note and "the values the catalog accepts" in far.note
+
 
 def test_a_later_round_probes_only_what_could_matter_on_top_of_the_choice() -> None:
     """Without ``select`` a later round keeps round 0's signature for a candidate near

@@ -186,6 +186,33 @@ def test_without_select_a_second_effect_is_claimed_only_when_decisive() -> None:
     )
 
 
+def test_a_second_effect_that_the_first_alone_needs_is_claimed_though_not_decisive() -> None:
+    # heldout11 x22: the wall damping alone left impacts per revolution implausible (0.144 >
+    # 0.1); the rolling resistance passed its robustness stage and left every scale plausible,
+    # its set P 0.83 against 0.15 without it. development2 p22's wrong adhesion came after a
+    # wall damping that left every scale plausible: not claimed.
+    from types import SimpleNamespace
+
+    first = _candidate("wall_damping", 900.0, _fit(0.02, impacts=0.144))
+    second = _candidate("rolling_resistance", 36.0, _fit(0.02, impacts=0.05))
+    assert v.implausible(first.discrepancy, RULE.plausible) and v.leaves_plausible(second, RULE)
+    assert v.completes([first, second], RULE)
+    # Not when the first alone is plausible, the second leaves a scale implausible, loses a
+    # row, failed its robustness stage, with fixed floors, or for a first effect alone.
+    plain = _candidate("wall_damping", 900.0, _fit(0.02, impacts=0.05))
+    assert not v.completes([plain, second], RULE)
+    still = _candidate("rolling_resistance", 36.0, _fit(0.02, impacts=0.12))
+    assert not v.completes([first, still], RULE)
+    lost = _candidate("rolling_resistance", 36.0, _fit(0.02, impacts=0.05))
+    lost.n_lost = 1
+    assert not v.completes([first, lost], RULE)
+    failed = _candidate("rolling_resistance", 36.0, _fit(0.02, impacts=0.05))
+    failed.robustness = SimpleNamespace(passes=False)
+    assert not v.completes([first, failed], RULE)
+    fixed = v.Rule(threshold=10.0, acceptable=2.0, plausible=5.0, estimated=False)
+    assert not v.completes([first, second], fixed) and not v.completes([first], RULE)
+
+
 def test_a_selected_set_that_leaves_an_implausible_discrepancy_is_refused_as_a_whole() -> None:
     base_fit = _fit(0.5, chi2_at_prior=400.0)
     a = _candidate("wall_damping", 40.0, _fit(0.3, chi2_at_prior=300.0))

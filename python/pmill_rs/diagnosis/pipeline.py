@@ -309,7 +309,8 @@ def _most_probable(
     forward path and the prior of :func:`_probabilities` agree by construction, but a joint
     refit can make a shorter prefix of the path the more probable set, and then the later
     choices are not claimed. Without ``select`` a later member must also be decisive
-    (:func:`~pmill_rs.diagnosis.verdict.decisive_extension`)."""
+    (:func:`~pmill_rs.diagnosis.verdict.decisive_extension`), or needed: the set without it
+    left implausible, the set with it plausible (:func:`~pmill_rs.diagnosis.verdict.completes`)."""
     s = ctx.settings
     rounds, selected = main.rounds, main.selected
     path_selected = list(selected)
@@ -322,7 +323,7 @@ def _most_probable(
         k_top = _verdict.most_probable_prefix(_top_fitted_set(probabilities), names)
         if k_top is None and not s.select:
             p_with, p_without = _set_p(probabilities, names), _set_p(probabilities, names[:-1])
-            if not _verdict.decisive_extension(p_without):
+            if not _verdict.decisive_extension(p_without) and not _verdict.completes(selected, s.rule):
                 k_top = len(names) - 1
                 undecided = _verdict.undecided_clause(names[-1], p_with, p_without)
         if k_top is not None:

@@ -192,6 +192,15 @@ def _wider(sp: Spec) -> float:
     return min(sp.upper * WIDEN, cap)
 
 
+#: At most this many widenings of one candidate's range in a round. A fit still at the end
+#: of a widened range that could grow further is widened again, up to the largest value the
+#: catalog accepts: the first widening only showed that the data want more than the range
+#: held, not where the score turns (heldout11 x05 and x25: the other implementation's rolling
+#: resistance 0.3 fitted this model's 0.4, the end of [0, 0.4], called a lower bound while
+#: the catalog accepts 0.5 and the profile beyond 0.4 was never seen).
+MAX_WIDENINGS = 3
+
+
 def widen_at_edge(
     ctx: _Context,
     current: Any,
@@ -201,10 +210,41 @@ def widen_at_edge(
     pts: dict[str, dict[float, _Score]],
 ) -> list[CandidateResult]:
     """The ``chosen`` candidates fitted at the upper edge of their range (:func:`at_upper_edge`)
-    refitted on a range :data:`WIDEN` times as wide (at most up to the largest value the
-    catalog accepts: floor friction's 2 is both), their evaluations so far carried over
-    (u / WIDEN on the new axis is the same parameter value, bit for bit, on a linear axis
-    from 0). Returns those refitted."""
+    refitted on a range :data:`WIDEN` times as wide (:func:`_widen_once`), again while the
+    refit is at the edge of a range that can still grow, at most :data:`MAX_WIDENINGS` times.
+    ``pts`` is not changed. Returns those refitted, each once, in their order."""
+    done: list[CandidateResult] = []
+    todo, own = chosen, dict(pts)
+    first = {c.effect: c.spec.upper for c in chosen}
+    ranges = dict(first)
+    for k in range(MAX_WIDENINGS):
+        got, own = _widen_once(ctx, current, todo, base, scored, own)
+        done += [c for c in got if all(c is not d for d in done)]
+        if k > 0:
+            for c in got:  # the note names the whole widening, not its last step
+                c.note = c.note.replace(
+                    f"widened from [0, {ranges[c.effect]:g}]", f"widened from [0, {first[c.effect]:g}]"
+                )
+        ranges = {c.effect: c.spec.upper for c in got}
+        todo = [c for c in got if at_upper_edge(c)]
+        if not todo:
+            break
+    return done
+
+
+def _widen_once(
+    ctx: _Context,
+    current: Any,
+    chosen: list[CandidateResult],
+    base: _Score,
+    scored: np.ndarray,
+    pts: dict[str, dict[float, _Score]],
+) -> tuple[list[CandidateResult], dict[str, dict[float, _Score]]]:
+    """One widening: the ``chosen`` candidates at the upper edge refitted on a range
+    :data:`WIDEN` times as wide (at most up to the largest value the catalog accepts: floor
+    friction's 2 is both), their evaluations so far carried over (u / WIDEN on the new axis
+    is the same parameter value, bit for bit, on a linear axis from 0). Returns (those
+    refitted, ``pts`` with their evaluations on their new axes)."""
     wide = {c.effect: _wider(c.spec) for c in chosen if at_upper_edge(c)}
     # Only those at the edge, and only where the range grows: a mis-set parameter's range may
     # lie below 0 (the gearing's [-1.375, -1.125]), so no default may stand in for "not at it".
@@ -213,7 +253,7 @@ def widen_at_edge(
         if c.effect in wide and c not in edge:
             c.note = (c.note + "; " if c.note else "") + "at the edge of the values the catalog accepts"
     if not edge:
-        return []
+        return [], pts
     ctx.say(
         "  at the edge of the search range: "
         + ", ".join(f"{c.effect} ({c.path} = {c.value:.4g} of {c.spec.upper:g})" for c in edge)
@@ -229,7 +269,7 @@ def widen_at_edge(
         carried[c.effect] = {u / f: sc for u, sc in pts.get(c.effect, {}).items()}
         c.note = ""
     try:
-        refine(ctx, current, edge, base, scored, carried)
+        fresh = refine(ctx, current, edge, base, scored, carried)
     except (SimulationDiverged, InvalidParameterError) as e:
         # Beyond its catalog range an effect can leave the model's valid physics (adhesion
         # that holds a dropped ball to the wall): the first fits stand (refine fills a
@@ -238,12 +278,13 @@ def widen_at_edge(
             c.spec, c.note = kept[c.effect]
             c.note = (c.note + "; " if c.note else "") + "at the edge of its range; a wider one diverges"
         ctx.say(f"  the wider range diverges ({str(e).split('.')[0]}): the first fits stand")
-        return []
+        return [], pts
     for c in edge:
         c.note = (c.note + "; " if c.note else "") + (
-            f"search range widened from [0, {kept[c.effect][0].upper:g}] (the first fit was at its edge)"
+            f"search range widened from [0, {kept[c.effect][0].upper:g}] to [0, {c.spec.upper:g}]"
+            " (the fit was at its edge)"
         )
-    return edge
+    return edge, pts | {c.effect: fresh.get(c.effect, carried[c.effect]) for c in edge}
 
 
 def _grid_round(

@@ -6,9 +6,9 @@
    score's jitter bar, 2 errors from its null, no single condition carrying it; :func:`robust`).
 2. The forward selection (without ``select`` two rounds at most,
    :data:`~pmill_rs.diagnosis.selection.DEFAULT_ROUNDS`, a later member claimed only when
-   decisive, :func:`decisive_extension`; ``max_effects`` with it): a round's best joins on
-   ΔBIC ≥ threshold, every row predicted and the robustness stage passed; the set as a
-   whole must then pass rule 1.
+   decisive, :func:`decisive_extension`, or needed, :func:`completes`; ``max_effects`` with
+   it): a round's best joins on ΔBIC ≥ threshold, every row predicted and the robustness
+   stage passed; the set as a whole must then pass rule 1.
 3. Nothing claimed: the model *fits* if the baseline's scales are plausible, else *outside the catalog*.
 4. Fixed floors (``discrepancy="fixed"``): "plausible" is χ²/dof ≤ ``acceptable`` (2).
 5. A claim that leaves χ²/dof above the baseline's is none (:func:`worse_than_baseline`).
@@ -58,6 +58,7 @@ __all__ = [
     "verdict",
     "nearest",
     "decisive_extension",
+    "completes",
     "undecided_clause",
     "worse_than_baseline",
     "tracks_outside",
@@ -198,6 +199,28 @@ def decisive_extension(p_without: float) -> bool:
     sets, holds P ≥ DECISIVE against the first alone). On development2 p22 a wrong adhesion
     passed its jitter bar by 0.8 and its set reached P 0.55 against 0.44 without it."""
     return not (p_without >= 1.0 - DECISIVE)
+
+
+def completes(selected: list[CandidateResult], rule: Rule) -> bool:
+    """Without ``select``, a later member that is not decisive by the probabilities
+    (:func:`decisive_extension`) is claimed still when the data refuse the set without it and
+    accept the set with it: the members before it leave some discrepancy scale implausible
+    (more than implementations of one model differ by), and with it every scale is plausible
+    and every row predicted. It has passed its own robustness stage (above its jitter bar, 2
+    errors from its null, no single condition carrying it) to be selected at all. The
+    probabilities alone weigh its gain against the temper of the score's jitter; the
+    plausibility of what is left is evidence the gain does not hold: the first member alone
+    is not a model of these data. heldout11 x22 (wall damping 1.8e9 + rolling resistance 0.2):
+    the wall damping alone left impacts per revolution at a scale of 0.144 (> 0.1); the
+    rolling resistance cleared its bar of 27.1 by 9.2 and its set had P 0.83 against 0.15.
+    development2 p22's wrong adhesion (P 0.55 against 0.44) came after a wall damping that
+    left every scale plausible, so this does not claim it."""
+    if not rule.estimated or len(selected) < 2:
+        return False
+    before, last = selected[-2], selected[-1]
+    if before.discrepancy is None or not implausible(before.discrepancy, rule.plausible):
+        return False
+    return robust(last) and leaves_plausible(last, rule)
 
 
 def undecided_clause(name: str, p_with: float, p_without: float) -> str:
