@@ -189,8 +189,7 @@ def test_without_select_a_second_effect_is_claimed_only_when_decisive() -> None:
 def test_a_second_effect_that_the_first_alone_needs_is_claimed_though_not_decisive() -> None:
     # heldout11 x22: the wall damping alone left impacts per revolution implausible (0.144 >
     # 0.1); the rolling resistance passed its robustness stage and left every scale plausible,
-    # its set P 0.83 against 0.15 without it. development2 p22's wrong adhesion came after a
-    # wall damping that left every scale plausible: not claimed.
+    # its set P 0.83 against 0.15 without it.
     from types import SimpleNamespace
 
     first = _candidate("wall_damping", 900.0, _fit(0.02, impacts=0.144))

@@ -213,8 +213,8 @@ def completes(selected: list[CandidateResult], rule: Rule) -> bool:
     is not a model of these data. heldout11 x22 (wall damping 1.8e9 + rolling resistance 0.2):
     the wall damping alone left impacts per revolution at a scale of 0.144 (> 0.1); the
     rolling resistance cleared its bar of 27.1 by 9.2 and its set had P 0.83 against 0.15.
-    development2 p22's wrong adhesion (P 0.55 against 0.44) came after a wall damping that
-    left every scale plausible, so this does not claim it."""
+    development2 p22, whose wrong adhesion (P 0.55 against 0.44) made the decisive rule, is
+    now named by it whole (wall damping + rolling resistance, P 1.00)."""
     if not rule.estimated or len(selected) < 2:
         return False
     before, last = selected[-2], selected[-1]
