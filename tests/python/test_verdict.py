@@ -196,6 +196,11 @@ def test_a_second_effect_that_the_first_alone_needs_is_claimed_though_not_decisi
     second = _candidate("rolling_resistance", 36.0, _fit(0.02, impacts=0.05))
     assert v.implausible(first.discrepancy, RULE.plausible) and v.leaves_plausible(second, RULE)
     assert v.completes([first, second], RULE)
+    assert v.needed_clause([first, second], RULE, 0.8312, 0.1531) == (
+        "; rolling_resistance is claimed although not decisive (P = 0.83 with it, 0.15 without):"
+        " without it the model misses impacts_per_rev (scale 0.144 > 0.1) by more than"
+        " implementations differ"
+    )
     # Not when the first alone is plausible, the second leaves a scale implausible, loses a
     # row, failed its robustness stage, with fixed floors, or for a first effect alone.
     plain = _candidate("wall_damping", 900.0, _fit(0.02, impacts=0.05))

@@ -323,9 +323,12 @@ def _most_probable(
         k_top = _verdict.most_probable_prefix(_top_fitted_set(probabilities), names)
         if k_top is None and not s.select:
             p_with, p_without = _set_p(probabilities, names), _set_p(probabilities, names[:-1])
-            if not _verdict.decisive_extension(p_without) and not _verdict.completes(selected, s.rule):
-                k_top = len(names) - 1
-                undecided = _verdict.undecided_clause(names[-1], p_with, p_without)
+            if not _verdict.decisive_extension(p_without):
+                if _verdict.completes(selected, s.rule):
+                    undecided = _verdict.needed_clause(selected, s.rule, p_with, p_without)
+                else:
+                    k_top = len(names) - 1
+                    undecided = _verdict.undecided_clause(names[-1], p_with, p_without)
         if k_top is not None:
             why = (
                 "not decisive"

@@ -60,6 +60,7 @@ __all__ = [
     "decisive_extension",
     "completes",
     "undecided_clause",
+    "needed_clause",
     "worse_than_baseline",
     "tracks_outside",
     "tracks_clause",
@@ -214,13 +215,25 @@ def completes(selected: list[CandidateResult], rule: Rule) -> bool:
     the wall damping alone left impacts per revolution at a scale of 0.144 (> 0.1); the
     rolling resistance cleared its bar of 27.1 by 9.2 and its set had P 0.83 against 0.15.
     development2 p22, whose wrong adhesion (P 0.55 against 0.44) made the decisive rule, is
-    now named by it whole (wall damping + rolling resistance, P 1.00)."""
+    now named whole by that rule itself (wall damping + rolling resistance, P 1.00)."""
     if not rule.estimated or len(selected) < 2:
         return False
     before, last = selected[-2], selected[-1]
     if before.discrepancy is None or not implausible(before.discrepancy, rule.plausible):
         return False
     return robust(last) and leaves_plausible(last, rule)
+
+
+def needed_clause(selected: list[CandidateResult], rule: Rule, p_with: float, p_without: float) -> str:
+    """The verdict's clause for a later member claimed by :func:`completes`, not by the
+    probabilities: why it is claimed although they are not decisive."""
+    before = selected[-2].discrepancy
+    left = implausible(before, rule.plausible) if before is not None else {}
+    return (
+        f"; {selected[-1].effect} is claimed although not decisive (P = {p_with:.2f} with it,"
+        f" {p_without:.2f} without): without it the model misses {_scales_text(left)}"
+        " by more than implementations differ"
+    )
 
 
 def undecided_clause(name: str, p_with: float, p_without: float) -> str:
