@@ -246,11 +246,13 @@ def test_definition_floors_widen_only_their_observables() -> None:
 def test_an_effect_beyond_its_search_range_is_fitted_on_a_wider_one() -> None:
     """Rolling resistance 0.3 lies beyond the catalog's range [0, 0.2]: the first fit runs to
     the edge (0.185 ± 0.048, its error past the end), so the range is widened to [0, 0.4]
+    (0.357 ± 0.078, its error past the end again) and then to the catalog's bound, [0, 0.5],
     and the refit finds the value beyond the old range, with its error covering the truth."""
     meas = _data({"rolling_resistance": {"coefficient": 0.3}}, seed=41)
     d = pmill_rs.diagnose(pmill_rs.Model.paper(), meas, candidates=["rolling_resistance"], **RUN)
     c = d.candidates[0]
-    assert c.spec.upper == pytest.approx(0.4) and "widened from [0, 0.2]" in c.note, d.summary()
+    assert c.spec.upper in (pytest.approx(0.4), pytest.approx(0.5)), d.summary()
+    assert "widened from [0, 0.2]" in c.note, d.summary()
     assert 0.2 < c.value <= 0.4 and abs(c.value - 0.3) < 2 * c.error, (c.value, c.error)
     # The evaluations of the first fit are kept: points at and below the old edge.
     assert min(x for x, _ in c.fit_points) == 0.0 and any(0.15 < x < 0.2 for x, _ in c.fit_points)
