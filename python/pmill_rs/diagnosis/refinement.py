@@ -216,16 +216,9 @@ def widen_at_edge(
     done: list[CandidateResult] = []
     todo, own = chosen, dict(pts)
     first = {c.effect: c.spec.upper for c in chosen}
-    ranges = dict(first)
-    for k in range(MAX_WIDENINGS):
-        got, own = _widen_once(ctx, current, todo, base, scored, own)
+    for _ in range(MAX_WIDENINGS):
+        got, own = _widen_once(ctx, current, todo, base, scored, own, first)
         done += [c for c in got if all(c is not d for d in done)]
-        if k > 0:
-            for c in got:  # the note names the whole widening, not its last step
-                c.note = c.note.replace(
-                    f"widened from [0, {ranges[c.effect]:g}]", f"widened from [0, {first[c.effect]:g}]"
-                )
-        ranges = {c.effect: c.spec.upper for c in got}
         todo = [c for c in got if at_upper_edge(c)]
         if not todo:
             break
@@ -239,12 +232,14 @@ def _widen_once(
     base: _Score,
     scored: np.ndarray,
     pts: dict[str, dict[float, _Score]],
+    first: dict[str, float],
 ) -> tuple[list[CandidateResult], dict[str, dict[float, _Score]]]:
     """One widening: the ``chosen`` candidates at the upper edge refitted on a range
     :data:`WIDEN` times as wide (at most up to the largest value the catalog accepts: floor
     friction's 2 is both), their evaluations so far carried over (u / WIDEN on the new axis
-    is the same parameter value, bit for bit, on a linear axis from 0). Returns (those
-    refitted, ``pts`` with their evaluations on their new axes)."""
+    is the same parameter value, bit for bit, on a linear axis from 0). ``first``: each
+    range's upper end before the round's first widening (the note names the whole widening).
+    Returns (those refitted, ``pts`` with their evaluations on their new axes)."""
     wide = {c.effect: _wider(c.spec) for c in chosen if at_upper_edge(c)}
     # Only those at the edge, and only where the range grows: a mis-set parameter's range may
     # lie below 0 (the gearing's [-1.375, -1.125]), so no default may stand in for "not at it".
@@ -281,7 +276,7 @@ def _widen_once(
         return [], pts
     for c in edge:
         c.note = (c.note + "; " if c.note else "") + (
-            f"search range widened from [0, {kept[c.effect][0].upper:g}] to [0, {c.spec.upper:g}]"
+            f"search range widened from [0, {first[c.effect]:g}] to [0, {c.spec.upper:g}]"
             " (the fit was at its edge)"
         )
     return edge, pts | {c.effect: fresh.get(c.effect, carried[c.effect]) for c in edge}

@@ -209,9 +209,9 @@ def completes(selected: list[CandidateResult], rule: Rule) -> bool:
     (more than implementations of one model differ by), and with it every scale is plausible
     and every row predicted. It has passed its own robustness stage (above its jitter bar, 2
     errors from its null, no single condition carrying it) to be selected at all. The
-    probabilities alone weigh its gain against the temper of the score's jitter; the
-    plausibility of what is left is evidence the gain does not hold: the first member alone
-    is not a model of these data. heldout11 x22 (wall damping 1.8e9 + rolling resistance 0.2):
+    probabilities weigh only its gain, against the temper of the score's jitter; what the
+    set without it leaves is evidence they do not weigh: the first member alone is not a
+    model of these data. heldout11 x22 (wall damping 1.8e9 + rolling resistance 0.2):
     the wall damping alone left impacts per revolution at a scale of 0.144 (> 0.1); the
     rolling resistance cleared its bar of 27.1 by 9.2 and its set had P 0.83 against 0.15.
     development2 p22, whose wrong adhesion (P 0.55 against 0.44) made the decisive rule, is
