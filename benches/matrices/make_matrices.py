@@ -1,5 +1,5 @@
 """Writes benches/matrices/development.json and development2.json, the held-out matrices (heldout.json,
-heldout2.json to heldout12.json) and the strengths scan: deterministic, no
+heldout2.json to heldout13.json) and the strengths scan: deterministic, no
 randomness.
 
     python benches/matrices/make_matrices.py benches/matrices
@@ -212,6 +212,13 @@ HELDOUT11 = HELDOUT2 | {"seed0": 9901, "start0": 1301, "flip": 10, "prefix": "x"
 #: and on the demo's profile.
 HELDOUT12 = HELDOUT2 | {"seed0": 10001, "start0": 1401, "flip": 11, "prefix": "y"}
 
+#: The thirteenth held-out matrix: the same strengths on new seeds and starts (flip 12: the
+#: arrangement of the seventh matrix, flip 6, on seeds 10101–10138 and starts 1501–1538). Its
+#: cases are named z00–z37. Committed before its first run and before the release it judges,
+#: developed on the twelfth matrix's tables (y17: a pair whose second member passed its own
+#: robustness stage, refused through the set cut before the needed check).
+HELDOUT13 = HELDOUT2 | {"seed0": 10101, "start0": 1501, "flip": 12, "prefix": "z"}
+
 
 #: The strengths scan, a development matrix (it may be tuned on): the single effects the two
 #: first matrices left below detection (their truth gains less than the claim threshold,
@@ -368,6 +375,7 @@ def main() -> None:
         ("heldout10", HELDOUT10),
         ("heldout11", HELDOUT11),
         ("heldout12", HELDOUT12),
+        ("heldout13", HELDOUT13),
     ):
         m = build(spec, matrix)
         (out / f"{matrix}.json").write_text(json.dumps(m, indent=1, ensure_ascii=False) + "\n")

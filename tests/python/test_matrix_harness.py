@@ -45,6 +45,7 @@ def test_the_committed_matrices_regenerate_byte_for_byte(tmp_path: Path, monkeyp
         "heldout10.json",
         "heldout11.json",
         "heldout12.json",
+        "heldout13.json",
         "development2.json",
         "strengths.json",
         "development.json",
