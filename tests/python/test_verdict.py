@@ -201,6 +201,11 @@ def test_a_second_effect_that_the_first_alone_needs_is_claimed_though_not_decisi
         " without it the model misses impacts_per_rev (scale 0.144 > 0.1) by more than"
         " implementations differ"
     )
+    # heldout12 y17: the set without it the more probable (P 0.93 against 0.023).
+    assert v.needed_clause([first, second], RULE, 0.023, 0.93).startswith(
+        "; rolling_resistance is claimed although the probabilities favour the set without it"
+        " (P = 0.023 with it, 0.93 without)"
+    )
     # Not when the first alone is plausible, the second leaves a scale implausible, loses a
     # row, failed its robustness stage, with fixed floors, or for a first effect alone.
     plain = _candidate("wall_damping", 900.0, _fit(0.02, impacts=0.05))
@@ -215,6 +220,32 @@ def test_a_second_effect_that_the_first_alone_needs_is_claimed_though_not_decisi
     assert not v.completes([first, failed], RULE)
     fixed = v.Rule(threshold=10.0, acceptable=2.0, plausible=5.0, estimated=False)
     assert not v.completes([first, second], fixed) and not v.completes([first], RULE)
+
+
+def test_the_last_member_is_cut_or_claimed_by_need_before_and_after_the_probabilities() -> None:
+    """Where a two-member selection is cut without ``select`` (k_top None: the whole set the
+    most probable; 1: the first alone the more probable)."""
+    asked: list[int] = []
+
+    def needed(answer: bool):
+        def ask() -> bool:
+            asked.append(1)
+            return answer
+
+        return ask
+
+    # The whole set decisive: it stands, and need is not asked.
+    assert v.last_member_cut(None, 2, 0.01, needed(False)) == (None, "") and not asked
+    # The whole set most probable but not decisive: claimed when needed, else cut.
+    assert v.last_member_cut(None, 2, 0.15, needed(True)) == (None, "needed")
+    assert v.last_member_cut(None, 2, 0.15, needed(False)) == (1, "undecided")
+    # heldout12 y17: the first alone the more probable (P 0.93 against 0.023 with the second),
+    # the wall damping alone refused: the needed wall friction is claimed; not needed, cut.
+    assert v.last_member_cut(1, 2, 0.93, needed(True)) == (None, "needed")
+    assert v.last_member_cut(1, 2, 0.93, needed(False)) == (1, "")
+    # A cut two short (a three-member path whose first alone is the most probable) stands.
+    asked.clear()
+    assert v.last_member_cut(1, 3, 0.9, needed(True)) == (1, "") and not asked
 
 
 def test_a_selected_set_that_leaves_an_implausible_discrepancy_is_refused_as_a_whole() -> None:

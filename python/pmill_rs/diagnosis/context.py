@@ -115,6 +115,9 @@ class _Context:
     temper: float = 1.0
     """κ of the robustness stage (the largest of the rounds'): the score read as divided by
     κ in the probabilities (:mod:`pmill_rs.diagnosis.robustness`)."""
+    tracks: pl.DataFrame | None = None
+    """The camera tracks given with the table (:mod:`pmill_rs.diagnosis.camera` tests the
+    candidates against them); None without."""
 
     #: The phase messages are the progress; the runs' own bars would interleave.
     bars = False

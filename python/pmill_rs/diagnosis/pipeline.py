@@ -19,6 +19,7 @@ from ..errors import InvalidParameterError, invalid
 from ..options import RunOptions, takes_run_options
 from ..params import set_params
 from ..tracks import regress, uncatalogued, with_tracks
+from . import camera as _camera
 from . import verdict as _verdict
 from .candidates import Spec, _spec_model, candidate_specs
 from .context import _Context, probe_step
@@ -112,7 +113,7 @@ def diagnose(
         measurements = with_tracks(measurements, tracks, model, fit=track_fit)
     meas = _meas.load(measurements, model)
     specs = candidate_specs(model, candidates, s.parameters)
-    ctx = _Context(model, meas, s, run, Log(run.progress, "diagnose"), s.disc, t0)
+    ctx = _Context(model, meas, s, run, Log(run.progress, "diagnose"), s.disc, t0, tracks=tracks)
     probe_step(ctx)
     return _pipeline(ctx, specs, track_terms)
 
@@ -143,6 +144,7 @@ def _pipeline(
     # 4. verdict.
     ranked = sorted(chosen, key=lambda c: -c.delta_bic)
     values, errors, partners = _claim_errors(ctx, selected, joint, main, scored, n)
+    camera_clauses = _camera.with_track_values(selected, values, errors)  # the tracks' values too
     accepted = joint is not None and joint.accepted
     final_fit = (
         joint.score.fit
@@ -186,8 +188,9 @@ def _pipeline(
     if len(selected) == 1 and selected[0].alternatives and separating is None:
         separating, clause = _a_or_b_test(ctx, selected[0], ranked)
         text += clause
+    camera_text = "".join(camera_clauses.get(c.path, "") for c in selected)
     if not lacking:
-        text += _verdict.tracks_clause(track_terms, float(model.ball_mass))
+        text += camera_text or _verdict.tracks_clause(track_terms, float(model.ball_mass))
     if ctx.infos:
         text += _verdict.multistable_clause(ctx.infos.values())
 
@@ -310,7 +313,10 @@ def _most_probable(
     refit can make a shorter prefix of the path the more probable set, and then the later
     choices are not claimed. Without ``select`` a later member must also be decisive
     (:func:`~pmill_rs.diagnosis.verdict.decisive_extension`), or needed: the set without it
-    left implausible, the set with it plausible (:func:`~pmill_rs.diagnosis.verdict.completes`)."""
+    left implausible, the set with it plausible (:func:`~pmill_rs.diagnosis.verdict.completes`).
+    A needed last member is claimed even when the set without it is the more probable: the
+    probabilities weigh its gain against one temper for all sets, the first member's when
+    that is the larger, and the set without it is not a model of these data."""
     s = ctx.settings
     rounds, selected = main.rounds, main.selected
     path_selected = list(selected)
@@ -321,14 +327,15 @@ def _most_probable(
     if (s.select or len(selected) > 1) and selected:
         names = [c.effect for c in selected]
         k_top = _verdict.most_probable_prefix(_top_fitted_set(probabilities), names)
-        if k_top is None and not s.select:
+        if not s.select:
             p_with, p_without = _set_p(probabilities, names), _set_p(probabilities, names[:-1])
-            if not _verdict.decisive_extension(p_without):
-                if _verdict.completes(selected, s.rule):
-                    undecided = _verdict.needed_clause(selected, s.rule, p_with, p_without)
-                else:
-                    k_top = len(names) - 1
-                    undecided = _verdict.undecided_clause(names[-1], p_with, p_without)
+            k_top, why_last = _verdict.last_member_cut(
+                k_top, len(names), p_without, lambda: _verdict.completes(selected, s.rule)
+            )
+            if why_last == "needed":
+                undecided = _verdict.needed_clause(selected, s.rule, p_with, p_without)
+            elif why_last == "undecided":
+                undecided = _verdict.undecided_clause(names[-1], p_with, p_without)
         if k_top is not None:
             why = (
                 "not decisive"

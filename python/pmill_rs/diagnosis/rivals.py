@@ -55,7 +55,11 @@ def outranked(lead: CandidateResult, tested: list[CandidateResult], gain: Any) -
     return [
         c
         for c in tested
-        if c is not lead and c.robustness is not None and not c.robustness.passes and gain(c) > gain(lead)
+        if c is not lead
+        and c.robustness is not None
+        and not c.robustness.passes
+        and not c.robustness.refuted_by_tracks
+        and gain(c) > gain(lead)
     ]
 
 
@@ -79,6 +83,7 @@ def near_failed(
         if c is not lead
         and c.robustness is not None
         and not c.robustness.passes
+        and not c.robustness.refuted_by_tracks
         and gain(c) <= gain(lead)
         and gain(lead) - gain(c) < margin
     ]

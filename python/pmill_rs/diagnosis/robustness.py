@@ -165,9 +165,17 @@ class Robustness:
     ones (:func:`steady_bar`): (the conditions left out, ΔBIC without them, their bar, their
     σ_J). None otherwise."""
 
+    camera: Any = None
+    """What the camera tracks say of it (:class:`pmill_rs.diagnosis.camera.TrackTest`; None
+    without tracks). A candidate they refute is not an "A or B" with a claim either."""
+
     @property
     def passes(self) -> bool:
         return not self.reasons
+
+    @property
+    def refuted_by_tracks(self) -> bool:
+        return self.camera is not None and bool(self.camera.refuted)
 
     def describe(self) -> str:
         """One line: the numbers and the outcome."""
@@ -185,7 +193,8 @@ class Robustness:
         )
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        camera = {} if self.camera is None else {"camera": self.camera.to_dict()}
+        return camera | {
             "effect": self.effect,
             "jitter": self.jitter,
             "own_jitter": self.own_jitter,

@@ -7,6 +7,7 @@ probable set is the selection."""
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -17,6 +18,7 @@ from .. import _exact
 from ..comparison import Comparison
 from ..errors import InvalidParameterError, invalid
 from ..params import set_params
+from . import camera as _camera
 from . import rivals as _rivals
 from . import robustness as _robust
 from . import verdict as _verdict
@@ -375,6 +377,7 @@ def _robust_order(
     robust = _robust.examine(ctx, current, tested, base_r, comp_r, scored_rows, gain)
     for c in tested:
         c.robustness = robust[c.effect]
+    _camera_stage(ctx, current, tested)
     passing = [c for c in tested if c.robustness.passes]
     # One temper for the claim and the probabilities: a claim's κ, not that of a candidate
     # it outranks that failed (whose own wide steps may flip multistable rows, κ ≈ 60, and
@@ -407,6 +410,32 @@ def _robust_order(
     if lead.alternatives:
         ctx.say(f"  {lead.effect} or {' or '.join(lead.alternatives)}: the data do not tell them apart")
     return [lead] + [c for c in ref_r if c is not lead]
+
+
+def _camera_stage(ctx: _Context, current: Any, tested: list[CandidateResult]) -> None:
+    """Step 3c (:mod:`pmill_rs.diagnosis.camera`), with camera tracks only: a candidate the
+    tracks refute fails the robustness stage, and so does one the tracks measure at its null
+    (the tracks' value and the mill fit's together within 2 errors of it)."""
+    if ctx.tracks is None or not tested:
+        return
+    t1 = time.perf_counter()
+    tests = _camera.track_tests(ctx.tracks, current, tested)
+    for c in tested:
+        t = tests.get(c.effect)
+        if t is None or c.robustness is None:
+            continue
+        c.robustness.camera = t
+        if t.refuted:
+            c.robustness.reasons.append(t.refuted)
+        elif math.isfinite(t.value) and c.spec.null is not None:
+            both = _camera.combined(c.value, c.error * c.robustness.error_scale, t.value, t.error)
+            if both is not None and abs(both[0] - c.spec.null) < 2.0 * both[1]:
+                c.robustness.reasons.append(
+                    f"the camera tracks put it at its null: {t.value:.4g} ± {t.error:.2g} (with the"
+                    f" mill rows {both[0]:.4g} ± {both[1]:.2g}, within 2 errors of {c.spec.null:g})"
+                )
+        ctx.say(f"  camera tracks, {c.effect}: " + (t.refuted or _camera.describe(t)))
+    ctx.timings["camera"] = ctx.timings.get("camera", 0.0) + time.perf_counter() - t1
 
 
 def alternative(ctx: _Context, main: Path, specs: list[Spec], scored_rows: np.ndarray | None) -> Path:

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Iterable
+from typing import TYPE_CHECKING, Any, Callable, Iterable
 
 import polars as pl
 
@@ -59,6 +59,7 @@ __all__ = [
     "nearest",
     "decisive_extension",
     "completes",
+    "last_member_cut",
     "undecided_clause",
     "needed_clause",
     "worse_than_baseline",
@@ -224,14 +225,43 @@ def completes(selected: list[CandidateResult], rule: Rule) -> bool:
     return robust(last) and leaves_plausible(last, rule)
 
 
+def last_member_cut(
+    k_top: int | None, n_names: int, p_without: float, needed: Callable[[], bool]
+) -> tuple[int | None, str]:
+    """Without ``select``: where a selection of ``n_names`` effects is cut, and why. ``k_top``
+    is :func:`most_probable_prefix`'s cut (None: the whole set is the most probable),
+    ``p_without`` the probability of the set without the last member, ``needed`` whether
+    the last member :func:`completes` the set. Returns (the cut, ``"needed"`` / ``"undecided"``
+    / ``""``):
+
+    - the whole set most probable but not decisive against the set without the last
+      (:func:`decisive_extension`): the last is claimed when needed, else cut ("undecided");
+    - the set without the last the most probable (``k_top`` one short): the last is claimed
+      still when needed. The probabilities weigh its gain against one temper for all sets,
+      the first member's when that is the larger, and the set without it is refused by the
+      data (heldout12 y17: a wall friction that passed its own bar of 14.0 by 58, its set at
+      P 0.023 under the wall damping's κ 28.2, the wall damping alone leaving four scales
+      implausible: "outside the catalog");
+    - any other cut, or a decisive whole set, stands."""
+    if k_top is None and decisive_extension(p_without):
+        return None, ""
+    if k_top not in (None, n_names - 1):
+        return k_top, ""
+    if needed():
+        return None, "needed"
+    return (n_names - 1, "undecided") if k_top is None else (k_top, "")
+
+
 def needed_clause(selected: list[CandidateResult], rule: Rule, p_with: float, p_without: float) -> str:
     """The verdict's clause for a later member claimed by :func:`completes`, not by the
     probabilities: why it is claimed although they are not decisive."""
     before = selected[-2].discrepancy
     left = implausible(before, rule.plausible) if before is not None else {}
+    # The set without it the more probable (:func:`last_member_cut`): said so, not "not decisive".
+    why = "the probabilities favour the set without it" if p_with < p_without else "not decisive"
     return (
-        f"; {selected[-1].effect} is claimed although not decisive (P = {p_with:.2f} with it,"
-        f" {p_without:.2f} without): without it the model misses {_scales_text(left)}"
+        f"; {selected[-1].effect} is claimed although {why} (P = {p_with:.2g} with it,"
+        f" {p_without:.2g} without): without it the model misses {_scales_text(left)}"
         " by more than implementations differ"
     )
 

@@ -1,0 +1,243 @@
+"""The camera tracks as an experiment of their own weight in the robustness stage.
+
+The tracks read the body force on balls in free flight directly
+(:func:`pmill_rs.tracks.regress`, against a model that holds the model's own body effects),
+where the mill rows see it only through the charge's motion. So a candidate is tested
+against them as well as against the score's jitter:
+
+- **Seen by the tracks** (a body force, or a change of the frame: viscous drag, floor
+  friction, a mill speed factor) when adding it changes the tracks' residual against the
+  model. Such a candidate must explain the tracks at some value of the catalog's range: the
+  value that leaves the least residual (a golden-section search of the residual RMS) must
+  leave no term in the regression. It is the force's shape that is tested, not how far
+  that value lies from the mill fit (two measurements of one value that disagree are
+  reported both, :func:`combined`). If every value leaves a term, the tracks **refute** it:
+  heldout12 y26 (a viscous drag 0.2): a floor friction fitted the mill rows as well (ΔBIC
+  25.3 against 25.0) and led the verdict, but at every friction the tracks still showed a
+  force (0.5: ``u`` and ``|u|u``; 1.45: ``|u|u`` ξ = −9.6 ± 0.09); the viscous drag at
+  0.2 left none.
+- **Not seen by the tracks** (a contact effect: wall friction and damping, rolling
+  resistance, adhesion, the contact law): when the tracks show a force of the catalog
+  against the model so far that a candidate seen by them explains, it is refuted as the
+  round's choice: it cannot make that force.
+
+A candidate the tracks explain and whose effect makes one library term
+(:data:`pmill_rs.tracks.weak_form.CATALOG_TERMS`: ``u`` for the viscous drag and the floor
+friction) has a value measured by the tracks too. Its force is linear in its value, and so
+is every coefficient of the regression on fixed terms: the value is where that term
+vanishes (checked: the regression there selects nothing), its error the term's
+cluster-robust error over the slope. The verdict combines it with the mill fit
+(:func:`combined`). Without tracks nothing here runs."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import polars as pl
+
+from ..params import set_params
+from ..tracks import regress
+from ..tracks.weak_form import CATALOG_TERMS, catalog_effects
+
+__all__ = ["TrackTest", "track_tests", "combined", "describe", "with_track_values"]
+
+#: Golden-section steps of the search over the catalog's range for the value that leaves the
+#: least residual (the bracket shrinks by 0.618 each: 16 steps, to 0.05 % of the range).
+SEARCH_STEPS = 16
+
+#: Two tracks residuals whose RMS differ by less than this fraction are the same: the
+#: candidate does not act in free flight.
+UNSEEN = 1e-9
+
+#: Two measurements of one value farther apart than this many combined errors are not
+#: combined: the verdict gives both.
+CONSISTENT = 3.0
+
+
+@dataclass
+class TrackTest:
+    """What the camera tracks say of one candidate (SI units of its parameter)."""
+
+    effect: str
+    seen: bool
+    """Adding it changes the tracks' residual against the model so far."""
+    refuted: str = ""
+    """Why the tracks refute it ("" if they do not)."""
+    best: float = math.nan
+    """The value that leaves the least residual (the mill fit's when that leaves none)."""
+    left: dict[str, tuple[float, float]] = field(default_factory=dict)
+    """The terms the regression still selects at :attr:`best`."""
+    value: float = math.nan
+    """The value the tracks measure (nan: not measured, its effect has no term of its own)."""
+    error: float = math.nan
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "effect": self.effect,
+            "seen": self.seen,
+            "refuted": self.refuted,
+            "best": self.best,
+            "left": {t: list(v) for t, v in sorted(self.left.items())},
+            "value": self.value,
+            "error": self.error,
+        }
+
+
+def _terms_text(terms: dict[str, tuple[float, float]]) -> str:
+    return ", ".join(f"{t} ξ = {c:.3g} ± {e:.2g}" for t, (c, e) in sorted(terms.items()))
+
+
+def _own_term(effect: str) -> str | None:
+    """The one library term the effect makes (None: none, or several)."""
+    own = [t for t, makers in CATALOG_TERMS.items() if any(e == effect and s != 0 for e, s in makers)]
+    return own[0] if len(own) == 1 else None
+
+
+def _golden(f: Any, lo: float, hi: float, steps: int) -> float:
+    """The argument of the least ``f`` on [lo, hi] (golden section, unimodal assumed; ends
+    included)."""
+    g = (math.sqrt(5.0) - 1.0) / 2.0
+    a, b = lo, hi
+    c, d = b - g * (b - a), a + g * (b - a)
+    fc, fd = f(c), f(d)
+    for _ in range(steps):
+        if fc <= fd:
+            b, d, fd = d, c, fc
+            c = b - g * (b - a)
+            fc = f(c)
+        else:
+            a, c, fc = c, d, fd
+            d = a + g * (b - a)
+            fd = f(d)
+    inner = (c, fc) if fc <= fd else (d, fd)
+    ends = [(lo, f(lo)), (hi, f(hi))]
+    return min([inner] + ends, key=lambda p: (p[1], p[0]))[0]
+
+
+def _test_one(tracks: pl.DataFrame, current: Any, c: Any, base: Any) -> TrackTest:
+    """The tracks' test of one refined candidate ``c`` against the model so far ``current``
+    (``base``: the tracks' regression against it)."""
+    sp = c.spec
+
+    def model_at(v: float) -> Any:
+        return set_params(current, {sp.path: v})
+
+    at_fit = regress(tracks, model_at(c.value))
+    # Seen or not is read away from the null (a fit at its null changes nothing).
+    seen_by = at_fit if c.value != sp.null else regress(tracks, model_at(sp.probe))
+    if abs(seen_by.rms_before - base.rms_before) <= UNSEEN * max(base.rms_before, 1e-300):
+        return TrackTest(c.effect, seen=False)
+    if not at_fit.terms:  # the mill fit's value explains the tracks already
+        return TrackTest(c.effect, seen=True, best=c.value)
+    own = _own_term(c.effect)
+    if own is not None and own in base.terms and own in at_fit.terms and sp.null is not None:
+        # The term the effect makes is linear in its value: ξ0 ± e0 against the model without
+        # it (at the null), ξ1 at the mill fit; it vanishes at null − ξ0 / slope.
+        (xi0, e0), (xi1, _) = base.terms[own], at_fit.terms[own]
+        slope = (xi1 - xi0) / (c.value - sp.null) if c.value != sp.null else 0.0
+        if slope != 0.0 and math.isfinite(slope):
+            v = sp.null - xi0 / slope
+            if sp.lower <= v <= sp.upper and not regress(tracks, model_at(v)).terms:
+                return TrackTest(c.effect, seen=True, best=v, value=v, error=abs(e0 / slope))
+    if own is not None and own not in base.terms and own in at_fit.terms and sp.null is not None:
+        # The tracks show no such force against the model without it, and the mill fit's
+        # value makes one: the tracks measure the value at its null, within the error of
+        # the term the fit makes (its own ξ1 ± e1 over the slope ξ1 / (value − null)).
+        xi1, e1 = at_fit.terms[own]
+        slope = xi1 / (c.value - sp.null) if c.value != sp.null else 0.0
+        if slope != 0.0 and math.isfinite(slope):
+            return TrackTest(c.effect, seen=True, best=sp.null, value=sp.null, error=abs(e1 / slope))
+    memo: dict[float, float] = {c.value: at_fit.rms_before}
+
+    def rms(v: float) -> float:
+        if v not in memo:
+            memo[v] = regress(tracks, model_at(v)).rms_before
+        return memo[v]
+
+    best = _golden(rms, sp.lower, sp.upper, SEARCH_STEPS)
+    left = dict(regress(tracks, model_at(best)).terms)
+    t = TrackTest(c.effect, seen=True, best=best, left=left)
+    if left:
+        t.refuted = (
+            f"the camera tracks refute it: at no value from {sp.lower:.4g} to {sp.upper:.4g} do they"
+            f" leave no force (the least at {best:.4g}: {_terms_text(left)})"
+        )
+    return t
+
+
+def describe(t: TrackTest) -> str:
+    """One line: what the tracks say of the candidate."""
+    if not t.seen:
+        return "not seen in free flight" + (f"; {t.refuted}" if t.refuted else "")
+    if t.refuted:
+        return t.refuted
+    if math.isfinite(t.value):
+        return f"explained; the tracks measure it at {t.value:.4g} ± {t.error:.2g}"
+    return f"explained (the least residual at {t.best:.4g})"
+
+
+def track_tests(tracks: pl.DataFrame | None, current: Any, tested: list[Any]) -> dict[str, TrackTest]:
+    """The tracks' test of every ``tested`` candidate (refined, in the round's order) against
+    the model so far ``current``: effect -> :class:`TrackTest`; empty without tracks."""
+    if tracks is None or not tested:
+        return {}
+    base = regress(tracks, current)
+    out = {c.effect: _test_one(tracks, current, c, base) for c in tested if c.refined}
+    makers = catalog_effects(dict(base.terms))
+    shown = {t for t, m in makers.items() if m}
+    explainers = sorted(e for e, t in out.items() if t.seen and not t.refuted)
+    if shown and explainers:
+        force = _terms_text({t: base.terms[t] for t in shown})
+        for t in out.values():
+            if not t.seen:
+                t.refuted = (
+                    f"the camera tracks show a body force it does not make ({force}), which"
+                    f" {' or '.join(explainers)} explains"
+                )
+    return out
+
+
+def combined(
+    mill: float, mill_error: float, tracks: float, tracks_error: float
+) -> tuple[float, float] | None:
+    """The precision-weighted value of the mill fit and the tracks' measurement of one
+    parameter, and its error; None when they differ by more than :data:`CONSISTENT` combined
+    errors (or an error is not positive and finite)."""
+    if not all(math.isfinite(x) for x in (mill, mill_error, tracks, tracks_error)):
+        return None
+    if mill_error <= 0 or tracks_error <= 0:
+        return None
+    if abs(mill - tracks) > CONSISTENT * math.hypot(mill_error, tracks_error):
+        return None
+    w1, w2 = 1.0 / mill_error**2, 1.0 / tracks_error**2
+    return (w1 * mill + w2 * tracks) / (w1 + w2), 1.0 / math.sqrt(w1 + w2)
+
+
+def with_track_values(
+    selected: list[Any], values: dict[str, float], errors: dict[str, float]
+) -> dict[str, str]:
+    """The claims' values with the tracks' measurement of them (``values`` and ``errors``,
+    path -> SI value, updated in place with :func:`combined`), and the verdict's clause on
+    each: path -> clause (only the claims the tracks measured)."""
+    out: dict[str, str] = {}
+    for c in selected:
+        t = getattr(c.robustness, "camera", None)
+        if t is None or not math.isfinite(t.value) or c.path not in values:
+            continue
+        mv, me = values[c.path], errors[c.path]
+        both = combined(mv, me, t.value, t.error)
+        if both is None:
+            out[c.path] = (
+                f"; the camera tracks measure {c.effect} at {t.value:.4g} ± {t.error:.2g} and the mill"
+                f" rows at {mv:.4g} ± {me:.2g}: more than {CONSISTENT:g} errors apart, the mill rows'"
+                " value is given (a discrepancy between the two, or a further effect)"
+            )
+            continue
+        values[c.path], errors[c.path] = both
+        out[c.path] = (
+            f"; {c.effect}'s value is the camera tracks' ({t.value:.4g} ± {t.error:.2g}) and the mill"
+            f" rows' ({mv:.4g} ± {me:.2g}) together"
+        )
+    return out
