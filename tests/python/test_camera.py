@@ -87,6 +87,13 @@ def test_plain_tracks_put_a_drag_claim_at_its_null_and_leave_contact_effects_alo
     drag, wall = out["viscous_drag"], out["wall_friction"]
     assert drag.seen and not drag.refuted and drag.value == 0.0 and 0 < drag.error < 0.005
     assert not wall.seen and not wall.refuted
+    # The tracks alone put it at its null, however far the mill fit: its gain comes from
+    # something else. A drag the tracks measure at 0.2 is not at its null.
+    rec = SimpleNamespace(error_scale=1.0)
+    assert camera.at_null(drag, SimpleNamespace(value=0.05, error=0.02, robustness=rec), 0.0)
+    assert camera.at_null(drag, SimpleNamespace(value=0.3, error=0.01, robustness=rec), 0.0)
+    measured = camera.TrackTest("viscous_drag", seen=True, best=0.2, value=0.2, error=0.0003)
+    assert not camera.at_null(measured, SimpleNamespace(value=0.149, error=0.034, robustness=rec), 0.0)
     # Without tracks nothing is tested.
     assert camera.track_tests(None, MODEL, [candidate("viscous_drag", 0.05, 0.02)]) == {}
 

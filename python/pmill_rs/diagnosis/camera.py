@@ -41,7 +41,7 @@ from ..params import set_params
 from ..tracks import regress
 from ..tracks.weak_form import CATALOG_TERMS, catalog_effects
 
-__all__ = ["TrackTest", "track_tests", "combined", "describe", "with_track_values"]
+__all__ = ["TrackTest", "track_tests", "combined", "describe", "with_track_values", "at_null"]
 
 #: Golden-section steps of the search over the catalog's range for the value that leaves the
 #: least residual (the bracket shrinks by 0.618 each: 16 steps, to 0.05 % of the range).
@@ -193,7 +193,7 @@ def track_tests(tracks: pl.DataFrame | None, current: Any, tested: list[Any]) ->
         for t in out.values():
             if not t.seen:
                 t.refuted = (
-                    f"the camera tracks show a body force it does not make ({force}), which"
+                    f"the camera tracks show a force in free flight it does not make ({force}), which"
                     f" {' or '.join(explainers)} explains"
                 )
     return out
@@ -213,6 +213,21 @@ def combined(
         return None
     w1, w2 = 1.0 / mill_error**2, 1.0 / tracks_error**2
     return (w1 * mill + w2 * tracks) / (w1 + w2), 1.0 / math.sqrt(w1 + w2)
+
+
+def at_null(t: TrackTest, c: Any, null: float) -> bool:
+    """Whether the tracks put candidate ``c`` at its ``null``: their value lies within 2 of
+    their errors of it (the tracks alone say the force is not there, however far the mill fit
+    lies: its gain comes from something else), or their value and the mill fit's together
+    (:func:`combined`, with the honest error of the robustness record) lie within 2 combined
+    errors of it."""
+    if not (math.isfinite(t.value) and math.isfinite(t.error)):
+        return False
+    if abs(t.value - null) < 2.0 * t.error:
+        return True
+    scale = getattr(c.robustness, "error_scale", 1.0) if getattr(c, "robustness", None) is not None else 1.0
+    both = combined(c.value, c.error * scale, t.value, t.error)
+    return both is not None and abs(both[0] - null) < 2.0 * both[1]
 
 
 def with_track_values(

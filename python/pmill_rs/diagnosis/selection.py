@@ -415,7 +415,7 @@ def _robust_order(
 def _camera_stage(ctx: _Context, current: Any, tested: list[CandidateResult]) -> None:
     """Step 3c (:mod:`pmill_rs.diagnosis.camera`), with camera tracks only: a candidate the
     tracks refute fails the robustness stage, and so does one the tracks measure at its null
-    (the tracks' value and the mill fit's together within 2 errors of it)."""
+    (:func:`~pmill_rs.diagnosis.camera.at_null`)."""
     if ctx.tracks is None or not tested:
         return
     t1 = time.perf_counter()
@@ -427,13 +427,11 @@ def _camera_stage(ctx: _Context, current: Any, tested: list[CandidateResult]) ->
         c.robustness.camera = t
         if t.refuted:
             c.robustness.reasons.append(t.refuted)
-        elif math.isfinite(t.value) and c.spec.null is not None:
-            both = _camera.combined(c.value, c.error * c.robustness.error_scale, t.value, t.error)
-            if both is not None and abs(both[0] - c.spec.null) < 2.0 * both[1]:
-                c.robustness.reasons.append(
-                    f"the camera tracks put it at its null: {t.value:.4g} ± {t.error:.2g} (with the"
-                    f" mill rows {both[0]:.4g} ± {both[1]:.2g}, within 2 errors of {c.spec.null:g})"
-                )
+        elif math.isfinite(t.value) and c.spec.null is not None and _camera.at_null(t, c, c.spec.null):
+            c.robustness.reasons.append(
+                f"the camera tracks put it at its null: {t.value:.4g} ± {t.error:.2g} (within 2 errors"
+                f" of {c.spec.null:g}, alone or with the mill rows' {c.value:.4g})"
+            )
         ctx.say(f"  camera tracks, {c.effect}: " + (t.refuted or _camera.describe(t)))
     ctx.timings["camera"] = ctx.timings.get("camera", 0.0) + time.perf_counter() - t1
 
