@@ -1,5 +1,5 @@
 """Writes benches/matrices/development.json and development2.json, the held-out matrices (heldout.json,
-heldout2.json to heldout13.json) and the strengths scan: deterministic, no
+heldout2.json to heldout14.json) and the strengths scan: deterministic, no
 randomness.
 
     python benches/matrices/make_matrices.py benches/matrices
@@ -219,6 +219,13 @@ HELDOUT12 = HELDOUT2 | {"seed0": 10001, "start0": 1401, "flip": 11, "prefix": "y
 #: robustness stage, refused through the set cut before the needed check).
 HELDOUT13 = HELDOUT2 | {"seed0": 10101, "start0": 1501, "flip": 12, "prefix": "z"}
 
+#: The fourteenth held-out matrix: the same strengths on new seeds and starts (flip 13: the
+#: arrangement of the third matrix, flip 1, on seeds 10201–10238 and starts 1601–1638). Its
+#: cases are named a00–a37. Committed before its first run and before the release it judges,
+#: developed on the thirteenth matrix's tables (z26: a drag the camera tracks measure and the
+#: mill rows do not see) and on 4d1636d (camera.at_null), which no held-out matrix has run.
+HELDOUT14 = HELDOUT2 | {"seed0": 10201, "start0": 1601, "flip": 13, "prefix": "a"}
+
 
 #: The strengths scan, a development matrix (it may be tuned on): the single effects the two
 #: first matrices left below detection (their truth gains less than the claim threshold,
@@ -376,6 +383,7 @@ def main() -> None:
         ("heldout11", HELDOUT11),
         ("heldout12", HELDOUT12),
         ("heldout13", HELDOUT13),
+        ("heldout14", HELDOUT14),
     ):
         m = build(spec, matrix)
         (out / f"{matrix}.json").write_text(json.dumps(m, indent=1, ensure_ascii=False) + "\n")

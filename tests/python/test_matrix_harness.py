@@ -46,6 +46,7 @@ def test_the_committed_matrices_regenerate_byte_for_byte(tmp_path: Path, monkeyp
         "heldout11.json",
         "heldout12.json",
         "heldout13.json",
+        "heldout14.json",
         "development2.json",
         "strengths.json",
         "development.json",
