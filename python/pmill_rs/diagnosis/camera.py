@@ -8,7 +8,7 @@ against them as well as against the score's jitter:
 - **Seen by the tracks** (a body force, or a change of the frame: viscous drag, floor
   friction, a mill speed factor) when adding it changes the tracks' residual against the
   model. Such a candidate must explain the tracks at some value of the catalog's range: the
-  value that leaves the least residual (a golden-section search of the residual RMS) must
+  value that leaves the least residual (a bounded search of the residual RMS) must
   leave no term in the regression. It is the force's shape that is tested, not how far
   that value lies from the mill fit (two measurements of one value that disagree are
   reported both, :func:`combined`). If every value leaves a term, the tracks **refute** it:
@@ -43,9 +43,9 @@ from ..tracks.weak_form import CATALOG_TERMS, catalog_effects
 
 __all__ = ["TrackTest", "track_tests", "combined", "describe", "with_track_values", "at_null"]
 
-#: Golden-section steps of the search over the catalog's range for the value that leaves the
-#: least residual (the bracket shrinks by 0.618 each: 16 steps, to 0.05 % of the range).
-SEARCH_STEPS = 16
+#: Tolerance of the search over the catalog's range for the value that leaves the least
+#: residual, as a fraction of the range.
+SEARCH_XATOL = 5e-4
 
 #: Two tracks residuals whose RMS differ by less than this fraction are the same: the
 #: candidate does not act in free flight.
@@ -95,69 +95,52 @@ def _own_term(effect: str) -> str | None:
     return own[0] if len(own) == 1 else None
 
 
-def _golden(f: Any, lo: float, hi: float, steps: int) -> float:
-    """The argument of the least ``f`` on [lo, hi] (golden section, unimodal assumed; ends
-    included)."""
-    g = (math.sqrt(5.0) - 1.0) / 2.0
-    a, b = lo, hi
-    c, d = b - g * (b - a), a + g * (b - a)
-    fc, fd = f(c), f(d)
-    for _ in range(steps):
-        if fc <= fd:
-            b, d, fd = d, c, fc
-            c = b - g * (b - a)
-            fc = f(c)
-        else:
-            a, c, fc = c, d, fd
-            d = a + g * (b - a)
-            fd = f(d)
-    inner = (c, fc) if fc <= fd else (d, fd)
-    ends = [(lo, f(lo)), (hi, f(hi))]
-    return min([inner] + ends, key=lambda p: (p[1], p[0]))[0]
+def _least(f: Any, lo: float, hi: float) -> float:
+    """The argument of the least ``f`` on [lo, hi]: scipy's bounded Brent search to
+    :data:`SEARCH_XATOL` of the range, the ends included (a force the tracks want beyond the
+    range's end is least there)."""
+    from scipy.optimize import minimize_scalar  # lazy: scipy costs ~0.5 s at import
+
+    res = minimize_scalar(f, bounds=(lo, hi), method="bounded", options={"xatol": SEARCH_XATOL * (hi - lo)})
+    cands = [(float(res.x), f(float(res.x))), (lo, f(lo)), (hi, f(hi))]
+    return min(cands, key=lambda p: (p[1], p[0]))[0]
 
 
 def _test_one(tracks: pl.DataFrame, current: Any, c: Any, base: Any) -> TrackTest:
     """The tracks' test of one refined candidate ``c`` against the model so far ``current``
     (``base``: the tracks' regression against it)."""
     sp = c.spec
+    fits: dict[float, Any] = {}
 
-    def model_at(v: float) -> Any:
-        return set_params(current, {sp.path: v})
+    def fit_at(v: float) -> Any:
+        """The tracks' regression against the model with the candidate at ``v`` (once per v)."""
+        if v not in fits:
+            fits[v] = regress(tracks, set_params(current, {sp.path: v}))
+        return fits[v]
 
-    at_fit = regress(tracks, model_at(c.value))
+    at_fit = fit_at(c.value)
     # Seen or not is read away from the null (a fit at its null changes nothing).
-    seen_by = at_fit if c.value != sp.null else regress(tracks, model_at(sp.probe))
+    seen_by = at_fit if c.value != sp.null else fit_at(sp.probe)
     if abs(seen_by.rms_before - base.rms_before) <= UNSEEN * max(base.rms_before, 1e-300):
         return TrackTest(c.effect, seen=False)
     if not at_fit.terms:  # the mill fit's value explains the tracks already
         return TrackTest(c.effect, seen=True, best=c.value)
     own = _own_term(c.effect)
-    if own is not None and own in base.terms and own in at_fit.terms and sp.null is not None:
-        # The term the effect makes is linear in its value: ξ0 ± e0 against the model without
-        # it (at the null), ξ1 at the mill fit; it vanishes at null − ξ0 / slope.
-        (xi0, e0), (xi1, _) = base.terms[own], at_fit.terms[own]
-        slope = (xi1 - xi0) / (c.value - sp.null) if c.value != sp.null else 0.0
+    if own is not None and own in at_fit.terms and sp.null is not None and c.value != sp.null:
+        # The term the effect makes is linear in its value: ξ1 ± e1 at the mill fit, ξ0 ± e0
+        # against the model without it (0 when the tracks show no such force there).
+        (xi1, e1), (xi0, e0) = at_fit.terms[own], base.terms.get(own, (0.0, math.nan))
+        slope = (xi1 - xi0) / (c.value - sp.null)
         if slope != 0.0 and math.isfinite(slope):
-            v = sp.null - xi0 / slope
-            if sp.lower <= v <= sp.upper and not regress(tracks, model_at(v)).terms:
+            if own not in base.terms:
+                # No such force against the model without it: the tracks measure the value at
+                # its null, within the error of the term the fit makes.
+                return TrackTest(c.effect, seen=True, best=sp.null, value=sp.null, error=abs(e1 / slope))
+            v = sp.null - xi0 / slope  # where the term vanishes
+            if sp.lower <= v <= sp.upper and not fit_at(v).terms:
                 return TrackTest(c.effect, seen=True, best=v, value=v, error=abs(e0 / slope))
-    if own is not None and own not in base.terms and own in at_fit.terms and sp.null is not None:
-        # The tracks show no such force against the model without it, and the mill fit's
-        # value makes one: the tracks measure the value at its null, within the error of
-        # the term the fit makes (its own ξ1 ± e1 over the slope ξ1 / (value − null)).
-        xi1, e1 = at_fit.terms[own]
-        slope = xi1 / (c.value - sp.null) if c.value != sp.null else 0.0
-        if slope != 0.0 and math.isfinite(slope):
-            return TrackTest(c.effect, seen=True, best=sp.null, value=sp.null, error=abs(e1 / slope))
-    memo: dict[float, float] = {c.value: at_fit.rms_before}
-
-    def rms(v: float) -> float:
-        if v not in memo:
-            memo[v] = regress(tracks, model_at(v)).rms_before
-        return memo[v]
-
-    best = _golden(rms, sp.lower, sp.upper, SEARCH_STEPS)
-    left = dict(regress(tracks, model_at(best)).terms)
+    best = _least(lambda v: fit_at(float(v)).rms_before, sp.lower, sp.upper)
+    left = dict(fit_at(best).terms)
     t = TrackTest(c.effect, seen=True, best=best, left=left)
     if left:
         t.refuted = (
