@@ -137,3 +137,107 @@ def test_a_rival_the_tracks_refute_is_no_a_or_b_with_the_lead() -> None:
 
     assert rivals.outranked(lead, [lead, fragile], g) == [fragile]
     assert rivals.outranked(lead, [lead, refuted], g) == []
+
+
+def test_the_tracks_alone_measure_a_drag_or_a_floor_friction_and_nothing_in_plain_tracks() -> None:
+    specs = list(SPECS.values())
+    # A drag: measured where its term vanishes, 100s of errors from none; the floor friction
+    # leaves |u|u at every value (refuted), so it is the only one.
+    ((sp, t),) = camera.led(tracks_with("viscous_drag", 0.1), MODEL, specs)
+    assert sp.effect == "viscous_drag" and t.value == pytest.approx(0.1, rel=0.02)
+    assert 0 < t.error and abs(t.value) / t.error > camera.LED_Z
+    ((sp, t),) = camera.led(tracks_with("floor_friction", 0.5), MODEL, specs)
+    assert sp.effect == "floor_friction" and t.value == pytest.approx(0.5, rel=0.05)
+    # Without the drag among the candidates a floor friction does not stand in for it.
+    assert camera.led(tracks_with("viscous_drag", 0.1), MODEL, [SPECS["floor_friction"]]) == []
+    # Plain tracks show no force; without tracks nothing is measured.
+    assert camera.led(tracks_with(None), MODEL, specs) == []
+    assert camera.led(None, MODEL, specs) == []
+
+
+def _fake_ctx(found_tracks: pl.DataFrame, scores: list[tuple[float, float]]) -> SimpleNamespace:
+    """A diagnosis context whose two mill comparisons (the model as given, then with the
+    effect) score ``scores``: (plain χ², S) each, over three rows."""
+    it = iter(SimpleNamespace(plain_chi2=p, chi2=s) for p, s in scores)
+    return SimpleNamespace(
+        tracks=found_tracks,
+        model=MODEL,
+        say=lambda *_: None,
+        settings=SimpleNamespace(threshold=10.0),
+        comparisons=lambda ms: [SimpleNamespace(used=pl.DataFrame({"row": [0, 1, 2]})) for _ in ms],
+        score=lambda comp, scored: next(it),
+    )
+
+
+def test_a_measured_effect_joins_the_model_unless_the_mill_rows_refuse_it(monkeypatch) -> None:
+    from pmill_rs.diagnosis import measured
+    from pmill_rs.params import get_param
+
+    tr = tracks_with("viscous_drag", 0.1)
+    found = camera.led(tr, MODEL, list(SPECS.values()))
+    monkeypatch.setattr(measured._camera, "led", lambda *_: found)
+    specs = list(SPECS.values())
+    # Their plain χ² rises: a claim that raises χ²/dof is none, the model stays as given.
+    ctx = _fake_ctx(tr, [(10.0, 20.0), (10.5, 19.0)])
+    left, m = measured.measured_step(ctx, specs)
+    assert m.refused == "their χ² rises (10 → 10.5)" and ctx.model is MODEL and left == specs
+    # Their score rises by the claim threshold.
+    ctx = _fake_ctx(tr, [(10.0, 20.0), (9.0, 31.0)])
+    assert measured.measured_step(ctx, specs)[1].refused == "their score rises by 11.0 ≥ 10"
+    # Neither: claimed at the tracks' value, and the rounds run on top of it without it.
+    ctx = _fake_ctx(tr, [(10.0, 20.0), (9.0, 25.0)])
+    left, m = measured.measured_step(ctx, specs)
+    assert not m.refused and m.given is MODEL and m.value == found[0][1].value
+    assert get_param(ctx.model, "viscous_drag.coefficient") == m.value
+    assert [s.effect for s in left] == [s.effect for s in specs if s.effect != "viscous_drag"]
+    assert m.claim == measured.Claim("viscous_drag", "viscous_drag.coefficient", m.value, m.error, "effect")
+    z = m.value / m.error
+    assert m.clause() == (
+        f"missing effect measured by the camera tracks: viscous_drag with viscous_drag.coefficient ="
+        f" {m.value:.4g} ± {m.error:.2g} ({z:.0f} of their errors from none; nothing else left in free"
+        " flight); the mill rows at that value: χ²/dof 3.33 → 3, score -5.0: they do not refuse it"
+    )
+    # Every set of the probabilities found on top of it holds it.
+    p = pl.DataFrame(
+        {"set": ["nothing missing", "wall_damping"], "k": [0, 1], "members": [[], ["wall_damping"]]}
+    )
+    shown = measured.with_measured(p, m)
+    assert shown["set"].to_list() == ["viscous_drag", "viscous_drag + wall_damping"]
+    assert shown["members"].to_list() == [["viscous_drag"], ["viscous_drag", "wall_damping"]]
+    assert shown["k"].to_list() == [1, 2]
+    assert measured.with_measured(p, None) is p
+    # One candidate only: the rounds need it, nothing is measured before them.
+    assert measured.measured_step(_fake_ctx(tr, []), [SPECS["viscous_drag"]]) == (
+        [SPECS["viscous_drag"]],
+        None,
+    )
+
+
+def test_diagnose_claims_the_drag_the_tracks_measure_and_a_wall_dashpot_on_top_of_it() -> None:
+    # Drop tests of a hidden wall dashpot beside tracks of a viscous drag 0.1 (whose speeds
+    # join the table as mill rows). The tracks measure the drag before the rounds; the
+    # rounds then find the dashpot on top of it.
+    meas = synthetic.measurements(
+        hidden={"wall_damping": {"normal_damping": 2e9}}, n_balls=(), noise=0.02, seed=3
+    )
+    d = pmill_rs.diagnose(
+        MODEL,
+        meas,
+        tracks=tracks_with("viscous_drag", 0.1),
+        candidates=["wall_damping", "viscous_drag", "floor_friction"],
+        ensemble=None,
+        revolutions=2,
+        warmup=1,
+        progress=False,
+    )
+    assert [c.effect for c in d.claimed] == ["viscous_drag", "wall_damping"], d.verdict
+    drag, dashpot = d.claimed
+    assert drag.value == pytest.approx(0.1, rel=0.02) and drag.value == d.measured.value
+    assert dashpot.value == pytest.approx(2e9, rel=0.15)
+    assert d.model is MODEL and d.measured.given is MODEL and not d.measured.refused
+    assert d.verdict.startswith(
+        "missing effect measured by the camera tracks: viscous_drag with viscous_drag.coefficient = "
+    ), d.verdict
+    assert "; on top of it: missing effect: wall_damping with wall_damping.normal_damping = " in d.verdict
+    assert all("viscous_drag" in m for m in d.probabilities["members"].to_list())
+    assert d.to_dict()["measured"]["value"] == drag.value

@@ -13,6 +13,10 @@ How it works
        (:func:`probe_multistable`); a condition whose starts split into regimes (rolling or
        tumbling) is predicted from an ensemble of starts from then on, by the baseline and
        every candidate alike, and scored as one realisation of that mixture.
+    0b. *Tracks first* (with ``tracks=``, :mod:`~pmill_rs.diagnosis.measured`): an effect
+       the camera tracks measure on their own, far from its null, with nothing left in free
+       flight, is claimed at their value unless the mill rows refuse it there, and every
+       later step runs on the model with it (:attr:`Diagnosis.measured`).
     1. *Baseline*: the model as given is compared with the measurements, under the
        counting rule each row states (``counting_rule``, :mod:`pmill_rs.measurements`).
     2. *Screening* (cheap, linearised): each candidate effect is switched on at a probe value
@@ -141,6 +145,8 @@ Layout (one module per stage; the public names are importable from here)
     and its check), :mod:`~pmill_rs.diagnosis.context` (the state the stages share, the
     probes), :mod:`~pmill_rs.diagnosis.screening`, :mod:`~pmill_rs.diagnosis.refinement`,
     :mod:`~pmill_rs.diagnosis.selection` (forward and alternative paths),
+    :mod:`~pmill_rs.diagnosis.camera` and :mod:`~pmill_rs.diagnosis.measured` (the camera
+    tracks' tests and measurements),
     :mod:`~pmill_rs.diagnosis.joint`, :mod:`~pmill_rs.diagnosis.probabilities` (and the
     separating drop tests), :mod:`~pmill_rs.diagnosis.verdict` (**when it claims**: the rule
     and every constant that decides it), :mod:`~pmill_rs.diagnosis.result`

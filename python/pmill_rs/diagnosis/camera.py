@@ -41,7 +41,7 @@ from ..params import set_params
 from ..tracks import regress
 from ..tracks.weak_form import CATALOG_TERMS, catalog_effects
 
-__all__ = ["TrackTest", "track_tests", "combined", "describe", "with_track_values", "at_null"]
+__all__ = ["TrackTest", "track_tests", "combined", "describe", "with_track_values", "at_null", "led", "LED_Z"]
 
 #: Tolerance of the search over the catalog's range for the value that leaves the least
 #: residual, as a fraction of the range.
@@ -54,6 +54,11 @@ UNSEEN = 1e-9
 #: Two measurements of one value farther apart than this many combined errors are not
 #: combined: the verdict gives both.
 CONSISTENT = 3.0
+
+#: The tracks alone measure an effect (:func:`led`) only this many of their own errors from
+#: its null or farther: a force no camera noise makes (heldout13 z26's viscous drag 0.2 lay
+#: 640 errors from none; a null case's tracks select no term at all).
+LED_Z = 5.0
 
 
 @dataclass
@@ -239,3 +244,41 @@ def with_track_values(
             f" rows' ({mv:.4g} ± {me:.2g}) together"
         )
     return out
+
+
+def led(tracks: pl.DataFrame | None, model: Any, specs: list[Any]) -> list[tuple[Any, TrackTest]]:
+    """The candidates of ``specs`` (:class:`~pmill_rs.diagnosis.candidates.Spec`) the tracks
+    measure on their own against ``model``: the tracks show a force of the catalog that the
+    candidate makes as its own term (:func:`_own_term`), its value where that term vanishes
+    lies :data:`LED_Z` of its errors or farther from its null, and the regression there
+    selects no term at all (the force's whole shape explained). (spec, test) in ``specs``'
+    order; empty without tracks or such a force. The slope is read at the range's upper end
+    (the largest term, surely selected), or at the probe when the term vanishes there."""
+    if tracks is None:
+        return []
+    base = regress(tracks, model)
+    makers = catalog_effects(dict(base.terms))
+    shown = sorted({e for t, m in makers.items() for e in m if _own_term(e) == t})
+    out = []
+    for sp in specs:
+        if sp.effect not in shown or sp.null is None:
+            continue
+        for x in (sp.upper, sp.probe):
+            probe = _Probe(sp.effect, sp, float(x))
+            t = _test_one(tracks, model, probe, base)
+            if math.isfinite(t.value) or t.refuted:
+                break
+        ok = math.isfinite(t.value) and math.isfinite(t.error) and t.error > 0 and not t.refuted
+        if ok and abs(t.value - sp.null) >= LED_Z * t.error:
+            out.append((sp, t))
+    return out
+
+
+@dataclass
+class _Probe:
+    """A candidate at a value of its own (what :func:`_test_one` reads of a refined one)."""
+
+    effect: str
+    spec: Any
+    value: float
+    refined: bool = True

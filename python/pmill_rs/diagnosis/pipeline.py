@@ -24,6 +24,7 @@ from . import verdict as _verdict
 from .candidates import Spec, _spec_model, candidate_specs
 from .context import _Context, probe_step
 from .joint import _joint_fit, claim_values
+from .measured import Measured, measured_step, with_measured
 from .partners import partner_errors
 from .probabilities import _probabilities, _separating_tests, _set_values, _top_fitted_set
 from .result import CandidateResult, Claim, Diagnosis, _JointFit
@@ -115,16 +116,22 @@ def diagnose(
     specs = candidate_specs(model, candidates, s.parameters)
     ctx = _Context(model, meas, s, run, Log(run.progress, "diagnose"), s.disc, t0, tracks=tracks)
     probe_step(ctx)
-    return _pipeline(ctx, specs, track_terms)
+    specs, measured = measured_step(ctx, specs)
+    return _pipeline(ctx, specs, track_terms, measured)
 
 
 def _pipeline(
-    ctx: _Context, specs: list[Spec], track_terms: dict[str, tuple[float, float]] | None = None
+    ctx: _Context,
+    specs: list[Spec],
+    track_terms: dict[str, tuple[float, float]] | None = None,
+    measured: Measured | None = None,
 ) -> Diagnosis:
     """Steps 1–7 on the probed context: the rounds, the joint refit, the probabilities, the
     verdict and the separating drop tests, as a :class:`Diagnosis`. ``track_terms``: the
-    terms the camera tracks' regression selected (None without tracks)."""
+    terms the camera tracks' regression selected (None without tracks); ``measured``: what
+    they measured on their own (step 0b, :mod:`~pmill_rs.diagnosis.measured`)."""
     s, model = ctx.settings, ctx.model
+    applied = measured is not None and not measured.refused
     # 1–3. Forward selection. Each round screens the remaining candidates on top of the
     # model so far (one probe simulation per condition each, with the baseline in the same
     # pool), refines the best few with full one-parameter fits, and adds the best while it
@@ -172,25 +179,14 @@ def _pipeline(
     v = _verdict.tracks_outside(v, lacking, ranked, values=values, errors=errors)
     near = _verdict.nearest(ranked[0] if ranked else None, v.partial) if v.outside_catalog else None
     selected = v.selected
-    text, separating = v.text, None
-    if probabilities.height > 1:
-        top2 = probabilities.head(2).rows(named=True)
-        text += _verdict.probability_clause(top2, outside=v.outside_catalog) + undecided
-        # Which cheap measurement would tell the two apart: to decide when the answer is not
-        # decisive, and to check it when it is (a probability is only as good as the
-        # candidates and the data: a held-out pair was claimed wrongly at P 0.93).
-        fitted_values = _set_values(main.rounds, main.selected, path_joint, other)
-        ka, kb = frozenset(top2[0]["members"]), frozenset(top2[1]["members"])
-        if s.select and ka in fitted_values and kb in fitted_values:
-            separating = _separating_tests(model, ctx.meas, fitted_values[ka], fitted_values[kb])
-            if not v.outside_catalog:  # no claim to check or decide
-                text += _verdict.separating_clause(separating, top2[0]["probability"])
+    text, separating = _probability_text(ctx, v, probabilities, main, other, path_joint, measured, undecided)
     if len(selected) == 1 and selected[0].alternatives and separating is None:
         separating, clause = _a_or_b_test(ctx, selected[0], ranked)
         text += clause
     camera_text = "".join(camera_clauses.get(c.path, "") for c in selected)
-    if not lacking:
+    if not lacking and not applied:
         text += camera_text or _verdict.tracks_clause(track_terms, float(model.ball_mass))
+    text = _measured_text(measured, text)
     if ctx.infos:
         text += _verdict.multistable_clause(ctx.infos.values())
 
@@ -198,7 +194,7 @@ def _pipeline(
     screened = _screened(ctx, shown)
     ctx.say("verdict: " + text)
     return Diagnosis(
-        model=model,
+        model=measured.given if applied else model,
         measurements=ctx.meas,
         baseline=base_comp,
         baseline_table=base.table,
@@ -217,14 +213,15 @@ def _pipeline(
         evaluations=ctx.variants,
         mill_runs=ctx.runs,
         fits=v.fits,
-        claimed=[Claim(c.effect, c.path, values[c.path], errors[c.path], c.spec.kind) for c in selected],
+        claimed=([measured.claim] if applied else [])
+        + [Claim(c.effect, c.path, values[c.path], errors[c.path], c.spec.kind) for c in selected],
         selected=selected,
         alternative=[c for _, path_x in other for c in path_x],
         rounds=[r[2] for r in main.rounds],
         joint=joint,
         path_steps=_path_steps(base, base_comp, main.rounds, selected, joint),
         separating=separating,
-        probabilities=probabilities,
+        probabilities=with_measured(probabilities, measured),
         discrepancy=base.fit,
         ensembles=ctx.infos,
         ensemble=ctx.ens,
@@ -235,9 +232,57 @@ def _pipeline(
         nearest=near.effect if near is not None else None,
         tracks_terms=track_terms,
         partners=partners,
+        measured=measured,
         settings=s,
         run=ctx.run,
     )
+
+
+def _probability_text(
+    ctx: _Context,
+    v: Any,
+    probabilities: pl.DataFrame,
+    main: Path,
+    other: list[Any],
+    path_joint: _JointFit | None,
+    measured: Measured | None,
+    undecided: str,
+) -> tuple[str, pl.DataFrame | None]:
+    """The verdict ``v``'s text with the probabilities' clause (its sets named as sets of the
+    model as given, :func:`~pmill_rs.diagnosis.measured.with_measured`) and ``undecided`` (a
+    later member's), and the drop tests that separate the two most probable sets (None
+    without ``select``)."""
+    text, separating = v.text, None
+    if probabilities.height < 2:
+        return text, separating
+    top2 = probabilities.head(2).rows(named=True)
+    shown = with_measured(probabilities, measured)
+    assert shown is not None
+    text += _verdict.probability_clause(shown.head(2).rows(named=True), outside=v.outside_catalog) + undecided
+    # Which cheap measurement would tell the two apart: to decide when the answer is not
+    # decisive, and to check it when it is (a probability is only as good as the
+    # candidates and the data: a held-out pair was claimed wrongly at P 0.93).
+    fitted_values = _set_values(main.rounds, main.selected, path_joint, other)
+    ka, kb = frozenset(top2[0]["members"]), frozenset(top2[1]["members"])
+    if ctx.settings.select and ka in fitted_values and kb in fitted_values:
+        separating = _separating_tests(ctx.model, ctx.meas, fitted_values[ka], fitted_values[kb])
+        if not v.outside_catalog:  # no claim to check or decide
+            text += _verdict.separating_clause(separating, top2[0]["probability"])
+    return text, separating
+
+
+def _measured_text(measured: Measured | None, text: str) -> str:
+    """The verdict with what the camera tracks measured on their own: its sentence first and
+    the rounds' verdict on top of it, or, when the mill rows refuse it, a clause after."""
+    if measured is None:
+        return text
+    if measured.refused:
+        t = measured.test
+        return text + (
+            f"; the camera tracks measure {measured.effect} at {t.value:.4g} ± {t.error:.2g}, but the"
+            f" mill rows refuse it there: {measured.refused}"
+        )
+    return f"{measured.clause()}; on top of it: {text}"
 
 
 def _claim_errors(

@@ -227,6 +227,12 @@ class Diagnosis:
     """With ``tracks``, the terms the weak-form regression of the camera tracks selected
     (:func:`pmill_rs.tracks.regress`): term -> (coefficient, standard error), SI units (empty:
     no term); None without tracks."""
+    measured: Any = None
+    """With ``tracks``, an effect the camera tracks measured on their own before the rounds
+    (:class:`pmill_rs.diagnosis.measured.Measured`; the first of :attr:`claimed` unless the
+    mill rows refused it, :attr:`Measured.refused`); None otherwise. When it is claimed,
+    :attr:`baseline` and every round are of the model with it, and :attr:`model` is the
+    model as given."""
     partners: list[Any] = field(default_factory=list)
     """How the partners each claim might have widen its error
     (:class:`pmill_rs.diagnosis.partners.PartnerShare`: the conditional error, each partner's
@@ -500,6 +506,7 @@ class Diagnosis:
             "alternatives": list(self.alternatives),
             "robustness": [r.to_dict() for r in self.robustness],
             "partners": [p.to_dict() for p in self.partners],
+            "measured": self.measured.to_dict() if self.measured is not None else None,
         }
 
     def summary(self) -> str:
