@@ -15,7 +15,7 @@ A partial run (``--first K``) takes the cases in a fixed order, every 7th of the
 after seeing results and mixes every kind of case.
 
 The matrices are data (``benches/matrices/development.json``, ``development2.json``, ``heldout.json``,
-``heldout2.json`` to ``heldout14.json``, and the development scan of strengths ``strengths.json``;
+``heldout2.json`` to ``heldout15.json``, and the development scan of strengths ``strengths.json``;
 ``make_matrices.py`` writes them): each case names the arguments of ``make_case.py`` (effects and
 strengths, ``--rpm-factor``, ``--ratio``, the mill conditions, the drop tests or none, the revolutions,
 ``--dt``, the noise ``--seed``, ``--start-seed``, the camera tracks or none) and its truth in pmill_rs's
@@ -664,6 +664,7 @@ MATRIX_NAMES = (
     "heldout12",
     "heldout13",
     "heldout14",
+    "heldout15",
     "strengths",
 )
 

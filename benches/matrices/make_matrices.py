@@ -1,5 +1,5 @@
 """Writes benches/matrices/development.json and development2.json, the held-out matrices (heldout.json,
-heldout2.json to heldout14.json) and the strengths scan: deterministic, no
+heldout2.json to heldout15.json) and the strengths scan: deterministic, no
 randomness.
 
     python benches/matrices/make_matrices.py benches/matrices
@@ -226,6 +226,13 @@ HELDOUT13 = HELDOUT2 | {"seed0": 10101, "start0": 1501, "flip": 12, "prefix": "z
 #: mill rows do not see) and on 4d1636d (camera.at_null), which no held-out matrix has run.
 HELDOUT14 = HELDOUT2 | {"seed0": 10201, "start0": 1601, "flip": 13, "prefix": "a"}
 
+#: The fifteenth held-out matrix: the same strengths on new seeds and starts (flip 14: the
+#: arrangement of the fourth matrix, flip 2, on seeds 10301–10338 and starts 1701–1738). Its
+#: cases are named b00–b37. Committed before its first run and before the release it judges
+#: (what follows a04ef51, the effect the camera tracks measure on their own, which the
+#: fourteenth matrix judges).
+HELDOUT15 = HELDOUT2 | {"seed0": 10301, "start0": 1701, "flip": 14, "prefix": "b"}
+
 
 #: The strengths scan, a development matrix (it may be tuned on): the single effects the two
 #: first matrices left below detection (their truth gains less than the claim threshold,
@@ -384,6 +391,7 @@ def main() -> None:
         ("heldout12", HELDOUT12),
         ("heldout13", HELDOUT13),
         ("heldout14", HELDOUT14),
+        ("heldout15", HELDOUT15),
     ):
         m = build(spec, matrix)
         (out / f"{matrix}.json").write_text(json.dumps(m, indent=1, ensure_ascii=False) + "\n")

@@ -47,6 +47,7 @@ def test_the_committed_matrices_regenerate_byte_for_byte(tmp_path: Path, monkeyp
         "heldout12.json",
         "heldout13.json",
         "heldout14.json",
+        "heldout15.json",
         "development2.json",
         "strengths.json",
         "development.json",
