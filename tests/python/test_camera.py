@@ -195,7 +195,7 @@ def test_a_measured_effect_joins_the_model_unless_the_mill_rows_refuse_it(monkey
     assert m.clause() == (
         f"missing effect measured by the camera tracks: viscous_drag with viscous_drag.coefficient ="
         f" {m.value:.4g} ± {m.error:.2g} ({z:.0f} of their errors from none; nothing else left in free"
-        " flight); the mill rows at that value: χ²/dof 3.33 → 3, score -5.0: they do not refuse it"
+        " flight); the table's rows at that value: χ²/dof 3.33 → 3, score -5.0: they do not refuse it"
     )
     # Every set of the probabilities found on top of it holds it.
     p = pl.DataFrame(
@@ -241,3 +241,9 @@ def test_diagnose_claims_the_drag_the_tracks_measure_and_a_wall_dashpot_on_top_o
     assert "; on top of it: missing effect: wall_damping with wall_damping.normal_damping = " in d.verdict
     assert all("viscous_drag" in m for m in d.probabilities["members"].to_list())
     assert d.to_dict()["measured"]["value"] == drag.value
+    # The report's sentence says how it is known and what would change it.
+    from pmill_rs.diagnosis.report import claim_sentences
+
+    first, second = claim_sentences(d)
+    assert first.startswith("viscous_drag is missing: ") and "measured by the camera tracks" in first
+    assert second.startswith("wall_damping is missing: ") and "ΔBIC" in second

@@ -88,7 +88,7 @@ class Measured:
         return (
             f"{what} measured by the camera tracks: {self.effect} with {sp.path} = {self.value:.4g}"
             f" ± {self.error:.2g} ({z:.0f} of their errors from none; nothing else left in free"
-            f" flight); the mill rows at that value: χ²/dof {before:.3g} → {after:.3g}, score"
+            f" flight); the table's rows at that value: χ²/dof {before:.3g} → {after:.3g}, score"
             f" {self.score_without - self.score_with:+.1f}: they do not refuse it"
         )
 
@@ -114,7 +114,7 @@ def measured_step(ctx: _Context, specs: list[Spec]) -> tuple[list[Spec], Measure
     given = ctx.model
     with_it = set_params(given, {sp.path: t.value})
     ctx.say(
-        f"camera tracks measure {sp.effect}: {sp.path} = {t.value:.4g} ± {t.error:.2g}; the mill rows at it"
+        f"camera tracks measure {sp.effect}: {sp.path} = {t.value:.4g} ± {t.error:.2g}; the rows at it"
     )
     c0, c1 = ctx.comparisons([given, with_it])
     scored = c0.used["row"].to_numpy()
@@ -129,7 +129,7 @@ def measured_step(ctx: _Context, specs: list[Spec]) -> tuple[list[Spec], Measure
     elif m.score_with - m.score_without >= threshold:
         m.refused = f"their score rises by {m.score_with - m.score_without:.1f} ≥ {threshold:g}"
     if m.refused:
-        ctx.say(f"  the mill rows refuse it: {m.refused}; the rounds run on the model as given")
+        ctx.say(f"  the table's rows refuse it: {m.refused}; the rounds run on the model as given")
         return specs, m
     ctx.say(f"  {m.clause()}; the rounds run on top of it")
     ctx.model = with_it

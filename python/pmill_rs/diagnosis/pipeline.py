@@ -280,7 +280,7 @@ def _measured_text(measured: Measured | None, text: str) -> str:
         t = measured.test
         return text + (
             f"; the camera tracks measure {measured.effect} at {t.value:.4g} ± {t.error:.2g}, but the"
-            f" mill rows refuse it there: {measured.refused}"
+            f" table's rows refuse it there: {measured.refused}"
         )
     return f"{measured.clause()}; on top of it: {text}"
 

@@ -173,7 +173,11 @@ def claim_sentences(d: Diagnosis) -> list[str]:
     sure_set = f"P = {p_set:.2f}{of_set}" if math.isfinite(p_set) else ""
     change = _changer(d)
     out = []
+    m = getattr(d, "measured", None)
     for c in d.claimed:
+        if m is not None and not m.refused and c.effect == m.effect:
+            out.append(_measured_sentence(c, m))
+            continue
         r = fits.get(c.effect)
         if c.kind == "parameter":
             was = r.spec.null if r is not None and r.spec.null is not None else math.nan
@@ -198,6 +202,19 @@ def claim_sentences(d: Diagnosis) -> list[str]:
             + f"; {change}."
         )
     return out
+
+
+def _measured_sentence(c: Any, m: Any) -> str:
+    """The sentence of a claim the camera tracks measured on their own
+    (:mod:`pmill_rs.diagnosis.measured`)."""
+    what = f"{c.effect} is mis-set (calibrate it)" if c.kind == "parameter" else f"{c.effect} is missing"
+    z = abs(m.value - (m.spec.null or 0.0)) / m.error
+    return (
+        f"{what}: {_amount(c.path, c.value, c.error)} (measured by the camera tracks, {z:.0f} of their"
+        " errors from none, nothing else left in free flight; the table's rows at that value do not"
+        " refuse it); camera tracks that show another force, or rows that refuse it, would"
+        " change it."
+    )
 
 
 #: A partner is named in the claim's sentence when its weight in the error's model average
