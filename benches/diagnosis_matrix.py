@@ -9,6 +9,7 @@ as a user would, and the rates of issue 27 (item 5) over them.
     python benches/diagnosis_matrix.py --matrix heldout --report --first 12 --mode default  # a partial run
     python benches/diagnosis_matrix.py --matrix development --cases d06 --oracle --run-cache /tmp/runs
     python benches/diagnosis_matrix.py --matrix heldout --report --first 24 --mode default --oracle-only
+    python benches/diagnosis_matrix.py --matrix heldout14 --report --mode default --resume  # after a cut
 
 A partial run (``--first K``) takes the cases in a fixed order, every 7th of the list
 (:func:`run_order`, fixed before any held-out case was run), so that a prefix is not chosen
@@ -633,9 +634,10 @@ def run_case(case: dict, modes: list[str], opt: argparse.Namespace) -> list[dict
         # The diagnosis's own regression of the tracks when it had them, else the harness's.
         terms = d.tracks_terms if d.tracks_terms is not None else apart
         r = [x | {"oracle_dbic": oracle} for x in judge(case, mode, d, seconds, terms)]
-        frame(r).write_csv(out / f"{mode}.csv")
         js = d.to_dict() | {"time_s": seconds, "tracks_terms": terms, "truth": case["truth"]}
         (out / f"{mode}.json").write_text(json.dumps(js, indent=1, default=str, ensure_ascii=False))
+        # The table last: its presence marks the case's mode done (``--resume``, ``--summarize``).
+        frame(r).write_csv(out / f"{mode}.csv")
         print(
             f"{case['name']:<34} {mode:<7} {seconds:5.0f} s  {r[0]['verdict_kind']:<7} {r[0]['claims']}"
             + (f"  nearest: {d.nearest}" if d.nearest else "")
@@ -693,6 +695,11 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
         help="a partial run: the first K cases in the fixed run order (every 7th case, run_order)",
     )
     ap.add_argument("--generate-only", action="store_true")
+    ap.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the cases whose table is already in --out (a run cut off) and run the rest",
+    )
     ap.add_argument(
         "--summarize", action="store_true", help="no runs: the tables and rates of the cases already run"
     )
@@ -766,6 +773,16 @@ def main(argv: list[str] | None = None) -> None:
             for f in files:
                 t = pl.read_csv(f, infer_schema_length=None)
                 t.with_columns(pl.lit(g, dtype=pl.Float64).alias("oracle_dbic")).write_csv(f)
+        opt.summarize = True
+    if opt.resume and not opt.summarize:
+        # A run cut off (a machine restart, Ctrl-C): the cases and modes whose table is already
+        # in --out are kept as they are, the others are run, and the rates are those of all.
+        for case in cases:
+            todo = [m for m in modes if not (opt.out / case["name"] / f"{m}.csv").exists()]
+            if todo:
+                run_case(case, todo, opt)
+            else:
+                print(f"{case['name']:<34} kept: its table is in {opt.out / case['name']}", flush=True)
         opt.summarize = True
     if opt.summarize:
         # The tables and rates of the cases already run (e.g. a partial run stopped early),

@@ -169,3 +169,34 @@ def test_the_rates_count_right_wrong_and_the_detectable_singles() -> None:
     assert rates["… not counted: an A or B that holds the truth, its lead another effect"] == "1"
     assert rates["nulls: nothing claimed"] == "0/2 (0%)"
     assert rates["coverage ±1σ (claimed true values)"] == "1/1 (100%)"
+
+
+def test_resume_keeps_the_cases_already_run_and_runs_the_rest(tmp_path: Path, monkeypatch) -> None:
+    # A run cut off after d00 (its table is in --out): --resume runs d01 alone, and the rates
+    # and table.csv hold both. The diagnosis itself is replaced: this tests the bookkeeping.
+    refsim = tmp_path / "refsim"
+    refsim.mkdir()
+    (refsim / "make_case.py").write_text("")
+    out = tmp_path / "out"
+    d00 = "d00_mu_wall=0.35"
+    (out / d00).mkdir(parents=True)
+    dm.frame([_row(d00, truth="wall_friction")]).write_csv(out / d00 / "default.csv")
+    ran = []
+
+    def fake_run_case(case, modes, opt):
+        ran.append((case["name"], list(modes)))
+        (opt.out / case["name"]).mkdir(parents=True, exist_ok=True)
+        r = [_row(case["name"], truth="wall_friction")]
+        dm.frame(r).write_csv(opt.out / case["name"] / "default.csv")
+        return r
+
+    monkeypatch.setattr(dm, "run_case", fake_run_case)
+    argv = ["--cases", "d00,d01", "--mode", "default", "--resume", "--out", str(out)]
+    dm.main(argv + ["--refsim", str(refsim), "--cache", str(tmp_path / "cases")])
+    assert ran == [("d01_mu_wall=0.45", ["default"])]
+    table = pl.read_csv(out / "table.csv", infer_schema_length=None)
+    assert sorted(table["case"].to_list()) == [d00, "d01_mu_wall=0.45"]
+    # Run again: nothing is left to run.
+    ran.clear()
+    dm.main(argv + ["--refsim", str(refsim), "--cache", str(tmp_path / "cases")])
+    assert ran == []

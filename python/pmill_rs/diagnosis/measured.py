@@ -113,9 +113,7 @@ def measured_step(ctx: _Context, specs: list[Spec]) -> tuple[list[Spec], Measure
     sp, t = found[0]
     given = ctx.model
     with_it = set_params(given, {sp.path: t.value})
-    ctx.say(
-        f"camera tracks measure {sp.effect}: {sp.path} = {t.value:.4g} ± {t.error:.2g}; the rows at it"
-    )
+    ctx.say(f"camera tracks measure {sp.effect}: {sp.path} = {t.value:.4g} ± {t.error:.2g}; the rows at it")
     c0, c1 = ctx.comparisons([given, with_it])
     scored = c0.used["row"].to_numpy()
     s0, s1 = ctx.score(c0, scored), ctx.score(c1, scored)
