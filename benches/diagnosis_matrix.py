@@ -75,6 +75,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import re
 import subprocess
 import sys
@@ -636,8 +637,11 @@ def run_case(case: dict, modes: list[str], opt: argparse.Namespace) -> list[dict
         r = [x | {"oracle_dbic": oracle} for x in judge(case, mode, d, seconds, terms)]
         js = d.to_dict() | {"time_s": seconds, "tracks_terms": terms, "truth": case["truth"]}
         (out / f"{mode}.json").write_text(json.dumps(js, indent=1, default=str, ensure_ascii=False))
-        # The table last: its presence marks the case's mode done (``--resume``, ``--summarize``).
-        frame(r).write_csv(out / f"{mode}.csv")
+        # The table last, whole or not at all (written beside, then renamed): its presence marks
+        # the case's mode done (``--resume``, ``--summarize``).
+        part = out / f"{mode}.csv.part"
+        frame(r).write_csv(part)
+        os.replace(part, out / f"{mode}.csv")
         print(
             f"{case['name']:<34} {mode:<7} {seconds:5.0f} s  {r[0]['verdict_kind']:<7} {r[0]['claims']}"
             + (f"  nearest: {d.nearest}" if d.nearest else "")

@@ -200,3 +200,20 @@ def test_resume_keeps_the_cases_already_run_and_runs_the_rest(tmp_path: Path, mo
     ran.clear()
     dm.main(argv + ["--refsim", str(refsim), "--cache", str(tmp_path / "cases")])
     assert ran == []
+
+
+def test_a_case_leaves_its_json_and_a_whole_table(tmp_path: Path, monkeypatch) -> None:
+    # run_case's bookkeeping, the diagnosis replaced: the JSON, then the table renamed into
+    # place (no ``.part`` left), so that a table present means the case's mode is done.
+    from types import SimpleNamespace
+
+    d = SimpleNamespace(tracks_terms=None, verdict="v", nearest="", to_dict=lambda: {"verdict": "v"})
+    monkeypatch.setattr(dm, "generate", lambda case, opt: (tmp_path, 0.0))
+    monkeypatch.setattr(dm, "load_case", lambda d_case, name: (None, None))
+    monkeypatch.setattr(dm, "run_diagnosis", lambda meas, tracks, mode, opt: (d, 1.0))
+    monkeypatch.setattr(dm, "judge", lambda case, mode, d, s, t: [_row(case["name"], claims="nothing")])
+    opt = SimpleNamespace(tracks_apart=False, oracle=False, out=tmp_path / "out")
+    rows = dm.run_case({"name": "d00_x", "truth": {}}, ["default"], opt)
+    files = sorted(p.name for p in (tmp_path / "out" / "d00_x").iterdir())
+    assert files == ["default.csv", "default.json"]
+    assert len(rows) == 1 and pl.read_csv(tmp_path / "out" / "d00_x" / "default.csv")["case"][0] == "d00_x"
