@@ -155,6 +155,16 @@ def test_the_tracks_alone_measure_a_drag_or_a_floor_friction_and_nothing_in_plai
     assert camera.led(None, MODEL, specs) == []
 
 
+def test_the_tracks_measure_a_drag_past_the_end_of_its_search_range() -> None:
+    # The search range (of the mill rows) ends at 0.3 N s/m; the catalog accepts up to 10.
+    # A drag of 0.4 is measured where its term vanishes, not lost at the range's end.
+    sp0 = SPECS["viscous_drag"]
+    assert sp0.upper < 0.4
+    ((sp, t),) = camera.led(tracks_with("viscous_drag", 0.4), MODEL, list(SPECS.values()))
+    assert sp is sp0 and t.value == pytest.approx(0.4, rel=0.02) and t.value > sp0.upper
+    assert 0 < t.error and t.value / t.error > camera.LED_Z
+
+
 def _fake_ctx(found_tracks: pl.DataFrame, scores: list[tuple[float, float]]) -> SimpleNamespace:
     """A diagnosis context whose two mill comparisons (the model as given, then with the
     effect) score ``scores``: (plain χ², S) each, over three rows."""

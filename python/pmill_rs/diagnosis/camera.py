@@ -32,11 +32,12 @@ cluster-robust error over the slope. The verdict combines it with the mill fit
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import polars as pl
 
+from .. import effects as _effects
 from ..params import set_params
 from ..tracks import regress
 from ..tracks.weak_form import CATALOG_TERMS, catalog_effects
@@ -252,8 +253,10 @@ def led(tracks: pl.DataFrame | None, model: Any, specs: list[Any]) -> list[tuple
     candidate makes as its own term (:func:`_own_term`), its value where that term vanishes
     lies :data:`LED_Z` of its errors or farther from its null, and the regression there
     selects no term at all (the force's whole shape explained). (spec, test) in ``specs``'
-    order; empty without tracks or such a force. The slope is read at the range's upper end
-    (the largest term, surely selected), or at the probe when the term vanishes there."""
+    order; empty without tracks or such a force. The value is looked for up to the largest
+    the catalog accepts (:func:`_measurable`), not only in the search range; the slope is read
+    at that end (the largest term, surely selected), or at the probe when the term vanishes
+    there."""
     if tracks is None:
         return []
     base = regress(tracks, model)
@@ -263,8 +266,9 @@ def led(tracks: pl.DataFrame | None, model: Any, specs: list[Any]) -> list[tuple
     for sp in specs:
         if sp.effect not in shown or sp.null is None:
             continue
-        for x in (sp.upper, sp.probe):
-            probe = _Probe(sp.effect, sp, float(x))
+        wide = _measurable(sp)
+        for x in (wide.upper, wide.probe):
+            probe = _Probe(sp.effect, wide, float(x))
             t = _test_one(tracks, model, probe, base)
             if math.isfinite(t.value) or t.refuted:
                 break
@@ -272,6 +276,19 @@ def led(tracks: pl.DataFrame | None, model: Any, specs: list[Any]) -> list[tuple
         if ok and abs(t.value - sp.null) >= LED_Z * t.error:
             out.append((sp, t))
     return out
+
+
+def _measurable(sp: Any) -> Any:
+    """``sp`` with its range's upper end at the largest value the catalog accepts for its
+    parameter (the bound the model validates). The search range is where the mill rows are
+    searched; the tracks measure a force's value wherever it lies, and a value at or past
+    the range's end was lost (dev, refsim seeds 95001+: a viscous drag 0.3, the range's end,
+    measured by the tracks in 1 of 4 cases, its term vanishing just past 0.3)."""
+    try:
+        cap = _effects.get(sp.effect).params[sp.param].upper
+    except KeyError:  # not a catalog parameter: its search range is all there is
+        return sp
+    return replace(sp, upper=cap) if math.isfinite(cap) and cap > sp.upper else sp
 
 
 @dataclass
