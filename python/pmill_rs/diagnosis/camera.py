@@ -37,7 +37,6 @@ from typing import Any
 
 import polars as pl
 
-from .. import effects as _effects
 from ..params import set_params
 from ..tracks import regress
 from ..tracks.weak_form import CATALOG_TERMS, catalog_effects
@@ -284,10 +283,7 @@ def _measurable(sp: Any) -> Any:
     searched; the tracks measure a force's value wherever it lies, and a value at or past
     the range's end was lost (dev, refsim seeds 95001+: a viscous drag 0.3, the range's end,
     measured by the tracks in 1 of 4 cases, its term vanishing just past 0.3)."""
-    try:
-        cap = _effects.get(sp.effect).params[sp.param].upper
-    except KeyError:  # not a catalog parameter: its search range is all there is
-        return sp
+    cap = sp.catalog_upper  # ∞ for a parameter the catalog does not hold: its range is all
     return replace(sp, upper=cap) if math.isfinite(cap) and cap > sp.upper else sp
 
 

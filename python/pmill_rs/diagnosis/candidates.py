@@ -72,6 +72,15 @@ class Spec:
             and self.upper > 0.0
         )
 
+    @property
+    def catalog_upper(self) -> float:
+        """The largest value the catalog accepts for :attr:`param` (the bound the model
+        validates; beyond the search range), ∞ for a parameter the catalog does not hold."""
+        try:
+            return float(_effects.get(self.effect).params[self.param].upper)
+        except KeyError:
+            return math.inf
+
     def at_range_end(self, x: float) -> bool:
         """``x`` within :data:`EDGE_U` of the upper end of a range that grows from nothing."""
         return self.grows_from_nothing and math.isfinite(x) and self.to_u(x) >= EDGE_U

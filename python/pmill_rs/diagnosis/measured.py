@@ -63,6 +63,11 @@ class Measured:
         return self.spec.effect
 
     @property
+    def z(self) -> float:
+        """How many of the tracks' errors the value lies from the effect's null."""
+        return abs(self.value - (self.spec.null or 0.0)) / self.error
+
+    @property
     def claim(self) -> Claim:
         return Claim(self.spec.effect, self.spec.path, self.value, self.error, self.spec.kind)
 
@@ -82,12 +87,12 @@ class Measured:
 
     def clause(self) -> str:
         """The verdict's sentence on it: what, how much, how sure, what the mill rows say."""
-        sp, z = self.spec, abs(self.value - (self.spec.null or 0.0)) / self.error
+        sp = self.spec
         before, after = self.chi2_without / max(self.n, 1), self.chi2_with / max(self.n, 1)
         what = "mis-set parameter" if sp.kind == "parameter" else "missing effect"
         return (
             f"{what} measured by the camera tracks: {self.effect} with {sp.path} = {self.value:.4g}"
-            f" ± {self.error:.2g} ({z:.0f} of their errors from none; nothing else left in free"
+            f" ± {self.error:.2g} ({self.z:.0f} of their errors from none; nothing else left in free"
             f" flight); the table's rows at that value: χ²/dof {before:.3g} → {after:.3g}, score"
             f" {self.score_without - self.score_with:+.1f}: they do not refuse it"
         )
@@ -117,8 +122,9 @@ def measured_step(ctx: _Context, specs: list[Spec]) -> tuple[list[Spec], Measure
     c0, c1 = ctx.comparisons([given, with_it])
     scored = c0.used["row"].to_numpy()
     s0, s1 = ctx.score(c0, scored), ctx.score(c1, scored)
-    m = Measured(sp, t.value, t.error, t, int(scored.size), s0.plain_chi2, s1.plain_chi2, s0.chi2, s1.chi2)
-    m.given = given
+    m = Measured(
+        sp, t.value, t.error, t, int(scored.size), s0.plain_chi2, s1.plain_chi2, s0.chi2, s1.chi2, given=given
+    )
     threshold = ctx.settings.threshold
     if not (math.isfinite(m.chi2_with) and math.isfinite(m.score_with)):
         m.refused = "the model with it predicts not every mill row"

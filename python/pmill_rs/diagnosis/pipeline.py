@@ -179,7 +179,9 @@ def _pipeline(
     v = _verdict.tracks_outside(v, lacking, ranked, values=values, errors=errors)
     near = _verdict.nearest(ranked[0] if ranked else None, v.partial) if v.outside_catalog else None
     selected = v.selected
-    text, separating = _probability_text(ctx, v, probabilities, main, other, path_joint, measured, undecided)
+    sets = with_measured(probabilities, measured)  # sets of the model as given
+    assert sets is not None
+    text, separating = _probability_text(ctx, v, probabilities, sets, main, other, path_joint, undecided)
     if len(selected) == 1 and selected[0].alternatives and separating is None:
         separating, clause = _a_or_b_test(ctx, selected[0], ranked)
         text += clause
@@ -221,7 +223,7 @@ def _pipeline(
         joint=joint,
         path_steps=_path_steps(base, base_comp, main.rounds, selected, joint),
         separating=separating,
-        probabilities=with_measured(probabilities, measured),
+        probabilities=sets,
         discrepancy=base.fit,
         ensembles=ctx.infos,
         ensemble=ctx.ens,
@@ -242,22 +244,20 @@ def _probability_text(
     ctx: _Context,
     v: Any,
     probabilities: pl.DataFrame,
+    shown: pl.DataFrame,
     main: Path,
     other: list[Any],
     path_joint: _JointFit | None,
-    measured: Measured | None,
     undecided: str,
 ) -> tuple[str, pl.DataFrame | None]:
-    """The verdict ``v``'s text with the probabilities' clause (its sets named as sets of the
-    model as given, :func:`~pmill_rs.diagnosis.measured.with_measured`) and ``undecided`` (a
-    later member's), and the drop tests that separate the two most probable sets (None
-    without ``select``)."""
+    """The verdict ``v``'s text with the probabilities' clause (``shown``: their sets named as
+    sets of the model as given, :func:`~pmill_rs.diagnosis.measured.with_measured`) and
+    ``undecided`` (a later member's), and the drop tests that separate the two most probable
+    sets of the rounds' ``probabilities`` (None without ``select``)."""
     text, separating = v.text, None
     if probabilities.height < 2:
         return text, separating
     top2 = probabilities.head(2).rows(named=True)
-    shown = with_measured(probabilities, measured)
-    assert shown is not None
     text += _verdict.probability_clause(shown.head(2).rows(named=True), outside=v.outside_catalog) + undecided
     # Which cheap measurement would tell the two apart: to decide when the answer is not
     # decisive, and to check it when it is (a probability is only as good as the

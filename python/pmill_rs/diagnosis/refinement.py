@@ -12,7 +12,6 @@ from typing import Any
 import numpy as np
 
 from .. import _exact
-from .. import effects as _effects
 from .._core import SimulationDiverged
 from .._fitting import points_trend_error, quadratic, resolved, surrogate_refine
 from .._fitting import snap as _snap
@@ -184,12 +183,9 @@ def at_upper_edge(c: CandidateResult) -> bool:
 
 def _wider(sp: Spec) -> float:
     """The upper end of ``sp``'s widened range: :data:`WIDEN` × its own, at most the largest
-    value the catalog accepts for the parameter (the bound the model validates)."""
-    try:
-        cap = _effects.get(sp.effect).params[sp.param].upper
-    except KeyError:  # not a catalog parameter: no bound but the widening's own
-        cap = math.inf
-    return min(sp.upper * WIDEN, cap)
+    value the catalog accepts for the parameter (:attr:`Spec.catalog_upper`; none for a
+    parameter the catalog does not hold but the widening's own)."""
+    return min(sp.upper * WIDEN, sp.catalog_upper)
 
 
 #: At most this many widenings of one candidate's range in a round. A fit still at the end

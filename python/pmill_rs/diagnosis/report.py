@@ -208,9 +208,8 @@ def _measured_sentence(c: Any, m: Any) -> str:
     """The sentence of a claim the camera tracks measured on their own
     (:mod:`pmill_rs.diagnosis.measured`)."""
     what = f"{c.effect} is mis-set (calibrate it)" if c.kind == "parameter" else f"{c.effect} is missing"
-    z = abs(m.value - (m.spec.null or 0.0)) / m.error
     return (
-        f"{what}: {_amount(c.path, c.value, c.error)} (measured by the camera tracks, {z:.0f} of their"
+        f"{what}: {_amount(c.path, c.value, c.error)} (measured by the camera tracks, {m.z:.0f} of their"
         " errors from none, nothing else left in free flight; the table's rows at that value do not"
         " refuse it); camera tracks that show another force, or rows that refuse it, would"
         " change it."
